@@ -1,0 +1,51 @@
+# ProcAge developer commands. `make test` and `make demo` set up everything they need from scratch.
+PY ?= python3
+VENV := .venv
+VPY := $(VENV)/bin/python
+VENV_NP2 := .venv-np2
+BPY_VERSION ?= 5.0.1
+STAMP := $(VENV)/.procage-deps
+STAMP_NP2 := $(VENV_NP2)/.procage-deps
+PYTEST_FLAGS ?= -q
+
+.PHONY: test test-core test-np2 test-blender demo bench lint venv venv-np2 dist clean
+
+venv: $(STAMP)
+$(STAMP):
+	$(PY) -m venv $(VENV)
+	$(VPY) -m pip install --quiet --upgrade pip
+	$(VPY) -m pip install --quiet "bpy==$(BPY_VERSION)" pytest hypothesis ruff
+	touch $(STAMP)
+
+venv-np2: $(STAMP_NP2)
+$(STAMP_NP2):
+	$(PY) -m venv $(VENV_NP2)
+	$(VENV_NP2)/bin/python -m pip install --quiet --upgrade pip
+	$(VENV_NP2)/bin/python -m pip install --quiet "numpy>=2" pytest hypothesis
+	touch $(STAMP_NP2)
+
+test: venv venv-np2
+	$(VPY) -m pytest $(PYTEST_FLAGS) tests
+	$(VENV_NP2)/bin/python -m pytest $(PYTEST_FLAGS) tests/core
+
+test-core: venv
+	$(VPY) -m pytest $(PYTEST_FLAGS) tests/core
+
+test-blender: venv
+	$(VPY) -m pytest $(PYTEST_FLAGS) tests/blender
+
+demo: venv
+	$(VPY) tools/demo.py
+
+bench: venv
+	$(VPY) -m pip install --quiet embreex
+	$(VPY) tools/bench.py
+
+lint: venv
+	$(VENV)/bin/ruff check .
+
+dist: venv
+	$(VPY) tools/build_extension.py
+
+clean:
+	rm -rf out dist .pytest_cache

@@ -1,0 +1,47 @@
+"""Headless command line: ``python -m core build …`` and ``python -m core simulate …`` (see README)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .errors import ProcAgeError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m core", description="ProcAge: procedural buildings and their aging")
+    sub = p.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("build", help="build a procedural model from a building preset")
+    b.add_argument("building", help="building preset (.toml)")
+    b.add_argument("-o", "--output", required=True, help="output PLY file (per-face 'symbol')")
+    b.add_argument("--json", dest="summary", help="write a summary JSON (faces, symbols, inserts)")
+    b.add_argument("--seed", type=int, default=None, help="seed of the stochastic choices (default: preset's)")
+    s = sub.add_parser("simulate", help="run an aging scenario headless")
+    s.add_argument("scenario", help="scenario preset (.toml)")
+    s.add_argument("--frames", type=int, default=None, help="number of frames (default: scenario's)")
+    s.add_argument("--seed", type=int, default=None, help="simulation seed (default: scenario's)")
+    s.add_argument("--cache", default=None, help="frame cache folder (resumes from it when valid)")
+    s.add_argument("--stats", default=None, help="write per-frame statistics JSON")
+    s.add_argument("--plot", default=None, help="write destroyed/composite curves PNG (needs matplotlib)")
+    s.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; returns the process exit code (2 for a user error, with the message on stderr)."""
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "build":
+            from .grammar.cli import build_main
+
+            return build_main(args)
+        from .run import simulate_main
+
+        return simulate_main(args)
+    except ProcAgeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""The project's own exceptions: every user-facing failure is one of these, never a numpy traceback."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+class ProcAgeError(Exception):
+    """Base class of every error ProcAge reports to a user."""
+
+
+@dataclass
+class Problem:
+    """One thing wrong with an input: where it is, what was found and what was expected."""
+
+    where: str  # file or object name
+    key: str  # dotted key inside it, e.g. "nodes[3].sizes"
+    value: object
+    expected: str
+
+    def __str__(self) -> str:
+        loc = f"{self.where}: " if self.where else ""
+        key = f"{self.key}" if self.key else "(document)"
+        return f"{loc}{key} = {self.value!r}: expected {self.expected}"
+
+
+@dataclass
+class ProblemList(ProcAgeError):
+    """Several problems found at once (a preset is checked whole before anything fails)."""
+
+    problems: list[Problem] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        n = len(self.problems)
+        head = f"{n} problem{'s' if n != 1 else ''}"
+        return head + ":\n" + "\n".join(f"  - {p}" for p in self.problems)
+
+
+class ParameterError(ProcAgeError):
+    """A node parameter is out of its bounds or of the wrong kind."""
+
+
+class GeometryError(ProcAgeError):
+    """Geometry cannot be processed as asked (no room left for a relative size, empty selection …)."""
+
+
+class BudgetError(ProcAgeError):
+    """A requested resolution would exceed the configured point or memory budget."""
+
+
+class CacheError(ProcAgeError):
+    """A cache folder or file cannot be used."""

@@ -1,0 +1,398 @@
+"""The one parameter schema of every node type.
+
+A node type (a thesis tool: ``subdivide_facade``, ``rain_cast`` …) is described once by a
+:class:`NodeSchema`: its parameters with name, kind, default, bounds, choices and description. From
+that one definition come the frozen parameter dataclass the core function receives, the keys of TOML
+presets (:func:`NodeSchema.parse`), and — in ``procage_addon`` — the Blender properties and panels.
+
+Parameter kinds
+---------------
+``float``, ``int``, ``bool``, ``str``, ``enum`` (one of ``choices``), ``vec3`` (three floats),
+``floats`` (list of floats), ``strs`` (list of strings; a TOML string is accepted as one item),
+``size`` (a split size: a positive number of metres, or a string ``"<w>r"``/``"~<w>"`` for a relative
+weight), ``sections`` (a list of ``{size, symbol}`` tables, the successors of a split), ``table``
+(a free TOML table, for node-specific structured data such as peeling layers).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from .errors import Problem, ProblemList
+
+KINDS = ("float", "int", "bool", "str", "enum", "vec3", "floats", "strs", "size", "sections", "table", "tables")
+
+STAGES = ("mass", "component", "facade", "insert", "grid", "semantics", "simulation", "aging")
+"""Pipeline stages in data-flow order; a pipeline's nodes must not go back to an earlier stage."""
+
+_NUM = r"([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)"
+_REL_RE = re.compile(rf"^\s*(?:~\s*{_NUM}?|{_NUM}\s*r)\s*$")
+
+
+@dataclass(frozen=True)
+class Size:
+    """A split size: ``value`` metres when absolute, a weight when ``relative``."""
+
+    value: float
+    relative: bool = False
+
+    def __str__(self) -> str:
+        return f"{self.value:g}r" if self.relative else f"{self.value:g}"
+
+
+def parse_size(value: Any) -> Size:
+    """Read a size from a number (metres) or a string such as ``"1r"``, ``"2.5r"``, ``"~1"`` or ``"0.8"``.
+
+    Raises ValueError with a short reason when the value is not a positive finite size.
+    """
+    if isinstance(value, Size):
+        size = value
+    elif isinstance(value, bool):
+        raise ValueError("a size is a number of metres or a relative weight such as '1r'")
+    elif isinstance(value, int | float):
+        size = Size(float(value))
+    elif isinstance(value, str):
+        m = _REL_RE.match(value)
+        if m:
+            w = m.group(1) if m.group(1) is not None else m.group(2)
+            size = Size(float(w) if w is not None else 1.0, True)
+        else:
+            try:
+                size = Size(float(value))
+            except ValueError:
+                raise ValueError("a size is a number of metres or a relative weight such as '1r'") from None
+    else:
+        raise ValueError("a size is a number of metres or a relative weight such as '1r'")
+    if not math.isfinite(size.value) or size.value <= 0.0:
+        raise ValueError("sizes must be positive and finite")
+    return size
+
+
+@dataclass(frozen=True)
+class Section:
+    """One successor of a split: its size and the symbol it gets ("" keeps the predecessor's)."""
+
+    size: Size
+    symbol: str = ""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter of a node type."""
+
+    name: str
+    kind: str
+    default: Any
+    description: str
+    min: float | None = None
+    max: float | None = None
+    choices: tuple[str, ...] = ()
+    unit: str = ""  # "m" for lengths, "deg" for angles, "" otherwise
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"parameter {self.name!r}: unknown kind {self.kind!r}")
+        if self.kind == "enum" and self.default not in self.choices:
+            raise ValueError(f"parameter {self.name!r}: default {self.default!r} not in {self.choices}")
+
+    @property
+    def title(self) -> str:
+        """Human label for panels."""
+        return self.label or self.name.replace("_", " ").capitalize()
+
+    def coerce(self, value: Any) -> Any:
+        """Convert a TOML/Python value to this parameter's type; raise ValueError(expected) when it does not fit."""
+        k = self.kind
+        if k == "float":
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise ValueError(self.expected())
+            return self._bounded(float(value))
+        if k == "int":
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ValueError(self.expected())
+            return int(self._bounded(value))
+        if k == "bool":
+            if not isinstance(value, bool):
+                raise ValueError(self.expected())
+            return value
+        if k == "str":
+            if not isinstance(value, str):
+                raise ValueError(self.expected())
+            return value
+        if k == "enum":
+            if value not in self.choices:
+                raise ValueError(self.expected())
+            return value
+        if k == "vec3":
+            if (not isinstance(value, list | tuple) or len(value) != 3
+                    or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                               for v in value)):
+                raise ValueError(self.expected())
+            return tuple(float(self._bounded(float(v))) for v in value)
+        if k == "floats":
+            if isinstance(value, int | float) and not isinstance(value, bool):
+                value = [value]
+            if (not isinstance(value, list | tuple)
+                    or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                               for v in value)):
+                raise ValueError(self.expected())
+            return tuple(float(self._bounded(float(v))) for v in value)
+        if k == "strs":
+            if isinstance(value, str):
+                value = [value]
+            if not isinstance(value, list | tuple) or not all(isinstance(v, str) for v in value):
+                raise ValueError(self.expected())
+            return tuple(value)
+        if k == "size":
+            try:
+                return parse_size(value)
+            except ValueError as exc:
+                raise ValueError(f"{self.expected()} ({exc})") from None
+        if k == "sections":
+            return self._sections(value)
+        if k == "table":
+            if not isinstance(value, Mapping):
+                raise ValueError(self.expected())
+            return _freeze(value)
+        if k == "tables":
+            if not isinstance(value, list | tuple) or not all(isinstance(v, Mapping) for v in value):
+                raise ValueError(self.expected())
+            return tuple(_freeze(v) for v in value)
+        raise AssertionError(k)  # pragma: no cover - KINDS is closed
+
+    def _bounded(self, v: float) -> float:
+        if (self.min is not None and v < self.min) or (self.max is not None and v > self.max):
+            raise ValueError(self.expected())
+        return v
+
+    def _sections(self, value: Any) -> tuple[Section, ...]:
+        if not isinstance(value, list | tuple) or not value:
+            raise ValueError(self.expected())
+        out = []
+        for i, item in enumerate(value):
+            if isinstance(item, Mapping):
+                unknown = set(item) - {"size", "symbol"}
+                if unknown or "size" not in item:
+                    raise ValueError(f"{self.expected()} (item {i}: keys size and symbol)")
+                size, symbol = item["size"], item.get("symbol", "")
+            else:
+                size, symbol = item, ""
+            if not isinstance(symbol, str):
+                raise ValueError(f"{self.expected()} (item {i}: symbol must be a string)")
+            try:
+                out.append(Section(parse_size(size), symbol))
+            except ValueError as exc:
+                raise ValueError(f"{self.expected()} (item {i}: {exc})") from None
+        return tuple(out)
+
+    def expected(self) -> str:
+        """A sentence describing the accepted values."""
+        k = self.kind
+        rng = ""
+        if self.min is not None or self.max is not None:
+            lo = "-inf" if self.min is None else f"{self.min:g}"
+            hi = "inf" if self.max is None else f"{self.max:g}"
+            rng = f" in [{lo}, {hi}]"
+        return {
+            "float": f"a number{rng}",
+            "int": f"a whole number{rng}",
+            "bool": "true or false",
+            "str": "a string",
+            "enum": "one of " + ", ".join(repr(c) for c in self.choices),
+            "vec3": f"a list of three numbers{rng}",
+            "floats": f"a list of numbers{rng}",
+            "strs": "a string or a list of strings",
+            "size": "a positive size in metres or a relative weight such as '1r'",
+            "sections": "a non-empty list of {size = <metres or 'Nr'>, symbol = '<name>'} tables",
+            "table": "a table",
+            "tables": "a list of tables",
+        }[k]
+
+
+class FrozenDict(dict):
+    """A hashable read-only dict for ``table`` parameters (parameter dataclasses are frozen and hashed)."""
+
+    def __hash__(self) -> int:  # type: ignore[override]
+        return hash(tuple(sorted(self.items())))
+
+    def _ro(self, *_a: Any, **_k: Any) -> None:
+        raise TypeError("parameter tables are read-only")
+
+    __setitem__ = __delitem__ = update = pop = popitem = clear = setdefault = _ro  # type: ignore[assignment]
+
+
+def _freeze(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return FrozenDict({k: _freeze(v) for k, v in value.items()})
+    if isinstance(value, list | tuple):
+        return tuple(_freeze(v) for v in value)
+    return value
+
+
+@dataclass(frozen=True)
+class NodeSchema:
+    """A node type: its id, stage, description and parameters.
+
+    ``params_class`` is a frozen dataclass generated from ``params``; it is what the core function
+    receives. ``reads``/``writes`` name the state layers a simulation step uses.
+    """
+
+    type: str
+    stage: str
+    label: str
+    description: str
+    params: tuple[Param, ...]
+    reads: tuple[str, ...] = ()
+    writes: tuple[str, ...] = ()
+    params_class: type = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.stage not in STAGES:
+            raise ValueError(f"node {self.type!r}: unknown stage {self.stage!r}")
+        names = [p.name for p in self.params]
+        if len(set(names)) != len(names) or {"type", "enabled"} & set(names):
+            raise ValueError(f"node {self.type!r}: duplicate or reserved parameter names {names}")
+        cls = dataclasses.make_dataclass(
+            "".join(w.capitalize() for w in self.type.split("_")) + "Params",
+            [(p.name, Any, dataclasses.field(default=_freeze(p.default))) for p in self.params],
+            frozen=True,
+        )
+        cls.__doc__ = f"Parameters of the {self.type!r} node: " + ", ".join(names)
+        object.__setattr__(self, "params_class", cls)
+
+    def param(self, name: str) -> Param:
+        """The parameter called ``name``."""
+        for p in self.params:
+            if p.name == name:
+                return p
+        raise KeyError(name)
+
+    def defaults(self) -> Any:
+        """A parameter instance with every default."""
+        return self.params_class()
+
+    def parse(self, table: Mapping[str, Any], where: str = "", key: str = "") -> tuple[Any, list[Problem]]:
+        """Build a parameter instance from a TOML table; collect every problem instead of stopping at one.
+
+        Returns ``(params or None, problems)``. Unknown keys are problems too.
+        """
+        problems: list[Problem] = []
+        values: dict[str, Any] = {}
+        known = {p.name: p for p in self.params}
+        for k, v in table.items():
+            if k in ("type", "enabled"):
+                continue
+            p = known.get(k)
+            if p is None:
+                problems.append(Problem(where, f"{key}.{k}" if key else k, v,
+                                        f"a parameter of {self.type!r}: " + ", ".join(known) if known
+                                        else f"no parameters ({self.type!r} takes none)"))
+                continue
+            try:
+                values[k] = p.coerce(v)
+            except ValueError as exc:
+                problems.append(Problem(where, f"{key}.{k}" if key else k, v, str(exc)))
+        if problems:
+            return None, problems
+        return self.params_class(**values), []
+
+    def make(self, **values: Any) -> Any:
+        """Build a parameter instance from keyword values, validating each; raise ProblemList."""
+        params, problems = self.parse(values, where=self.type)
+        if problems:
+            raise ProblemList(problems)
+        return params
+
+    def to_table(self, params: Any) -> dict[str, Any]:
+        """The TOML-able table of a parameter instance (inverse of :meth:`parse`)."""
+        out: dict[str, Any] = {"type": self.type}
+        for p in self.params:
+            out[p.name] = _plain(getattr(params, p.name))
+        return out
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, Size):
+        return str(v) if v.relative else v.value
+    if isinstance(v, Section):
+        return {"size": _plain(v.size), "symbol": v.symbol}
+    if isinstance(v, Mapping):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, tuple | list):
+        return [_plain(x) for x in v]
+    return v
+
+
+@dataclass
+class NodeType:
+    """A registered node type: its schema and the function that runs it."""
+
+    schema: NodeSchema
+    run: Callable[..., Any]
+
+
+REGISTRY: dict[str, NodeType] = {}
+
+
+def register(schema: NodeSchema) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Decorator: register ``fn`` as the implementation of ``schema``; ``fn.schema`` is set too."""
+
+    def deco(fn: Callable[..., Any]) -> Callable[..., Any]:
+        if schema.type in REGISTRY and REGISTRY[schema.type].run is not fn:
+            raise ValueError(f"node type {schema.type!r} registered twice")
+        REGISTRY[schema.type] = NodeType(schema, fn)
+        fn.schema = schema  # type: ignore[attr-defined]
+        return fn
+
+    return deco
+
+
+def node_types(stage: str | None = None) -> list[NodeType]:
+    """Registered node types, in registration order, optionally of one stage (loads every node module)."""
+    from . import nodes  # noqa: F401  (import side effect: registration)
+
+    return [t for t in REGISTRY.values() if stage is None or t.schema.stage == stage]
+
+
+def get_node_type(name: str) -> NodeType:
+    """The node type called ``name``; KeyError lists the known ones."""
+    from . import nodes  # noqa: F401
+
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"unknown node type {name!r}; known: {', '.join(sorted(REGISTRY))}") from None
+
+
+@dataclass(frozen=True)
+class Node:
+    """One node of a pipeline: its type, its parameters and whether it is enabled."""
+
+    type: str
+    params: Any
+    enabled: bool = True
+
+    @property
+    def schema(self) -> NodeSchema:
+        """The node type's schema."""
+        return get_node_type(self.type).schema
+
+
+@dataclass(frozen=True)
+class Pipeline:
+    """An ordered list of nodes (the thesis' Houdini network); presets are pipelines."""
+
+    nodes: tuple[Node, ...]
+    name: str = ""
+    seed: int = 0
+    settings: Any = field(default_factory=FrozenDict)
+
+    def stage(self, *stages: str) -> list[Node]:
+        """The enabled nodes of the given stages, in order."""
+        return [n for n in self.nodes if n.enabled and n.schema.stage in stages]

@@ -1,0 +1,78 @@
+"""`core` imports numpy and the standard library only, and each stage imports only earlier stages."""
+
+import ast
+import pathlib
+import sys
+
+import pytest
+
+CORE = pathlib.Path(__file__).resolve().parents[2] / "core"
+BANNED = {"bpy", "bmesh", "mathutils", "gpu", "gpu_extras", "bl_math", "bl_ui", "bpy_extras", "aud", "blf",
+          "idprop", "imbuf", "freestyle", "addon_utils", "bgl", "procage_addon"}
+THIRD_PARTY_OK = {"numpy"}
+# data flows one way: grammar -> grid -> semantics -> simulation -> aging
+STAGE_ORDER = ["grammar", "grid", "semantics", "simulation", "aging"]
+
+
+def _modules():
+    return sorted(p for p in CORE.rglob("*.py"))
+
+
+def _imports(path):
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                yield 0, a.name, node.lineno
+        elif isinstance(node, ast.ImportFrom):
+            yield node.level, node.module or "", node.lineno
+
+
+def _stage_of(rel_parts):
+    head = rel_parts[0].removesuffix(".py")
+    return head if head in STAGE_ORDER else None
+
+
+def _resolve(path, level, module):
+    """Dotted name inside core of a relative import, or None for absolute imports."""
+    if level == 0:
+        return None
+    rel = path.relative_to(CORE).with_suffix("").parts
+    pkg = list(rel[:-1]) if path.name != "__init__.py" else list(rel[:-1])
+    base = pkg[: len(pkg) - (level - 1)] if level > 1 else pkg
+    return ".".join(base + ([module] if module else []))
+
+
+@pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(CORE)))
+def test_core_imports_only_numpy_and_stdlib(path):
+    stdlib = set(sys.stdlib_module_names)
+    for level, module, line in _imports(path):
+        if level:
+            continue
+        top = module.split(".")[0]
+        assert top not in BANNED, f"{path.name}:{line} imports {module}"
+        assert top in stdlib or top in THIRD_PARTY_OK or top == "core", f"{path.name}:{line} imports {module}"
+
+
+@pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(CORE)))
+def test_stages_import_only_earlier_stages(path):
+    rel = path.relative_to(CORE).parts
+    mine = _stage_of(rel)
+    if mine is None:
+        return
+    for level, module, line in _imports(path):
+        target = _resolve(path, level, module) if level else (module[5:] if module.startswith("core.") else None)
+        if not target:
+            continue
+        theirs = _stage_of(target.split("."))
+        if theirs is None:
+            continue
+        assert STAGE_ORDER.index(theirs) <= STAGE_ORDER.index(mine), (
+            f"{'/'.join(rel)}:{line} ({mine}) imports the later stage {theirs}")
+
+
+def test_scanner_catches_a_banned_import(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text("import os\nfrom bpy import types\n")
+    found = [m for _, m, _ in _imports(bad)]
+    assert "bpy" in found
