@@ -35,17 +35,19 @@ test-blender: venv
 	$(VPY) -m pytest $(PYTEST_FLAGS) tests/blender
 
 demo: venv
-	$(VPY) tools/demo.py
+	$(VPY) procage_addon/batch.py --demo out
 
 bench: venv
-	$(VPY) -m pip install --quiet embreex
-	$(VPY) tools/bench.py
+	$(VPY) -m pip install --quiet embreex matplotlib
+	$(VPY) tests/bench/run.py --out out/bench.json
 
 lint: venv
 	$(VENV)/bin/ruff check .
 
 dist: venv
-	$(VPY) tools/build_extension.py
+	mkdir -p dist
+	$(VPY) "$$(find $(VENV) -path '*bl_pkg/cli/blender_ext.py' | head -n1)" build --source-dir . --output-dir dist
+	$(VPY) "$$(find $(VENV) -path '*bl_pkg/cli/blender_ext.py' | head -n1)" validate dist/procage-0.1.0.zip
 
 clean:
 	rm -rf out dist .pytest_cache

@@ -1,0 +1,235 @@
+"""Scenario runner: building → grid → semantics → frames (with the on-disk cache) → statistics.
+
+This is the headless pipeline behind ``python -m core simulate`` and the Blender frame handler: both
+get frame N as ``Run.state(N)``, which loads it from the cache when a valid file exists and otherwise
+steps from the last good frame, so frame N is the same whether reached by stepping, by jumping or
+after a restart.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ProcAgeError
+from .grammar import build
+from .grammar.model import ProceduralModel
+from .grid import GridModel, subdivide_grid
+from .mesh import Mesh, merge
+from .presets import load_scenario
+from .schema import Pipeline
+from .semantics import initial_state
+from .simulation import Simulator
+from .simulation.state import LAYERS, State
+
+FRAME0 = 0
+
+
+@dataclass
+class Frame:
+    """One simulated frame: its number and state."""
+
+    frame: int
+    state: State
+
+
+class Run:
+    """A scenario ready to simulate.
+
+    Parameters
+    ----------
+    pipeline : the scenario pipeline (building nodes, then grid, semantics, simulation, aging nodes)
+    seed : simulation and grammar seed
+    cache_dir : frame cache folder, or None to keep frames in memory only
+    occluders : extra meshes that block rain (neighbouring buildings, a protective wall)
+    model : an already built procedural model (skips the grammar), e.g. a mesh made ageable in Blender
+    """
+
+    def __init__(self, pipeline: Pipeline, seed: int | None = None, cache_dir: str | None = None,
+                 occluders: Mesh | None = None, model: ProceduralModel | None = None) -> None:
+        self.pipeline = pipeline
+        self.seed = int(pipeline.seed if seed is None else seed)
+        self.model = model if model is not None else build(pipeline, self.seed)
+        grid_nodes = pipeline.stage("grid")
+        if not grid_nodes:
+            raise ProcAgeError(f"scenario {pipeline.name!r} has no subdivide_grid node")
+        gparams = grid_nodes[-1].params
+        mesh = self.model.mesh
+        gridded = mesh.select(gparams.input)
+        if not gridded.any():
+            raise ProcAgeError(f"scenario {pipeline.name!r}: subdivide_grid input {list(gparams.input)!r} "
+                               f"selects no face (symbols: {', '.join(mesh.symbols)})")
+        self.grid: GridModel = subdivide_grid(mesh, gparams)
+        rest = mesh.subset(~gridded)
+        occ = [m for m in (rest, occluders) if m is not None and m.n_faces]
+        self.occluders = merge(occ) if occ else None
+        self.simulator = Simulator(self.grid, pipeline.stage("simulation"), self.seed, self.occluders)
+        self._memory: dict[int, State] = {}
+        self.cache = None
+        if cache_dir is not None:
+            from .cache import FrameCache, pipeline_hash
+
+            self.cache = FrameCache(cache_dir, pipeline_hash(pipeline, self.seed), self.grid.n)
+
+    # ------------------------------------------------------------------ frames
+    def initial(self) -> State:
+        """Frame 0: the fresh state with semantics applied and the steps' init hooks (weak points)."""
+        state = initial_state(self.grid, self.model.mesh, self.pipeline.stage("semantics"))
+        return self.simulator.initialize(state)
+
+    def _load(self, frame: int) -> State | None:
+        if frame in self._memory:
+            return self._memory[frame]
+        if self.cache is not None:
+            return self.cache.read(frame)
+        return None
+
+    def _store(self, frame: int, state: State) -> None:
+        if self.cache is not None:
+            self.cache.write(frame, state)
+            self._memory = {frame: state}  # keep only the newest in memory when a disk cache exists
+        else:
+            self._memory[frame] = state
+
+    def state(self, frame: int, progress: Callable[[int, float], None] | None = None) -> State:
+        """The state of ``frame`` (>= 0): loaded when cached, else simulated from the last good frame.
+
+        ``progress(frame, seconds)`` is called after each simulated frame.
+        """
+        if frame < FRAME0:
+            raise ProcAgeError(f"frame {frame} is before the first frame {FRAME0}")
+        got = self._load(frame)
+        if got is not None:
+            return got
+        start, state = self._resume_point(frame)
+        if state is None:
+            state = self.initial()
+            self._store(FRAME0, state)
+            start = FRAME0
+        for f in range(start + 1, frame + 1):
+            t0 = time.perf_counter()
+            state = self.simulator.step(state, f)
+            self._store(f, state)
+            if progress is not None:
+                progress(f, time.perf_counter() - t0)
+        return state
+
+    def _resume_point(self, frame: int) -> tuple[int, State | None]:
+        best = max((f for f in self._memory if f <= frame), default=None)
+        if self.cache is not None:
+            f = self.cache.last_good(frame)
+            if f is not None and (best is None or f > best):
+                st = self.cache.read(f)
+                if st is not None:
+                    return f, st
+        if best is not None:
+            return best, self._memory[best]
+        return FRAME0, None
+
+
+def frame_stats(grid: GridModel, state: State) -> dict:
+    """Per-group statistics of one frame (design.md §6): for each grid symbol and for "all":
+    points, destroyed (fraction with composite >= 1) and the means of composite, rain, shield, support."""
+    sym = grid.symbol
+    k = len(grid.symbols)
+    counts = np.bincount(sym, minlength=k)
+    destroyed = np.bincount(sym, weights=(state.composite >= 1.0).astype(np.float64), minlength=k)
+    means = {name: np.bincount(sym, weights=getattr(state, name).astype(np.float64), minlength=k)
+             for name in ("composite", "rain", "shield", "support")}
+    groups = {}
+    for i, name in enumerate(grid.symbols):
+        c = int(counts[i])
+        if c == 0:
+            continue
+        groups[name] = {"points": c, "destroyed": float(destroyed[i] / c),
+                        **{m: float(v[i] / c) for m, v in means.items()}}
+    n = max(grid.n, 1)
+    all_ = {"points": int(grid.n), "destroyed": float(destroyed.sum() / n),
+            **{m: float(v.sum() / n) for m, v in means.items()}}
+    return {"groups": groups, "all": all_}
+
+
+def simulate(path: str, frames: int | None = None, seed: int | None = None, cache_dir: str | None = None,
+             progress: Callable[[str], None] | None = None) -> dict:
+    """Run a scenario file for ``frames`` frames and return the stats document of design.md §6."""
+    pipeline = load_scenario(path)
+    settings = dict(pipeline.settings)
+    n_frames = int(frames if frames is not None else settings.get("frames", 30))
+    if n_frames < 1:
+        raise ProcAgeError(f"--frames {n_frames}: expected a whole number >= 1")
+    run = Run(pipeline, seed, cache_dir)
+    stats = {"scenario": pipeline.name, "seed": run.seed, "cell_size": run.grid.cell_size, "points": run.grid.n,
+             "frames": []}
+    for f in range(1, n_frames + 1):
+        t0 = time.perf_counter()
+        st = run.state(f)
+        dt = time.perf_counter() - t0
+        fs = frame_stats(run.grid, st)
+        stats["frames"].append({"frame": f, **fs})
+        if progress is not None:
+            a = fs["all"]
+            progress(f"frame {f}/{n_frames}: {dt * 1000:.0f} ms, destroyed {a['destroyed']:.3f}, "
+                     f"composite {a['composite']:.3f}, rain {a['rain']:.3f}")
+    return stats
+
+
+def write_json_atomic(path: str, doc: dict) -> None:
+    """Write ``doc`` as JSON to ``path`` through a temporary file and a rename."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(doc, fh, indent=1)
+    os.replace(tmp, path)
+
+
+def plot_stats(stats: dict, path: str) -> bool:
+    """Plot destroyed fraction and mean composite per group over frames; False when matplotlib is missing."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    frames = [f["frame"] for f in stats["frames"]]
+    groups = sorted({g for f in stats["frames"] for g in f["groups"]})
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for g in groups:
+        axes[0].plot(frames, [f["groups"].get(g, {}).get("destroyed", np.nan) for f in stats["frames"]], label=g)
+        axes[1].plot(frames, [f["groups"].get(g, {}).get("composite", np.nan) for f in stats["frames"]], label=g)
+    axes[0].set_title("destroyed fraction")
+    axes[1].set_title("mean composite")
+    for ax in axes:
+        ax.set_xlabel("frame")
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=7)
+    fig.suptitle(stats["scenario"])
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True
+
+
+def simulate_main(args) -> int:
+    """``python -m core simulate`` (see core/__main__.py)."""
+    def say(line: str) -> None:
+        if not args.quiet:
+            print(line, flush=True)
+
+    stats = simulate(args.scenario, args.frames, args.seed, args.cache, progress=say)
+    if args.stats:
+        write_json_atomic(args.stats, stats)
+    if args.plot:
+        if not plot_stats(stats, args.plot):
+            print("note: --plot needs matplotlib (pip install matplotlib); no plot written", file=sys.stderr)
+    return 0
+
+
+__all__ = ["Run", "frame_stats", "simulate", "simulate_main", "plot_stats", "LAYERS"]
