@@ -64,11 +64,17 @@ def split_faces(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, cut_offset
         # crossing of edge i->i+1 with plane c, strictly between its endpoints
         cross_lo = ((ts < lo_c) & (tn > lo_c)) | ((ts > lo_c) & (tn < lo_c))
         cross_hi = ((ts < hi_c) & (tn > hi_c)) | ((ts > hi_c) & (tn < hi_c))
+        # every crossing is computed from the edge's lower end along ``direction``: an edge shared by two
+        # faces is walked in opposite directions, and this keeps their cut points bit-identical
+        tu = np.where(rising, ts, tn)
+        tv = np.where(rising, tn, ts)
+        pu = np.where(rising[..., None], ps, pn)
+        pv = np.where(rising[..., None], pn, ps)
         with np.errstate(divide="ignore", invalid="ignore"):
-            a_lo = (lo_c - ts) / (tn - ts)
-            a_hi = (hi_c - ts) / (tn - ts)
-        p_lo = ps + np.where(cross_lo, a_lo, 0.0)[..., None] * (pn - ps)
-        p_hi = ps + np.where(cross_hi, a_hi, 0.0)[..., None] * (pn - ps)
+            a_lo = (lo_c - tu) / (tv - tu)
+            a_hi = (hi_c - tu) / (tv - tu)
+            p_lo = np.where(cross_lo[..., None], pu + a_lo[..., None] * (pv - pu), ps)
+            p_hi = np.where(cross_hi[..., None], pu + a_hi[..., None] * (pv - pu), ps)
         # order along the edge: rising edges meet lo first, falling edges hi first
         first_p = np.where(rising[..., None], p_lo, p_hi)
         first_m = np.where(rising, cross_lo, cross_hi)
