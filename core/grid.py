@@ -1,16 +1,38 @@
 """The grid model (thesis 4.2 "Grid Model"): points on the building surface with a CSR neighbour graph.
 
-``GridModel.from_mesh`` turns an already fine mesh into a grid model (points welded, adjacency from
-the mesh edges); ``subdivide_grid`` (thesis 5.3.1) first cuts a building surface by a world lattice.
+``subdivide_grid`` (thesis 5.3.1 "Subdivide Grid") cuts a building surface by a world lattice of spacing
+``cell_size`` and welds the pieces into one connected surface; ``GridModel.from_mesh`` turns an already
+fine mesh into a grid model (points welded, adjacency from the mesh edges).
+
+Axes: the thesis works in Houdini (Y up) and cuts along X, then Z (the two horizontal axes), then Y (up)
+on vertical faces only. Here Z is up, so the cuts run along X, then Y, then Z on vertical faces only:
+horizontal and sloped faces already get a grid from the two horizontal families, and a vertical cut
+would add a second family of lines parallel to one of them (the thesis' "double splits").
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .mesh import Mesh
+from .clip import split_faces
+from .errors import BudgetError, GeometryError, ParameterError
+from .mesh import Mesh, merge
+from .schema import NodeSchema, Param, register
+
+VERTICAL_NZ = 1e-3
+"""A face is vertical (gets the Z cut) when the Z component of its unit normal is below this."""
+
+CUT_EPS = 1e-6
+"""Lattice planes closer than ``CUT_EPS * cell_size`` to a face's extent along an axis do not cut it."""
+
+WELD_REL = 1e-4
+"""Points closer than about ``WELD_REL * cell_size`` are one grid point."""
+
+_SLABS_PER_CALL = 1 << 16  # bounds the temporary arrays of one split_faces call
+_H1, _H2, _H3 = np.int64(-7046029254386353131), np.int64(-4658895280553007687), np.int64(1609587929392839161)
 
 
 @dataclass
@@ -64,17 +86,19 @@ class GridModel:
     def from_mesh(cls, mesh: Mesh, cell_size: float, weld_tol: float | None = None) -> GridModel:
         """Build a grid model whose points are the (welded) points of ``mesh`` and whose graph is its edges.
 
-        ``weld_tol`` defaults to ``cell_size * 1e-4``. Point symbol and facade come from the adjacent
-        face of largest area (ties: lowest face index).
+        ``weld_tol`` defaults to ``cell_size * WELD_REL``; 0 takes the points as they are (the mesh is
+        already welded). Welding is robust: points closer than ``weld_tol / 4`` always merge, points
+        farther than ``weld_tol * sqrt(3)`` never do (see :func:`weld_labels`). Point symbol and facade
+        come from the adjacent face of largest area (ties: lowest face index).
         """
-        tol = cell_size * 1e-4 if weld_tol is None else weld_tol
-        m = mesh.weld(tol)
+        tol = cell_size * WELD_REL if weld_tol is None else float(weld_tol)
+        m = weld_mesh(mesh, tol) if tol > 0 else mesh.drop_repeated_corners()
         n = m.n_points
-        e = m.edges()
-        src = np.concatenate([e[:, 0], e[:, 1]])
-        dst = np.concatenate([e[:, 1], e[:, 0]])
-        order = np.lexsort((dst, src))
-        src, dst = src[order], dst[order]
+        a = m.face_points
+        b = a[m.next_corner()]
+        a, b = a[a != b], b[a != b]
+        code = np.unique(np.concatenate([a * np.int64(n) + b, b * np.int64(n) + a]))  # both directions, sorted
+        src, dst = code // n, code % n
         indptr = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
         # normals: area-weighted face normals accumulated to points
@@ -94,3 +118,506 @@ class GridModel:
         dom[pts_sorted[first]] = cf[key][first]
         return cls(m.points.copy(), normals, m.symbol[dom].astype(np.int32), list(m.symbols),
                    m.facade[dom].astype(np.int64), indptr, dst.astype(np.int32), float(cell_size), m)
+
+
+# ---------------------------------------------------------------------------------------------- hashing
+def _hash3(keys: np.ndarray) -> np.ndarray:
+    """(P,) int64 hash of (P, 3) int64 rows (wrapping arithmetic; equal rows give equal hashes)."""
+    with np.errstate(over="ignore"):
+        return (keys[:, 0] * _H1) ^ (keys[:, 1] * _H2) ^ (keys[:, 2] * _H3)
+
+
+def _run_starts(sorted_values: np.ndarray) -> np.ndarray:
+    """(K,) bool: True where a run of equal values of a sorted (K,) array starts."""
+    run = np.ones(len(sorted_values), dtype=bool)
+    run[1:] = sorted_values[1:] != sorted_values[:-1]
+    return run
+
+
+def _group(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Group equal rows of (P, 3) int64 ``keys``: ``(inverse (P,), first (G,), order (P,), run (P,) bool)``
+    where ``keys[order]`` has equal rows contiguous and ``run`` marks where each group starts in it."""
+    h = _hash3(keys)
+    order = np.argsort(h)
+    hs = h[order]
+    run = _run_starts(hs)
+    inverse = np.empty(len(keys), dtype=np.int64)
+    inverse[order] = np.cumsum(run) - 1
+    first = order[run]
+    if not np.array_equal(keys[first][inverse], keys):  # a hash collision: sort the rows exactly
+        _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+        inverse = inverse.reshape(-1).astype(np.int64)
+        order = np.argsort(inverse, kind="stable")
+        run = _run_starts(inverse[order])
+    return inverse, first.astype(np.int64), order, run
+
+
+def group_rows(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Group equal rows of a (P, 3) int64 array.
+
+    Returns ``(inverse (P,) int64 group of each row, first (G,) int64 index of a row of each group)``.
+    Rows are hashed to one int64 and sorted once; a hash collision (checked) falls back to a row sort.
+    """
+    keys = np.ascontiguousarray(keys, dtype=np.int64)
+    if len(keys) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    inverse, first, _, _ = _group(keys)
+    return inverse, first
+
+
+def weld_labels(points: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cluster points closer than about ``tol``.
+
+    Exact duplicates are merged first; then four lattices of spacing ``tol``, shifted by ``tol / 4``
+    along every axis, each group their points, and the groups are joined transitively. Two points closer
+    than ``tol / 4`` in every coordinate share a cell of at least one of the four lattices (each axis can
+    separate them in at most one), so they always merge — unlike plain rounding, which splits pairs that
+    straddle a rounding boundary however close they are. Points farther apart than ``tol`` in some
+    coordinate merge only through a chain of closer points.
+
+    Returns ``(labels (P,) int64 cluster of each point, reps (G,) int64 index of one point per cluster)``.
+    """
+    p = np.ascontiguousarray(points, dtype=np.float64) + 0.0  # -0.0 -> 0.0
+    if len(p) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    inv0, first0 = group_rows(p.view(np.int64).reshape(-1, 3))
+    u = p[first0]
+    lab = np.arange(len(u), dtype=np.int64)
+    lattices = []
+    for s in range(4):
+        _, first, order, run = _group(np.floor(u / tol + s / 4.0).astype(np.int64))
+        if len(first) < len(u):  # this lattice merges something
+            lattices.append((order, np.flatnonzero(run), np.cumsum(run) - 1))
+    changed = bool(lattices)
+    while changed:  # join the groups of all lattices: every point takes the least label of its cells
+        changed = False
+        for order, starts, gid in lattices:
+            new = np.empty_like(lab)
+            new[order] = np.minimum.reduceat(lab[order], starts)[gid]
+            if not np.array_equal(new, lab):
+                lab = new
+                changed = True
+    _, reps_u, lab_u = np.unique(lab, return_index=True, return_inverse=True)
+    return lab_u.reshape(-1)[inv0].astype(np.int64), first0[reps_u].astype(np.int64)
+
+
+def weld_mesh(mesh: Mesh, tol: float) -> Mesh:
+    """``mesh`` with points closer than about ``tol`` merged (:func:`weld_labels`), repeated corners
+    and faces left with fewer than three corners removed. Face order and face data are kept."""
+    if mesh.n_points == 0:
+        return mesh.copy()
+    labels, reps = weld_labels(mesh.points, tol)
+    out = Mesh(mesh.points[reps], mesh.face_offsets.copy(), labels[mesh.face_points], mesh.symbol.copy(),
+               list(mesh.symbols), mesh.facade.copy(), {k: v.copy() for k, v in mesh.attrs.items()})
+    return out.drop_repeated_corners()
+
+
+# ---------------------------------------------------------------------------------------------- box queries
+class PointHash:
+    """A uniform hash grid over points for box queries.
+
+    points : (N, 3) float64; h : cell size of the hash (metres).
+    """
+
+    def __init__(self, points: np.ndarray, h: float) -> None:
+        self.points = np.asarray(points, dtype=np.float64)
+        self.h = float(h)
+        hv = _hash3(np.floor(self.points / self.h).astype(np.int64))
+        self.order = np.argsort(hv, kind="stable")
+        self.sorted = hv[self.order]
+
+    def pairs(self, lo: np.ndarray, hi: np.ndarray, max_pairs: int = 1 << 22) -> Iterator[tuple[np.ndarray,
+                                                                                                 np.ndarray]]:
+        """Yield ``(box (K,) int64, point (K,) int64)`` chunks of the pairs with ``lo <= point <= hi``.
+
+        lo, hi : (M, 3) float64 box corners. Each chunk holds at most about ``max_pairs`` candidate pairs;
+        a pair may (rarely, on a hash collision) be yielded twice.
+        """
+        lo = np.asarray(lo, dtype=np.float64).reshape(-1, 3)
+        hi = np.asarray(hi, dtype=np.float64).reshape(-1, 3)
+        if len(lo) == 0 or len(self.points) == 0:
+            return
+        k0 = np.floor(lo / self.h).astype(np.int64)
+        ext = np.maximum(np.floor(hi / self.h).astype(np.int64) - k0 + 1, 0)
+        ncell = ext.prod(axis=1)
+        csum = np.cumsum(ncell)
+        b0 = 0
+        while b0 < len(lo):
+            base = csum[b0 - 1] if b0 else 0
+            b1 = max(int(np.searchsorted(csum, base + max_pairs, side="right")), b0 + 1)
+            yield from self._pairs_of(np.arange(b0, b1), k0, ext, ncell, lo, hi, max_pairs)
+            b0 = b1
+
+    def _pairs_of(self, boxes, k0, ext, ncell, lo, hi, max_pairs):
+        nc = ncell[boxes]
+        b = np.repeat(boxes, nc)
+        local = np.arange(int(nc.sum()), dtype=np.int64) - np.repeat(np.cumsum(nc) - nc, nc)
+        ey, ez = ext[b, 1], ext[b, 2]
+        cell = k0[b] + np.stack([local // (ey * ez), (local // ez) % ey, local % ez], axis=1)
+        hv = _hash3(cell)
+        left = np.searchsorted(self.sorted, hv, side="left")
+        cnt = np.searchsorted(self.sorted, hv, side="right") - left
+        keep = cnt > 0
+        b, left, cnt = b[keep], left[keep], cnt[keep]
+        ccum = np.cumsum(cnt)
+        c0 = 0
+        while c0 < len(cnt):
+            base = ccum[c0 - 1] if c0 else 0
+            c1 = max(int(np.searchsorted(ccum, base + max_pairs, side="right")), c0 + 1)
+            cc = cnt[c0:c1]
+            pb = np.repeat(b[c0:c1], cc)
+            off = np.arange(int(cc.sum()), dtype=np.int64) - np.repeat(np.cumsum(cc) - cc, cc)
+            pi = self.order[np.repeat(left[c0:c1], cc) + off]
+            p = self.points[pi]
+            ok = np.all((p >= lo[pb]) & (p <= hi[pb]), axis=1)
+            yield pb[ok], pi[ok]
+            c0 = c1
+
+
+def hash_cell(lo: np.ndarray, hi: np.ndarray, n_points: int, base: float) -> float:
+    """A hash cell size for querying boxes (M, 3) ``lo``/``hi`` against ``n_points`` points: ``base``
+    doubled until the cells the boxes cover number at most about four times the points plus boxes."""
+    h = float(base)
+    if len(lo) == 0:
+        return h
+    size = np.maximum(np.asarray(hi) - np.asarray(lo), 0.0)
+    budget = 4.0 * (n_points + len(lo))
+    for _ in range(60):
+        cells = np.prod(np.floor(size / h) + 2.0, axis=1).sum()
+        if cells <= budget:
+            break
+        h *= 2.0
+    return h
+
+
+# ---------------------------------------------------------------------------------------------- estimate
+def cut_families(normals: np.ndarray) -> np.ndarray:
+    """(F, 3) bool: which lattice families (planes x = k c, y = k c, z = k c) cut each face.
+
+    normals : (F, 3) float64 unit face normals. Every non-vertical face is cut along X and Y (its
+    projection on the ground becomes c × c cells). A vertical face (``|nz| < VERTICAL_NZ``) is cut along
+    Z and along the one horizontal axis that runs more nearly along it (X when ``|ny| >= |nx|``): on an
+    axis-aligned wall that is the thesis' rule, and on an oblique wall the other family would only add a
+    second set of vertical lines between the first (the "double splits" the thesis avoids on roofs).
+    """
+    n = np.asarray(normals, dtype=np.float64)
+    vertical = np.abs(n[:, 2]) < VERTICAL_NZ
+    along_x = np.abs(n[:, 1]) >= np.abs(n[:, 0])
+    return np.stack([~vertical | along_x, ~vertical | ~along_x, vertical], axis=1)
+
+
+def _estimate_terms(mesh: Mesh) -> tuple[float, float, float]:
+    """``(area term, edge term, corner term)`` so that points ≈ a / c² + b / c + k (see estimate_points)."""
+    n = mesh.normals()
+    fam = cut_families(n)
+    # lattice nodes per unit area: the product of the densities of the two families that cut the face
+    dens = np.where(fam[:, 2], np.where(fam[:, 0], np.abs(n[:, 1]), np.abs(n[:, 0])), np.abs(n[:, 2]))
+    d = np.abs(mesh.points[mesh.face_points[mesh.next_corner()]] - mesh.points[mesh.face_points])
+    cross = (d * fam[mesh.corner_face()]).sum(axis=1)
+    return float((mesh.areas() * dens).sum()), float(cross.sum()) / 2.0, 0.5 * len(mesh.face_points)
+
+
+def estimate_points(mesh: Mesh, cell_size: float) -> int:
+    """A cheap estimate of the number of grid points ``subdivide_grid`` makes from ``mesh``.
+
+    Each face contributes the lattice nodes of its area (the two families that cut it, see
+    :func:`cut_families`: ``area * |nz| / c**2`` for a roof, ``area * max(|nx|, |ny|) / c**2`` for a wall)
+    and the crossings of its edges with those lattice planes, half each since an edge is shared by two
+    faces, plus half a point per corner. Returns an int (the mesh is not cut).
+    """
+    if mesh.n_faces == 0:
+        return 0
+    qa, qb, qc = _estimate_terms(mesh)
+    c = float(cell_size)
+    return int(np.ceil(qa / (c * c) + qb / c + qc))
+
+
+def fitting_cell_size(mesh: Mesh, max_points: int) -> float:
+    """The smallest cell size (three significant digits, rounded up) whose :func:`estimate_points` is at
+    most ``max_points``; ``inf`` when the faces' corners alone exceed it."""
+    if mesh.n_faces == 0:
+        return 0.0
+    qa, qb, qc = _estimate_terms(mesh)
+    room = max_points - qc - 1.0
+    if room <= 0:
+        return float("inf")
+    # qa u^2 + qb u = room with u = 1 / c
+    u = room / qb if qa <= 0 else (-qb + np.sqrt(qb * qb + 4.0 * qa * room)) / (2.0 * qa)
+    c = 1.0 / u
+    step = 10.0 ** (np.floor(np.log10(c)) - 2)
+    c = float(np.ceil(c / step) * step)
+    while estimate_points(mesh, c) > max_points:
+        c = float(np.ceil(c * 1.01 / step) * step)
+    return c
+
+
+# ---------------------------------------------------------------------------------------------- cutting
+def _cross2(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
+def _convex_decompose(p3: np.ndarray, normal: np.ndarray) -> tuple[list[list[int]], list[np.ndarray]]:
+    """Split one simple polygon (n, 3) into convex pieces.
+
+    At a reflex corner the polygon is cut along the extension of one of the corner's edges (the shorter
+    of the two cuts) up to the nearest boundary crossing; repeated until no reflex corner is left. On a
+    rectilinear footprint every cut is axis-aligned, so the cuts add few grid points (a triangulation
+    would add a line of points along every diagonal).
+
+    Returns ``(pieces, new_points)``: pieces as lists of local indices, where ``i >= n`` refers to
+    ``new_points[i - n]`` (3,) float64 — points on the polygon's edges where a cut ends.
+    Raises GeometryError when no cut is found (a self-intersecting polygon).
+    """
+    n = len(p3)
+    ax = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(normal, ax)
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    pts3 = [p for p in p3]
+    pts2 = [np.array([p @ u, p @ v]) for p in (p3 - p3[0])]
+    size = float(np.ptp(np.array(pts2), axis=0).max()) or 1.0
+    eps = 1e-9 * size
+    stack = [list(range(n))]
+    out: list[list[int]] = []
+    for _ in range(4 * n + 8):
+        if not stack:
+            break
+        poly = stack.pop()
+        m = len(poly)
+        reflex = None
+        for r in range(m):
+            a, b, c = pts2[poly[r - 1]], pts2[poly[r]], pts2[poly[(r + 1) % m]]
+            if _cross2(b - a, c - b) < -eps * size:
+                reflex = r
+                break
+        if reflex is None:
+            out.append(poly)
+            continue
+        o = pts2[poly[reflex]]
+        best = None
+        for d in (o - pts2[poly[reflex - 1]], o - pts2[poly[(reflex + 1) % m]]):
+            d = d / np.linalg.norm(d)
+            for k in range(m):
+                if k == reflex or (k + 1) % m == reflex:
+                    continue
+                a, b = pts2[poly[k]], pts2[poly[(k + 1) % m]]
+                e = b - a
+                den = _cross2(d, e)
+                if abs(den) < 1e-14:
+                    continue
+                t = _cross2(a - o, e) / den
+                s = _cross2(a - o, d) / den
+                if t > eps and -1e-9 <= s <= 1 + 1e-9 and (best is None or t < best[0]):
+                    best = (t, k, min(max(s, 0.0), 1.0))
+        if best is None:
+            raise GeometryError("cannot split a self-intersecting face into convex pieces")
+        _, k, s = best
+        k1 = (k + 1) % m
+        if s * np.linalg.norm(pts2[poly[k1]] - pts2[poly[k]]) <= eps:
+            x = poly[k]
+        elif (1 - s) * np.linalg.norm(pts2[poly[k1]] - pts2[poly[k]]) <= eps:
+            x = poly[k1]
+        else:
+            pts3.append(pts3[poly[k]] + s * (pts3[poly[k1]] - pts3[poly[k]]))
+            pts2.append(pts2[poly[k]] + s * (pts2[poly[k1]] - pts2[poly[k]]))
+            x = len(pts3) - 1
+        rot = poly[reflex:] + poly[:reflex]  # the reflex corner first
+        kk = (k - reflex) % m  # the hit edge runs rot[kk] -> rot[kk + 1]
+        first = rot[:kk + 1] + ([x] if x != rot[kk] else [])
+        second = ([x] if x != rot[(kk + 1) % m] else []) + rot[kk + 1:] + [rot[0]]
+        stack.extend(q for q in (first, second) if len(q) >= 3)
+    else:
+        raise GeometryError("cannot split a face into convex pieces")
+    return out, pts3[n:]
+
+
+def _convex_faces(mesh: Mesh) -> Mesh:
+    """``mesh`` with each non-convex face replaced by convex pieces (split_faces cuts convex faces).
+
+    Loops over the non-convex faces only (rare: L- or U-shaped footprints and walls); a face that cannot
+    be split falls back to its ear-clipped triangles.
+    """
+    concave = np.flatnonzero(mesh._concave_faces())
+    if len(concave) == 0:
+        return mesh
+    normals = mesh.normals()
+    sizes = mesh.face_sizes()
+    pts = [mesh.points]
+    base = mesh.n_points
+    faces: list[list[int]] = []
+    parent: list[int] = []
+    tris = None
+    for f in concave:
+        idx = mesh.face_points[mesh.face_offsets[f]:mesh.face_offsets[f] + sizes[f]]
+        try:
+            pieces, extra = _convex_decompose(mesh.points[idx], normals[f])
+        except GeometryError:
+            if tris is None:
+                tris = mesh.triangulate()
+            t, tf = tris
+            for tri in t[tf == f]:
+                faces.append(list(tri))
+                parent.append(f)
+            continue
+        lookup = np.concatenate([idx, base + np.arange(len(extra), dtype=np.int64)])
+        if extra:
+            pts.append(np.array(extra))
+            base += len(extra)
+        for q in pieces:
+            faces.append(list(lookup[q]))
+            parent.append(f)
+    par = np.array(parent, dtype=np.int64)
+    sz = np.array([len(q) for q in faces], dtype=np.int64)
+    offsets = np.zeros(len(faces) + 1, dtype=np.int64)
+    np.cumsum(sz, out=offsets[1:])
+    fp = np.fromiter((i for q in faces for i in q), dtype=np.int64, count=int(offsets[-1]))
+    split = Mesh(np.concatenate(pts), offsets, fp, mesh.symbol[par], list(mesh.symbols), mesh.facade[par],
+                 {k: v[par] for k, v in mesh.attrs.items()})
+    keep = np.ones(mesh.n_faces, dtype=bool)
+    keep[concave] = False
+    return merge([mesh.subset(keep), split.compact()])
+
+
+def _cut_axis(mesh: Mesh, mask: np.ndarray, axis: int, cell: float) -> Mesh:
+    """Cut the faces in ``mask`` (F,) bool by the lattice planes ``x[axis] = k * cell`` strictly inside
+    their extent; the other faces are kept. Returns the new mesh (uncut faces first, then the pieces)."""
+    coord = mesh.points[mesh.face_points, axis]
+    starts = mesh.face_offsets[:-1]
+    fmin = np.minimum.reduceat(coord, starts)
+    fmax = np.maximum.reduceat(coord, starts)
+    k0 = np.ceil(fmin / cell + CUT_EPS).astype(np.int64)
+    k1 = np.floor(fmax / cell - CUT_EPS).astype(np.int64)
+    ncut = np.where(mask, np.maximum(k1 - k0 + 1, 0), 0)
+    cut = np.flatnonzero(ncut > 0)
+    if len(cut) == 0:
+        return mesh
+    direction = np.zeros(3)
+    direction[axis] = 1.0
+    slabs = np.cumsum(ncut[cut] + 1)
+    parts = [mesh.subset(ncut == 0)]
+    i0 = 0
+    while i0 < len(cut):
+        base = slabs[i0 - 1] if i0 else 0
+        i1 = max(int(np.searchsorted(slabs, base + _SLABS_PER_CALL, side="right")), i0 + 1)
+        faces = cut[i0:i1]
+        nc = ncut[faces]
+        offsets = np.zeros(len(faces) + 1, dtype=np.int64)
+        np.cumsum(nc, out=offsets[1:])
+        local = np.arange(int(offsets[-1]), dtype=np.int64) - np.repeat(offsets[:-1], nc)
+        cuts = (np.repeat(k0[faces], nc) + local) * cell
+        pieces, _, _ = split_faces(mesh, faces, direction, offsets, cuts)
+        parts.append(pieces)
+        i0 = i1
+    return merge(parts)
+
+
+def _repair_t_junctions(mesh: Mesh, tol: float, cell: float) -> Mesh:
+    """Insert into each unshared edge the points of other unshared edges that lie on it (within ``tol``).
+
+    A vertical face is cut along Z and its sloped neighbour is not, so the shared edge (a gable's rake)
+    has the wall's cut points on one side only; inserting them makes the grid mesh conforming.
+    """
+    fp = mesh.face_points
+    nxt = fp[mesh.next_corner()]
+    a, b = np.minimum(fp, nxt), np.maximum(fp, nxt)
+    code = a * np.int64(mesh.n_points) + b
+    _, inv, cnt = np.unique(code, return_inverse=True, return_counts=True)
+    lone = np.flatnonzero(cnt[inv.reshape(-1)] == 1)  # corners whose edge no other face has
+    if len(lone) == 0:
+        return mesh
+    ea, eb = fp[lone], nxt[lone]
+    cand = np.unique(np.concatenate([ea, eb]))
+    pa, pb = mesh.points[ea], mesh.points[eb]
+    lo = np.minimum(pa, pb) - tol
+    hi = np.maximum(pa, pb) + tol
+    ph = PointHash(mesh.points[cand], hash_cell(lo, hi, len(cand), cell))
+    hit_e, hit_p, hit_t = [], [], []
+    for e, j in ph.pairs(lo, hi):
+        q = cand[j]
+        keep = (q != ea[e]) & (q != eb[e])
+        e, q = e[keep], q[keep]
+        d = pb[e] - pa[e]
+        dd = np.einsum("ij,ij->i", d, d)
+        t = np.einsum("ij,ij->i", mesh.points[q] - pa[e], d) / np.where(dd > 0, dd, 1.0)
+        off = mesh.points[q] - (pa[e] + t[:, None] * d)
+        on = (dd > 0) & (t > 0) & (t < 1) & (np.einsum("ij,ij->i", off, off) < tol * tol)
+        hit_e.append(e[on])
+        hit_p.append(q[on])
+        hit_t.append(t[on])
+    if not hit_e or not sum(len(x) for x in hit_e):
+        return mesh
+    he, hp, ht = np.concatenate(hit_e), np.concatenate(hit_p), np.concatenate(hit_t)
+    _, uniq = np.unique(he * np.int64(mesh.n_points) + hp, return_index=True)
+    he, hp, ht = he[uniq], hp[uniq], ht[uniq]
+    order = np.lexsort((ht, he))
+    he, hp = he[order], hp[order]
+    corner = lone[he]  # insert after this corner, in order along its edge
+    extra = np.bincount(corner, minlength=len(fp))
+    per_corner = 1 + extra
+    new_pos = np.cumsum(per_corner) - per_corner  # position of each old corner in the new list
+    out = np.empty(int(per_corner.sum()), dtype=np.int64)
+    out[new_pos] = fp
+    run = _run_starts(corner)
+    rank = np.arange(len(corner)) - np.flatnonzero(run)[np.cumsum(run) - 1]
+    out[new_pos[corner] + 1 + rank] = hp
+    face_extra = np.add.reduceat(extra, mesh.face_offsets[:-1]) if mesh.n_faces else extra[:0]
+    offsets = mesh.face_offsets + np.concatenate([[0], np.cumsum(face_extra)])
+    return Mesh(mesh.points, offsets, out, mesh.symbol, list(mesh.symbols), mesh.facade, dict(mesh.attrs))
+
+
+GRID_SCHEMA = NodeSchema(
+    "subdivide_grid", "grid", "Subdivide Grid",
+    "Cut the building surface by a world lattice into uniform cells welded across facades: the grid "
+    "points that carry the simulation's layers (thesis 5.3.1).",
+    (
+        Param("input", "strs", ("*",), "Symbols of the faces to grid ('*' = every face)"),
+        Param("cell_size", "float", 0.1, "Spacing of the world lattice that cuts the surface", min=0.001,
+              unit="m"),
+        Param("max_points", "int", 5_000_000, "Refuse grids estimated to have more points than this", min=1),
+    ),
+)
+
+
+@register(GRID_SCHEMA)
+def subdivide_grid(mesh: Mesh, params) -> GridModel:
+    """Cut the faces of ``mesh`` whose symbol is in ``params.input`` by the world lattice of spacing
+    ``params.cell_size`` and weld them into a :class:`GridModel`.
+
+    Faces are cut along X, then Y, then Z, each by the families :func:`cut_families` gives it (thesis
+    5.3.1 with Z up: Z cuts vertical faces only). Non-convex faces are split into convex pieces first.
+    Points within ``WELD_REL * cell_size`` are one point (across facades too), and points of one face
+    lying on another face's edge are inserted into it, so the grid mesh is conforming.
+    ``GridModel.mesh`` keeps the cells (per-face symbol, facade and attrs of their source face, plus
+    ``attrs["source_face"]``, the index of the source face in ``mesh``).
+
+    Raises BudgetError when :func:`estimate_points` exceeds ``params.max_points`` (nothing is allocated),
+    GeometryError when no face is selected, ParameterError for a non-positive cell size.
+    """
+    if hasattr(mesh, "mesh") and not isinstance(mesh, Mesh):  # a ProceduralModel: grid its facade mesh
+        mesh = mesh.mesh
+    cell = float(params.cell_size)
+    if not np.isfinite(cell) or cell <= 0:
+        raise ParameterError(f"subdivide_grid: cell_size = {params.cell_size!r}: expected a positive length")
+    sel = mesh.select(params.input)
+    if not sel.any():
+        raise GeometryError(f"subdivide_grid: input {list(params.input)!r} selects no face "
+                            f"(symbols: {', '.join(s for s in mesh.symbols if s) or 'none'})")
+    src = mesh.copy()
+    src.attrs["source_face"] = np.arange(mesh.n_faces, dtype=np.int64)
+    src = src.subset(sel)
+    src = src.subset(src.areas() > (1e-9 * cell) ** 2)
+    est = estimate_points(src, cell)
+    if est > params.max_points:
+        fit = fitting_cell_size(src, int(params.max_points))
+        raise BudgetError(f"subdivide_grid: about {est:,} grid points at cell_size {cell:g} m exceed max_points "
+                          f"{int(params.max_points):,}; a cell_size of {fit:g} m or more would fit "
+                          f"(about {estimate_points(src, fit):,} points)")
+    tol = cell * WELD_REL
+    m = weld_mesh(_convex_faces(weld_mesh(src, tol)), tol)
+    fam = cut_families(m.normals())
+    m.attrs["_families"] = (fam * np.array([1, 2, 4])).sum(axis=1).astype(np.int8)
+    for axis in range(3):  # X, then Y, then Z (vertical faces only)
+        m = _cut_axis(m, (m.attrs["_families"] & (1 << axis)) > 0, axis, cell)
+    del m.attrs["_families"]
+    m = _repair_t_junctions(weld_mesh(m, tol), tol, cell)
+    return GridModel.from_mesh(m, cell, weld_tol=0.0)
