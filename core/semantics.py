@@ -1,0 +1,316 @@
+"""Semantics transfer (thesis 4.2 "Semantics Transfer", 5.3.1 "Transfer Support") and material presets.
+
+The procedural model knows what is a window, a roof tile or a beam; the grid model does not. Each
+semantics node takes the model faces with some symbols and writes a value into one of the four state
+layers at the grid points those faces cover:
+
+- ``sbox`` (the thesis' under-estimate box): the face's own bounding rectangle, in the face's frame
+  (x along the face, y up its slope, n its normal; for an axis-aligned face that is its world bounding
+  box), flat in n — the grid points on the face get the full value;
+- ``box`` (the over-estimate box): the same rectangle grown by one ``cell_size`` on every side and by
+  ``cell_size`` off the plane — the ring of grid points around the face gets ``fraction * value``.
+
+A point covered by several faces takes its largest weight (1 in some ``sbox``, else ``fraction``), so
+the result does not depend on face order, and ``add`` adds once per point.
+
+Material presets (``presets/materials/*.toml``) bundle the layer values of a material, its box fraction
+and the aging technique it suggests; the ``material`` node applies one.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import ParameterError, Problem, ProblemList
+from .grid import GridModel, PointHash, hash_cell
+from .mesh import Mesh
+from .presets import PRESETS_DIR, read_toml
+from .schema import FrozenDict, Node, NodeSchema, Param, _freeze, get_node_type, register
+
+LAYER_NAMES = ("rain", "shield", "support", "composite")
+"""The four state layers (the order of core.simulation.state.LAYERS)."""
+
+MODES = ("set", "max", "min", "add")
+TECHNIQUES = ("deepening", "peeling", "no_insert")
+SBOX_REL = 1e-3
+"""Tolerance of the sbox test, relative to cell_size (grid points lie on their faces up to rounding)."""
+
+_MAX_PAIRS = 1 << 21  # face × point candidate pairs handled at once
+
+
+# ---------------------------------------------------------------------------------------------- weights
+def face_boxes(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The frame and bounds of each face, for box tests.
+
+    faces : (S,) int64 face indices. Returns ``(origin (S, 3), axes (S, 3, 3), bounds (S, 2, 2))``:
+    ``axes[s]`` rows are the face's x, y, n unit vectors (Mesh.frames), ``bounds[s] = [[xmin, xmax],
+    [ymin, ymax]]`` the face's extent in that frame measured from ``origin`` (its first corner), float64.
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    x, y, n = mesh.frames()
+    axes = np.stack([x[faces], y[faces], n[faces]], axis=1)
+    sizes = mesh.face_sizes()[faces]
+    starts = mesh.face_offsets[faces]
+    corner = np.repeat(starts, sizes) + (np.arange(int(sizes.sum())) - np.repeat(np.cumsum(sizes) - sizes, sizes))
+    owner = np.repeat(np.arange(len(faces)), sizes)
+    origin = mesh.points[mesh.face_points[starts]]
+    local = np.einsum("ckj,cj->ck", axes[owner][:, :2], mesh.points[mesh.face_points[corner]] - origin[owner])
+    first = np.cumsum(sizes) - sizes
+    lo = np.minimum.reduceat(local, first, axis=0) if len(faces) else np.zeros((0, 2))
+    hi = np.maximum.reduceat(local, first, axis=0) if len(faces) else np.zeros((0, 2))
+    return origin, axes, np.stack([lo, hi], axis=2)
+
+
+def transfer_weights(grid: GridModel, mesh: Mesh, faces: np.ndarray, fraction: float) -> tuple[np.ndarray,
+                                                                                                np.ndarray]:
+    """Grid points covered by the boxes of ``faces`` and their weight.
+
+    Returns ``(points (K,) int64 sorted grid point indices, weight (K,) float32)``: 1 for points in some
+    face's sbox, ``fraction`` for points only in boxes. Vectorized over face × point candidate pairs from
+    a hash grid of the points, in chunks of at most about 2 M pairs.
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    faces = faces[mesh.areas()[faces] > 0]
+    if len(faces) == 0 or grid.n == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.float32)
+    c = float(grid.cell_size)
+    tol = SBOX_REL * c
+    origin, axes, bounds = face_boxes(mesh, faces)
+    # world AABB of each grown box: its 8 corners
+    gx = bounds[:, 0] + np.array([-c, c])
+    gy = bounds[:, 1] + np.array([-c, c])
+    sel = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    gn = np.array([-c, c])[sel[:, 2]][None, :, None]
+    corners = (origin[:, None, :] + gx[:, sel[:, 0], None] * axes[:, None, 0]
+               + gy[:, sel[:, 1], None] * axes[:, None, 1] + gn * axes[:, None, 2])
+    lo, hi = corners.min(axis=1) - tol, corners.max(axis=1) + tol
+    best = np.full(grid.n, -1.0, dtype=np.float32)
+    ph = PointHash(grid.points, hash_cell(lo, hi, grid.n, c))
+    for f, p in ph.pairs(lo, hi, _MAX_PAIRS):
+        d = np.einsum("pkj,pj->pk", axes[f], grid.points[p] - origin[f])  # (u, v, w) in the face frame
+        b = bounds[f]
+        in_sbox = ((d[:, 0] >= b[:, 0, 0] - tol) & (d[:, 0] <= b[:, 0, 1] + tol) & (d[:, 1] >= b[:, 1, 0] - tol)
+                   & (d[:, 1] <= b[:, 1, 1] + tol) & (np.abs(d[:, 2]) <= tol))
+        in_box = ((d[:, 0] >= b[:, 0, 0] - c - tol) & (d[:, 0] <= b[:, 0, 1] + c + tol)
+                  & (d[:, 1] >= b[:, 1, 0] - c - tol) & (d[:, 1] <= b[:, 1, 1] + c + tol)
+                  & (np.abs(d[:, 2]) <= c + tol))
+        w = np.where(in_sbox, 1.0, np.where(in_box, fraction, -1.0)).astype(np.float32)
+        hit = w >= 0
+        np.maximum.at(best, p[hit], w[hit])
+    pts = np.flatnonzero(best >= 0)
+    return pts, best[pts]
+
+
+def _apply(layer: np.ndarray, pts: np.ndarray, target: np.ndarray, mode: str, name: str) -> None:
+    """Write ``target`` (K,) into ``layer`` at ``pts`` by ``mode``; clip to the layer's range."""
+    cur = layer[pts]
+    if mode == "set":
+        new = target
+    elif mode == "max":
+        new = np.maximum(cur, target)
+    elif mode == "min":
+        new = np.minimum(cur, target)
+    elif mode == "add":
+        new = cur + target
+    else:
+        raise ParameterError(f"mode = {mode!r}: expected one of {', '.join(MODES)}")
+    hi = np.inf if name == "rain" else 1.0
+    layer[pts] = np.clip(new, 0.0, hi).astype(np.float32)
+
+
+def _layer(state: Any, name: str) -> np.ndarray:
+    if name not in LAYER_NAMES:
+        raise ParameterError(f"layer = {name!r}: expected one of {', '.join(LAYER_NAMES)}")
+    return getattr(state, name)
+
+
+TRANSFER_SCHEMA = NodeSchema(
+    "transfer_support", "semantics", "Transfer Support",
+    "Write a value into one layer of the grid points covered by the model faces with the given symbols: "
+    "the face's box gets the full value, a one-cell ring around it a fraction (thesis 5.3.1).",
+    (
+        Param("input", "strs", ("window",), "Symbols of the model faces to transfer ('*' = every face)"),
+        Param("layer", "enum", "shield", "State layer to write", choices=LAYER_NAMES),
+        Param("value", "float", 1.0, "Value written on the faces (shield, support, composite are kept in "
+              "[0, 1], rain >= 0)", min=0.0),
+        Param("fraction", "float", 0.5, "Share of the value the ring around each face (the over-estimate "
+              "box) gets", min=0.0, max=1.0),
+        Param("mode", "enum", "set", "How the value meets the layer's current value", choices=MODES),
+    ),
+)
+
+
+@register(TRANSFER_SCHEMA)
+def transfer_support(grid: GridModel, state: Any, mesh: Mesh, params) -> None:
+    """Write ``params.value`` into layer ``params.layer`` of ``state`` (in place) at the grid points
+    covered by the faces of ``mesh`` whose symbol is in ``params.input``: ``value`` in the faces' sboxes,
+    ``fraction * value`` in the rest of their boxes (module docstring), combined by ``params.mode``.
+
+    state : State (four (N,) float32 layers over the grid points). No face selected: nothing changes.
+    """
+    layer = _layer(state, params.layer)
+    faces = np.flatnonzero(mesh.select(params.input))
+    pts, w = transfer_weights(grid, mesh, faces, float(params.fraction))
+    if len(pts):
+        _apply(layer, pts, w * np.float32(params.value), params.mode, params.layer)
+
+
+# ---------------------------------------------------------------------------------------------- materials
+@dataclass(frozen=True)
+class Material:
+    """A material preset.
+
+    name, description : str
+    layers : FrozenDict layer name → initial value (shield, support, composite; rain optional)
+    fraction : float, share of each value the ring around the faces gets (transfer_support's fraction)
+    technique : str, the aging technique it suggests ("deepening", "peeling" or "no_insert")
+    technique_params : FrozenDict of that technique's parameters (its node's schema keys)
+    path : str, the file it was read from
+    """
+
+    name: str
+    description: str
+    layers: FrozenDict
+    fraction: float
+    technique: str
+    technique_params: FrozenDict
+    path: str = ""
+
+    def aging_node(self, symbols: tuple[str, ...] | None = None) -> Node:
+        """The suggested aging step as a pipeline Node, its parameters checked by the technique's schema
+        (raises ProblemList naming this material's file when they do not fit)."""
+        schema = get_node_type(self.technique).schema
+        table = dict(self.technique_params)
+        if symbols is not None and any(p.name == "input" for p in schema.params):
+            table["input"] = list(symbols)
+        params, problems = schema.parse(table, self.path or self.name, "aging.params")
+        if problems:
+            raise ProblemList(problems)
+        return Node(self.technique, params)
+
+
+_SECTIONS = {
+    "material": {"name": Param("name", "str", "", "Material name"),
+                 "description": Param("description", "str", "", "What the material is"),
+                 "fraction": Param("fraction", "float", 0.5, "Ring share", min=0.0, max=1.0)},
+    "layers": {k: Param(k, "float", 0.0, f"Initial {k}", min=0.0, max=(None if k == "rain" else 1.0))
+               for k in LAYER_NAMES},
+    "aging": {"technique": Param("technique", "enum", "deepening", "Aging technique", choices=TECHNIQUES),
+              "params": Param("params", "table", {}, "Technique parameters")},
+}
+_REQUIRED = {"layers": ("shield", "support", "composite"), "aging": ("technique",)}
+
+
+def material_path(name: str) -> str:
+    """Path of material ``name``: a shipped preset name, or a path to a .toml file."""
+    if name.endswith(".toml") or os.sep in name or "/" in name:
+        return name
+    return os.path.join(PRESETS_DIR, "materials", name + ".toml")
+
+
+def list_materials() -> list[str]:
+    """Names of the shipped material presets (presets/materials/*.toml), sorted."""
+    folder = os.path.join(PRESETS_DIR, "materials")
+    if not os.path.isdir(folder):
+        return []
+    return sorted(f[:-5] for f in os.listdir(folder) if f.endswith(".toml"))
+
+
+def parse_material(doc: Mapping[str, Any], where: str) -> Material:
+    """Check a material document (a parsed TOML table) and build the Material; raise ProblemList with
+    every problem found (file, key, value and what was expected)."""
+    problems: list[Problem] = []
+    values: dict[str, dict[str, Any]] = {k: {} for k in _SECTIONS}
+    for sec, body in doc.items():
+        if sec not in _SECTIONS:
+            problems.append(Problem(where, sec, body if not isinstance(body, Mapping) else "{…}",
+                                    "one of the tables " + ", ".join(f"[{k}]" for k in _SECTIONS)))
+            continue
+        if not isinstance(body, Mapping):
+            problems.append(Problem(where, sec, body, "a table"))
+            continue
+        spec = _SECTIONS[sec]
+        for k, v in body.items():
+            p = spec.get(k)
+            if p is None:
+                problems.append(Problem(where, f"{sec}.{k}", v, f"a key of [{sec}]: " + ", ".join(spec)))
+                continue
+            try:
+                values[sec][k] = p.coerce(v)
+            except ValueError as exc:
+                problems.append(Problem(where, f"{sec}.{k}", v, str(exc)))
+    for sec, keys in _REQUIRED.items():
+        for k in keys:
+            if k not in values[sec] and not any(p.key == f"{sec}.{k}" for p in problems):
+                problems.append(Problem(where, f"{sec}.{k}", "(missing)", _SECTIONS[sec][k].expected()))
+    if problems:
+        raise ProblemList(problems)
+    head, aging = values["material"], values["aging"]
+    name = head.get("name") or os.path.splitext(os.path.basename(where))[0]
+    return Material(name, head.get("description", ""), _freeze(values["layers"]), float(head.get("fraction", 0.5)),
+                    aging["technique"], aging.get("params", FrozenDict()), where)
+
+
+def load_material(name: str) -> Material:
+    """Read material ``name`` (a shipped preset name or a .toml path); raise ProblemList on any problem."""
+    path = material_path(name)
+    if not os.path.exists(path) and not name.endswith(".toml"):
+        known = ", ".join(list_materials()) or "none"
+        raise ProblemList([Problem(path, "", name, f"the name of a material preset ({known}) or a .toml file")])
+    return parse_material(read_toml(path), path)
+
+
+MATERIAL_SCHEMA = NodeSchema(
+    "material", "semantics", "Material",
+    "Apply a material preset (presets/materials) to the grid points of the model faces with the given "
+    "symbols: its shield, support and composite values, with its ring fraction.",
+    (
+        Param("input", "strs", ("*",), "Symbols of the model faces made of this material ('*' = every face)"),
+        Param("preset", "str", "plaster", "Material preset name (" + ", ".join(
+            ("plaster", "mudbrick", "stone", "roof_tile", "timber_beam", "window", "door")) + ") or a .toml path"),
+    ),
+)
+
+
+@register(MATERIAL_SCHEMA)
+def material(grid: GridModel, state: Any, mesh: Mesh, params) -> None:
+    """Set every layer the material ``params.preset`` names, at the grid points covered by the faces of
+    ``mesh`` with symbols ``params.input`` (as transfer_support with mode "set" and the material's
+    fraction), in place. Raises ProblemList when the preset cannot be read."""
+    mat = load_material(params.preset)
+    faces = np.flatnonzero(mesh.select(params.input))
+    pts, w = transfer_weights(grid, mesh, faces, mat.fraction)
+    if len(pts) == 0:
+        return
+    for name, value in mat.layers.items():
+        _apply(_layer(state, name), pts, w * np.float32(value), "set", name)
+
+
+# ---------------------------------------------------------------------------------------------- state
+def _state_class() -> type:
+    # State is the simulation's data type; semantics only builds a fresh one. It is looked up at call
+    # time so that this stage does not import the later simulation stage's package.
+    return importlib.import_module(".simulation.state", __package__).State
+
+
+def initial_state(grid: GridModel, model_mesh: Mesh, nodes: list[Node]) -> Any:
+    """A fresh State over the grid (dry, fully shielded, unsupported, undamaged), then every enabled
+    semantics node of ``nodes`` applied in order (nodes of other stages are skipped).
+
+    Returns State with four (N,) float32 layers.
+    """
+    state = _state_class().initial(grid.n)
+    for node in nodes:
+        if not node.enabled:
+            continue
+        nt = get_node_type(node.type)
+        if nt.schema.stage != "semantics":
+            continue
+        nt.run(grid, state, model_mesh, node.params)
+    return state
