@@ -87,8 +87,8 @@ class GridModel:
         """Build a grid model whose points are the (welded) points of ``mesh`` and whose graph is its edges.
 
         ``weld_tol`` defaults to ``cell_size * WELD_REL``; 0 takes the points as they are (the mesh is
-        already welded). Welding is robust: points closer than ``weld_tol / 4`` always merge, points
-        farther than ``weld_tol * sqrt(3)`` never do (see :func:`weld_labels`). Point symbol and facade
+        already welded). Welding is robust: points closer than ``weld_tol / 64`` always merge, whatever
+        their position (see :func:`weld_labels`). Point symbol and facade
         come from the adjacent face of largest area (ties: lowest face index).
         """
         tol = cell_size * WELD_REL if weld_tol is None else float(weld_tol)
@@ -168,12 +168,14 @@ def group_rows(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def weld_labels(points: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Cluster points closer than about ``tol``.
 
-    Exact duplicates are merged first; then four lattices of spacing ``tol``, shifted by ``tol / 4``
-    along every axis, each group their points, and the groups are joined transitively. Two points closer
-    than ``tol / 4`` in every coordinate share a cell of at least one of the four lattices (each axis can
-    separate them in at most one), so they always merge — unlike plain rounding, which splits pairs that
-    straddle a rounding boundary however close they are. Points farther apart than ``tol`` in some
-    coordinate merge only through a chain of closer points.
+    Exact duplicates are merged first. The remaining points are grouped by the cells of a lattice of
+    spacing ``tol``; the points within ``tol / 64`` of a cell wall are also grouped by three more
+    lattices shifted by ``tol / 4``, ``tol / 2`` and ``3 tol / 4``, and all groups are joined
+    transitively. Two points closer than ``tol / 64`` always merge: if a cell wall of the first lattice
+    separates them, both are near it, and of the three shifted lattices at most two are separated by
+    the two other axes. Plain rounding, instead, splits a pair that straddles a rounding boundary
+    however close its points are. Points share a cell only when closer than ``tol`` in every coordinate;
+    farther points merge only through a chain of such pairs.
 
     Returns ``(labels (P,) int64 cluster of each point, reps (G,) int64 index of one point per cluster)``.
     """
@@ -183,19 +185,23 @@ def weld_labels(points: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]
     inv0, first0 = group_rows(p.view(np.int64).reshape(-1, 3))
     u = p[first0]
     lab = np.arange(len(u), dtype=np.int64)
+    q = u / tol
+    frac = q - np.floor(q)
+    risky = np.flatnonzero(np.any((frac < 1.0 / 64) | (frac > 63.0 / 64), axis=1))
     lattices = []
-    for s in range(4):
-        _, first, order, run = _group(np.floor(u / tol + s / 4.0).astype(np.int64))
-        if len(first) < len(u):  # this lattice merges something
-            lattices.append((order, np.flatnonzero(run), np.cumsum(run) - 1))
+    for s, members in ((0, None), (1, risky), (2, risky), (3, risky)):
+        sub = q if members is None else q[members]
+        _, first, order, run = _group(np.floor(sub + s / 4.0).astype(np.int64))
+        if len(first) < len(sub):  # this lattice merges something
+            idx = order if members is None else members[order]
+            lattices.append((idx, np.flatnonzero(run), np.cumsum(run) - 1))
     changed = bool(lattices)
     while changed:  # join the groups of all lattices: every point takes the least label of its cells
         changed = False
-        for order, starts, gid in lattices:
-            new = np.empty_like(lab)
-            new[order] = np.minimum.reduceat(lab[order], starts)[gid]
-            if not np.array_equal(new, lab):
-                lab = new
+        for idx, starts, gid in lattices:
+            new = np.minimum.reduceat(lab[idx], starts)[gid]
+            if not np.array_equal(new, lab[idx]):
+                lab[idx] = new
                 changed = True
     _, reps_u, lab_u = np.unique(lab, return_index=True, return_inverse=True)
     return lab_u.reshape(-1)[inv0].astype(np.int64), first0[reps_u].astype(np.int64)

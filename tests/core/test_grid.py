@@ -292,11 +292,12 @@ def test_cut_points_of_a_shared_edge_are_bit_identical():
 def test_weld_labels_merges_close_pairs_across_rounding_boundaries():
     tol = 1e-4
     rng = np.random.default_rng(0)
-    base = (rng.integers(0, 1000, size=(500, 3)) + 0.5) * tol  # exactly on rounding boundaries
-    near = base + rng.choice([-1, 1], size=base.shape) * 1e-13
-    labels, reps = weld_labels(np.concatenate([base, near]), tol)
-    assert len(reps) == len(np.unique(base, axis=0))
-    assert np.array_equal(labels[:500], labels[500:])
+    for shift in (0.0, 0.5):  # pairs straddling cell walls and rounding boundaries, on 1 to 3 axes at once
+        base = (rng.integers(0, 1000, size=(500, 3)) + shift) * tol
+        near = base + rng.choice([-1, 1], size=base.shape) * 1e-13
+        labels, reps = weld_labels(np.concatenate([base, near]), tol)
+        assert len(reps) == len(np.unique(base, axis=0))
+        assert np.array_equal(labels[:500], labels[500:])
     far = np.array([[0.0, 0, 0], [3 * tol, 0, 0], [0, 3 * tol, 0]])
     assert len(weld_labels(far, tol)[1]) == 3
 
