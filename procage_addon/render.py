@@ -112,7 +112,7 @@ def setup_lighting(scene, sun_azimuth_deg: float = -60.0, sun_elevation_deg: flo
     sun.location = (0.0, 0.0, 10.0)
 
     world = bpy.data.worlds.get(WORLD) or bpy.data.worlds.new(WORLD)
-    if hasattr(world, "use_nodes") and not world.use_nodes:
+    if world.node_tree is None:
         world.use_nodes = True
     nt = world.node_tree
     nt.nodes.clear()
@@ -148,7 +148,7 @@ def add_ground(scene, objects, size_factor: float = 6.0, colour=(0.32, 0.29, 0.2
     mat = bpy.data.materials.get(GROUND_MATERIAL)
     if mat is None:
         mat = bpy.data.materials.new(GROUND_MATERIAL)
-        if hasattr(mat, "use_nodes") and not mat.use_nodes:
+        if mat.node_tree is None:
             mat.use_nodes = True
     bsdf = next((n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED"), None)
     if bsdf is not None:

@@ -26,7 +26,7 @@ DISPLAY_MATERIAL = "ProcAge Layer View"
 # linear-ish RGB base colours and the inner layer that shows when the surface is eroded
 PALETTE: dict[str, tuple[tuple[float, float, float], tuple[float, float, float], float]] = {
     # name: (base colour, exposed colour, roughness)
-    "plaster": ((0.62, 0.55, 0.44), (0.36, 0.16, 0.09), 0.85),
+    "plaster": ((0.50, 0.43, 0.33), (0.36, 0.16, 0.09), 0.85),
     "mudbrick": ((0.46, 0.33, 0.21), (0.30, 0.20, 0.12), 0.92),
     "brick": ((0.36, 0.16, 0.09), (0.22, 0.18, 0.14), 0.88),
     "stone": ((0.42, 0.41, 0.38), (0.28, 0.27, 0.25), 0.8),
@@ -67,7 +67,7 @@ def _tint(name: str, colour: tuple[float, float, float]) -> tuple[float, float, 
 
 
 def _new_nodes(mat):
-    if hasattr(mat, "use_nodes") and not mat.use_nodes:
+    if mat.node_tree is None:  # Blender 4.x: new materials have no node tree until use_nodes is set
         mat.use_nodes = True
     nt = mat.node_tree
     nt.nodes.clear()
@@ -166,7 +166,7 @@ def build_aging_material(mat, base, exposed, roughness: float = 0.85, wet_full: 
     wet_fac = _math(nt, "MULTIPLY", wet.outputs["Result"], 0.6, 100, 250)
     _, c3 = _mix(nt, c2, (0.0, 0.0, 0.0), wet_fac.outputs[0], 300, 100)
     nt.links.new(c3, bsdf.inputs["Base Color"])
-    rough = _map_range(nt, wet.outputs["Result"], 0.0, 1.0, roughness, min(roughness, 0.3), 300, -200)
+    rough = _map_range(nt, wet.outputs["Result"], 0.0, 1.0, roughness, min(roughness, 0.5), 300, -200)
     nt.links.new(rough.outputs["Result"], bsdf.inputs["Roughness"])
     mat.diffuse_color = (*base, 1.0)
     mat.roughness = roughness

@@ -1,0 +1,282 @@
+"""Bake and free the frame cache: ``procage.bake`` and ``procage.free_cache``, and the Cache panel.
+
+In the UI the bake is a modal timer operator: each timer tick simulates frames for a short time
+slice, the window manager's progress bar and the Cache panel show how far it got, and ESC (or
+right-click) cancels, keeping every frame done so far (each frame is written to the cache the
+moment it is computed). In background mode (``blender -b``, the ``bpy`` module) ``INVOKE_DEFAULT``
+calls ``execute()`` directly, timers never fire and progress bars draw nothing: ``execute()`` bakes
+synchronously and prints one progress line per frame.
+"""
+
+from __future__ import annotations
+
+import time
+
+import bpy
+
+from ..core.errors import ProcAgeError
+from . import handlers, runtime
+
+TICK_SECONDS = 0.05  # modal timer interval
+SLICE_SECONDS = 0.2  # simulate at most about this long per tick, so the UI stays responsive
+
+_PROGRESS: dict[str, tuple[int, int, int]] = {}  # object name → (first, done up to, last)
+
+
+def progress_of(name: str) -> tuple[int, int, int] | None:
+    """(first frame, frame reached, last frame) of a bake running for object ``name``, or None."""
+    return _PROGRESS.get(name)
+
+
+def _target(op, context):
+    obj = bpy.data.objects.get(op.object_name) if op.object_name else context.active_object
+    return runtime.source_of(obj)
+
+
+def bake_range(op, context, obj) -> tuple[int, int]:
+    """Simulation frames (first, last) to bake: the operator's, else the scene's frame range; ``to_current``
+    ends at the current frame."""
+    scene = context.scene
+    first = op.frame_start if op.frame_start >= 0 else handlers.sim_frame(obj, scene.frame_start)
+    last = op.frame_end if op.frame_end >= 0 else handlers.sim_frame(obj, scene.frame_end)
+    if op.to_current:
+        last = handlers.sim_frame(obj, scene.frame_current)
+    return max(first, 0), max(last, 0)
+
+
+def bake_frames(obj, first: int, last: int, say=print, should_stop=None) -> int:
+    """Bake frames ``first``..``last`` of building ``obj`` into its cache, synchronously.
+
+    ``say(line)`` gets one progress line per frame; ``should_stop()`` returning True ends the bake
+    early (frames done are kept). Returns the last frame baked."""
+    orun = runtime.get(obj)
+    run = orun.run
+    done = first - 1
+    t_all = time.perf_counter()
+    for f in range(first, last + 1):
+        if should_stop is not None and should_stop():
+            break
+        t0 = time.perf_counter()
+        run.state(f)
+        done = f
+        _PROGRESS[obj.name] = (first, f, last)
+        if say is not None:
+            say(f"ProcAge bake {obj.name}: frame {f}/{last} ({(time.perf_counter() - t0) * 1000:.0f} ms)")
+    _PROGRESS.pop(obj.name, None)
+    if say is not None and done >= first:
+        say(f"ProcAge bake {obj.name}: frames {first}–{done} cached in {orun.cache_dir} "
+            f"({time.perf_counter() - t_all:.1f} s)")
+    return done
+
+
+class PROCAGE_OT_bake(bpy.types.Operator):
+    """Simulate and cache the frame range (ESC cancels and keeps the frames done)"""
+
+    bl_idname = "procage.bake"
+    bl_label = "Bake"
+    bl_options = {"REGISTER"}
+
+    object_name: bpy.props.StringProperty(name="Object", description="Building to bake (empty: the active one)",
+                                          options={"SKIP_SAVE"})
+    frame_start: bpy.props.IntProperty(name="Start", description="First frame (-1: the scene's start)",
+                                       default=-1, min=-1, options={"SKIP_SAVE"})
+    frame_end: bpy.props.IntProperty(name="End", description="Last frame (-1: the scene's end)", default=-1,
+                                     min=-1, options={"SKIP_SAVE"})
+    to_current: bpy.props.BoolProperty(name="To Current Frame", description="Bake up to the current frame",
+                                       default=False, options={"SKIP_SAVE"})
+
+    _timer = None
+    _frames: list[int]
+    _name: str
+
+    @classmethod
+    def poll(cls, context):
+        return runtime.source_of(context.active_object) is not None
+
+    def _prepare(self, context):
+        obj = _target(self, context)
+        if obj is None or not runtime.is_source(obj):
+            raise ProcAgeError("select a ProcAge building with a grid node (run Subdivide Grid first)")
+        if obj.mode == "EDIT":
+            raise ProcAgeError(f"{obj.name}: leave Edit Mode before baking")
+        first, last = bake_range(self, context, obj)
+        if last < first:
+            raise ProcAgeError(f"nothing to bake: frame range {first}–{last} is empty")
+        orun = runtime.get(obj)
+        if orun.temporary:
+            self.report({"WARNING"}, runtime.notice(obj))
+        return obj, first, last
+
+    def _finish(self, context, obj) -> None:
+        try:
+            handlers.show_frame(context.scene, obj, force=True)
+        except ProcAgeError as exc:
+            self.report({"WARNING"}, str(exc))
+        for area in getattr(context.screen, "areas", ()) or ():
+            area.tag_redraw()
+
+    def execute(self, context):
+        try:
+            obj, first, last = self._prepare(context)
+            done = bake_frames(obj, first, last, say=lambda line: print(line, flush=True))
+        except ProcAgeError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        self._finish(context, obj)
+        self.report({"INFO"}, f"{obj.name}: frames {first}–{done} cached")
+        return {"FINISHED"}
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        try:
+            obj, first, last = self._prepare(context)
+        except ProcAgeError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        self._name = obj.name
+        self._frames = list(range(first, last + 1))
+        self._first, self._last = first, last
+        _PROGRESS[obj.name] = (first, first - 1, last)
+        wm = context.window_manager
+        wm.progress_begin(0, len(self._frames))
+        self._timer = wm.event_timer_add(TICK_SECONDS, window=context.window)
+        wm.modal_handler_add(self)
+        self.report({"INFO"}, f"baking {obj.name}: frames {first}–{last} (ESC to stop)")
+        return {"RUNNING_MODAL"}
+
+    def _stop(self, context, cancelled: bool):
+        wm = context.window_manager
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+        prog = _PROGRESS.pop(self._name, None)
+        obj = bpy.data.objects.get(self._name)
+        reached = prog[1] if prog else self._first - 1
+        if obj is not None:
+            self._finish(context, obj)
+        if cancelled:
+            self.report({"WARNING"}, f"bake of {self._name} cancelled: frames up to {reached} kept")
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"{self._name}: frames {self._first}–{reached} cached")
+        return {"FINISHED"}
+
+    def modal(self, context, event):
+        if event.type in {"ESC", "RIGHTMOUSE"} and event.value == "PRESS":
+            return self._stop(context, True)
+        if event.type != "TIMER" or event.timer is not self._timer:
+            return {"PASS_THROUGH"}
+        obj = bpy.data.objects.get(self._name)
+        if obj is None:
+            return self._stop(context, True)
+        try:
+            run = runtime.get(obj).run
+            t0 = time.perf_counter()
+            while self._frames and time.perf_counter() - t0 < SLICE_SECONDS:
+                f = self._frames.pop(0)
+                run.state(f)
+                _PROGRESS[self._name] = (self._first, f, self._last)
+        except ProcAgeError as exc:
+            self.report({"ERROR"}, str(exc))
+            return self._stop(context, True)
+        context.window_manager.progress_update(self._last - self._first + 1 - len(self._frames))
+        for area in context.screen.areas if context.screen else ():
+            if area.type == "VIEW_3D":
+                area.tag_redraw()
+        if not self._frames:
+            return self._stop(context, False)
+        return {"RUNNING_MODAL"}
+
+    def cancel(self, context):
+        self._stop(context, True)
+
+
+class PROCAGE_OT_free_cache(bpy.types.Operator):
+    """Delete the cached frames (all, or from the current frame on)"""
+
+    bl_idname = "procage.free_cache"
+    bl_label = "Free Cache"
+    bl_options = {"REGISTER"}
+
+    object_name: bpy.props.StringProperty(name="Object", description="Building (empty: the active one)",
+                                          options={"SKIP_SAVE"})
+    from_current: bpy.props.BoolProperty(name="From Current Frame", default=False, options={"SKIP_SAVE"},
+                                         description="Keep the frames before the current one")
+
+    @classmethod
+    def poll(cls, context):
+        return runtime.source_of(context.active_object) is not None
+
+    def execute(self, context):
+        obj = _target(self, context)
+        if obj is None or not runtime.is_source(obj):
+            self.report({"ERROR"}, "select a ProcAge building with a grid node")
+            return {"CANCELLED"}
+        try:
+            orun = runtime.get(obj)
+        except ProcAgeError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        if self.from_current:
+            frame = max(handlers.sim_frame(obj, context.scene.frame_current), 1)
+            orun.run.cache.invalidate_from(frame)
+            what = f"frames from {frame} on"
+        else:
+            orun.run.cache.free()
+            what = "every frame"
+        runtime.forget(obj.name)  # the in-memory newest frame goes too
+        self.report({"INFO"}, f"{obj.name}: freed {what}")
+        return {"FINISHED"}
+
+
+def draw_cache(layout, context, obj) -> None:
+    """The Cache panel: folder, status ("frames 1–37 cached" / "outdated"), bake and free buttons."""
+    if obj is None:
+        layout.label(text="Select a ProcAge building", icon="INFO")
+        return
+    col = layout.column()
+    st = obj.procage
+    if hasattr(st, "cache_dir"):
+        col.prop(st, "cache_dir", text="Folder")
+    status = runtime.cache_status(obj)
+    icon = {"cached": "CHECKMARK", "outdated": "ERROR", "error": "CANCEL"}.get(status["state"], "INFO")
+    col.label(text=status["text"], icon=icon)
+    if status.get("folder"):
+        col.label(text=status["folder"], icon="FILE_FOLDER")
+    note = runtime.notice(obj)
+    if note:
+        box = col.box()
+        for i in range(0, len(note), 48):
+            box.label(text=note[i:i + 48], icon="INFO" if i == 0 else "BLANK1")
+    err = handlers.last_error(obj.name)
+    if err:
+        col.label(text=err.splitlines()[0], icon="ERROR")
+    prog = progress_of(obj.name)
+    if prog is not None and hasattr(col, "progress"):
+        first, reached, last = prog
+        frac = (reached - first + 1) / max(last - first + 1, 1)
+        col.progress(factor=frac, type="BAR", text=f"baking frame {reached}/{last}")
+    row = col.row(align=True)
+    row.operator("procage.bake", text="Bake", icon="RENDER_ANIMATION")
+    op = row.operator("procage.bake", text="Bake to Current Frame")
+    op.to_current = True
+    row = col.row(align=True)
+    row.operator("procage.free_cache", text="Free", icon="TRASH")
+    op = row.operator("procage.free_cache", text="Free from Current Frame")
+    op.from_current = True
+
+
+CLASSES = (PROCAGE_OT_bake, PROCAGE_OT_free_cache)
+
+
+def register():
+    """Register the bake and free operators."""
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+
+
+def unregister():
+    """Unregister them."""
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,273 @@
+"""The timeline: a persistent frame-change handler that shows each ProcAge object's state at the frame.
+
+Rules it follows (design.md §8, each one a bug shipped before):
+
+- ``@persistent`` and exactly ``(scene, depsgraph)``; registered on ``frame_change_post`` after removing
+  any handler with the same ``__name__`` (reloading the add-on never doubles it);
+- idempotent: it fires again for the same frame, and then writes nothing;
+- subframes (motion-blur renders) are skipped: the integer frame's data stays;
+- objects in Edit Mode are skipped (their attribute data is empty there);
+- objects are looked up by name on every call; nothing is added to or removed from the file here;
+- a cached frame loads from disk; an uncached one is simulated from the last good frame (the gap after
+  a jump ahead is simulated with progress) and saved — all through :class:`core.run.Run`, so the
+  frame is the one ``python -m core simulate`` gives.
+
+Per source object the handler writes the grid object's ``rain``, ``shield``, ``support`` and
+``composite`` FLOAT point attributes and its FLOAT_COLOR display attribute, and rebuilds the aged
+object's mesh (with ``rain`` and ``composite`` carried over, for the shipped material).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import bpy
+import numpy as np
+from bpy.app.handlers import persistent
+
+from ..core.errors import ProcAgeError
+from ..core.simulation.state import LAYERS
+from . import bridge, runtime
+
+_BUSY = [False]
+_ERRORS: dict[str, str] = {}
+TIMINGS: dict[str, dict[str, float]] = {}
+"""Per building: seconds spent by the last :func:`show_frame` in each part (state, grid write, aging, aged
+mesh write, total)."""
+
+
+# ---------------------------------------------------------------------------------------- settings access
+def display_layer(obj) -> str:
+    """The layer shown as colour (a name in LAYERS) for building ``obj``."""
+    layer = str(runtime.setting(obj, "display_layer", "COMPOSITE")).lower()
+    return layer if layer in LAYERS else "composite"
+
+
+def is_live(obj) -> bool:
+    """False when the user switched live simulation off: only cached frames are shown then."""
+    return bool(runtime.setting(obj, "live", True))
+
+
+def frame_offset(obj) -> int:
+    """Blender frame of simulation frame 0 for ``obj`` (0 unless the settings say otherwise)."""
+    return int(runtime.setting(obj, "frame_offset", 0))
+
+
+def sim_frame(obj, scene_frame: int) -> int:
+    """Simulation frame shown at Blender frame ``scene_frame`` (never below 0)."""
+    return max(int(scene_frame) - frame_offset(obj), 0)
+
+
+def last_error(name: str) -> str:
+    """The last error the handler met for object ``name`` (shown in the Cache panel), or ""."""
+    return _ERRORS.get(name, "")
+
+
+# ---------------------------------------------------------------------------------------- writing
+def _in_edit_mode(*objs) -> bool:
+    return any(o is not None and o.mode == "EDIT" for o in objs)
+
+
+def write_grid_state(grid_obj, state, layer: str = "composite") -> None:
+    """Write the four layers of ``state`` ((N,) float32 each) and the colour of ``layer`` onto the grid
+    object's mesh (N points)."""
+    me = grid_obj.data
+    bridge.write_point_layers(me, {name: state.layer(name) for name in LAYERS})
+    hi = 1.0
+    if layer == "rain":
+        hi = max(float(state.rain.max(initial=0.0)), 1.0)
+    bridge.write_layer_color(me, state.layer(layer), 0.0, hi)
+    me.update()
+
+
+def _topology_unchanged(orun, me, mesh) -> bool:
+    """True when ``me`` still holds the topology last written for ``orun`` and ``mesh`` has the same one."""
+    last = orun.aged_topology
+    if last is None:
+        return False
+    pointer, n_points, n_faces, n_corners, face_points = last
+    return (pointer == me.as_pointer() and n_points == mesh.n_points == len(me.vertices)
+            and n_faces == mesh.n_faces == len(me.polygons) and n_corners == len(mesh.face_points) == len(me.loops)
+            and np.array_equal(face_points, mesh.face_points))
+
+
+def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite") -> None:
+    """Replace the building's geometry by the aged ``mesh`` (positions only when the topology is
+    unchanged) and carry ``rain``, ``composite`` and the display colour of ``layer`` over from the grid
+    (nearest grid point of each mesh point, looked up once per topology)."""
+    from ..core.aging.transfer import nearest_grid_points
+
+    me = aged_obj.data
+    if not _topology_unchanged(orun, me, mesh):
+        bridge.write_mesh(me, mesh)
+        if hasattr(me, "shade_flat"):
+            me.shade_flat()  # planar facades: flat shading (meshes without sharp_face render smooth)
+        from . import shading
+
+        shading.assign_symbol_materials(aged_obj, list(mesh.symbols), mesh.symbol)
+        orun.aged_topology = (me.as_pointer(), mesh.n_points, mesh.n_faces, len(mesh.face_points),
+                              mesh.face_points)
+        orun.aged_map = (nearest_grid_points(orun.run.grid, mesh.points) if mesh.n_points
+                         else np.zeros(0, np.int64))
+    else:
+        bridge.write_points(me, mesh.points)
+    idx = orun.aged_map
+    bridge.write_point_layers(me, {name: state.layer(name)[idx] for name in ("rain", "composite")})
+    values = state.layer(layer)
+    hi = max(float(values.max(initial=0.0)), 1.0) if layer == "rain" else 1.0
+    bridge.write_layer_color(me, values[idx], 0.0, hi)
+    me.update()
+
+
+def aged_mesh(orun, state, frame: int):
+    """The aged mesh of ``orun``'s model for ``state`` at ``frame`` (core.aging.age_model)."""
+    from ..core.aging import age_model
+
+    run = orun.run
+    aged = age_model(run.model, run.grid, state, run.pipeline.stage("aging"), frame=frame, seed=run.seed)
+    return aged.mesh
+
+
+class _Progress:
+    """``progress(frame, seconds)`` for :meth:`Run.state`: started lazily at the first simulated frame (so a
+    cached frame costs nothing), the window manager's progress bar in the UI, a printed line per frame in
+    background mode when more than one frame is simulated."""
+
+    def __init__(self, name: str, target: int) -> None:
+        self.name, self.target = name, target
+        self.first: int | None = None
+        self.wm = None
+
+    def __call__(self, frame: int, seconds: float) -> None:
+        if self.first is None:
+            self.first = frame
+            if not bpy.app.background:
+                try:
+                    self.wm = bpy.context.window_manager
+                    self.wm.progress_begin(0, max(self.target - frame + 1, 1))
+                except (AttributeError, RuntimeError):
+                    self.wm = None
+        if self.wm is not None:
+            self.wm.progress_update(frame - self.first + 1)
+        elif self.target > self.first:
+            print(f"ProcAge {self.name}: simulated frame {frame}/{self.target} ({seconds * 1000:.0f} ms)",
+                  flush=True)
+
+    def done(self) -> None:
+        if self.wm is not None:
+            self.wm.progress_end()
+            self.wm = None
+
+
+def _key(frame: int, layer: str, *objs) -> tuple:
+    out: list = [frame, layer]
+    for o in objs:
+        out += [o.data.as_pointer(), len(o.data.vertices)] if o is not None else [0, 0]
+    return tuple(out)
+
+
+def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False) -> bool:
+    """Show building ``obj`` at ``scene_frame`` (default: the scene's current frame): the grid object's
+    layers and the building's aged mesh.
+
+    Returns True when something was written. Skips objects in Edit Mode, and frames that are not
+    cached while live simulation is off. Raises ProcAgeError for a pipeline that cannot run."""
+    grid_obj = runtime.grid_object(obj)
+    if grid_obj is None or _in_edit_mode(obj, grid_obj):
+        return False
+    frame = sim_frame(obj, scene.frame_current if scene_frame is None else scene_frame)
+    orun = runtime.get(obj)
+    run = orun.run
+    layer = display_layer(obj)
+    if not force and orun.shown.get("key") == _key(frame, layer, grid_obj, obj):
+        return False
+    if not is_live(obj) and frame not in run.cache.frames():
+        return False
+    progress = _Progress(obj.name, frame)
+    t0 = time.perf_counter()
+    try:
+        state = run.state(frame, progress)
+    finally:
+        progress.done()
+    t1 = time.perf_counter()
+    if len(grid_obj.data.vertices) != run.grid.n:
+        bridge.write_mesh(grid_obj.data, run.grid.mesh)
+    write_grid_state(grid_obj, state, layer)
+    t2 = time.perf_counter()
+    mesh = aged_mesh(orun, state, frame)
+    t3 = time.perf_counter()
+    write_aged_mesh(orun, obj, mesh, state, layer)
+    t4 = time.perf_counter()
+    orun.shown["key"] = _key(frame, layer, grid_obj, obj)
+    orun.shown["frame"] = frame
+    TIMINGS[obj.name] = {"state_s": t1 - t0, "grid_write_s": t2 - t1, "age_s": t3 - t2, "aged_write_s": t4 - t3,
+                         "total_s": t4 - t0}
+    return True
+
+
+# ---------------------------------------------------------------------------------------- handlers
+@persistent
+def procage_frame_change(scene, depsgraph):
+    """frame_change_post: show every ProcAge object of ``scene`` at the current frame."""
+    if _BUSY[0] or scene.frame_subframe != 0.0:
+        return
+    _BUSY[0] = True
+    try:
+        for name in runtime.source_names(scene):
+            obj = bpy.data.objects.get(name)
+            if obj is None:
+                continue
+            try:
+                show_frame(scene, obj)
+                _ERRORS.pop(name, None)
+            except ProcAgeError as exc:
+                if _ERRORS.get(name) != str(exc):
+                    print(f"ProcAge {name}: {exc}", file=sys.stderr)
+                _ERRORS[name] = str(exc)
+    finally:
+        _BUSY[0] = False
+
+
+@persistent
+def procage_load_post(*_args):
+    """load_post: drop the in-memory runs of the previous file (their objects are gone)."""
+    runtime.forget()
+    _ERRORS.clear()
+
+
+def _on_change(obj, stage) -> None:
+    """props change hook: a changed building must be rewritten on the next frame change (cheap; no
+    simulation runs inside a property update)."""
+    orun = runtime.peek(obj.name)
+    if orun is not None:
+        orun.shown.clear()
+
+
+_HANDLERS = (("frame_change_post", procage_frame_change), ("load_post", procage_load_post))
+
+
+def _remove(kind: str, name: str) -> None:
+    lst = getattr(bpy.app.handlers, kind)
+    for h in [h for h in lst if getattr(h, "__name__", "") == name]:
+        lst.remove(h)
+
+
+def register():
+    """Install the handlers (removing earlier copies by name first)."""
+    for kind, fn in _HANDLERS:
+        _remove(kind, fn.__name__)
+        getattr(bpy.app.handlers, kind).append(fn)
+    from . import props
+
+    props.add_change_hook(_on_change)
+
+
+def unregister():
+    """Remove the handlers."""
+    from . import props
+
+    props.remove_change_hook(_on_change)
+    for kind, fn in _HANDLERS:
+        _remove(kind, fn.__name__)
+    runtime.forget()

@@ -1,0 +1,317 @@
+"""The thesis' grid, semantics, simulation and aging tools as operators, one per node type.
+
+Each operator's properties are generated from its node schema (never written twice), so its redo
+panel is the node's parameter box. Operators act on the active building (or the building of the
+active grid object):
+
+- ``procage.subdivide_grid`` sets (or adds) the building's grid node and creates or refreshes the grid
+  object ``<building> Grid`` carrying the four layers as FLOAT point attributes;
+- ``procage.transfer_support`` and the simulation tools (``ruin_shield``, ``rain_cast``, ``cascade``,
+  ``corrode``, ``collapse``) run one step on the grid's current layers and write them back;
+- the aging tools (``deepening``, ``peeling``, ``no_insert``) apply one technique for the grid's
+  current layers and write the aged mesh into the building.
+
+The frame handler recomputes everything from the pipeline on the next frame change; these tools are
+for trying one step by hand, as in the thesis' Houdini network.
+"""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+
+from ..core.errors import ProcAgeError
+from ..core.schema import Node, get_node_type
+from ..core.simulation.state import LAYERS, State
+from . import bridge, props, runtime, schema_props
+
+GRID_SUFFIX = " Grid"
+SIM_TOOLS = ("ruin_shield", "rain_cast", "cascade", "corrode", "collapse")
+AGING_TOOLS = ("deepening", "peeling", "no_insert")
+TOOLS = ("subdivide_grid", "transfer_support", *SIM_TOOLS, *AGING_TOOLS)
+
+_classes: list[type] = []
+
+
+# ---------------------------------------------------------------------------------------- helpers
+def building_of_context(context):
+    """The building the tools act on: the active object, or the building of the active grid object."""
+    return runtime.source_of(context.active_object)
+
+
+def read_state(grid_obj, n: int) -> State | None:
+    """The four layers stored on a grid object's mesh as a State, or None when any is missing or the
+    point count is not ``n``."""
+    me = grid_obj.data
+    if len(me.vertices) != n:
+        return None
+    arrays = [bridge.read_point_float(me, name) for name in LAYERS]
+    if any(a is None for a in arrays):
+        return None
+    return State(*(np.ascontiguousarray(a, dtype=np.float32) for a in arrays))
+
+
+def ensure_grid_object(context, obj):
+    """The grid object of building ``obj``, created (named ``<building> Grid``, parented to the building,
+    hidden in renders) when missing. Call from operators only, never from a frame handler."""
+    grid_obj = runtime.grid_object(obj)
+    if grid_obj is None:
+        name = obj.name + GRID_SUFFIX
+        me = bpy.data.meshes.new(name)
+        grid_obj = bpy.data.objects.new(name, me)
+        coll = obj.users_collection[0] if obj.users_collection else context.scene.collection
+        coll.objects.link(grid_obj)
+        obj.procage.grid = grid_obj.name
+    st = grid_obj.procage
+    st.role = "GRID"
+    st.building = obj.name
+    if grid_obj.parent is not obj:
+        grid_obj.parent = obj
+    grid_obj.matrix_parent_inverse.identity()
+    grid_obj.matrix_basis.identity()
+    grid_obj.hide_render = True
+    from . import shading
+
+    mat = shading.display_material()
+    if list(grid_obj.data.materials) != [mat]:
+        grid_obj.data.materials.clear()
+        grid_obj.data.materials.append(mat)
+    return grid_obj
+
+
+def _grid_node(obj):
+    for item in obj.procage.nodes:
+        if item.type == "subdivide_grid":
+            return item
+    return None
+
+
+def _set_grid_node(obj, params) -> None:
+    schema = get_node_type("subdivide_grid").schema
+    item = _grid_node(obj)
+    if item is None:
+        props.add_node(obj, "subdivide_grid", params, index=props.insert_index(obj, "subdivide_grid"))
+    else:
+        schema_props.from_params(schema, params, props.node_params(item))
+        item.enabled = True
+
+
+def _current_state(orun, grid_obj, scene) -> tuple[State, int]:
+    """The grid object's layers (or the pipeline's state at the current frame when they are missing) and
+    the simulation frame they stand for."""
+    from . import handlers
+
+    obj = bpy.data.objects.get(orun.name)
+    frame = handlers.sim_frame(obj, scene.frame_current)
+    state = read_state(grid_obj, orun.run.grid.n)
+    if state is None:
+        state = orun.run.state(frame)
+    return state, frame
+
+
+# ---------------------------------------------------------------------------------------- execution
+def run_subdivide_grid(context, obj, params):
+    """Set the grid node of ``obj`` to ``params``, build the grid and write it with the current frame's
+    layers into the grid object. Returns the grid object."""
+    from . import handlers
+
+    _set_grid_node(obj, params)
+    runtime.forget(obj.name)
+    orun = runtime.get(obj)
+    grid_obj = ensure_grid_object(context, obj)
+    bridge.write_mesh(grid_obj.data, orun.run.grid.mesh)
+    handlers.show_frame(context.scene, obj, force=True)
+    return grid_obj
+
+
+def run_tool(context, node_type: str, params) -> str:
+    """Run one step of ``node_type`` with ``params`` on the active building's grid; returns a summary."""
+    obj = building_of_context(context)
+    if obj is None or not runtime.is_source(obj):
+        raise ProcAgeError("select a ProcAge building with a grid (run Subdivide Grid first)")
+    orun = runtime.get(obj)
+    run = orun.run
+    grid_obj = runtime.grid_object(obj)
+    if grid_obj is None:
+        grid_obj = ensure_grid_object(context, obj)
+        bridge.write_mesh(grid_obj.data, run.grid.mesh)
+    if grid_obj.mode == "EDIT" or obj.mode == "EDIT":
+        raise ProcAgeError(f"{grid_obj.name}: leave Edit Mode first")
+    state, frame = _current_state(orun, grid_obj, context.scene)
+    node = Node(node_type, params)
+    stage = get_node_type(node_type).schema.stage
+    if stage == "semantics":
+        from ..core.semantics import transfer_support
+
+        state = state.copy()
+        transfer_support(run.grid, state, run.model.mesh, params)
+    elif stage == "simulation":
+        from ..core.simulation import Simulator
+
+        state = Simulator(run.grid, [node], run.seed, run.occluders).step(state, frame + 1)
+    elif stage == "aging":
+        from ..core.aging import age_model
+        from . import handlers
+
+        aged = age_model(run.model, run.grid, state, [node], frame=frame, seed=run.seed)
+        handlers.write_aged_mesh(orun, obj, aged.mesh, state, handlers.display_layer(obj))
+        orun.shown.clear()
+        return f"{node_type}: aged mesh with {aged.mesh.n_faces} faces"
+    else:  # pragma: no cover - TOOLS lists the stages handled above
+        raise ProcAgeError(f"{node_type}: not a grid tool")
+    from . import handlers
+
+    handlers.write_grid_state(grid_obj, state, handlers.display_layer(obj))
+    orun.shown.clear()
+    destroyed = float(np.mean(state.composite >= 1.0)) if state.n else 0.0
+    return f"{node_type}: {state.n} points, {destroyed:.1%} destroyed, mean rain {float(state.rain.mean()):.3f}"
+
+
+def _node_item(obj, node_type: str):
+    if obj is None:
+        return None
+    return next((item for item in obj.procage.nodes if item.type == node_type), None)
+
+
+def _fill_unset_from_node(op, schema, obj) -> None:
+    """Parameters the caller did not set come from the building's node of the same type (when it has one),
+    so ``bpy.ops.procage.subdivide_grid()`` in a script uses the pipeline's own cell size."""
+    item = _node_item(obj, schema.type)
+    if item is None:
+        return
+    unset = [p for p in schema.params if not op.properties.is_property_set(p.name)]
+    if not unset:
+        return
+    try:
+        node_params = schema_props.to_params(schema, props.node_params(item))
+    except ProcAgeError:
+        return
+    mine = schema_props.to_table(schema, op)
+    theirs = schema.to_table(node_params)
+    for p in unset:
+        mine[p.name] = theirs[p.name]
+    params, problems = schema.parse(mine, schema.type)
+    if not problems:
+        schema_props.from_params(schema, params, op)
+
+
+def _execute(self, context):
+    schema = get_node_type(self.node_type_name).schema
+    try:
+        _fill_unset_from_node(self, schema, building_of_context(context))
+        schema_props.sync_counts(schema, self)
+        params = schema_props.to_params(schema, self, schema.type)
+        if schema.type == "subdivide_grid":
+            obj = building_of_context(context)
+            if obj is None or obj.type != "MESH" or obj.procage.role != "BUILDING":
+                raise ProcAgeError("select a ProcAge building (Add › Mesh › ProcAge Building, or Make Ageable)")
+            if obj.mode == "EDIT":
+                raise ProcAgeError(f"{obj.name}: leave Edit Mode first")
+            grid_obj = run_subdivide_grid(context, obj, params)
+            self.report({"INFO"}, f"{grid_obj.name}: {len(grid_obj.data.vertices):,} grid points")
+        else:
+            self.report({"INFO"}, run_tool(context, schema.type, params))
+    except ProcAgeError as exc:
+        self.report({"ERROR"}, str(exc))
+        return {"CANCELLED"}
+    return {"FINISHED"}
+
+
+def _invoke(self, context, event):
+    """Start from the building's node parameters when it has a node of this type."""
+    obj = building_of_context(context)
+    item = _node_item(obj, self.node_type_name)
+    if item is not None:
+        schema = get_node_type(item.type).schema
+        try:
+            schema_props.from_params(schema, schema_props.to_params(schema, props.node_params(item)), self)
+        except ProcAgeError:
+            pass
+    return self.execute(context)
+
+
+def _poll(cls, context):
+    obj = building_of_context(context)
+    if obj is None:
+        return False
+    if cls.node_type_name == "subdivide_grid":
+        return obj.procage.role == "BUILDING"
+    return bool(obj.procage.grid)
+
+
+def _draw(self, context):
+    schema_props.draw_params(self.layout, get_node_type(self.node_type_name).schema, self)
+
+
+def operator_class(node_type: str) -> type:
+    """The generated operator class ``procage.<node_type>`` (properties from the node's schema)."""
+    schema = get_node_type(node_type).schema
+    ann = schema_props.annotations(schema, operator=True)
+    return type(f"PROCAGE_OT_{node_type}", (bpy.types.Operator,), {
+        "__annotations__": ann,
+        "__doc__": (schema.description or schema.label or node_type).split("\n")[0].rstrip("."),
+        "bl_idname": f"procage.{node_type}",
+        "bl_label": schema.label or node_type.replace("_", " ").title(),
+        "bl_options": {"REGISTER", "UNDO"},
+        "node_type_name": node_type,
+        "execute": _execute,
+        "invoke": _invoke,
+        "poll": classmethod(_poll),
+        "draw": _draw,
+    })
+
+
+# ---------------------------------------------------------------------------------------- panel hooks
+def _tool_buttons(layout, names) -> None:
+    row = layout.row(align=True)
+    flow = row.grid_flow(columns=2, even_columns=True, align=True)
+    for name in names:
+        try:
+            label = get_node_type(name).schema.label or name
+        except KeyError:
+            continue
+        flow.operator(f"procage.{name}", text=label)
+
+
+def draw_grid(layout, context, obj) -> None:
+    """Grid panel hook: build or refresh the grid object."""
+    layout.operator("procage.subdivide_grid", text="Subdivide Grid", icon="MESH_GRID")
+
+
+def draw_semantics(layout, context, obj) -> None:
+    """Semantics panel hook: run the support transfer once on the grid."""
+    layout.operator("procage.transfer_support", icon="GROUP_VERTEX")
+
+
+def draw_simulation(layout, context, obj) -> None:
+    """Simulation panel hook: one-step tools."""
+    box = layout.box()
+    box.label(text="Run one step on the grid", icon="PHYSICS")
+    _tool_buttons(box, SIM_TOOLS)
+
+
+def draw_aging(layout, context, obj) -> None:
+    """Aging panel hook: apply one technique to the building."""
+    box = layout.box()
+    box.label(text="Apply one technique", icon="MOD_DECIM")
+    _tool_buttons(box, AGING_TOOLS)
+
+
+def register():
+    """Register one operator per tool whose node type exists."""
+    _classes.clear()
+    for name in TOOLS:
+        try:
+            get_node_type(name)
+        except KeyError:
+            continue
+        cls = operator_class(name)
+        bpy.utils.register_class(cls)
+        _classes.append(cls)
+
+
+def unregister():
+    """Unregister the tool operators."""
+    for cls in reversed(_classes):
+        bpy.utils.unregister_class(cls)
+    _classes.clear()

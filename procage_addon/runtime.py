@@ -1,0 +1,267 @@
+"""Per-object simulation runs kept in memory, their cache folders and the cache status shown in panels.
+
+A ProcAge object (a building, or any mesh made ageable) holds a pipeline. Its simulation is a
+:class:`core.run.Run` — the same runner ``python -m core simulate`` uses — so Blender frame N is the
+core's frame N. Runs are kept in memory keyed by object name and parameter hash: a parameter change
+gives a new hash, a new Run and (through the cache manifest) an "outdated" cache, so a stale frame
+is never served.
+
+Objects are always looked up by name (Python references to Blender data die on undo and file load);
+this module keeps names and numpy data only.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+
+import bpy
+import numpy as np
+
+from ..core.errors import ProcAgeError
+from ..core.schema import Pipeline
+
+CACHE_ROOT = "//procage_cache"
+
+
+@dataclass
+class ObjectRun:
+    """The in-memory simulation of one source object.
+
+    name : source object name; key : parameter hash; cache_dir : absolute cache folder;
+    temporary : the folder is a temporary one (the .blend is unsaved); run : the core runner;
+    shown : what the handler last wrote ((frame, mesh pointers)), for idempotence;
+    aged_map : (P,) int64 grid point of every aged-mesh point, keyed by the aged topology.
+    """
+
+    name: str
+    key: str
+    cache_dir: str
+    temporary: bool
+    run: object
+    shown: dict = field(default_factory=dict)
+    aged_topology: tuple | None = None
+    aged_map: np.ndarray | None = None
+
+
+_RUNS: dict[str, ObjectRun] = {}
+_NOTICES: dict[str, str] = {}
+
+
+# ---------------------------------------------------------------------------------------- objects and settings
+def setting(obj, name: str, default):
+    """An object setting: ``obj.procage.<name>`` when the property exists, else the custom property
+    ``procage_<name>`` (scripts may set it), else ``default``."""
+    st = getattr(obj, "procage", None)
+    if st is not None and hasattr(st, name):
+        return getattr(st, name)
+    return obj.get(f"procage_{name}", default)
+
+
+def pipeline_of(obj) -> Pipeline:
+    """The full pipeline (building, grid, semantics, simulation, aging nodes) of ``obj``'s stack.
+
+    Raises ProblemList (a ProcAgeError) naming every bad parameter."""
+    from . import props
+
+    return props.pipeline_from_object(obj)
+
+
+def source_model(obj):
+    """The procedural model ``obj`` ages: its grammar output, or the unaged mesh of a mesh made ageable."""
+    from . import ops_building
+
+    return ops_building.model_of(obj)
+
+
+def is_source(obj) -> bool:
+    """True for a building object (role BUILDING) whose stack has a grid node, i.e. one that can be aged."""
+    if obj is None or obj.type != "MESH" or getattr(obj, "procage", None) is None:
+        return False
+    if obj.procage.role != "BUILDING":
+        return False
+    try:
+        return bool(pipeline_of(obj).stage("grid"))
+    except (ProcAgeError, KeyError):
+        return False
+
+
+def grid_object(obj):
+    """The grid object of building ``obj`` (looked up by name), or None."""
+    name = obj.procage.grid if obj is not None else ""
+    ob = bpy.data.objects.get(name) if name else None
+    return ob if ob is not None and ob.type == "MESH" else None
+
+
+def source_of(obj):
+    """The building of a grid object, the object itself for a building, else None."""
+    if obj is None or getattr(obj, "procage", None) is None:
+        return None
+    role = obj.procage.role
+    if role == "BUILDING":
+        return obj
+    if role == "GRID" and obj.procage.building:
+        return bpy.data.objects.get(obj.procage.building)
+    return None
+
+
+def source_names(scene) -> list[str]:
+    """Names of the buildings in ``scene`` that have a grid object: the ones the frame handler ages."""
+    out = []
+    for ob in scene.objects:
+        st = getattr(ob, "procage", None)
+        if st is not None and st.role == "BUILDING" and st.grid and ob.type == "MESH":
+            out.append(ob.name)
+    return out
+
+
+def _model_digest(model) -> str:
+    m = model.mesh
+    h = hashlib.sha256()
+    for arr in (m.points, m.face_offsets, m.face_points, m.symbol):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    h.update("\0".join(m.symbols).encode())
+    return h.hexdigest()[:16]
+
+
+def param_hash(obj) -> str:
+    """The parameter hash of ``obj``'s simulation (what the cache manifest records)."""
+    from ..core.cache import pipeline_hash
+
+    pipeline = pipeline_of(obj)
+    extra = {"model": _model_digest(source_model(obj))} if obj.procage.source == "MESH" else None
+    return pipeline_hash(pipeline, pipeline.seed, extra)
+
+
+# ---------------------------------------------------------------------------------------- cache folders
+def _clean(name: str) -> str:
+    return re.sub(r"[^\w\-. ]+", "_", name).strip() or "object"
+
+
+def cache_setting(obj) -> str:
+    """The cache folder setting of ``obj`` (Blender path, may start with ``//``)."""
+    return setting(obj, "cache_dir", "") or CACHE_ROOT
+
+
+def cache_folder(obj) -> tuple[str, bool]:
+    """(absolute folder, temporary) of ``obj``'s frame cache: ``<setting>/<object name>/``.
+
+    A ``//`` path needs a saved .blend: with an unsaved file ``//`` would resolve against the working
+    directory, so the cache goes to a temporary folder instead (``temporary`` True) and the user is
+    told (:func:`notice`)."""
+    setting = cache_setting(obj)
+    name = _clean(obj.name)
+    if setting.startswith("//") and not bpy.data.filepath:
+        base = os.path.join(tempfile.gettempdir(), "procage_cache", f"unsaved-{os.getpid()}")
+        folder = os.path.join(base, name)
+        _NOTICES[obj.name] = (f"The .blend file is not saved: the frame cache of {obj.name!r} is kept in "
+                              f"{folder} until you save")
+        return folder, True
+    _NOTICES.pop(obj.name, None)
+    return os.path.join(os.path.normpath(bpy.path.abspath(setting)), name), False
+
+
+def notice(obj) -> str:
+    """A message for the user about ``obj``'s cache (e.g. an unsaved file), or ""."""
+    return _NOTICES.get(obj.name, "") if obj is not None else ""
+
+
+# ---------------------------------------------------------------------------------------- runs
+def get(obj, create: bool = True) -> ObjectRun | None:
+    """The current :class:`ObjectRun` of source object ``obj``: reused while its name, parameter hash and
+    cache folder stay the same, rebuilt otherwise (``create`` False returns None instead of building)."""
+    key = param_hash(obj)
+    folder, temporary = cache_folder(obj)
+    cur = _RUNS.get(obj.name)
+    if cur is not None and cur.key == key and cur.cache_dir == folder:
+        return cur
+    if not create:
+        return None
+    from ..core.cache import FrameCache
+    from ..core.run import Run
+
+    pipeline = pipeline_of(obj)
+    run = Run(pipeline, pipeline.seed, None, model=source_model(obj))
+    run.cache = FrameCache(folder, key, run.grid.n)
+    cur = ObjectRun(obj.name, key, folder, temporary, run)
+    _RUNS[obj.name] = cur
+    return cur
+
+
+def peek(name: str) -> ObjectRun | None:
+    """The run kept for object ``name`` whatever its hash (no checks), or None."""
+    return _RUNS.get(name)
+
+
+def forget(name: str | None = None) -> None:
+    """Drop the in-memory run of object ``name`` (of every object when None). The disk cache stays."""
+    if name is None:
+        _RUNS.clear()
+    else:
+        _RUNS.pop(name, None)
+
+
+def is_outdated(obj) -> bool:
+    """True when ``obj``'s cache folder holds frames made with other parameters (or another grid)."""
+    return cache_status(obj)["state"] == "outdated"
+
+
+def _manifest(folder: str) -> dict | None:
+    import json
+
+    for fname in ("manifest.json",):
+        path = os.path.join(folder, fname)
+        if os.path.isfile(path):
+            try:
+                with open(path, encoding="utf-8") as fh:
+                    return json.load(fh)
+            except (OSError, ValueError):
+                return {}
+    return None
+
+
+def _ranges(frames: list[int]) -> str:
+    if not frames:
+        return ""
+    out, start, prev = [], frames[0], frames[0]
+    for f in frames[1:]:
+        if f == prev + 1:
+            prev = f
+            continue
+        out.append((start, prev))
+        start = prev = f
+    out.append((start, prev))
+    return ", ".join(f"{a}–{b}" if a != b else f"{a}" for a, b in out)
+
+
+def cache_status(obj) -> dict:
+    """The cache status of source object ``obj`` without simulating anything:
+
+    ``{"state": "empty" | "cached" | "outdated" | "error", "frames": [int], "text": str, "folder": str,
+    "temporary": bool}``. ``text`` is what the Cache panel shows, e.g. "frames 1–37 cached"."""
+    try:
+        folder, temporary = cache_folder(obj)
+        key = param_hash(obj)
+    except ProcAgeError as exc:
+        return {"state": "error", "frames": [], "text": str(exc), "folder": "", "temporary": False}
+    out = {"folder": folder, "temporary": temporary}
+    man = _manifest(folder)
+    if man is None:
+        return {**out, "state": "empty", "frames": [], "text": "not cached"}
+    recorded = man.get("param_hash", man.get("hash"))
+    if recorded != key:
+        return {**out, "state": "outdated", "frames": [], "text": "outdated (parameters changed)"}
+    cur = _RUNS.get(obj.name)
+    if cur is not None and cur.key == key and cur.cache_dir == folder:
+        frames = cur.run.cache.frames()
+    else:
+        from ..core.cache import FrameCache
+
+        frames = FrameCache(folder, key, int(man.get("n_points", 0))).frames() if man.get("n_points") else []
+    frames = sorted(f for f in frames if f >= 1) or sorted(frames)
+    if not frames:
+        return {**out, "state": "empty", "frames": [], "text": "not cached"}
+    return {**out, "state": "cached", "frames": frames, "text": f"frames {_ranges(frames)} cached"}

@@ -1,0 +1,120 @@
+"""Scrubbing cached frames in Blender: frame-handler time including the cache load, the grid attribute
+writes and the aged-mesh update, at about 10^5 and 10^6 grid points (issue 4: >= 60 and >= 10 frames/s).
+
+Runs in this process through the ``bpy`` module with the repository loaded as the package ``procage``
+(as ``procage_addon/batch.py`` does). ``run()`` returns ``{"scrub": {...}}`` for ``out/bench.json``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import statistics
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(HERE))
+TARGETS = (100_000, 1_000_000)
+BAKED = 6  # frames baked, then scrubbed back and forth
+PASSES = 3
+SCENARIO = "general_degradation"
+
+
+def _package():
+    os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="procage-bench-user-"))
+    spec = importlib.util.spec_from_file_location("procage_bench_batch", os.path.join(ROOT, "procage_addon",
+                                                                                      "batch.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    root = mod.find_package()
+    mod._ensure_registered(root)
+    return root
+
+
+def _cell_for(pkg, target: int) -> float:
+    """The cell size giving about ``target`` grid points on the scenario's building (area / cell²)."""
+    presets = importlib.import_module(f"{pkg}.core.presets")
+    grammar = importlib.import_module(f"{pkg}.core.grammar")
+    grid = importlib.import_module(f"{pkg}.core.grid")
+    pipeline = presets.load_scenario(presets.preset_path("scenarios", SCENARIO))
+    mesh = grammar.build(pipeline, pipeline.seed).mesh
+    node = pipeline.stage("grid")[-1]
+    probe = 0.1
+    est = grid.estimate_points(mesh.subset(mesh.select(node.params.input)), probe)
+    return probe * math.sqrt(est / target)
+
+
+def _one(pkg, target: int, workdir: str) -> dict:
+    import bpy
+
+    batch = importlib.import_module(f"{pkg}.procage_addon.batch")
+    handlers = importlib.import_module(f"{pkg}.procage_addon.handlers")
+    runtime = importlib.import_module(f"{pkg}.procage_addon.runtime")
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(workdir, f"scrub_{target}.blend"))
+    cell = _cell_for(pkg, target)
+    ctx = bpy.context
+    t0 = time.perf_counter()
+    obj = batch.make_default_building(ctx, SCENARIO, cell_size=cell)
+    props = importlib.import_module(f"{pkg}.procage_addon.props")
+    item = next(i for i in obj.procage.nodes if i.type == "subdivide_grid")
+    props.node_params(item).max_points = max(int(props.node_params(item).max_points), target * 4)
+    batch.ensure_grid(ctx, obj)
+    name = obj.name
+    build_s = time.perf_counter() - t0
+    orun = runtime.get(bpy.data.objects[name])
+    t0 = time.perf_counter()
+    importlib.import_module(f"{pkg}.procage_addon.bake").bake_frames(bpy.data.objects[name], 1, BAKED, say=None)
+    bake_s = time.perf_counter() - t0
+    scene = ctx.scene
+    scene.frame_set(1)
+    frames = list(range(1, BAKED + 1))
+    order = []
+    for _ in range(PASSES):
+        order += frames[1:] + frames[::-1][1:]
+    per: list[float] = []
+    parts: dict[str, list[float]] = {}
+    for f in order:
+        t = time.perf_counter()
+        scene.frame_set(f)
+        per.append(time.perf_counter() - t)
+        for k, v in handlers.TIMINGS.get(name, {}).items():
+            parts.setdefault(k, []).append(v)
+    mean = statistics.fmean(per)
+    aged = bpy.data.objects[name].data
+    out = {"points": int(orun.run.grid.n), "cell_size": round(cell, 5), "frame_s": mean,
+           "fps": 1.0 / mean if mean > 0 else float("inf"), "aged_faces": len(aged.polygons),
+           "build_s": build_s, "bake_s_per_frame": bake_s / BAKED}
+    for k, v in parts.items():
+        out[k] = statistics.fmean(v)
+    return out
+
+
+def run() -> dict:
+    """Measure scrubbing at each target size; returns ``{"scrub": {...}}`` (flat keys per size)."""
+    root = _package()
+    pkg = root.__name__
+    doc: dict = {}
+    with tempfile.TemporaryDirectory(prefix="procage-scrub-") as work:
+        for target in TARGETS:
+            tag = f"{target // 1000}k" if target < 1_000_000 else f"{target // 1_000_000}m"
+            res = _one(pkg, target, work)
+            for k, v in res.items():
+                doc[f"{tag}_{k}"] = v
+            print(f"   scrub {tag}: {res['points']:,} points, {res['fps']:.1f} frames/s "
+                  f"(state {res.get('state_s', 0) * 1000:.1f} ms, grid {res.get('grid_write_s', 0) * 1000:.1f} ms, "
+                  f"aging {res.get('age_s', 0) * 1000:.1f} ms, aged write {res.get('aged_write_s', 0) * 1000:.1f} ms)",
+                  flush=True)
+    doc["target_fps_100k"] = 60.0
+    doc["target_fps_1m"] = 10.0
+    return {"scrub": doc}
+
+
+if __name__ == "__main__":
+    import json
+
+    print(json.dumps(run(), indent=1))
+    sys.exit(0)

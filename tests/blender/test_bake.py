@@ -1,0 +1,68 @@
+"""Bake and free in real Blender (background mode: the bake runs synchronously and prints progress)."""
+
+from __future__ import annotations
+
+import os
+
+from test_timeline import make_house, save_as
+
+
+def test_bake_in_background_is_synchronous_and_prints_progress(blender, tmp_path, capfd):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    runtime = blender.mod("procage_addon.runtime")
+    # INVOKE_DEFAULT calls execute() directly in background mode: the frames are done on return
+    assert bpy.ops.procage.bake("INVOKE_DEFAULT", frame_start=1, frame_end=4) == {"FINISHED"}
+    obj = bpy.data.objects[name]
+    assert runtime.cache_status(obj)["frames"] == [1, 2, 3, 4]
+    out = capfd.readouterr().out
+    for f in range(1, 5):
+        assert f"frame {f}/4" in out
+    files = os.listdir(runtime.cache_status(obj)["folder"])
+    assert len(files) >= 5  # frames 0..4 plus the manifest
+
+
+def test_bake_to_current_frame_and_scene_range(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    runtime = blender.mod("procage_addon.runtime")
+    obj = bpy.data.objects[name]
+    scene = bpy.context.scene
+    scene.frame_current = 3  # no frame change handler: nothing simulated yet beyond what the grid needed
+    assert bpy.ops.procage.bake(to_current=True) == {"FINISHED"}
+    assert runtime.cache_status(obj)["frames"][-1] == 3
+    scene.frame_start, scene.frame_end = 1, 5
+    assert bpy.ops.procage.bake() == {"FINISHED"}
+    assert runtime.cache_status(obj)["frames"] == [1, 2, 3, 4, 5]
+
+
+def test_free_from_current_frame_and_free_all(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    runtime = blender.mod("procage_addon.runtime")
+    obj = bpy.data.objects[name]
+    assert bpy.ops.procage.bake(frame_start=1, frame_end=6) == {"FINISHED"}
+    bpy.context.scene.frame_current = 4
+    assert bpy.ops.procage.free_cache(from_current=True) == {"FINISHED"}
+    assert runtime.cache_status(obj)["frames"] == [1, 2, 3]
+    assert bpy.ops.procage.free_cache() == {"FINISHED"}
+    st = runtime.cache_status(obj)
+    assert st["frames"] == [] and st["text"] == "not cached"
+
+
+def test_bake_without_grid_node_is_a_clear_error(blender):
+    import bpy
+
+    assert bpy.ops.procage.add_building(preset="mudbrick_house") == {"FINISHED"}
+    try:
+        bpy.ops.procage.bake(frame_start=1, frame_end=2)
+    except RuntimeError as exc:
+        assert "Subdivide Grid" in str(exc)
+    else:
+        raise AssertionError("bake of a building without grid node should fail")

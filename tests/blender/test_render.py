@@ -1,0 +1,72 @@
+"""A tiny Cycles render on the CPU shows the aging: frame 1 and frame 60 differ where the house aged."""
+
+from __future__ import annotations
+
+import numpy as np
+from test_timeline import make_house, save_as
+
+
+def test_tiny_cycles_render_differs_between_frame_1_and_60(blender, tmp_path):
+    import bpy
+
+    render = blender.mod("procage_addon.render")
+    save_as(tmp_path)
+    name = make_house(blender)
+    obj = bpy.data.objects[name]
+    scene = bpy.context.scene
+    assert bpy.ops.procage.bake(frame_start=1, frame_end=60) == {"FINISHED"}
+    scene.frame_set(1)
+    render.setup_scene(scene, [obj], width=64, height=48, samples=4)
+    assert scene.render.engine == "CYCLES" and scene.cycles.device == "CPU"
+    assert scene.camera is not None and bpy.data.objects.get(render.SUN) is not None
+    grid = blender.mod("procage_addon.runtime").grid_object(obj)
+    assert grid.hide_render and not obj.hide_render
+    a = render.read_png(render.render_png(scene, str(tmp_path / "f001.png")))
+    scene.frame_set(60)
+    b = render.read_png(render.render_png(scene, str(tmp_path / "f060.png")))
+    assert a.shape == b.shape == (48, 64, 4)
+    # the building covers a good part of the frame, and aging changed a visible share of its pixels
+    diff = np.abs(a[..., :3] - b[..., :3]).max(axis=2)
+    assert (diff > 0.02).mean() > 0.02, f"only {(diff > 0.02).mean():.3%} of the pixels changed"
+    # same frame twice renders the same picture (fixed seed): the difference above is the aging
+    scene.frame_set(1)
+    c = render.read_png(render.render_png(scene, str(tmp_path / "f001b.png")))
+    np.testing.assert_allclose(c, a, atol=1.5 / 255)
+
+
+def test_camera_frames_the_objects(blender):
+    import bpy
+
+    render = blender.mod("procage_addon.render")
+    scene = bpy.context.scene
+    bpy.ops.mesh.primitive_cube_add(size=2.0, location=(3.0, 1.0, 1.0))
+    cube = bpy.context.active_object
+    scene.render.resolution_x, scene.render.resolution_y = 64, 48
+    cam = render.frame_camera(scene, [cube])
+    # every corner of the cube projects inside the view
+    from bpy_extras.object_utils import world_to_camera_view
+    from mathutils import Vector
+
+    bpy.context.view_layer.update()
+    for c in cube.bound_box:
+        p = world_to_camera_view(scene, cam, cube.matrix_world @ Vector(c))
+        assert 0.0 <= p.x <= 1.0 and 0.0 <= p.y <= 1.0 and p.z > 0.0
+    lo, hi = render.world_bounds([cube])
+    np.testing.assert_allclose(lo, [2, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(hi, [4, 2, 2], atol=1e-6)
+    # calling again re-frames instead of adding another camera
+    render.frame_camera(scene, [cube])
+    assert [o.name for o in bpy.data.objects if o.type == "CAMERA"] == [render.CAMERA]
+
+
+def test_aging_material_reads_the_attributes(blender):
+    import bpy
+
+    shading = blender.mod("procage_addon.shading")
+    mat = shading.aging_material("wall")
+    names = {n.attribute_name for n in mat.node_tree.nodes if n.type == "ATTRIBUTE"}
+    assert {"rain", "composite"} <= names
+    assert any(n.type == "BSDF_PRINCIPLED" for n in mat.node_tree.nodes)
+    again = shading.aging_material("wall")
+    assert again == mat and len([m for m in bpy.data.materials if m.name.startswith("ProcAge wall")]) == 1
+    assert shading.palette_key("roof tile") == "roof_tile" and shading.palette_key("window_frame") == "window"

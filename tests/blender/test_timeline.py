@@ -1,0 +1,269 @@
+"""The timeline in real Blender: the frame handler, cache loading and stepping, outdated caches, save and
+reload, Edit Mode, subframes and unsaved files (design.md §7, §8)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import numpy as np
+import pytest
+
+SCENARIO = "general_degradation"
+LAYERS = ("rain", "shield", "support", "composite")
+
+
+def make_house(blender, cell_size: float | None = None) -> str:
+    """The scenario's building with its grid object in the current file; returns the building's name."""
+    import bpy
+
+    batch = blender.mod("procage_addon.batch")
+    obj = batch.make_default_building(bpy.context, SCENARIO)
+    if cell_size is not None:
+        set_param(blender, obj, "subdivide_grid", "cell_size", cell_size)
+    assert bpy.ops.procage.subdivide_grid() == {"FINISHED"}
+    return obj.name
+
+
+def set_param(blender, obj, node_type: str, name: str, value) -> None:
+    props = blender.mod("procage_addon.props")
+    item = next(i for i in obj.procage.nodes if i.type == node_type)
+    setattr(props.node_params(item), name, value)
+
+
+def layers(blender, obj_name: str) -> dict[str, np.ndarray]:
+    import bpy
+
+    bridge = blender.mod("procage_addon.bridge")
+    runtime = blender.mod("procage_addon.runtime")
+    grid = runtime.grid_object(bpy.data.objects[obj_name])
+    out = {k: bridge.read_point_float(grid.data, k) for k in LAYERS}
+    assert all(v is not None for v in out.values()), "grid object lacks a layer attribute"
+    return out
+
+
+def save_as(tmp_path, name="scene.blend") -> str:
+    import bpy
+
+    path = str(tmp_path / name)
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    return path
+
+
+def core_state(blender, frame: int, pipeline=None):
+    presets = blender.mod("core.presets")
+    run = blender.mod("core.run")
+    pipe = pipeline or presets.load_scenario(presets.preset_path("scenarios", SCENARIO))
+    return run.Run(pipe, None, None).state(frame)
+
+
+def test_bake_then_scrub_is_identical_and_equals_core(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    obj = bpy.data.objects[name]
+    runtime = blender.mod("procage_addon.runtime")
+    grid = runtime.grid_object(obj)
+    assert grid is not None and grid.procage.role == "GRID" and grid.procage.building == name
+    assert bpy.ops.procage.bake(frame_start=1, frame_end=20) == {"FINISHED"}
+    status = runtime.cache_status(obj)
+    assert status["state"] == "cached" and status["text"] == "frames 1–20 cached"
+    assert status["folder"] == os.path.join(str(tmp_path), "procage_cache", name)
+    assert os.path.isdir(status["folder"])
+
+    scene = bpy.context.scene
+    scene.frame_set(10)
+    first = layers(blender, name)
+    verts10 = len(obj.data.vertices)
+    scene.frame_set(5)
+    five = layers(blender, name)
+    scene.frame_set(10)
+    again = layers(blender, name)
+    for k in LAYERS:
+        assert again[k].dtype == np.float32
+        np.testing.assert_array_equal(again[k], first[k], err_msg=k)
+    assert any(not np.array_equal(five[k], first[k]) for k in LAYERS), "frames 5 and 10 should differ"
+    assert len(obj.data.vertices) == verts10
+
+    ref = core_state(blender, 10)
+    for k in LAYERS:
+        np.testing.assert_array_equal(first[k], getattr(ref, k), err_msg=f"{k} differs from core.run")
+    # the building shows the aged mesh with the layers carried over for the shipped material
+    bridge = blender.mod("procage_addon.bridge")
+    comp = bridge.read_point_float(obj.data, "composite")
+    assert comp is not None and len(comp) == len(obj.data.vertices)
+    assert obj.data.color_attributes.get(bridge.COLOR_ATTR) is not None
+
+
+def test_next_frame_after_cache_and_jump_ahead_are_simulated_and_saved(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    obj = bpy.data.objects[name]
+    runtime = blender.mod("procage_addon.runtime")
+    assert bpy.ops.procage.bake(frame_start=1, frame_end=3) == {"FINISHED"}
+    scene = bpy.context.scene
+    scene.frame_set(4)  # the next frame after the last cached one
+    assert runtime.cache_status(obj)["frames"] == [1, 2, 3, 4]
+    scene.frame_set(9)  # a jump ahead simulates the gap
+    assert runtime.cache_status(obj)["frames"] == list(range(1, 10))
+    ref = core_state(blender, 9)
+    np.testing.assert_array_equal(layers(blender, name)["composite"], ref.composite)
+
+
+def test_same_frame_twice_does_not_recompute(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    runtime = blender.mod("procage_addon.runtime")
+    scene = bpy.context.scene
+    scene.frame_set(3)
+    orun = runtime.peek(name)
+    calls = []
+    real = orun.run.state
+    orun.run.state = lambda *a, **k: calls.append(a) or real(*a, **k)
+    try:
+        scene.frame_set(3)
+        scene.frame_set(3)
+        assert calls == []
+        scene.frame_set(2)
+        assert len(calls) == 1
+    finally:
+        orun.run.state = real
+
+
+def test_parameter_change_marks_cache_outdated_and_never_serves_stale_frames(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    obj = bpy.data.objects[name]
+    runtime = blender.mod("procage_addon.runtime")
+    props = blender.mod("procage_addon.props")
+    assert bpy.ops.procage.bake(frame_start=1, frame_end=6) == {"FINISHED"}
+    scene = bpy.context.scene
+    scene.frame_set(6)
+    before = layers(blender, name)
+    item = next(i for i in obj.procage.nodes if props.stage_of(i.type) == "simulation")
+    group = props.node_params(item)
+    schema = blender.mod("core.schema").get_node_type(item.type).schema
+    fp = next(p for p in schema.params if p.kind == "float" and p.unit == "" and p.max is not None)
+    old = getattr(group, fp.name)
+    setattr(group, fp.name, fp.max if old != fp.max else (fp.min or 0.0))
+    status = runtime.cache_status(obj)
+    assert status["state"] == "outdated" and "outdated" in status["text"]
+    scene.frame_set(5)
+    scene.frame_set(6)
+    after = layers(blender, name)
+    ref = core_state(blender, 6, props.pipeline_from_object(obj))
+    for k in LAYERS:
+        np.testing.assert_array_equal(after[k], getattr(ref, k), err_msg=k)
+    assert any(not np.array_equal(after[k], before[k]) for k in LAYERS), "stale frame served"
+    assert runtime.cache_status(obj)["text"] == "frames 1–6 cached"
+
+
+def test_save_reload_keeps_pipeline_parameters_and_cache(blender, tmp_path):
+    import bpy
+
+    path = save_as(tmp_path)
+    name = make_house(blender)
+    obj = bpy.data.objects[name]
+    props = blender.mod("procage_addon.props")
+    runtime = blender.mod("procage_addon.runtime")
+    pipeline = props.pipeline_from_object(obj)
+    assert bpy.ops.procage.bake(frame_start=1, frame_end=5) == {"FINISHED"}
+    bpy.context.scene.frame_set(4)
+    four = layers(blender, name)
+    bpy.ops.wm.save_mainfile()
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert name not in bpy.data.objects
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects[name]
+    assert props.pipeline_from_object(obj) == pipeline
+    assert runtime.cache_status(obj)["text"] == "frames 1–5 cached"
+    bpy.context.scene.frame_set(2)
+    bpy.context.scene.frame_set(4)
+    orun = runtime.peek(name)
+    assert orun is not None and orun.run.cache.frames()[-1] == 5  # nothing beyond the bake was simulated
+    for k in LAYERS:
+        np.testing.assert_array_equal(layers(blender, name)[k], four[k], err_msg=k)
+
+
+def test_edit_mode_is_skipped(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    scene = bpy.context.scene
+    scene.frame_set(2)
+    two = layers(blender, name)
+    obj = bpy.data.objects[name]
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode="EDIT")
+    try:
+        scene.frame_set(5)  # must not fail nor write
+    finally:
+        bpy.ops.object.mode_set(mode="OBJECT")
+    for k in LAYERS:
+        np.testing.assert_array_equal(layers(blender, name)[k], two[k], err_msg=k)
+    scene.frame_set(5)
+    assert not np.array_equal(layers(blender, name)["composite"], two["composite"]) or not np.array_equal(
+        layers(blender, name)["rain"], two["rain"])
+
+
+def test_subframes_are_skipped(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    scene = bpy.context.scene
+    scene.frame_set(3)
+    three = layers(blender, name)
+    scene.frame_set(6, subframe=0.5)
+    for k in LAYERS:
+        np.testing.assert_array_equal(layers(blender, name)[k], three[k], err_msg=k)
+
+
+def test_unsaved_file_caches_in_a_temporary_folder_and_says_so(blender):
+    import bpy
+
+    assert bpy.data.filepath == ""
+    name = make_house(blender)
+    obj = bpy.data.objects[name]
+    runtime = blender.mod("procage_addon.runtime")
+    folder, temporary = runtime.cache_folder(obj)
+    assert temporary
+    assert os.path.commonpath([folder, tempfile.gettempdir()]) == tempfile.gettempdir()
+    assert not folder.startswith(os.path.join(os.getcwd(), "procage_cache"))
+    assert "not saved" in runtime.notice(obj) and folder in runtime.notice(obj)
+    bpy.context.scene.frame_set(2)
+    assert runtime.cache_status(obj)["temporary"]
+    assert 2 in runtime.peek(name).run.cache.frames()
+    assert not os.path.exists(os.path.join(os.getcwd(), "procage_cache"))
+
+
+def test_handlers_are_installed_once(blender):
+    import bpy
+
+    handlers = blender.mod("procage_addon.handlers")
+    handlers.register()
+    handlers.register()
+    names = [h.__name__ for h in bpy.app.handlers.frame_change_post]
+    assert names.count("procage_frame_change") == 1
+    assert [h.__name__ for h in bpy.app.handlers.load_post].count("procage_load_post") == 1
+
+
+@pytest.mark.parametrize("frame", [0])
+def test_frame_zero_is_the_initial_state(blender, tmp_path, frame):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    bpy.context.scene.frame_set(frame)
+    ref = core_state(blender, frame)
+    for k in LAYERS:
+        np.testing.assert_array_equal(layers(blender, name)[k], getattr(ref, k), err_msg=k)
