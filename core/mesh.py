@@ -274,8 +274,8 @@ class Mesh:
         if used.all():
             return self
         remap = np.cumsum(used) - 1
-        return Mesh(self.points[used], self.face_offsets, remap[self.face_points], self.symbol, self.symbols,
-                    self.facade, self.attrs)
+        return Mesh(self.points[used], self.face_offsets, remap[self.face_points], self.symbol, list(self.symbols),
+                    self.facade, dict(self.attrs))
 
     def subset(self, mask: np.ndarray) -> Mesh:
         """The faces where ``mask`` (F,) bool is true, with unused points removed."""
@@ -351,8 +351,8 @@ def _ear_clip(pts: np.ndarray, normal: np.ndarray) -> list[tuple[int, int, int]]
     """Triangulate one simple polygon (n, 3) with the given normal; returns local index triples."""
     n = len(pts)
     # project on the plane
-    ax = np.argmax(np.abs(normal))
-    keep = [i for i in range(3) if i != ax]
+    ax = int(np.argmax(np.abs(normal)))
+    keep = [(ax + 1) % 3, (ax + 2) % 3]  # cyclic order: (keep[0], keep[1], ax) is right-handed
     p2 = pts[:, keep]
     if normal[ax] < 0:
         p2 = p2[:, ::-1]
