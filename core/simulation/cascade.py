@@ -1,0 +1,224 @@
+"""Rain Cascade (thesis 4.2, 5.3.1): water runs down the surface, highest points first.
+
+The rain layer is the water held by each point. Each frame every live point's water ``W`` (what it
+held plus what flowed into it) is handled in height order, highest first:
+
+- it keeps (absorbs) ``f · W`` with ``f = (1 − shield) · (1 − (1 − absorption)^(cell_size / 0.1 m))``
+  — ``absorption`` is what an unshielded point of a 0.1 m grid keeps; the exponent keeps the water
+  absorbed per metre of path the same at any resolution;
+- the rest flows to its strictly lower live neighbours, split in proportion to the height drop;
+- a point with no lower live neighbour (a bottom: eaves, wall foot, a pit) keeps the rest.
+
+Destroyed points (holes, composite >= 1) interrupt the flow: they neither pass water on nor receive
+any, and keep what rain fell on them. Water is conserved exactly: for every point
+``inflow + own = outflow + absorbed + kept``, so the layer's total is unchanged by the step.
+
+The flow is computed by *levels*: level 0 holds the live points with no higher live neighbour sending
+to them, level k+1 the points whose senders are all in levels <= k (Kahn's order of the downhill
+graph). All points of a level are final when it is reached and send only to later levels, so each
+level is a few numpy gathers and one ``bincount``. The level structure depends only on the geometry
+and on the destroyed points; it is cached and rebuilt when the destroyed set changes.
+:func:`cascade_reference` is the plain highest-first Python loop of the thesis, for tests and
+benchmarks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..grid import GridModel
+from ..schema import NodeSchema, Param
+from .state import State
+from .step import REFERENCE_CELL, StepContext, step
+
+SCHEMA = NodeSchema(
+    "cascade", "simulation", "Cascade",
+    "Water runs from wet points to their lower neighbours; unshielded points absorb it; holes stop it.",
+    (
+        Param("absorption", "float", 0.5,
+              "Fraction of the passing water an unshielded point keeps (per 0.1 m cell)", min=0.0, max=1.0),
+    ),
+    reads=("rain", "shield", "composite"),
+    writes=("rain",),
+)
+
+
+@dataclass
+class Levels:
+    """The downhill graph of the live points, ordered by levels.
+
+    Attributes
+    ----------
+    src, dst : (E,) int64 edges (strictly downhill between live points), grouped by the level of ``src``
+    frac : (E,) float64 share of ``src``'s outflow that goes to ``dst`` (height drop / total drop)
+    edge_ptr : (L + 1,) int64 edge slice of each level
+    targets : list of (L,) arrays: the distinct ``dst`` of each level, int64
+    inverse : list of (L,) arrays: per edge of the level, its index into ``targets``, int64
+    has_out : (N,) bool live points with at least one lower live neighbour
+    alive : (N,) bool
+    """
+
+    src: np.ndarray
+    dst: np.ndarray
+    frac: np.ndarray
+    edge_ptr: np.ndarray
+    targets: list[np.ndarray]
+    inverse: list[np.ndarray]
+    has_out: np.ndarray
+    alive: np.ndarray
+
+    @property
+    def n_levels(self) -> int:
+        """Number of levels L."""
+        return len(self.edge_ptr) - 1
+
+
+def downhill_edges(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, alive: np.ndarray,
+                   eps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(src, dst, frac)`` of the edges from a live point to a live neighbour lower by more than ``eps``,
+    sorted by ``src``; ``frac`` (float64) splits each source's outflow by height drop."""
+    n = len(z)
+    src = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+    dst = indices.astype(np.int64)
+    drop = z[src] - z[dst]
+    keep = alive[src] & alive[dst] & (drop > eps)
+    src, dst, drop = src[keep], dst[keep], drop[keep]
+    total = np.bincount(src, weights=drop, minlength=n)
+    return src, dst, drop / total[src]
+
+
+def build_levels(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, alive: np.ndarray,
+                 eps: float) -> Levels:
+    """The level structure of the downhill graph (Kahn's algorithm, one numpy pass per level).
+
+    ``z`` (N,) float64 heights, CSR ``indptr`` (N+1,) / ``indices`` (E2,), ``alive`` (N,) bool.
+    """
+    n = len(z)
+    src, dst, frac = downhill_edges(z, indptr, indices, alive, eps)
+    out_ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(src, minlength=n), out=out_ptr[1:])
+    indeg = np.bincount(dst, minlength=n)
+    frontier = np.flatnonzero(alive & (indeg == 0))
+    edge_order, edge_ptr, targets, inverse = [], [0], [], []
+    while len(frontier):  # one iteration per level (the longest downhill path)
+        starts = out_ptr[frontier]
+        counts = out_ptr[frontier + 1] - starts
+        total = int(counts.sum())
+        e = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total, dtype=np.int64)
+        edge_order.append(e)
+        edge_ptr.append(edge_ptr[-1] + total)
+        d = dst[e]
+        u, inv = np.unique(d, return_inverse=True)
+        targets.append(u)
+        inverse.append(inv.reshape(-1))
+        indeg[u] -= np.bincount(inv, minlength=len(u))
+        frontier = u[indeg[u] == 0]
+    order = np.concatenate(edge_order) if edge_order else np.zeros(0, np.int64)
+    has_out = np.diff(out_ptr) > 0
+    return Levels(src[order], dst[order], frac[order], np.asarray(edge_ptr, np.int64), targets, inverse,
+                  has_out, alive.copy())
+
+
+@dataclass
+class Flow:
+    """Result of one cascade, each (N,) float64: ``through`` (own + inflow; 0 at destroyed points),
+    ``absorbed``, ``kept`` (bottoms keep their rest; destroyed points keep their own water) and
+    ``outflow`` (what left each point toward its lower neighbours)."""
+
+    through: np.ndarray
+    absorbed: np.ndarray
+    kept: np.ndarray
+    outflow: np.ndarray
+
+    @property
+    def held(self) -> np.ndarray:
+        """(N,) float64 water each point holds after the cascade: absorbed + kept."""
+        return self.absorbed + self.kept
+
+
+def cascade_flow(levels: Levels, water: np.ndarray, absorb: np.ndarray) -> Flow:
+    """Propagate ``water`` (N,) down ``levels`` with per-point absorbed fraction ``absorb`` (N,) in [0, 1]."""
+    alive = levels.alive
+    w = np.where(alive, water, 0.0).astype(np.float64)
+    f = np.asarray(absorb, np.float64)
+    coef = (1.0 - f[levels.src]) * levels.frac
+    ptr = levels.edge_ptr
+    for k in range(levels.n_levels):  # one pass per level, vectorized inside
+        a, b = ptr[k], ptr[k + 1]
+        if a == b:
+            continue
+        flow = w[levels.src[a:b]] * coef[a:b]
+        w[levels.targets[k]] += np.bincount(levels.inverse[k], weights=flow, minlength=len(levels.targets[k]))
+    absorbed = w * f
+    rest = w - absorbed
+    out = np.where(levels.has_out, rest, 0.0)
+    kept = np.where(levels.has_out, 0.0, rest)
+    kept = np.where(alive, kept, water)
+    absorbed = np.where(alive, absorbed, 0.0)
+    return Flow(w, absorbed, kept, out)
+
+
+def cascade_reference(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, alive: np.ndarray,
+                      water: np.ndarray, absorb: np.ndarray, eps: float) -> Flow:
+    """The thesis' highest-first loop in plain Python (one point at a time): same result as
+    :func:`cascade_flow` on :func:`build_levels`, up to float rounding. For tests and benchmarks only."""
+    n = len(z)
+    w = [float(x) if a else 0.0 for x, a in zip(water.tolist(), alive.tolist())]
+    zl = z.tolist()
+    al = alive.tolist()
+    fl = np.asarray(absorb, np.float64).tolist()
+    ip = indptr.tolist()
+    nb = indices.tolist()
+    absorbed = [0.0] * n
+    kept = [0.0] * n
+    out = [0.0] * n
+    order = sorted(range(n), key=lambda i: -zl[i])
+    for i in order:
+        if not al[i]:
+            kept[i] = float(water[i])
+            continue
+        zi = zl[i]
+        lower = [(j, zi - zl[j]) for j in nb[ip[i]:ip[i + 1]] if al[j] and zi - zl[j] > eps]
+        a = w[i] * fl[i]
+        absorbed[i] = a
+        r = w[i] - a
+        if not lower:
+            kept[i] = r
+            continue
+        out[i] = r
+        total = sum(d for _, d in lower)
+        for j, d in lower:
+            w[j] += r * (d / total)
+    return Flow(np.array(w), np.array(absorbed), np.array(kept), np.array(out))
+
+
+def absorbed_fraction(grid: GridModel, shield: np.ndarray, absorption: float) -> np.ndarray:
+    """(N,) float64 ``f = (1 − shield) · (1 − (1 − absorption)^(cell_size / REFERENCE_CELL))``."""
+    per_cell = 1.0 - (1.0 - absorption) ** (grid.cell_size / REFERENCE_CELL)
+    return (1.0 - np.clip(shield.astype(np.float64), 0.0, 1.0)) * per_cell
+
+
+def height_eps(grid: GridModel) -> float:
+    """Height differences at or below this (m) count as level (no flow between such neighbours)."""
+    return 1e-6 * grid.cell_size
+
+
+def levels_for(cache: dict, grid: GridModel, destroyed: np.ndarray) -> Levels:
+    """The cached :class:`Levels` for ``destroyed`` (N,) bool, rebuilt when the destroyed set changed."""
+    lv = cache.get("levels")
+    if lv is None or not np.array_equal(~destroyed, lv.alive):
+        lv = build_levels(grid.points[:, 2].astype(np.float64), grid.indptr, grid.indices, ~destroyed,
+                          height_eps(grid))
+        cache["levels"] = lv
+    return lv
+
+
+@step(SCHEMA)
+def cascade(ctx: StepContext, grid: GridModel, state: State, params) -> None:
+    """rain (N,) float32 ← the water each point holds after running down the surface (in place)."""
+    destroyed = state.composite >= 1.0
+    lv = levels_for(ctx.cache, grid, destroyed)
+    flow = cascade_flow(lv, state.rain, absorbed_fraction(grid, state.shield, params.absorption))
+    state.rain[...] = flow.held

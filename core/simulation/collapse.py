@@ -1,0 +1,165 @@
+"""Collapse (thesis 4.2, 5.3.1): destroyed points pull their surroundings down with them.
+
+Per frame, for every live point ``i`` (composite < 1) of the ``input`` symbols::
+
+    pull_i  = strength · (1 − r_i / radius)          when a hole is within ``radius`` (r_i metres)
+    slide_i = slope_pull · (REFERENCE_CELL / cell_size) · (destroyed upslope neighbours / upslope neighbours)
+              on slopes only
+    composite_i = min(1, composite_i + (pull_i + slide_i) · (1 − support_resistance · support_i))
+
+``r_i`` comes from a *circular* BFS over the CSR graph, from all hole borders at once (numpy frontier
+expansion, one pass per hop, at most about ``1.5 · radius / cell_size`` hops): each reached point
+inherits the hole point that reached it and ``r_i`` is the straight distance to that point; points
+farther than ``radius`` are not expanded. ``radius`` is in metres, so the pulled area, and the speed
+of a hole's rim (about ``strength · radius / 2`` metres per frame), do not depend on the cell size.
+
+The slope term is the thesis' "lower tiles fall when the upper ones go": on a slope (point normal
+with ``slope_min_nz < n_z < slope_max_nz``), a point whose upslope neighbours are gone hangs on
+nothing. It acts row by row, so it is scaled by ``REFERENCE_CELL / cell_size``: the slide then runs
+down a slope at the same speed in metres per frame at any resolution. Support (beams) resists both
+terms.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..grid import GridModel
+from ..schema import NodeSchema, Param
+from .state import State
+from .step import REFERENCE_CELL, StepContext, bad_param, on_check, step
+
+SCHEMA = NodeSchema(
+    "collapse", "simulation", "Collapse",
+    "Destroyed points pull their neighbours within a radius; lower roof tiles fall when the upper ones go.",
+    (
+        Param("input", "strs", ("*",), "Symbols of the points that can be pulled ('*' = all)"),
+        Param("radius", "float", 0.5, "Reach of a hole (m)", min=0.0, unit="m"),
+        Param("strength", "float", 0.25, "Composite added per frame right next to a hole", min=0.0, max=1.0),
+        Param("slope_pull", "float", 0.5,
+              "Extra pull per frame on a slope point whose upslope neighbours are all gone (0.1 m cells)",
+              min=0.0, max=1.0),
+        Param("support_resistance", "float", 0.9, "How much full support resists the pull (0..1)",
+              min=0.0, max=1.0),
+        Param("slope_min_nz", "float", 0.2, "Slopes: normal z above this …", min=-1.0, max=1.0),
+        Param("slope_max_nz", "float", 0.97, "… and below this (flat tops and walls are not slopes)",
+              min=-1.0, max=1.0),
+    ),
+    reads=("support", "composite"),
+    writes=("composite",),
+)
+
+
+@on_check(SCHEMA)
+def check(grid: GridModel, params) -> None:
+    """The slope range must not be empty."""
+    if params.slope_min_nz >= params.slope_max_nz:
+        raise bad_param("collapse", "slope_min_nz", params.slope_min_nz,
+                        f"a number below slope_max_nz = {params.slope_max_nz!r}")
+
+
+def circular_bfs(points: np.ndarray, indptr: np.ndarray, indices: np.ndarray, seeds: np.ndarray,
+                 passable: np.ndarray, radius: float, max_hops: int) -> tuple[np.ndarray, np.ndarray]:
+    """Multi-source circular BFS over a CSR graph.
+
+    From all ``seeds`` (S,) int64 at once, expand one hop per pass through ``passable`` (N,) bool points,
+    keeping only points within ``radius`` (straight distance) of the seed that reached them; of several
+    candidates in one pass the nearest seed wins (ties: lowest point index of the seed).
+
+    Returns ``(dist (N,) float64, inf where unreached; source (N,) int64 seed point, -1 where unreached)``.
+    """
+    n = len(points)
+    dist = np.full(n, np.inf)
+    source = np.full(n, -1, np.int64)
+    dist[seeds] = 0.0
+    source[seeds] = seeds
+    frontier = np.asarray(seeds, np.int64)
+    r2 = radius * radius
+    for _ in range(max_hops):  # one pass per hop
+        if len(frontier) == 0:
+            break
+        starts = indptr[frontier]
+        counts = indptr[frontier + 1] - starts
+        total = int(counts.sum())
+        if total == 0:
+            break
+        offs = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total, dtype=np.int64)
+        cand = indices[offs].astype(np.int64)
+        src = np.repeat(source[frontier], counts)
+        ok = passable[cand] & (source[cand] < 0)
+        cand, src = cand[ok], src[ok]
+        diff = points[cand] - points[src]
+        d2 = np.einsum("ij,ij->i", diff, diff)
+        ok = d2 <= r2
+        cand, src, d2 = cand[ok], src[ok], d2[ok]
+        if len(cand) == 0:
+            break
+        order = np.lexsort((src, d2, cand))
+        cand, src, d2 = cand[order], src[order], d2[order]
+        first = np.ones(len(cand), bool)
+        first[1:] = cand[1:] != cand[:-1]
+        cand, src, d2 = cand[first], src[first], d2[first]
+        source[cand] = src
+        dist[cand] = np.sqrt(d2)
+        frontier = cand
+    return dist, source
+
+
+def _static(cache: dict, grid: GridModel, params) -> dict:
+    st = cache.get("static")
+    if st is None:
+        n = grid.n
+        src = np.repeat(np.arange(n, dtype=np.int64), grid.degree())
+        dst = grid.indices.astype(np.int64)
+        z = grid.points[:, 2]
+        nz = grid.normals[:, 2]
+        slope = (nz > params.slope_min_nz) & (nz < params.slope_max_nz)
+        up = slope[src] & (z[dst] > z[src] + 1e-6 * grid.cell_size)
+        st = {
+            "src": src,
+            "up_src": src[up],
+            "up_dst": dst[up],
+            "up_count": np.bincount(src[up], minlength=n).astype(np.float64),
+            "hops": max(1, math.ceil(1.5 * params.radius / grid.cell_size)) if params.radius > 0 else 0,
+        }
+        cache["static"] = st
+    return st
+
+
+def collapse_pull(grid: GridModel, destroyed: np.ndarray, params, static: dict | None = None) -> np.ndarray:
+    """(N,) float64 pull of the holes on every live point, before support (0 on destroyed points)."""
+    st = _static({} if static is None else static, grid, params)
+    n = grid.n
+    pull = np.zeros(n)
+    if not destroyed.any():
+        return pull
+    alive = ~destroyed
+    if st["hops"] > 0 and params.strength > 0:
+        border = np.bincount(st["src"], weights=alive[grid.indices], minlength=n) > 0
+        seeds = np.flatnonzero(destroyed & border)
+        dist, _ = circular_bfs(grid.points, grid.indptr, grid.indices, seeds, alive, params.radius, st["hops"])
+        reached = alive & np.isfinite(dist)
+        pull[reached] = params.strength * (1.0 - dist[reached] / params.radius)
+    if params.slope_pull > 0 and len(st["up_src"]):
+        gone = np.bincount(st["up_src"], weights=destroyed[st["up_dst"]], minlength=n)
+        frac = np.divide(gone, st["up_count"], out=np.zeros(n), where=st["up_count"] > 0)
+        pull += min(1.0, params.slope_pull * REFERENCE_CELL / grid.cell_size) * frac * alive
+    return pull
+
+
+@step(SCHEMA)
+def collapse(ctx: StepContext, grid: GridModel, state: State, params) -> None:
+    """composite (N,) float32 += (pull + slide) · (1 − support_resistance · support), clipped at 1."""
+    comp = state.composite
+    destroyed = comp >= 1.0
+    if not destroyed.any():
+        return
+    pull = collapse_pull(grid, destroyed, params, ctx.cache)
+    resist = np.clip(1.0 - params.support_resistance * state.support.astype(np.float64), 0.0, 1.0)
+    pull *= resist
+    if tuple(params.input) != ("*",):
+        pull[~grid.select(params.input)] = 0.0
+    np.add(comp, pull.astype(np.float32), out=comp)
+    np.minimum(comp, np.float32(1.0), out=comp)

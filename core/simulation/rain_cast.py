@@ -1,0 +1,116 @@
+"""Rain Casting (thesis 4.2, 5.3.1): rain reaches the points that see the sky against the rain direction.
+
+Each frame ``rain = rain · (1 − evaporation) + new`` with, per point,
+
+    new = amount · A · max(0, −n·d) · lit,      A = (cell_size / REFERENCE_CELL)²
+
+where ``d`` is the unit rain direction (pointing down), ``n`` the point normal, ``lit`` whether the ray
+from the point toward the sky (``−d``) hits nothing: not the building itself — its *destroyed* faces
+(all points composite >= 1) let rain through — and not the occluders (static extra meshes: a protective
+wall, neighbouring buildings). Faces turned away from the rain get none. ``rain`` is a water volume per
+point: ``A`` makes one point's share proportional to the surface it stands for, so totals do not depend
+on the resolution (at the reference cell of 0.1 m, ``A = 1``).
+
+Occlusion comes from the rain shadow map of :mod:`.shadow` (pixel ``pixel_size``, default half the
+cell size). The occluder part is rasterized once per simulator; the building part is reduced again only
+when the set of destroyed faces changes, and nothing is recomputed while the destroyed points stay the
+same.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..grid import GridModel
+from ..mesh import Mesh
+from ..schema import NodeSchema, Param
+from .shadow import ShadowMap
+from .state import State
+from .step import REFERENCE_CELL, StepContext, bad_param, on_check, step
+
+SCHEMA = NodeSchema(
+    "rain_cast", "simulation", "Rain Cast",
+    "Rain falls along a direction; points whose way to the sky is blocked stay dry.",
+    (
+        Param("direction", "vec3", (0.3, 0.0, -1.0), "Direction the rain falls in (normalized; z < 0)"),
+        Param("amount", "float", 0.2, "Water per frame on a surface facing the rain", min=0.0),
+        Param("evaporation", "float", 0.3, "Fraction of the humidity lost each frame", min=0.0, max=1.0),
+        Param("pixel_size", "float", 0.0, "Shadow map pixel (m); 0 = half the cell size", min=0.0, unit="m"),
+    ),
+    reads=("rain", "composite"),
+    writes=("rain",),
+)
+
+
+def rain_direction(params) -> np.ndarray:
+    """The unit rain direction (3,) float64 of ``params``; raises ParameterError unless it points down."""
+    d = np.asarray(params.direction, dtype=np.float64)
+    norm = float(np.linalg.norm(d))
+    if not norm > 0 or d[2] >= -1e-9 * norm:
+        raise bad_param("rain_cast", "direction", tuple(params.direction),
+                        "a direction pointing down (a vector with z < 0)")
+    return d / norm
+
+
+@on_check(SCHEMA)
+def check(grid: GridModel, params) -> None:
+    """Validate the direction (pointing down)."""
+    rain_direction(params)
+
+
+def triangle_corners(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """``(corners (T, 3, 3) float64, tri_face (T,) int64)`` of ``mesh``'s triangulation."""
+    tris, tri_face = mesh.triangulate()
+    return mesh.points[tris], tri_face
+
+
+def destroyed_faces(mesh: Mesh, destroyed: np.ndarray) -> np.ndarray:
+    """(F,) bool faces of ``mesh`` whose points are all destroyed (``destroyed`` (P,) bool)."""
+    sizes = mesh.face_sizes()
+    out = np.zeros(mesh.n_faces, bool)
+    nz = sizes > 0
+    if len(mesh.face_points):
+        red = np.logical_and.reduceat(destroyed[mesh.face_points], mesh.face_offsets[:-1][nz])
+        out[nz] = red
+    return out
+
+
+def _setup(cache: dict, grid: GridModel, occluders: Mesh | None, params) -> None:
+    d = rain_direction(params)
+    pixel = params.pixel_size if params.pixel_size > 0 else grid.cell_size / 2.0
+    corners, tri_face = triangle_corners(grid.mesh)
+    occ = None if occluders is None or occluders.n_faces == 0 else triangle_corners(occluders)[0]
+    cache["map"] = ShadowMap.build(d, grid.points, corners, occ, pixel)
+    cache["tri_face"] = tri_face
+    facing = np.maximum(-(grid.normals.astype(np.float64) @ d), 0.0)
+    area = (grid.cell_size / REFERENCE_CELL) ** 2
+    cache["gain"] = (params.amount * area * facing).astype(np.float32)
+
+
+def lit_points(cache: dict, grid: GridModel, destroyed: np.ndarray) -> np.ndarray:
+    """(N,) bool lit points for the destroyed points ``destroyed`` (N,) bool, using and updating ``cache``."""
+    dead_faces = destroyed_faces(grid.mesh, destroyed)
+    if "dead_faces" in cache and np.array_equal(dead_faces, cache["dead_faces"]):
+        return cache["lit"]
+    smap: ShadowMap = cache["map"]
+    alive = ~dead_faces[cache["tri_face"]]
+    lit = smap.lit(alive)
+    cache["dead_faces"] = dead_faces
+    cache["lit"] = lit
+    return lit
+
+
+@step(SCHEMA)
+def rain_cast(ctx: StepContext, grid: GridModel, state: State, params) -> None:
+    """rain (N,) float32 ← rain · (1 − evaporation) + amount · A · max(0, −n·d) · lit (in place)."""
+    cache = ctx.cache
+    if "map" not in cache:
+        _setup(cache, grid, ctx.occluders, params)
+    destroyed = state.composite >= 1.0
+    if "destroyed" not in cache or not np.array_equal(destroyed, cache["destroyed"]):
+        lit = lit_points(cache, grid, destroyed)
+        cache["destroyed"] = destroyed
+        cache["new"] = np.where(lit, cache["gain"], np.float32(0))
+    rain = state.rain
+    np.multiply(rain, np.float32(1.0 - params.evaporation), out=rain)
+    np.add(rain, cache["new"], out=rain)
