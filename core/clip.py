@@ -11,6 +11,9 @@ import numpy as np
 
 from .mesh import Mesh
 
+SLIVER = 1e-12
+"""Pieces with less than ``SLIVER ×`` their parent face's area are empty and dropped."""
+
 
 def split_faces(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, cut_offsets: np.ndarray,
                 cuts: np.ndarray) -> tuple[Mesh, np.ndarray, np.ndarray]:
@@ -27,7 +30,9 @@ def split_faces(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, cut_offset
     Returns
     -------
     pieces : Mesh of the pieces (symbol, facade and attrs copied from the parent face); pieces that
-        would be empty are dropped. Points are not shared between pieces (weld afterwards if needed).
+        would be empty (fewer than three corners, or no area) are dropped, and a face lying in a cut
+        plane goes to the slab below that plane only. Points are not shared between pieces (weld
+        afterwards if needed).
     parent : (Q,) int64 index into ``faces`` of each piece's source face
     section : (Q,) int64 slab index k of each piece (slab k lies between cut k-1 and cut k)
     """
@@ -37,7 +42,7 @@ def split_faces(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, cut_offset
     ncut = np.diff(cut_offsets)
     nslab = ncut + 1
     sizes = mesh.face_sizes()[faces]
-    piece_parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    piece_parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
     for n in np.unique(sizes):  # loop over distinct corner counts only
         sel = np.flatnonzero(sizes == n)
         corner = mesh.face_offsets[faces[sel]][:, None] + np.arange(n)[None, :]
@@ -83,8 +88,11 @@ def split_faces(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, cut_offset
         cand_p = np.stack([ps, first_p, second_p], axis=2).reshape(len(owner), 3 * n, 3)
         cand_m = np.stack([inside, first_m, second_m], axis=2).reshape(len(owner), 3 * n)
         count = cand_m.sum(axis=1)
-        ok = count >= 3
-        piece_parts.append((sel[owner[ok]], k[ok], cand_p[ok][cand_m[ok]], count[ok]))
+        # a face lying in a cut plane belongs to the slab below it only: drop its copy in the slab above
+        in_lower_plane = has_lo & ~(first_m | second_m).any(axis=1) & ~(inside & (ts > lo_c)).any(axis=1)
+        ok = (count >= 3) & ~in_lower_plane
+        par_area = 0.5 * np.linalg.norm(np.cross(pos, np.roll(pos, -1, axis=1)).sum(axis=1), axis=1)
+        piece_parts.append((sel[owner[ok]], k[ok], cand_p[ok][cand_m[ok]], count[ok], par_area[owner[ok]]))
     if not piece_parts:
         return Mesh.empty(), np.zeros(0, np.int64), np.zeros(0, np.int64)
     parent = np.concatenate([p[0] for p in piece_parts])
@@ -100,7 +108,13 @@ def split_faces(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, cut_offset
     src = faces[parent[order]]
     pieces = Mesh(points[corner_src], offsets, np.arange(int(offsets[-1]), dtype=np.int64), mesh.symbol[src].copy(),
                   list(mesh.symbols), mesh.facade[src].copy(), {k: v[src].copy() for k, v in mesh.attrs.items()})
-    return pieces, parent[order], section[order]
+    parent, section = parent[order], section[order]
+    # pieces without area (a cut through collinear corners, or grazing a corner) are empty: drop them
+    parent_area = np.concatenate([p[4] for p in piece_parts])[order]
+    good = pieces.areas() > SLIVER * parent_area
+    if not good.all():
+        pieces, parent, section = pieces.subset(good), parent[good], section[good]
+    return pieces, parent, section
 
 
 def replace_faces(mesh: Mesh, faces: np.ndarray, pieces: Mesh) -> Mesh:
