@@ -1,0 +1,199 @@
+"""Rain casting: the rain shadow map against brute-force ray casting and against plain geometry."""
+
+import numpy as np
+import pytest
+
+from core.grid import GridModel
+from core.mesh import Mesh, merge
+from core.simulation import Simulator, State, make_node
+from core.simulation.rain_cast import destroyed_faces, triangle_corners
+from core.simulation.scenes import box_lattice, quad_lattice, shed_roof
+from core.simulation.shadow import ShadowMap, brute_force_shadowed
+
+CELL = 0.1
+Z_CANOPY = 1.0
+CANOPY = (-0.5, 0.5, -1.0, 1.0)  # x0, x1, y0, y1
+
+
+def _ground_canopy_wall():
+    ground = quad_lattice([-2, -2, 0], [CELL, 0, 0], [0, CELL, 0], 35, 40, "ground")
+    x0, x1, y0, y1 = CANOPY
+    canopy = quad_lattice([x0, y0, Z_CANOPY], [CELL, 0, 0], [0, CELL, 0], round((x1 - x0) / CELL),
+                          round((y1 - y0) / CELL), "canopy")
+    wall = box_lattice([-1.73, -1.5, 0.0], [-1.57, 1.5, 1.5], CELL, "wall")  # upwind for +x rain
+    return GridModel.from_mesh(merge([ground, canopy, wall]), CELL)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return _ground_canopy_wall()
+
+
+@pytest.fixture(scope="module")
+def occluder():
+    """A static neighbour: a box not part of the grid."""
+    return box_lattice([1.03, -1.9, 0.0], [1.37, -0.45, 2.0], 0.5, "neighbour")
+
+
+def _lit(grid, direction, occluders=None, destroyed=None, pixels=(CELL / 2,)):
+    """The shadow map's lit points for each pixel size, and the brute-force reference."""
+    corners, tri_face = triangle_corners(grid.mesh)
+    dead = np.zeros(grid.n, bool) if destroyed is None else destroyed
+    alive = ~destroyed_faces(grid.mesh, dead)[tri_face]
+    occ = None if occluders is None else triangle_corners(occluders)[0]
+    lits = [ShadowMap.build(direction, grid.points, corners, occ, px).lit(alive) for px in pixels]
+    every = corners[alive] if occ is None else np.concatenate([corners[alive], occ])
+    ref = ~brute_force_shadowed(grid.points, every, direction)
+    return (lits if len(pixels) > 1 else lits[0]), ref
+
+
+@pytest.mark.parametrize("direction", [(0.3, 0.0, -1.0), (0.37, 0.11, -1.0), (-0.8, 0.3, -1.0), (0.0, 0.0, -1.0)])
+def test_overhang_wall_and_occluder_shadows_agree_with_brute_force(scene, occluder, direction):
+    lits, ref = _lit(scene, direction, occluder, pixels=(CELL / 2, CELL, CELL / 4))
+    assert 0.2 < ref.mean() < 0.9  # both lit and shadowed points exist
+    for lit in lits:
+        agreement = (lit == ref).mean()
+        assert agreement >= 0.999, agreement
+
+
+def test_holes_agree_with_brute_force(scene, occluder):
+    p = scene.points
+    dead = (np.abs(p[:, 0] - 0.05) < 0.21) & (np.abs(p[:, 1] - 0.2) < 0.31) & (p[:, 2] > 0.9)
+    lit, ref = _lit(scene, (0.37, 0.11, -1.0), occluder, destroyed=dead)
+    assert (lit == ref).mean() >= 0.999
+
+
+def test_non_axis_aligned_geometry_agrees_with_brute_force():
+    ground = quad_lattice([-2.5, -1.5, 0], [CELL, 0, 0], [0, CELL, 0], 40, 35, "ground")
+    c, s = np.cos(0.5), np.sin(0.5)
+    wall = quad_lattice([0.2, -1.0, 0.0], [c * CELL, s * CELL, 0.0], [0.0, 0.0, CELL], 15, 12, "wall")
+    roof = shed_roof(1.6, 1.2, 1.3, 0.5, CELL)
+    roof.points = roof.points + [-2.0, 0.5, 0.0]
+    grid = GridModel.from_mesh(merge([ground, wall, wall.flipped(), roof]), CELL)
+    for d in [(0.45, -0.2, -1.0), (-0.6, 0.5, -1.0)]:
+        lit, ref = _lit(grid, d)
+        assert (lit == ref).mean() >= 0.999
+
+
+def test_shadows_fall_exactly_where_the_geometry_says(scene):
+    d = np.array([0.37, 0.11, -1.0])
+    lit, _ = _lit(scene, d)
+    p = scene.points
+    ground = np.abs(p[:, 2]) < 1e-9
+    # where the ray from a ground point meets the canopy's height, and the wall's
+    hx = p[:, 0] - d[0] / -d[2] * Z_CANOPY
+    hy = p[:, 1] - d[1] / -d[2] * Z_CANOPY
+    x0, x1, y0, y1 = CANOPY
+    under_canopy = (hx > x0) & (hx < x1) & (hy > y0) & (hy < y1)
+    near = ((np.abs(hx - x0) < 1e-6) | (np.abs(hx - x1) < 1e-6) | (np.abs(hy - y0) < 1e-6)
+            | (np.abs(hy - y1) < 1e-6))
+    # the wall (x in [-1.73, -1.57], y in [-1.5, 1.5], 1.5 m high) shadows the ground points whose ray
+    # reaches x = -1.57 below 1.5 m; away from the wall's ends (|y| < 1.2) that is all of them
+    wx = p[:, 0] - d[0] / -d[2] * 1.5
+    band = np.abs(p[:, 1]) < 1.2
+    behind_wall = (p[:, 0] > -1.57) & (wx < -1.57)
+    in_wall = (p[:, 0] >= -1.73) & (p[:, 0] <= -1.57)
+    open_ground = ground & band & ~near & ~behind_wall & ~in_wall
+    np.testing.assert_array_equal(lit[open_ground], ~under_canopy[open_ground])
+    assert under_canopy[open_ground].sum() > 100
+    assert (ground & band & behind_wall).sum() > 100
+    assert not lit[ground & band & behind_wall].any()
+
+
+def _rain_sim(grid, occluders=None, **params):
+    values = {"evaporation": 0.0, "amount": 1.0, **params}
+    return Simulator(grid, [make_node("rain_cast", **values)], 0, occluders=occluders)
+
+
+def test_faces_turned_away_get_no_rain_and_the_rest_follows_the_slope():
+    grid = GridModel.from_mesh(box_lattice([0, 0, 0], [1.0, 0.8, 0.6], CELL, "box"), CELL)
+    d = np.array([0.4, -0.2, -1.0])
+    st = _rain_sim(grid, direction=tuple(d)).step(State.initial(grid.n), 1)
+    dn = d / np.linalg.norm(d)
+    facing = grid.normals.astype(np.float64) @ dn
+    assert (st.rain[facing >= 0] == 0).all()  # bottom, leeward walls: none
+    bottom = grid.normals[:, 2] < -0.99
+    assert bottom.sum() > 40 and (st.rain[bottom] == 0).all()
+    top = grid.normals[:, 2] > 0.99
+    np.testing.assert_allclose(st.rain[top], -dn[2], rtol=1e-6)  # amount · (−n·d)
+    wet = st.rain > 0
+    np.testing.assert_allclose(st.rain[wet], -facing[wet], rtol=1e-6)
+
+
+def test_a_hole_lets_rain_in_below_it():
+    ground = quad_lattice([-1, -1, 0], [CELL, 0, 0], [0, CELL, 0], 20, 20, "ground")
+    roof = quad_lattice([-1, -1, 1.0], [CELL, 0, 0], [0, CELL, 0], 20, 20, "roof")
+    grid = GridModel.from_mesh(merge([ground, roof]), CELL)
+    p = grid.points
+    sim = _rain_sim(grid, direction=(0.0, 0.0, -1.0))
+    st = State.initial(grid.n)
+    intact = sim.step(st, 1)
+    ground_pts = p[:, 2] < 0.5
+    assert (intact.rain[ground_pts] == 0).all()
+    hole = (p[:, 2] > 0.5) & (np.abs(p[:, 0] - 0.0) < 0.25) & (np.abs(p[:, 1] - 0.0) < 0.25)
+    st.composite[hole] = 1.0
+    holed = sim.step(st, 1)
+    below = ground_pts & (np.abs(p[:, 0]) < 0.15) & (np.abs(p[:, 1]) < 0.15)
+    assert below.sum() >= 9 and (holed.rain[below] == 1.0).all()
+    far = ground_pts & ((np.abs(p[:, 0]) > 0.35) | (np.abs(p[:, 1]) > 0.35))
+    assert (holed.rain[far] == 0).all()
+    # a single destroyed point opens no face: nothing changes
+    st2 = State.initial(grid.n)
+    st2.composite[np.flatnonzero(hole)[0]] = 1.0
+    np.testing.assert_array_equal(sim.step(st2, 1).rain, intact.rain)
+
+
+def test_an_upwind_occluder_keeps_a_roof_dry():
+    grid = GridModel.from_mesh(shed_roof(2.0, 2.0, 2.0, 0.6, CELL), CELL)
+    wall = box_lattice([2.3, -1.0, 0.0], [2.5, 3.0, 6.0], 1.0, "wall")
+    d = (-0.5, 0.0, -1.0)
+    open_ = _rain_sim(grid, direction=d).step(State.initial(grid.n), 1)
+    walled = _rain_sim(grid, wall, direction=d).step(State.initial(grid.n), 1)
+    assert (open_.rain > 0).all()
+    # the wall top at 6 m shadows every roof point with 6 - z > (2.3 - x) / 0.5
+    p = grid.points
+    shadowed = (6.0 - p[:, 2]) * 0.5 > 2.3 - p[:, 0] + 1e-6
+    assert shadowed.mean() > 0.5
+    assert (walled.rain[shadowed] == 0).all() and (walled.rain[~shadowed] > 0).all()
+
+
+def test_evaporation_and_accumulation():
+    grid = GridModel.from_mesh(quad_lattice([0, 0, 0], [CELL, 0, 0], [0, CELL, 0], 5, 5, "flat"), CELL)
+    sim = _rain_sim(grid, direction=(0.0, 0.0, -1.0), amount=0.4, evaporation=0.25)
+    st = State.initial(grid.n)
+    st.rain[:] = 2.0
+    out = sim.step(st, 1)
+    np.testing.assert_allclose(out.rain, 2.0 * 0.75 + 0.4, rtol=1e-6)
+    # the amount per point follows the cell area, so the total over a surface does not depend on the cell
+    coarse = GridModel.from_mesh(quad_lattice([0, 0, 0], [0.2, 0, 0], [0, 0.2, 0], 5, 5, "flat"), 0.2)
+    r2 = _rain_sim(coarse, direction=(0.0, 0.0, -1.0), amount=0.4).step(State.initial(coarse.n), 1).rain
+    np.testing.assert_allclose(r2, 0.4 * 4, rtol=1e-6)
+
+
+def test_the_shadow_map_is_cached_and_rebuilt_only_when_faces_die(scene, occluder):
+    sim = _rain_sim(scene, occluder, direction=(0.3, 0.0, -1.0))
+    st = State.initial(scene.n)
+    a = sim.step(st, 1)
+    cache = sim.caches[0]
+    smap, lit = cache["map"], cache["lit"]
+    b = sim.step(a, 2)
+    assert cache["map"] is smap and cache["lit"] is lit
+    np.testing.assert_array_equal(b.rain, a.rain + a.rain)  # evaporation 0: the same rain again
+    # one dead point kills no face: the occlusion is reused
+    b.composite[np.argmax(scene.points[:, 2])] = 1.0
+    sim.step(b, 3)
+    assert cache["lit"] is lit
+    # a dead canopy patch changes it, and a fresh simulator (a restart) gets the same result
+    p = scene.points
+    b.composite[(p[:, 2] > 0.9) & (np.abs(p[:, 0]) < 0.3) & (np.abs(p[:, 1]) < 0.3)] = 1.0
+    c = sim.step(b, 4)
+    assert cache["map"] is smap and cache["lit"] is not lit
+    fresh = _rain_sim(scene, occluder, direction=(0.3, 0.0, -1.0)).step(b, 4)
+    np.testing.assert_array_equal(c.rain, fresh.rain)
+    assert ((c.rain - b.rain) > 0).sum() > (a.rain > 0).sum()  # the ground below the hole is wet now
+
+
+def test_empty_occluder_mesh_and_tiny_scene():
+    grid = GridModel.from_mesh(quad_lattice([0, 0, 0], [CELL, 0, 0], [0, CELL, 0], 1, 1, "flat"), CELL)
+    out = _rain_sim(grid, Mesh.empty(), direction=(0.0, 0.0, -1.0)).step(State.initial(grid.n), 1)
+    np.testing.assert_allclose(out.rain, 1.0)
