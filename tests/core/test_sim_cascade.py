@@ -1,0 +1,176 @@
+"""Cascade: water runs down, holes stop it, it is conserved, and the level propagation equals the loop."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from core.grid import GridModel
+from core.mesh import merge
+from core.simulation import Simulator, State, make_node
+from core.simulation.cascade import (
+    absorbed_fraction,
+    build_levels,
+    cascade_flow,
+    cascade_reference,
+    height_eps,
+    levels_for,
+)
+from core.simulation.scenes import box_lattice, quad_lattice, shed_roof
+
+CELL = 0.1
+
+
+def _flow(grid, water, absorb, destroyed=None):
+    alive = np.ones(grid.n, bool) if destroyed is None else ~destroyed
+    lv = build_levels(grid.points[:, 2], grid.indptr, grid.indices, alive, height_eps(grid))
+    return cascade_flow(lv, water, absorb)
+
+
+def test_water_falling_on_top_of_an_object_flows_down_its_sides():
+    grid = GridModel.from_mesh(box_lattice([0, 0, 0], [0.6, 0.5, 0.4], CELL, "box"), CELL)
+    p = grid.points
+    top = np.abs(p[:, 2] - 0.4) < 1e-9
+    bottom_row = np.abs(p[:, 2]) < 1e-9
+    side = ~top & ~bottom_row
+    water = np.where(top, 1.0, 0.0)
+    flow = _flow(grid, water, np.zeros(grid.n))
+    rim = top & ((p[:, 0] < 1e-9) | (p[:, 0] > 0.6 - 1e-9) | (p[:, 1] < 1e-9) | (p[:, 1] > 0.5 - 1e-9))
+    wall = side | (bottom_row & (grid.normals[:, 2] > -0.99))
+    # every point of the walls below the rim carries water; the flat top's inside keeps its own
+    assert (flow.through[side] > 0).all()
+    assert (flow.outflow[rim] > 0).all()
+    inner_top = top & ~rim
+    np.testing.assert_allclose(flow.kept[inner_top], 1.0)
+    # fully shielded walls hold nothing: all of it arrives at the foot of the walls (and stays on the top)
+    assert (flow.held[side] == 0).all()
+    foot = bottom_row & wall
+    np.testing.assert_allclose(flow.held[foot].sum() + flow.held[inner_top].sum(), water.sum())
+    # a wall column carries exactly what its rim point sent down
+    col = side & (np.abs(p[:, 0] - 0.3) < 1e-9) & (p[:, 1] < 1e-9)
+    np.testing.assert_allclose(flow.through[col], 1.0)
+
+
+def test_unshielded_walls_absorb_part_of_the_passing_water():
+    grid = GridModel.from_mesh(box_lattice([0, 0, 0], [0.6, 0.5, 0.4], CELL, "box"), CELL)
+    p = grid.points
+    top = np.abs(p[:, 2] - 0.4) < 1e-9
+    absorb = absorbed_fraction(grid, np.where(top, 1.0, 0.0).astype(np.float32), 0.3)
+    flow = _flow(grid, np.where(top, 1.0, 0.0), absorb)
+    col = (np.abs(p[:, 0] - 0.3) < 1e-9) & (p[:, 1] < 1e-9) & ~top
+    z = p[col, 2]
+    held = flow.held[col][np.argsort(-z)]
+    # down the column: 0.3, 0.7 * 0.3, 0.49 * 0.3, and the foot keeps the rest
+    np.testing.assert_allclose(held[:-1], 0.3 * 0.7 ** np.arange(len(held) - 1))
+    np.testing.assert_allclose(held[-1], 0.7 ** (len(held) - 1))
+
+
+def test_a_hole_interrupts_the_flow():
+    grid = GridModel.from_mesh(shed_roof(1.5, 1.0, 1.0, 0.6, CELL), CELL)
+    p = grid.points
+    zmax = p[:, 2].max()
+    top_row = p[:, 2] > zmax - 1e-6
+    water = np.where(top_row, 1.0, 0.0)
+    intact = _flow(grid, water, np.zeros(grid.n))
+    xs = np.unique(np.round(p[:, 0], 6))
+    mid = xs[len(xs) // 2]
+    # a hole across three columns halfway down
+    hole = (np.abs(p[:, 0] - mid) < 1e-6) & (np.abs(p[:, 1] - 0.5) < 0.11)
+    holed = _flow(grid, water, np.zeros(grid.n), destroyed=hole)
+    cols = np.abs(p[:, 1] - 0.5) < 0.11
+    below = cols & (p[:, 0] > mid + 1e-6)
+    above = cols & (p[:, 0] < mid - 1e-6) & ~top_row
+    assert (intact.through[below] > 0).all()
+    assert (holed.through[below] == 0).all()  # nothing gets past the hole
+    np.testing.assert_allclose(holed.through[above], intact.through[above])
+    assert (holed.through[hole] == 0).all() and (holed.held[hole] == 0).all()
+    # the water stopped above the hole stays there (those points now have no lower neighbour)
+    stopped = cols & (np.abs(p[:, 0] - (mid - xs[1] + xs[0])) < 1e-6)
+    np.testing.assert_allclose(holed.kept[stopped], 1.0)
+    # rain falling on a hole stays in the hole
+    wet_hole = _flow(grid, np.where(hole, 0.5, 0.0), np.zeros(grid.n), destroyed=hole)
+    np.testing.assert_allclose(wet_hole.held, np.where(hole, 0.5, 0.0))
+
+
+def _random_scene(seed):
+    rng = np.random.default_rng(seed)
+    mesh = merge([shed_roof(1.2, 0.8, 0.8, 0.5, CELL), box_lattice([0.1, 0.1, 0.0], [0.9, 0.6, 0.7], CELL, "box")])
+    grid = GridModel.from_mesh(mesh, CELL)
+    z = grid.points[:, 2].copy()
+    if seed % 2:  # rough: random heights, many directions of flow
+        z = z + rng.normal(0.0, 0.05, grid.n)
+    else:  # terraced: many neighbours at exactly the same height
+        z = np.round(z * 5) / 5
+    alive = rng.random(grid.n) > 0.1
+    water = rng.random(grid.n) * (rng.random(grid.n) < 0.7)
+    absorb = rng.random(grid.n) * (rng.random(grid.n) < 0.5)
+    return grid, z, alive, water, absorb
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_level_propagation_equals_the_reference_loop(seed):
+    grid, z, alive, water, absorb = _random_scene(seed)
+    eps = height_eps(grid)
+    lv = build_levels(z, grid.indptr, grid.indices, alive, eps)
+    fast = cascade_flow(lv, water, absorb)
+    ref = cascade_reference(z, grid.indptr, grid.indices, alive, water, absorb, eps)
+    for k in ("through", "absorbed", "kept", "outflow"):
+        np.testing.assert_allclose(getattr(fast, k), getattr(ref, k), rtol=1e-12, atol=1e-12, err_msg=k)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_water_is_conserved_up_to_absorption(seed):
+    grid, z, alive, water, absorb = _random_scene(seed)
+    lv = build_levels(z, grid.indptr, grid.indices, alive, height_eps(grid))
+    flow = cascade_flow(lv, water, absorb)
+    a = alive
+    # per point: what came in (own + inflow) leaves, is absorbed or is kept
+    np.testing.assert_allclose((flow.outflow + flow.absorbed + flow.kept)[a], flow.through[a], rtol=1e-12)
+    # all inflow is someone's outflow
+    inflow = flow.through[a] - water[a]
+    np.testing.assert_allclose(inflow.sum(), flow.outflow.sum(), rtol=1e-10)
+    # in total: what lands = absorbed + what stays at the bottoms (+ what fell into holes)
+    np.testing.assert_allclose(flow.absorbed.sum() + flow.kept.sum(), water.sum(), rtol=1e-12)
+    assert (flow.held >= 0).all()
+    bottoms = a & ~lv.has_out
+    np.testing.assert_allclose(flow.kept[bottoms].sum() + flow.kept[~a].sum() + flow.absorbed.sum(), water.sum())
+    assert (flow.kept[a & lv.has_out] == 0).all()
+
+
+def test_absorption_per_metre_does_not_depend_on_the_cell_size():
+    out = []
+    for cell in (0.1, 0.05):
+        grid = GridModel.from_mesh(quad_lattice([0, 0, 1.0], [cell, 0, -cell], [0, cell, 0], round(1 / cell),
+                                                2, "slope"), cell)
+        p = grid.points
+        top = p[:, 2] > 1.0 - 1e-9
+        foot = p[:, 2] < 1e-9
+        flow = _flow(grid, np.where(top, 1.0, 0.0), absorbed_fraction(grid, np.zeros(grid.n, np.float32), 0.4))
+        out.append(flow.held[foot].sum() / top.sum())
+    np.testing.assert_allclose(out[0], out[1], rtol=1e-9)
+    np.testing.assert_allclose(out[0], 0.6 ** 10, rtol=1e-9)
+
+
+def test_cascade_step_moves_the_rain_layer_and_caches_its_levels():
+    grid = GridModel.from_mesh(merge([shed_roof(1.2, 0.8, 0.8, 0.5, CELL),
+                                      box_lattice([0.1, 0.1, 0.0], [0.9, 0.6, 0.7], CELL, "box")]), CELL)
+    sim = Simulator(grid, [make_node("cascade", absorption=0.5)], 0)
+    rng = np.random.default_rng(0)
+    s = State.initial(grid.n)
+    s.rain[:] = rng.random(grid.n).astype(np.float32)
+    s.shield[:] = (rng.random(grid.n) > 0.3).astype(np.float32)
+    s.composite[rng.random(grid.n) < 0.05] = 1.0
+    out = sim.step(s, 1)
+    flow = _flow(grid, s.rain.astype(np.float64), absorbed_fraction(grid, s.shield, 0.5), s.composite >= 1)
+    np.testing.assert_array_equal(out.rain, flow.held.astype(np.float32))
+    np.testing.assert_allclose(out.rain.sum(dtype=np.float64), s.rain.sum(dtype=np.float64), rtol=1e-6)
+    cache = sim.caches[0]
+    lv = cache["levels"]
+    sim.step(out, 2)
+    assert cache["levels"] is lv  # same holes: same levels
+    out.composite[np.argmax(grid.points[:, 2])] = 1.0
+    sim.step(out, 3)
+    assert cache["levels"] is not lv and not cache["levels"].alive[np.argmax(grid.points[:, 2])]
+    fresh = {}
+    assert levels_for(fresh, grid, out.composite >= 1).n_levels == cache["levels"].n_levels
