@@ -44,7 +44,14 @@ def _cell_for(pkg, target: int) -> float:
     node = pipeline.stage("grid")[-1]
     probe = 0.1
     est = grid.estimate_points(mesh.subset(mesh.select(node.params.input)), probe)
-    return probe * math.sqrt(est / target)
+    cell = probe * math.sqrt(est / target)
+    # one correction from a real grid at a 4x coarser cell (points ~ 1 / cell^2 on the walls)
+    schema = importlib.import_module(f"{pkg}.core.schema").get_node_type("subdivide_grid").schema
+    coarse = 2.0 * cell
+    table = {k: v for k, v in schema.to_table(node.params).items() if k != "type"}
+    params = schema.make(**{**table, "cell_size": coarse, "max_points": 10 * target})
+    got = grid.subdivide_grid(mesh, params).n
+    return coarse * math.sqrt(got / target)
 
 
 def _one(pkg, target: int, workdir: str) -> dict:

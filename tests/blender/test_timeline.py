@@ -267,3 +267,51 @@ def test_frame_zero_is_the_initial_state(blender, tmp_path, frame):
     ref = core_state(blender, frame)
     for k in LAYERS:
         np.testing.assert_array_equal(layers(blender, name)[k], getattr(ref, k), err_msg=k)
+
+
+def test_tools_run_one_step_on_the_grid_and_the_timeline_recomputes(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    schema_of = blender.mod("core.schema").get_node_type
+    scene = bpy.context.scene
+    scene.frame_set(0)
+    before = layers(blender, name)
+    assert bpy.ops.procage.ruin_shield(p=1.0, damage=0.5) == {"FINISHED"}
+    after = layers(blender, name)
+    assert after["shield"].mean() < before["shield"].mean() and (after["shield"] <= before["shield"]).all()
+    for k in set(LAYERS) - set(schema_of("ruin_shield").schema.writes):
+        np.testing.assert_array_equal(after[k], before[k], err_msg=k)
+    assert bpy.ops.procage.rain_cast() == {"FINISHED"}
+    wet = layers(blender, name)
+    assert wet["rain"].max() > after["rain"].max()
+    np.testing.assert_array_equal(wet["shield"], after["shield"])
+    assert bpy.ops.procage.transfer_support(input="*", layer="support", value=0.75, mode="set") == {"FINISHED"}
+    assert layers(blender, name)["support"].max() == np.float32(0.75)
+    # the next frame change shows the pipeline's own frame again, not the hand-made state
+    scene.frame_set(1)
+    ref = core_state(blender, 1)
+    for k in LAYERS:
+        np.testing.assert_array_equal(layers(blender, name)[k], getattr(ref, k), err_msg=k)
+
+
+def test_subdivide_grid_operator_sets_the_node_and_rebuilds_the_grid(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    obj = bpy.data.objects[name]
+    runtime = blender.mod("procage_addon.runtime")
+    props = blender.mod("procage_addon.props")
+    n_fine = len(runtime.grid_object(obj).data.vertices)
+    bpy.context.view_layer.objects.active = obj
+    cell = props.node_params(next(i for i in obj.procage.nodes if i.type == "subdivide_grid")).cell_size
+    assert bpy.ops.procage.subdivide_grid(cell_size=cell * 2) == {"FINISHED"}
+    grids = [o for o in bpy.data.objects if o.procage.role == "GRID"]
+    assert len(grids) == 1 and grids[0].parent == obj and grids[0].hide_render
+    n_coarse = len(grids[0].data.vertices)
+    assert n_coarse < n_fine
+    node = next(i for i in obj.procage.nodes if i.type == "subdivide_grid")
+    assert abs(props.node_params(node).cell_size - cell * 2) < 1e-6
+    assert runtime.peek(name).run.grid.n == n_coarse
