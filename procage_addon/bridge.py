@@ -173,6 +173,7 @@ def write_mesh(me: bpy.types.Mesh, mesh: Mesh) -> None:
     me.polygons.foreach_set("loop_start", np.ascontiguousarray(mesh.face_offsets[:-1], dtype=np.int32))
     me.loops.foreach_set("vertex_index", np.ascontiguousarray(mesh.face_points, dtype=np.int32))
     me.update(calc_edges=True)
+    _fix_edge_selection(me)
 
     write_attribute(me, SYMBOL_ATTR, mesh.symbol, "INT", "FACE")
     write_attribute(me, FACADE_ATTR, mesh.facade, "INT", "FACE")
@@ -180,6 +181,14 @@ def write_mesh(me: bpy.types.Mesh, mesh: Mesh) -> None:
     for k, v in attrs.items():
         write_attribute(me, k, v, _blender_type(v.dtype), "FACE")
     me[FACE_ATTRS_PROP] = {k: v.dtype.str for k, v in attrs.items()}
+
+
+def _fix_edge_selection(me: bpy.types.Mesh) -> None:
+    """Edge calculation after ``vertices/loops/polygons.add`` leaves ``.select_edge`` typed INT32_2D (bpy 5.0.1):
+    writing edge selection into it then crashes Blender, so drop it (it is recreated as BOOLEAN on demand)."""
+    attr = me.attributes.get(".select_edge")
+    if attr is not None and attr.data_type != "BOOLEAN":
+        me.attributes.remove(attr)
 
 
 def symbols_of(me: bpy.types.Mesh) -> list[str]:

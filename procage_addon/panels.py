@@ -1,0 +1,356 @@
+"""The 3D Viewport sidebar tab "ProcAge": Building, Grid, Semantics, Simulation, Cache, Aging, Display.
+
+Each stage panel draws the object's pipeline stack entries of its stages like a modifier stack: one box
+per node with a header (collapse arrow, enable toggle, name, move up/down, remove) and its parameters
+through :func:`schema_props.draw_params`, then an "Add Node" menu grouped by stage.
+
+Hooks for other modules
+-----------------------
+After its own content every panel calls the hook ``draw_<panel>(layout, context, obj)`` where panel is
+one of ``building, grid, semantics, simulation, cache, aging, display`` and ``obj`` is the building
+object (the active object, or the building a grid object belongs to). A hook is found either in
+:data:`HOOKS` (``panels.set_hook("cache", fn)``) or as a module-level function of that name in any
+submodule listed in ``procage_addon.MODULES`` (e.g. ``bake.draw_cache``). The Cache panel shows only
+its hook; without one it says so.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import traceback
+from collections.abc import Callable
+from typing import Any
+
+import bpy
+import numpy as np
+
+from ..core.errors import ProcAgeError
+from ..core.schema import get_node_type, node_types
+from . import ageable, bridge, props, schema_props
+
+HOOKS: dict[str, Callable[[Any, Any, Any], None]] = {}
+
+STAGE_ICON = {"mass": "MESH_CUBE", "component": "SNAP_FACE", "facade": "MOD_TRIANGULATE", "insert": "MOD_INSTANCE",
+              "grid": "MESH_GRID", "semantics": "GROUP_VERTEX", "simulation": "PHYSICS", "aging": "MOD_DECIM"}
+STATE_BYTES_PER_POINT = 16  # four float32 layers per cached frame
+GRID_BYTES_PER_POINT = 120  # position + normal (float64), symbol, facade, CSR adjacency (~6 neighbours)
+
+_estimates: dict[tuple, int | str] = {}
+
+
+def set_hook(panel: str, fn: Callable[[Any, Any, Any], None] | None) -> None:
+    """Register (or with None remove) the drawing hook of a panel ("simulation", "cache", …)."""
+    if fn is None:
+        HOOKS.pop(panel, None)
+    else:
+        HOOKS[panel] = fn
+
+
+def hook(panel: str) -> Callable[[Any, Any, Any], None] | None:
+    """The hook ``draw_<panel>`` (see the module docstring), or None."""
+    fn = HOOKS.get(panel)
+    if fn is not None:
+        return fn
+    pkg = importlib.import_module(__package__)
+    for name in getattr(pkg, "MODULES", ()):
+        mod = sys.modules.get(f"{__package__}.{name}")
+        fn = getattr(mod, f"draw_{panel}", None) if mod is not None else None
+        if callable(fn):
+            return fn
+    return None
+
+
+def _call_hook(panel: str, layout: Any, context: Any, obj: Any) -> bool:
+    fn = hook(panel)
+    if fn is None:
+        return False
+    try:
+        fn(layout, context, obj)
+    except Exception as exc:  # a failing hook must not hide the rest of the panel
+        traceback.print_exc()
+        layout.label(text=f"{panel}: {type(exc).__name__}: {exc}"[:120], icon="ERROR")
+    return True
+
+
+def building_of(obj: bpy.types.Object | None) -> bpy.types.Object | None:
+    """The building an object stands for: itself, or the building of a grid object."""
+    if obj is None or getattr(obj, "procage", None) is None:
+        return None
+    st = obj.procage
+    if st.role == "GRID":
+        return bpy.data.objects.get(st.building)
+    return obj if st.role == "BUILDING" else None
+
+
+# ---------------------------------------------------------------------------------------- the stack
+def draw_node(layout: Any, obj: bpy.types.Object, index: int, node: Any) -> None:
+    """One pipeline entry as a collapsible box."""
+    box = layout.box()
+    row = box.row(align=True)
+    row.prop(node, "expanded", text="", icon="TRIA_DOWN" if node.expanded else "TRIA_RIGHT", emboss=False)
+    try:
+        schema = get_node_type(node.type).schema
+    except KeyError:
+        schema = None
+    stage = schema.stage if schema is not None else ""
+    row.prop(node, "enabled", text="")
+    row.label(text=node.name or node.type, icon=STAGE_ICON.get(stage, "QUESTION"))
+    sub = row.row(align=True)
+    for direction, icon in (("UP", "TRIA_UP"), ("DOWN", "TRIA_DOWN")):
+        op = sub.operator("procage.node_move", text="", icon=icon)
+        op.index, op.direction, op.object_name = index, direction, obj.name
+    op = sub.operator("procage.node_remove", text="", icon="X")
+    op.index, op.object_name = index, obj.name
+    if schema is None:
+        box.label(text=f"unknown node type {node.type!r}", icon="ERROR")
+    elif node.expanded:
+        body = box.column()
+        body.active = node.enabled
+        if schema.description:
+            body.label(text=schema.description.split("\n")[0][:90])
+        schema_props.draw_params(body, schema, props.node_params(node))
+
+
+def draw_stack(layout: Any, obj: bpy.types.Object, stages: tuple[str, ...], menu: str) -> None:
+    """The entries of ``stages`` in stack order, then the Add Node menu ``menu``."""
+    col = layout.column()
+    for i, node in enumerate(obj.procage.nodes):
+        if props.stage_of(node.type) in stages or (props.stage_of(node.type) is None and stages[0] == "mass"):
+            draw_node(col, obj, i, node)
+    col.menu(menu, icon="ADD")
+
+
+def _menu_class(key: str, stages: tuple[str, ...]) -> type:
+    def draw(self, context):
+        target = building_of(context.active_object) or context.active_object
+        layout = self.layout
+        for stage in stages:
+            types = node_types(stage)
+            if not types:
+                continue
+            if len(stages) > 1:
+                layout.label(text=stage.capitalize(), icon=STAGE_ICON.get(stage, "DOT"))
+            for t in types:
+                op = layout.operator("procage.node_add", text=t.schema.label or t.schema.type)
+                op.node_type = t.schema.type
+                op.object_name = target.name if target is not None else ""
+            if len(stages) > 1:
+                layout.separator()
+
+    return type(f"PROCAGE_MT_add_node_{key}", (bpy.types.Menu,), {
+        "bl_idname": f"PROCAGE_MT_add_node_{key}", "bl_label": "Add Node", "draw": draw,
+        "__doc__": f"Add a node of stage {', '.join(stages)}"})
+
+
+MENUS = {key: _menu_class(key, stages) for key, stages in (
+    ("building", props.GRAMMAR_STAGES), ("grid", ("grid",)), ("semantics", ("semantics",)),
+    ("simulation", ("simulation",)), ("aging", ("aging",)))}
+
+
+# ---------------------------------------------------------------------------------------- panels
+class _Panel:
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "ProcAge"
+
+    @classmethod
+    def poll(cls, context):
+        return building_of(context.active_object) is not None
+
+
+class PROCAGE_PT_building(_Panel, bpy.types.Panel):
+    """The building: its grammar stack, seed and state, or Make Ageable for other meshes"""
+
+    bl_label = "Building"
+    bl_order = 0
+
+    @classmethod
+    def poll(cls, context):
+        return True
+
+    def draw(self, context):
+        layout = self.layout
+        obj = building_of(context.active_object)
+        if obj is None:
+            layout.menu("VIEW3D_MT_mesh_add", text="Add Building", icon="ADD")
+            active = context.active_object
+            if active is not None and active.type == "MESH":
+                box = layout.box()
+                box.label(text=f"Age {active.name}:", icon="MOD_BUILD")
+                ageable.draw_map(box, active)
+            _call_hook("building", layout, context, active)
+            return
+        st = obj.procage
+        head = layout.row(align=True)
+        head.label(text=obj.name, icon="HOME")
+        if st.preset:
+            head.label(text=st.preset)
+        row = layout.row(align=True)
+        row.prop(st, "seed")
+        if st.source == "GRAMMAR":
+            row.prop(st, "auto_update", text="", icon="FILE_REFRESH")
+            row.operator("procage.rebuild", text="", icon="PLAY")
+        if st.last_error:
+            err = layout.box()
+            err.alert = True
+            for line in st.last_error.splitlines()[:6]:
+                err.label(text=line.strip(), icon="ERROR")
+        if st.source == "MESH":
+            ageable.draw_map(layout.box(), obj)
+        else:
+            draw_stack(layout, obj, props.GRAMMAR_STAGES, MENUS["building"].bl_idname)
+        _call_hook("building", layout, context, obj)
+
+
+def grid_estimate(obj: bpy.types.Object, cell_size: float) -> int | str:
+    """Grid points the building would get at ``cell_size`` (cached per model and cell size), or why not."""
+    from . import ops_building
+
+    try:
+        model = ops_building.model_of(obj)
+    except ProcAgeError as exc:
+        return str(exc).splitlines()[0]
+    key = (obj.name, id(model), float(cell_size))
+    hit = _estimates.get(key)
+    if hit is None:
+        try:
+            from ..core.grid import estimate_points
+
+            hit = int(estimate_points(model.realize(), float(cell_size)))
+        except (ProcAgeError, ImportError, ValueError) as exc:
+            hit = str(exc).splitlines()[0]
+        if len(_estimates) > 64:
+            _estimates.clear()
+        _estimates[key] = hit
+    return hit
+
+
+def _cell_size(obj: bpy.types.Object) -> float | None:
+    for node in obj.procage.nodes:
+        if node.enabled and props.stage_of(node.type) == "grid":
+            group = props.node_params(node)
+            if hasattr(group, "cell_size"):
+                return float(group.cell_size)
+    return None
+
+
+class PROCAGE_PT_grid(_Panel, bpy.types.Panel):
+    """The grid surface: cell size and the point count and memory it would cost"""
+
+    bl_label = "Grid"
+    bl_order = 1
+
+    def draw(self, context):
+        layout = self.layout
+        obj = building_of(context.active_object)
+        draw_stack(layout, obj, ("grid",), MENUS["grid"].bl_idname)
+        cell = _cell_size(obj)
+        box = layout.box()
+        if cell is None:
+            box.label(text="Add a grid node to choose the cell size", icon="INFO")
+        else:
+            est = grid_estimate(obj, cell)
+            if isinstance(est, int):
+                box.label(text=f"≈ {est:,} points at {cell:g} m", icon="MESH_GRID")
+                box.label(text=f"grid ≈ {est * GRID_BYTES_PER_POINT / 2**20:.1f} MB, "
+                               f"{est * STATE_BYTES_PER_POINT / 2**20:.1f} MB per cached frame")
+            else:
+                box.label(text=est, icon="ERROR")
+        st = obj.procage
+        if st.grid:
+            box.label(text=f"grid object: {st.grid}", icon="OBJECT_DATA")
+        _call_hook("grid", layout, context, obj)
+
+
+class PROCAGE_PT_semantics(_Panel, bpy.types.Panel):
+    """Symbols of the model and the semantics nodes that seed the layers from them"""
+
+    bl_label = "Semantics"
+    bl_order = 2
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        obj = building_of(context.active_object)
+        me = obj.data
+        symbols = bridge.symbols_of(me)
+        sym = bridge.read_attribute(me, bridge.SYMBOL_ATTR, "FACE")
+        if sym is not None and len(sym):
+            counts = np.bincount(np.clip(sym, 0, len(symbols) - 1), minlength=len(symbols))
+            box = layout.box()
+            box.label(text="Symbols (faces)", icon="GROUP_VERTEX")
+            grid = box.grid_flow(columns=2, even_columns=True)
+            for name, c in zip(symbols, counts):
+                if c:
+                    grid.label(text=f"{name or '(none)'}: {int(c)}")
+        draw_stack(layout, obj, ("semantics",), MENUS["semantics"].bl_idname)
+        _call_hook("semantics", layout, context, obj)
+
+
+class PROCAGE_PT_simulation(_Panel, bpy.types.Panel):
+    """The simulation steps run every frame, in order"""
+
+    bl_label = "Simulation"
+    bl_order = 3
+
+    def draw(self, context):
+        layout = self.layout
+        obj = building_of(context.active_object)
+        draw_stack(layout, obj, ("simulation",), MENUS["simulation"].bl_idname)
+        _call_hook("simulation", layout, context, obj)
+
+
+class PROCAGE_PT_cache(_Panel, bpy.types.Panel):
+    """The frame cache: folder, status, bake and free"""
+
+    bl_label = "Cache"
+    bl_order = 4
+
+    def draw(self, context):
+        obj = building_of(context.active_object)
+        if not _call_hook("cache", self.layout, context, obj):
+            self.layout.label(text="Frame cache not available", icon="INFO")
+
+
+class PROCAGE_PT_aging(_Panel, bpy.types.Panel):
+    """The aging techniques that turn a frame's state into the aged mesh"""
+
+    bl_label = "Aging"
+    bl_order = 5
+
+    def draw(self, context):
+        layout = self.layout
+        obj = building_of(context.active_object)
+        draw_stack(layout, obj, ("aging",), MENUS["aging"].bl_idname)
+        _call_hook("aging", layout, context, obj)
+
+
+class PROCAGE_PT_display(_Panel, bpy.types.Panel):
+    """Which layer the grid shows as colour"""
+
+    bl_label = "Display"
+    bl_order = 6
+
+    def draw(self, context):
+        layout = self.layout
+        obj = building_of(context.active_object)
+        layout.prop(obj.procage, "display_layer", expand=True)
+        _call_hook("display", layout, context, obj)
+
+
+PANELS = (PROCAGE_PT_building, PROCAGE_PT_grid, PROCAGE_PT_semantics, PROCAGE_PT_simulation, PROCAGE_PT_cache,
+          PROCAGE_PT_aging, PROCAGE_PT_display)
+
+
+def register() -> None:
+    """Register the Add Node menus and the panels."""
+    for cls in (*MENUS.values(), *PANELS):
+        bpy.utils.register_class(cls)
+
+
+def unregister() -> None:
+    """Unregister the panels and menus."""
+    for cls in reversed((*MENUS.values(), *PANELS)):
+        bpy.utils.unregister_class(cls)
+    _estimates.clear()

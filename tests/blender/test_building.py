@@ -1,0 +1,536 @@
+"""Generated properties, the pipeline stack, Add Building, regeneration, undo, and the grammar tools on
+selected faces of a plain mesh."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+
+@pytest.fixture
+def m(blender):
+    """The installed modules a test needs."""
+
+    class M:
+        schema = blender.mod("core.schema")
+        errors = blender.mod("core.errors")
+        presets = blender.mod("core.presets")
+        grammar = blender.mod("core.grammar")
+        assets = blender.mod("core.grammar.assets")
+        bridge = blender.mod("procage_addon.bridge")
+        props = blender.mod("procage_addon.props")
+        schema_props = blender.mod("procage_addon.schema_props")
+        ops_building = blender.mod("procage_addon.ops_building")
+
+    return M
+
+
+# ---------------------------------------------------------------------------------------- schema → properties
+def _all_kinds(schema):
+    P = schema.Param
+    return schema.NodeSchema("test_all_kinds", "facade", "All Kinds", "one parameter of every kind", (
+        P("length", "float", 2.5, "a length", min=0.0, max=100.0, unit="m"),
+        P("angle", "float", 30.0, "an angle", min=-90.0, max=90.0, unit="deg"),
+        P("ratio", "float", 0.8, "a plain number"),
+        P("count", "int", 3, "a count", min=1, max=10),
+        P("flag", "bool", True, "a flag"),
+        P("label", "str", "wall", "a string"),
+        P("axis", "enum", "Y", "an axis", choices=("X", "Y", "Z")),
+        P("offset", "vec3", (0.1, 0.2, -0.3), "an offset", unit="m"),
+        P("turn", "vec3", (0.0, 45.0, 90.0), "a rotation", unit="deg"),
+        P("weights", "floats", (1.0, 2.5), "numbers"),
+        P("input", "strs", ("wall", "door wall"), "symbols"),
+        P("width", "size", "1r", "a size"),
+        P("sections", "sections", ({"size": 2, "symbol": "a"}, {"size": "1r", "symbol": ""}), "sections"),
+        P("layers", "table", {"plaster": [0.0, 0.3], "brick": [0.3, 1.0]}, "a table"),
+        P("steps", "tables", ({"a": 1}, {"b": "x"}), "tables"),
+    ))
+
+
+@pytest.fixture
+def kinds(m):
+    schema = _all_kinds(m.schema)
+    cls = type("PROCAGE_PG_test_all_kinds", (bpy.types.PropertyGroup,),
+               {"__annotations__": m.schema_props.annotations(schema)})
+    bpy.utils.register_class(cls)
+    bpy.types.Scene.procage_test = bpy.props.PointerProperty(type=cls)
+    try:
+        yield schema, bpy.context.scene.procage_test
+    finally:
+        del bpy.types.Scene.procage_test
+        bpy.utils.unregister_class(cls)
+
+
+def test_property_types_follow_the_schema(kinds):
+    schema, pg = kinds
+    rna = pg.bl_rna.properties
+    assert (rna["length"].type, rna["length"].subtype, rna["length"].hard_min, rna["length"].hard_max) == (
+        "FLOAT", "DISTANCE", 0.0, 100.0)
+    assert rna["angle"].subtype == "ANGLE"
+    assert rna["angle"].hard_max == pytest.approx(math.radians(90.0))
+    assert (rna["count"].type, rna["count"].hard_min, rna["count"].hard_max) == ("INT", 1, 10)
+    assert rna["flag"].type == "BOOLEAN" and rna["label"].type == "STRING"
+    assert rna["axis"].type == "ENUM" and [i.identifier for i in rna["axis"].enum_items] == ["X", "Y", "Z"]
+    assert (rna["offset"].array_length, rna["offset"].subtype) == (3, "XYZ_LENGTH")
+    assert rna["turn"].subtype == "EULER"
+    assert rna["weights"].type == "STRING" and rna["input"].type == "STRING"
+    assert rna["width"].type == "FLOAT" and rna["width_relative"].type == "BOOLEAN"
+    assert rna["sections"].type == "COLLECTION" and rna["sections"].fixed_type.identifier == "PROCAGE_PG_section"
+    assert rna["layers"].type == "STRING"
+    assert rna["length"].description == "a length"
+
+
+def test_defaults_round_trip_exactly(kinds, m):
+    schema, pg = kinds
+    m.schema_props.fill_defaults(schema, pg)
+    defaults = schema.make(**{p.name: p.default for p in schema.params})  # the coerced defaults
+    assert m.schema_props.to_params(schema, pg) == defaults
+
+
+def test_from_params_then_to_params_is_identity(kinds, m):
+    schema, pg = kinds
+    params = schema.make(length=7.25, angle=-12.5, ratio=0.1, count=10, flag=False, label="roof", axis="Z",
+                         offset=[1.5, -2.0, 0.001], turn=[10.0, 0.0, -33.3], weights=[0.25, 1e-05, 3.0],
+                         input=["tile"], width=0.8,
+                         sections=[{"size": "2r", "symbol": "x"}, {"size": 0.3, "symbol": "y"}],
+                         layers={"a": [1, 2]}, steps=[{"k": {"n": 1}}])
+    m.schema_props.from_params(schema, params, pg)
+    assert m.schema_props.to_params(schema, pg) == params
+    assert math.isclose(pg.angle, math.radians(-12.5), rel_tol=1e-6)  # Blender stores radians
+    assert (len(pg.sections), pg.sections[0].relative, pg.sections[1].value) == (2, True, pytest.approx(0.3))
+    table = m.schema_props.to_table(schema, pg)
+    assert table["width"] == 0.8 and table["sections"][0]["size"] == "2.0r"
+
+
+def test_bad_values_are_the_cores_errors_naming_key_and_value(kinds, m):
+    schema, pg = kinds
+    m.schema_props.fill_defaults(schema, pg)
+    pg.sections[0].value = 0.0
+    with pytest.raises(m.errors.ProblemList, match=r"sections") as err:
+        m.schema_props.to_params(schema, pg, "Cube", "nodes[3]")
+    assert "Cube: nodes[3].sections" in str(err.value) and "0.0" in str(err.value)
+    pg.sections[0].value = 1.0
+    pg.weights = "1, x"
+    pg.layers = "not a table"
+    with pytest.raises(m.errors.ProblemList) as err:
+        m.schema_props.to_params(schema, pg)
+    assert len(err.value.problems) == 2
+    assert {p.key for p in err.value.problems} == {"weights", "layers"}
+    with pytest.raises(m.errors.ProblemList, match="count"):
+        m.schema_props.from_params(schema, {"count": 99}, pg)
+
+
+def test_listeners_fire_on_changes_but_not_on_bulk_loads(kinds, m):
+    schema, pg = kinds
+    seen = []
+
+    def listener(struct, context):
+        seen.append(struct)
+
+    m.schema_props.add_listener(listener)
+    try:
+        m.schema_props.from_params(schema, schema.defaults(), pg)
+        assert seen == []
+        pg.length = 3.0
+        pg.sections[0].symbol = "b"
+        assert len(seen) == 2
+    finally:
+        m.schema_props.remove_listener(listener)
+
+
+def test_every_node_type_has_a_generated_group(m):
+    for t in m.schema.node_types():
+        cls = m.schema_props.group_class(t.schema)
+        assert cls.is_registered, t.schema.type
+        names = set(cls.bl_rna.properties.keys())
+        assert {p.name for p in t.schema.params} <= names, t.schema.type
+
+
+# ---------------------------------------------------------------------------------------- the stack
+def _all_preset_pipelines(m):
+    out = [(n, m.presets.load_building(m.presets.preset_path("buildings", n)))
+           for n in m.presets.list_presets("buildings")]
+    out += [(n, m.presets.load_scenario(m.presets.preset_path("scenarios", n)))
+            for n in m.presets.list_presets("scenarios")]
+    return out
+
+
+def test_every_shipped_preset_survives_the_stack_exactly(m):
+    pipelines = _all_preset_pipelines(m)
+    assert pipelines, "no presets shipped"
+    obj = bpy.data.objects.new("stack", bpy.data.meshes.new("stack"))
+    for name, pipeline in pipelines:
+        m.props.load_pipeline(obj, pipeline)
+        back = m.props.pipeline_from_object(obj)
+        assert len(obj.procage.nodes) == len(pipeline.nodes), name
+        for i, (a, b) in enumerate(zip(back.nodes, pipeline.nodes)):
+            assert (a.type, a.enabled) == (b.type, b.enabled), (name, i)
+            assert a.params == b.params, (name, i, a.type)
+        assert back.seed == pipeline.seed
+
+
+# ---------------------------------------------------------------------------------------- add building
+def _building_presets(m):
+    return m.presets.list_presets("buildings")
+
+
+def test_add_building_for_each_preset(m):
+    names = _building_presets(m)
+    assert "mudbrick_house" in names
+    for name in names:
+        bpy.ops.wm.read_homefile(use_empty=True)
+        assert bpy.ops.procage.add_building(preset=name) == {"FINISHED"}
+        obj = bpy.context.active_object
+        assert obj.name == name and obj.select_get() and obj.procage.role == "BUILDING"
+        pipeline = m.presets.load_building(m.presets.preset_path("buildings", name))
+        expect = m.grammar.build(pipeline).realize()
+        assert len(obj.data.polygons) == expect.n_faces > 0
+        assert len(obj.procage.nodes) == len(pipeline.nodes)
+        got = m.bridge.read_mesh(obj.data)
+        assert got.symbol_counts() == expect.symbol_counts()
+        assert obj.procage.last_error == ""
+
+
+def test_unknown_preset_is_refused(m):
+    with pytest.raises(TypeError):
+        bpy.ops.procage.add_building(preset="no_such_house")
+    with pytest.raises(RuntimeError, match="an existing TOML file"):
+        bpy.ops.procage.add_building(filepath="/nonexistent/house.toml")
+    assert len(bpy.data.objects) == 0
+
+
+def _first(obj, node_type):
+    for i, n in enumerate(obj.procage.nodes):
+        if n.type == node_type:
+            return i, n
+    raise AssertionError(node_type)
+
+
+def test_parameter_change_regenerates(m):
+    bpy.ops.procage.add_building(preset="mudbrick_house")
+    obj = bpy.context.active_object
+    me = obj.data
+    before = len(me.polygons)
+    i, node = _first(obj, "repeat")
+    group = m.props.node_params(node)
+    group.size = group.size / 2  # finer tiles: more faces
+    after = len(obj.data.polygons)
+    assert obj.data is me and after > before
+    assert after == m.grammar.build(m.props.pipeline_from_object(obj)).realize().n_faces
+    node.enabled = False  # toggling a node regenerates too
+    assert len(obj.data.polygons) < before
+    node.enabled = True
+    obj.procage.seed = obj.procage.seed  # the seed is a setting: regenerates, same result
+    assert len(obj.data.polygons) == after
+
+
+def test_bad_parameter_keeps_the_mesh_and_reports(m):
+    bpy.ops.procage.add_building(preset="mudbrick_house")
+    obj = bpy.context.active_object
+    before = m.bridge.read_mesh(obj.data)
+    i, node = _first(obj, "subdivide_facade")
+    m.props.node_params(node).sections[1].value = 0.0
+    err = obj.procage.last_error
+    assert f"nodes[{i}].sections" in err and "0.0" in err
+    after = m.bridge.read_mesh(obj.data)
+    assert after.n_faces == before.n_faces
+    np.testing.assert_array_equal(after.points, before.points)
+    with pytest.raises(RuntimeError, match=rf"nodes\[{i}\]\.sections"):
+        bpy.ops.procage.rebuild()
+    m.props.node_params(node).sections[1].value = 0.8
+    assert obj.procage.last_error == "" and len(obj.data.polygons) == before.n_faces
+
+
+def test_stack_editing_operators(m):
+    bpy.ops.procage.add_building(preset="mudbrick_house")
+    obj = bpy.context.active_object
+    n0, faces0 = len(obj.procage.nodes), len(obj.data.polygons)
+    i, _ = _first(obj, "insert")
+    bpy.ops.procage.node_remove(index=i)
+    assert len(obj.procage.nodes) == n0 - 1 and len(obj.data.polygons) != faces0
+    bpy.ops.procage.node_add(node_type="insert")
+    j = obj.procage.active_node
+    assert obj.procage.nodes[j].type == "insert" and j == len(obj.procage.nodes) - 1
+    # grammar nodes reorder among themselves; a grid node stays after them
+    bpy.ops.procage.node_add(node_type="subdivide_grid")
+    g, _ = _first(obj, "subdivide_grid")
+    assert g == len(obj.procage.nodes) - 1
+    assert bpy.ops.procage.node_move(index=g, direction="UP") == {"CANCELLED"}
+    assert bpy.ops.procage.node_move(index=g - 1, direction="DOWN") == {"CANCELLED"}
+    box, _ = _first(obj, "box")
+    assert bpy.ops.procage.node_move(index=box, direction="DOWN") == {"FINISHED"}
+    assert [n.type for n in obj.procage.nodes][box:box + 2] == ["roof_extrude", "box"]
+    with pytest.raises(RuntimeError, match="unknown node type"):
+        bpy.ops.procage.node_add(node_type="no_such_node")
+
+
+def test_section_edit_operator(m):
+    bpy.ops.procage.add_building(preset="mudbrick_house")
+    obj = bpy.context.active_object
+    i, node = _first(obj, "subdivide_facade")
+    path = m.props.node_params(node).path_from_id("sections")
+    faces = len(obj.data.polygons)
+    assert bpy.ops.procage.section_edit(id_type="Object", id_name=obj.name, data_path=path, action="ADD",
+                                        index=3) == {"FINISHED"}
+    assert len(m.props.node_params(node).sections) == 4 and len(obj.data.polygons) > faces
+    bpy.ops.procage.section_edit(id_type="Object", id_name=obj.name, data_path=path, action="REMOVE", index=3)
+    assert len(obj.data.polygons) == faces
+
+
+def test_undo_after_add_building_removes_it_and_redo_restores(m):
+    bpy.ops.ed.undo_push(message="empty")
+    bpy.ops.procage.add_building("EXEC_DEFAULT", True, preset="mudbrick_house")  # undo=True as in the UI
+    faces = len(bpy.data.objects["mudbrick_house"].data.polygons)
+    bpy.ops.ed.undo()
+    assert "mudbrick_house" not in bpy.data.objects
+    bpy.ops.ed.redo()
+    obj = bpy.data.objects["mudbrick_house"]
+    assert len(obj.data.polygons) == faces and len(obj.procage.nodes) > 0
+    # a parameter change and its undo keep the mesh matching the parameters
+    _, node = _first(obj, "repeat")
+    m.props.node_params(node).size = m.props.node_params(node).size / 2
+    bpy.ops.ed.undo_push(message="finer tiles")
+    assert len(obj.data.polygons) > faces
+    bpy.ops.ed.undo()
+    obj = bpy.data.objects["mudbrick_house"]
+    assert len(obj.data.polygons) == faces
+
+
+# ---------------------------------------------------------------------------------------- grammar tools
+def _cube(m, selected):
+    bpy.ops.mesh.primitive_cube_add(size=2.0)
+    obj = bpy.context.active_object
+    mask = np.zeros(6, bool)
+    mask[list(selected)] = True
+    m.bridge.set_face_selection(obj.data, mask)
+    return obj
+
+
+def _face_index(m, obj, normal):
+    n = m.bridge.read_mesh(obj.data).normals()
+    return int(np.argmax(n @ np.asarray(normal, float)))
+
+
+def test_subdivide_facade_on_selected_faces(m):
+    obj = _cube(m, [])
+    top = _face_index(m, obj, (0, 0, 1))
+    m.bridge.set_face_selection(obj.data, np.arange(6) == top)
+    sections = m.schema_props.section_args(["1r", {"size": "1r", "symbol": "mid"}, "1r"])
+    assert bpy.ops.procage.subdivide_facade(axis="X", sections=sections) == {"FINISHED"}
+    mesh = m.bridge.read_mesh(obj.data)
+    assert mesh.n_faces == 8
+    sel = m.bridge.face_selection(obj.data)
+    assert sel.sum() == 3
+    np.testing.assert_allclose(mesh.areas()[sel], 4.0 / 3.0, rtol=1e-6)
+    names = mesh.face_symbols()
+    assert sorted(names[sel]) == ["", "", "mid"]  # '' keeps the face's own (empty) symbol
+    assert "\x00selected" not in mesh.symbols
+    np.testing.assert_allclose(mesh.areas().sum(), 24.0, rtol=1e-6)
+
+
+def test_subdivide_scope_splits_the_solid(m):
+    obj = _cube(m, range(6))
+    sections = m.schema_props.section_args([0.5, "1r"])
+    bpy.ops.procage.subdivide_scope(axis="Z", sections=sections)
+    mesh = m.bridge.read_mesh(obj.data)
+    assert mesh.n_faces == 10  # four sides in two, top and bottom whole
+    z = mesh.centroids()[:, 2]
+    side = np.abs(mesh.normals()[:, 2]) < 0.5
+    np.testing.assert_allclose(np.sort(mesh.areas()[side]), [1.0] * 4 + [3.0] * 4, rtol=1e-6)
+    assert (z[side] < 1.0).all()
+
+
+@pytest.mark.parametrize("size,count,chunks", [(0.5, 0, 4), (0.8, 0, 3), (1.0, 3, 3)])
+def test_repeat_on_one_face(m, size, count, chunks):
+    obj = _cube(m, [])
+    front = _face_index(m, obj, (0, -1, 0))
+    m.bridge.set_face_selection(obj.data, np.arange(6) == front)
+    bpy.ops.procage.repeat(axis="X", size=size, count=count, symbol="brick")
+    mesh = m.bridge.read_mesh(obj.data)
+    assert mesh.n_faces == 5 + chunks
+    sel = m.bridge.face_selection(obj.data)
+    assert sel.sum() == chunks and set(mesh.face_symbols()[sel]) == {"brick"}
+    if count == 0 and size == 0.8:  # the last chunk takes the remainder
+        np.testing.assert_allclose(np.sort(mesh.areas()[sel]), [0.8, 1.6, 1.6], rtol=1e-6)
+
+
+def test_insert_places_the_asset_and_consumes_the_slot(m):
+    obj = _cube(m, [])
+    front = _face_index(m, obj, (0, -1, 0))
+    m.bridge.set_face_selection(obj.data, np.arange(6) == front)
+    n_window = m.assets.load_asset("window").n_faces
+    bpy.ops.procage.insert(asset="window", depth=0.1, occlusion="off", symbol="window")
+    mesh = m.bridge.read_mesh(obj.data)
+    sel = m.bridge.face_selection(obj.data)
+    assert mesh.n_faces == 5 + n_window and sel.sum() == n_window
+    assert set(mesh.face_symbols()[sel]) == {"window"}
+
+
+def test_grammar_tool_in_edit_mode(m):
+    obj = _cube(m, [])
+    top = _face_index(m, obj, (0, 0, 1))
+    m.bridge.set_face_selection(obj.data, np.arange(6) == top)
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.procage.subdivide_facade(axis="Y", sections=m.schema_props.section_args(["1r", "1r"]))
+    assert obj.mode == "EDIT"
+    bpy.ops.object.mode_set(mode="OBJECT")
+    assert len(obj.data.polygons) == 7
+    assert m.bridge.face_selection(obj.data).sum() == 2
+
+
+def test_bad_input_cancels_and_keeps_the_mesh(m):
+    obj = _cube(m, [0, 1])
+    before = m.bridge.read_mesh(obj.data)
+    with pytest.raises(RuntimeError, match=r"sections.*0\.0"):
+        bpy.ops.procage.subdivide_facade(axis="X", sections=m.schema_props.section_args(["1r"])[:0] + [
+            {"name": "", "value": 0.0, "relative": False, "symbol": ""}])
+    with pytest.raises(RuntimeError, match="repeat.axis"):
+        bpy.ops.procage.repeat(axis="Z", space="facade", size=0.5)
+    m.bridge.set_face_selection(obj.data, np.zeros(6, bool))
+    with pytest.raises(RuntimeError, match="no face selected"):
+        bpy.ops.procage.repeat(axis="X", size=0.5, count=0)
+    after = m.bridge.read_mesh(obj.data)
+    assert after.n_faces == before.n_faces and obj.name in bpy.data.objects
+    np.testing.assert_array_equal(after.points, before.points)
+    np.testing.assert_array_equal(after.face_points, before.face_points)
+
+
+def test_tool_keeps_symbols_of_unselected_faces_and_materials(m):
+    obj = _cube(m, [])
+    for name in ("a", "b"):
+        obj.data.materials.append(bpy.data.materials.new(name))
+    obj.data.polygons.foreach_set("material_index", np.array([0, 1, 0, 1, 0, 1], np.int32))
+    top = _face_index(m, obj, (0, 0, 1))
+    m.bridge.set_face_selection(obj.data, np.arange(6) == top)
+    mat_top = obj.data.polygons[top].material_index
+    bpy.ops.procage.subdivide_facade(axis="X", sections=m.schema_props.section_args(["1r", "1r"]))
+    mats = np.zeros(7, np.int32)
+    obj.data.polygons.foreach_get("material_index", mats)
+    sel = m.bridge.face_selection(obj.data)
+    assert (mats[sel] == mat_top).all()
+    assert sorted(mats[~sel].tolist()) == sorted(np.delete(np.array([0, 1, 0, 1, 0, 1]), top).tolist())
+
+
+# ---------------------------------------------------------------------------------------- panels
+class _OpProps:
+    def __init__(self, rna):
+        object.__setattr__(self, "_rna", rna)
+
+    def __setattr__(self, name, value):
+        assert name in self._rna.properties.keys(), f"{self._rna.identifier} has no property {name!r}"
+
+
+class _Layout:
+    """Records a panel's drawing and checks every property, operator and menu it names exists."""
+
+    SETTABLE = {"active", "alert", "enabled", "use_property_split", "use_property_decorate", "scale_y",
+                "operator_context"}
+
+    def __init__(self, log):
+        object.__setattr__(self, "log", log)
+
+    def __setattr__(self, name, value):
+        assert name in self.SETTABLE, name
+
+    def _child(self, *args, **kwargs):
+        return _Layout(self.log)
+
+    row = column = box = split = grid_flow = column_flow = _child
+
+    def label(self, text="", **kwargs):
+        self.log.append(("label", text))
+
+    def separator(self, **kwargs):
+        pass
+
+    def prop(self, data, name, **kwargs):
+        assert name in data.bl_rna.properties.keys(), f"{data.bl_rna.identifier} has no property {name!r}"
+        self.log.append(("prop", name))
+
+    def prop_search(self, data, name, search_data, search_name, **kwargs):
+        self.prop(data, name)
+        assert search_name in search_data.bl_rna.properties.keys()
+
+    def operator(self, idname, **kwargs):
+        mod, name = idname.split(".")
+        assert name in dir(getattr(bpy.ops, mod)), idname
+        self.log.append(("operator", idname))
+        return _OpProps(getattr(getattr(bpy.ops, mod), name).get_rna_type())
+
+    def operator_menu_enum(self, idname, prop, **kwargs):
+        self.operator(idname)
+
+    def menu(self, menu_id, **kwargs):
+        assert hasattr(bpy.types, menu_id), menu_id
+        self.log.append(("menu", menu_id))
+
+    def template_list(self, list_id, _name, data, coll, active_data, active_prop, **kwargs):
+        assert hasattr(bpy.types, list_id)
+        assert coll in data.bl_rna.properties.keys() and active_prop in active_data.bl_rna.properties.keys()
+
+
+def _draw_all(m, blender, obj):
+    import types
+
+    panels = blender.mod("procage_addon.panels")
+    ctx = types.SimpleNamespace(active_object=obj, object=obj, mode="OBJECT", scene=bpy.context.scene)
+    log = []
+    names = ("building", "grid", "semantics", "simulation", "cache", "aging", "display")
+    saved = dict(panels.HOOKS)
+    for name in names:  # draw our panels only, recording which hooks they call
+        panels.HOOKS.setdefault(name, lambda layout, context, o, name=name: log.append(("hook", name)))
+    try:
+        for cls in (*panels.PANELS, *panels.MENUS.values()):
+            if getattr(cls, "poll", None) is None or cls.poll(ctx):
+                cls.draw(types.SimpleNamespace(layout=_Layout(log)), ctx)
+    finally:
+        panels.HOOKS.clear()
+        panels.HOOKS.update(saved)
+    return log
+
+
+def test_panels_draw_every_part_of_the_stack(m, blender):
+    bpy.ops.procage.add_building(preset="mudbrick_house")
+    obj = bpy.context.active_object
+    bpy.ops.procage.node_add(node_type="subdivide_grid")
+    log = _draw_all(m, blender, obj)
+    drawn = [x[1] for x in log if x[0] == "prop"]
+    assert drawn.count("expanded") == len(obj.procage.nodes)  # one box header per node
+    assert drawn.count("sections") == 0 and "symbol" in drawn  # sections drawn as rows, not as one field
+    assert ("operator", "procage.node_add") in log and ("operator", "procage.section_edit") in log
+    labels = " ".join(x[1] for x in log if x[0] == "label")
+    assert "points at 0.1 m" in labels and "MB per cached frame" in labels  # the grid estimate
+    # a plain mesh offers Make Ageable; nothing at all still draws the Building panel
+    bpy.ops.mesh.primitive_cube_add(size=2.0)
+    log = _draw_all(m, blender, bpy.context.active_object)
+    assert ("operator", "procage.make_ageable") in log
+    _draw_all(m, blender, None)
+
+
+def test_panel_hooks(m, blender):
+    panels = blender.mod("procage_addon.panels")
+    bpy.ops.procage.add_building(preset="mudbrick_house")
+    calls = []
+    panels.set_hook("cache", lambda layout, context, obj: calls.append(obj.name))
+    try:
+        log = _draw_all(m, blender, bpy.context.active_object)
+    finally:
+        panels.set_hook("cache", None)
+    assert calls == ["mudbrick_house"]
+    assert [x[1] for x in log if x[0] == "hook"] == ["building", "grid", "semantics", "simulation", "aging",
+                                                      "display"]
+    # without a registered hook, a module-level draw_<panel> of a submodule is found
+    for name in ("simulation", "cache"):
+        fn = panels.hook(name)
+        if fn is not None:
+            assert fn.__name__ == f"draw_{name}" and fn.__module__.startswith(blender.package)
+    panels.set_hook("display", lambda layout, context, obj: 1 / 0)  # a failing hook shows an error label
+    try:
+        log = _draw_all(m, blender, bpy.context.active_object)
+    finally:
+        panels.set_hook("display", None)
+    assert any(x[0] == "label" and "ZeroDivisionError" in x[1] for x in log)
