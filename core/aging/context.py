@@ -1,0 +1,233 @@
+"""The working state shared by the aging nodes of one frame, and small CSR helpers they use.
+
+The working mesh starts as a copy of the procedural model's mesh (slot faces included) and only grows:
+faces are never reordered or deleted while nodes run (a removed face is marked dead in ``alive``), so
+instance slot indices stay valid; new faces (peeling's side walls) are appended at the end.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..grammar.model import ProceduralModel
+from ..grid import GridModel
+from ..mesh import Mesh, merge
+from .transfer import PointHash, grid_hash
+
+WELD_TOL = 1e-5
+"""Points of aged faces closer than about this (metres) are one point (shared by neighbouring faces)."""
+
+UNIT_CORNERS = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+"""Corners of an instance's slot in asset coordinates, in the order of ``AgingContext.corner_disp``."""
+
+
+@dataclass
+class AgingContext:
+    """Everything an aging node reads and changes.
+
+    model : the procedural model being aged (not modified)
+    grid, composite : the grid and its (N,) float32 composite layer for this frame
+    lookup : PointHash over the grid points (built on first use, once per frame)
+    mesh : the working Mesh (model faces first, same indices; appended faces after)
+    alive : (F_w,) bool faces still present
+    kept : (I,) bool instances still placed
+    corner_disp : (I, 4, 3) float64 displacement of each instance's slot corners (UNIT_CORNERS order);
+        the instance is deformed bilinearly by it when realized (tiles lean into holes)
+    collapsed : pieces of surface that fell this frame; each a Mesh with ``attrs["record"]`` (int64 stable
+        id: the model face index, or ``F + i`` for instance ``i``), read by debris
+    debris_requests : (params, number of collapsed pieces recorded before the node) of each debris node
+    """
+
+    model: ProceduralModel
+    grid: GridModel
+    composite: np.ndarray
+    lookup: PointHash | None
+    mesh: Mesh
+    alive: np.ndarray
+    kept: np.ndarray
+    corner_disp: np.ndarray
+    seed: int = 0
+    frame: int = 0
+    collapsed: list[Mesh] = field(default_factory=list)
+    debris_requests: list[tuple] = field(default_factory=list)
+    stats: dict = field(default_factory=dict)
+
+    @classmethod
+    def start(cls, model: ProceduralModel, grid: GridModel, composite: np.ndarray,
+              lookup: PointHash | None = None, seed: int = 0, frame: int = 0) -> AgingContext:
+        """A fresh context: the working mesh is a copy of the model mesh with ``slot`` and ``layer`` attrs."""
+        mesh = model.mesh.copy()
+        nf = mesh.n_faces
+        mesh.attrs["slot"] = (mesh.attrs["slot"].astype(np.int8) if "slot" in mesh.attrs
+                              else np.zeros(nf, np.int8))
+        mesh.attrs["layer"] = np.full(nf, -1, np.int64)
+        ni = model.inserts.n
+        return cls(model, grid, composite, lookup, mesh, np.ones(nf, bool), np.ones(ni, bool),
+                   np.zeros((ni, 4, 3)), seed, frame)
+
+    @property
+    def n_model_faces(self) -> int:
+        """Number of faces of the model mesh F (stable ids below F are model faces)."""
+        return self.model.mesh.n_faces
+
+    def composite_at(self, points: np.ndarray) -> np.ndarray:
+        """(M,) float64 composite in [0, 1] at ``points`` (M, 3) by nearest grid point."""
+        if self.lookup is None:
+            self.lookup = grid_hash(self.grid)
+        idx = self.lookup.nearest(points)[0]
+        return np.clip(self.composite[idx].astype(np.float64), 0.0, 1.0)
+
+    def slot_faces(self, instances: np.ndarray) -> np.ndarray:
+        """(K,) int64 slot face of each instance index in ``instances``, -1 where the slot is not a face."""
+        slot = self.model.inserts.slot[instances]
+        return np.where((slot >= 0) & (slot < self.n_model_faces), slot, -1)
+
+    def remove_faces(self, faces: np.ndarray) -> int:
+        """Mark ``faces`` (int indices) dead, record them as collapsed and drop the instances placed on
+        them; returns the number of instances dropped."""
+        faces = np.unique(np.asarray(faces, np.int64))
+        faces = faces[self.alive[faces]]
+        if len(faces) == 0:
+            return 0
+        self.alive[faces] = False
+        piece = self.mesh.subset(np.isin(np.arange(self.mesh.n_faces), faces))
+        piece.attrs = {"record": faces.copy()}
+        self.collapsed.append(piece)
+        ins = self.model.inserts
+        if ins.n == 0:
+            return 0
+        on = self.kept & np.isin(ins.slot, faces)
+        self.kept[on] = False
+        return int(on.sum())
+
+    def drop_instances(self, instances: np.ndarray) -> int:
+        """Stop placing ``instances`` (int indices); the fallen ones are recorded as collapsed surface
+        (their slot polygon, or their unit square when the slot is unknown). Returns how many were dropped."""
+        inst = np.unique(np.asarray(instances, np.int64))
+        inst = inst[self.kept[inst]]
+        if len(inst) == 0:
+            return 0
+        self.kept[inst] = False
+        slots = self.slot_faces(inst)
+        pieces = []
+        has = slots >= 0
+        if has.any():
+            mask = np.zeros(self.mesh.n_faces, bool)
+            mask[slots[has]] = True
+            # one polygon per instance even when several share a slot
+            uniq, inv = np.unique(slots[has], return_inverse=True)
+            sub = self.mesh.subset(mask)  # faces in increasing index order == uniq order
+            pieces.append(_repeat_faces(sub, inv.reshape(-1), self.n_model_faces + inst[has]))
+        if (~has).any():
+            tr = self.model.inserts.transform[inst[~has]]
+            corners = np.c_[UNIT_CORNERS, np.zeros(4), np.ones(4)]  # (4, 4)
+            world = np.einsum("ikl,pl->ipk", tr, corners)[..., :3].reshape(-1, 3)
+            k = len(tr)
+            offsets = np.arange(k + 1, dtype=np.int64) * 4
+            sq = Mesh(world, offsets, np.arange(4 * k, dtype=np.int64), np.zeros(k, np.int32), [""],
+                      np.full(k, -1, np.int64), {"record": self.n_model_faces + inst[~has]})
+            pieces.append(sq)
+        self.collapsed.extend(pieces)
+        return len(inst)
+
+    def append_faces(self, points: np.ndarray, sizes: np.ndarray, face_points: np.ndarray, parent: np.ndarray,
+                     layer: np.ndarray) -> None:
+        """Append faces to the working mesh.
+
+        points : (P', 3) float64 new points (appended to the mesh's points first)
+        sizes : (F',) int64 corner counts
+        face_points : (sum sizes,) int64 point indices into the mesh's points (after ``points`` are appended)
+        parent : (F',) int64 existing face each new face copies symbol, facade and attrs from
+        layer : (F',) int64 the new faces' ``layer`` attr
+        """
+        m = self.mesh
+        if len(sizes) == 0:
+            return
+        m.points = np.concatenate([m.points, points])
+        m.face_points = np.concatenate([m.face_points, np.asarray(face_points, np.int64)])
+        m.face_offsets = np.concatenate([m.face_offsets, m.face_offsets[-1] + np.cumsum(sizes)])
+        m.symbol = np.concatenate([m.symbol, m.symbol[parent]])
+        m.facade = np.concatenate([m.facade, m.facade[parent]])
+        for k, v in list(m.attrs.items()):
+            new = v[parent].copy()
+            if k == "slot":
+                new[:] = 0
+            elif k == "layer":
+                new = np.asarray(layer, v.dtype)
+            m.attrs[k] = np.concatenate([v, new])
+        self.alive = np.concatenate([self.alive, np.ones(len(sizes), bool)])
+
+    def collapsed_mesh(self, upto: int | None = None) -> Mesh:
+        """The collapsed pieces recorded so far (the first ``upto``), merged; ``attrs["record"]`` per face."""
+        pieces = self.collapsed if upto is None else self.collapsed[:upto]
+        if not pieces:
+            out = Mesh.empty()
+            out.attrs["record"] = np.zeros(0, np.int64)
+            return out
+        return merge(pieces)
+
+
+def face_corners(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Corners of the faces ``faces`` (S,) int64, face by face.
+
+    Returns ``(corner (C,) int64 index into mesh.face_points, offsets (S + 1,) int64)``: the corners of
+    ``faces[j]`` are ``corner[offsets[j]:offsets[j + 1]]`` in winding order.
+    """
+    faces = np.asarray(faces, np.int64)
+    sizes = mesh.face_sizes()[faces]
+    offsets = np.zeros(len(faces) + 1, np.int64)
+    np.cumsum(sizes, out=offsets[1:])
+    local = np.arange(int(offsets[-1]), dtype=np.int64) - np.repeat(offsets[:-1], sizes)
+    return np.repeat(mesh.face_offsets[faces], sizes) + local, offsets
+
+
+def next_in_face(offsets: np.ndarray) -> np.ndarray:
+    """(C,) int64 position of the next corner of the same face, for a CSR ``offsets`` (S + 1,)."""
+    c = np.arange(int(offsets[-1]), dtype=np.int64) + 1
+    sizes = np.diff(offsets)
+    ends = offsets[1:][sizes > 0] - 1
+    c[ends] = offsets[:-1][sizes > 0]
+    return c
+
+
+def weld_positions(pos: np.ndarray, tol: float = WELD_TOL) -> tuple[np.ndarray, np.ndarray]:
+    """Merge positions closer than about ``tol``: ``(unique points (U, 3) float64, inverse (C,) int64)``.
+
+    Unique points keep the first occurrence's exact coordinates (their order follows the sorted keys)."""
+    if len(pos) == 0:
+        return np.zeros((0, 3)), np.zeros(0, np.int64)
+    key = np.round(pos / tol).astype(np.int64)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    return pos[first], inverse.reshape(-1).astype(np.int64)
+
+
+def face_normals_of(points: np.ndarray, corner_points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(S, 3) float64 Newell normals (unit; zero when degenerate) of faces given as CSR corner point
+    indices ``corner_points`` (C,) into ``points`` with ``offsets`` (S + 1,)."""
+    if len(offsets) <= 1:
+        return np.zeros((0, 3))
+    p = points[corner_points]
+    q = points[corner_points[next_in_face(offsets)]]
+    n = np.add.reduceat(np.cross(p, q), offsets[:-1], axis=0)
+    n[np.diff(offsets) == 0] = 0.0
+    ln = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+
+
+def face_areas_of(points: np.ndarray, corner_points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(S,) float64 polygon areas of CSR faces (see :func:`face_normals_of`)."""
+    if len(offsets) <= 1:
+        return np.zeros(0)
+    p = points[corner_points]
+    q = points[corner_points[next_in_face(offsets)]]
+    return 0.5 * np.linalg.norm(np.add.reduceat(np.cross(p, q), offsets[:-1], axis=0), axis=1)
+
+
+def _repeat_faces(sub: Mesh, which: np.ndarray, record: np.ndarray) -> Mesh:
+    """Faces ``which`` (K,) of ``sub`` (repeats allowed) as a new mesh with ``attrs["record"] = record``."""
+    corner, offsets = face_corners(sub, which)
+    pts = sub.points[sub.face_points[corner]]
+    return Mesh(pts, offsets, np.arange(len(corner), dtype=np.int64), sub.symbol[which], list(sub.symbols),
+                sub.facade[which], {"record": np.asarray(record, np.int64)})

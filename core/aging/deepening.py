@@ -1,0 +1,128 @@
+"""Deepening (thesis 4.3, 5.3.2): points sink along −normal by composite × depth, destroyed quads open
+holes, and the points around a hole ease toward it so that the surface (and the tiles on it) leans in.
+
+The selected surface is welded by position, so neighbouring faces move together. Inserted instances
+whose slot lies on the surface follow it: each slot corner's displacement is stored and the instance is
+deformed bilinearly between them when realized; an instance whose slot face fell is not placed.
+
+Anti-aliasing. The thesis moves each point "by the average of its alive neighbour vectors", the vectors
+being "the difference between the point in question and its neighbours that are not yet destroyed",
+so a point next to a hole moves by ``mean(p − a)`` over its alive neighbours ``a``: away from them,
+into the hole. Only points with at least one destroyed neighbour move (on a regular quad grid the
+others would not move anyway; this also keeps the open borders of a surface in place). Each iteration
+applies ``strength × mean(p − a)`` to the current positions (Jacobi).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..schema import NodeSchema, Param, register
+from .context import UNIT_CORNERS, AgingContext, face_corners, next_in_face, weld_positions
+from .select import select_faces, select_instances
+
+SCHEMA = NodeSchema(
+    "deepening", "aging", "Deepening",
+    "Sink the surface by composite × depth along −normal, open holes where every point of a face is "
+    "destroyed and lean the surface into the holes (thesis type A geometry: roofs, tiles).",
+    (
+        Param("input", "strs", ("roof", "tile"), "Symbols of the faces and of the inserted instances "
+              "(symbol or asset name) to deepen; \"*\" selects everything"),
+        Param("depth", "float", 0.1, "How far a fully destroyed point sinks", min=0.0, max=100.0, unit="m"),
+        Param("hole_threshold", "float", 1.0, "Composite at which a point counts as destroyed; a face whose "
+              "points are all destroyed is removed", min=0.0, max=1.0),
+        Param("antialias_strength", "float", 0.5, "Fraction of the mean vector from the alive neighbours that "
+              "a point next to a hole moves by, per iteration", min=0.0, max=1.0),
+        Param("antialias_iterations", "int", 1, "Anti-aliasing passes (0 = none)", min=0, max=100),
+    ),
+)
+
+
+@register(SCHEMA)
+def deepening(ctx: AgingContext, params) -> None:
+    """Apply deepening to the faces and instances selected by ``params.input`` (in place on ``ctx``)."""
+    m = ctx.mesh
+    ins = ctx.model.inserts
+    inst_sel = select_instances(ins, m.symbols, params.input) & ctx.kept
+    faces_sel = select_faces(m, params.input) & ctx.alive
+    slots = ctx.slot_faces(np.flatnonzero(inst_sel))
+    faces_sel[slots[slots >= 0]] = True
+    faces_sel &= ctx.alive
+    faces = np.flatnonzero(faces_sel)
+    stats = {"faces": int(len(faces)), "removed": 0, "instances_removed": 0}
+    ctx.stats.setdefault("nodes", []).append({"type": "deepening", **stats})
+    if len(faces) == 0:
+        return
+    corner, offsets = face_corners(m, faces)
+    pos = m.points[m.face_points[corner]]
+    pts, wid = weld_positions(pos)
+    u = len(pts)
+    comp = ctx.composite_at(pts)
+    # point normals: area-weighted (Newell vector) mean of the adjacent selected faces
+    p0, p1 = pts[wid], pts[wid[next_in_face(offsets)]]
+    vec_area = np.add.reduceat(np.cross(p0, p1), offsets[:-1], axis=0)  # 2 × area × unit normal
+    owner = np.repeat(np.arange(len(faces)), np.diff(offsets))
+    acc = np.stack([np.bincount(wid, weights=vec_area[owner, k], minlength=u) for k in range(3)], axis=1)
+    acc = acc.astype(np.float64, copy=False)
+    ln = np.linalg.norm(acc, axis=1, keepdims=True)
+    normal = np.divide(acc, ln, out=np.zeros_like(acc), where=ln > 0)
+    moved = pts - normal * (comp * params.depth)[:, None]
+    destroyed = comp >= params.hole_threshold
+    # anti-aliasing over the surface's edges
+    if params.antialias_iterations > 0 and params.antialias_strength > 0 and destroyed.any():
+        a = wid
+        b = wid[next_in_face(offsets)]
+        e = np.unique(np.sort(np.stack([a, b], axis=1), axis=1), axis=0)
+        e = e[e[:, 0] != e[:, 1]]
+        src = np.concatenate([e[:, 0], e[:, 1]])
+        dst = np.concatenate([e[:, 1], e[:, 0]])
+        near_hole = np.bincount(src, weights=destroyed[dst].astype(np.float64), minlength=u) > 0
+        alive_edge = ~destroyed[dst] & near_hole[src]
+        src, dst = src[alive_edge], dst[alive_edge]
+        n_alive = np.bincount(src, minlength=u).astype(np.float64)
+        movers = n_alive > 0
+        for _ in range(params.antialias_iterations):  # a handful of Jacobi passes
+            d = moved[src] - moved[dst]
+            mean = np.stack([np.bincount(src, weights=d[:, k], minlength=u) for k in range(3)], axis=1)
+            mean = mean.astype(np.float64, copy=False)  # bincount of nothing is int
+            mean[movers] /= n_alive[movers, None]
+            moved[movers] += params.antialias_strength * mean[movers]
+    disp = moved - pts
+    # holes: faces whose points are all destroyed fall (recorded where they were) with their instances
+    dead = np.logical_and.reduceat(destroyed[wid], offsets[:-1])
+    if dead.any():
+        stats["instances_removed"] = ctx.remove_faces(faces[dead])
+        stats["removed"] = int(dead.sum())
+    # write back: the selected faces now share the welded, moved points
+    base = m.n_points
+    m.points = np.concatenate([m.points, moved])
+    m.face_points[corner] = base + wid
+    # instances still on the surface follow their slot corners
+    follow = ctx.kept & np.isin(ins.slot, faces) if ins.n else np.zeros(0, bool)
+    if follow.any():
+        _follow_slots(ctx, np.flatnonzero(follow), faces, corner, offsets, pos, disp[wid])
+    stats["max_displacement"] = float(np.linalg.norm(disp, axis=1).max())
+    stats["destroyed_points"] = int(destroyed.sum())
+    ctx.stats["nodes"][-1].update(stats)
+
+
+def _follow_slots(ctx: AgingContext, inst: np.ndarray, faces: np.ndarray, corner: np.ndarray,
+                  offsets: np.ndarray, pos: np.ndarray, corner_disp: np.ndarray) -> None:
+    """Add to ``ctx.corner_disp`` of instances ``inst`` the displacement of their slot corners.
+
+    pos, corner_disp : (C,) per corner of ``faces`` (original position, displacement). Each of the
+    instance's four unit corners takes the displacement of the slot corner nearest to it.
+    """
+    ins = ctx.model.inserts
+    where = np.full(ctx.mesh.n_faces, -1, np.int64)
+    where[faces] = np.arange(len(faces))
+    j = where[ins.slot[inst]]
+    sizes = np.diff(offsets)[j]
+    hom = np.c_[UNIT_CORNERS, np.zeros(4), np.ones(4)]
+    uc = np.einsum("ikl,pl->ipk", ins.transform[inst], hom)[..., :3]  # (K, 4, 3)
+    for n in np.unique(sizes):  # loop over distinct slot corner counts
+        sel = np.flatnonzero(sizes == n)
+        cidx = offsets[j[sel]][:, None] + np.arange(n)[None, :]  # (k, n)
+        d2 = ((uc[sel][:, :, None, :] - pos[cidx][:, None, :, :]) ** 2).sum(axis=3)  # (k, 4, n)
+        near = np.take_along_axis(cidx, d2.argmin(axis=2), axis=1)  # (k, 4)
+        ctx.corner_disp[inst[sel]] += corner_disp[near]

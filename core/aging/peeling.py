@@ -1,0 +1,163 @@
+"""Peeling (thesis 4.3, 5.3.2): a surface made of layers (plaster, brick, brick …) shows, per face, the
+layer whose composite range holds the face's composite; inner layers lie deeper, joined to their
+neighbours by side walls; when every layer is gone the face opens a hole.
+
+Layers are a user list, outer to inner, of tables ``{name, min, max, depth}``:
+
+- ``min``/``max``: the composite range in which the layer is the visible one. The visible layer of a
+  face is the first whose ``max`` exceeds the face composite (the mean composite of its points); a
+  composite at or above the last ``max`` means every layer is gone: a hole. Ranges must be in order
+  and must not overlap; in a gap the next inner layer shows.
+- ``depth`` (m): how far behind the original surface the layer's surface lies (0 for the outermost).
+
+Side walls join each face to its neighbours across every edge where their surfaces do not meet:
+from the shallower side's edge down to the deeper side's edge (a hole's edge lies at ``thickness``, or
+at the innermost layer's depth when that is deeper). The selection's border counts as depth 0. Every
+output face carries ``attrs["layer"]``: the visible layer's index; a side wall gets the layer of its
+shallower side (0 at the selection border), so each layer can have its own material.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..errors import Problem, ProblemList
+from ..schema import NodeSchema, Param, register
+from .context import AgingContext, face_corners, face_normals_of, next_in_face, weld_positions
+from .select import select_faces
+
+DEFAULT_LAYERS = (
+    {"name": "plaster", "min": 0.0, "max": 0.3, "depth": 0.0},
+    {"name": "brick", "min": 0.3, "max": 0.7, "depth": 0.03},
+    {"name": "brick2", "min": 0.7, "max": 1.0, "depth": 0.12},
+)
+
+SCHEMA = NodeSchema(
+    "peeling", "aging", "Peeling",
+    "Show per face the layer whose composite range holds the face composite; inner layers are set back "
+    "by their depth with side walls, and all layers gone open a hole (thesis type B geometry: walls).",
+    (
+        Param("input", "strs", ("wall",), "Symbols of the faces to peel; \"*\" selects every face"),
+        Param("layers", "tables", DEFAULT_LAYERS, "Layers from outer to inner: tables {name, min, max, depth} "
+              "(composite range in which the layer shows, and its depth behind the surface in metres)"),
+        Param("thickness", "float", 0.3, "Depth the side walls of a hole reach (at least the innermost "
+              "layer's depth)", min=0.0, max=100.0, unit="m"),
+    ),
+)
+
+_EPS = 1e-9
+
+
+def parse_layers(layers, where: str = "peeling") -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """Check a layer list; returns ``(names, min (L,), max (L,), depth (L,) float64)``.
+
+    Raises ProblemList naming every bad entry (``layers[i].key``)."""
+    problems: list[Problem] = []
+    if not isinstance(layers, list | tuple) or not layers:
+        raise ProblemList([Problem(where, "layers", layers, "a non-empty list of {name, min, max, depth} tables")])
+    names, lo, hi, depth = [], [], [], []
+    for i, t in enumerate(layers):
+        key = f"layers[{i}]"
+        if not isinstance(t, Mapping):
+            problems.append(Problem(where, key, t, "a table {name, min, max, depth}"))
+            continue
+        for k in set(t) - {"name", "min", "max", "depth"}:
+            problems.append(Problem(where, f"{key}.{k}", t[k], "only the keys name, min, max, depth"))
+        name = t.get("name", f"layer{i}")
+        if not isinstance(name, str):
+            problems.append(Problem(where, f"{key}.name", name, "a string"))
+        vals = {}
+        for k, default in (("min", None), ("max", None), ("depth", 0.0)):
+            v = t.get(k, default)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                problems.append(Problem(where, f"{key}.{k}", v, "a finite number"))
+                v = None
+            elif k == "depth" and v < 0:
+                problems.append(Problem(where, f"{key}.{k}", v, "a depth >= 0 (metres behind the surface)"))
+            vals[k] = v
+        if vals["min"] is not None and vals["max"] is not None and not vals["min"] < vals["max"]:
+            problems.append(Problem(where, f"{key}.max", vals["max"], f"a number above min ({vals['min']:g})"))
+        if lo and vals["min"] is not None and hi[-1] is not None and vals["min"] < hi[-1] - _EPS:
+            problems.append(Problem(where, f"{key}.min", vals["min"],
+                                    f"at least the previous layer's max ({hi[-1]:g}): layers go outer to inner"))
+        if depth and vals["depth"] is not None and depth[-1] is not None and vals["depth"] < depth[-1]:
+            problems.append(Problem(where, f"{key}.depth", vals["depth"],
+                                    f"at least the previous layer's depth ({depth[-1]:g}): inner layers lie deeper"))
+        names.append(name)
+        lo.append(vals["min"])
+        hi.append(vals["max"])
+        depth.append(vals["depth"])
+    if problems:
+        raise ProblemList(problems)
+    return names, np.array(lo, float), np.array(hi, float), np.array(depth, float)
+
+
+@register(SCHEMA)
+def peeling(ctx: AgingContext, params) -> None:
+    """Apply peeling to the faces selected by ``params.input`` (in place on ``ctx``)."""
+    names, _lo, hi, ldepth = parse_layers(params.layers)
+    m = ctx.mesh
+    slot = m.attrs["slot"].astype(bool)
+    faces = np.flatnonzero(select_faces(m, params.input) & ctx.alive & ~slot)
+    n_layers = len(names)
+    stats = {"type": "peeling", "faces": int(len(faces)), "holes": 0, "walls": 0,
+             "layers": {n: 0 for n in names}}
+    ctx.stats.setdefault("nodes", []).append(stats)
+    if len(faces) == 0:
+        return
+    corner, offsets = face_corners(m, faces)
+    sizes = np.diff(offsets)
+    pos = m.points[m.face_points[corner]]
+    pts, wid = weld_positions(pos)
+    comp = ctx.composite_at(pts)
+    face_c = np.add.reduceat(comp[wid], offsets[:-1]) / sizes
+    layer = np.searchsorted(hi, face_c, side="right")  # first layer whose max exceeds the composite
+    hole = layer >= n_layers
+    hole_level = max(float(params.thickness), float(ldepth[-1]))
+    level = np.where(hole, hole_level, ldepth[np.minimum(layer, n_layers - 1)])
+    normal = face_normals_of(pts, wid, offsets)
+    owner = np.repeat(np.arange(len(faces)), sizes)
+    # side walls over half-edges (a -> b) of the selected faces; the twin is the half-edge (b -> a)
+    nxt = next_in_face(offsets)
+    a, b = wid, wid[nxt]
+    u = len(pts)
+    hkey = a * u + b
+    order = np.argsort(hkey, kind="stable")
+    skey = hkey[order]
+    rkey = b * u + a
+    at = np.minimum(np.searchsorted(skey, rkey), len(skey) - 1)
+    twin = np.where(skey[at] == rkey, order[at], -1)
+    g = np.where(twin >= 0, owner[np.maximum(twin, 0)], -1)
+    has = g >= 0
+    lf = level[owner]
+    lg = np.where(has, level[np.maximum(g, 0)], 0.0)
+    nf = normal[owner]
+    ng = np.where(has[:, None], normal[np.maximum(g, 0)], 0.0)
+    up_a, up_b = pts[a] - ng * lg[:, None], pts[b] - ng * lg[:, None]
+    low_a, low_b = pts[a] - nf * lf[:, None], pts[b] - nf * lf[:, None]
+    apart = (np.linalg.norm(up_a - low_a, axis=1) > 1e-7) | (np.linalg.norm(up_b - low_b, axis=1) > 1e-7)
+    both_holes = hole[owner] & np.where(has, hole[np.maximum(g, 0)], False)
+    owns = (lf > lg + _EPS) | (has & (np.abs(lf - lg) <= _EPS) & (owner > g))
+    wall = apart & owns & ~both_holes
+    wall_layer = np.where(has, np.minimum(layer[np.maximum(g, 0)], n_layers - 1), 0)[wall]
+    # new geometry: alive faces at their layer's depth, then the walls, welded together
+    alive_c = ~hole[owner]
+    face_pos = pos[alive_c] - nf[alive_c] * lf[alive_c, None]
+    wpos = np.stack([up_a[wall], up_b[wall], low_b[wall], low_a[wall]], axis=1).reshape(-1, 3)
+    new_pts, new_idx = weld_positions(np.concatenate([face_pos, wpos]))
+    base = m.n_points
+    m.points = np.concatenate([m.points, new_pts])
+    m.face_points[corner[alive_c]] = base + new_idx[:len(face_pos)]
+    alive_faces = faces[~hole]
+    m.attrs["layer"][alive_faces] = layer[~hole]
+    n_wall = int(wall.sum())
+    if n_wall:
+        ctx.append_faces(np.zeros((0, 3)), np.full(n_wall, 4, np.int64), base + new_idx[len(face_pos):],
+                         faces[owner[wall]], wall_layer)
+    if hole.any():
+        ctx.remove_faces(faces[hole])
+    counts = np.bincount(layer[~hole], minlength=n_layers)
+    stats.update(holes=int(hole.sum()), walls=n_wall, layers={n: int(c) for n, c in zip(names, counts)})
