@@ -96,28 +96,42 @@ class GridModel:
         n = m.n_points
         a = m.face_points
         b = a[m.next_corner()]
-        a, b = a[a != b], b[a != b]
-        code = np.unique(np.concatenate([a * np.int64(n) + b, b * np.int64(n) + a]))  # both directions, sorted
+        # undirected edges once each, then both directions sorted by (src, dst): the CSR rows
+        und = np.unique(np.minimum(a, b) * np.int64(n) + np.maximum(a, b))
+        lo, hi = und // n, und % n
+        code = np.sort(np.concatenate([lo * np.int64(n) + hi, hi * np.int64(n) + lo]))
         src, dst = code // n, code % n
         indptr = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
-        # normals: area-weighted face normals accumulated to points
-        fn = m.normals()
-        fa = m.areas()
+        # one Newell pass gives face normals and areas; normals: area-weighted face normals at the points
         cf = m.corner_face()
-        acc = np.zeros((n, 3))
-        np.add.at(acc, m.face_points, fn[cf] * fa[cf, None])
+        newell = _newell(m)
+        fa = 0.5 * np.linalg.norm(newell, axis=1)
+        acc = np.stack([np.bincount(a, weights=0.5 * newell[cf, k], minlength=n) for k in range(3)], axis=1)
         ln = np.linalg.norm(acc, axis=1, keepdims=True)
         normals = np.divide(acc, ln, out=np.zeros_like(acc), where=ln > 0).astype(np.float32)
         # dominant face per point: largest area, then lowest index
-        key = np.lexsort((cf, -fa[cf], m.face_points))
-        pts_sorted = m.face_points[key]
-        first = np.ones(len(key), dtype=bool)
-        first[1:] = pts_sorted[1:] != pts_sorted[:-1]
-        dom = np.zeros(n, dtype=np.int64)
-        dom[pts_sorted[first]] = cf[key][first]
+        best = np.full(n, -1.0)
+        np.maximum.at(best, a, fa[cf])
+        cand = fa[cf] == best[a]
+        dom = np.full(n, m.n_faces, dtype=np.int64)
+        np.minimum.at(dom, a[cand], cf[cand])
+        dom = np.minimum(dom, max(m.n_faces - 1, 0))
         return cls(m.points.copy(), normals, m.symbol[dom].astype(np.int32), list(m.symbols),
                    m.facade[dom].astype(np.int64), indptr, dst.astype(np.int32), float(cell_size), m)
+
+
+def _newell(mesh: Mesh) -> np.ndarray:
+    """(F, 3) float64 Newell vector of each face: twice its vector area (normal × 2 area)."""
+    if mesh.n_faces == 0:
+        return np.zeros((0, 3))
+    p = mesh.points[mesh.face_points]
+    q = mesh.points[mesh.face_points[mesh.next_corner()]]
+    cr = np.empty_like(p)
+    cr[:, 0] = p[:, 1] * q[:, 2] - p[:, 2] * q[:, 1]
+    cr[:, 1] = p[:, 2] * q[:, 0] - p[:, 0] * q[:, 2]
+    cr[:, 2] = p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
+    return np.add.reduceat(cr, mesh.face_offsets[:-1], axis=0)
 
 
 # ---------------------------------------------------------------------------------------------- hashing
@@ -144,7 +158,8 @@ def _group(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     inverse = np.empty(len(keys), dtype=np.int64)
     inverse[order] = np.cumsum(run) - 1
     first = order[run]
-    if not np.array_equal(keys[first][inverse], keys):  # a hash collision: sort the rows exactly
+    ks = keys[order]
+    if not (ks[1:] == ks[:-1]).all(axis=1)[~run[1:]].all():  # a hash collision: sort the rows exactly
         _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
         inverse = inverse.reshape(-1).astype(np.int64)
         order = np.argsort(inverse, kind="stable")

@@ -388,3 +388,14 @@ def test_from_mesh_welds_and_builds_the_graph():
     assert g.n == 6
     assert sorted(g.degree().tolist()) == [2, 2, 2, 2, 3, 3]
     assert np.allclose(g.normals, [0, 0, 1])
+
+
+def test_group_rows_survives_hash_collisions(monkeypatch):
+    import core.grid as grid_module
+
+    keys = np.array([[1, 2, 3], [1, 2, 3], [4, 5, 6], [7, 8, 9], [4, 5, 6]])
+    expected = grid_module.group_rows(keys)
+    monkeypatch.setattr(grid_module, "_hash3", lambda k: np.zeros(len(k), np.int64))  # every row collides
+    inverse, first = grid_module.group_rows(keys)
+    assert np.array_equal(keys[first][inverse], keys)
+    assert len(first) == 3 and np.array_equal(inverse, expected[0])
