@@ -213,6 +213,15 @@ def test_material_presets_load_and_apply(tmp_path):
         assert all(0.0 <= v <= 1.0 for v in mat.layers.values()) and 0.0 <= mat.fraction <= 1.0
         assert isinstance(mat.technique_params, dict) and mat.description
     assert load_material("timber_beam").technique_params["mode"] == "any"
+    for name in MATERIALS:  # the suggested aging step is a valid node of that technique
+        mat = load_material(name)
+        node = mat.aging_node(("wall",))
+        assert node.type == mat.technique and tuple(node.params.input) == ("wall",)
+        if mat.technique == "peeling":
+            from core.aging.peeling import parse_layers
+
+            names, _, _, _ = parse_layers(node.params.layers)
+            assert names[0] == "plaster"
     assert load_material("window").technique_params["mode"] == "all"
     c = 0.1
     m = panel_wall(1.5, 2.5, 1.0, 2.0)
@@ -259,6 +268,17 @@ def test_bad_material_reports_file_key_and_value(tmp_path):
         load_material(str(tmp_path / "broken.toml"))
     with pytest.raises(ProblemList):
         parse_material({"layers": "high"}, "inline")
+    # aging parameters are checked by the technique's own schema when the step is built
+    odd = tmp_path / "odd.toml"
+    odd.write_text('[layers]\nshield = 0.5\nsupport = 0.0\ncomposite = 0.0\n'
+                   '[aging]\ntechnique = "deepening"\n[aging.params]\ndepth = -1.0\nspeed = 3\n')
+    mat = load_material(str(odd))
+    assert mat.name == "odd"
+    with pytest.raises(ProblemList) as info:
+        mat.aging_node()
+    keys = {p.key for p in info.value.problems}
+    assert keys == {"aging.params.depth", "aging.params.speed"}
+    assert all(p.where == str(odd) for p in info.value.problems)
 
 
 def test_layer_names_match_the_state():
