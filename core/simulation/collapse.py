@@ -2,22 +2,23 @@
 
 Per frame, for every live point ``i`` (composite < 1) of the ``input`` symbols::
 
-    pull_i  = strength · (1 − r_i / radius)          when a hole is within ``radius`` (r_i metres)
-    slide_i = slope_pull · (REFERENCE_CELL / cell_size) · (destroyed upslope neighbours / upslope neighbours)
-              on slopes only
-    composite_i = min(1, composite_i + (pull_i + slide_i) · (1 − support_resistance · support_i))
+    pull_i  = strength · (1 − r_i / radius) · (1 − support_resistance · S_i)     a hole within ``radius``
+    slide_i = min(1, slope_pull · REFERENCE_CELL / cell_size) · (gone upslope neighbours / upslope neighbours)
+              · (1 − support_resistance · support_i)                               on slopes only
+    composite_i = min(1, composite_i + pull_i + slide_i)
 
 ``r_i`` comes from a *circular* BFS over the CSR graph, from all hole borders at once (numpy frontier
 expansion, one pass per hop, at most about ``1.5 · radius / cell_size`` hops): each reached point
 inherits the hole point that reached it and ``r_i`` is the straight distance to that point; points
-farther than ``radius`` are not expanded. ``radius`` is in metres, so the pulled area, and the speed
-of a hole's rim (about ``strength · radius / 2`` metres per frame), do not depend on the cell size.
+farther than ``radius`` are not expanded. ``S_i`` is the largest support met on the way from the hole
+to ``i`` (``i`` included): a beam holds the tiles behind it, not only its own. ``radius`` is in metres,
+so the pulled area, and the speed of a hole's rim (about ``strength · radius / 2`` metres per frame),
+do not depend on the cell size.
 
 The slope term is the thesis' "lower tiles fall when the upper ones go": on a slope (point normal
 with ``slope_min_nz < n_z < slope_max_nz``), a point whose upslope neighbours are gone hangs on
 nothing. It acts row by row, so it is scaled by ``REFERENCE_CELL / cell_size``: the slide then runs
-down a slope at the same speed in metres per frame at any resolution. Support (beams) resists both
-terms.
+down a slope at the same speed in metres per frame at any resolution.
 """
 
 from __future__ import annotations
@@ -61,20 +62,26 @@ def check(grid: GridModel, params) -> None:
 
 
 def circular_bfs(points: np.ndarray, indptr: np.ndarray, indices: np.ndarray, seeds: np.ndarray,
-                 passable: np.ndarray, radius: float, max_hops: int) -> tuple[np.ndarray, np.ndarray]:
+                 passable: np.ndarray, radius: float, max_hops: int,
+                 carry: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Multi-source circular BFS over a CSR graph.
 
     From all ``seeds`` (S,) int64 at once, expand one hop per pass through ``passable`` (N,) bool points,
     keeping only points within ``radius`` (straight distance) of the seed that reached them; of several
-    candidates in one pass the nearest seed wins (ties: lowest point index of the seed).
+    candidates in one pass the nearest seed wins (ties: lowest seed index, then lowest ``carry``).
+    ``carry`` (N,) float64, optional: the running maximum of it along each BFS path is returned.
 
-    Returns ``(dist (N,) float64, inf where unreached; source (N,) int64 seed point, -1 where unreached)``.
+    Returns ``(dist (N,) float64, inf where unreached; source (N,) int64 seed point, -1 where unreached;
+    path_max (N,) float64, the largest ``carry`` on the path from the seed, -inf where unreached)``.
     """
     n = len(points)
     dist = np.full(n, np.inf)
     source = np.full(n, -1, np.int64)
+    path = np.full(n, -np.inf)
+    cv = np.zeros(n) if carry is None else np.asarray(carry, np.float64)
     dist[seeds] = 0.0
     source[seeds] = seeds
+    path[seeds] = cv[seeds]
     frontier = np.asarray(seeds, np.int64)
     r2 = radius * radius
     for _ in range(max_hops):  # one pass per hop
@@ -88,23 +95,26 @@ def circular_bfs(points: np.ndarray, indptr: np.ndarray, indices: np.ndarray, se
         offs = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total, dtype=np.int64)
         cand = indices[offs].astype(np.int64)
         src = np.repeat(source[frontier], counts)
+        via = np.repeat(path[frontier], counts)
         ok = passable[cand] & (source[cand] < 0)
-        cand, src = cand[ok], src[ok]
+        cand, src, via = cand[ok], src[ok], via[ok]
         diff = points[cand] - points[src]
         d2 = np.einsum("ij,ij->i", diff, diff)
         ok = d2 <= r2
-        cand, src, d2 = cand[ok], src[ok], d2[ok]
+        cand, src, via, d2 = cand[ok], src[ok], via[ok], d2[ok]
         if len(cand) == 0:
             break
-        order = np.lexsort((src, d2, cand))
-        cand, src, d2 = cand[order], src[order], d2[order]
+        via = np.maximum(via, cv[cand])
+        order = np.lexsort((via, src, d2, cand))
+        cand, src, via, d2 = cand[order], src[order], via[order], d2[order]
         first = np.ones(len(cand), bool)
         first[1:] = cand[1:] != cand[:-1]
-        cand, src, d2 = cand[first], src[first], d2[first]
+        cand, src, via, d2 = cand[first], src[first], via[first], d2[first]
         source[cand] = src
         dist[cand] = np.sqrt(d2)
+        path[cand] = via
         frontier = cand
-    return dist, source
+    return dist, source, path
 
 
 def _static(cache: dict, grid: GridModel, params) -> dict:
@@ -128,37 +138,43 @@ def _static(cache: dict, grid: GridModel, params) -> dict:
     return st
 
 
-def collapse_pull(grid: GridModel, destroyed: np.ndarray, params, static: dict | None = None) -> np.ndarray:
-    """(N,) float64 pull of the holes on every live point, before support (0 on destroyed points)."""
+def collapse_pull(grid: GridModel, destroyed: np.ndarray, support: np.ndarray, params,
+                  static: dict | None = None) -> np.ndarray:
+    """(N,) float64 composite added to every live point by the holes (0 on destroyed points).
+
+    ``destroyed`` (N,) bool, ``support`` (N,) float32/float64 in [0, 1].
+    """
     st = _static({} if static is None else static, grid, params)
     n = grid.n
     pull = np.zeros(n)
     if not destroyed.any():
         return pull
     alive = ~destroyed
+    sup = np.clip(np.asarray(support, np.float64), 0.0, 1.0)
+    rb = params.support_resistance
     if st["hops"] > 0 and params.strength > 0:
         border = np.bincount(st["src"], weights=alive[grid.indices], minlength=n) > 0
         seeds = np.flatnonzero(destroyed & border)
-        dist, _ = circular_bfs(grid.points, grid.indptr, grid.indices, seeds, alive, params.radius, st["hops"])
+        dist, _, held = circular_bfs(grid.points, grid.indptr, grid.indices, seeds, alive, params.radius,
+                                     st["hops"], carry=np.where(alive, sup, 0.0))
         reached = alive & np.isfinite(dist)
-        pull[reached] = params.strength * (1.0 - dist[reached] / params.radius)
+        pull[reached] = params.strength * (1.0 - dist[reached] / params.radius) * (1.0 - rb * held[reached])
     if params.slope_pull > 0 and len(st["up_src"]):
         gone = np.bincount(st["up_src"], weights=destroyed[st["up_dst"]], minlength=n)
         frac = np.divide(gone, st["up_count"], out=np.zeros(n), where=st["up_count"] > 0)
-        pull += min(1.0, params.slope_pull * REFERENCE_CELL / grid.cell_size) * frac * alive
+        slide = min(1.0, params.slope_pull * REFERENCE_CELL / grid.cell_size)
+        pull += slide * frac * (1.0 - rb * sup) * alive
     return pull
 
 
 @step(SCHEMA)
 def collapse(ctx: StepContext, grid: GridModel, state: State, params) -> None:
-    """composite (N,) float32 += (pull + slide) · (1 − support_resistance · support), clipped at 1."""
+    """composite (N,) float32 += pull + slide (see the module docstring), clipped at 1."""
     comp = state.composite
     destroyed = comp >= 1.0
     if not destroyed.any():
         return
-    pull = collapse_pull(grid, destroyed, params, ctx.cache)
-    resist = np.clip(1.0 - params.support_resistance * state.support.astype(np.float64), 0.0, 1.0)
-    pull *= resist
+    pull = collapse_pull(grid, destroyed, state.support, params, ctx.cache)
     if tuple(params.input) != ("*",):
         pull[~grid.select(params.input)] = 0.0
     np.add(comp, pull.astype(np.float32), out=comp)

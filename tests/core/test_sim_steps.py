@@ -126,7 +126,7 @@ def test_corrosion_rate_does_not_depend_on_the_cell_size():
 # ---------------------------------------------------------------- collapse
 def test_circular_bfs_reaches_exactly_the_disc(plane):
     seed = int(np.argmin(np.linalg.norm(plane.points - [1.0, 1.0, 0.0], axis=1)))
-    dist, src = circular_bfs(plane.points, plane.indptr, plane.indices, np.array([seed]), np.ones(plane.n, bool),
+    dist, src, _ = circular_bfs(plane.points, plane.indptr, plane.indices, np.array([seed]), np.ones(plane.n, bool),
                              0.45, 10)
     true = np.linalg.norm(plane.points - plane.points[seed], axis=1)
     disc = true <= 0.45
@@ -138,12 +138,12 @@ def test_circular_bfs_reaches_exactly_the_disc(plane):
 def test_circular_bfs_takes_the_nearest_of_several_seeds_and_respects_walls(plane):
     p = plane.points
     seeds = np.array([int(np.argmin(np.linalg.norm(p - q, axis=1))) for q in ([0.5, 1.0, 0], [1.5, 1.0, 0])])
-    dist, src = circular_bfs(p, plane.indptr, plane.indices, seeds, np.ones(plane.n, bool), 0.45, 10)
+    dist, src, _ = circular_bfs(p, plane.indptr, plane.indices, seeds, np.ones(plane.n, bool), 0.45, 10)
     reached = np.isfinite(dist)
     nearest = seeds[np.argmin(np.linalg.norm(p[:, None] - p[seeds][None], axis=2), axis=1)]
     assert (src[reached] == nearest[reached]).all()
     blocked = np.abs(p[:, 0] - 0.7) < 1e-9  # an impassable line x = 0.7
-    dist, _ = circular_bfs(p, plane.indptr, plane.indices, seeds[:1], ~blocked, 0.45, 10)
+    dist, _, _ = circular_bfs(p, plane.indptr, plane.indices, seeds[:1], ~blocked, 0.45, 10)
     assert not np.isfinite(dist[p[:, 0] > 0.75]).any()
 
 
@@ -173,3 +173,19 @@ def test_lower_roof_tiles_fall_when_the_upper_ones_go():
         below = np.abs(p[:, 0] - xs[5]) < 1e-9
         np.testing.assert_allclose(out.composite[below], min(1.0, 0.3 * 0.1 / cell), rtol=1e-6)
         assert (out.composite[~(gone | below)] == 0).all()  # the row above keeps hanging on
+
+
+def test_a_beam_line_holds_the_points_behind_it(plane):
+    p = plane.points
+    s = State.initial(plane.n)
+    centre = int(np.argmin(np.linalg.norm(p - [1.0, 1.0, 0.0], axis=1)))
+    s.composite[centre] = 1.0
+    line = np.abs(p[:, 0] - 1.2) < 1e-9
+    s.support[line] = 1.0
+    out = _one(plane, "collapse", s, radius=0.45, strength=0.4, support_resistance=0.75, slope_pull=0.0)
+    r = np.linalg.norm(p - p[centre], axis=1)
+    behind = (p[:, 0] > 1.25) & (r <= 0.45)
+    assert behind.sum() >= 3
+    np.testing.assert_allclose(out.composite[behind], 0.25 * 0.4 * (1 - r[behind] / 0.45), rtol=1e-6)
+    front = (p[:, 0] < 1.15) & (r <= 0.45) & (r > 0)
+    np.testing.assert_allclose(out.composite[front], 0.4 * (1 - r[front] / 0.45), rtol=1e-6)
