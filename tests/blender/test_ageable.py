@@ -129,3 +129,14 @@ def test_an_ageable_mesh_grids_like_a_generated_one(m):
     # a 2 m cube at 0.5 m: 5 x 5 lattice points per face, shared along edges and corners
     assert grid.n == 6 * 25 - 12 * 5 + 8
     assert set(np.array(grid.symbols, dtype=object)[grid.symbol]) == {"brick", "roof"}
+
+
+def test_empty_material_slots_and_no_materials_map_to_surface(m):
+    obj = _cube_with_materials(["Brick", None], [0, 1, 1, 0, 0, 0])
+    m.ageable.make_ageable(obj)
+    assert list(m.bridge.read_mesh(obj.data).face_symbols()) == ["brick", "surface", "surface", "brick", "brick",
+                                                                 "brick"]
+    bpy.ops.mesh.primitive_cube_add(size=2.0, location=(4, 0, 0))
+    bare = bpy.context.active_object
+    m.ageable.make_ageable(bare)
+    assert set(m.bridge.read_mesh(bare.data).face_symbols()) == {"surface"}

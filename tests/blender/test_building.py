@@ -534,3 +534,35 @@ def test_panel_hooks(m, blender):
     finally:
         panels.set_hook("display", None)
     assert any(x[0] == "label" and "ZeroDivisionError" in x[1] for x in log)
+
+
+def test_redo_panel_section_count_resizes_the_split(m):
+    obj = _cube(m, [])
+    top = _face_index(m, obj, (0, 0, 1))
+    m.bridge.set_face_selection(obj.data, np.arange(6) == top)
+    bpy.ops.procage.subdivide_facade(axis="X", sections=m.schema_props.section_args([0.5, "1r"]), sections_count=4)
+    mesh = m.bridge.read_mesh(obj.data)
+    assert mesh.n_faces == 5 + 4
+    sel = m.bridge.face_selection(obj.data)
+    # 0.5 m, then three equal relative parts of the remaining 1.5 m (a 2 m face, 2 m deep)
+    np.testing.assert_allclose(np.sort(mesh.areas()[sel]), [1.0, 1.0, 1.0, 1.0], rtol=1e-6)
+
+
+def test_save_and_reopen_keeps_the_pipeline(m, tmp_path):
+    bpy.ops.procage.add_building(preset="mudbrick_house")
+    obj = bpy.context.active_object
+    _, node = _first(obj, "repeat")
+    m.props.node_params(node).size = 0.2
+    pipeline = m.props.pipeline_from_object(obj)
+    faces = len(obj.data.polygons)
+    path = str(tmp_path / "house.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert "mudbrick_house" not in bpy.data.objects
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects["mudbrick_house"]
+    assert m.props.pipeline_from_object(obj) == pipeline
+    assert len(obj.data.polygons) == faces and obj.procage.role == "BUILDING"
+    m.ops_building.forget()
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.procage.rebuild() == {"FINISHED"} and len(obj.data.polygons) == faces
