@@ -18,9 +18,26 @@ def _modules():
     return sorted(p for p in CORE.rglob("*.py"))
 
 
-def _imports(path):
-    tree = ast.parse(path.read_text(encoding="utf-8"))
+def _optional_lines(tree):
+    """Lines of imports guarded by ``try: … except ImportError`` (optional extras such as matplotlib)."""
+    lines = set()
     for node in ast.walk(tree):
+        if isinstance(node, ast.Try):
+            names = {getattr(h.type, "id", None) for h in node.handlers}
+            if names & {"ImportError", "ModuleNotFoundError"}:
+                for sub in node.body:
+                    for inner in ast.walk(sub):
+                        if isinstance(inner, ast.Import | ast.ImportFrom):
+                            lines.add(inner.lineno)
+    return lines
+
+
+def _imports(path, include_optional=True):
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    optional = set() if include_optional else _optional_lines(tree)
+    for node in ast.walk(tree):
+        if getattr(node, "lineno", None) in optional:
+            continue
         if isinstance(node, ast.Import):
             for a in node.names:
                 yield 0, a.name, node.lineno
@@ -44,13 +61,19 @@ def _resolve(path, level, module):
 
 
 @pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(CORE)))
+def test_core_never_imports_blender(path):
+    for level, module, line in _imports(path):
+        if not level:
+            assert module.split(".")[0] not in BANNED, f"{path.name}:{line} imports {module}"
+
+
+@pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(CORE)))
 def test_core_imports_only_numpy_and_stdlib(path):
     stdlib = set(sys.stdlib_module_names)
-    for level, module, line in _imports(path):
+    for level, module, line in _imports(path, include_optional=False):
         if level:
             continue
         top = module.split(".")[0]
-        assert top not in BANNED, f"{path.name}:{line} imports {module}"
         assert top in stdlib or top in THIRD_PARTY_OK or top == "core", f"{path.name}:{line} imports {module}"
 
 
@@ -73,6 +96,8 @@ def test_stages_import_only_earlier_stages(path):
 
 def test_scanner_catches_a_banned_import(tmp_path):
     bad = tmp_path / "bad.py"
-    bad.write_text("import os\nfrom bpy import types\n")
-    found = [m for _, m, _ in _imports(bad)]
-    assert "bpy" in found
+    bad.write_text("import os\nfrom bpy import types\ntry:\n    import bmesh\nexcept ImportError:\n    pass\n")
+    found = [m for _, m, _ in _imports(bad, include_optional=False)]
+    assert "bpy" in found and "bmesh" not in found  # guarded imports are optional extras
+    # banned modules stay banned even when guarded
+    assert "bmesh" in [m for _, m, _ in _imports(bad)]
