@@ -114,6 +114,14 @@ def _topology_unchanged(orun, me, mesh) -> bool:
             and np.array_equal(face_points, mesh.face_points))
 
 
+def peeling_layers(pipeline) -> list[str]:
+    """Names of the layers of the first enabled peeling node (outermost first), or []."""
+    for node in pipeline.stage("aging"):
+        if node.type == "peeling":
+            return [str(t.get("name", f"layer{i}")) for i, t in enumerate(getattr(node.params, "layers", ()))]
+    return []
+
+
 def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite") -> None:
     """Replace the building's geometry by the aged ``mesh`` (positions only when the topology is
     unchanged) and carry ``rain``, ``composite`` and the display colour of ``layer`` over from the grid
@@ -125,10 +133,15 @@ def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite") -> No
         bridge.write_mesh(me, mesh)
         from . import shading
 
-        shading.assign_symbol_materials(aged_obj, list(mesh.symbols), mesh.symbol)
+        shading.assign_aged_materials(aged_obj, list(mesh.symbols), mesh.symbol, mesh.attrs.get("layer"),
+                                      peeling_layers(orun.run.pipeline))
         orun.aged_topology = (me.as_pointer(), mesh.n_points, mesh.n_faces, len(mesh.face_points),
                               mesh.face_points)
-        orun.aged_map = (nearest_grid_points(orun.run.grid, mesh.points) if mesh.n_points
+        if orun.lookup is None:
+            from ..core.aging import grid_hash
+
+            orun.lookup = grid_hash(orun.run.grid)
+        orun.aged_map = (nearest_grid_points(orun.lookup, mesh.points) if mesh.n_points
                          else np.zeros(0, np.int64))
     else:
         bridge.write_points(me, mesh.points)
@@ -139,11 +152,19 @@ def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite") -> No
 
 
 def aged_mesh(orun, state, frame: int):
-    """The aged mesh of ``orun``'s model for ``state`` at ``frame`` (core.aging.age_model)."""
-    from ..core.aging import age_model
+    """The aged mesh of ``orun``'s model for ``state`` at ``frame`` (core.aging.age_model), with the debris
+    that fell merged in. The grid's point lookup is built once per run and reused on every frame."""
+    from ..core.aging import age_model, grid_hash
+    from ..core.mesh import merge
 
     run = orun.run
-    aged = age_model(run.model, run.grid, state, run.pipeline.stage("aging"), frame=frame, seed=run.seed)
+    if orun.lookup is None:
+        orun.lookup = grid_hash(run.grid)
+    aged = age_model(run.model, run.grid, state, run.pipeline.stage("aging"), frame=frame, seed=run.seed,
+                     lookup=orun.lookup)
+    orun.aged_stats = aged.stats
+    if aged.debris is not None and aged.debris.n_faces:
+        return merge([aged.mesh, aged.debris])
     return aged.mesh
 
 

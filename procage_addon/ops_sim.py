@@ -154,7 +154,12 @@ def run_tool(context, node_type: str, params) -> str:
         from . import handlers
 
         aged = age_model(run.model, run.grid, state, [node], frame=frame, seed=run.seed)
-        handlers.write_aged_mesh(orun, obj, aged.mesh, state, handlers.display_layer(obj))
+        mesh = aged.mesh
+        if aged.debris is not None and aged.debris.n_faces:
+            from ..core.mesh import merge
+
+            mesh = merge([aged.mesh, aged.debris])
+        handlers.write_aged_mesh(orun, obj, mesh, state, handlers.display_layer(obj))
         orun.shown.clear()
         return f"{node_type}: aged mesh with {aged.mesh.n_faces} faces"
     else:  # pragma: no cover - TOOLS lists the stages handled above

@@ -34,7 +34,9 @@ class ObjectRun:
     name : source object name; key : parameter hash; cache_dir : absolute cache folder;
     temporary : the folder is a temporary one (the .blend is unsaved); run : the core runner;
     shown : what the handler last wrote ((frame, mesh pointers)), for idempotence;
-    aged_map : (P,) int64 grid point of every aged-mesh point, keyed by the aged topology.
+    aged_map : (P,) int64 grid point of every aged-mesh point, keyed by the aged topology;
+    lookup : the grid's point hash (built once, reused by aging every frame); aged_stats : the last
+    frame's aging statistics.
     """
 
     name: str
@@ -45,6 +47,8 @@ class ObjectRun:
     shown: dict = field(default_factory=dict)
     aged_topology: tuple | None = None
     aged_map: np.ndarray | None = None
+    lookup: object = None
+    aged_stats: dict = field(default_factory=dict)
 
 
 _RUNS: dict[str, ObjectRun] = {}

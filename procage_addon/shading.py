@@ -162,11 +162,11 @@ def build_aging_material(mat, base, exposed, roughness: float = 0.85, wet_full: 
 
     _, c1 = _mix(nt, tuple(base), GRIME, grime.outputs["Result"], -100, 0)
     _, c2 = _mix(nt, c1, tuple(exposed), expo.outputs["Result"], 100, 0)
-    # wet: darken toward 40 % brightness
-    wet_fac = _math(nt, "MULTIPLY", wet.outputs["Result"], 0.6, 100, 250)
+    # wet: darken toward half brightness
+    wet_fac = _math(nt, "MULTIPLY", wet.outputs["Result"], 0.5, 100, 250)
     _, c3 = _mix(nt, c2, (0.0, 0.0, 0.0), wet_fac.outputs[0], 300, 100)
     nt.links.new(c3, bsdf.inputs["Base Color"])
-    rough = _map_range(nt, wet.outputs["Result"], 0.0, 1.0, roughness, min(roughness, 0.5), 300, -200)
+    rough = _map_range(nt, wet.outputs["Result"], 0.0, 1.0, roughness, min(roughness, 0.6), 300, -200)
     nt.links.new(rough.outputs["Result"], bsdf.inputs["Roughness"])
     mat.diffuse_color = (*base, 1.0)
     mat.roughness = roughness
@@ -215,6 +215,27 @@ def assign_symbol_materials(obj, symbols: list[str], face_symbol: np.ndarray | N
             raise ValueError(f"{obj.name}: {len(idx)} face symbols for {len(me.polygons)} faces")
         me.polygons.foreach_set("material_index", idx)
         me.update()
+
+
+def assign_aged_materials(obj, symbols: list[str], face_symbol: np.ndarray, face_layer: np.ndarray | None,
+                          layers: list[str]) -> None:
+    """Material slots of an aged mesh: one aging material per symbol, then one per peeling layer; a face
+    whose ``layer`` (F,) int is >= 0 shows that layer's material, the others their symbol's."""
+    me = obj.data
+    mats = [aging_material(s or "surface") for s in symbols] + layer_materials(list(layers))
+    if [m.name for m in me.materials] != [m.name for m in mats]:
+        me.materials.clear()
+        for m in mats:
+            me.materials.append(m)
+    if not len(me.polygons):
+        return
+    idx = np.ascontiguousarray(face_symbol, dtype=np.int32).copy()
+    if face_layer is not None and len(layers):
+        lay = np.asarray(face_layer)
+        peeled = (lay >= 0) & (lay < len(layers))
+        idx[peeled] = len(symbols) + lay[peeled].astype(np.int32)
+    me.polygons.foreach_set("material_index", idx)
+    me.update()
 
 
 def display_material():
