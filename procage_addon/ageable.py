@@ -118,6 +118,9 @@ def apply_map(obj: bpy.types.Object) -> list[str]:
     for m in targets:
         bridge.write_attribute(m, bridge.SYMBOL_ATTR, face_symbol, "INT", "FACE")
         m[bridge.SYMBOLS_PROP] = symbols
+    from . import ops_building
+
+    ops_building.forget(obj.name)
     return symbols
 
 

@@ -119,16 +119,28 @@ def write_point_layers(me: bpy.types.Mesh, layers: dict[str, np.ndarray]) -> Non
 DEFAULT_RAMP = np.array([[0.05, 0.10, 0.40, 1.0], [0.95, 0.95, 0.95, 1.0], [0.70, 0.05, 0.05, 1.0]], np.float32)
 
 
+_LUT_STEPS = 512  # table entries per ramp segment: stops land exactly on entries
+
+
+def _ramp_table(ramp: np.ndarray) -> np.ndarray:
+    k = len(ramp)
+    if k == 1:
+        return ramp.copy()
+    x = np.linspace(0.0, k - 1.0, (k - 1) * _LUT_STEPS + 1)
+    return np.stack([np.interp(x, np.arange(k), ramp[:, c]) for c in range(4)], axis=1).astype(np.float32)
+
+
 def layer_colors(values: np.ndarray, lo: float = 0.0, hi: float = 1.0, ramp: np.ndarray | None = None) -> np.ndarray:
-    """(N, 4) float32 RGBA of (N,) values mapped from [lo, hi] onto ``ramp`` ((K, 4) evenly spaced stops)."""
-    ramp = DEFAULT_RAMP if ramp is None else np.asarray(ramp, np.float32)
+    """(N, 4) float32 RGBA of (N,) values mapped from [lo, hi] onto ``ramp`` ((K, 4) evenly spaced stops),
+    through a lookup table of 512 entries per segment (values between entries round to the nearest)."""
+    ramp = DEFAULT_RAMP if ramp is None else np.asarray(ramp, np.float32).reshape(-1, 4)
+    table = _ramp_table(ramp)
     span = hi - lo if hi > lo else 1.0
-    t = np.clip((np.asarray(values, np.float32) - np.float32(lo)) / np.float32(span), 0.0, 1.0)
-    x = t * np.float32(len(ramp) - 1)
-    i = np.minimum(x.astype(np.int64), len(ramp) - 2) if len(ramp) > 1 else np.zeros(len(t), np.int64)
-    f = (x - i)[:, None] if len(ramp) > 1 else np.zeros((len(t), 1), np.float32)
-    j = np.minimum(i + 1, len(ramp) - 1)
-    return (ramp[i] * (1.0 - f) + ramp[j] * f).astype(np.float32)
+    scale = np.float32((len(table) - 1) / span)
+    t = (np.asarray(values, np.float32) - np.float32(lo)) * scale
+    np.clip(t, 0.0, len(table) - 1, out=t)
+    np.rint(t, out=t)
+    return table[t.astype(np.intp)]
 
 
 def write_layer_color(me: bpy.types.Mesh, values: np.ndarray, lo: float = 0.0, hi: float = 1.0,
@@ -171,7 +183,7 @@ def write_mesh(me: bpy.types.Mesh, mesh: Mesh) -> None:
     me.attributes["position"].data.foreach_set(
         "vector", np.ascontiguousarray(mesh.points, dtype=np.float32).reshape(-1))
     me.polygons.foreach_set("loop_start", np.ascontiguousarray(mesh.face_offsets[:-1], dtype=np.int32))
-    me.loops.foreach_set("vertex_index", np.ascontiguousarray(mesh.face_points, dtype=np.int32))
+    _set_corner_verts(me, mesh.face_points)
     me.update(calc_edges=True)
     _fix_edge_selection(me)
 
@@ -181,6 +193,25 @@ def write_mesh(me: bpy.types.Mesh, mesh: Mesh) -> None:
     for k, v in attrs.items():
         write_attribute(me, k, v, _blender_type(v.dtype), "FACE")
     me[FACE_ATTRS_PROP] = {k: v.dtype.str for k, v in attrs.items()}
+
+
+def _set_corner_verts(me: bpy.types.Mesh, corners: np.ndarray) -> None:
+    arr = np.ascontiguousarray(corners, dtype=np.int32)
+    attr = me.attributes.get(".corner_vert")
+    if attr is not None and attr.data_type == "INT":  # ~150x faster than loops.foreach_set("vertex_index")
+        attr.data.foreach_set("value", arr)
+    else:
+        me.loops.foreach_set("vertex_index", arr)
+
+
+def _corner_verts(me: bpy.types.Mesh) -> np.ndarray:
+    out = np.empty(len(me.loops), dtype=np.int32)
+    attr = me.attributes.get(".corner_vert")
+    if attr is not None and attr.data_type == "INT":
+        attr.data.foreach_get("value", out)
+    else:
+        me.loops.foreach_get("vertex_index", out)
+    return out
 
 
 def _fix_edge_selection(me: bpy.types.Mesh) -> None:
@@ -209,8 +240,7 @@ def read_mesh(me: bpy.types.Mesh, extra_face_attrs: tuple[str, ...] = ()) -> Mes
     pts = read_points(me)
     starts = np.empty(n_f, dtype=np.int32)
     me.polygons.foreach_get("loop_start", starts)
-    corners = np.empty(n_c, dtype=np.int32)
-    me.loops.foreach_get("vertex_index", corners)
+    corners = _corner_verts(me)
     offsets = np.empty(n_f + 1, dtype=np.int64)
     offsets[:-1] = starts
     offsets[-1] = n_c
@@ -257,27 +287,52 @@ def write_points(me: bpy.types.Mesh, points: np.ndarray) -> None:
 
 
 # ---------------------------------------------------------------------------------------- selection
-def face_selection(me: bpy.types.Mesh) -> np.ndarray:
-    """(F,) bool face selection flags."""
-    out = np.zeros(len(me.polygons), dtype=bool)
-    me.polygons.foreach_get("select", out)
+_SELECT = {"POINT": ".select_vert", "EDGE": ".select_edge", "FACE": ".select_poly"}
+
+
+def _get_select(me: bpy.types.Mesh, domain: str) -> np.ndarray:
+    out = np.zeros(_domain_size(me, domain), dtype=bool)
+    attr = me.attributes.get(_SELECT[domain])
+    if attr is not None and attr.data_type == "BOOLEAN" and attr.domain == domain:
+        attr.data.foreach_get("value", out)  # ~100x faster than polygons.foreach_get("select")
     return out
+
+
+def _set_select(me: bpy.types.Mesh, domain: str, mask: np.ndarray) -> None:
+    attr = me.attributes.get(_SELECT[domain])
+    if attr is not None and (attr.data_type != "BOOLEAN" or attr.domain != domain):
+        me.attributes.remove(attr)  # see _fix_edge_selection
+        attr = None
+    if attr is None:
+        attr = me.attributes.new(_SELECT[domain], "BOOLEAN", domain)
+    attr.data.foreach_set("value", np.ascontiguousarray(mask, dtype=bool))
+
+
+def face_selection(me: bpy.types.Mesh) -> np.ndarray:
+    """(F,) bool face selection flags (Object Mode data; sync Edit Mode first)."""
+    return _get_select(me, "FACE")
 
 
 def set_face_selection(me: bpy.types.Mesh, mask: np.ndarray) -> None:
     """Select exactly the faces in ``mask`` (F,) bool, and the points and edges they use."""
     mask = np.ascontiguousarray(mask, dtype=bool)
-    me.polygons.foreach_set("select", mask)
-    corners = np.empty(len(me.loops), dtype=np.int32)
-    me.loops.foreach_get("vertex_index", corners)
-    sizes = np.empty(len(me.polygons), dtype=np.int32)
-    me.polygons.foreach_get("loop_total", sizes)
+    if len(mask) != len(me.polygons):
+        raise GeometryError(f"{len(mask)} selection flags for {len(me.polygons)} faces")
+    _set_select(me, "FACE", mask)
+    corners = _corner_verts(me)
+    starts = np.empty(len(me.polygons), dtype=np.int32)
+    me.polygons.foreach_get("loop_start", starts)
+    sizes = np.diff(np.append(starts, len(corners)))
     vsel = np.zeros(len(me.vertices), dtype=bool)
     vsel[corners[np.repeat(mask, sizes)]] = True
-    me.vertices.foreach_set("select", vsel)
+    _set_select(me, "POINT", vsel)
     ev = np.empty(len(me.edges) * 2, dtype=np.int32)
-    me.edges.foreach_get("vertices", ev)
-    me.edges.foreach_set("select", vsel[ev].reshape(-1, 2).all(axis=1))
+    attr = me.attributes.get(".edge_verts")
+    if attr is not None and attr.data_type == "INT32_2D":
+        attr.data.foreach_get("value", ev)
+    else:
+        me.edges.foreach_get("vertices", ev)
+    _set_select(me, "EDGE", vsel[ev].reshape(-1, 2).all(axis=1))
     me.update()
 
 

@@ -24,7 +24,7 @@ from ..core.presets import list_presets, load_building, preset_path
 from ..core.schema import Pipeline, get_node_type
 from . import ageable, bridge, props
 
-_models: dict[str, tuple[Pipeline, ProceduralModel]] = {}
+_models: dict[str, tuple[Any, ProceduralModel]] = {}
 
 
 # ---------------------------------------------------------------------------------------- model
@@ -42,7 +42,14 @@ def model_of(obj: bpy.types.Object) -> ProceduralModel:
     st = obj.procage
     if st.source == "MESH":
         me = bpy.data.meshes.get(st.source_mesh) if st.source_mesh else None
-        return ProceduralModel(bridge.read_mesh(me if me is not None else obj.data, ("material_index",)))
+        me = me if me is not None else obj.data
+        key = ("MESH", me.name, len(me.vertices), len(me.polygons), tuple(bridge.symbols_of(me)))
+        hit = _models.get(obj.name)
+        if hit is not None and hit[0] == key:
+            return hit[1]
+        model = ProceduralModel(bridge.read_mesh(me, ("material_index",)))
+        _models[obj.name] = (key, model)
+        return model
     pipeline = props.pipeline_from_object(obj, props.GRAMMAR_STAGES)
     hit = _models.get(obj.name)
     if hit is not None and hit[0] == pipeline:

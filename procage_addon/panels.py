@@ -263,6 +263,14 @@ class PROCAGE_PT_grid(_Panel, bpy.types.Panel):
         _call_hook("grid", layout, context, obj)
 
 
+def _palette():
+    try:
+        from . import shading
+    except ImportError:  # pragma: no cover - materials are optional
+        return None
+    return getattr(shading, "palette_key", None)
+
+
 class PROCAGE_PT_semantics(_Panel, bpy.types.Panel):
     """Symbols of the model and the semantics nodes that seed the layers from them"""
 
@@ -279,11 +287,12 @@ class PROCAGE_PT_semantics(_Panel, bpy.types.Panel):
         if sym is not None and len(sym):
             counts = np.bincount(np.clip(sym, 0, len(symbols) - 1), minlength=len(symbols))
             box = layout.box()
-            box.label(text="Symbols (faces)", icon="GROUP_VERTEX")
-            grid = box.grid_flow(columns=2, even_columns=True)
+            box.label(text="Symbol: faces → material", icon="GROUP_VERTEX")
+            palette = _palette()
+            col = box.column(align=True)
             for name, c in zip(symbols, counts):
                 if c:
-                    grid.label(text=f"{name or '(none)'}: {int(c)}")
+                    col.label(text=f"{name or '(none)'}: {int(c)}" + (f" → {palette(name)}" if palette else ""))
         draw_stack(layout, obj, ("semantics",), MENUS["semantics"].bl_idname)
         _call_hook("semantics", layout, context, obj)
 

@@ -160,6 +160,15 @@ def test_selection_round_trip_and_plain_mesh(mods):
     mask = np.array([True, False, False, True, False, True])
     bridge.set_face_selection(obj.data, mask)
     np.testing.assert_array_equal(bridge.face_selection(obj.data), mask)
+    one = np.arange(6) == 2
+    bridge.set_face_selection(obj.data, one)
+    esel = np.zeros(len(obj.data.edges), bool)
+    obj.data.edges.foreach_get("select", esel)
+    vsel = np.zeros(8, bool)
+    obj.data.vertices.foreach_get("select", vsel)
+    assert (esel.sum(), vsel.sum()) == (4, 4)  # the face's own edges and corners only
+    bridge.set_face_selection(obj.data, mask)
+    np.testing.assert_array_equal(bridge.face_selection(obj.data), mask)
     assert "material_index" not in bridge.read_mesh(obj.data, ("material_index",)).attrs  # all zero: absent
     obj.data.polygons.foreach_set("material_index", np.array([0, 1, 0, 1, 2, 1], np.int32))
     extra = bridge.read_mesh(obj.data, ("material_index",))
