@@ -1,0 +1,380 @@
+"""The frame cache (thesis 7.2 "Usability"): every simulated frame's state on disk, so that any frame can
+be revisited without re-simulating, and a restart resumes from the last good frame bit-identically.
+
+A cache folder holds one file per frame plus ``manifest.json``::
+
+    manifest.json        {"version", "param_hash", "n_points", "frames": {"<frame>": <crc32>}}
+    frame_000012.state   128-byte header + the four float32 layers (rain, shield, support, composite)
+
+Frame file header (little-endian): magic ``PAFRAME\\0``, format version (u32), layer count (u32), frame
+(i64), point count (i64), CRC-32 of the payload (u32), reserved (u32), the parameter hash (64 ASCII
+bytes), zero padding, and a CRC-32 of the first 124 header bytes (u32). The payload is the raw
+(4, N) float32 array: writing and reading cost about what ``np.save``/``np.load`` do, plus one CRC pass.
+
+Guarantees:
+
+- Writes are atomic: the frame goes to a temporary file in the same folder, is optionally fsync'ed, and
+  is renamed over the final name (``os.replace``); the manifest is then replaced the same way. A write
+  killed at any point leaves the previous file (if any) intact; temporary files are never read.
+- A frame is served only when its file exists, has the expected size, a valid header (magic, version,
+  frame, point count, parameter hash, header CRC) and a payload whose CRC matches both the header and
+  the manifest. Anything else is dropped from the cache and :meth:`FrameCache.read` returns None: the
+  caller recomputes it from :meth:`FrameCache.last_good`.
+- A manifest written for other parameters (another parameter hash, point count or format version)
+  marks the whole cache outdated: :meth:`FrameCache.status` says why, no frame is served and writes
+  are refused until :meth:`FrameCache.reset` clears it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import struct
+import uuid
+import zlib
+from typing import Any
+
+import numpy as np
+
+from .errors import CacheError
+from .schema import Pipeline
+from .simulation.state import LAYERS, State
+
+CACHE_VERSION = 1
+MAGIC = b"PAFRAME\x00"
+MANIFEST = "manifest.json"
+HEADER_SIZE = 128
+_FIELDS = struct.Struct("<8sIIqqII64s")  # magic, version, layers, frame, points, payload crc, reserved, hash
+_PAD = HEADER_SIZE - 4 - _FIELDS.size
+_SUFFIX = ".state"
+_TMP = ".tmp"
+
+
+def frame_name(frame: int) -> str:
+    """File name of a frame: ``frame_000012.state``."""
+    return f"frame_{frame:06d}{_SUFFIX}"
+
+
+def pipeline_hash(pipeline: Pipeline, seed: int, extra: Any = None) -> str:
+    """A stable hash (sha256 hex) of everything a cached state depends on.
+
+    Covers the enabled nodes of every stage except "aging" (aging is recomputed from the cached state,
+    so changing it keeps the cache valid) as their parameter tables (``NodeSchema.to_table``), in
+    order, plus ``seed``, the cache format version and ``extra`` (any JSON-able value: occluders, a
+    source file's hash …). Canonical JSON: sorted keys, no whitespace.
+    """
+    nodes = []
+    for node in pipeline.nodes:
+        if not node.enabled:
+            continue
+        schema = node.schema
+        if schema.stage == "aging":
+            continue
+        nodes.append(schema.to_table(node.params))
+    doc = {"cache_version": CACHE_VERSION, "seed": int(seed), "nodes": nodes, "extra": extra}
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), ensure_ascii=True, default=repr)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+class FrameCache:
+    """One simulation's frames in one folder.
+
+    Parameters
+    ----------
+    folder : path of the cache folder (created when missing)
+    param_hash : the parameters' hash (see :func:`pipeline_hash`); ASCII, at most 64 characters
+    n_points : N, the number of grid points of every cached state
+    fsync : also fsync each frame file and the manifest before renaming them (slower, crash-proof
+        against power loss, not only against a killed process)
+    """
+
+    def __init__(self, folder: str | os.PathLike, param_hash: str, n_points: int, fsync: bool = False) -> None:
+        self.folder = os.path.abspath(os.fspath(folder))
+        if not isinstance(param_hash, str) or not param_hash or len(param_hash) > 64 or not param_hash.isascii():
+            raise CacheError(f"cache parameter hash must be 1-64 ASCII characters, got {param_hash!r}")
+        if isinstance(n_points, bool) or not isinstance(n_points, int | np.integer) or n_points < 0:
+            raise CacheError(f"cache point count must be a whole number >= 0, got {n_points!r}")
+        self.param_hash = param_hash
+        self.n_points = int(n_points)
+        self.fsync = bool(fsync)
+        self._hash_bytes = param_hash.encode("ascii").ljust(64, b"\0")
+        self._ensure_folder()
+        self._reason: str | None = None
+        self._frames: dict[int, int] = {}
+        self._load_manifest()
+
+    # ------------------------------------------------------------------ folder and manifest
+    def _ensure_folder(self) -> None:
+        if os.path.exists(self.folder) and not os.path.isdir(self.folder):
+            raise CacheError(f"cache folder {self.folder} is a file, not a folder")
+        try:
+            os.makedirs(self.folder, exist_ok=True)
+        except OSError as exc:
+            raise CacheError(f"cannot create the cache folder {self.folder}: {exc.strerror or exc}") from None
+
+    @property
+    def manifest_path(self) -> str:
+        """Path of ``manifest.json``."""
+        return os.path.join(self.folder, MANIFEST)
+
+    def path(self, frame: int) -> str:
+        """Path of the file of ``frame``."""
+        return os.path.join(self.folder, frame_name(frame))
+
+    def _load_manifest(self) -> None:
+        try:
+            with open(self.manifest_path, encoding="utf-8") as fh:
+                doc = json.load(fh)
+        except FileNotFoundError:
+            return  # a new cache
+        except (OSError, ValueError) as exc:
+            self._reason = f"manifest {self.manifest_path} is unreadable ({exc})"
+            return
+        if not isinstance(doc, dict):
+            self._reason = f"manifest {self.manifest_path} is not a JSON object"
+            return
+        if doc.get("version") != CACHE_VERSION:
+            self._reason = f"cache format version {doc.get('version')!r}, this build writes {CACHE_VERSION}"
+        elif doc.get("param_hash") != self.param_hash:
+            self._reason = (f"parameters changed (cache hash {str(doc.get('param_hash'))[:12]}…, "
+                            f"current {self.param_hash[:12]}…)")
+        elif doc.get("n_points") != self.n_points:
+            self._reason = f"point count changed (cache {doc.get('n_points')!r}, current {self.n_points})"
+        if self._reason:
+            self._frames = {}
+            return
+        frames = doc.get("frames", {})
+        if isinstance(frames, dict):
+            for k, v in frames.items():
+                try:
+                    f, crc = int(k), int(v)
+                except (TypeError, ValueError):
+                    continue
+                if f >= 0 and 0 <= crc < 2**32:
+                    self._frames[f] = crc
+
+    def _save_manifest(self) -> None:
+        doc = {"version": CACHE_VERSION, "param_hash": self.param_hash, "n_points": self.n_points,
+               "frames": {str(f): self._frames[f] for f in sorted(self._frames)}}
+        data = json.dumps(doc, indent=1).encode("utf-8")
+        self._atomic_write(self.manifest_path, [data])
+
+    def _atomic_write(self, final: str, chunks: list) -> None:
+        """Write ``chunks`` (bytes-like) to a temporary file beside ``final``, then rename it over ``final``."""
+        tmp = os.path.join(self.folder, f".{os.path.basename(final)}.{uuid.uuid4().hex[:12]}{_TMP}")
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o644)
+            with os.fdopen(fd, "wb") as fh:
+                for c in chunks:
+                    fh.write(c)
+                if self.fsync:
+                    fh.flush()
+                    os.fsync(fh.fileno())
+            os.replace(tmp, final)
+        except BaseException as exc:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            if isinstance(exc, OSError):
+                raise CacheError(f"cannot write {final}: {exc.strerror or exc}") from None
+            raise
+
+    # ------------------------------------------------------------------ status
+    @property
+    def outdated(self) -> bool:
+        """True when the folder holds a cache made for other parameters (nothing is served)."""
+        return self._reason is not None
+
+    def status(self) -> dict:
+        """``{"folder", "param_hash", "n_points", "version", "outdated", "reason", "frames", "first",
+        "last", "bytes"}`` — ``frames`` the number of frames listed (cheap checks, see :meth:`frames`)."""
+        frames = self.frames()
+        size = 0
+        for f in frames:
+            try:
+                size += os.path.getsize(self.path(f))
+            except OSError:
+                pass
+        return {"folder": self.folder, "param_hash": self.param_hash, "n_points": self.n_points,
+                "version": CACHE_VERSION, "outdated": self.outdated, "reason": self._reason,
+                "frames": len(frames), "first": frames[0] if frames else None,
+                "last": frames[-1] if frames else None, "bytes": size}
+
+    def frames(self) -> list[int]:
+        """Sorted frames that look valid without reading them: listed in the manifest, file present with
+        the right size ([] when outdated). :meth:`read` still verifies the checksums."""
+        if self.outdated:
+            return []
+        want = HEADER_SIZE + 4 * len(LAYERS) * self.n_points
+        out = []
+        for f in sorted(self._frames):
+            try:
+                if os.path.getsize(self.path(f)) == want:
+                    out.append(f)
+            except OSError:
+                pass
+        return out
+
+    # ------------------------------------------------------------------ write / read
+    def write(self, frame: int, state: State) -> None:
+        """Store ``state`` as frame ``frame`` (atomically; replaces an existing frame)."""
+        frame = self._check_frame(frame)
+        if self.outdated:
+            raise CacheError(f"cache {self.folder} is outdated ({self._reason}); reset it before writing")
+        layers = []
+        for name in LAYERS:
+            arr = np.ascontiguousarray(state.layer(name), dtype=np.float32)
+            if arr.shape != (self.n_points,):
+                raise CacheError(f"state layer {name!r} has shape {arr.shape}, the cache {self.folder} holds "
+                                 f"{self.n_points} points")
+            layers.append(arr)
+        crc = 0
+        views = [memoryview(a).cast("B") for a in layers]
+        for v in views:
+            crc = zlib.crc32(v, crc)
+        header = self._header(frame, crc)
+        self._atomic_write(self.path(frame), [header, *views])
+        self._frames[frame] = crc
+        self._save_manifest()
+
+    def read(self, frame: int) -> State | None:
+        """The state of ``frame``, or None when it is not cached, the cache is outdated, or its file is
+        missing, truncated or corrupt (a bad frame is dropped from the cache)."""
+        frame = self._check_frame(frame)
+        if self.outdated or frame not in self._frames:
+            return None
+        arr = self._load(frame)
+        if arr is None:
+            self._drop([frame])
+            return None
+        return State(*(arr[i] for i in range(len(LAYERS))))
+
+    def last_good(self, upto: int) -> int | None:
+        """The latest frame <= ``upto`` whose file fully verifies (bad ones on the way are dropped)."""
+        found = self.load_last_good(upto)
+        return None if found is None else found[0]
+
+    def load_last_good(self, upto: int) -> tuple[int, State] | None:
+        """``(frame, state)`` of the latest frame <= ``upto`` that verifies, or None (one read per frame
+        tried; use it to resume without reading the frame twice)."""
+        for f in reversed([f for f in self.frames() if f <= upto]):
+            state = self.read(f)
+            if state is not None:
+                return f, state
+        return None
+
+    def invalidate_from(self, frame: int) -> int:
+        """Drop every frame >= ``frame`` (e.g. parameters changed from that frame on); returns how many."""
+        drop = [f for f in self._frames if f >= frame]
+        self._drop(drop)
+        return len(drop)
+
+    def free(self) -> None:
+        """Remove every frame file, leftover temporary file and the manifest (the folder stays)."""
+        for name in self._listdir():
+            if (name.startswith("frame_") and name.endswith(_SUFFIX)) or name.endswith(_TMP) or name == MANIFEST:
+                try:
+                    os.unlink(os.path.join(self.folder, name))
+                except FileNotFoundError:
+                    pass
+                except OSError as exc:
+                    raise CacheError(f"cannot remove {os.path.join(self.folder, name)}: {exc.strerror}") from None
+        self._frames = {}
+        self._reason = None
+
+    def reset(self) -> None:
+        """Clear the cache (outdated or not) and start a new one for the current parameters."""
+        self.free()
+        self._save_manifest()
+
+    # ------------------------------------------------------------------ internals
+    def _listdir(self) -> list[str]:
+        try:
+            return os.listdir(self.folder)
+        except FileNotFoundError:
+            return []
+        except OSError as exc:
+            raise CacheError(f"cannot list the cache folder {self.folder}: {exc.strerror}") from None
+
+    @staticmethod
+    def _check_frame(frame: int) -> int:
+        if isinstance(frame, bool) or not isinstance(frame, int | np.integer) or frame < 0:
+            raise CacheError(f"frame numbers are whole numbers >= 0, got {frame!r}")
+        return int(frame)
+
+    def _header(self, frame: int, crc: int) -> bytes:
+        head = _FIELDS.pack(MAGIC, CACHE_VERSION, len(LAYERS), frame, self.n_points, crc, 0, self._hash_bytes)
+        head += b"\0" * _PAD
+        return head + struct.pack("<I", zlib.crc32(head))
+
+    def _load(self, frame: int) -> np.ndarray | None:
+        """(4, N) float32 payload of a frame file that verifies completely, else None."""
+        path = self.path(frame)
+        nbytes = 4 * len(LAYERS) * self.n_points
+        try:
+            with open(path, "rb") as fh:
+                head = fh.read(HEADER_SIZE)
+                if len(head) != HEADER_SIZE or struct.unpack("<I", head[-4:])[0] != zlib.crc32(head[:-4]):
+                    return None
+                magic, version, nl, f, n, crc, _res, h = _FIELDS.unpack(head[:_FIELDS.size])
+                if (magic != MAGIC or version != CACHE_VERSION or nl != len(LAYERS) or f != frame
+                        or n != self.n_points or h != self._hash_bytes or crc != self._frames.get(frame)):
+                    return None
+                arr = np.empty((len(LAYERS), self.n_points), dtype=np.float32)
+                view = memoryview(arr).cast("B")
+                got = fh.readinto(view) if nbytes else 0
+                if got != nbytes or fh.read(1):
+                    return None
+        except OSError:
+            return None
+        if zlib.crc32(view) != crc:
+            return None
+        return arr
+
+    def _drop(self, frames: list[int]) -> None:
+        if not frames:
+            return
+        for f in frames:
+            self._frames.pop(f, None)
+            try:
+                os.unlink(self.path(f))
+            except FileNotFoundError:
+                pass
+            except OSError as exc:
+                raise CacheError(f"cannot remove {self.path(f)}: {exc.strerror}") from None
+        if not self.outdated:
+            self._save_manifest()
+
+
+def benchmark(folder: str | os.PathLike, n_points: int = 1_000_000, repeat: int = 5) -> dict:
+    """Time one frame's write and read against ``np.save``/``np.load`` of the same (4, N) float32 array in
+    ``folder`` (best of ``repeat``): ``{"points", "write_s", "read_s", "npsave_s", "npload_s"}``."""
+    import time
+
+    rng = np.random.default_rng(0)
+    state = State(*(rng.random(n_points, dtype=np.float32) for _ in range(len(LAYERS))))
+    cache = FrameCache(os.path.join(os.fspath(folder), "bench_cache"), "benchmark", n_points)
+    cache.reset()
+    npy = os.path.join(os.fspath(folder), "bench_frame.npy")
+    stacked = state.stack()
+    best = {"write_s": np.inf, "read_s": np.inf, "npsave_s": np.inf, "npload_s": np.inf}
+    for i in range(repeat + 1):  # the first round warms the page cache and the allocator
+        t0 = time.perf_counter()
+        cache.write(i, state)
+        t1 = time.perf_counter()
+        got = cache.read(i)
+        t2 = time.perf_counter()
+        np.save(npy, stacked)
+        t3 = time.perf_counter()
+        arr = np.load(npy)
+        t4 = time.perf_counter()
+        if got is None or arr.shape != (len(LAYERS), n_points):
+            raise CacheError(f"benchmark frame {i} did not read back from {cache.folder}")
+        if i:
+            for k, v in zip(best, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
+                best[k] = min(best[k], v)
+    cache.free()
+    os.unlink(npy)
+    return {"points": n_points, **{k: float(v) for k, v in best.items()}}
