@@ -189,7 +189,12 @@ def get(obj, create: bool = True) -> ObjectRun | None:
 
     pipeline = pipeline_of(obj)
     run = Run(pipeline, pipeline.seed, None, model=source_model(obj))
-    run.cache = FrameCache(folder, key, run.grid.n)
+    cache = FrameCache(folder, key, run.grid.n)
+    if cache.outdated:
+        # frames of other parameters are never served; they are cleared now that this run will write
+        print(f"ProcAge {obj.name}: cache in {folder} was outdated ({cache.status()['reason']}); starting anew")
+        cache.reset()
+    run.cache = cache
     cur = ObjectRun(obj.name, key, folder, temporary, run)
     _RUNS[obj.name] = cur
     return cur
@@ -216,15 +221,15 @@ def is_outdated(obj) -> bool:
 def _manifest(folder: str) -> dict | None:
     import json
 
-    for fname in ("manifest.json",):
-        path = os.path.join(folder, fname)
-        if os.path.isfile(path):
-            try:
-                with open(path, encoding="utf-8") as fh:
-                    return json.load(fh)
-            except (OSError, ValueError):
-                return {}
-    return None
+    path = os.path.join(folder, "manifest.json")
+    if not os.path.isfile(path):
+        return None
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+    except (OSError, ValueError):
+        return {}
+    return doc if isinstance(doc, dict) else {}
 
 
 def _ranges(frames: list[int]) -> str:
@@ -242,30 +247,36 @@ def _ranges(frames: list[int]) -> str:
 
 
 def cache_status(obj) -> dict:
-    """The cache status of source object ``obj`` without simulating anything:
+    """The cache status of source object ``obj`` without simulating or changing anything:
 
     ``{"state": "empty" | "cached" | "outdated" | "error", "frames": [int], "text": str, "folder": str,
-    "temporary": bool}``. ``text`` is what the Cache panel shows, e.g. "frames 1–37 cached"."""
+    "temporary": bool}``. ``frames`` lists the cached frames from 1 on (frame 0, the initial state, is
+    cached too but not counted); ``text`` is what the Cache panel shows, e.g. "frames 1–37 cached"."""
     try:
         folder, temporary = cache_folder(obj)
         key = param_hash(obj)
     except ProcAgeError as exc:
-        return {"state": "error", "frames": [], "text": str(exc), "folder": "", "temporary": False}
+        return {"state": "error", "frames": [], "text": str(exc).splitlines()[0], "folder": "",
+                "temporary": False}
     out = {"folder": folder, "temporary": temporary}
-    man = _manifest(folder)
-    if man is None:
-        return {**out, "state": "empty", "frames": [], "text": "not cached"}
-    recorded = man.get("param_hash", man.get("hash"))
-    if recorded != key:
-        return {**out, "state": "outdated", "frames": [], "text": "outdated (parameters changed)"}
     cur = _RUNS.get(obj.name)
     if cur is not None and cur.key == key and cur.cache_dir == folder:
-        frames = cur.run.cache.frames()
+        cache = cur.run.cache
     else:
+        man = _manifest(folder)
+        if man is None:
+            return {**out, "state": "empty", "frames": [], "text": "not cached"}
+        if man.get("param_hash") != key:
+            return {**out, "state": "outdated", "frames": [], "text": "outdated (parameters changed)"}
         from ..core.cache import FrameCache
 
-        frames = FrameCache(folder, key, int(man.get("n_points", 0))).frames() if man.get("n_points") else []
-    frames = sorted(f for f in frames if f >= 1) or sorted(frames)
+        n = man.get("n_points")
+        cache = FrameCache(folder, key, int(n)) if isinstance(n, int) and n >= 0 else None
+        if cache is None:
+            return {**out, "state": "outdated", "frames": [], "text": "outdated (unreadable manifest)"}
+    if cache.outdated:
+        return {**out, "state": "outdated", "frames": [], "text": "outdated (parameters changed)"}
+    frames = [f for f in cache.frames() if f >= 1]
     if not frames:
         return {**out, "state": "empty", "frames": [], "text": "not cached"}
     return {**out, "state": "cached", "frames": frames, "text": f"frames {_ranges(frames)} cached"}
