@@ -32,7 +32,7 @@ WELD_REL = 1e-4
 """Points closer than about ``WELD_REL * cell_size`` are one grid point."""
 
 _SLABS_PER_CALL = 1 << 16  # bounds the temporary arrays of one split_faces call
-_H1, _H2, _H3 = np.int64(-7046029254386353131), np.int64(-4658895280553007687), np.int64(1609587929392839161)
+_M1, _M2, _M3 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB), np.uint64(0x9E3779B97F4A7C15)
 
 
 @dataclass
@@ -135,10 +135,25 @@ def _newell(mesh: Mesh) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------- hashing
+def _mix(x: np.ndarray) -> np.ndarray:
+    """The splitmix64 finalizer on (P,) uint64 (wrapping arithmetic), in place."""
+    x ^= x >> np.uint64(30)
+    x *= _M1
+    x ^= x >> np.uint64(27)
+    x *= _M2
+    x ^= x >> np.uint64(31)
+    return x
+
+
 def _hash3(keys: np.ndarray) -> np.ndarray:
-    """(P,) int64 hash of (P, 3) int64 rows (wrapping arithmetic; equal rows give equal hashes)."""
+    """(P,) int64 hash of (P, 3) int64 rows: equal rows give equal hashes; distinct rows, structured or
+    not (lattice indices, float bit patterns), collide only by chance (about P² / 2**64)."""
+    k = np.ascontiguousarray(keys, dtype=np.int64).view(np.uint64)
     with np.errstate(over="ignore"):
-        return (keys[:, 0] * _H1) ^ (keys[:, 1] * _H2) ^ (keys[:, 2] * _H3)
+        h = _mix(k[:, 0] + _M3)
+        h = _mix(h ^ k[:, 1])
+        h = _mix(h ^ k[:, 2])
+    return h.view(np.int64)
 
 
 def _run_starts(sorted_values: np.ndarray) -> np.ndarray:
@@ -218,8 +233,10 @@ def weld_labels(points: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]
             if not np.array_equal(new, lab[idx]):
                 lab[idx] = new
                 changed = True
-    _, reps_u, lab_u = np.unique(lab, return_index=True, return_inverse=True)
-    return lab_u.reshape(-1)[inv0].astype(np.int64), first0[reps_u].astype(np.int64)
+    # every label is the least index of its cluster: the clusters' own points are its representatives
+    is_rep = lab == np.arange(len(lab))
+    new_id = np.cumsum(is_rep) - 1
+    return new_id[lab][inv0], first0[is_rep]
 
 
 def weld_mesh(mesh: Mesh, tol: float) -> Mesh:

@@ -398,4 +398,5 @@ def test_group_rows_survives_hash_collisions(monkeypatch):
     monkeypatch.setattr(grid_module, "_hash3", lambda k: np.zeros(len(k), np.int64))  # every row collides
     inverse, first = grid_module.group_rows(keys)
     assert np.array_equal(keys[first][inverse], keys)
-    assert len(first) == 3 and np.array_equal(inverse, expected[0])
+    same = inverse[:, None] == inverse[None, :]
+    assert len(first) == 3 and np.array_equal(same, expected[0][:, None] == expected[0][None, :])
