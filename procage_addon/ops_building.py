@@ -164,6 +164,10 @@ class PROCAGE_OT_add_building(bpy.types.Operator):
     seed: bpy.props.IntProperty(name="Seed", description="Seed of the stochastic choices (-1: the preset's)",
                                 default=-1, min=-1)
 
+    @classmethod
+    def poll(cls, context):
+        return context.mode == "OBJECT"
+
     def execute(self, context):
         path = bpy.path.abspath(self.filepath) if self.filepath else preset_path("buildings", self.preset)
         name = os.path.splitext(os.path.basename(path))[0]

@@ -203,21 +203,25 @@ class PROCAGE_PT_building(_Panel, bpy.types.Panel):
         _call_hook("building", layout, context, obj)
 
 
-def grid_estimate(obj: bpy.types.Object, cell_size: float) -> int | str:
-    """Grid points the building would get at ``cell_size`` (cached per model and cell size), or why not."""
+def grid_estimate(obj: bpy.types.Object, cell_size: float, symbols: tuple[str, ...] = ("*",)) -> int | str:
+    """Grid points the building's faces of ``symbols`` would get at ``cell_size`` (cached per model, cell size
+    and symbols), or why not."""
     from . import ops_building
 
     try:
         model = ops_building.model_of(obj)
     except ProcAgeError as exc:
         return str(exc).splitlines()[0]
-    key = (obj.name, id(model), float(cell_size))
+    key = (obj.name, id(model), float(cell_size), tuple(symbols))
     hit = _estimates.get(key)
     if hit is None:
         try:
             from ..core.grid import estimate_points
 
-            hit = int(estimate_points(model.realize(), float(cell_size)))
+            mesh = model.realize()
+            if "*" not in symbols:
+                mesh = mesh.subset(mesh.select(symbols))
+            hit = int(estimate_points(mesh, float(cell_size)))
         except (ProcAgeError, ImportError, ValueError) as exc:
             hit = str(exc).splitlines()[0]
         if len(_estimates) > 64:
@@ -226,12 +230,14 @@ def grid_estimate(obj: bpy.types.Object, cell_size: float) -> int | str:
     return hit
 
 
-def _cell_size(obj: bpy.types.Object) -> float | None:
+def _grid_settings(obj: bpy.types.Object) -> tuple[float, tuple[str, ...]] | None:
+    """Cell size and input symbols of the first enabled grid node."""
     for node in obj.procage.nodes:
         if node.enabled and props.stage_of(node.type) == "grid":
             group = props.node_params(node)
             if hasattr(group, "cell_size"):
-                return float(group.cell_size)
+                symbols = tuple(t.strip() for t in getattr(group, "input", "*").split(",") if t.strip())
+                return float(group.cell_size), symbols or ("*",)
     return None
 
 
@@ -245,12 +251,13 @@ class PROCAGE_PT_grid(_Panel, bpy.types.Panel):
         layout = self.layout
         obj = building_of(context.active_object)
         draw_stack(layout, obj, ("grid",), MENUS["grid"].bl_idname)
-        cell = _cell_size(obj)
+        settings = _grid_settings(obj)
         box = layout.box()
-        if cell is None:
+        if settings is None:
             box.label(text="Add a grid node to choose the cell size", icon="INFO")
         else:
-            est = grid_estimate(obj, cell)
+            cell, symbols = settings
+            est = grid_estimate(obj, cell, symbols)
             if isinstance(est, int):
                 box.label(text=f"≈ {est:,} points at {cell:g} m", icon="MESH_GRID")
                 box.label(text=f"grid ≈ {est * GRID_BYTES_PER_POINT / 2**20:.1f} MB, "

@@ -504,6 +504,12 @@ def test_panels_draw_every_part_of_the_stack(m, blender):
     assert ("operator", "procage.node_add") in log and ("operator", "procage.section_edit") in log
     labels = " ".join(x[1] for x in log if x[0] == "label")
     assert "points at 0.1 m" in labels and "MB per cached frame" in labels  # the grid estimate
+    panels = blender.mod("procage_addon.panels")
+    full = m.ops_building.model_of(obj).realize()
+    expect = blender.mod("core.grid").estimate_points(full, 0.1)
+    assert f"≈ {expect:,} points at 0.1 m" in labels
+    roof_only = blender.mod("core.grid").estimate_points(full.subset(full.select(["roof"])), 0.1)
+    assert panels.grid_estimate(obj, 0.1, ("roof",)) == roof_only < expect
     # a plain mesh offers Make Ageable; nothing at all still draws the Building panel
     bpy.ops.mesh.primitive_cube_add(size=2.0)
     log = _draw_all(m, blender, bpy.context.active_object)
