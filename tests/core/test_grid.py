@@ -400,3 +400,13 @@ def test_group_rows_survives_hash_collisions(monkeypatch):
     assert np.array_equal(keys[first][inverse], keys)
     same = inverse[:, None] == inverse[None, :]
     assert len(first) == 3 and np.array_equal(same, expected[0][:, None] == expected[0][None, :])
+
+
+def test_row_hash_does_not_collide_on_lattice_keys():
+    import core.grid as grid_module
+
+    r = np.arange(-40, 40) * 10_000  # structured keys like the weld's lattice indices
+    keys = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
+    assert len(np.unique(grid_module._hash3(keys))) == len(keys)
+    bits = (np.arange(len(keys))[:, None] * np.array([0.1, 0.25, 3.0]) + 0.0).view(np.int64)  # float bit patterns
+    assert len(np.unique(grid_module._hash3(bits))) == len(keys)
