@@ -69,25 +69,8 @@ def _in_edit_mode(*objs) -> bool:
     return any(o is not None and o.mode == "EDIT" for o in objs)
 
 
-_LUT_SIZE = 1024
-_LUT: list = []
-
-
-def _layer_colors(values: np.ndarray, hi: float) -> np.ndarray:
-    """(N,) float32 → (N, 4) float32 RGBA on bridge's default ramp over [0, hi], through a 1024-entry table
-    (one gather: ~5× faster than interpolating per point at 10⁶ points; within 1/1000 of it)."""
-    if not _LUT:
-        _LUT.append(bridge.layer_colors(np.linspace(0.0, 1.0, _LUT_SIZE, dtype=np.float32)))
-    k = np.multiply(values, np.float32((_LUT_SIZE - 1) / max(hi, 1e-9)), dtype=np.float32)
-    np.clip(k, 0.0, _LUT_SIZE - 1, out=k)
-    return _LUT[0][k.astype(np.int32)]
-
-
 def _write_colors(me, values: np.ndarray, hi: float) -> None:
-    bridge.write_attribute(me, bridge.COLOR_ATTR, _layer_colors(values, hi), "FLOAT_COLOR", "POINT")
-    colors = me.color_attributes
-    if colors.active_color_name != bridge.COLOR_ATTR:
-        colors.active_color_name = bridge.COLOR_ATTR
+    bridge.write_layer_color(me, values, 0.0, hi)
 
 
 def _display_max(state, layer: str) -> float:
