@@ -644,6 +644,8 @@ def subdivide_grid(mesh: Mesh, params) -> GridModel:
     src.attrs["source_face"] = np.arange(mesh.n_faces, dtype=np.int64)
     src = src.subset(sel)
     src = src.subset(src.areas() > (1e-9 * cell) ** 2)
+    if src.n_faces == 0:
+        raise GeometryError(f"subdivide_grid: the faces selected by {list(params.input)!r} have no area")
     est = estimate_points(src, cell)
     if est > params.max_points:
         fit = fitting_cell_size(src, int(params.max_points))

@@ -355,6 +355,9 @@ def test_input_symbols_select_faces():
     assert g.mesh.areas().sum() == pytest.approx(m.areas()[m.select("roof")].sum())
     with pytest.raises(GeometryError, match="chimney"):
         grid_of(m, 0.25, input=["chimney"])
+    flat = named([(0, 0, 0), (1, 0, 0), (2, 0, 0)], [[0, 1, 2]], ["wall"])
+    with pytest.raises(GeometryError, match="no area"):
+        grid_of(flat, 0.1)
     with pytest.raises(ProblemList, match="cell_size"):
         GRID_SCHEMA.make(cell_size=0.0)
     assert get_node_type("subdivide_grid").run is subdivide_grid
