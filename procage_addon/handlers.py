@@ -266,7 +266,33 @@ def _on_change(obj, stage) -> None:
         orun.shown.clear()
 
 
-_HANDLERS = (("frame_change_post", procage_frame_change), ("load_post", procage_load_post))
+@persistent
+def procage_save_post(*_args):
+    """save_post: a file saved for the first time takes its frames along — the temporary cache of each
+    building is copied to its ``//procage_cache/<object>/`` folder (when that has no cache yet)."""
+    import os
+    import shutil
+
+    for scene in bpy.data.scenes:
+        for name in runtime.source_names(scene):
+            orun = runtime.peek(name)
+            obj = bpy.data.objects.get(name)
+            if orun is None or obj is None or not orun.temporary:
+                continue
+            folder, temporary = runtime.cache_folder(obj)
+            if temporary or folder == orun.cache_dir:
+                continue
+            try:
+                if not os.path.exists(os.path.join(folder, "manifest.json")) and os.path.isdir(orun.cache_dir):
+                    shutil.copytree(orun.cache_dir, folder, dirs_exist_ok=True)
+                    print(f"ProcAge {name}: frame cache moved beside the saved file, to {folder}")
+            except OSError as exc:
+                print(f"ProcAge {name}: could not copy the cache to {folder}: {exc}", file=sys.stderr)
+            runtime.forget(name)
+
+
+_HANDLERS = (("frame_change_post", procage_frame_change), ("load_post", procage_load_post),
+             ("save_post", procage_save_post))
 
 
 def _remove(kind: str, name: str) -> None:

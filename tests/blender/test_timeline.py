@@ -246,6 +246,56 @@ def test_unsaved_file_caches_in_a_temporary_folder_and_says_so(blender):
     assert not os.path.exists(os.path.join(os.getcwd(), "procage_cache"))
 
 
+def test_first_save_moves_the_temporary_cache_beside_the_file(blender, tmp_path):
+    import bpy
+
+    name = make_house(blender)
+    runtime = blender.mod("procage_addon.runtime")
+    bpy.context.scene.frame_set(3)
+    three = layers(blender, name)
+    save_as(tmp_path)
+    obj = bpy.data.objects[name]
+    status = runtime.cache_status(obj)
+    assert not status["temporary"] and status["folder"] == os.path.join(str(tmp_path), "procage_cache", name)
+    assert status["text"] == "frames 1–3 cached"
+    bpy.context.scene.frame_set(1)
+    bpy.context.scene.frame_set(3)
+    for k in LAYERS:
+        np.testing.assert_array_equal(layers(blender, name)[k], three[k], err_msg=k)
+
+
+def test_a_mesh_that_never_went_through_the_grammar_ages_end_to_end(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    bpy.ops.mesh.primitive_cube_add(size=3.0, location=(0.0, 0.0, 1.5))
+    obj = bpy.context.active_object
+    obj.name = "Shed"
+    mat = bpy.data.materials.new("wall")
+    obj.data.materials.append(mat)
+    assert bpy.ops.procage.make_ageable() == {"FINISHED"}
+    assert obj.procage.role == "BUILDING" and obj.procage.source == "MESH"
+    source = bpy.data.meshes[obj.procage.source_mesh]
+    n_source = len(source.polygons)
+    assert bpy.ops.procage.subdivide_grid() == {"FINISHED"}
+    runtime = blender.mod("procage_addon.runtime")
+    assert runtime.grid_object(obj) is not None
+    assert bpy.ops.procage.bake(frame_start=1, frame_end=8) == {"FINISHED"}
+    bpy.context.scene.frame_set(8)
+    grid_layers = layers(blender, "Shed")
+    assert len(grid_layers["composite"]) == runtime.peek("Shed").run.grid.n > n_source
+    assert runtime.cache_status(obj)["text"] == "frames 1–8 cached"
+    bridge = blender.mod("procage_addon.bridge")
+    assert bridge.read_point_float(obj.data, "composite") is not None  # the aged mesh shows the frame
+    assert len(source.polygons) == n_source  # the unaged source is left alone
+    # frame 8 equals the core run of the same model and pipeline
+    run_mod = blender.mod("core.run")
+    ref = run_mod.Run(blender.mod("procage_addon.props").pipeline_from_object(obj), None, None,
+                      model=blender.mod("procage_addon.ops_building").model_of(obj)).state(8)
+    for k in LAYERS:
+        np.testing.assert_array_equal(grid_layers[k], getattr(ref, k), err_msg=k)
+
+
 def test_handlers_are_installed_once(blender):
     import bpy
 
@@ -255,6 +305,7 @@ def test_handlers_are_installed_once(blender):
     names = [h.__name__ for h in bpy.app.handlers.frame_change_post]
     assert names.count("procage_frame_change") == 1
     assert [h.__name__ for h in bpy.app.handlers.load_post].count("procage_load_post") == 1
+    assert [h.__name__ for h in bpy.app.handlers.save_post].count("procage_save_post") == 1
 
 
 @pytest.mark.parametrize("frame", [0])
