@@ -6,9 +6,12 @@ VENV_NP2 := .venv-np2
 BPY_VERSION ?= 5.0.1
 STAMP := $(VENV)/.procage-deps
 STAMP_NP2 := $(VENV_NP2)/.procage-deps
+VENV_42 := .venv-42
+BPY_LTS ?= 4.2.23
+STAMP_42 := $(VENV_42)/.procage-deps
 PYTEST_FLAGS ?= -q
 
-.PHONY: test test-core test-np2 test-blender demo bench lint venv venv-np2 dist clean
+.PHONY: test test-core test-blender test-blender-42 demo bench lint venv venv-np2 venv-42 dist clean
 
 venv: $(STAMP)
 $(STAMP):
@@ -24,9 +27,21 @@ $(STAMP_NP2):
 	$(VENV_NP2)/bin/python -m pip install --quiet "numpy>=2" pytest hypothesis
 	touch $(STAMP_NP2)
 
-test: venv venv-np2
+venv-42: $(STAMP_42)
+$(STAMP_42):
+	$(PY) -m venv $(VENV_42)
+	$(VENV_42)/bin/python -m pip install --quiet --upgrade pip
+	$(VENV_42)/bin/python -m pip install --quiet "bpy==$(BPY_LTS)" pytest hypothesis
+	touch $(STAMP_42)
+
+# Everything on bpy 5.0.1 (numpy 1.26), the core again on numpy 2.x, the Blender tier on 4.2 LTS.
+test: venv venv-np2 venv-42
 	$(VPY) -m pytest $(PYTEST_FLAGS) tests
 	$(VENV_NP2)/bin/python -m pytest $(PYTEST_FLAGS) tests/core
+	$(VENV_42)/bin/python -m pytest $(PYTEST_FLAGS) tests/blender
+
+test-blender-42: venv-42
+	$(VENV_42)/bin/python -m pytest $(PYTEST_FLAGS) tests/blender
 
 test-core: venv
 	$(VPY) -m pytest $(PYTEST_FLAGS) tests/core
