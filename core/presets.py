@@ -55,6 +55,8 @@ def read_toml(path: str) -> dict[str, Any]:
         raise ProblemList([Problem(path, "", path, "an existing TOML file")]) from None
     except tomllib.TOMLDecodeError as exc:
         raise ProblemList([Problem(path, "", "(malformed TOML)", f"valid TOML: {exc}")]) from None
+    except UnicodeDecodeError as exc:
+        raise ProblemList([Problem(path, "", f"(byte {exc.start}: not UTF-8)", "a UTF-8 encoded TOML file")]) from None
     except OSError as exc:
         raise ProblemList([Problem(path, "", path, f"a readable file ({exc.strerror})")]) from None
 

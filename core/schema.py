@@ -258,9 +258,17 @@ class NodeSchema:
         names = [p.name for p in self.params]
         if len(set(names)) != len(names) or {"type", "enabled"} & set(names):
             raise ValueError(f"node {self.type!r}: duplicate or reserved parameter names {names}")
+        defaults = {}
+        for p in self.params:
+            # the default goes through the same conversion as a preset value (a sections default written
+            # as TOML-like tables becomes Section objects, a size default a Size)
+            try:
+                defaults[p.name] = p.coerce(p.default)
+            except ValueError as exc:
+                raise ValueError(f"node {self.type!r}: default of {p.name!r} is invalid: {exc}") from None
         cls = dataclasses.make_dataclass(
             "".join(w.capitalize() for w in self.type.split("_")) + "Params",
-            [(p.name, Any, dataclasses.field(default=_freeze(p.default))) for p in self.params],
+            [(p.name, Any, dataclasses.field(default=defaults[p.name])) for p in self.params],
             frozen=True,
         )
         cls.__doc__ = f"Parameters of the {self.type!r} node: " + ", ".join(names)

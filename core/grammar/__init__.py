@@ -1,1 +1,11 @@
-"""The CGA-style shape grammar (thesis 2.2, 5.2): mass modeling, component split, facade splits, insert."""
+"""The CGA-style shape grammar (thesis 2.2, 5.2): mass modeling, component split, facade splits, insert.
+
+Importing this package registers every grammar node type with :func:`core.schema.register`.
+"""
+
+from . import choice, component, facade, insert, mass, roofs, transform  # noqa: F401  (node registration)
+from .assets import load_asset
+from .build import GrammarContext, build
+from .model import Inserts, ProceduralModel
+
+__all__ = ["GrammarContext", "Inserts", "ProceduralModel", "build", "load_asset"]

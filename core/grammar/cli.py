@@ -1,0 +1,44 @@
+"""``python -m core build BUILDING.toml -o model.ply [--json summary.json] [--seed S]``."""
+
+from __future__ import annotations
+
+import json
+import time
+
+from ..errors import Problem, ProblemList
+from ..meshio import write_ply
+from ..presets import load_building
+from .build import build
+
+
+def summary(mesh, inserts) -> dict:
+    """The build summary: ``{"faces": n, "symbols": {name: faces}, "inserts": {asset: count}}`` of a
+    realized mesh and the model's inserts."""
+    return {"faces": int(mesh.n_faces), "symbols": mesh.symbol_counts(), "inserts": inserts.counts()}
+
+
+def build_main(args) -> int:
+    """Build the preset ``args.building``, write the realized model as PLY to ``args.output`` and the
+    summary JSON to ``args.summary`` (when given). Returns 0; user errors raise ProcAgeError (exit 2)."""
+    t0 = time.perf_counter()
+    pipeline = load_building(args.building)
+    try:
+        model = build(pipeline, args.seed)
+    except ProblemList as exc:
+        # name the file rather than the pipeline
+        raise ProblemList([Problem(args.building if p.where == pipeline.name else p.where, p.key, p.value,
+                                   p.expected) for p in exc.problems]) from None
+    mesh = model.realize()
+    write_ply(args.output, mesh)
+    info = summary(mesh, model.inserts)
+    if args.summary:
+        try:
+            with open(args.summary, "w", encoding="utf-8") as fh:
+                json.dump(info, fh, indent=2, sort_keys=True)
+                fh.write("\n")
+        except OSError as exc:
+            raise ProblemList([Problem(args.summary, "", args.summary, f"a writable file ({exc.strerror})")]) from None
+    dt = time.perf_counter() - t0
+    ins = ", ".join(f"{k} {v}" for k, v in sorted(info["inserts"].items())) or "none"
+    print(f"{pipeline.name}: {info['faces']} faces, inserts: {ins} ({dt:.2f} s) -> {args.output}")
+    return 0

@@ -1,0 +1,223 @@
+"""Facade operations (thesis 5.2.1–5.2.3): Subdivide Scope, Subdivide Facade, Repeat, and Copy.
+
+All splits cut every selected face at once with :func:`core.grammar.split.split` (vectorized; no
+loop over faces). A split's sections tile each face exactly: the pieces' areas add up to the face's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import GeometryError
+from ..mesh import Mesh
+from ..schema import NodeSchema, Param, register
+from .common import (
+    NodeInputError,
+    ensure_attrs,
+    input_param,
+    next_facade,
+    replace,
+    select,
+    symbol_param,
+    with_mesh,
+)
+from .scope import facade_scope, part_scope
+from .sizes import NoRoomError, repeat_counts, repeat_cuts, section_lengths
+from .split import split
+
+SECTIONS_DOC = ("Successors: a list of {size, symbol}; size in metres or relative ('1r' shares what the absolute "
+                "sizes leave, by weight); symbol '' keeps the predecessor's")
+REMAINDER = Param("remainder", "str", "", "Symbol of the part of a scope no section covers (absolute sizes shorter "
+                  "than the scope; '' keeps the predecessor's symbol)")
+SET_FLOOR = Param("set_floor", "bool", False, "Store the section index as the face attribute 'floor' (a story "
+                  "split), for conditions of later nodes")
+
+
+def _assign(pieces: Mesh, section: np.ndarray, names: list[str]) -> None:
+    """Give piece i the symbol ``names[section[i]]`` ('' keeps its own), in place; registers every name."""
+    ids = np.array([pieces.symbol_id(n) if n else -1 for n in names], np.int64)
+    new = ids[section]
+    pieces.symbol = np.where(new >= 0, new, pieces.symbol).astype(np.int32)
+
+
+def _register(model_mesh: Mesh, names: list[str]) -> None:
+    for n in names:
+        if n:
+            model_mesh.symbol_id(n)
+
+
+def split_sections(model, faces: np.ndarray, direction: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                   sections, remainder: str, set_floor: bool):
+    """Split each face between ``lo`` and ``hi`` along ``direction`` into the given sections.
+
+    faces : (S,) int64; direction : (S, 3) float64 unit; lo, hi : (S,) float64 scope bounds per face.
+    Returns the new model. Raises NodeInputError (key ``sections``) when relative sections get no room.
+    """
+    mesh = model.mesh
+    names = [s.symbol for s in sections] + [remainder]
+    if len(faces) == 0:
+        out = mesh.copy()
+        _register(out, names)
+        return with_mesh(model, out)
+    extent = hi - lo
+    try:
+        lengths, _ = section_lengths([s.size for s in sections], extent)
+    except NoRoomError as exc:
+        f = int(faces[exc.scopes[0]])
+        raise NodeInputError("sections", [str(s.size) for s in sections],
+                             f"sizes that fit: the {mesh.symbols[mesh.symbol[f]]!r} scope of face {f} is "
+                             f"{float(exc.lengths[0]):.4g} m long and the absolute sizes take {exc.absolute:.4g} m, "
+                             f"leaving no room for the relative ones ({len(exc.scopes)} scope(s) affected)") from None
+    k = lengths.shape[1]
+    ends = lo[:, None] + np.cumsum(lengths, axis=1)
+    offsets = np.arange(len(faces) + 1, dtype=np.int64) * k
+    pieces, parent, section = split(mesh, faces, direction, offsets, ends.reshape(-1))
+    ensure_attrs(pieces)
+    _assign(pieces, section, names)
+    if set_floor:
+        inside = section < k
+        pieces.attrs["floor"] = np.where(inside, section, pieces.attrs["floor"]).astype(np.int64)
+    remove = np.zeros(mesh.n_faces, bool)
+    remove[faces] = True
+    return replace(model, remove, pieces)
+
+
+# ---------------------------------------------------------------------------------------------- nodes
+SUBDIVIDE_SCOPE = NodeSchema(
+    "subdivide_scope", "facade", "Subdivide Scope",
+    "Split the solid of each part (its faces of the input symbols) along a world axis into sections "
+    "(thesis 5.2.1, CGA split on a 3D scope): e.g. a building into stories.",
+    (
+        input_param("building", "solids"),
+        Param("axis", "enum", "Z", "World axis of the split (Z up)", choices=("X", "Y", "Z")),
+        Param("sections", "sections", ({"size": "1r", "symbol": ""},), SECTIONS_DOC),
+        REMAINDER,
+        SET_FLOOR,
+    ),
+)
+
+
+@register(SUBDIVIDE_SCOPE)
+def subdivide_scope(model, params, ctx):
+    """Split the selected faces by world-axis planes; each part's scope is the bounding box of its
+    selected faces. Faces perpendicular to the axis go whole into the section that holds them."""
+    mask = select(model.mesh, params.input)
+    faces = np.flatnonzero(mask)
+    d, lo, hi = part_scope(model.mesh, faces, params.axis)
+    return split_sections(model, faces, d, lo, hi, params.sections, params.remainder, params.set_floor)
+
+
+SUBDIVIDE_FACADE = NodeSchema(
+    "subdivide_facade", "facade", "Subdivide Facade",
+    "Split each facade in its own frame (x along the facade, y up its slope) into sections (thesis 5.2.2); "
+    "sloped roofs split like walls.",
+    (
+        input_param("wall", "facades"),
+        Param("axis", "enum", "X", "Facade axis: X along the facade (left to right seen from outside), Y up it",
+              choices=("X", "Y")),
+        Param("sections", "sections", ({"size": "1r", "symbol": ""},), SECTIONS_DOC),
+        REMAINDER,
+        SET_FLOOR,
+    ),
+)
+
+
+@register(SUBDIVIDE_FACADE)
+def subdivide_facade(model, params, ctx):
+    """Split every selected face along its own frame axis; the scope is the face's extent on that axis."""
+    mask = select(model.mesh, params.input)
+    faces = np.flatnonzero(mask)
+    d, lo, hi = facade_scope(model.mesh, faces, params.axis)
+    return split_sections(model, faces, d, lo, hi, params.sections, params.remainder, params.set_floor)
+
+
+REPEAT = NodeSchema(
+    "repeat", "facade", "Repeat",
+    "Cut each facade (or each part's solid) into equal chunks along an axis (thesis 5.2.3, figure 2.5): "
+    "chunks of a fixed size with the last one taking the remainder, a floating size ('~2': the count that "
+    "fits best, stretched), or a fixed count.",
+    (
+        input_param("wall", "facades"),
+        Param("axis", "enum", "X", "Axis: X/Y in the facade's frame, or a world axis X/Y/Z with space 'world'",
+              choices=("X", "Y", "Z")),
+        Param("space", "enum", "facade", "'facade': each face's own frame; 'world': each part's solid on world "
+              "axes (like Subdivide Scope)", choices=("facade", "world")),
+        Param("size", "size", 1.0, "Chunk size in metres; '~2' (or '2r') is a floating size that stretches", unit="m"),
+        Param("count", "int", 0, "Number of equal chunks (0: use size)", min=0, max=100000),
+        symbol_param("", "every chunk"),
+        SET_FLOOR,
+    ),
+)
+
+
+@register(REPEAT)
+def repeat(model, params, ctx):
+    """Repeat split of every selected face (vectorized: per-face chunk counts become CSR cuts)."""
+    mesh = model.mesh
+    if params.space == "facade" and params.axis == "Z":
+        raise NodeInputError("axis", "Z", "X or Y for a facade repeat (Z needs space = 'world')")
+    faces = np.flatnonzero(select(mesh, params.input))
+    if params.space == "facade":
+        d, lo, hi = facade_scope(mesh, faces, params.axis)
+    else:
+        d, lo, hi = part_scope(mesh, faces, params.axis)
+    if len(faces) == 0:
+        out = mesh.copy()
+        _register(out, [params.symbol])
+        return with_mesh(model, out)
+    extent = hi - lo
+    try:
+        n, step = repeat_counts(extent, params.size, params.count)
+    except GeometryError as exc:  # the budget guard
+        raise NodeInputError("size", str(params.size), str(exc)) from None
+    offsets, cuts = repeat_cuts(extent, n, step)
+    owner = np.repeat(np.arange(len(faces)), np.diff(offsets))
+    pieces, parent, section = split(mesh, faces, d, offsets, lo[owner] + cuts)
+    ensure_attrs(pieces)
+    if params.symbol:
+        pieces.symbol[:] = pieces.symbol_id(params.symbol)
+    if params.set_floor:
+        pieces.attrs["floor"] = section.astype(np.int64)
+    remove = np.zeros(mesh.n_faces, bool)
+    remove[faces] = True
+    return replace(model, remove, pieces)
+
+
+COPY = NodeSchema(
+    "copy", "facade", "Copy Faces",
+    "Duplicate faces under a new symbol, optionally moved along their normal and flipped (e.g. the "
+    "underside of a roof, where beams are inserted). Copies belong to no solid (part −1).",
+    (
+        input_param("roof", "faces"),
+        Param("symbol", "str", "copy", "Symbol of the copies"),
+        Param("offset", "float", 0.0, "Distance to move the copies along the face normal (negative: inward)",
+              min=-100.0, max=100.0, unit="m"),
+        Param("flip", "bool", False, "Reverse the copies' orientation (their normal points the other way)"),
+    ),
+)
+
+
+@register(COPY)
+def copy_faces(model, params, ctx):
+    """Append moved (and optionally flipped) copies of the selected faces with a fresh facade id each."""
+    if not params.symbol:
+        raise NodeInputError("symbol", params.symbol, "a symbol name for the copies")
+    mesh = model.mesh
+    mask = select(mesh, params.input)
+    sub = mesh.subset(mask)
+    # every copy gets its own corners, moved along its own normal (copies stay parallel to their faces)
+    corner_pts = sub.points[sub.face_points] + params.offset * np.repeat(sub.normals(), sub.face_sizes(), axis=0)
+    sub = Mesh(corner_pts, sub.face_offsets, np.arange(len(sub.face_points), dtype=np.int64), sub.symbol,
+               list(sub.symbols), sub.facade, dict(sub.attrs))
+    if params.flip:
+        sub = sub.flipped()
+    ensure_attrs(sub)
+    sub.symbol[:] = sub.symbol_id(params.symbol)
+    sub.attrs["part"][:] = -1
+    sub.attrs["slot"][:] = 0
+    sub.facade = next_facade(mesh) + np.arange(sub.n_faces, dtype=np.int64)
+    if sub.n_faces == 0:
+        out = mesh.copy()
+        out.symbol_id(params.symbol)
+        return with_mesh(model, out)
+    return replace(model, None, sub)

@@ -1,0 +1,81 @@
+"""Insert (thesis 5.2.4): fit a detail model into each selected face's scope, kept as an instance.
+
+The scope of a slot face is its bounding rectangle in its own frame (x along the facade, y up its
+slope) extruded ``depth`` along the outward normal; ``offset`` moves the instance in that frame (a
+negative z sets a window into the wall). The slot face is marked ``attrs["slot"] = 1`` and left out
+of :meth:`ProceduralModel.realize`. Before placing, slots covered by another solid are skipped
+(CGA's occlusion query, which the thesis left out).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ProcAgeError
+from ..schema import NodeSchema, Param, register
+from .assets import asset_name
+from .common import NodeInputError, add_inserts, input_param, select
+from .model import Inserts
+from .occlusion import occluded
+from .scope import extent_along, facade_frames
+
+INSERT = NodeSchema(
+    "insert", "insert", "Insert",
+    "Place a detail model (window, door, tile, beam, or an .obj/.ply file) into every selected face, fitted to "
+    "the face's size with a depth and offsets; slots covered by another solid are skipped.",
+    (
+        input_param("window", "slot faces"),
+        Param("asset", "str", "window", "Detail model: window, door, tile, beam, or the path of an .obj/.ply file"),
+        Param("depth", "float", 0.2, "Size of the model along the face normal", min=0.0001, max=1000.0, unit="m"),
+        Param("offset", "vec3", (0.0, 0.0, 0.0), "Offset in the slot's frame: along the facade, up it, along "
+              "the normal (negative: into the wall)", min=-1000.0, max=1000.0, unit="m"),
+        Param("symbol", "str", "", "Symbol of the instance's faces ('' keeps the slot's symbol)"),
+        Param("occlusion", "enum", "any", "Skip slots covered by another solid: when any sample point is covered, "
+              "only when all are, or never check", choices=("any", "all", "off")),
+        Param("occluded_symbol", "str", "", "Symbol given to skipped slots ('' keeps theirs)"),
+    ),
+)
+
+
+def slot_transforms(mesh, faces: np.ndarray, depth: float, offset=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """(S, 4, 4) float64 transforms from the asset unit box into each face's scope (vectorized)."""
+    x, y, n = facade_frames(mesh, faces)
+    xl, xh = extent_along(mesh, faces, x)
+    yl, yh = extent_along(mesh, faces, y)
+    d = np.einsum("ij,ij->i", mesh.centroids()[faces], n)
+    ox, oy, oz = offset
+    origin = (xl + ox)[:, None] * x + (yl + oy)[:, None] * y + (d + oz)[:, None] * n
+    t = np.zeros((len(faces), 4, 4))
+    t[:, :3, 0] = x * (xh - xl)[:, None]
+    t[:, :3, 1] = y * (yh - yl)[:, None]
+    t[:, :3, 2] = n * depth
+    t[:, :3, 3] = origin
+    t[:, 3, 3] = 1.0
+    return t
+
+
+@register(INSERT)
+def insert(model, params, ctx):
+    """Insert the asset into every selected, unoccluded face; occluded slots keep (or change) their symbol."""
+    name = asset_name(params.asset)
+    try:
+        asset = ctx.asset(params.asset)
+    except ProcAgeError as exc:
+        raise NodeInputError("asset", params.asset, str(exc)) from None
+    mesh = model.mesh.copy()
+    faces = np.flatnonzero(select(mesh, params.input))
+    if params.symbol:
+        mesh.symbol_id(params.symbol)
+    if params.occluded_symbol:
+        mesh.symbol_id(params.occluded_symbol)
+    covered = occluded(ctx.volume(model), mesh, faces, params.occlusion)
+    if covered.any() and params.occluded_symbol:
+        mesh.symbol[faces[covered]] = mesh.symbol_id(params.occluded_symbol)
+    faces = faces[~covered]
+    mesh.attrs["slot"][faces] = 1
+    sym = np.full(len(faces), mesh.symbol_id(params.symbol), np.int32) if params.symbol else mesh.symbol[faces]
+    new = Inserts(np.zeros(len(faces), np.int32), [name], slot_transforms(mesh, faces, params.depth, params.offset),
+                  faces.astype(np.int64), sym.astype(np.int32))
+    out = add_inserts(model, mesh, new)
+    out.assets[name] = asset
+    return out

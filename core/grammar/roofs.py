@@ -1,0 +1,288 @@
+"""Roofs (thesis 2.2.2, 5.2.5): gable, hip, shed and pyramid roofs on rectangular top faces, and the
+thesis' roof made by extruding the top face with an inset and collapsing edges (the "pointy roof").
+
+A roof replaces the top face it stands on, so box and roof together stay one closed solid (same
+``part``); an overhang adds the eaves' underside (facing down) so the surface stays closed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..mesh import Mesh, merge
+from ..schema import NodeSchema, Param, register
+from .common import (
+    NodeInputError,
+    corner_offsets,
+    ensure_attrs,
+    face_arrays,
+    input_param,
+    replace,
+    select,
+    with_mesh,
+)
+
+TOP_COS = np.cos(np.radians(0.5))
+"""A face is a top face when its normal is within 0.5° of +Z."""
+
+
+def top_faces(mesh: Mesh, names, key: str = "input") -> np.ndarray:
+    """(S,) int64 indices of the selected faces that face straight up."""
+    mask = select(mesh, names, key)
+    return np.flatnonzero(mask & (mesh.normals()[:, 2] >= TOP_COS))
+
+
+def _corners(mesh: Mesh, faces: np.ndarray, n: int) -> np.ndarray:
+    """(S, n, 3) float64 corner positions of faces that all have n corners."""
+    corner, _ = corner_offsets(mesh, faces)
+    return mesh.points[mesh.face_points[corner]].reshape(len(faces), n, 3)
+
+
+def _build(points: np.ndarray, faces_per_roof: list[list[int]], nper: int, parts: np.ndarray,
+           symbol: str) -> Mesh:
+    """A Mesh of S roofs sharing one face layout: points (S, nper, 3), faces as local point indices."""
+    s = len(points)
+    sizes = np.array([len(f) for f in faces_per_roof], np.int64)
+    local = np.array([i for f in faces_per_roof for i in f], np.int64)
+    corners = (local[None, :] + (np.arange(s) * nper)[:, None]).reshape(-1)
+    m = face_arrays(points.reshape(-1, 3), np.tile(sizes, s), corners, symbol,
+                    np.repeat(parts, len(faces_per_roof)))
+    # coinciding points of one roof (collapsed edges, a hip ridge of length 0) become one point, so
+    # repeated corners and collapsed faces disappear; points of different roofs are never merged
+    owner = np.repeat(np.arange(s), nper)
+    key = np.c_[owner, (points.reshape(-1, 3) + 0.0).view(np.int64)]  # exact coincidence (+0.0 folds -0.0)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    m.points = m.points[first]
+    m.face_points = inverse.reshape(-1)[m.face_points]
+    return m.drop_repeated_corners()
+
+
+# ---------------------------------------------------------------------------------------------- roof
+ROOF = NodeSchema(
+    "roof", "mass", "Roof",
+    "Put a gable, hip, shed or pyramid roof on the rectangular top faces of the input symbols (CGA's Roof "
+    "operation). The pitch sets the slope unless a height is given; an overhang widens the eaves.",
+    (
+        input_param("building", "solids (their top faces)"),
+        Param("kind", "enum", "gable", "Roof type", choices=("gable", "hip", "shed", "pyramid")),
+        Param("pitch", "float", 30.0, "Slope angle of the roof planes", min=0.1, max=89.0, unit="deg"),
+        Param("height", "float", 0.0, "Ridge height above the eaves (0: from the pitch)", min=0.0, max=1000.0,
+              unit="m"),
+        Param("overhang", "float", 0.0, "Horizontal overhang of the eaves beyond the walls", min=0.0, max=100.0,
+              unit="m"),
+        Param("ridge", "enum", "long", "Ridge (gable, hip) or high edge (shed) along the long or the short side",
+              choices=("long", "short")),
+        Param("flip", "bool", False, "Shed roof: the slope descends toward +X or +Y (the main axis across the "
+              "high edge); flip makes it descend toward −X or −Y"),
+        Param("symbol", "str", "roof", "Symbol of the roof's faces"),
+        Param("keep_base", "bool", False, "Keep the top face under the roof (a ceiling) instead of removing it"),
+    ),
+)
+
+
+@register(ROOF)
+def roof(model, params, ctx):
+    """Build one roof per rectangular top face, vectorized over faces."""
+    mesh = model.mesh
+    faces = top_faces(mesh, params.input)
+    if len(faces) == 0:
+        return _noop(model, params)
+    sizes = mesh.face_sizes()[faces]
+    if params.kind != "pyramid" and (sizes != 4).any():
+        f = int(faces[np.flatnonzero(sizes != 4)[0]])
+        raise NodeInputError("input", list(params.input), f"rectangular top faces for a {params.kind} roof "
+                             f"(face {f} has {int(mesh.face_sizes()[f])} corners)")
+    rect = sizes == 4
+    pieces = []
+    if rect.any():
+        pieces.append(_rect_roofs(mesh, faces[rect], params))
+    if (~rect).any():
+        pieces.append(_pyramids(mesh, faces[~rect], params))
+    new = merge(pieces) if len(pieces) > 1 else pieces[0]
+    new.attrs["floor"][:] = -1
+    remove = np.zeros(mesh.n_faces, bool)
+    if not params.keep_base:
+        remove[faces] = True
+    return replace(model, remove, new)
+
+
+def _noop(model, params):
+    """The model unchanged, with the roof symbol registered (later nodes may name it)."""
+    out = model.mesh.copy()
+    out.symbol_id(params.symbol)
+    return with_mesh(model, out)
+
+
+def _rect_roofs(mesh: Mesh, faces: np.ndarray, params) -> Mesh:
+    c = _corners(mesh, faces, 4)  # (S, 4, 3), counter-clockwise from above
+    e0 = c[:, 1] - c[:, 0]
+    e1 = c[:, 2] - c[:, 1]
+    l0 = np.linalg.norm(e0, axis=1)
+    l1 = np.linalg.norm(e1, axis=1)
+    ortho = np.abs(np.einsum("ij,ij->i", e0, e1)) <= 1e-6 * l0 * l1
+    para = np.linalg.norm(c[:, 2] - c[:, 3] - e0, axis=1) <= 1e-6 * l0
+    if not (ortho & para).all():
+        f = int(faces[np.flatnonzero(~(ortho & para))[0]])
+        raise NodeInputError("input", list(params.input), f"rectangular top faces (face {f} is not a rectangle)")
+    # roll so that edge a→b runs along the ridge
+    want_long = params.ridge == "long"
+    roll = (l1 > l0) if want_long else (l1 < l0)
+    idx = np.where(roll[:, None], [1, 2, 3, 0], [0, 1, 2, 3])
+    if params.kind == "shed":
+        # the high edge (a→b) goes on the low-coordinate side of the slope's main axis, so the roof
+        # descends toward +X or +Y; flip turns it around
+        c1 = np.take_along_axis(c, idx[:, :, None], axis=1)
+        slope = c1[:, 2] - c1[:, 1]
+        main = np.take_along_axis(slope, np.argmax(np.abs(slope), axis=1)[:, None], axis=1)[:, 0]
+        turn = (main < 0) != bool(params.flip)
+        idx = np.where(turn[:, None], (idx + 2) % 4, idx)
+    c = np.take_along_axis(c, idx[:, :, None], axis=1)
+    a, b, cc, d = c[:, 0], c[:, 1], c[:, 2], c[:, 3]
+    lu = np.linalg.norm(b - a, axis=1)
+    lv = np.linalg.norm(cc - b, axis=1)
+    u = (b - a) / lu[:, None]
+    v = (cc - b) / lv[:, None]
+    o = params.overhang
+    a2, b2 = a - o * u - o * v, b + o * u - o * v
+    c2, d2 = cc + o * u + o * v, d - o * u + o * v
+    lu2, lv2 = lu + 2 * o, lv + 2 * o
+    tan = np.tan(np.radians(params.pitch))
+    up = np.array([0.0, 0.0, 1.0])
+    kind = params.kind
+    if kind == "shed":
+        h = np.full(len(faces), params.height) if params.height > 0 else lv2 * tan
+    elif kind == "pyramid":
+        h = np.full(len(faces), params.height) if params.height > 0 else 0.5 * np.minimum(lu2, lv2) * tan
+    else:
+        h = np.full(len(faces), params.height) if params.height > 0 else 0.5 * lv2 * tan
+    hz = h[:, None] * up
+    base = [a2, b2, c2, d2]
+    if kind == "gable":
+        r0 = 0.5 * (a2 + d2) + hz
+        r1 = 0.5 * (b2 + c2) + hz
+        pts = np.stack(base + [r0, r1], axis=1)
+        layout = [[0, 1, 5, 4], [2, 3, 4, 5], [1, 2, 5], [3, 0, 4]]
+    elif kind == "hip":
+        inset = np.minimum(0.5 * lv2, 0.5 * lu2)[:, None] * u
+        r0 = 0.5 * (a2 + d2) + inset + hz
+        r1 = 0.5 * (b2 + c2) - inset + hz
+        point_ridge = (lu2 - lv2) <= 1e-9 * lu2  # square: the ridge is a point
+        r1 = np.where(point_ridge[:, None], r0, r1)
+        pts = np.stack(base + [r0, r1], axis=1)
+        layout = [[0, 1, 5, 4], [2, 3, 4, 5], [1, 2, 5], [3, 0, 4]]
+    elif kind == "shed":
+        pts = np.stack(base + [a2 + hz, b2 + hz], axis=1)
+        layout = [[4, 5, 2, 3], [0, 1, 5, 4], [3, 0, 4], [1, 2, 5]]
+    else:
+        apex = 0.25 * (a2 + b2 + c2 + d2) + hz
+        pts = np.stack(base + [apex], axis=1)
+        layout = [[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]]
+    if o > 0:
+        # eaves underside: four quads between the wall top (a b c d) and the eaves (a2 b2 c2 d2), facing down
+        k = pts.shape[1]
+        pts = np.concatenate([pts, np.stack([a, b, cc, d], axis=1)], axis=1)
+        layout = layout + [[k + 0, k + 1, 1, 0], [k + 1, k + 2, 2, 1], [k + 2, k + 3, 3, 2], [k + 3, k + 0, 0, 3]]
+    return ensure_attrs(_build(pts, layout, pts.shape[1], mesh.attrs["part"][faces], params.symbol))
+
+
+def _pyramids(mesh: Mesh, faces: np.ndarray, params) -> Mesh:
+    """Pyramid roofs (cones) on convex top faces of any corner count, apex above the centroid."""
+    out = []
+    sizes = mesh.face_sizes()[faces]
+    cent = mesh.centroids()[faces]
+    tan = np.tan(np.radians(params.pitch))
+    for n in np.unique(sizes):  # loop over distinct corner counts
+        sel = np.flatnonzero(sizes == n)
+        c = _corners(mesh, faces[sel], int(n))
+        ctr = cent[sel]
+        # inradius estimate: smallest distance from the centroid to an edge line
+        e = np.roll(c, -1, axis=1) - c
+        w = ctr[:, None, :] - c
+        cr = np.cross(e, w)
+        dist = np.linalg.norm(cr, axis=2) / np.linalg.norm(e, axis=2)
+        h = np.full(len(sel), params.height) if params.height > 0 else dist.min(axis=1) * tan
+        apex = ctr + h[:, None] * np.array([0.0, 0.0, 1.0])
+        pts = np.concatenate([c, apex[:, None, :]], axis=1)
+        layout = [[i, (i + 1) % int(n), int(n)] for i in range(int(n))]
+        out.append(_build(pts, layout, int(n) + 1, mesh.attrs["part"][faces[sel]], params.symbol))
+    return ensure_attrs(merge(out) if len(out) > 1 else out[0])
+
+
+# ---------------------------------------------------------------------------------------------- extrude + collapse
+ROOF_EXTRUDE = NodeSchema(
+    "roof_extrude", "mass", "Roof by Extrude and Collapse",
+    "The thesis' roof (5.2.5): extrude each top face upward with an inset (Houdini's Poly Extrude), then "
+    "collapse edges of the new top into points (Edge Collapse): the two short edges give the 'pointy roof', "
+    "all of them a pyramid, none a truncated roof.",
+    (
+        input_param("building", "solids (their top faces)"),
+        Param("height", "float", 1.2, "Extrusion height", min=0.001, max=1000.0, unit="m"),
+        Param("inset", "float", 0.3, "Inset of the extruded top face", min=0.0, max=1000.0, unit="m"),
+        Param("collapse", "enum", "short", "Edges of the extruded top collapsed into their midpoints "
+              "(short/long: the two short or long edges of a four-sided top; all: to the centre; none)",
+              choices=("short", "long", "all", "none")),
+        Param("symbol", "str", "roof", "Symbol of the roof's faces"),
+    ),
+)
+
+
+@register(ROOF_EXTRUDE)
+def roof_extrude(model, params, ctx):
+    """Extrude with inset and collapse edges, vectorized over the top faces of each corner count."""
+    mesh = model.mesh
+    faces = top_faces(mesh, params.input)
+    if len(faces) == 0:
+        return _noop(model, params)
+    sizes = mesh.face_sizes()[faces]
+    if params.collapse in ("short", "long") and (sizes != 4).any():
+        f = int(faces[np.flatnonzero(sizes != 4)[0]])
+        raise NodeInputError("collapse", params.collapse, f"'all' or 'none' for top faces that are not four-sided "
+                             f"(face {f} has {int(mesh.face_sizes()[f])} corners)")
+    normals = mesh.normals()[faces]
+    out = []
+    for n in np.unique(sizes):  # loop over distinct corner counts
+        sel = faces[sizes == n]
+        out.append(_extrude_collapse(mesh, sel, int(n), normals[sizes == n], params))
+    new = merge(out) if len(out) > 1 else out[0]
+    new.attrs["floor"][:] = -1
+    remove = np.zeros(mesh.n_faces, bool)
+    remove[faces] = True
+    return replace(model, remove, new)
+
+
+def _extrude_collapse(mesh: Mesh, faces: np.ndarray, n: int, normals: np.ndarray, params) -> Mesh:
+    p = _corners(mesh, faces, n)  # (S, n, 3)
+    prev = np.roll(p, 1, axis=1)
+    nxt = np.roll(p, -1, axis=1)
+    d_in = p - prev
+    d_out = nxt - p
+    d_in /= np.linalg.norm(d_in, axis=2, keepdims=True)
+    d_out /= np.linalg.norm(d_out, axis=2, keepdims=True)
+    nrm = normals[:, None, :]
+    n_in = np.cross(nrm, d_in)  # inward normals of the incoming and outgoing edges
+    n_out = np.cross(nrm, d_out)
+    miter = (n_in + n_out) / (1.0 + np.einsum("sij,sij->si", n_in, n_out))[..., None]
+    q = p + params.inset * miter
+    # the inset must keep every edge pointing the same way
+    q_edge = np.roll(q, -1, axis=1) - q
+    p_edge = nxt - p
+    if (np.einsum("sij,sij->si", q_edge, p_edge) <= 1e-12).any():
+        raise NodeInputError("inset", params.inset, "an inset smaller than half the top face's width")
+    q = q + params.height * np.array([0.0, 0.0, 1.0])
+    top = np.arange(n, 2 * n)
+    if params.collapse in ("short", "long"):
+        l02 = np.linalg.norm(q[:, 1] - q[:, 0], axis=1) + np.linalg.norm(q[:, 3] - q[:, 2], axis=1)
+        l13 = np.linalg.norm(q[:, 2] - q[:, 1], axis=1) + np.linalg.norm(q[:, 0] - q[:, 3], axis=1)
+        pair02 = (l02 <= l13) if params.collapse == "short" else (l02 > l13)
+        m01, m23 = 0.5 * (q[:, 0] + q[:, 1]), 0.5 * (q[:, 2] + q[:, 3])
+        m12, m30 = 0.5 * (q[:, 1] + q[:, 2]), 0.5 * (q[:, 3] + q[:, 0])
+        sel = pair02[:, None]
+        q = np.stack([np.where(sel, m01, m30), np.where(sel, m01, m12), np.where(sel, m23, m12),
+                      np.where(sel, m23, m30)], axis=1)
+    elif params.collapse == "all":
+        q = np.repeat(q.mean(axis=1, keepdims=True), n, axis=1)
+    pts = np.concatenate([p, q], axis=1)
+    layout = [[i, (i + 1) % n, n + (i + 1) % n, n + i] for i in range(n)]
+    if params.collapse == "none":
+        layout.append(list(top))
+    return ensure_attrs(_build(pts, layout, 2 * n, mesh.attrs["part"][faces], params.symbol))

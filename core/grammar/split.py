@@ -1,0 +1,185 @@
+"""The grammar's cutting step: :func:`core.clip.split_faces` made exact for whole selections.
+
+On top of the slab clipper this handles three things the grammar needs:
+
+- concave faces (footprint caps) are first cut into convex pieces (triangulation, then the
+  Hertel–Mehlhorn merge of triangles across non-essential diagonals);
+- faces perpendicular to the cut direction (a box's top in a story split) are not clipped but put
+  whole into the one slab that holds them, the lower one when they lie exactly on a cut plane, so
+  no face is duplicated or lost;
+- pieces of zero area (a cut that only touches a corner or an edge) are dropped.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..clip import split_faces
+from ..mesh import Mesh, merge
+from .common import corner_offsets, face_minmax
+
+FLAT_TOL = 1e-9
+"""A face whose extent along the cut direction is below ``FLAT_TOL × max(1, its diameter)`` is flat."""
+
+SLIVER = 1e-12
+"""Pieces with less than ``SLIVER ×`` their parent's area are dropped."""
+
+
+def convex_pieces(mesh: Mesh, faces: np.ndarray) -> tuple[Mesh, np.ndarray]:
+    """The selected faces with every concave one replaced by convex pieces.
+
+    faces : (S,) int64. Returns ``(work, origin)``: a Mesh of convex faces (symbol, facade and
+    attributes copied) and ``origin`` (W,) int64, the index into ``faces`` each work face comes from
+    (non-decreasing). The Python loop runs over concave faces only (rare: footprint caps).
+    """
+    faces = np.asarray(faces, np.int64)
+    work = take_faces(mesh, faces)
+    concave = work._concave_faces()
+    if not concave.any():
+        return work, np.arange(len(faces), dtype=np.int64)
+    tris, tri_face = work.triangulate()
+    nrm = work.normals()
+    polys: list[list[int]] = []
+    src: list[int] = []
+    for f in np.flatnonzero(concave):  # concave faces only
+        merged = _merge_triangles(work.points, tris[tri_face == f].tolist(), nrm[f])
+        polys.extend(merged)
+        src.extend([int(f)] * len(merged))
+    keep = np.flatnonzero(~concave)
+    corners, _ = corner_offsets(work, keep)
+    sizes = np.concatenate([work.face_sizes()[keep], [len(p) for p in polys]]).astype(np.int64)
+    fp = np.concatenate([work.face_points[corners], np.array([i for p in polys for i in p], np.int64)])
+    origin = np.concatenate([keep, np.array(src, np.int64)])
+    offsets = np.zeros(len(sizes) + 1, np.int64)
+    np.cumsum(sizes, out=offsets[1:])
+    both = Mesh(work.points, offsets, fp, work.symbol[origin], list(work.symbols), work.facade[origin],
+                {k: v[origin] for k, v in work.attrs.items()})
+    order = np.argsort(origin, kind="stable")
+    return take_faces(both, order), origin[order]
+
+
+def take_faces(mesh: Mesh, order: np.ndarray) -> Mesh:
+    """The faces ``order`` (S,) int64 of ``mesh``, in that order, with unused points dropped."""
+    order = np.asarray(order, np.int64)
+    corners, offs = corner_offsets(mesh, order)
+    return Mesh(mesh.points, offs, mesh.face_points[corners], mesh.symbol[order], list(mesh.symbols),
+                mesh.facade[order], {k: v[order] for k, v in mesh.attrs.items()}).compact()
+
+
+def _merge_triangles(points: np.ndarray, tris: list[list[int]], normal: np.ndarray) -> list[list[int]]:
+    """Hertel–Mehlhorn: merge triangles of one polygon across diagonals while the result stays convex."""
+    polys = [list(t) for t in tris]
+    changed = True
+    while changed:
+        changed = False
+        for i in range(len(polys)):
+            for j in range(i + 1, len(polys)):
+                merged = _join(polys[i], polys[j])
+                if merged is not None and _is_convex(points[merged], normal):
+                    polys[i] = merged
+                    polys.pop(j)
+                    changed = True
+                    break
+            if changed:
+                break
+    return polys
+
+
+def _join(a: list[int], b: list[int]) -> list[int] | None:
+    """Two polygons sharing one edge (a has u→v, b has v→u) joined into one, or None."""
+    na = len(a)
+    for i in range(na):
+        u, v = a[i], a[(i + 1) % na]
+        nb = len(b)
+        for j in range(nb):
+            if b[j] == v and b[(j + 1) % nb] == u:
+                # walk a from v around to u, then b from u around to v (exclusive)
+                out = [a[(i + 1 + k) % na] for k in range(na)]  # v ... u
+                out += [b[(j + 2 + k) % nb] for k in range(nb - 2)]
+                return out
+    return None
+
+
+def _is_convex(pts: np.ndarray, normal: np.ndarray) -> bool:
+    """True when the polygon (n, 3) turns left at every corner around ``normal``."""
+    a = pts
+    b = np.roll(pts, -1, axis=0)
+    c = np.roll(pts, -2, axis=0)
+    turn = np.cross(b - a, c - b) @ normal
+    return bool((turn >= -1e-12 * max(1.0, float(np.abs(pts).max()) ** 2)).all())
+
+
+def split(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, cut_offsets: np.ndarray,
+          cuts: np.ndarray) -> tuple[Mesh, np.ndarray, np.ndarray]:
+    """Cut the selected faces into slabs between parallel planes, exactly (see the module docstring).
+
+    Parameters
+    ----------
+    mesh : source mesh; faces : (S,) int64 face indices
+    direction : (S, 3) float64 unit plane normal per face
+    cut_offsets : (S + 1,) int64 CSR row pointer into ``cuts``
+    cuts : (K,) float64 sorted plane offsets per face (planes ``dot(p, direction) = c``)
+
+    Returns ``(pieces, parent, section)`` like :func:`core.clip.split_faces`: parent (Q,) int64 index
+    into ``faces``, section (Q,) int64 slab index (slab k lies between cut k − 1 and cut k).
+    """
+    faces = np.asarray(faces, np.int64)
+    direction = np.broadcast_to(np.asarray(direction, np.float64), (len(faces), 3))
+    cut_offsets = np.asarray(cut_offsets, np.int64)
+    cuts = np.asarray(cuts, np.float64)
+    if len(faces) == 0:
+        return Mesh.empty(), np.zeros(0, np.int64), np.zeros(0, np.int64)
+    work, origin = convex_pieces(mesh, faces)
+    d = direction[origin]
+    corners, offs = corner_offsets(work, np.arange(work.n_faces))
+    pts = work.points[work.face_points[corners]]
+    owner = np.repeat(np.arange(work.n_faces), np.diff(offs))
+    t = np.einsum("ij,ij->i", pts, d[owner])
+    tmin, tmax = face_minmax(t, offs)
+    diam = _diameters(pts, offs)
+    flat = (tmax - tmin) <= FLAT_TOL * np.maximum(1.0, diam)
+    # CSR of the cuts of each work face
+    ncut = np.diff(cut_offsets)[origin]
+    w_offs = np.zeros(work.n_faces + 1, np.int64)
+    np.cumsum(ncut, out=w_offs[1:])
+    src = np.repeat(cut_offsets[:-1][origin], ncut) + (np.arange(int(w_offs[-1])) - np.repeat(w_offs[:-1], ncut))
+    w_cuts = cuts[src]
+    parts: list[tuple[Mesh, np.ndarray, np.ndarray]] = []
+    cut_faces = np.flatnonzero(~flat)
+    if len(cut_faces):
+        sel_offs = np.zeros(len(cut_faces) + 1, np.int64)
+        np.cumsum(ncut[cut_faces], out=sel_offs[1:])
+        sel_src = np.repeat(w_offs[:-1][cut_faces], ncut[cut_faces]) + (
+            np.arange(int(sel_offs[-1])) - np.repeat(sel_offs[:-1], ncut[cut_faces]))
+        pieces, par, sec = split_faces(work, cut_faces, d[cut_faces], sel_offs, w_cuts[sel_src])
+        par_w = cut_faces[par]
+        if pieces.n_faces:
+            area = pieces.areas()
+            keep = area > SLIVER * work.areas()[par_w]
+            if not keep.all():
+                pieces = pieces.subset(keep)
+                par_w, sec = par_w[keep], sec[keep]
+        parts.append((pieces, par_w, sec))
+    flat_faces = np.flatnonzero(flat)
+    if len(flat_faces):
+        tm = 0.5 * (tmin + tmax)[flat_faces]
+        eps = FLAT_TOL * np.maximum(1.0, np.maximum(np.abs(tm), diam[flat_faces]))
+        nf = ncut[flat_faces]
+        owner_c = np.repeat(np.arange(len(flat_faces)), nf)
+        idx = np.repeat(w_offs[:-1][flat_faces], nf) + (np.arange(int(nf.sum())) - np.repeat(np.cumsum(nf) - nf, nf))
+        below = w_cuts[idx] < (tm - eps)[owner_c]
+        sec = np.bincount(owner_c, weights=below, minlength=len(flat_faces)).astype(np.int64)
+        parts.append((take_faces(work, flat_faces), flat_faces, sec))
+    pieces = merge([p[0] for p in parts]) if len(parts) > 1 else parts[0][0]
+    par_w = np.concatenate([p[1] for p in parts])
+    sec = np.concatenate([p[2] for p in parts])
+    return pieces, origin[par_w], sec
+
+
+def _diameters(pts: np.ndarray, offs: np.ndarray) -> np.ndarray:
+    """(W,) float64 bounding-box diagonal of each face from its corners (C, 3) and CSR offsets."""
+    if len(offs) <= 1:
+        return np.zeros(0)
+    lo = np.minimum.reduceat(pts, offs[:-1], axis=0)
+    hi = np.maximum.reduceat(pts, offs[:-1], axis=0)
+    return np.linalg.norm(hi - lo, axis=1)

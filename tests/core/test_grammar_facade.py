@@ -1,0 +1,224 @@
+"""Facade operations: splits tile every face exactly (axis-aligned and sloped), repeats, stories, choices."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from core.errors import ProblemList
+from core.grammar import build
+from core.presets import parse_nodes
+from core.schema import Pipeline
+
+
+def run(*nodes, seed=0):
+    parsed, problems = parse_nodes(list(nodes), "test")
+    assert not problems, problems
+    return build(Pipeline(tuple(parsed), "test", seed))
+
+
+def face_polygon(mesh, f):
+    return mesh.points[mesh.face_points[mesh.face_offsets[f]:mesh.face_offsets[f + 1]]]
+
+
+def inside_convex(poly, normal, pts):
+    """(P,) bool: points strictly inside the convex polygon (edges shorter than 1e-9 m are ignored)."""
+    a, b = poly, np.roll(poly, -1, axis=0)
+    e = b - a
+    ln = np.linalg.norm(e, axis=1)
+    keep = ln > 1e-9
+    a, e = a[keep], e[keep] / ln[keep, None]
+    side = np.einsum("pnk,k->pn", np.cross(e[None], pts[:, None, :] - a[None]), normal)
+    return (side > 1e-12).all(axis=1)
+
+
+def assert_tiles(before, after, rng, samples=300):
+    """Each face of ``before`` (by facade id) is tiled exactly by the faces of ``after`` with its id:
+    equal total area (1e-9 relative) and random points of it covered exactly once."""
+    for f in range(before.n_faces):
+        fid = before.facade[f]
+        pieces = np.flatnonzero(after.facade == fid)
+        area = before.areas()[f]
+        assert abs(after.areas()[pieces].sum() - area) <= 1e-9 * area
+        poly = face_polygon(before, f)
+        n = before.normals()[f]
+        # random points: barycentric in the fan triangles, weighted by area
+        tri = np.stack([np.repeat(poly[:1], len(poly) - 2, 0), poly[1:-1], poly[2:]], 1)
+        ta = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        k = rng.choice(len(tri), samples, p=ta / ta.sum())
+        w = rng.dirichlet(np.ones(3), samples)
+        pts = np.einsum("sj,sjk->sk", w, tri[k])
+        cover = np.zeros(samples, int)
+        for q in pieces:
+            qn = after.normals()[q]
+            assert qn @ n > 1 - 1e-9, "a piece lost its face's orientation"
+            cover += inside_convex(face_polygon(after, q), n, pts)
+        assert (cover == 1).all(), f"face {f}: coverage counts {np.unique(cover)}"
+
+
+BOX = {"type": "box", "size": [5, 4, 2.6], "symbol": "house"}
+IDS = {"type": "component_split", "input": "*"}
+
+
+def test_subdivide_facade_sizes_and_symbols():
+    m = run(BOX, {"type": "group_normal", "input": "house", "direction": [0, -1, 0], "symbol": "front"},
+            {"type": "subdivide_facade", "input": "front", "axis": "X",
+             "sections": [{"size": 2, "symbol": "a"}, {"size": "1r", "symbol": "b"}, {"size": "1r", "symbol": "c"},
+                          {"size": 0.5, "symbol": ""}]}).mesh
+    front = m.normals()[:, 1] < -0.99
+    x, _, _ = m.frames()
+    names = m.face_symbols()[front]
+    widths = [np.ptp(face_polygon(m, f) @ x[f]) for f in np.flatnonzero(front)]
+    # 5 m: 2 | 1.25 | 1.25 | 0.5, left to right seen from the south (x grows to +X)
+    order = np.argsort([face_polygon(m, f)[:, 0].min() for f in np.flatnonzero(front)])
+    assert names[order].tolist() == ["a", "b", "c", "front"]
+    np.testing.assert_allclose(np.array(widths)[order], [2, 1.25, 1.25, 0.5])
+
+
+@pytest.mark.parametrize("axis", ["X", "Y"])
+def test_subdivide_facade_tiles_every_box_face(axis):
+    rng = np.random.default_rng(1)
+    before = run(BOX, IDS).mesh
+    after = run(BOX, IDS, {"type": "subdivide_facade", "input": "house", "axis": axis,
+                           "sections": ["1r", 0.8, "2r", 0.3]}).mesh
+    assert after.n_faces == 6 * 4
+    assert_tiles(before, after, rng)
+
+
+@pytest.mark.parametrize("kind", ["gable", "hip", "shed", "pyramid"])
+def test_sloped_roof_faces_split_like_walls(kind):
+    rng = np.random.default_rng(2)
+    nodes = [BOX, {"type": "roof", "input": "house", "kind": kind, "pitch": 40, "overhang": 0.2},
+             {"type": "component_split", "input": "roof", "bottom": "eaves"}, IDS]
+    before = run(*nodes).mesh
+    after = run(*nodes, {"type": "subdivide_facade", "input": "roof", "axis": "X", "sections": ["1r", 0.7, "1r"]},
+                {"type": "subdivide_facade", "input": "roof", "axis": "Y", "sections": [0.4, "1r", 0.25]}).mesh
+    assert_tiles(before, after, rng)
+    # on a slope y runs up the slope: the lowest 0.4 m band sits at the eaves
+    roof = np.flatnonzero(after.select("roof") & (after.normals()[:, 2] > 0.1))
+    assert len(roof) > 0
+
+
+def test_repeat_tiles_sloped_faces_with_remainders():
+    rng = np.random.default_rng(3)
+    nodes = [BOX, {"type": "roof_extrude", "input": "house", "height": 1.2, "inset": 0.3}, IDS]
+    before = run(*nodes).mesh
+    after = run(*nodes, {"type": "repeat", "input": "roof", "axis": "X", "size": 0.37},
+                {"type": "repeat", "input": "roof", "axis": "Y", "size": 0.29, "symbol": "tile"}).mesh
+    assert_tiles(before, after, rng, samples=200)
+    tiles = after.select("tile")
+    roof_area = before.areas()[before.select("roof")].sum()
+    assert abs(after.areas()[tiles].sum() - roof_area) <= 1e-9 * roof_area
+
+
+def test_repeat_chunks_and_remainder_on_a_wall():
+    m = run({"type": "box", "size": [10, 1, 3], "symbol": "w"},
+            {"type": "group_normal", "input": "w", "direction": [0, -1, 0], "symbol": "front"},
+            {"type": "repeat", "input": "front", "axis": "X", "size": 3, "symbol": "bay"}).mesh
+    bays = np.flatnonzero(m.select("bay"))
+    widths = sorted(np.ptp(face_polygon(m, f)[:, 0]) for f in bays)
+    np.testing.assert_allclose(widths, [1, 3, 3, 3])
+    floating = run({"type": "box", "size": [10, 1, 3], "symbol": "w"},
+                   {"type": "group_normal", "input": "w", "direction": [0, -1, 0], "symbol": "front"},
+                   {"type": "repeat", "input": "front", "axis": "X", "size": "~3", "symbol": "bay"}).mesh
+    widths = [np.ptp(face_polygon(floating, f)[:, 0]) for f in np.flatnonzero(floating.select("bay"))]
+    np.testing.assert_allclose(widths, [10 / 3] * 3)
+    counted = run({"type": "box", "size": [10, 1, 3], "symbol": "w"},
+                  {"type": "repeat", "input": "w", "axis": "Y", "count": 5, "symbol": "band", "set_floor": True}).mesh
+    # every face, the top and bottom too (their frame's y is world Y), is cut into 5 bands
+    assert counted.symbol_counts()["band"] == 6 * 5
+    assert sorted(set(counted.attrs["floor"][counted.select("band")].tolist())) == [0, 1, 2, 3, 4]
+
+
+def test_subdivide_scope_makes_stories_with_floor_index():
+    m = run({"type": "box", "size": [6, 4, 9], "symbol": "b"},
+            {"type": "subdivide_scope", "input": "b", "axis": "Z", "sections": ["1r", "1r", "1r"], "set_floor": True}
+            ).mesh
+    walls = np.abs(m.normals()[:, 2]) < 0.5
+    assert walls.sum() == 12 and m.n_faces == 14
+    z = np.array([face_polygon(m, f)[:, 2].mean() for f in range(m.n_faces)])
+    np.testing.assert_allclose(np.sort(np.unique(np.round(z[walls], 9))), [1.5, 4.5, 7.5])
+    np.testing.assert_array_equal(m.attrs["floor"][walls], np.floor(z[walls] / 3).astype(int))
+    # the top goes whole into the top story, the bottom into the ground floor: no face doubled or lost
+    top = m.normals()[:, 2] > 0.5
+    bottom = m.normals()[:, 2] < -0.5
+    assert m.attrs["floor"][top].tolist() == [2] and m.attrs["floor"][bottom].tolist() == [0]
+    assert m.areas().sum() == pytest.approx(2 * (6 * 4 + 6 * 9 + 4 * 9))
+
+
+def test_subdivide_scope_per_part_and_world_repeat():
+    m = run({"type": "box", "size": [2, 2, 6], "symbol": "b"}, {"type": "box", "size": [2, 2, 3], "position": [5, 0, 0],
+                                                                "symbol": "b"},
+            {"type": "subdivide_scope", "input": "b", "axis": "Z", "sections": ["1r", "1r"], "set_floor": True}).mesh
+    for part, h in ((0, 3.0), (1, 1.5)):
+        walls = (m.attrs["part"] == part) & (np.abs(m.normals()[:, 2]) < 0.5) & (m.attrs["floor"] == 0)
+        assert {round(np.ptp(face_polygon(m, f)[:, 2]), 9) for f in np.flatnonzero(walls)} == {h}
+    rep = run({"type": "box", "size": [2, 2, 10], "symbol": "b"},
+              {"type": "repeat", "input": "b", "space": "world", "axis": "Z", "size": 3, "set_floor": True}).mesh
+    assert sorted(set(rep.attrs["floor"].tolist())) == [0, 1, 2, 3]
+
+
+def test_overflowing_sections_are_clipped():
+    m = run(BOX, {"type": "group_normal", "input": "house", "direction": [0, -1, 0], "symbol": "front"},
+            {"type": "subdivide_facade", "input": "front", "axis": "X",
+             "sections": [{"size": 3, "symbol": "a"}, {"size": 3, "symbol": "b"}, {"size": 3, "symbol": "c"}]}).mesh
+    counts = m.symbol_counts()
+    assert counts["a"] == 1 and counts["b"] == 1 and "c" not in counts
+    b = np.flatnonzero(m.select("b"))[0]
+    assert np.ptp(face_polygon(m, b)[:, 0]) == pytest.approx(2.0)
+
+
+def test_relative_size_without_room_names_the_node():
+    with pytest.raises(ProblemList) as exc:
+        run(BOX, {"type": "subdivide_facade", "input": "house", "axis": "X", "sections": [3, "1r", 3]})
+    text = str(exc.value)
+    assert "nodes[1].sections" in text and "'3', '1r', '3'" in text and "no room" in text
+
+
+@settings(max_examples=40, deadline=None)
+@given(sizes=st.lists(st.one_of(st.floats(0.05, 3.0), st.sampled_from(["1r", "2r", "0.5r"])), min_size=1, max_size=6),
+       axis=st.sampled_from(["X", "Y"]), pitch=st.floats(5, 80))
+def test_random_splits_tile_a_gable_house(sizes, axis, pitch):
+    rng = np.random.default_rng(0)
+    nodes = [BOX, {"type": "roof", "input": "house", "kind": "gable", "pitch": pitch}, IDS]
+    before = run(*nodes).mesh
+    try:
+        after = run(*nodes, {"type": "subdivide_facade", "input": "*", "axis": axis, "sections": sizes}).mesh
+    except ProblemList as exc:
+        assert "no room" in str(exc)
+        return
+    assert_tiles(before, after, rng, samples=60)
+
+
+def test_choose_is_seeded_per_facade_and_honours_conditions():
+    nodes = [{"type": "box", "size": [20, 3, 9], "symbol": "b"},
+             {"type": "subdivide_scope", "input": "b", "axis": "Z", "sections": ["1r"] * 3, "set_floor": True},
+             {"type": "component_split", "input": "b", "side": "wall"},
+             {"type": "choose", "input": "wall", "symbols": ["p", "q"], "weights": [1, 3], "min_width": 5,
+              "max_floor": 1}]
+    a = run(*nodes, seed=1).mesh
+    walls = (np.abs(a.normals()[:, 2]) < 0.5)
+    wide = walls & (np.abs(a.normals()[:, 1]) > 0.5)
+    chosen = np.isin(a.face_symbols(), ["p", "q"])
+    # only the wide (20 m) walls of floors 0 and 1 are eligible
+    assert set(np.flatnonzero(chosen)) == set(np.flatnonzero(wide & (a.attrs["floor"] <= 1)))
+    assert (a.face_symbols()[walls & ~chosen] == "wall").all()
+    assert run(*nodes, seed=1).mesh.face_symbols().tolist() == a.face_symbols().tolist()
+    # over many seeds the weights show: q about three times as often as p
+    picks = []
+    for seed in range(60):
+        s = run(*nodes, seed=seed).mesh.face_symbols()
+        picks += s[np.isin(s, ["p", "q"])].tolist()
+    share = picks.count("q") / len(picks)
+    assert 0.6 < share < 0.9
+
+
+def test_copy_flipped_faces_belong_to_no_solid():
+    m = run(BOX, {"type": "roof", "input": "house", "kind": "gable"},
+            {"type": "copy", "input": "roof", "symbol": "under", "flip": True, "offset": -0.1}).mesh
+    under = m.select("under")
+    roof = m.select("roof")
+    assert under.sum() == roof.sum() == 4
+    np.testing.assert_allclose(m.normals()[under], -m.normals()[roof], atol=1e-12)
+    assert (m.attrs["part"][under] == -1).all()
+    assert len(set(m.facade[under].tolist())) == 4

@@ -1,0 +1,258 @@
+"""Mass modeling: solids are closed with outward normals; transforms; roofs of every type; component split."""
+
+import numpy as np
+import pytest
+
+from core.errors import ProblemList
+from core.grammar import build
+from core.grammar.component import orientation_labels
+from core.presets import parse_nodes
+from core.schema import Pipeline
+
+
+def run(*nodes, seed=0):
+    parsed, problems = parse_nodes(list(nodes), "test")
+    assert not problems, problems
+    return build(Pipeline(tuple(parsed), "test", seed))
+
+
+def signed_volume(mesh):
+    tris, _ = mesh.triangulate()
+    p = mesh.points[tris]
+    return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
+
+
+def assert_closed(mesh):
+    """Every directed edge of the welded surface is matched by its reverse: closed and consistently wound."""
+    w = mesh.weld(1e-7)
+    a = w.face_points
+    b = w.face_points[w.next_corner()]
+    fwd = set(zip(a.tolist(), b.tolist()))
+    assert len(fwd) == len(a), "an edge is used twice in the same direction"
+    assert all((y, x) in fwd for x, y in fwd), "open boundary"
+
+
+def assert_outward(mesh):
+    """Closed, and each part's signed volume is positive (normals point out)."""
+    for p in np.unique(mesh.attrs["part"]):
+        solid = mesh.subset(mesh.attrs["part"] == p)
+        assert_closed(solid)
+        assert signed_volume(solid) > 0
+
+
+def test_box_is_a_closed_solid_with_outward_normals():
+    m = run({"type": "box", "size": [5, 4, 2.6], "position": [1, 2, 3], "symbol": "house"}).mesh
+    assert m.n_faces == 6 and set(m.face_symbols()) == {"house"}
+    assert_outward(m)
+    assert signed_volume(m) == pytest.approx(52.0)
+    lo, hi = m.bounds()
+    assert lo.tolist() == [1, 2, 3] and hi.tolist() == [6, 6, 5.6]
+    assert m.attrs["part"].tolist() == [0] * 6 and m.attrs["floor"].tolist() == [-1] * 6
+
+
+def test_each_solid_gets_its_own_part():
+    m = run({"type": "box"}, {"type": "cylinder", "position": [10, 0, 0]},
+            {"type": "extrude", "footprint": [20, 0, 25, 0, 25, 5]}).mesh
+    assert sorted(np.unique(m.attrs["part"]).tolist()) == [0, 1, 2]
+    assert_outward(m)
+
+
+def test_cylinder_volume_and_faces():
+    m = run({"type": "cylinder", "radius": 2.0, "height": 3.0, "segments": 8}).mesh
+    assert m.n_faces == 10
+    assert signed_volume(m) == pytest.approx(0.5 * 8 * 4 * np.sin(2 * np.pi / 8) * 3)
+    assert_outward(m)
+    # with a multiple of 4 segments the first side faces -Y
+    np.testing.assert_allclose(m.normals()[0], [0, -1, 0], atol=1e-12)
+
+
+@pytest.mark.parametrize("footprint, area", [
+    ([0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3], 6.0),  # L, counter-clockwise
+    ([0, 3, 1, 3, 1, 1, 4, 1, 4, 0, 0, 0], 6.0),  # the same L, clockwise
+    ([0, 0, 6, 0, 6, 4, 4, 4, 4, 2, 2, 2, 2, 4, 0, 4], 20.0),  # U
+])
+def test_concave_footprint_extrusion(footprint, area):
+    m = run({"type": "extrude", "footprint": footprint, "height": 2.0}).mesh
+    assert_outward(m)
+    assert signed_volume(m) == pytest.approx(2 * area)
+    caps = np.abs(m.normals()[:, 2]) > 0.5
+    assert m.areas()[caps].tolist() == pytest.approx([area, area])
+    tris, tri_face = m.triangulate()
+    p = m.points[tris]
+    tn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    # cap triangles: orientation of their face, areas add up to the footprint
+    for f in np.flatnonzero(caps):
+        t = tn[tri_face == f]
+        assert (t @ m.normals()[f] > 0).all()
+        assert 0.5 * np.linalg.norm(t, axis=1).sum() == pytest.approx(area)
+
+
+def test_self_intersecting_footprint_is_refused():
+    with pytest.raises(ProblemList, match=r"nodes\[0\].footprint.*simple polygon"):
+        run({"type": "extrude", "footprint": [0, 0, 2, 2, 2, 0, 0, 2]})
+
+
+# ---------------------------------------------------------------------------------------------- transforms
+def test_scale_translate_copy_keep_the_original():
+    m = run({"type": "box", "size": [1, 1, 1], "symbol": "footprint"},
+            {"type": "scale", "input": "footprint", "factors": [6, 12, 9], "copy": True, "symbol": "block"},
+            {"type": "translate", "input": "block", "offset": [1, 2, 3]}).mesh
+    fp = m.subset(m.select("footprint"))
+    block = m.subset(m.select("block"))
+    assert fp.bounds()[1].tolist() == [1, 1, 1]
+    assert block.bounds()[0].tolist() == [1, 2, 3] and block.bounds()[1].tolist() == [7, 14, 12]
+    assert set(fp.attrs["part"].tolist()) != set(block.attrs["part"].tolist())
+    assert_outward(m)
+
+
+def test_rotate_about_the_centre_and_mirror():
+    m = run({"type": "box", "size": [4, 2, 1]},
+            {"type": "rotate", "input": "building", "angles": [0, 0, 90], "pivot": "center"}).mesh
+    lo, hi = m.bounds()
+    np.testing.assert_allclose(lo, [1, -1, 0], atol=1e-12)
+    np.testing.assert_allclose(hi, [3, 3, 1], atol=1e-12)
+    assert_outward(m)
+    mirrored = run({"type": "box", "size": [4, 2, 1]},
+                   {"type": "scale", "input": "building", "factors": [-1, 1, 1]}).mesh
+    assert_outward(mirrored)
+    assert mirrored.bounds()[0][0] == pytest.approx(-4.0)
+
+
+def test_transforms_work_per_part():
+    m = run({"type": "box", "size": [1, 1, 1]}, {"type": "box", "size": [1, 1, 1], "position": [5, 0, 0]},
+            {"type": "scale", "input": "building", "factors": [2, 2, 2]}).mesh
+    for p, x0 in ((0, 0.0), (1, 5.0)):
+        lo, hi = m.subset(m.attrs["part"] == p).bounds()
+        assert lo.tolist() == [x0, 0, 0] and hi.tolist() == [x0 + 2, 2, 2]
+
+
+def test_primitive_replaces_a_scope_by_a_fitted_cylinder():
+    m = run({"type": "box", "size": [4, 2, 3], "symbol": "scope"},
+            {"type": "primitive", "input": "scope", "shape": "cylinder", "segments": 32, "symbol": "tower"}).mesh
+    assert set(m.face_symbols()) == {"tower"} and m.n_faces == 34
+    lo, hi = m.bounds()
+    np.testing.assert_allclose(lo, [0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(hi, [4, 2, 3], atol=1e-12)
+    assert_outward(m)
+
+
+def test_delete():
+    m = run({"type": "box", "symbol": "a"}, {"type": "box", "symbol": "b", "position": [9, 0, 0]},
+            {"type": "delete", "input": "a"}).mesh
+    assert set(m.face_symbols()) == {"b"} and m.n_faces == 6
+
+
+# ---------------------------------------------------------------------------------------------- roofs
+BOX = {"type": "box", "size": [6, 4, 3], "symbol": "house"}
+ROOF_VOLUME = {
+    # box 6 x 4 x 3, pitch 45 (tan = 1) along the 4 m width: ridge height 2 (shed: 4)
+    "gable": 6 * 4 * 2 / 2,
+    "hip": 2 * 4 / 6 * (3 * 6 - 4),
+    "shed": 6 * 4 * 4 / 2,
+    "pyramid": 6 * 4 * 2 / 3,
+}
+
+
+@pytest.mark.parametrize("kind", ["gable", "hip", "shed", "pyramid"])
+def test_roofs_close_the_box_with_outward_normals(kind):
+    m = run(BOX, {"type": "roof", "input": "house", "kind": kind, "pitch": 45}).mesh
+    assert_outward(m)
+    assert signed_volume(m) == pytest.approx(72 + ROOF_VOLUME[kind])
+    assert m.attrs["part"].tolist() == [0] * m.n_faces
+
+
+@pytest.mark.parametrize("kind", ["gable", "hip", "shed", "pyramid"])
+def test_roof_overhang_adds_the_eaves_underside(kind):
+    m = run(BOX, {"type": "roof", "input": "house", "kind": kind, "pitch": 45, "overhang": 0.5}).mesh
+    assert_outward(m)
+    down = m.subset(m.select("roof") & (m.normals()[:, 2] < -0.99))
+    assert down.areas().sum() == pytest.approx(7 * 5 - 6 * 4)
+    lo, hi = m.bounds()
+    assert lo[:2].tolist() == [-0.5, -0.5] and hi[:2].tolist() == [6.5, 4.5]
+
+
+def comp_labels(mesh, symbol="roof"):
+    """{label: count} of the component split of the faces of ``symbol``."""
+    from core.grammar.component import LABELS
+
+    lab = orientation_labels(mesh.normals()[mesh.select(symbol)])
+    return {LABELS[k]: int((lab == k).sum()) for k in np.unique(lab)}
+
+
+def test_component_split_of_a_box():
+    m = run(BOX, {"type": "component_split", "input": "house", "top": "t", "bottom": "b", "front": "f",
+                  "back": "k", "left": "l", "right": "r"}).mesh
+    names = m.face_symbols().tolist()
+    assert sorted(names) == ["b", "f", "k", "l", "r", "t"]
+    n = m.normals()
+    expect = {"t": [0, 0, 1], "b": [0, 0, -1], "f": [0, -1, 0], "k": [0, 1, 0], "l": [-1, 0, 0], "r": [1, 0, 0]}
+    for name, normal in zip(names, n):
+        np.testing.assert_allclose(normal, expect[name], atol=1e-12)
+    assert sorted(m.facade.tolist()) == list(range(6))
+
+
+def test_component_split_side_fallback_and_heading():
+    m = run(BOX, {"type": "component_split", "input": "house", "front": "street", "side": "wall", "top": "flat"}).mesh
+    assert m.symbol_counts() == {"house": 1, "street": 1, "wall": 3, "flat": 1}
+    turned = run(BOX, {"type": "component_split", "input": "house", "heading": 90, "front": "street"}).mesh
+    # turned by 90 degrees the front faces +X
+    np.testing.assert_allclose(turned.normals()[turned.select("street")][0], [1, 0, 0], atol=1e-12)
+
+
+@pytest.mark.parametrize("kind, labels", [
+    ("gable", {"front": 1, "back": 1, "left": 1, "right": 1}),  # pitch 70: steep slopes are walls
+    ("hip", {"front": 1, "back": 1, "left": 1, "right": 1}),
+    ("shed", {"front": 1, "back": 1, "left": 1, "right": 1}),
+    ("pyramid", {"front": 1, "back": 1, "left": 1, "right": 1}),
+])
+def test_component_split_labels_of_steep_roofs(kind, labels):
+    m = run(BOX, {"type": "roof", "input": "house", "kind": kind, "pitch": 70}).mesh
+    assert comp_labels(m) == labels
+
+
+@pytest.mark.parametrize("kind, labels", [
+    ("gable", {"top": 2, "left": 1, "right": 1}),
+    ("hip", {"top": 4}),
+    ("shed", {"top": 1, "front": 1, "left": 1, "right": 1}),
+    ("pyramid", {"top": 4}),
+])
+def test_component_split_labels_of_roofs(kind, labels):
+    m = run(BOX, {"type": "roof", "input": "house", "kind": kind, "pitch": 30, "ridge": "long"}).mesh
+    assert comp_labels(m) == labels
+
+
+def test_the_pointy_roof_by_extrude_and_collapse():
+    m = run({"type": "box", "size": [5, 4, 2.6], "symbol": "house"},
+            {"type": "roof_extrude", "input": "house", "height": 1.2, "inset": 0.3, "collapse": "short"}).mesh
+    assert_outward(m)
+    roof = m.subset(m.select("roof"))
+    assert roof.face_sizes().tolist() == [4, 3, 4, 3]
+    # ridge along X from x = 0.3 to 4.7 at y = 2, z = 3.8
+    top = roof.points[roof.points[:, 2] > 3.7]
+    np.testing.assert_allclose(sorted(top[:, 0]), [0.3, 4.7])
+    np.testing.assert_allclose(top[:, 1:], [[2.0, 3.8]] * 2)
+    # a prismatoid: base 5 x 4, ridge 4.4 long, height 1.2 → h W / 6 (2 L + ridge)
+    assert signed_volume(m) == pytest.approx(52 + 1.2 * 4 / 6 * (2 * 5 + 4.4))
+    assert comp_labels(m) == {"top": 2, "left": 1, "right": 1}
+
+
+@pytest.mark.parametrize("collapse, sizes", [("long", [3, 4, 3, 4]), ("all", [3, 3, 3, 3]), ("none", [4, 4, 4, 4, 4])])
+def test_extrude_collapse_variants(collapse, sizes):
+    m = run({"type": "box", "size": [5, 4, 2.6], "symbol": "house"},
+            {"type": "roof_extrude", "input": "house", "height": 1.0, "inset": 0.5, "collapse": collapse}).mesh
+    assert_outward(m)
+    assert m.subset(m.select("roof")).face_sizes().tolist() == sizes
+
+
+def test_roof_extrude_on_a_polygon_top():
+    m = run({"type": "cylinder", "radius": 2, "height": 3, "segments": 12},
+            {"type": "roof_extrude", "input": "building", "height": 1.0, "inset": 0.2, "collapse": "all"}).mesh
+    assert_outward(m)
+
+
+def test_roof_on_a_cylinder_is_a_cone_and_gable_needs_rectangles():
+    m = run({"type": "cylinder", "radius": 2, "height": 3, "segments": 12},
+            {"type": "roof", "input": "building", "kind": "pyramid", "pitch": 40}).mesh
+    assert_outward(m)
+    with pytest.raises(ProblemList, match=r"nodes\[1\].input.*rectangular"):
+        run({"type": "cylinder"}, {"type": "roof", "input": "building", "kind": "gable"})
