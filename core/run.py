@@ -66,7 +66,9 @@ class Run:
             raise ProcAgeError(f"scenario {pipeline.name!r}: subdivide_grid input {list(gparams.input)!r} "
                                f"selects no face (symbols: {', '.join(mesh.symbols)})")
         self.grid: GridModel = subdivide_grid(mesh, gparams)
-        rest = mesh.subset(~gridded)
+        # faces left out of the grid still block rain (a protective wall, a neighbour); insert slots do
+        # not: their instances (tiles, beams) sit on gridded surfaces
+        rest = mesh.subset(~gridded & ~self.model.slot_mask())
         occ = [m for m in (rest, occluders) if m is not None and m.n_faces]
         self.occluders = merge(occ) if occ else None
         self.simulator = Simulator(self.grid, pipeline.stage("simulation"), self.seed, self.occluders)

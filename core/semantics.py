@@ -19,7 +19,6 @@ and the aging technique it suggests; the ``material`` node applies one.
 
 from __future__ import annotations
 
-import importlib
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -32,6 +31,7 @@ from .grid import GridModel, PointHash, hash_cell
 from .mesh import Mesh
 from .presets import PRESETS_DIR, read_toml
 from .schema import FrozenDict, Node, NodeSchema, Param, _freeze, get_node_type, register
+from .state import State
 
 LAYER_NAMES = ("rain", "shield", "support", "composite")
 """The four state layers (the order of core.simulation.state.LAYERS)."""
@@ -293,19 +293,13 @@ def material(grid: GridModel, state: Any, mesh: Mesh, params) -> None:
 
 
 # ---------------------------------------------------------------------------------------------- state
-def _state_class() -> type:
-    # State is the simulation's data type; semantics only builds a fresh one. It is looked up at call
-    # time so that this stage does not import the later simulation stage's package.
-    return importlib.import_module(".simulation.state", __package__).State
-
-
-def initial_state(grid: GridModel, model_mesh: Mesh, nodes: list[Node]) -> Any:
+def initial_state(grid: GridModel, model_mesh: Mesh, nodes: list[Node]) -> State:
     """A fresh State over the grid (dry, fully shielded, unsupported, undamaged), then every enabled
     semantics node of ``nodes`` applied in order (nodes of other stages are skipped).
 
     Returns State with four (N,) float32 layers.
     """
-    state = _state_class().initial(grid.n)
+    state = State.initial(grid.n)
     for node in nodes:
         if not node.enabled:
             continue
