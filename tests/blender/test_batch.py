@@ -31,9 +31,10 @@ def test_batch_default_building_render_export_save_then_reopen(tmp_path):
     for layer in ("rain", "shield", "support", "composite"):
         assert f"primvars:{layer}" in text, layer
     assert blend.is_file()
-    # the unsaved default scene caches in a temporary folder, and says so; never in the working directory
+    # the unsaved default scene caches in a temporary folder and says so; saving takes the frames along
     assert "not saved" in r.stdout
-    assert not (tmp_path / "procage_cache").exists()
+    manifests = list((tmp_path / "procage_cache").glob("*/manifest.json"))
+    assert len(manifests) == 1 and json.loads(manifests[0].read_text())["frames"].keys() >= {"1", "2", "3"}
 
     # reopen the saved file: the building is found, aged further, exported as glTF with the attributes
     glb = tmp_path / "aged.glb"
@@ -46,8 +47,7 @@ def test_batch_default_building_render_export_save_then_reopen(tmp_path):
     doc = json.loads(data[20:20 + n])
     names = {k for m in doc["meshes"] for p in m["primitives"] for k in p["attributes"]}
     assert {"_RAIN", "_COMPOSITE"} <= names
-    # the saved file's cache folder is beside it now
-    assert (tmp_path / "procage_cache").is_dir()
+    assert json.loads(manifests[0].read_text())["frames"].keys() >= {"1", "2", "3", "4"}
 
 
 def test_batch_reports_bad_frames_without_a_traceback(tmp_path):
