@@ -13,13 +13,14 @@ Destroyed points (holes, composite >= 1) interrupt the flow: they neither pass w
 any, and keep what rain fell on them. Water is conserved exactly: for every point
 ``inflow + own = outflow + absorbed + kept``, so the layer's total is unchanged by the step.
 
-The flow is computed by *levels*: level 0 holds the live points with no higher live neighbour sending
-to them, level k+1 the points whose senders are all in levels <= k (Kahn's order of the downhill
-graph). All points of a level are final when it is reached and send only to later levels, so each
-level is a few numpy gathers and one ``bincount``. The level structure depends only on the geometry
-and on the destroyed points; it is cached and rebuilt when the destroyed set changes.
-:func:`cascade_reference` is the plain highest-first Python loop of the thesis, for tests and
-benchmarks.
+The flow is computed by *levels*: level 0 holds the points with no higher neighbour sending to them,
+level k+1 the points whose senders are all in levels <= k (Kahn's order of the downhill graph). All
+points of a level are final when it is reached and send only to later levels, so each level is a few
+numpy gathers and one ``bincount``. The levels are built once, on the whole surface: removing points
+(holes) keeps every remaining edge going from an earlier to a later level, so only the split of each
+point's outflow among its *live* lower neighbours depends on the holes — it is recomputed (one pass
+over the edges) when the set of destroyed points changes. :func:`cascade_reference` is the plain
+highest-first Python loop of the thesis, for tests and benchmarks.
 """
 
 from __future__ import annotations
@@ -47,27 +48,25 @@ SCHEMA = NodeSchema(
 
 @dataclass
 class Levels:
-    """The downhill graph of the live points, ordered by levels.
+    """The downhill graph of the surface, ordered by levels (static: built once per grid).
 
     Attributes
     ----------
-    src, dst : (E,) int64 edges (strictly downhill between live points), grouped by the level of ``src``
-    frac : (E,) float64 share of ``src``'s outflow that goes to ``dst`` (height drop / total drop)
+    src, dst : (E,) int64 edges (strictly downhill), grouped by the level of ``src``
+    drop : (E,) float64 height drop of each edge (> 0)
     edge_ptr : (L + 1,) int64 edge slice of each level
     targets : list of (L,) arrays: the distinct ``dst`` of each level, int64
     inverse : list of (L,) arrays: per edge of the level, its index into ``targets``, int64
-    has_out : (N,) bool live points with at least one lower live neighbour
-    alive : (N,) bool
+    n : number of points N
     """
 
     src: np.ndarray
     dst: np.ndarray
-    frac: np.ndarray
+    drop: np.ndarray
     edge_ptr: np.ndarray
     targets: list[np.ndarray]
     inverse: list[np.ndarray]
-    has_out: np.ndarray
-    alive: np.ndarray
+    n: int
 
     @property
     def n_levels(self) -> int:
@@ -75,50 +74,59 @@ class Levels:
         return len(self.edge_ptr) - 1
 
 
-def downhill_edges(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, alive: np.ndarray,
-                   eps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(src, dst, frac)`` of the edges from a live point to a live neighbour lower by more than ``eps``,
-    sorted by ``src``; ``frac`` (float64) splits each source's outflow by height drop."""
+@dataclass
+class Live:
+    """What depends on the holes: ``alive`` (N,) bool, ``frac`` (E,) float64 share of ``src``'s outflow
+    going to ``dst`` (0 when either is destroyed), ``has_out`` (N,) bool live points with a live lower
+    neighbour."""
+
+    alive: np.ndarray
+    frac: np.ndarray
+    has_out: np.ndarray
+
+
+def build_levels(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, eps: float) -> Levels:
+    """The level structure of the downhill graph (Kahn's algorithm, one numpy pass per level).
+
+    ``z`` (N,) float64 heights, CSR ``indptr`` (N+1,) / ``indices`` (E2,); an edge goes from a point to a
+    neighbour lower by more than ``eps``.
+    """
     n = len(z)
     src = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
     dst = indices.astype(np.int64)
     drop = z[src] - z[dst]
-    keep = alive[src] & alive[dst] & (drop > eps)
+    keep = drop > eps
     src, dst, drop = src[keep], dst[keep], drop[keep]
-    total = np.bincount(src, weights=drop, minlength=n)
-    return src, dst, drop / total[src]
-
-
-def build_levels(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, alive: np.ndarray,
-                 eps: float) -> Levels:
-    """The level structure of the downhill graph (Kahn's algorithm, one numpy pass per level).
-
-    ``z`` (N,) float64 heights, CSR ``indptr`` (N+1,) / ``indices`` (E2,), ``alive`` (N,) bool.
-    """
-    n = len(z)
-    src, dst, frac = downhill_edges(z, indptr, indices, alive, eps)
     out_ptr = np.zeros(n + 1, np.int64)
     np.cumsum(np.bincount(src, minlength=n), out=out_ptr[1:])
     indeg = np.bincount(dst, minlength=n)
-    frontier = np.flatnonzero(alive & (indeg == 0))
+    frontier = np.flatnonzero(indeg == 0)
     edge_order, edge_ptr, targets, inverse = [], [0], [], []
     while len(frontier):  # one iteration per level (the longest downhill path)
         starts = out_ptr[frontier]
         counts = out_ptr[frontier + 1] - starts
         total = int(counts.sum())
+        if total == 0:
+            break
         e = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total, dtype=np.int64)
         edge_order.append(e)
         edge_ptr.append(edge_ptr[-1] + total)
-        d = dst[e]
-        u, inv = np.unique(d, return_inverse=True)
+        u, inv = np.unique(dst[e], return_inverse=True)
         targets.append(u)
         inverse.append(inv.reshape(-1))
         indeg[u] -= np.bincount(inv, minlength=len(u))
         frontier = u[indeg[u] == 0]
     order = np.concatenate(edge_order) if edge_order else np.zeros(0, np.int64)
-    has_out = np.diff(out_ptr) > 0
-    return Levels(src[order], dst[order], frac[order], np.asarray(edge_ptr, np.int64), targets, inverse,
-                  has_out, alive.copy())
+    return Levels(src[order], dst[order], drop[order], np.asarray(edge_ptr, np.int64), targets, inverse, n)
+
+
+def live_weights(levels: Levels, alive: np.ndarray) -> Live:
+    """Split of each live point's outflow among its live lower neighbours, by height drop (one pass)."""
+    alive = np.asarray(alive, bool)
+    w = np.where(alive[levels.src] & alive[levels.dst], levels.drop, 0.0)
+    total = np.bincount(levels.src, weights=w, minlength=levels.n)
+    frac = np.divide(w, total[levels.src], out=np.zeros_like(w), where=w > 0)
+    return Live(alive.copy(), frac, (total > 0) & alive)
 
 
 @dataclass
@@ -138,25 +146,22 @@ class Flow:
         return self.absorbed + self.kept
 
 
-def cascade_flow(levels: Levels, water: np.ndarray, absorb: np.ndarray) -> Flow:
-    """Propagate ``water`` (N,) down ``levels`` with per-point absorbed fraction ``absorb`` (N,) in [0, 1]."""
-    alive = levels.alive
+def cascade_flow(levels: Levels, live: Live, water: np.ndarray, absorb: np.ndarray) -> Flow:
+    """Propagate ``water`` (N,) down ``levels`` (holes in ``live``) with per-point absorbed fraction
+    ``absorb`` (N,) in [0, 1]."""
+    alive = live.alive
     w = np.where(alive, water, 0.0).astype(np.float64)
     f = np.asarray(absorb, np.float64)
-    coef = (1.0 - f[levels.src]) * levels.frac
+    coef = (1.0 - f[levels.src]) * live.frac
     ptr = levels.edge_ptr
     for k in range(levels.n_levels):  # one pass per level, vectorized inside
         a, b = ptr[k], ptr[k + 1]
-        if a == b:
-            continue
         flow = w[levels.src[a:b]] * coef[a:b]
         w[levels.targets[k]] += np.bincount(levels.inverse[k], weights=flow, minlength=len(levels.targets[k]))
-    absorbed = w * f
+    absorbed = np.where(alive, w * f, 0.0)
     rest = w - absorbed
-    out = np.where(levels.has_out, rest, 0.0)
-    kept = np.where(levels.has_out, 0.0, rest)
-    kept = np.where(alive, kept, water)
-    absorbed = np.where(alive, absorbed, 0.0)
+    out = np.where(live.has_out, rest, 0.0)
+    kept = np.where(alive, np.where(live.has_out, 0.0, rest), water)
     return Flow(w, absorbed, kept, out)
 
 
@@ -205,20 +210,24 @@ def height_eps(grid: GridModel) -> float:
     return 1e-6 * grid.cell_size
 
 
-def levels_for(cache: dict, grid: GridModel, destroyed: np.ndarray) -> Levels:
-    """The cached :class:`Levels` for ``destroyed`` (N,) bool, rebuilt when the destroyed set changed."""
+def levels_for(cache: dict, grid: GridModel, destroyed: np.ndarray) -> tuple[Levels, Live]:
+    """The grid's :class:`Levels` (built once) and the :class:`Live` weights for ``destroyed`` (N,) bool
+    (recomputed when the destroyed set changed), from and into ``cache``."""
     lv = cache.get("levels")
-    if lv is None or not np.array_equal(~destroyed, lv.alive):
-        lv = build_levels(grid.points[:, 2].astype(np.float64), grid.indptr, grid.indices, ~destroyed,
-                          height_eps(grid))
+    if lv is None:
+        lv = build_levels(grid.points[:, 2].astype(np.float64), grid.indptr, grid.indices, height_eps(grid))
         cache["levels"] = lv
-    return lv
+    live = cache.get("live")
+    if live is None or not np.array_equal(~destroyed, live.alive):
+        live = live_weights(lv, ~destroyed)
+        cache["live"] = live
+    return lv, live
 
 
 @step(SCHEMA)
 def cascade(ctx: StepContext, grid: GridModel, state: State, params) -> None:
     """rain (N,) float32 ← the water each point holds after running down the surface (in place)."""
     destroyed = state.composite >= 1.0
-    lv = levels_for(ctx.cache, grid, destroyed)
-    flow = cascade_flow(lv, state.rain, absorbed_fraction(grid, state.shield, params.absorption))
+    lv, live = levels_for(ctx.cache, grid, destroyed)
+    flow = cascade_flow(lv, live, state.rain, absorbed_fraction(grid, state.shield, params.absorption))
     state.rain[...] = flow.held

@@ -66,23 +66,26 @@ def circular_bfs(points: np.ndarray, indptr: np.ndarray, indices: np.ndarray, se
                  carry: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Multi-source circular BFS over a CSR graph.
 
-    From all ``seeds`` (S,) int64 at once, expand one hop per pass through ``passable`` (N,) bool points,
-    keeping only points within ``radius`` (straight distance) of the seed that reached them; of several
-    candidates in one pass the nearest seed wins (ties: lowest seed index, then lowest ``carry``).
-    ``carry`` (N,) float64, optional: the running maximum of it along each BFS path is returned.
+    From all ``seeds`` (S,) int64 at once, expand one hop per pass through ``passable`` (N,) bool points.
+    A point reached in a pass takes the seed of the nearest of the frontier points that reached it (ties:
+    the highest seed index) and is kept only when within ``radius`` (straight distance) of that seed.
+    ``carry`` (N,) float64, optional: the smallest, over the frontier points that reached a point, of the
+    running maximum of ``carry`` along their paths (the point's own value included) is returned.
 
     Returns ``(dist (N,) float64, inf where unreached; source (N,) int64 seed point, -1 where unreached;
-    path_max (N,) float64, the largest ``carry`` on the path from the seed, -inf where unreached)``.
+    path_max (N,) float64, -inf where unreached)``.
     """
     n = len(points)
     dist = np.full(n, np.inf)
     source = np.full(n, -1, np.int64)
     path = np.full(n, -np.inf)
     cv = np.zeros(n) if carry is None else np.asarray(carry, np.float64)
+    seeds = np.asarray(seeds, np.int64)
     dist[seeds] = 0.0
     source[seeds] = seeds
     path[seeds] = cv[seeds]
-    frontier = np.asarray(seeds, np.int64)
+    frontier = seeds
+    best = np.full(n, np.inf)  # scratch, reset after each pass
     r2 = radius * radius
     for _ in range(max_hops):  # one pass per hop
         if len(frontier) == 0:
@@ -104,66 +107,81 @@ def circular_bfs(points: np.ndarray, indptr: np.ndarray, indices: np.ndarray, se
         cand, src, via, d2 = cand[ok], src[ok], via[ok], d2[ok]
         if len(cand) == 0:
             break
-        via = np.maximum(via, cv[cand])
-        order = np.lexsort((via, src, d2, cand))
-        cand, src, via, d2 = cand[order], src[order], via[order], d2[order]
-        first = np.ones(len(cand), bool)
-        first[1:] = cand[1:] != cand[:-1]
-        cand, src, via, d2 = cand[first], src[first], via[first], d2[first]
-        source[cand] = src
+        np.minimum.at(best, cand, d2)
+        win = d2 == best[cand]
+        cand, src, via, d2 = cand[win], src[win], via[win], d2[win]
+        best[cand] = np.inf
+        np.maximum.at(source, cand, src)  # source[cand] was -1
+        np.minimum.at(best, cand, via)
+        path[cand] = np.maximum(best[cand], cv[cand])
+        best[cand] = np.inf
         dist[cand] = np.sqrt(d2)
-        path[cand] = via
-        frontier = cand
+        new = np.zeros(n, bool) if len(cand) > n // 64 else None
+        if new is not None:
+            new[cand] = True
+            frontier = np.flatnonzero(new)
+        else:
+            frontier = np.unique(cand)
     return dist, source, path
 
 
 def _static(cache: dict, grid: GridModel, params) -> dict:
     st = cache.get("static")
     if st is None:
-        n = grid.n
-        src = np.repeat(np.arange(n, dtype=np.int64), grid.degree())
-        dst = grid.indices.astype(np.int64)
-        z = grid.points[:, 2]
         nz = grid.normals[:, 2]
         slope = (nz > params.slope_min_nz) & (nz < params.slope_max_nz)
-        up = slope[src] & (z[dst] > z[src] + 1e-6 * grid.cell_size)
-        st = {
-            "src": src,
-            "up_src": src[up],
-            "up_dst": dst[up],
-            "up_count": np.bincount(src[up], minlength=n).astype(np.float64),
-            "hops": max(1, math.ceil(1.5 * params.radius / grid.cell_size)) if params.radius > 0 else 0,
-        }
+        src = np.repeat(np.arange(grid.n, dtype=np.int64), grid.degree())
+        dst = grid.indices.astype(np.int64)
+        eps = 1e-6 * grid.cell_size
+        up = slope[src] & (grid.points[dst, 2] > grid.points[src, 2] + eps)
+        up_count = np.bincount(src[up], minlength=grid.n).astype(np.float64)
+        st = {"slope": slope, "up_count": up_count, "eps": eps,
+              "hops": max(1, math.ceil(1.5 * params.radius / grid.cell_size)) if params.radius > 0 else 0}
         cache["static"] = st
     return st
+
+
+def _around(grid: GridModel, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(owner, neighbour)`` int64 for every edge leaving the points ``pts`` (owner indexes ``pts``)."""
+    starts = grid.indptr[pts]
+    counts = grid.indptr[pts + 1] - starts
+    total = int(counts.sum())
+    offs = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total, dtype=np.int64)
+    return np.repeat(np.arange(len(pts), dtype=np.int64), counts), grid.indices[offs].astype(np.int64)
 
 
 def collapse_pull(grid: GridModel, destroyed: np.ndarray, support: np.ndarray, params,
                   static: dict | None = None) -> np.ndarray:
     """(N,) float64 composite added to every live point by the holes (0 on destroyed points).
 
-    ``destroyed`` (N,) bool, ``support`` (N,) float32/float64 in [0, 1].
+    ``destroyed`` (N,) bool, ``support`` (N,) float32/float64 in [0, 1]. Work is proportional to the
+    holes' edges and the points within reach, not to the grid.
     """
     st = _static({} if static is None else static, grid, params)
     n = grid.n
     pull = np.zeros(n)
-    if not destroyed.any():
+    dead = np.flatnonzero(destroyed)
+    if len(dead) == 0:
         return pull
     alive = ~destroyed
+    owner, nb = _around(grid, dead)
     sup = np.clip(np.asarray(support, np.float64), 0.0, 1.0)
     rb = params.support_resistance
     if st["hops"] > 0 and params.strength > 0:
-        border = np.bincount(st["src"], weights=alive[grid.indices], minlength=n) > 0
-        seeds = np.flatnonzero(destroyed & border)
-        dist, _, held = circular_bfs(grid.points, grid.indptr, grid.indices, seeds, alive, params.radius,
+        border = np.bincount(owner, weights=alive[nb], minlength=len(dead)) > 0
+        dist, _, held = circular_bfs(grid.points, grid.indptr, grid.indices, dead[border], alive, params.radius,
                                      st["hops"], carry=np.where(alive, sup, 0.0))
-        reached = alive & np.isfinite(dist)
+        reached = np.flatnonzero(alive & np.isfinite(dist))
         pull[reached] = params.strength * (1.0 - dist[reached] / params.radius) * (1.0 - rb * held[reached])
-    if params.slope_pull > 0 and len(st["up_src"]):
-        gone = np.bincount(st["up_src"], weights=destroyed[st["up_dst"]], minlength=n)
-        frac = np.divide(gone, st["up_count"], out=np.zeros(n), where=st["up_count"] > 0)
-        slide = min(1.0, params.slope_pull * REFERENCE_CELL / grid.cell_size)
-        pull += slide * frac * (1.0 - rb * sup) * alive
+    if params.slope_pull > 0:
+        # a live slope point below a destroyed neighbour: one of its upslope neighbours is gone
+        below = alive[nb] & st["slope"][nb] & (grid.points[dead[owner], 2] > grid.points[nb, 2] + st["eps"])
+        hung = nb[below]
+        if len(hung):
+            gone = np.bincount(hung, minlength=n)
+            pts = np.unique(hung)
+            slide = min(1.0, params.slope_pull * REFERENCE_CELL / grid.cell_size)
+            pull[pts] += slide * gone[pts] / st["up_count"][pts] * (1.0 - rb * sup[pts])
     return pull
 
 

@@ -59,8 +59,28 @@ def check(grid: GridModel, params) -> None:
 
 
 def triangle_corners(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
-    """``(corners (T, 3, 3) float64, tri_face (T,) int64)`` of ``mesh``'s triangulation."""
-    tris, tri_face = mesh.triangulate()
+    """``(corners (T, 3, 3) float64, tri_face (T,) int64)``: the triangles of ``mesh``.
+
+    Triangles and quads (grid cells) are fanned from their first corner; larger faces, the only ones
+    a lattice cut can leave concave, go through :meth:`Mesh.triangulate` (which ear-clips concave ones).
+    """
+    sizes = mesh.face_sizes()
+    small = (sizes >= 3) & (sizes <= 4)
+    ntri = np.where(small, sizes - 2, 0)
+    tri_face = np.repeat(np.arange(mesh.n_faces, dtype=np.int64), ntri)
+    first = mesh.face_offsets[:-1][tri_face]
+    k = np.arange(len(tri_face), dtype=np.int64) - np.repeat(np.cumsum(ntri) - ntri, ntri)
+    fp = mesh.face_points
+    tris = np.stack([fp[first], fp[first + k + 1], fp[first + k + 2]], axis=1)
+    big = np.flatnonzero(sizes >= 5)
+    if len(big):
+        keep = np.repeat(np.isin(np.arange(mesh.n_faces), big), sizes)
+        offs = np.zeros(len(big) + 1, np.int64)
+        np.cumsum(sizes[big], out=offs[1:])
+        sub = Mesh(mesh.points, offs, fp[keep], mesh.symbol[big], list(mesh.symbols), mesh.facade[big], {})
+        t2, f2 = sub.triangulate()
+        tris = np.concatenate([tris, t2])
+        tri_face = np.concatenate([tri_face, big[f2]])
     return mesh.points[tris], tri_face
 
 
@@ -88,13 +108,14 @@ def _setup(cache: dict, grid: GridModel, occluders: Mesh | None, params) -> None
 
 
 def lit_points(cache: dict, grid: GridModel, destroyed: np.ndarray) -> np.ndarray:
-    """(N,) bool lit points for the destroyed points ``destroyed`` (N,) bool, using and updating ``cache``."""
+    """(N,) bool lit points for the destroyed points ``destroyed`` (N,) bool, using and updating ``cache``.
+
+    The shadow map updates itself from its previous answer when few faces changed (same result)."""
     dead_faces = destroyed_faces(grid.mesh, destroyed)
     if "dead_faces" in cache and np.array_equal(dead_faces, cache["dead_faces"]):
         return cache["lit"]
     smap: ShadowMap = cache["map"]
-    alive = ~dead_faces[cache["tri_face"]]
-    lit = smap.lit(alive)
+    lit = smap.lit(~dead_faces[cache["tri_face"]])
     cache["dead_faces"] = dead_faces
     cache["lit"] = lit
     return lit

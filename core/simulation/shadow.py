@@ -61,7 +61,7 @@ class Raster:
 
     def project(self, pts: np.ndarray) -> np.ndarray:
         """(..., 3) float64 positions → (..., 3) float64 ``(u, v, t)``."""
-        return np.stack([pts @ self.e1, pts @ self.e2, pts @ self.d], axis=-1)
+        return pts @ np.stack([self.e1, self.e2, self.d], axis=1)
 
     @classmethod
     def around(cls, direction, points: np.ndarray, pixel: float, margin: int = 3) -> Raster:
@@ -86,68 +86,73 @@ class Raster:
 
 @dataclass
 class Triangles:
-    """Projected triangles: ``uv`` (T, 3, 2) float64, ``plane`` (T, 3) float64 depth = a·u + b·v + c,
-    ``ok`` (T,) bool (non-degenerate in projection)."""
+    """Projected triangles, each (T,) float64 unless noted.
 
-    uv: np.ndarray
-    plane: np.ndarray
+    ``x0, y0, t0``: the first corner's ``(u, v, t)``; barycentrics are ``b0 = 1 + ga0·du + gb0·dv``,
+    ``b1 = ga1·du + gb1·dv``, ``b2 = 1 − b0 − b1`` and the depth plane ``t0 + pa·du + pb·dv`` with
+    ``du = u − x0``, ``dv = v − y0`` (local, so large coordinates lose no precision). ``lo``, ``hi``
+    (T, 2): bounding box in ``(u, v)``. ``ok`` (T,) bool: not degenerate (edge-on) in projection.
+    """
+
+    x0: np.ndarray
+    y0: np.ndarray
+    t0: np.ndarray
+    ga0: np.ndarray
+    gb0: np.ndarray
+    ga1: np.ndarray
+    gb1: np.ndarray
+    pa: np.ndarray
+    pb: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
     ok: np.ndarray
 
     @classmethod
     def from_points(cls, raster: Raster, corners: np.ndarray) -> Triangles:
         """From (T, 3, 3) float64 world-space triangle corners."""
         uvt = raster.project(corners)
-        uv = uvt[..., :2].copy()
-        t = uvt[..., 2]
-        du1 = uv[:, 1] - uv[:, 0]
-        du2 = uv[:, 2] - uv[:, 0]
-        area2 = du1[:, 0] * du2[:, 1] - du1[:, 1] * du2[:, 0]
-        scale = np.maximum(np.abs(du1).max(axis=1), np.abs(du2).max(axis=1)) ** 2
+        x0, y0, t0 = uvt[:, 0, 0].copy(), uvt[:, 0, 1].copy(), uvt[:, 0, 2].copy()
+        dx1, dy1, dt1 = uvt[:, 1, 0] - x0, uvt[:, 1, 1] - y0, uvt[:, 1, 2] - t0
+        dx2, dy2, dt2 = uvt[:, 2, 0] - x0, uvt[:, 2, 1] - y0, uvt[:, 2, 2] - t0
+        area2 = dx1 * dy2 - dy1 * dx2
+        scale = np.maximum(np.maximum(np.abs(dx1), np.abs(dy1)), np.maximum(np.abs(dx2), np.abs(dy2))) ** 2
         ok = np.abs(area2) > 1e-12 * np.maximum(scale, 1e-300)
-        safe = np.where(ok, area2, 1.0)
-        dt1 = t[:, 1] - t[:, 0]
-        dt2 = t[:, 2] - t[:, 0]
-        a = (dt1 * du2[:, 1] - dt2 * du1[:, 1]) / safe
-        b = (dt2 * du1[:, 0] - dt1 * du2[:, 0]) / safe
-        c = t[:, 0] - a * uv[:, 0, 0] - b * uv[:, 0, 1]
-        plane = np.stack([a, b, c], axis=1)
-        plane[~ok] = 0.0
-        return cls(uv, plane, ok)
+        inv = np.where(ok, 1.0 / np.where(ok, area2, 1.0), 0.0)
+        ga0 = (dy1 - dy2) * inv
+        gb0 = (dx2 - dx1) * inv
+        ga1 = dy2 * inv
+        gb1 = -dx2 * inv
+        pa = (dt1 * dy2 - dt2 * dy1) * inv
+        pb = (dt2 * dx1 - dt1 * dx2) * inv
+        uv = uvt[..., :2]
+        return cls(x0, y0, t0, ga0, gb0, ga1, gb1, pa, pb, uv.min(axis=1), uv.max(axis=1), ok)
 
     def __len__(self) -> int:
-        return len(self.uv)
+        return len(self.x0)
+
+    def take(self, sel) -> Triangles:
+        """The triangles ``sel`` (slice, index or mask)."""
+        return Triangles(*(getattr(self, f)[sel] for f in ("x0", "y0", "t0", "ga0", "gb0", "ga1", "gb1", "pa", "pb",
+                                                            "lo", "hi", "ok")))
 
     def depth_at(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Depth of the planes of triangles ``tri`` at ``(u, v)`` (all (M,)), float64."""
-        p = self.plane[tri]
-        return p[:, 0] * u + p[:, 1] * v + p[:, 2]
+        return self.t0[tri] + self.pa[tri] * (u - self.x0[tri]) + self.pb[tri] * (v - self.y0[tri])
 
     def inside(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """(M,) bool: ``(u, v)`` inside or on the border of triangle ``tri`` (barycentrics >= -BARY_TOL)."""
-        q = self.uv[tri]
-        b0, b1, b2 = _bary(q, u, v)
-        return self.ok[tri] & (b0 >= -BARY_TOL) & (b1 >= -BARY_TOL) & (b2 >= -BARY_TOL)
-
-
-def _bary(q: np.ndarray, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Barycentrics of ``(u, v)`` (M,) in triangles ``q`` (M, 3, 2)."""
-    x0, y0 = q[:, 0, 0], q[:, 0, 1]
-    x1, y1 = q[:, 1, 0], q[:, 1, 1]
-    x2, y2 = q[:, 2, 0], q[:, 2, 1]
-    area2 = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
-    area2 = np.where(area2 == 0.0, 1.0, area2)
-    b0 = ((x1 - u) * (y2 - v) - (y1 - v) * (x2 - u)) / area2
-    b1 = ((x2 - u) * (y0 - v) - (y2 - v) * (x0 - u)) / area2
-    return b0, b1, 1.0 - b0 - b1
+        du = u - self.x0[tri]
+        dv = v - self.y0[tri]
+        b0 = 1.0 + self.ga0[tri] * du + self.gb0[tri] * dv
+        b1 = self.ga1[tri] * du + self.gb1[tri] * dv
+        return self.ok[tri] & (b0 >= -BARY_TOL) & (b1 >= -BARY_TOL) & (1.0 - b0 - b1 >= -BARY_TOL)
 
 
 def _bbox_pixels(raster: Raster, tris: Triangles, cell: float, limit_w: int, limit_h: int):
     """Per triangle the inclusive index range of the cells (size ``cell``, origin u0/v0) whose *centres*
     fall inside its bounding box, clamped to ``limit_w`` × ``limit_h``; ``(i0, i1, j0, j1)`` int64."""
-    umin = tris.uv[:, :, 0].min(axis=1)
-    umax = tris.uv[:, :, 0].max(axis=1)
-    vmin = tris.uv[:, :, 1].min(axis=1)
-    vmax = tris.uv[:, :, 1].max(axis=1)
+    umin, vmin = tris.lo[:, 0], tris.lo[:, 1]
+    umax, vmax = tris.hi[:, 0], tris.hi[:, 1]
     i0 = np.ceil((umin - raster.u0) / cell - 0.5).astype(np.int64)
     i1 = np.floor((umax - raster.u0) / cell - 0.5).astype(np.int64)
     j0 = np.ceil((vmin - raster.v0) / cell - 0.5).astype(np.int64)
@@ -181,50 +186,78 @@ def _chunks(counts: np.ndarray, limit: int):
         start = stop
 
 
+def _fragments(raster: Raster, tris: Triangles, tri: np.ndarray, pi: np.ndarray, pj: np.ndarray):
+    """Inside test and depth of candidate pixel centres ``(pi, pj)`` of triangles ``tri`` (broadcastable)."""
+    du = raster.u0 + (pi + 0.5) * raster.pixel - tris.x0[tri]
+    dv = raster.v0 + (pj + 0.5) * raster.pixel - tris.y0[tri]
+    b0 = 1.0 + tris.ga0[tri] * du + tris.gb0[tri] * dv
+    b1 = tris.ga1[tri] * du + tris.gb1[tri] * dv
+    inside = (b0 >= -BARY_TOL) & (b1 >= -BARY_TOL) & (1.0 - b0 - b1 >= -BARY_TOL)
+    depth = tris.t0[tri] + tris.pa[tri] * du + tris.pb[tri] * dv
+    return inside, depth
+
+
+SMALL_BOX = 16  # bounding boxes of up to this many pixels are rasterized by exact-size groups
+
+
 def rasterize(raster: Raster, tris: Triangles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Fragments of ``tris``: ``(pixel (F,) int64, depth (F,) float64, tri (F,) int32)``.
+    """Fragments of ``tris``: ``(pixel (F,) int64, depth (F,) float64, tri (F,) int32)``, sorted by triangle.
 
     A pixel gets a fragment when its centre lies inside the triangle (barycentrics >= -BARY_TOL, so shared
     edges are covered by both triangles and a closed surface has no cracks). Degenerate (edge-on) triangles
-    have none. Vectorized over bounding-box chunks of about CHUNK candidate pixels.
+    have none. Small triangles (grid cells) are handled in groups of equal bounding-box size by
+    broadcasting; large ones (occluders) in chunks of about CHUNK candidate pixels.
     """
     i0, i1, j0, j1 = _bbox_pixels(raster, tris, raster.pixel, raster.width, raster.height)
     bw = np.maximum(i1 - i0 + 1, 0)
     bh = np.maximum(j1 - j0 + 1, 0)
     counts = np.where(tris.ok, bw * bh, 0)
     out_p, out_d, out_t = [], [], []
-    for a, b in _chunks(counts, CHUNK):  # a few chunks of whole triangles
-        owner, local = _ragged(counts[a:b])
+    small = (counts > 0) & (counts <= SMALL_BOX)
+    key = np.where(small, bh * (SMALL_BOX + 1) + bw, -1)
+    for k in np.unique(key[small]):  # a few distinct small box sizes
+        h, w = divmod(int(k), SMALL_BOX + 1)
+        sel = np.flatnonzero(key == k)
+        step = max(1, CHUNK // (w * h))
+        for s in range(0, len(sel), step):  # chunks of triangles
+            tri = sel[s:s + step][:, None, None]
+            pi = i0[tri] + np.arange(w)[None, None, :]
+            pj = j0[tri] + np.arange(h)[None, :, None]
+            inside, depth = _fragments(raster, tris, tri, pi, pj)
+            out_p.append((pj * raster.width + pi)[inside])
+            out_d.append(depth[inside])
+            out_t.append(np.broadcast_to(tri, inside.shape)[inside].astype(np.int32))
+    large = np.where(counts > SMALL_BOX, counts, 0)
+    for a, b in _chunks(large, CHUNK):  # a few chunks of whole large triangles
+        owner, local = _ragged(large[a:b])
         if len(owner) == 0:
             continue
         tri = owner + a
         w = bw[tri]
         pi = i0[tri] + local % w
         pj = j0[tri] + local // w
-        u = raster.u0 + (pi + 0.5) * raster.pixel
-        v = raster.v0 + (pj + 0.5) * raster.pixel
-        b0, b1, b2 = _bary(tris.uv[tri], u, v)
-        inside = (b0 >= -BARY_TOL) & (b1 >= -BARY_TOL) & (b2 >= -BARY_TOL)
-        tri = tri[inside]
+        inside, depth = _fragments(raster, tris, tri, pi, pj)
         out_p.append(pj[inside] * raster.width + pi[inside])
-        out_d.append(tris.depth_at(tri, u[inside], v[inside]))
-        out_t.append(tri.astype(np.int32))
+        out_d.append(depth[inside])
+        out_t.append(tri[inside].astype(np.int32))
     if not out_p:
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int32)
-    return np.concatenate(out_p), np.concatenate(out_d), np.concatenate(out_t)
+    pix, dep, tri = np.concatenate(out_p), np.concatenate(out_d), np.concatenate(out_t)
+    order = np.argsort(tri, kind="stable")
+    return pix[order], dep[order], tri[order]
 
 
 def front(raster: Raster, pixel: np.ndarray, depth: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Depth buffer of fragments: ``(Z (W*H,) float64, +inf where empty; I (W*H,) int32, -1 where empty)``.
 
-    The front-most fragment wins; among equal depths the last fragment in order (deterministic).
+    The front-most fragment wins; among equal depths the highest triangle index.
     """
     z = np.full(raster.width * raster.height, np.inf)
     ids = np.full(raster.width * raster.height, -1, np.int32)
     if len(pixel):
         np.minimum.at(z, pixel, depth)
         win = depth == z[pixel]
-        ids[pixel[win]] = tri[win]
+        np.maximum.at(ids, pixel[win], tri[win].astype(np.int32))
     return z, ids
 
 
@@ -243,10 +276,8 @@ class Buckets:
         """Insert every non-degenerate triangle into every bucket its bounding box overlaps."""
         w = max(1, int(np.ceil(raster.width * raster.pixel / size)) + 1)
         h = max(1, int(np.ceil(raster.height * raster.pixel / size)) + 1)
-        umin = tris.uv[:, :, 0].min(axis=1)
-        umax = tris.uv[:, :, 0].max(axis=1)
-        vmin = tris.uv[:, :, 1].min(axis=1)
-        vmax = tris.uv[:, :, 1].max(axis=1)
+        umin, vmin = tris.lo[:, 0], tris.lo[:, 1]
+        umax, vmax = tris.hi[:, 0], tris.hi[:, 1]
         i0 = np.clip(np.floor((umin - raster.u0) / size), 0, w - 1).astype(np.int64)
         i1 = np.clip(np.floor((umax - raster.u0) / size), -1, w - 1).astype(np.int64)
         j0 = np.clip(np.floor((vmin - raster.v0) / size), 0, h - 1).astype(np.int64)
@@ -295,21 +326,31 @@ def exact_shadowed(raster: Raster, tris: Triangles, buckets: Buckets, alive: np.
 
 @dataclass
 class ShadowMap:
-    """Shadow map of a static occluder part plus a building part whose triangles can die.
+    """Shadow map of a static occluder part plus a building part whose triangles can die (or come back).
 
-    Build with :meth:`build`; :meth:`lit` gives the per-point result for a set of live building triangles.
+    Build with :meth:`build`; :meth:`lit` gives the per-point result for a set of live building
+    triangles. The map remembers its last answer: when only some triangles changed, only the pixels
+    holding their fragments are reduced again and only the points around those pixels (or whose exact
+    test could involve them) are decided again — with the same rules, so the answer is exactly the one a
+    fresh map would give.
     """
 
     raster: Raster
     tris: Triangles  # building triangles first, then occluders
     n_building: int
-    frag: tuple[np.ndarray, np.ndarray, np.ndarray]  # building fragments (pixel, depth, tri)
+    frag: tuple[np.ndarray, np.ndarray, np.ndarray]  # building fragments (pixel, depth, tri), by triangle
+    tri_ptr: np.ndarray  # (Tb + 1,) fragment range of each building triangle
+    by_pixel: np.ndarray  # fragment indices sorted by pixel (stable)
+    upix: np.ndarray  # distinct pixels holding building fragments, sorted
+    uptr: np.ndarray  # (len(upix) + 1,) range of each of them in by_pixel
     occ_z: np.ndarray
     occ_i: np.ndarray
     buckets: Buckets
     uvt: np.ndarray  # (N, 3) projected points
     corners: np.ndarray  # (N, 4) int64 pixel indices of the four centres around each point
+    point_bucket: np.ndarray  # (N,) int64
     tol: float
+    state: dict | None = None  # last answer: alive, z, ids, lit, unsure
 
     @classmethod
     def build(cls, direction, points: np.ndarray, building: np.ndarray, occluders: np.ndarray | None,
@@ -319,53 +360,134 @@ class ShadowMap:
         occ = np.zeros((0, 3, 3)) if occluders is None else occluders
         tris = Triangles.from_points(raster, np.concatenate([building.reshape(-1, 3, 3), occ.reshape(-1, 3, 3)]))
         nb = len(building)
-        bld = Triangles(tris.uv[:nb], tris.plane[:nb], tris.ok[:nb])
-        oct_ = Triangles(tris.uv[nb:], tris.plane[nb:], tris.ok[nb:])
+        bld = tris.take(slice(0, nb))
+        oct_ = tris.take(slice(nb, None))
         frag = rasterize(raster, bld)
+        tri_ptr = np.zeros(nb + 1, np.int64)
+        np.cumsum(np.bincount(frag[2], minlength=nb), out=tri_ptr[1:])
+        by_pixel = np.argsort(frag[0], kind="stable")
+        sp = frag[0][by_pixel]
+        starts = np.flatnonzero(np.r_[True, sp[1:] != sp[:-1]]) if len(sp) else np.zeros(0, np.int64)
+        upix = sp[starts]
+        uptr = np.append(starts, len(sp)).astype(np.int64)
         op, od, ot = rasterize(raster, oct_)
         occ_z, occ_i = front(raster, op, od, ot + np.int32(nb))
         buckets = Buckets.build(raster, tris, bucket_pixels * raster.pixel)
         uvt = raster.project(points)
         fi = (uvt[:, 0] - raster.u0) / raster.pixel - 0.5
         fj = (uvt[:, 1] - raster.v0) / raster.pixel - 0.5
-        i0 = np.clip(np.floor(fi).astype(np.int64), 0, raster.width - 2)
-        j0 = np.clip(np.floor(fj).astype(np.int64), 0, raster.height - 2)
+        i0 = np.clip(np.floor(fi).astype(np.int64), 0, max(raster.width - 2, 0))
+        j0 = np.clip(np.floor(fj).astype(np.int64), 0, max(raster.height - 2, 0))
         base = j0 * raster.width + i0
         corners = np.stack([base, base + 1, base + raster.width, base + raster.width + 1], axis=1)
-        return cls(raster, tris, nb, frag, occ_z, occ_i, buckets, uvt, corners, tol)
+        np.minimum(corners, raster.width * raster.height - 1, out=corners)
+        point_bucket = buckets.of(raster, uvt[:, 0], uvt[:, 1])
+        return cls(raster, tris, nb, frag, tri_ptr, by_pixel, upix, uptr, occ_z, occ_i, buckets, uvt, corners,
+                   point_bucket, tol)
 
     def depth_buffer(self, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Combined ``(Z, I)`` for live building triangles ``alive`` (Tb,) bool (occluders always live)."""
+        """Combined ``(Z, I)`` for live building triangles ``alive`` (Tb,) bool (occluders always live).
+
+        Per pixel the nearest fragment wins; among equal depths the highest triangle index; the building
+        wins over an occluder only when strictly nearer.
+        """
         p, d, t = self.frag
         keep = alive[t]
         bz, bi = front(self.raster, p[keep], d[keep], t[keep])
         closer = bz < self.occ_z
         return np.where(closer, bz, self.occ_z), np.where(closer, bi, self.occ_i)
 
-    def lit(self, alive: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
-        """(N,) bool: points that see the sky against the rain, given live building triangles ``alive``.
+    def _repixel(self, pixels: np.ndarray, alive: np.ndarray, z: np.ndarray, ids: np.ndarray) -> None:
+        """Reduce again the (sorted, distinct) ``pixels`` holding building fragments, in place in ``z``/``ids``."""
+        pos = np.searchsorted(self.upix, pixels)
+        start = self.uptr[pos]
+        counts = self.uptr[pos + 1] - start
+        owner = np.repeat(np.arange(len(pixels), dtype=np.int64), counts)
+        f = self.by_pixel[np.repeat(start - np.cumsum(counts) + counts, counts)
+                          + np.arange(int(counts.sum()), dtype=np.int64)]
+        d = np.where(alive[self.frag[2][f]], self.frag[1][f], np.inf)
+        seg = np.cumsum(counts) - counts
+        bz = np.minimum.reduceat(d, seg)
+        win = np.isfinite(d) & (d == bz[owner])
+        bi = np.maximum.reduceat(np.where(win, self.frag[2][f], -1), seg).astype(np.int32)
+        oz = self.occ_z[pixels]
+        closer = bz < oz
+        z[pixels] = np.where(closer, bz, oz)
+        ids[pixels] = np.where(closer, bi, self.occ_i[pixels])
 
-        ``ids`` is the front-triangle buffer from :meth:`depth_buffer` (computed when None).
-        """
-        if ids is None:
-            ids = self.depth_buffer(alive)[1]
-        n = len(self.uvt)
-        u, v, t = self.uvt[:, 0], self.uvt[:, 1], self.uvt[:, 2]
-        all_front = np.ones(n, bool)
-        all_clear = np.ones(n, bool)
+    def _decide(self, idx: np.ndarray, ids: np.ndarray, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(lit, unsure)`` (M,) bool for the points ``idx`` (M,) int64 given the front buffer ``ids``."""
+        m = len(idx)
+        uvt = self.uvt[idx]
+        u, v, t = uvt[:, 0], uvt[:, 1], uvt[:, 2]
+        all_front = np.ones(m, bool)
+        all_clear = np.ones(m, bool)
         for k in range(4):  # the four pixel centres around each point
-            g = ids[self.corners[:, k]]
+            g = ids[self.corners[idx, k]]
             covered = g >= 0
-            gs = np.where(covered, g, 0)
-            depth = self.tris.depth_at(gs, u, v)
+            depth = self.tris.depth_at(np.where(covered, g, 0), u, v)
             in_front = covered & (depth < t - self.tol)
             all_front &= in_front
             all_clear &= ~in_front
         lit = all_clear.copy()
-        unsure = np.flatnonzero(~all_front & ~all_clear)
-        if len(unsure):
+        unsure = ~all_front & ~all_clear
+        if unsure.any():
             live = np.concatenate([alive, np.ones(len(self.tris) - self.n_building, bool)])
-            lit[unsure] = ~exact_shadowed(self.raster, self.tris, self.buckets, live, self.uvt[unsure], self.tol)
+            lit[unsure] = ~exact_shadowed(self.raster, self.tris, self.buckets, live, uvt[unsure], self.tol)
+        return lit, unsure
+
+    def _tri_buckets(self, tri: np.ndarray) -> np.ndarray:
+        """(B,) bool over buckets: those the bounding boxes of triangles ``tri`` overlap."""
+        bk = self.buckets
+        lo = np.floor((self.tris.lo[tri] - [self.raster.u0, self.raster.v0]) / bk.size).astype(np.int64)
+        hi = np.floor((self.tris.hi[tri] - [self.raster.u0, self.raster.v0]) / bk.size).astype(np.int64)
+        i0, j0 = np.clip(lo[:, 0], 0, bk.width - 1), np.clip(lo[:, 1], 0, bk.height - 1)
+        i1, j1 = np.clip(hi[:, 0], -1, bk.width - 1), np.clip(hi[:, 1], -1, bk.height - 1)
+        bw = np.maximum(i1 - i0 + 1, 0)
+        counts = bw * np.maximum(j1 - j0 + 1, 0)
+        owner, local = _ragged(counts)
+        mark = np.zeros(bk.width * bk.height, bool)
+        if len(owner):
+            mark[(j0[owner] + local // bw[owner]) * bk.width + i0[owner] + local % bw[owner]] = True
+        return mark
+
+    def lit(self, alive: np.ndarray, full_above: float = 0.05) -> np.ndarray:
+        """(N,) bool: points that see the sky against the rain, given live building triangles ``alive`` (Tb,).
+
+        When fewer than ``full_above`` of the triangles changed since the last call, the previous answer
+        is updated; otherwise everything is recomputed. Both give the same result.
+        """
+        alive = np.asarray(alive, bool)
+        st = self.state
+        if st is not None:
+            changed = np.flatnonzero(alive != st["alive"])
+            if len(changed) == 0:
+                return st["lit"]
+            if len(changed) <= full_above * max(self.n_building, 1):
+                return self._update(alive, changed)
+        z, ids = self.depth_buffer(alive)
+        lit, unsure = self._decide(np.arange(len(self.uvt), dtype=np.int64), ids, alive)
+        self.state = {"alive": alive.copy(), "z": z, "ids": ids, "lit": lit, "unsure": unsure}
+        return lit
+
+    def _update(self, alive: np.ndarray, changed: np.ndarray) -> np.ndarray:
+        st = self.state
+        z, ids = st["z"].copy(), st["ids"].copy()
+        start = self.tri_ptr[changed]
+        counts = self.tri_ptr[changed + 1] - start
+        f = np.repeat(start - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()), dtype=np.int64)
+        pixels = np.unique(self.frag[0][f])
+        lit, unsure = st["lit"].copy(), st["unsure"].copy()
+        if len(pixels):
+            self._repixel(pixels, alive, z, ids)
+        moved = np.zeros(len(z), bool)
+        moved[pixels[ids[pixels] != st["ids"][pixels]]] = True
+        redo = moved[self.corners].any(axis=1)
+        redo |= unsure & self._tri_buckets(changed)[self.point_bucket]
+        idx = np.flatnonzero(redo)
+        if len(idx):
+            lit[idx], unsure[idx] = self._decide(idx, ids, alive)
+        self.state = {"alive": alive.copy(), "z": z, "ids": ids, "lit": lit, "unsure": unsure}
         return lit
 
 

@@ -15,6 +15,7 @@ from core.simulation.cascade import (
     cascade_reference,
     height_eps,
     levels_for,
+    live_weights,
 )
 from core.simulation.scenes import box_lattice, quad_lattice, shed_roof
 
@@ -23,8 +24,8 @@ CELL = 0.1
 
 def _flow(grid, water, absorb, destroyed=None):
     alive = np.ones(grid.n, bool) if destroyed is None else ~destroyed
-    lv = build_levels(grid.points[:, 2], grid.indptr, grid.indices, alive, height_eps(grid))
-    return cascade_flow(lv, water, absorb)
+    lv = build_levels(grid.points[:, 2], grid.indptr, grid.indices, height_eps(grid))
+    return cascade_flow(lv, live_weights(lv, alive), water, absorb)
 
 
 def test_water_falling_on_top_of_an_object_flows_down_its_sides():
@@ -112,8 +113,8 @@ def _random_scene(seed):
 def test_level_propagation_equals_the_reference_loop(seed):
     grid, z, alive, water, absorb = _random_scene(seed)
     eps = height_eps(grid)
-    lv = build_levels(z, grid.indptr, grid.indices, alive, eps)
-    fast = cascade_flow(lv, water, absorb)
+    lv = build_levels(z, grid.indptr, grid.indices, eps)
+    fast = cascade_flow(lv, live_weights(lv, alive), water, absorb)
     ref = cascade_reference(z, grid.indptr, grid.indices, alive, water, absorb, eps)
     for k in ("through", "absorbed", "kept", "outflow"):
         np.testing.assert_allclose(getattr(fast, k), getattr(ref, k), rtol=1e-12, atol=1e-12, err_msg=k)
@@ -122,8 +123,9 @@ def test_level_propagation_equals_the_reference_loop(seed):
 @pytest.mark.parametrize("seed", [1, 2, 3, 4])
 def test_water_is_conserved_up_to_absorption(seed):
     grid, z, alive, water, absorb = _random_scene(seed)
-    lv = build_levels(z, grid.indptr, grid.indices, alive, height_eps(grid))
-    flow = cascade_flow(lv, water, absorb)
+    lv = build_levels(z, grid.indptr, grid.indices, height_eps(grid))
+    live = live_weights(lv, alive)
+    flow = cascade_flow(lv, live, water, absorb)
     a = alive
     # per point: what came in (own + inflow) leaves, is absorbed or is kept
     np.testing.assert_allclose((flow.outflow + flow.absorbed + flow.kept)[a], flow.through[a], rtol=1e-12)
@@ -133,9 +135,9 @@ def test_water_is_conserved_up_to_absorption(seed):
     # in total: what lands = absorbed + what stays at the bottoms (+ what fell into holes)
     np.testing.assert_allclose(flow.absorbed.sum() + flow.kept.sum(), water.sum(), rtol=1e-12)
     assert (flow.held >= 0).all()
-    bottoms = a & ~lv.has_out
+    bottoms = a & ~live.has_out
     np.testing.assert_allclose(flow.kept[bottoms].sum() + flow.kept[~a].sum() + flow.absorbed.sum(), water.sum())
-    assert (flow.kept[a & lv.has_out] == 0).all()
+    assert (flow.kept[a & live.has_out] == 0).all()
 
 
 def test_absorption_per_metre_does_not_depend_on_the_cell_size():
@@ -166,11 +168,13 @@ def test_cascade_step_moves_the_rain_layer_and_caches_its_levels():
     np.testing.assert_array_equal(out.rain, flow.held.astype(np.float32))
     np.testing.assert_allclose(out.rain.sum(dtype=np.float64), s.rain.sum(dtype=np.float64), rtol=1e-6)
     cache = sim.caches[0]
-    lv = cache["levels"]
+    lv, live = cache["levels"], cache["live"]
     sim.step(out, 2)
-    assert cache["levels"] is lv  # same holes: same levels
-    out.composite[np.argmax(grid.points[:, 2])] = 1.0
+    assert cache["levels"] is lv and cache["live"] is live  # same holes: nothing recomputed
+    top = np.argmax(grid.points[:, 2])
+    out.composite[top] = 1.0
     sim.step(out, 3)
-    assert cache["levels"] is not lv and not cache["levels"].alive[np.argmax(grid.points[:, 2])]
+    assert cache["levels"] is lv and cache["live"] is not live and not cache["live"].alive[top]
     fresh = {}
-    assert levels_for(fresh, grid, out.composite >= 1).n_levels == cache["levels"].n_levels
+    _, live2 = levels_for(fresh, grid, out.composite >= 1)
+    np.testing.assert_array_equal(live2.frac, cache["live"].frac)

@@ -197,3 +197,27 @@ def test_empty_occluder_mesh_and_tiny_scene():
     grid = GridModel.from_mesh(quad_lattice([0, 0, 0], [CELL, 0, 0], [0, CELL, 0], 1, 1, "flat"), CELL)
     out = _rain_sim(grid, Mesh.empty(), direction=(0.0, 0.0, -1.0)).step(State.initial(grid.n), 1)
     np.testing.assert_allclose(out.rain, 1.0)
+
+
+def test_updating_the_map_as_faces_die_and_come_back_equals_a_fresh_map(scene, occluder):
+    corners, tri_face = triangle_corners(scene.mesh)
+    occ = triangle_corners(occluder)[0]
+    d = (0.37, 0.11, -1.0)
+    kept = ShadowMap.build(d, scene.points, corners, occ, CELL / 2)
+    rng = np.random.default_rng(5)
+    p = scene.points
+    dead = np.zeros(scene.n, bool)
+    updated = 0
+    for k in range(8):
+        centre = p[rng.integers(scene.n)]
+        blob = np.linalg.norm(p - centre, axis=1) < rng.uniform(0.1, 0.35)
+        dead = dead | blob if k % 3 != 2 else dead & ~blob  # holes grow, sometimes one is repaired
+        alive = ~destroyed_faces(scene.mesh, dead)[tri_face]
+        before = None if kept.state is None else kept.state["alive"]
+        lit = kept.lit(alive)
+        if before is not None and 0 < (before != alive).sum() <= 0.05 * len(alive):
+            updated += 1
+        fresh = ShadowMap.build(d, scene.points, corners, occ, CELL / 2).lit(alive)
+        np.testing.assert_array_equal(lit, fresh)
+        np.testing.assert_array_equal(kept.state["ids"], kept.depth_buffer(alive)[1])
+    assert updated >= 4  # the incremental path was taken
