@@ -68,7 +68,7 @@ def insert(model, params, ctx):
         mesh.symbol_id(params.symbol)
     if params.occluded_symbol:
         mesh.symbol_id(params.occluded_symbol)
-    covered = occluded(ctx.volume(model), mesh, faces, params.occlusion)
+    covered = occluded(ctx.volume(model), mesh, faces, params.occlusion, params.offset[2] + params.depth)
     if covered.any() and params.occluded_symbol:
         mesh.symbol[faces[covered]] = mesh.symbol_id(params.occluded_symbol)
     faces = faces[~covered]

@@ -1,9 +1,9 @@
 """Occlusion test before an insert (CGA's ``Shape.occ``): is a slot covered by another solid?
 
-The model's solids are closed surfaces (each part, or a box and the roof that replaced its top), so
-the generalized winding number of a point against all solid faces counts the solids containing it.
-Sample points of a slot are pushed a hair outward along its normal; a sample inside any solid is
-covered. Vectorized over samples × triangles (in chunks).
+Every part of the model is a closed surface (a solid, or a box and the roof that replaced its top),
+so the generalized winding number of a point against a part's faces is 1 inside it and 0 outside.
+Sample points of the insert's box (just off the slot up to the insert's depth) inside any other
+part mean the slot is covered. Vectorized over samples × triangles, per part (a handful), in chunks.
 """
 
 from __future__ import annotations
@@ -49,10 +49,13 @@ def winding_numbers(mesh: Mesh, points: np.ndarray) -> np.ndarray:
     return out
 
 
-def slot_samples(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sample points of each selected face: its centroid and its corners pulled toward it, pushed outward.
+def slot_samples(mesh: Mesh, faces: np.ndarray, reach: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Sample points of the insert scopes on the selected faces.
 
-    Returns ``(points (N, 3) float64, owner (N,) int64 index into faces)``.
+    The slot's centroid and its corners pulled toward it, taken at three heights along the outward
+    normal: just off the face (``PUSH``), at half the reach and at ``reach`` (S,) or scalar — the
+    outer side of the insert's box, so a solid standing in front of the slot within the insert's
+    depth covers it. Returns ``(points (N, 3) float64, owner (N,) int64 index into faces)``.
     """
     faces = np.asarray(faces, np.int64)
     cent = mesh.centroids()[faces]
@@ -61,12 +64,16 @@ def slot_samples(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     owner_c = np.repeat(np.arange(len(faces)), np.diff(offs))
     cp = mesh.points[mesh.face_points[corners]]
     cp = cp + SHRINK * (cent[owner_c] - cp)
-    pts = np.concatenate([cent, cp]) + PUSH * np.concatenate([nrm, nrm[owner_c]])
+    base = np.concatenate([cent, cp])
     owner = np.concatenate([np.arange(len(faces)), owner_c])
-    return pts, owner
+    top = np.maximum(np.broadcast_to(np.asarray(reach, np.float64), (len(faces),)), PUSH)
+    levels = [np.full(len(faces), PUSH), 0.5 * (PUSH + top), top]
+    pts = np.concatenate([base + h[owner][:, None] * nrm[owner] for h in levels])
+    return pts, np.tile(owner, 3)
 
 
-def occluded(volume: Mesh, mesh: Mesh, faces: np.ndarray, mode: str = "any") -> np.ndarray:
+def occluded(volume: Mesh, mesh: Mesh, faces: np.ndarray, mode: str = "any",
+             reach: np.ndarray | float = 0.0) -> np.ndarray:
     """(S,) bool: which selected faces of ``mesh`` are covered by another solid of ``volume``.
 
     Each part of ``volume`` is a closed surface, so the winding number is summed part by part, and a
@@ -77,17 +84,33 @@ def occluded(volume: Mesh, mesh: Mesh, faces: np.ndarray, mode: str = "any") -> 
     faces = np.asarray(faces, np.int64)
     if mode == "off" or len(faces) == 0 or volume.n_faces == 0:
         return np.zeros(len(faces), bool)
-    pts, owner = slot_samples(mesh, faces)
-    own = mesh.attrs["part"][faces][owner] if "part" in mesh.attrs else np.full(len(pts), -2, np.int64)
     vpart = volume.attrs["part"] if "part" in volume.attrs else np.zeros(volume.n_faces, np.int64)
+    solids = [(q, volume.subset(vpart == q)) for q in np.unique(vpart)]  # a handful of parts
+    own = mesh.attrs["part"][faces] if "part" in mesh.attrs else np.full(len(faces), -2, np.int64)
+    if mode == "all":
+        # a slot is fully covered only if its centre is: the other samples are tested for those alone
+        top = np.maximum(np.broadcast_to(np.asarray(reach, np.float64), (len(faces),)), PUSH)
+        centre = mesh.centroids()[faces] + (0.5 * (PUSH + top))[:, None] * mesh.normals()[faces]
+        out = _inside(solids, centre, own)
+        if out.any():
+            sub = np.flatnonzero(out)
+            pts, owner = slot_samples(mesh, faces[sub], top[sub])
+            inside = _inside(solids, pts, own[sub][owner])
+            out[sub] = np.bincount(owner, weights=inside, minlength=len(sub)) >= np.bincount(owner,
+                                                                                           minlength=len(sub))
+        return out
+    pts, owner = slot_samples(mesh, faces, reach)
+    inside = _inside(solids, pts, own[owner])
+    hits = np.bincount(owner, weights=inside, minlength=len(faces))
+    return hits > 0
+
+
+def _inside(solids: list[tuple[int, Mesh]], pts: np.ndarray, own: np.ndarray) -> np.ndarray:
+    """(P,) bool: points inside a part other than their own (``own`` (P,) part ids)."""
     wind = np.zeros(len(pts))
-    for q in np.unique(vpart):  # loop over parts (a handful of solids)
-        solid = volume.subset(vpart == q)
+    for q, solid in solids:  # loop over parts
         lo, hi = solid.bounds()
         cand = np.flatnonzero((own != q) & (pts >= lo - PUSH).all(axis=1) & (pts <= hi + PUSH).all(axis=1))
         if len(cand):
             wind[cand] += winding_numbers(solid, pts[cand])
-    inside = wind > 0.5
-    hits = np.bincount(owner, weights=inside, minlength=len(faces))
-    total = np.bincount(owner, minlength=len(faces))
-    return hits > 0 if mode == "any" else hits >= total
+    return wind > 0.5
