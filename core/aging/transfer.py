@@ -1,11 +1,18 @@
 """Grid state → model points by spatial lookup (thesis 4.3, Houdini's Attribute Transfer).
 
-The grid points are hashed into a uniform lattice of cubes (sort by cell key, ``searchsorted`` over the
-unique keys). A query looks at the 2×2×2 block of cubes that covers the cube of half-width ``s/2``
-around it: every grid point within ``s/2`` lies in that block, so when the closest candidate found is
-within ``s/2`` it is the exact nearest neighbour. Queries that are not resolved (off the surface, far
-from any grid point) retry with cubes twice as large, a handful of levels at most. Every step is numpy
-over all queries of a level; the only Python loops run over levels and over memory-bounded chunks.
+Exact nearest grid point, vectorized, in two stages:
+
+1. A uniform-cube hash of the grid points (sorted by cell key; ``searchsorted`` over the unique keys).
+   A query scans the 2×2×2 block of cubes around it: every grid point closer than the distance from
+   the query to the block's boundary (at least half a cube) lies in the block, so a candidate within
+   that radius is the exact answer. Model points on or near the surface resolve here, with a handful of
+   candidates each; a second pass with cubes twice as large catches most of the rest.
+2. Queries still open (far from every grid point: a model part the grid does not cover) descend an
+   implicit octree built over the occupied cubes: (query, cell) pairs are expanded level by level and
+   pruned when the cell's box is farther than the best distance known (the distance to a point of some
+   cell), so the cost grows with the distance, not with the size of the surface.
+
+Every step is numpy over all pairs of a level; Python loops run over levels and memory-bounded chunks.
 """
 
 from __future__ import annotations
@@ -17,6 +24,8 @@ from ..grid import GridModel
 
 _CHUNK_QUERIES = 1 << 15  # queries per chunk: temporaries of a few MB, reused between chunks
 _FIRST_LEVEL_SCALE = 1.0  # level-0 cube side in cell sizes
+_MAX_PAIRS = 1 << 22  # (query, cell) pairs of one descent step before the queries are split
+_SLACK = 1e-9  # relative slack of the pruning test against rounding at cube boundaries
 
 
 class PointHash:
@@ -42,6 +51,7 @@ class PointHash:
         self.origin = pts.min(axis=0)
         self.extent = float(np.max(pts.max(axis=0) - self.origin))
         self._levels: dict[int, tuple] = {}
+        self._tree: list[tuple] | None = None
 
     @property
     def n(self) -> int:
@@ -89,31 +99,22 @@ class PointHash:
         if not np.all(np.isfinite(q)):
             raise GeometryError("points to look up must be finite (found NaN or inf)")
         todo = np.arange(m, dtype=np.int64)
-        level = 0
-        while True:
+        for level in (0, 1):  # block passes
             sub = q if level == 0 else np.take(q, todo, axis=0)
-            side = self._level(level)[0]
             qo, found_i, found_d2, radius = self._query_level(level, sub)
-            rows = todo[qo]  # query of each sorted result
-            if level == 0:
-                index[rows] = found_i
-                dist2[rows] = found_d2
-            else:
-                better = found_d2 < dist2[rows]
-                index[rows[better]] = found_i[better]
-                dist2[rows[better]] = found_d2[better]
-            open_ = dist2[rows] > radius * radius
-            if not open_.any() or side * 0.5 >= self._reach(sub):
+            rows = todo[qo]  # query of each result (results come in visiting order)
+            better = found_d2 < dist2[rows]
+            index[rows[better]] = found_i[better]
+            dist2[rows[better]] = found_d2[better]
+            todo = rows[dist2[rows] > radius * radius]
+            if len(todo) == 0:
                 break
-            todo = rows[open_]
-            level += 1
+        if len(todo):
+            i, d2 = self._descend(np.take(q, todo, axis=0), dist2[todo])
+            better = d2 < dist2[todo]
+            index[todo[better]] = i[better]
+            dist2[todo[better]] = d2[better]
         return index, np.sqrt(dist2)
-
-    def _reach(self, q: np.ndarray) -> float:
-        """An upper bound of the distance from any of ``q`` to any hashed point."""
-        lo = np.minimum(q.min(axis=0), self.origin)
-        hi = np.maximum(q.max(axis=0), self.origin + self.extent)
-        return float(np.linalg.norm(hi - lo))
 
     def _query_level(self, level: int, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Closest candidate in the 2×2×2 block of cubes around each query.
@@ -206,6 +207,103 @@ class PointHash:
         chosen = hits[keep]
         out_i[owner[chosen]] = cand[chosen]
         out_d2[owner[chosen]] = d2[chosen]
+
+    def _hierarchy(self) -> list[tuple]:
+        """Implicit octree over the occupied level-0 cubes, built once on demand.
+
+        One tuple per level, bottom (0) to top (every cell coordinate 0 or 1): ``(cells (U, 3) int64,
+        child_start (U,), child_count (U,), rep (U,))`` — children are ranges of the level below (of the
+        sorted points at level 0), ``rep`` one sorted point inside the cell.
+        """
+        if self._tree is None:
+            side, dims, uniq, starts, counts, _spts, _order = self._level(0)
+            cells = np.stack([uniq % dims[0], (uniq // dims[0]) % dims[1], uniq // (dims[0] * dims[1])], axis=1)
+            levels = [[cells, starts, counts, starts.copy()]]
+            lvl = 0
+            while cells.max(initial=0) > 1:
+                lvl += 1
+                parent = cells >> 1
+                pd = parent.max(axis=0) + 1
+                pkey = parent[:, 0] + pd[0] * (parent[:, 1] + pd[1] * parent[:, 2])
+                order = np.argsort(pkey, kind="stable")
+                below = levels[-1]
+                for k in range(4):  # the level below, regrouped by parent so children are contiguous
+                    below[k] = below[k][order]
+                pk = pkey[order]
+                first = np.ones(len(pk), dtype=bool)
+                first[1:] = pk[1:] != pk[:-1]
+                cstart = np.flatnonzero(first)
+                ccount = np.diff(np.append(cstart, len(pk)))
+                cells = parent[order][cstart]
+                levels.append([cells, cstart, ccount, below[3][cstart]])
+            self._tree = [tuple(v) for v in levels]
+        return self._tree
+
+    def _descend(self, q: np.ndarray, best_d2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Exact nearest point of queries ``q`` (k, 3) by pruned octree descent; ``best_d2`` (k,) is a
+        known upper bound of each squared distance (inf when none). Returns (index (k,), d² (k,))."""
+        tree = self._hierarchy()
+        k = len(q)
+        out_i = np.full(k, -1, dtype=np.int64)
+        out_d2 = np.full(k, np.inf)
+        stack = [np.arange(k, dtype=np.int64)]
+        while stack:  # chunks of queries; a chunk whose pairs outgrow the budget is split in two
+            rows = stack.pop()
+            res = self._descend_chunk(q[rows], best_d2[rows].copy(), tree)
+            if res is None:
+                half = len(rows) // 2
+                stack.extend([rows[:half], rows[half:]])
+                continue
+            out_i[rows], out_d2[rows] = res
+        return out_i, out_d2
+
+    def _descend_chunk(self, q: np.ndarray, u2: np.ndarray, tree: list[tuple]):
+        """Descent for one chunk; None when it would exceed the pair budget (and has more than one query)."""
+        side0, _dims, _uniq, _starts, _counts, spts, order = self._level(0)
+        k = len(q)
+        top = len(tree) - 1
+        n_top = len(tree[top][0])
+        qi = np.repeat(np.arange(k, dtype=np.int64), n_top)
+        ci = np.tile(np.arange(n_top, dtype=np.int64), k)
+        for lvl in range(top, -1, -1):
+            cells, cstart, ccount, rep = tree[lvl]
+            side = side0 * (2.0 ** lvl)
+            # tighten the bound with a point of every candidate cell, then prune far cells
+            d_rep = np.zeros(len(ci))
+            lb = np.zeros(len(ci))
+            for axis in range(3):
+                qa = q[qi, axis]
+                t = np.take(spts[axis], rep[ci]) - qa
+                d_rep += t * t
+                lo = self.origin[axis] + cells[ci, axis] * side
+                t = np.maximum(np.maximum(lo - qa, qa - (lo + side)), 0.0)
+                lb += t * t
+            np.minimum.at(u2, qi, d_rep)
+            keep = lb <= u2[qi] * (1.0 + _SLACK) + 1e-300
+            qi, ci = qi[keep], ci[keep]
+            n = ccount[ci]
+            total = int(n.sum())
+            if total > _MAX_PAIRS and k > 1:
+                return None
+            child = np.repeat(cstart[ci] - (np.cumsum(n) - n), n) + np.arange(total, dtype=np.int64)
+            qi = np.repeat(qi, n)
+            ci = child
+        # level 0 expanded into points: exact distances, first minimum per query
+        d2 = np.zeros(len(ci))
+        for axis in range(3):
+            t = np.take(spts[axis], ci) - q[qi, axis]
+            d2 += t * t
+        best = np.full(k, np.inf)
+        np.minimum.at(best, qi, d2)
+        hit = np.flatnonzero(d2 == best[qi])
+        keep = np.ones(len(hit), dtype=bool)
+        keep[1:] = qi[hit[1:]] != qi[hit[:-1]]
+        chosen = hit[keep]
+        out_i = np.full(k, -1, dtype=np.int64)
+        out_d2 = np.full(k, np.inf)
+        out_i[qi[chosen]] = order[ci[chosen]]
+        out_d2[qi[chosen]] = d2[chosen]
+        return out_i, out_d2
 
 
 def grid_hash(grid: GridModel) -> PointHash:
