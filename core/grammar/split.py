@@ -2,12 +2,12 @@
 
 On top of the slab clipper this handles three things the grammar needs:
 
-- concave faces (footprint caps) are first cut into convex pieces (triangulation, then the
-  Hertel–Mehlhorn merge of triangles across non-essential diagonals);
+- concave faces (footprint caps) that a cut crosses are first cut into convex pieces
+  (triangulation, then the Hertel–Mehlhorn merge of triangles across non-essential diagonals);
 - faces perpendicular to the cut direction (a box's top in a story split) are not clipped but put
   whole into the one slab that holds them, the lower one when they lie exactly on a cut plane, so
   no face is duplicated or lost;
-- pieces of zero area (a cut that only touches a corner or an edge) are dropped.
+- pieces of zero area (a cut that only touches a corner or an edge) are dropped (by the clipper).
 """
 
 from __future__ import annotations
@@ -20,9 +20,6 @@ from .common import corner_offsets, face_minmax
 
 FLAT_TOL = 1e-9
 """A face whose extent along the cut direction is below ``FLAT_TOL × max(1, its diameter)`` is flat."""
-
-SLIVER = 1e-12
-"""Pieces with less than ``SLIVER ×`` their parent's area are dropped."""
 
 
 def convex_pieces(mesh: Mesh, faces: np.ndarray) -> tuple[Mesh, np.ndarray]:
@@ -129,51 +126,41 @@ def split(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, cut_offsets: np.
     cuts = np.asarray(cuts, np.float64)
     if len(faces) == 0:
         return Mesh.empty(), np.zeros(0, np.int64), np.zeros(0, np.int64)
-    work, origin = convex_pieces(mesh, faces)
-    d = direction[origin]
-    corners, offs = corner_offsets(work, np.arange(work.n_faces))
-    pts = work.points[work.face_points[corners]]
-    owner = np.repeat(np.arange(work.n_faces), np.diff(offs))
-    t = np.einsum("ij,ij->i", pts, d[owner])
+    corners, offs = corner_offsets(mesh, faces)
+    pts = mesh.points[mesh.face_points[corners]]
+    owner = np.repeat(np.arange(len(faces)), np.diff(offs))
+    t = np.einsum("ij,ij->i", pts, direction[owner])
     tmin, tmax = face_minmax(t, offs)
     diam = _diameters(pts, offs)
     flat = (tmax - tmin) <= FLAT_TOL * np.maximum(1.0, diam)
-    # CSR of the cuts of each work face
-    ncut = np.diff(cut_offsets)[origin]
-    w_offs = np.zeros(work.n_faces + 1, np.int64)
-    np.cumsum(ncut, out=w_offs[1:])
-    src = np.repeat(cut_offsets[:-1][origin], ncut) + (np.arange(int(w_offs[-1])) - np.repeat(w_offs[:-1], ncut))
-    w_cuts = cuts[src]
+    ncut = np.diff(cut_offsets)
     parts: list[tuple[Mesh, np.ndarray, np.ndarray]] = []
-    cut_faces = np.flatnonzero(~flat)
-    if len(cut_faces):
-        sel_offs = np.zeros(len(cut_faces) + 1, np.int64)
-        np.cumsum(ncut[cut_faces], out=sel_offs[1:])
-        sel_src = np.repeat(w_offs[:-1][cut_faces], ncut[cut_faces]) + (
-            np.arange(int(sel_offs[-1])) - np.repeat(sel_offs[:-1], ncut[cut_faces]))
-        pieces, par, sec = split_faces(work, cut_faces, d[cut_faces], sel_offs, w_cuts[sel_src])
-        par_w = cut_faces[par]
-        if pieces.n_faces:
-            area = pieces.areas()
-            keep = area > SLIVER * work.areas()[par_w]
-            if not keep.all():
-                pieces = pieces.subset(keep)
-                par_w, sec = par_w[keep], sec[keep]
-        parts.append((pieces, par_w, sec))
-    flat_faces = np.flatnonzero(flat)
-    if len(flat_faces):
-        tm = 0.5 * (tmin + tmax)[flat_faces]
-        eps = FLAT_TOL * np.maximum(1.0, np.maximum(np.abs(tm), diam[flat_faces]))
-        nf = ncut[flat_faces]
-        owner_c = np.repeat(np.arange(len(flat_faces)), nf)
-        idx = np.repeat(w_offs[:-1][flat_faces], nf) + (np.arange(int(nf.sum())) - np.repeat(np.cumsum(nf) - nf, nf))
-        below = w_cuts[idx] < (tm - eps)[owner_c]
-        sec = np.bincount(owner_c, weights=below, minlength=len(flat_faces)).astype(np.int64)
-        parts.append((take_faces(work, flat_faces), flat_faces, sec))
+    cut = np.flatnonzero(~flat)
+    if len(cut):
+        work, origin = convex_pieces(mesh, faces[cut])
+        face_of = cut[origin]  # index into ``faces`` of each work face
+        n = ncut[face_of]
+        w_offs = np.zeros(work.n_faces + 1, np.int64)
+        np.cumsum(n, out=w_offs[1:])
+        src = np.repeat(cut_offsets[:-1][face_of], n) + (np.arange(int(w_offs[-1])) - np.repeat(w_offs[:-1], n))
+        pieces, par, sec = split_faces(work, np.arange(work.n_faces), direction[face_of], w_offs, cuts[src])
+        parts.append((pieces, face_of[par], sec))
+    whole = np.flatnonzero(flat)
+    if len(whole):
+        # faces perpendicular to the cuts are not clipped: each goes into the slab holding it (the lower
+        # one when it lies on a cut plane)
+        tm = 0.5 * (tmin + tmax)[whole]
+        eps = FLAT_TOL * np.maximum(1.0, np.maximum(np.abs(tm), diam[whole]))
+        n = ncut[whole]
+        owner_c = np.repeat(np.arange(len(whole)), n)
+        idx = np.repeat(cut_offsets[:-1][whole], n) + (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n))
+        below = cuts[idx] < (tm - eps)[owner_c]
+        sec = np.bincount(owner_c, weights=below, minlength=len(whole)).astype(np.int64)
+        parts.append((take_faces(mesh, faces[whole]), whole, sec))
     pieces = merge([p[0] for p in parts]) if len(parts) > 1 else parts[0][0]
-    par_w = np.concatenate([p[1] for p in parts])
-    sec = np.concatenate([p[2] for p in parts])
-    return pieces, origin[par_w], sec
+    parent = np.concatenate([p[1] for p in parts])
+    section = np.concatenate([p[2] for p in parts])
+    return pieces, parent, section
 
 
 def _diameters(pts: np.ndarray, offs: np.ndarray) -> np.ndarray:

@@ -40,19 +40,25 @@ def assert_tiles(before, after, rng, samples=300):
         pieces = np.flatnonzero(after.facade == fid)
         area = before.areas()[f]
         assert abs(after.areas()[pieces].sum() - area) <= 1e-9 * area
-        poly = face_polygon(before, f)
         n = before.normals()[f]
-        # random points: barycentric in the fan triangles, weighted by area
-        tri = np.stack([np.repeat(poly[:1], len(poly) - 2, 0), poly[1:-1], poly[2:]], 1)
+        # random points: barycentric in the face's triangles (ear clipping for concave faces), by area
+        tris, tri_face = before.triangulate()
+        tri = before.points[tris[tri_face == f]]
         ta = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
         k = rng.choice(len(tri), samples, p=ta / ta.sum())
         w = rng.dirichlet(np.ones(3), samples)
         pts = np.einsum("sj,sjk->sk", w, tri[k])
         cover = np.zeros(samples, int)
+        a_tris, a_face = after.triangulate()
+        concave = after._concave_faces()
         for q in pieces:
             qn = after.normals()[q]
             assert qn @ n > 1 - 1e-9, "a piece lost its face's orientation"
-            cover += inside_convex(face_polygon(after, q), n, pts)
+            if concave[q]:
+                for t in a_tris[a_face == q]:  # a concave piece: count it once over its triangles
+                    cover += inside_convex(after.points[t], n, pts)
+            else:
+                cover += inside_convex(face_polygon(after, q), n, pts)
         assert (cover == 1).all(), f"face {f}: coverage counts {np.unique(cover)}"
 
 
@@ -109,6 +115,24 @@ def test_repeat_tiles_sloped_faces_with_remainders():
     tiles = after.select("tile")
     roof_area = before.areas()[before.select("roof")].sum()
     assert abs(after.areas()[tiles].sum() - roof_area) <= 1e-9 * roof_area
+
+
+L_FOOTPRINT = [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3]
+
+
+def test_concave_caps_split_exactly_and_stay_whole_in_a_story_split():
+    rng = np.random.default_rng(4)
+    base = [{"type": "extrude", "footprint": L_FOOTPRINT, "height": 6, "symbol": "b"}, IDS]
+    before = run(*base).mesh
+    after = run(*base, {"type": "repeat", "input": "*", "axis": "X", "size": 0.7},
+                {"type": "repeat", "input": "*", "axis": "Y", "size": 0.45}).mesh
+    assert_tiles(before, after, rng)
+    stories = run(*base, {"type": "subdivide_scope", "input": "b", "axis": "Z", "sections": ["1r", "1r"],
+                          "set_floor": True}).mesh
+    caps = np.abs(stories.normals()[:, 2]) > 0.5
+    assert caps.sum() == 2 and stories.face_sizes()[caps].tolist() == [6, 6]
+    assert sorted(stories.attrs["floor"][caps].tolist()) == [0, 1]
+    assert_tiles(before, stories, rng)
 
 
 def test_repeat_chunks_and_remainder_on_a_wall():
