@@ -235,6 +235,8 @@ class FrameCache:
         for v in views:
             crc = zlib.crc32(v, crc)
         header = self._header(frame, crc)
+        if not os.path.isdir(self.folder):  # removed behind our back (a user freeing the cache by hand)
+            self._ensure_folder()
         self._atomic_write(self.path(frame), [header, *views])
         self._frames[frame] = crc
         self._save_manifest()

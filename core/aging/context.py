@@ -36,7 +36,7 @@ class AgingContext:
     corner_disp : (I, 4, 3) float64 displacement of each instance's slot corners (UNIT_CORNERS order);
         the instance is deformed bilinearly by it when realized (tiles lean into holes)
     collapsed : pieces of surface that fell this frame; each a Mesh with ``attrs["record"]`` (int64 stable
-        id: the model face index, or ``F + i`` for instance ``i``), read by debris
+        id: the face index, or ``-1 - i`` for instance ``i``), read by debris
     debris_requests : (params, number of collapsed pieces recorded before the node) of each debris node
     """
 
@@ -69,7 +69,7 @@ class AgingContext:
 
     @property
     def n_model_faces(self) -> int:
-        """Number of faces of the model mesh F (stable ids below F are model faces)."""
+        """Number of faces of the model mesh F (working-mesh faces below F are the model's)."""
         return self.model.mesh.n_faces
 
     def composite_at(self, points: np.ndarray) -> np.ndarray:
@@ -119,7 +119,7 @@ class AgingContext:
             # one polygon per instance even when several share a slot
             uniq, inv = np.unique(slots[has], return_inverse=True)
             sub = self.mesh.subset(mask)  # faces in increasing index order == uniq order
-            pieces.append(_repeat_faces(sub, inv.reshape(-1), self.n_model_faces + inst[has]))
+            pieces.append(_repeat_faces(sub, inv.reshape(-1), -1 - inst[has]))
         if (~has).any():
             tr = self.model.inserts.transform[inst[~has]]
             corners = np.c_[UNIT_CORNERS, np.zeros(4), np.ones(4)]  # (4, 4)
@@ -127,7 +127,7 @@ class AgingContext:
             k = len(tr)
             offsets = np.arange(k + 1, dtype=np.int64) * 4
             sq = Mesh(world, offsets, np.arange(4 * k, dtype=np.int64), np.zeros(k, np.int32), [""],
-                      np.full(k, -1, np.int64), {"record": self.n_model_faces + inst[~has]})
+                      np.full(k, -1, np.int64), {"record": -1 - inst[~has]})
             pieces.append(sq)
         self.collapsed.extend(pieces)
         return len(inst)

@@ -67,7 +67,7 @@ class PointHash:
             cells = np.floor((self.points - self.origin) / side).astype(np.int64)
             dims = cells.max(axis=0) + 1
             key = cells[:, 0] + dims[0] * (cells[:, 1] + dims[1] * cells[:, 2])
-            order = np.argsort(key, kind="stable")
+            order = np.argsort(key)  # any deterministic order will do
             ks = key[order]
             first = np.ones(len(ks), dtype=bool)
             first[1:] = ks[1:] != ks[:-1]
@@ -225,7 +225,7 @@ class PointHash:
                 parent = cells >> 1
                 pd = parent.max(axis=0) + 1
                 pkey = parent[:, 0] + pd[0] * (parent[:, 1] + pd[1] * parent[:, 2])
-                order = np.argsort(pkey, kind="stable")
+                order = np.argsort(pkey)
                 below = levels[-1]
                 for k in range(4):  # the level below, regrouped by parent so children are contiguous
                     below[k] = below[k][order]

@@ -292,6 +292,21 @@ def test_no_insert_any_and_all(mode, dropped):
     np.testing.assert_array_equal(np.sort(out.mesh.points, axis=0), np.sort(full.points, axis=0))
 
 
+def test_dropped_windows_fall_as_debris_of_their_own():
+    w, model = window_model()
+    g = GridModel.from_mesh(w, 1.0)
+    s = state_from(g, lambda p: (p[:, 0] <= 1.0).astype(float))
+    out = age_model(model, g, s, [node("no_insert", input="window", mode="all"), node("debris", density=40.0)])
+    assert list(np.flatnonzero(~out.kept)) == [0]
+    assert set(out.debris.attrs["record"].tolist()) == {-1}  # instance 0 → record -1 - 0
+    assert out.stats["collapsed_area"] == pytest.approx(1.0)
+    # walls fall on either side of the wall plane, onto the ground (the model's lowest point, z = 0)
+    boxes = out.debris.points.reshape(-1, 8, 3)
+    np.testing.assert_allclose(boxes[:, :, 2].min(axis=1), 0.0, atol=1e-9)
+    y = boxes[:, :, 1].mean(axis=1)
+    assert (y > 0).any() and (y < 0).any()
+
+
 def test_no_insert_selects_by_asset_name_or_symbol_only():
     w, model = window_model()
     g = GridModel.from_mesh(w, 1.0)

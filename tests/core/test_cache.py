@@ -182,6 +182,13 @@ def test_invalidate_from_drops_that_frame_and_later_ones(cache):
     assert not os.path.exists(cache.path(5))
 
 
+def test_a_folder_removed_by_hand_is_recreated_on_write(cache):
+    cache.free()
+    os.rmdir(cache.folder)
+    cache.write(0, make_state(3))
+    assert same_bits(cache.read(0), make_state(3))
+
+
 def test_unreadable_manifest_is_outdated_not_a_crash(cache):
     with open(cache.manifest_path, "w") as fh:
         fh.write("{not json")
