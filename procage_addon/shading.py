@@ -168,6 +168,9 @@ def build_aging_material(mat, base, exposed, roughness: float = 0.85, wet_full: 
     nt.links.new(c3, bsdf.inputs["Base Color"])
     rough = _map_range(nt, wet.outputs["Result"], 0.0, 1.0, roughness, min(roughness, 0.6), 300, -200)
     nt.links.new(rough.outputs["Result"], bsdf.inputs["Roughness"])
+    spec = bsdf.inputs.get("Specular IOR Level") or bsdf.inputs.get("Specular")
+    if spec is not None:
+        spec.default_value = 0.5 if roughness < 0.3 else 0.25  # masonry: a faint sheen, even when wet
     mat.diffuse_color = (*base, 1.0)
     mat.roughness = roughness
     mat["procage_material"] = True
