@@ -66,3 +66,54 @@ def test_bake_without_grid_node_is_a_clear_error(blender):
         assert "Subdivide Grid" in str(exc)
     else:
         raise AssertionError("bake of a building without grid node should fail")
+
+
+class _Recorder:
+    """A stand-in for ``UILayout`` that records what a draw function asks for."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def __getattr__(self, name):
+        def call(*args, **kwargs):
+            self.log.append((name, args, kwargs))
+            return _Recorder(self.log)
+
+        return call
+
+    def __setattr__(self, name, value):
+        if name == "log":
+            object.__setattr__(self, name, value)
+        else:
+            self.log.append(("set", name, value))
+
+
+def test_cache_panel_and_tool_hooks_draw(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    obj = bpy.data.objects[name]
+    bake = blender.mod("procage_addon.bake")
+    ops_sim = blender.mod("procage_addon.ops_sim")
+    assert bpy.ops.procage.bake(frame_start=1, frame_end=2) == {"FINISHED"}
+    log: list = []
+    bake.draw_cache(_Recorder(log), bpy.context, obj)
+    labels = [kw.get("text", a[0] if a else "") for op, a, kw in log if op == "label"]
+    assert "frames 1–2 cached" in labels
+    ops = [a[0] for op, a, kw in log if op == "operator"]
+    assert ops.count("procage.bake") == 2 and ops.count("procage.free_cache") == 2
+    assert ("set", "to_current", True) in log and ("set", "from_current", True) in log
+    for hook in (ops_sim.draw_grid, ops_sim.draw_semantics, ops_sim.draw_simulation, ops_sim.draw_aging):
+        log.clear()
+        hook(_Recorder(log), bpy.context, obj)
+        for op, a, _kw in log:
+            if op == "operator":
+                assert hasattr(bpy.ops.procage, a[0].split(".")[1]), a[0]
+    # an outdated cache says so
+    props = blender.mod("procage_addon.props")
+    item = next(i for i in obj.procage.nodes if i.type == "corrode")
+    props.node_params(item).rate = props.node_params(item).rate * 2
+    log.clear()
+    bake.draw_cache(_Recorder(log), bpy.context, obj)
+    assert any("outdated" in str(kw.get("text", "")) for op, a, kw in log if op == "label")
