@@ -59,7 +59,14 @@ def check(grid: GridModel, params) -> None:
 
 
 def triangle_corners(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
-    """``(corners (T, 3, 3) float64, tri_face (T,) int64)``: the triangles of ``mesh``.
+    """``(corners (T, 3, 3) float64, tri_face (T,) int64)``: the triangles of ``mesh`` (see
+    :func:`mesh_triangles`)."""
+    tris, tri_face = mesh_triangles(mesh)
+    return mesh.points[tris], tri_face
+
+
+def mesh_triangles(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """``(tris (T, 3) int64 point indices, tri_face (T,) int64)``: the triangles of ``mesh``.
 
     Triangles and quads (grid cells) are fanned from their first corner; larger faces, the only ones
     a lattice cut can leave concave, go through :meth:`Mesh.triangulate` (which ear-clips concave ones).
@@ -81,7 +88,7 @@ def triangle_corners(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
         t2, f2 = sub.triangulate()
         tris = np.concatenate([tris, t2])
         tri_face = np.concatenate([tri_face, big[f2]])
-    return mesh.points[tris], tri_face
+    return tris, tri_face
 
 
 def destroyed_faces(mesh: Mesh, destroyed: np.ndarray) -> np.ndarray:
@@ -98,21 +105,57 @@ def destroyed_faces(mesh: Mesh, destroyed: np.ndarray) -> np.ndarray:
 def _setup(cache: dict, grid: GridModel, occluders: Mesh | None, params) -> None:
     d = rain_direction(params)
     pixel = params.pixel_size if params.pixel_size > 0 else grid.cell_size / 2.0
-    corners, tri_face = triangle_corners(grid.mesh)
-    occ = None if occluders is None or occluders.n_faces == 0 else triangle_corners(occluders)[0]
-    cache["map"] = ShadowMap.build(d, grid.points, corners, occ, pixel)
+    tris, tri_face = mesh_triangles(grid.mesh)
+    occ = None if occluders is None or occluders.n_faces == 0 else (occluders.points, mesh_triangles(occluders)[0])
+    cache["map"] = ShadowMap.build(d, grid.points, (grid.mesh.points, tris), occ, pixel)
     cache["tri_face"] = tri_face
     facing = np.maximum(-(grid.normals.astype(np.float64) @ d), 0.0)
     area = (grid.cell_size / REFERENCE_CELL) ** 2
     cache["gain"] = (params.amount * area * facing).astype(np.float32)
 
 
+def _faces_of_points(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """Point → face CSR of ``mesh``: ``(ptr (P+1,) int64, faces (C,) int64)``."""
+    order = np.argsort(mesh.face_points, kind="stable")
+    ptr = np.zeros(mesh.n_points + 1, np.int64)
+    np.cumsum(np.bincount(mesh.face_points, minlength=mesh.n_points), out=ptr[1:])
+    return ptr, mesh.corner_face()[order]
+
+
+def _update_dead_faces(cache: dict, mesh: Mesh, destroyed: np.ndarray) -> np.ndarray:
+    """(F,) bool destroyed faces, recomputed only around the points whose state changed."""
+    prev = cache.get("dead_points")
+    if prev is None:
+        dead = destroyed_faces(mesh, destroyed)
+    else:
+        changed = np.flatnonzero(destroyed != prev)
+        dead = cache["dead_faces"]
+        if len(changed):
+            if "faces_of_points" not in cache:
+                cache["faces_of_points"] = _faces_of_points(mesh)
+            ptr, pf = cache["faces_of_points"]
+            start = ptr[changed]
+            counts = ptr[changed + 1] - start
+            idx = np.repeat(start - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
+            faces = np.unique(pf[idx])
+            fo = mesh.face_offsets
+            sizes = fo[faces + 1] - fo[faces]
+            corner = np.repeat(fo[faces] - np.cumsum(sizes) + sizes, sizes) + np.arange(int(sizes.sum()))
+            now = np.logical_and.reduceat(destroyed[mesh.face_points[corner]], np.cumsum(sizes) - sizes)
+            if not np.array_equal(now, dead[faces]):
+                dead = dead.copy()
+                dead[faces] = now
+    cache["dead_points"] = destroyed.copy()
+    return dead
+
+
 def lit_points(cache: dict, grid: GridModel, destroyed: np.ndarray) -> np.ndarray:
     """(N,) bool lit points for the destroyed points ``destroyed`` (N,) bool, using and updating ``cache``.
 
-    The shadow map updates itself from its previous answer when few faces changed (same result)."""
-    dead_faces = destroyed_faces(grid.mesh, destroyed)
-    if "dead_faces" in cache and np.array_equal(dead_faces, cache["dead_faces"]):
+    Destroyed faces are updated around the points that changed; the shadow map updates itself from its
+    previous answer when few faces changed. Both give exactly what a fresh computation gives."""
+    dead_faces = _update_dead_faces(cache, grid.mesh, destroyed)
+    if "lit" in cache and dead_faces is cache["dead_faces"]:
         return cache["lit"]
     smap: ShadowMap = cache["map"]
     lit = smap.lit(~dead_faces[cache["tri_face"]])

@@ -110,10 +110,19 @@ class Triangles:
     @classmethod
     def from_points(cls, raster: Raster, corners: np.ndarray) -> Triangles:
         """From (T, 3, 3) float64 world-space triangle corners."""
-        uvt = raster.project(corners)
-        x0, y0, t0 = uvt[:, 0, 0].copy(), uvt[:, 0, 1].copy(), uvt[:, 0, 2].copy()
-        dx1, dy1, dt1 = uvt[:, 1, 0] - x0, uvt[:, 1, 1] - y0, uvt[:, 1, 2] - t0
-        dx2, dy2, dt2 = uvt[:, 2, 0] - x0, uvt[:, 2, 1] - y0, uvt[:, 2, 2] - t0
+        c = np.asarray(corners, np.float64).reshape(-1, 3)
+        return cls.from_indexed(raster, c, np.arange(len(c), dtype=np.int64).reshape(-1, 3))
+
+    @classmethod
+    def from_indexed(cls, raster: Raster, verts: np.ndarray, tris: np.ndarray) -> Triangles:
+        """From vertices (V, 3) float64 and triangles (T, 3) int of vertex indices (projected once per vertex)."""
+        uvt = raster.project(np.asarray(verts, np.float64))
+        pu, pv, pt = (np.ascontiguousarray(uvt[:, k]) for k in range(3))
+        a, b, c = (np.ascontiguousarray(tris[:, k]) for k in range(3))
+        x0, y0, t0 = pu[a], pv[a], pt[a]
+        x1, y1, x2, y2 = pu[b], pv[b], pu[c], pv[c]
+        dx1, dy1, dt1 = x1 - x0, y1 - y0, pt[b] - t0
+        dx2, dy2, dt2 = x2 - x0, y2 - y0, pt[c] - t0
         area2 = dx1 * dy2 - dy1 * dx2
         scale = np.maximum(np.maximum(np.abs(dx1), np.abs(dy1)), np.maximum(np.abs(dx2), np.abs(dy2))) ** 2
         ok = np.abs(area2) > 1e-12 * np.maximum(scale, 1e-300)
@@ -124,8 +133,15 @@ class Triangles:
         gb1 = -dx2 * inv
         pa = (dt1 * dy2 - dt2 * dy1) * inv
         pb = (dt2 * dx1 - dt1 * dx2) * inv
-        uv = uvt[..., :2]
-        return cls(x0, y0, t0, ga0, gb0, ga1, gb1, pa, pb, uv.min(axis=1), uv.max(axis=1), ok)
+        lo = np.stack([np.minimum(np.minimum(x0, x1), x2), np.minimum(np.minimum(y0, y1), y2)], axis=1)
+        hi = np.stack([np.maximum(np.maximum(x0, x1), x2), np.maximum(np.maximum(y0, y1), y2)], axis=1)
+        return cls(x0, y0, t0, ga0, gb0, ga1, gb1, pa, pb, lo, hi, ok)
+
+    @classmethod
+    def concat(cls, parts: list[Triangles]) -> Triangles:
+        """The triangles of ``parts``, in order."""
+        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in
+                     ("x0", "y0", "t0", "ga0", "gb0", "ga1", "gb1", "pa", "pb", "lo", "hi", "ok")))
 
     def __len__(self) -> int:
         return len(self.x0)
@@ -349,19 +365,31 @@ class ShadowMap:
     uvt: np.ndarray  # (N, 3) projected points
     corners: np.ndarray  # (N, 4) int64 pixel indices of the four centres around each point
     point_bucket: np.ndarray  # (N,) int64
+    by_base: np.ndarray  # points sorted by their first corner pixel (stable)
+    base_sorted: np.ndarray  # that pixel, in the same order
+    by_bucket: np.ndarray  # points sorted by bucket (stable)
+    bucket_sorted: np.ndarray
     tol: float
     state: dict | None = None  # last answer: alive, z, ids, lit, unsure
 
     @classmethod
-    def build(cls, direction, points: np.ndarray, building: np.ndarray, occluders: np.ndarray | None,
-              pixel: float, tol: float = 1e-6, bucket_pixels: int = 4) -> ShadowMap:
-        """From the points (N, 3), building triangles (Tb, 3, 3) and occluder triangles (To, 3, 3) float64."""
+    def build(cls, direction, points: np.ndarray, building, occluders, pixel: float, tol: float = 1e-6,
+              bucket_pixels: int = 4) -> ShadowMap:
+        """From the points (N, 3) float64 and the building and occluder triangles, each either a (T, 3, 3)
+        float64 array of corners or a pair ``(vertices (V, 3) float64, triangles (T, 3) int)`` (or None)."""
         raster = Raster.around(direction, points, pixel)
-        occ = np.zeros((0, 3, 3)) if occluders is None else occluders
-        tris = Triangles.from_points(raster, np.concatenate([building.reshape(-1, 3, 3), occ.reshape(-1, 3, 3)]))
-        nb = len(building)
-        bld = tris.take(slice(0, nb))
-        oct_ = tris.take(slice(nb, None))
+
+        def tri_set(x) -> Triangles:
+            if x is None:
+                return Triangles.from_points(raster, np.zeros((0, 3, 3)))
+            if isinstance(x, tuple):
+                return Triangles.from_indexed(raster, x[0], np.asarray(x[1], np.int64).reshape(-1, 3))
+            return Triangles.from_points(raster, x)
+
+        bld = tri_set(building)
+        oct_ = tri_set(occluders)
+        nb = len(bld)
+        tris = Triangles.concat([bld, oct_])
         frag = rasterize(raster, bld)
         tri_ptr = np.zeros(nb + 1, np.int64)
         np.cumsum(np.bincount(frag[2], minlength=nb), out=tri_ptr[1:])
@@ -382,8 +410,10 @@ class ShadowMap:
         corners = np.stack([base, base + 1, base + raster.width, base + raster.width + 1], axis=1)
         np.minimum(corners, raster.width * raster.height - 1, out=corners)
         point_bucket = buckets.of(raster, uvt[:, 0], uvt[:, 1])
+        by_base = np.argsort(corners[:, 0], kind="stable")
+        by_bucket = np.argsort(point_bucket, kind="stable")
         return cls(raster, tris, nb, frag, tri_ptr, by_pixel, upix, uptr, occ_z, occ_i, buckets, uvt, corners,
-                   point_bucket, tol)
+                   point_bucket, by_base, corners[by_base, 0], by_bucket, point_bucket[by_bucket], tol)
 
     def depth_buffer(self, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Combined ``(Z, I)`` for live building triangles ``alive`` (Tb,) bool (occluders always live).
@@ -437,7 +467,7 @@ class ShadowMap:
         return lit, unsure
 
     def _tri_buckets(self, tri: np.ndarray) -> np.ndarray:
-        """(B,) bool over buckets: those the bounding boxes of triangles ``tri`` overlap."""
+        """Sorted distinct buckets the bounding boxes of triangles ``tri`` overlap, int64."""
         bk = self.buckets
         lo = np.floor((self.tris.lo[tri] - [self.raster.u0, self.raster.v0]) / bk.size).astype(np.int64)
         hi = np.floor((self.tris.hi[tri] - [self.raster.u0, self.raster.v0]) / bk.size).astype(np.int64)
@@ -446,10 +476,15 @@ class ShadowMap:
         bw = np.maximum(i1 - i0 + 1, 0)
         counts = bw * np.maximum(j1 - j0 + 1, 0)
         owner, local = _ragged(counts)
-        mark = np.zeros(bk.width * bk.height, bool)
-        if len(owner):
-            mark[(j0[owner] + local // bw[owner]) * bk.width + i0[owner] + local % bw[owner]] = True
-        return mark
+        return np.unique((j0[owner] + local // bw[owner]) * bk.width + i0[owner] + local % bw[owner])
+
+    @staticmethod
+    def _members(keys: np.ndarray, sorted_keys: np.ndarray, order: np.ndarray) -> np.ndarray:
+        """Points whose key (``sorted_keys``, in ``order``) is one of ``keys`` (sorted, distinct)."""
+        a = np.searchsorted(sorted_keys, keys, side="left")
+        b = np.searchsorted(sorted_keys, keys, side="right")
+        counts = b - a
+        return order[np.repeat(a - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))]
 
     def lit(self, alive: np.ndarray, full_above: float = 0.05) -> np.ndarray:
         """(N,) bool: points that see the sky against the rain, given live building triangles ``alive`` (Tb,).
@@ -472,19 +507,24 @@ class ShadowMap:
 
     def _update(self, alive: np.ndarray, changed: np.ndarray) -> np.ndarray:
         st = self.state
-        z, ids = st["z"].copy(), st["ids"].copy()
+        z, ids = st["z"], st["ids"]  # updated in place: the map's own buffers
         start = self.tri_ptr[changed]
         counts = self.tri_ptr[changed + 1] - start
         f = np.repeat(start - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()), dtype=np.int64)
         pixels = np.unique(self.frag[0][f])
         lit, unsure = st["lit"].copy(), st["unsure"].copy()
+        moved = np.zeros(0, np.int64)
         if len(pixels):
+            old = ids[pixels].copy()
             self._repixel(pixels, alive, z, ids)
-        moved = np.zeros(len(z), bool)
-        moved[pixels[ids[pixels] != st["ids"][pixels]]] = True
-        redo = moved[self.corners].any(axis=1)
-        redo |= unsure & self._tri_buckets(changed)[self.point_bucket]
-        idx = np.flatnonzero(redo)
+            moved = pixels[ids[pixels] != old]
+        w = self.raster.width
+        bases = np.unique(np.concatenate([moved, moved - 1, moved - w, moved - w - 1]))
+        redo = [self._members(bases, self.base_sorted, self.by_base)]
+        buckets = self._tri_buckets(changed)
+        around = self._members(buckets, self.bucket_sorted, self.by_bucket)
+        redo.append(around[unsure[around]])
+        idx = np.unique(np.concatenate(redo))
         if len(idx):
             lit[idx], unsure[idx] = self._decide(idx, ids, alive)
         self.state = {"alive": alive.copy(), "z": z, "ids": ids, "lit": lit, "unsure": unsure}
