@@ -76,8 +76,9 @@ class ProceduralModel:
         """The full polygon mesh: non-slot faces (and ``face_keep`` of them when given) plus every
         instance where ``keep`` (I,) bool is true, transformed into place (vectorized per asset).
 
-        Instance faces get the instance's symbol, its slot face's facade id and ``attrs["instance"]``
-        (the instance index; -1 on facade faces)."""
+        Instance faces get the instance's symbol, its slot face's facade id and other attributes
+        (``part``, ``floor`` …; ``slot`` 0) and ``attrs["instance"]`` (the instance index; -1 on
+        facade faces)."""
         faces = ~self.slot_mask()
         if face_keep is not None:
             faces &= np.asarray(face_keep, bool)
@@ -100,8 +101,12 @@ class ProceduralModel:
             np.cumsum(sizes, out=offsets[1:])
             nf = asset.n_faces
             sym = np.repeat(ins.symbol[idx], nf).astype(np.int32)
-            facade = np.repeat(self.mesh.facade[ins.slot[idx]], nf)
-            part = Mesh(world, offsets, fp, sym, list(self.mesh.symbols), facade,
-                        {"instance": np.repeat(idx.astype(np.int64), nf)})
+            slots = ins.slot[idx]
+            facade = np.repeat(self.mesh.facade[slots], nf)
+            attrs = {k: np.repeat(v[slots], nf) for k, v in self.mesh.attrs.items()}
+            if "slot" in attrs:
+                attrs["slot"][:] = 0
+            attrs["instance"] = np.repeat(idx.astype(np.int64), nf)
+            part = Mesh(world, offsets, fp, sym, list(self.mesh.symbols), facade, attrs)
             parts.append(part)
         return merge(parts)

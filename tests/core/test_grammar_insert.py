@@ -91,6 +91,11 @@ def test_realize_swaps_slots_for_instances():
     inst = mesh.attrs["instance"]
     assert (inst >= 0).sum() == window.n_faces
     assert (mesh.face_symbols()[inst >= 0] == "window").all()
+    # instance faces carry their slot's facade, part and floor, and are no slots themselves
+    slot = model.inserts.slot[0]
+    assert (mesh.facade[inst >= 0] == model.mesh.facade[slot]).all()
+    assert (mesh.attrs["part"][inst >= 0] == model.mesh.attrs["part"][slot]).all()
+    assert (mesh.attrs["slot"] == 0).all()
     dropped = model.realize(keep=np.zeros(1, bool))
     assert dropped.n_faces == model.mesh.n_faces - 1
 
