@@ -71,7 +71,8 @@ def age_model(model: ProceduralModel, grid: GridModel, state: State | np.ndarray
     from .debris import empty_debris, make_debris  # here: node modules register in panel order (__init__)
 
     ctx = AgingContext.start(model, grid, composite, lookup, seed=seed, frame=frame)
-    for node in aging_nodes(nodes):
+    for i, node in enumerate(aging_nodes(nodes)):
+        ctx.node_index = i
         REGISTRY[node.type].run(ctx, node.params)
     mesh = realize_aged(ctx)
     pieces = []
@@ -84,7 +85,7 @@ def age_model(model: ProceduralModel, grid: GridModel, state: State | np.ndarray
     collapsed = ctx.collapsed_mesh()
     stats = {
         "frame": int(frame),
-        "faces_removed": int((~ctx.alive).sum()),
+        "faces_removed": ctx.faces_fallen,
         "instances_dropped": int((~ctx.kept).sum()),
         "collapsed_area": float(collapsed.areas().sum()) if collapsed.n_faces else 0.0,
         "debris_chunks": debris.n_faces // 6,

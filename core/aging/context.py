@@ -36,7 +36,9 @@ class AgingContext:
     corner_disp : (I, 4, 3) float64 displacement of each instance's slot corners (UNIT_CORNERS order);
         the instance is deformed bilinearly by it when realized (tiles lean into holes)
     collapsed : pieces of surface that fell this frame; each a Mesh with ``attrs["record"]`` (int64 stable
-        id: the face index, or ``-1 - i`` for instance ``i``), read by debris
+        id: the face's ``uid`` — its model face index unless refined — or ``-1 - i`` for instance ``i``),
+        read by debris
+    node_index : index of the aging node running; faces_fallen : faces removed as fallen so far
     debris_requests : (params, number of collapsed pieces recorded before the node) of each debris node
     """
 
@@ -50,6 +52,8 @@ class AgingContext:
     corner_disp: np.ndarray
     seed: int = 0
     frame: int = 0
+    node_index: int = 0
+    faces_fallen: int = 0
     collapsed: list[Mesh] = field(default_factory=list)
     debris_requests: list[tuple] = field(default_factory=list)
     stats: dict = field(default_factory=dict)
@@ -63,6 +67,7 @@ class AgingContext:
         mesh.attrs["slot"] = (mesh.attrs["slot"].astype(np.int8) if "slot" in mesh.attrs
                               else np.zeros(nf, np.int8))
         mesh.attrs["layer"] = np.full(nf, -1, np.int64)
+        mesh.attrs["uid"] = np.arange(nf, dtype=np.int64)  # stable face ids (pieces of refined faces get new ones)
         ni = model.inserts.n
         return cls(model, grid, composite, lookup, mesh, np.ones(nf, bool), np.ones(ni, bool),
                    np.zeros((ni, 4, 3)), seed, frame)
@@ -93,8 +98,9 @@ class AgingContext:
             return 0
         self.alive[faces] = False
         piece = self.mesh.subset(np.isin(np.arange(self.mesh.n_faces), faces))
-        piece.attrs = {"record": faces.copy()}
+        piece.attrs = {"record": self.mesh.attrs["uid"][faces]}
         self.collapsed.append(piece)
+        self.faces_fallen += len(faces)
         ins = self.model.inserts
         if ins.n == 0:
             return 0

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..schema import NodeSchema, Param, register
 from .context import UNIT_CORNERS, AgingContext, face_corners, next_in_face, weld_positions
+from .refine import refine
 from .select import select_faces, select_instances
 
 SCHEMA = NodeSchema(
@@ -34,6 +35,8 @@ SCHEMA = NodeSchema(
         Param("antialias_strength", "float", 0.5, "Fraction of the mean vector from the alive neighbours that "
               "a point next to a hole moves by, per iteration", min=0.0, max=1.0),
         Param("antialias_iterations", "int", 1, "Anti-aliasing passes (0 = none)", min=0, max=100),
+        Param("resolution", "float", 0.0, "Cut the selected faces into cells of this size first, for detail on "
+              "large faces (0 = age the faces as they are)", min=0.0, max=100.0, unit="m"),
     ),
 )
 
@@ -44,11 +47,14 @@ def deepening(ctx: AgingContext, params) -> None:
     m = ctx.mesh
     ins = ctx.model.inserts
     inst_sel = select_instances(ins, m.symbols, params.input) & ctx.kept
-    faces_sel = select_faces(m, params.input) & ctx.alive
+    slot = m.attrs["slot"].astype(bool)
+    plain = np.flatnonzero(select_faces(m, params.input) & ctx.alive & ~slot)
+    slots_sel = select_faces(m, params.input) & ctx.alive & slot
     slots = ctx.slot_faces(np.flatnonzero(inst_sel))
-    faces_sel[slots[slots >= 0]] = True
-    faces_sel &= ctx.alive
-    faces = np.flatnonzero(faces_sel)
+    slots_sel[slots[slots >= 0]] = True
+    slots_sel &= ctx.alive
+    faces = np.concatenate([refine(ctx, plain, params.resolution, ctx.node_index), np.flatnonzero(slots_sel)])
+    m = ctx.mesh
     stats = {"faces": int(len(faces)), "removed": 0, "instances_removed": 0}
     ctx.stats.setdefault("nodes", []).append({"type": "deepening", **stats})
     if len(faces) == 0:

@@ -27,6 +27,7 @@ import numpy as np
 from ..errors import Problem, ProblemList
 from ..schema import NodeSchema, Param, register
 from .context import AgingContext, face_corners, face_normals_of, next_in_face, weld_positions
+from .refine import refine
 from .select import select_faces
 
 DEFAULT_LAYERS = (
@@ -45,6 +46,8 @@ SCHEMA = NodeSchema(
               "(composite range in which the layer shows, and its depth behind the surface in metres)"),
         Param("thickness", "float", 0.3, "Depth the side walls of a hole reach (at least the innermost "
               "layer's depth)", min=0.0, max=100.0, unit="m"),
+        Param("resolution", "float", 0.0, "Cut the selected faces into cells of this size first, for detail on "
+              "large faces (0 = age the faces as they are)", min=0.0, max=100.0, unit="m"),
     ),
 )
 
@@ -101,7 +104,9 @@ def peeling(ctx: AgingContext, params) -> None:
     names, _lo, hi, ldepth = parse_layers(params.layers)
     m = ctx.mesh
     slot = m.attrs["slot"].astype(bool)
-    faces = np.flatnonzero(select_faces(m, params.input) & ctx.alive & ~slot)
+    faces = refine(ctx, np.flatnonzero(select_faces(m, params.input) & ctx.alive & ~slot), params.resolution,
+                   ctx.node_index)
+    m = ctx.mesh
     n_layers = len(names)
     stats = {"type": "peeling", "faces": int(len(faces)), "holes": 0, "walls": 0,
              "layers": {n: 0 for n in names}}

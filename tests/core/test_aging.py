@@ -423,3 +423,45 @@ def test_age_model_rejects_a_state_of_another_grid():
     g = GridModel.from_mesh(m, 1.0)
     with pytest.raises(Exception, match="grid"):
         age_model(ProceduralModel(m), g, State.initial(g.n + 1), [])
+
+
+# ---------------------------------------------------------------------------------------------- resolution
+
+
+def test_resolution_cuts_large_faces_so_peeling_and_deepening_resolve_the_grid():
+    w = quad_grid(1, 1, (0, 0, 0), (3, 0, 0), (0, 0, 1), "wall")  # one 3 m × 1 m face
+    fine = quad_grid(30, 10, (0, 0, 0), (0.1, 0, 0), (0, 0, 0.1), "wall")
+    g = GridModel.from_mesh(fine, 0.1)
+    s = state_from(g, lambda p: np.clip(p[:, 0] / 2.0, 0, 1))  # composite grows along x, 1 from x = 2
+    coarse = age_model(ProceduralModel(w), g, s, [node("peeling", input="wall")])
+    assert coarse.stats["nodes"][0]["faces"] == 1
+    out = age_model(ProceduralModel(w), g, s, [node("peeling", input="wall", resolution=0.5)])
+    st = out.stats["nodes"][0]
+    assert st["faces"] == 6 * 2  # 0.5 m cells
+    assert st["holes"] == 4 and out.stats["faces_removed"] == 4  # the cells with x >= 2
+    assert set(st["layers"].values()) != {0} and sum(st["layers"].values()) == 8
+    main = np.isclose(np.abs(out.mesh.normals()[:, 1]), 1.0)
+    cx = out.mesh.centroids()[main, 0]
+    lay = out.mesh.attrs["layer"][main]
+    assert np.all(np.diff(lay[np.argsort(cx)]) >= 0)  # deeper layers further along x
+    # deepening likewise: the cut face sinks cell by cell, not as one face
+    d = age_model(ProceduralModel(w), g, s, [node("deepening", input="wall", resolution=0.5,
+                                                  antialias_iterations=0)])
+    assert d.stats["nodes"][0]["faces"] == 12 and d.stats["faces_removed"] == 4
+    ys = d.mesh.points[:, 1]
+    assert ys.max() > 0.05 and ys.min() >= 0.0  # sinks into the wall (+y), by up to composite × depth
+
+
+def test_debris_of_refined_faces_is_stable_across_frames():
+    w = quad_grid(1, 1, (0, 0, 1), (2, 0, 0), (0, 2, 0), "roof")
+    fine = quad_grid(20, 20, (0, 0, 1), (0.1, 0, 0), (0, 0.1, 0), "roof")
+    g = GridModel.from_mesh(fine, 0.1)
+    nodes = [node("peeling", input="roof", resolution=0.5), node("debris", density=20.0)]
+    a = age_model(ProceduralModel(w), g, state_from(g, lambda p: (p[:, 0] <= 1.0).astype(float)), nodes, frame=1)
+    more = state_from(g, lambda p: (p[:, 0] <= 1.5).astype(float))
+    b = age_model(ProceduralModel(w), g, more, nodes, frame=2)
+    assert b.stats["faces_removed"] > a.stats["faces_removed"] > 0
+    ra, rb = a.debris.attrs["record"].reshape(-1, 6)[:, 0], b.debris.attrs["record"].reshape(-1, 6)[:, 0]
+    for r in np.unique(ra):  # a piece that fell at frame 1 drops the same chunks at frame 2
+        np.testing.assert_array_equal(a.debris.points.reshape(-1, 8, 3)[ra == r],
+                                      b.debris.points.reshape(-1, 8, 3)[rb == r])

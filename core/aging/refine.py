@@ -1,0 +1,96 @@
+"""Resolution for aging: cut selected faces of the working mesh by a world lattice before aging them.
+
+The thesis notes that walls "require subdividing to add enough resolution first" for deepening; the
+same holds for peeling, whose unit is a face. Faces are cut by the planes ``x = k r``, ``y = k r`` and
+(vertical faces only) ``z = k r`` — the families the grid uses — with the project's one cutting
+primitive, so neighbouring faces get identical cut points and weld again. Concave faces are left whole.
+The pieces replace their face in the working mesh (the face is marked dead, not fallen); each piece
+gets a stable ``uid`` from its parent's and its rank, so debris stays put from frame to frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..clip import split_faces
+from ..grid import cut_families
+from ..mesh import Mesh, merge
+from .context import AgingContext, face_corners, next_in_face
+
+_CUT_EPS = 1e-9
+_RANK_BITS = 20
+
+
+def _concave(mesh: Mesh, faces: np.ndarray) -> np.ndarray:
+    """(S,) bool faces with a reflex corner (seen against their normal)."""
+    corner, offsets = face_corners(mesh, faces)
+    p = mesh.points[mesh.face_points[corner]]
+    nxt = next_in_face(offsets)
+    q, r = p[nxt], p[nxt[nxt]]
+    sizes = np.diff(offsets)
+    n = np.add.reduceat(np.cross(p, q), offsets[:-1], axis=0)
+    turn = np.einsum("ij,ij->i", np.cross(q - p, r - q), np.repeat(n, sizes, axis=0))
+    scale = np.repeat(np.linalg.norm(n, axis=1), sizes) + 1e-30
+    return np.logical_or.reduceat(turn < -1e-9 * scale, offsets[:-1]) & (sizes > 3)
+
+
+def refine(ctx: AgingContext, faces: np.ndarray, resolution: float, node_index: int) -> np.ndarray:
+    """Replace the convex faces among ``faces`` (int indices of the working mesh) by their lattice pieces
+    of side ``resolution`` (m); returns the face indices to age in their place (pieces and uncut faces)."""
+    faces = np.asarray(faces, np.int64)
+    if resolution <= 0 or len(faces) == 0:
+        return faces
+    m = ctx.mesh
+    convex = faces[~_concave(m, faces)]
+    if len(convex) == 0:
+        return faces
+    mask = np.zeros(m.n_faces, bool)
+    mask[convex] = True
+    work = m.subset(mask)
+    work.attrs = {"_parent": convex.copy()}
+    fam = cut_families(work.normals())
+    work.attrs["_fam"] = (fam * np.array([1, 2, 4])).sum(axis=1)
+    for axis in range(3):
+        work = _cut_axis(work, (work.attrs["_fam"] & (1 << axis)) > 0, axis, resolution)
+    work = _reorder(work, np.argsort(work.attrs["_parent"], kind="stable"))
+    parent = work.attrs["_parent"]
+    first = np.searchsorted(parent, parent, side="left")
+    rank = np.arange(len(parent), dtype=np.int64) - first
+    uid = ((np.int64(node_index) + 1) << np.int64(44)) + (m.attrs["uid"][parent] << np.int64(_RANK_BITS)) + rank
+    base = m.n_points
+    n_before = m.n_faces
+    ctx.append_faces(work.points, work.face_sizes(), work.face_points + base, parent, m.attrs["layer"][parent])
+    m.attrs["uid"][n_before:] = uid
+    ctx.alive[convex] = False
+    keep_whole = np.setdiff1d(faces, convex)
+    return np.concatenate([keep_whole, np.arange(n_before, m.n_faces, dtype=np.int64)])
+
+
+def _reorder(mesh: Mesh, order: np.ndarray) -> Mesh:
+    corner, offsets = face_corners(mesh, order)
+    return Mesh(mesh.points, offsets, mesh.face_points[corner], mesh.symbol[order], list(mesh.symbols),
+                mesh.facade[order], {k: v[order] for k, v in mesh.attrs.items()})
+
+
+def _cut_axis(mesh: Mesh, mask: np.ndarray, axis: int, cell: float) -> Mesh:
+    """Cut the faces in ``mask`` by the planes ``x[axis] = k * cell`` strictly inside their extent."""
+    if mesh.n_faces == 0:
+        return mesh
+    coord = mesh.points[mesh.face_points, axis]
+    starts = mesh.face_offsets[:-1]
+    fmin = np.minimum.reduceat(coord, starts)
+    fmax = np.maximum.reduceat(coord, starts)
+    k0 = np.ceil(fmin / cell + _CUT_EPS).astype(np.int64)
+    k1 = np.floor(fmax / cell - _CUT_EPS).astype(np.int64)
+    ncut = np.where(mask, np.maximum(k1 - k0 + 1, 0), 0)
+    cut = np.flatnonzero(ncut > 0)
+    if len(cut) == 0:
+        return mesh
+    direction = np.zeros(3)
+    direction[axis] = 1.0
+    nc = ncut[cut]
+    offsets = np.zeros(len(cut) + 1, dtype=np.int64)
+    np.cumsum(nc, out=offsets[1:])
+    local = np.arange(int(offsets[-1]), dtype=np.int64) - np.repeat(offsets[:-1], nc)
+    pieces, _, _ = split_faces(mesh, cut, direction, offsets, (np.repeat(k0[cut], nc) + local) * cell)
+    return merge([mesh.subset(ncut == 0), pieces])
