@@ -160,13 +160,20 @@ class PointHash:
         rel -= 1.0
         np.abs(rel, out=rel)
         np.multiply(1.0 - np.maximum(np.maximum(rel[:, 0], rel[:, 1]), rel[:, 2]), side, out=out_r)
-        base = base_f.astype(np.int64)
+        base_q = base_f.astype(np.int64)
+        # queries come in block order: consecutive queries in the same block share its row lookups
+        new = np.ones(m, dtype=bool)
+        new[1:] = ((base_q[1:, 0] != base_q[:-1, 0]) | (base_q[1:, 1] != base_q[:-1, 1])
+                   | (base_q[1:, 2] != base_q[:-1, 2]))
+        grp = np.cumsum(new) - 1
+        base = base_q[new]
         x0 = np.maximum(base[:, 0], 0)
         two = (base[:, 0] >= 0) & (base[:, 0] < top[0])  # both x-cells of the row exist
         ok_x = (base[:, 0] >= -1) & (base[:, 0] <= top[0])
         nu = len(uniq)
-        rs = np.empty((4, m), np.int64)
-        rc = np.empty((4, m), np.int64)
+        nb = len(base)
+        rs = np.empty((4, nb), np.int64)
+        rc = np.empty((4, nb), np.int64)
         for c, (j, k) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):  # the four x-rows of the block
             y = base[:, 1] + j
             z = base[:, 2] + k
@@ -181,6 +188,8 @@ class PointHash:
             p_second = np.where(hit0, p1, p)
             rs[c] = np.where(hit0, starts[p], starts[p_second])
             rc[c] = np.where(hit0, counts[p], 0) + np.where(hit1, counts[p_second], 0)
+        if nb < m:
+            rs, rc = rs[:, grp], rc[:, grp]
         out_i.fill(-1)
         out_d2.fill(np.inf)
         cc = rc.T.ravel()  # query-major: the candidates of one query are contiguous
