@@ -145,7 +145,7 @@ def test_antialiasing_moves_points_toward_the_hole_only_next_to_a_destroyed_poin
     edge_nbr = np.isclose(np.abs(orig - hole).sum(axis=1), 1.0) & np.isclose(orig[:, 2], 0)
     others = ~edge_nbr & ~at(orig, hole)
     np.testing.assert_array_equal(move[others], 0.0)  # no destroyed neighbour: no move at all
-    assert edge_nbr.sum() == 4 * 4  # 4 neighbours, each corner of 4 faces (3 or 4 here; interior: 4)
+    assert edge_nbr.sum() == 4 * 4  # the 4 edge neighbours of the hole, each a corner of 4 faces
     toward = np.einsum("ij,ij->i", move[edge_nbr], hole - orig[edge_nbr])
     assert np.all(toward > 0)
     # exact: three alive neighbours in the plane → strength × mean(p − a) = 0.5 × (hole − p) / 3
