@@ -61,12 +61,20 @@ def measure(grid: GridModel, frames: int = 6, seed: int = 0, sample: int = 200, 
     t = time.perf_counter()
     lit_points(cache, grid, dead)
     update = time.perf_counter() - t
+    dead |= _holes(grid, rng, 20, 0.4)
+    t = time.perf_counter()
+    lit_points(cache, grid, dead)
+    update = min(update, time.perf_counter() - t)
     corners, tri_face = triangle_corners(grid.mesh)
     pick = rng.choice(n, size=min(sample, n), replace=False)
     alive = ~destroyed_faces(grid.mesh, dead)[tri_face]
     ref = ~brute_force_shadowed(grid.points[pick], corners[alive], direction)
     agreement = float((cache["lit"][pick] == ref).mean())
-    out["rain_cast"] = {"points": n, "procage_s": cold, "update_s": update, "agreement": agreement,
+    t = time.perf_counter()
+    lit_points(cache, grid, dead)
+    unchanged = time.perf_counter() - t
+    out["rain_cast"] = {"points": n, "procage_s": cold, "update_s": update, "unchanged_s": unchanged,
+                        "agreement": agreement,
                         "lit_fraction": float(lit.mean())}
 
     # ---------------------------------------------------------------- cascade

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import GeometryError
 from ..grid import GridModel
 from ..mesh import Mesh
 from ..schema import NodeSchema, Param
@@ -103,12 +104,16 @@ def destroyed_faces(mesh: Mesh, destroyed: np.ndarray) -> np.ndarray:
 
 
 def _setup(cache: dict, grid: GridModel, occluders: Mesh | None, params) -> None:
+    if grid.mesh is None or grid.mesh.n_points != grid.n:
+        raise GeometryError(f"rain_cast: the grid's surface mesh has {getattr(grid.mesh, 'n_points', 0)} points, "
+                            f"expected the grid's {grid.n} (faces over the grid points)")
     d = rain_direction(params)
     pixel = params.pixel_size if params.pixel_size > 0 else grid.cell_size / 2.0
     tris, tri_face = mesh_triangles(grid.mesh)
     occ = None if occluders is None or occluders.n_faces == 0 else (occluders.points, mesh_triangles(occluders)[0])
     cache["map"] = ShadowMap.build(d, grid.points, (grid.mesh.points, tris), occ, pixel)
     cache["tri_face"] = tri_face
+    cache["faces_of_points"] = _faces_of_points(grid.mesh)
     facing = np.maximum(-(grid.normals.astype(np.float64) @ d), 0.0)
     area = (grid.cell_size / REFERENCE_CELL) ** 2
     cache["gain"] = (params.amount * area * facing).astype(np.float32)
@@ -131,8 +136,6 @@ def _update_dead_faces(cache: dict, mesh: Mesh, destroyed: np.ndarray) -> np.nda
         changed = np.flatnonzero(destroyed != prev)
         dead = cache["dead_faces"]
         if len(changed):
-            if "faces_of_points" not in cache:
-                cache["faces_of_points"] = _faces_of_points(mesh)
             ptr, pf = cache["faces_of_points"]
             start = ptr[changed]
             counts = ptr[changed + 1] - start

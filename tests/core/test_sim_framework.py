@@ -220,3 +220,31 @@ def test_a_frame_after_a_restart_equals_the_stepped_one(scene):
     resumed = _run(grid, wall, 9, 8, start_state=stepped[4].copy(), start=5)  # a fresh simulator from frame 4
     for f in (5, 8, 12):
         np.testing.assert_array_equal(stepped[f].stack(), resumed[f].stack())
+
+
+def test_restart_equals_stepping_when_the_caches_update_incrementally(monkeypatch):
+    """A scene large enough that holes change only a few faces per frame: the shadow map and the destroyed
+    faces are updated in place, and a fresh simulator (empty caches) still gives the same frames."""
+    from core.simulation.scenes import block_of_boxes
+    from core.simulation.shadow import ShadowMap
+
+    grid = GridModel.from_mesh(merge([block_of_boxes(2, 1, size=(3.0, 2.5, 3.0), gap=1.0, cell=CELL),
+                                      shed_roof(2.0, 2.0, 3.5, 0.5, CELL)]), CELL)
+    calls = []
+    real = ShadowMap._update
+    monkeypatch.setattr(ShadowMap, "_update", lambda self, a, c: calls.append(len(c)) or real(self, a, c))
+    nodes = default_nodes(ruin_shield={"p": 0.02, "weak_points": (
+        {"position": (1.0, 1.0, 3.75), "radius": 0.3}, {"position": (0.0, 1.2, 1.5), "radius": 0.3})},
+        rain_cast={"direction": (0.35, -0.1, -1.0)})
+    sim = Simulator(grid, nodes, 2)
+    st = sim.initialize(State.initial(grid.n))
+    frames = {}
+    for f in range(1, 13):
+        st = sim.step(st, f)
+        frames[f] = st
+    assert len(calls) >= 3 and (frames[12].composite >= 1).sum() > (frames[2].composite >= 1).sum()
+    again = Simulator(grid, nodes, 2)
+    st = frames[6]
+    for f in range(7, 13):
+        st = again.step(st, f)
+        np.testing.assert_array_equal(st.stack(), frames[f].stack())
