@@ -105,12 +105,32 @@ def peeling_layers(pipeline) -> list[str]:
     return []
 
 
-def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite") -> None:
+MAP_CACHE_FRAMES = 512  # aged-mesh → grid point maps kept per run (a few hundred KB each)
+
+
+def _aged_map(orun, mesh, frame: int | None) -> np.ndarray:
+    """(P,) int64 nearest grid point of every point of ``mesh``; remembered per frame, since a frame's aged
+    mesh is always the same (scrubbing back to a frame costs no lookup)."""
+    from ..core.aging import grid_hash, nearest_grid_points
+
+    if frame is not None:
+        hit = orun.aged_maps.get(frame)
+        if hit is not None and len(hit) == mesh.n_points:
+            return hit
+    if orun.lookup is None:
+        orun.lookup = grid_hash(orun.run.grid)
+    idx = nearest_grid_points(orun.lookup, mesh.points) if mesh.n_points else np.zeros(0, np.int64)
+    if frame is not None:
+        if len(orun.aged_maps) >= MAP_CACHE_FRAMES:
+            orun.aged_maps.pop(next(iter(orun.aged_maps)))
+        orun.aged_maps[frame] = idx
+    return idx
+
+
+def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite", frame: int | None = None) -> None:
     """Replace the building's geometry by the aged ``mesh`` (positions only when the topology is
     unchanged) and carry ``rain``, ``composite`` and the display colour of ``layer`` over from the grid
-    (nearest grid point of each mesh point, looked up once per topology)."""
-    from ..core.aging.transfer import nearest_grid_points
-
+    (nearest grid point of each mesh point)."""
     me = aged_obj.data
     if not _topology_unchanged(orun, me, mesh):
         bridge.write_mesh(me, mesh)
@@ -120,35 +140,53 @@ def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite") -> No
                                       peeling_layers(orun.run.pipeline))
         orun.aged_topology = (me.as_pointer(), mesh.n_points, mesh.n_faces, len(mesh.face_points),
                               mesh.face_points)
-        if orun.lookup is None:
-            from ..core.aging import grid_hash
-
-            orun.lookup = grid_hash(orun.run.grid)
-        orun.aged_map = (nearest_grid_points(orun.lookup, mesh.points) if mesh.n_points
-                         else np.zeros(0, np.int64))
+        orun.aged_map = _aged_map(orun, mesh, frame)
     else:
         bridge.write_points(me, mesh.points)
+        if frame is not None and frame not in orun.aged_maps:
+            orun.aged_maps[frame] = orun.aged_map
     idx = orun.aged_map
     bridge.write_point_layers(me, {name: state.layer(name)[idx] for name in ("rain", "composite")})
     _write_colors(me, state.layer(layer)[idx], _display_max(state, layer))
     me.update()
 
 
+AGED_CACHE_BYTES = 256 * 2**20  # aged meshes kept in memory per building, for scrubbing back and forth
+
+
+def _mesh_bytes(mesh) -> int:
+    return int(mesh.points.nbytes + mesh.face_points.nbytes + mesh.face_offsets.nbytes + mesh.symbol.nbytes
+               + mesh.facade.nbytes + sum(a.nbytes for a in mesh.attrs.values()))
+
+
 def aged_mesh(orun, state, frame: int):
     """The aged mesh of ``orun``'s model for ``state`` at ``frame`` (core.aging.age_model), with the debris
-    that fell merged in. The grid's point lookup is built once per run and reused on every frame."""
+    that fell merged in. The grid's point lookup is built once per run; the aged meshes of the last
+    frames shown are kept (up to :data:`AGED_CACHE_BYTES`), since a frame's aged mesh is a function of its
+    cached state and the parameters only."""
     from ..core.aging import age_model, grid_hash
     from ..core.mesh import merge
 
+    cache = orun.aged_cache
+    hit = cache.get(frame)
+    if hit is not None:
+        cache.move_to_end(frame)
+        return hit
     run = orun.run
     if orun.lookup is None:
         orun.lookup = grid_hash(run.grid)
     aged = age_model(run.model, run.grid, state, run.pipeline.stage("aging"), frame=frame, seed=run.seed,
                      lookup=orun.lookup)
     orun.aged_stats = aged.stats
-    if aged.debris is not None and aged.debris.n_faces:
-        return merge([aged.mesh, aged.debris])
-    return aged.mesh
+    mesh = merge([aged.mesh, aged.debris]) if aged.debris is not None and aged.debris.n_faces else aged.mesh
+    size = _mesh_bytes(mesh)
+    if size <= AGED_CACHE_BYTES:
+        cache[frame] = mesh
+        orun.aged_cache_bytes += size
+        while orun.aged_cache_bytes > AGED_CACHE_BYTES and len(cache) > 1:
+            _, old = cache.popitem(last=False)
+            orun.aged_cache_bytes -= _mesh_bytes(old)
+    return mesh
 
 
 class _Progress:
@@ -219,7 +257,7 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False) 
     t2 = time.perf_counter()
     mesh = aged_mesh(orun, state, frame)
     t3 = time.perf_counter()
-    write_aged_mesh(orun, obj, mesh, state, layer)
+    write_aged_mesh(orun, obj, mesh, state, layer, frame)
     t4 = time.perf_counter()
     orun.shown["key"] = _key(frame, layer, grid_obj, obj)
     orun.shown["frame"] = frame

@@ -16,6 +16,7 @@ import hashlib
 import os
 import re
 import tempfile
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import bpy
@@ -49,6 +50,9 @@ class ObjectRun:
     aged_map: np.ndarray | None = None
     lookup: object = None
     aged_stats: dict = field(default_factory=dict)
+    aged_maps: dict = field(default_factory=dict)
+    aged_cache: OrderedDict = field(default_factory=OrderedDict)
+    aged_cache_bytes: int = 0
 
 
 _RUNS: dict[str, ObjectRun] = {}

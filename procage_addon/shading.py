@@ -177,27 +177,36 @@ def build_aging_material(mat, base, exposed, roughness: float = 0.85, wet_full: 
     return mat
 
 
-def aging_material(name: str):
-    """The shipped aging material for a symbol, layer or material preset ``name`` (created or rebuilt).
+def _existing(mat_name: str, rebuild: bool):
+    mat = bpy.data.materials.get(mat_name)
+    if mat is not None and not rebuild and mat.get("procage_material") and mat.node_tree is not None:
+        return mat, True  # already built (and possibly tuned by the user): keep it
+    return mat or bpy.data.materials.new(mat_name), False
+
+
+def aging_material(name: str, rebuild: bool = False):
+    """The shipped aging material ``ProcAge <name>`` for a symbol, layer or material preset ``name``:
+    built when missing (or when ``rebuild``), else the existing one as it is.
 
     Its colours come from :data:`PALETTE` through :func:`palette_key`."""
-    key = palette_key(name)
-    base, exposed, rough = PALETTE[key]
-    base = _tint(name, base)
-    mat_name = PREFIX + name
-    mat = bpy.data.materials.get(mat_name) or bpy.data.materials.new(mat_name)
-    return build_aging_material(mat, base, exposed, rough)
+    mat, ok = _existing(PREFIX + name, rebuild)
+    if ok:
+        return mat
+    base, exposed, rough = PALETTE[palette_key(name)]
+    return build_aging_material(mat, _tint(name, base), exposed, rough)
 
 
-def layer_materials(layers: list[str]):
-    """Peeling layer materials, outermost first: each layer's exposed colour is the next layer's base."""
+def layer_materials(layers: list[str], rebuild: bool = False):
+    """Peeling layer materials ``ProcAge layer <name>``, outermost first: each layer's exposed colour is
+    the next layer's base."""
     mats = []
     for i, name in enumerate(layers):
-        base, _, rough = PALETTE[palette_key(name)]
-        inner = PALETTE[palette_key(layers[i + 1])][0] if i + 1 < len(layers) else PALETTE[palette_key(name)][1]
-        mat_name = f"{PREFIX}layer {name}"
-        mat = bpy.data.materials.get(mat_name) or bpy.data.materials.new(mat_name)
-        mats.append(build_aging_material(mat, base, inner, rough))
+        mat, ok = _existing(f"{PREFIX}layer {name}", rebuild)
+        if not ok:
+            base, _, rough = PALETTE[palette_key(name)]
+            inner = PALETTE[palette_key(layers[i + 1])][0] if i + 1 < len(layers) else PALETTE[palette_key(name)][1]
+            build_aging_material(mat, base, inner, rough)
+        mats.append(mat)
     return mats
 
 

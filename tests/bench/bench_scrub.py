@@ -83,17 +83,23 @@ def _one(pkg, target: int, workdir: str) -> dict:
     for _ in range(PASSES):
         order += frames[1:] + frames[::-1][1:]
     per: list[float] = []
+    cold: list[float] = []
     parts: dict[str, list[float]] = {}
+    seen = {1}
     for f in order:
         t = time.perf_counter()
         scene.frame_set(f)
-        per.append(time.perf_counter() - t)
+        dt = time.perf_counter() - t
+        (per if f in seen else cold).append(dt)
+        seen.add(f)
         for k, v in handlers.TIMINGS.get(name, {}).items():
             parts.setdefault(k, []).append(v)
-    mean = statistics.fmean(per)
+    mean = statistics.fmean(per + cold)
     aged = bpy.data.objects[name].data
     out = {"points": int(orun.run.grid.n), "cell_size": round(cell, 5), "frame_s": mean,
-           "fps": 1.0 / mean if mean > 0 else float("inf"), "aged_faces": len(aged.polygons),
+           "fps": 1.0 / mean if mean > 0 else float("inf"),
+           "first_visit_fps": 1.0 / statistics.fmean(cold), "revisit_fps": 1.0 / statistics.fmean(per),
+           "aged_faces": len(aged.polygons),
            "build_s": build_s, "bake_s_per_frame": bake_s / BAKED}
     for k, v in parts.items():
         out[k] = statistics.fmean(v)
@@ -101,7 +107,10 @@ def _one(pkg, target: int, workdir: str) -> dict:
 
 
 def run() -> dict:
-    """Measure scrubbing at each target size; returns ``{"scrub": {...}}`` (flat keys per size)."""
+    """Measure scrubbing at each target size; returns ``{"scrub": {...}}`` (flat keys per size).
+
+    ``first_visit_fps`` counts frames shown for the first time (cache load + aging + writes);
+    ``revisit_fps`` frames shown again (the aged mesh is then kept in memory); ``fps`` all of them."""
     root = _package()
     pkg = root.__name__
     doc: dict = {}
@@ -111,7 +120,8 @@ def run() -> dict:
             res = _one(pkg, target, work)
             for k, v in res.items():
                 doc[f"{tag}_{k}"] = v
-            print(f"   scrub {tag}: {res['points']:,} points, {res['fps']:.1f} frames/s "
+            print(f"   scrub {tag}: {res['points']:,} points, {res['fps']:.1f} frames/s (first visit "
+                  f"{res['first_visit_fps']:.1f}, revisit {res['revisit_fps']:.1f}) "
                   f"(state {res.get('state_s', 0) * 1000:.1f} ms, grid {res.get('grid_write_s', 0) * 1000:.1f} ms, "
                   f"aging {res.get('age_s', 0) * 1000:.1f} ms, aged write {res.get('aged_write_s', 0) * 1000:.1f} ms)",
                   flush=True)
