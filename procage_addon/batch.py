@@ -352,5 +352,11 @@ def _script_main() -> int:
 
 if __name__ == "__main__":
     code = _script_main()
+    if os.path.abspath(sys.argv[0]) == os.path.abspath(__file__):
+        # through the bpy module: leave without the interpreter teardown, which crashes bpy 4.2 after a
+        # package registered its own PropertyGroups (everything is written and flushed by now)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     if code:
         sys.exit(code)
