@@ -18,8 +18,8 @@ level k+1 the points whose senders are all in levels <= k (Kahn's order of the d
 points of a level are final when it is reached and send only to later levels, so each level is a few
 numpy gathers and one ``bincount``. The levels are built once, on the whole surface: removing points
 (holes) keeps every remaining edge going from an earlier to a later level, so only the split of each
-point's outflow among its *live* lower neighbours depends on the holes — it is recomputed (one pass
-over the edges) when the set of destroyed points changes. :func:`cascade_reference` is the plain
+point's outflow among its *live* lower neighbours depends on the holes — it is recomputed around the
+points that changed when the set of destroyed points changes. :func:`cascade_reference` is the plain
 highest-first Python loop of the thesis, for tests and benchmarks.
 """
 
@@ -58,6 +58,8 @@ class Levels:
     targets : list of (L,) arrays: the distinct ``dst`` of each level, int64
     inverse : list of (L,) arrays: per edge of the level, its index into ``targets``, int64
     n : number of points N
+    out_start, out_count : (N,) int64 the (contiguous) edge range of each point's downhill edges
+    in_edges, in_ptr : the edges into each point, CSR by ``dst``
     """
 
     src: np.ndarray
@@ -67,6 +69,10 @@ class Levels:
     targets: list[np.ndarray]
     inverse: list[np.ndarray]
     n: int
+    out_start: np.ndarray
+    out_count: np.ndarray
+    in_edges: np.ndarray
+    in_ptr: np.ndarray
 
     @property
     def n_levels(self) -> int:
@@ -83,6 +89,15 @@ class Live:
     alive: np.ndarray
     frac: np.ndarray
     has_out: np.ndarray
+
+    @property
+    def dead(self) -> np.ndarray:
+        """(D,) int64 destroyed points."""
+        d = self.__dict__.get("_dead")
+        if d is None:
+            d = np.flatnonzero(~self.alive)
+            self.__dict__["_dead"] = d
+        return d
 
 
 def build_levels(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, eps: float) -> Levels:
@@ -117,23 +132,109 @@ def build_levels(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, eps: fl
         indeg[u] -= np.bincount(inv, minlength=len(u))
         frontier = u[indeg[u] == 0]
     order = np.concatenate(edge_order) if edge_order else np.zeros(0, np.int64)
-    return Levels(src[order], dst[order], drop[order], np.asarray(edge_ptr, np.int64), targets, inverse, n)
+    src, dst, drop = src[order], dst[order], drop[order]
+    out_count = np.bincount(src, minlength=n)
+    out_start = np.full(n, len(src), np.int64)
+    np.minimum.at(out_start, src, np.arange(len(src), dtype=np.int64))
+    in_edges = np.argsort(dst, kind="stable")
+    in_ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(dst, minlength=n), out=in_ptr[1:])
+    return Levels(src, dst, drop, np.asarray(edge_ptr, np.int64), targets, inverse, n, out_start, out_count,
+                  in_edges, in_ptr)
 
 
-def live_weights(levels: Levels, alive: np.ndarray) -> Live:
-    """Split of each live point's outflow among its live lower neighbours, by height drop (one pass)."""
+def _ranges(start: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Concatenated ``arange(start[i], start[i] + count[i])``, int64."""
+    return np.repeat(start - np.cumsum(count) + count, count) + np.arange(int(count.sum()), dtype=np.int64)
+
+
+def live_weights(levels: Levels, alive: np.ndarray, previous: Live | None = None) -> Live:
+    """Split of each live point's outflow among its live lower neighbours, by height drop.
+
+    With ``previous`` (the weights for another set of holes) only the points whose own state or whose
+    lower neighbours' state changed are recomputed — with the same arithmetic, so the result is exactly
+    the full computation's.
+    """
     alive = np.asarray(alive, bool)
-    w = np.where(alive[levels.src] & alive[levels.dst], levels.drop, 0.0)
-    total = np.bincount(levels.src, weights=w, minlength=levels.n)
-    frac = np.divide(w, total[levels.src], out=np.zeros_like(w), where=w > 0)
-    return Live(alive.copy(), frac, (total > 0) & alive)
+    if previous is None:
+        pts = np.flatnonzero(levels.out_count > 0)
+        frac = np.zeros(len(levels.src))
+        has_out = np.zeros(levels.n, bool)
+    else:
+        changed = np.flatnonzero(alive != previous.alive)
+        upstream = levels.src[levels.in_edges[_ranges(levels.in_ptr[changed],
+                                                      levels.in_ptr[changed + 1] - levels.in_ptr[changed])]]
+        pts = np.unique(np.concatenate([changed, upstream]))
+        pts = pts[levels.out_count[pts] > 0]
+        frac = previous.frac.copy()
+        has_out = previous.has_out.copy()
+        has_out[changed] = False
+    if len(pts):
+        counts = levels.out_count[pts]
+        e = _ranges(levels.out_start[pts], counts)
+        w = np.where(alive[levels.src[e]] & alive[levels.dst[e]], levels.drop[e], 0.0)
+        total = np.add.reduceat(w, np.cumsum(counts) - counts)
+        tot_e = np.repeat(total, counts)
+        frac[e] = np.divide(w, tot_e, out=np.zeros_like(w), where=w > 0)
+        has_out[pts] = total > 0
+    return Live(alive.copy(), frac, has_out)
 
 
 @dataclass
 class Flow:
-    """Result of one cascade, each (N,) float64: ``through`` (own + inflow; 0 at destroyed points),
-    ``absorbed``, ``kept`` (bottoms keep their rest; destroyed points keep their own water) and
-    ``outflow`` (what left each point toward its lower neighbours)."""
+    """Result of one cascade. ``through`` (N,) float64: own water + inflow (0 at destroyed points); the
+    other per-point figures, each (N,) float64, follow from it: ``absorbed``, ``kept`` (bottoms keep their
+    rest; destroyed points keep their own water), ``outflow`` (what left toward the lower neighbours) and
+    ``held`` = absorbed + kept, the new rain layer."""
+
+    through: np.ndarray
+    water: np.ndarray
+    absorb: np.ndarray
+    live: Live
+
+    @property
+    def absorbed(self) -> np.ndarray:
+        """(N,) float64."""
+        return np.where(self.live.alive, self.through * self.absorb, 0.0)
+
+    @property
+    def outflow(self) -> np.ndarray:
+        """(N,) float64."""
+        return np.where(self.live.has_out, self.through * (1.0 - self.absorb), 0.0)
+
+    @property
+    def kept(self) -> np.ndarray:
+        """(N,) float64."""
+        rest = np.where(self.live.has_out, 0.0, self.through * (1.0 - self.absorb))
+        return np.where(self.live.alive, rest, self.water)
+
+    @property
+    def held(self) -> np.ndarray:
+        """(N,) float64 water each point holds after the cascade: absorbed + kept."""
+        out = self.through * np.where(self.live.has_out, self.absorb, 1.0)
+        dead = self.live.dead
+        out[dead] = self.water[dead]
+        return out
+
+
+def cascade_flow(levels: Levels, live: Live, water: np.ndarray, absorb: np.ndarray) -> Flow:
+    """Propagate ``water`` (N,) down ``levels`` (holes in ``live``) with per-point absorbed fraction
+    ``absorb`` (N,) in [0, 1]."""
+    w = np.asarray(water, np.float64).copy()
+    w[live.dead] = 0.0
+    f = np.asarray(absorb, np.float64)
+    coef = (1.0 - f[levels.src]) * live.frac
+    ptr = levels.edge_ptr
+    for k in range(levels.n_levels):  # one pass per level, vectorized inside
+        a, b = ptr[k], ptr[k + 1]
+        flow = w[levels.src[a:b]] * coef[a:b]
+        w[levels.targets[k]] += np.bincount(levels.inverse[k], weights=flow, minlength=len(levels.targets[k]))
+    return Flow(w, np.asarray(water, np.float64), f, live)
+
+
+@dataclass
+class ReferenceFlow:
+    """The per-point figures of :func:`cascade_reference`, each (N,) float64 (same meaning as in Flow)."""
 
     through: np.ndarray
     absorbed: np.ndarray
@@ -142,31 +243,12 @@ class Flow:
 
     @property
     def held(self) -> np.ndarray:
-        """(N,) float64 water each point holds after the cascade: absorbed + kept."""
+        """(N,) float64 absorbed + kept."""
         return self.absorbed + self.kept
 
 
-def cascade_flow(levels: Levels, live: Live, water: np.ndarray, absorb: np.ndarray) -> Flow:
-    """Propagate ``water`` (N,) down ``levels`` (holes in ``live``) with per-point absorbed fraction
-    ``absorb`` (N,) in [0, 1]."""
-    alive = live.alive
-    w = np.where(alive, water, 0.0).astype(np.float64)
-    f = np.asarray(absorb, np.float64)
-    coef = (1.0 - f[levels.src]) * live.frac
-    ptr = levels.edge_ptr
-    for k in range(levels.n_levels):  # one pass per level, vectorized inside
-        a, b = ptr[k], ptr[k + 1]
-        flow = w[levels.src[a:b]] * coef[a:b]
-        w[levels.targets[k]] += np.bincount(levels.inverse[k], weights=flow, minlength=len(levels.targets[k]))
-    absorbed = np.where(alive, w * f, 0.0)
-    rest = w - absorbed
-    out = np.where(live.has_out, rest, 0.0)
-    kept = np.where(alive, np.where(live.has_out, 0.0, rest), water)
-    return Flow(w, absorbed, kept, out)
-
-
 def cascade_reference(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, alive: np.ndarray,
-                      water: np.ndarray, absorb: np.ndarray, eps: float) -> Flow:
+                      water: np.ndarray, absorb: np.ndarray, eps: float) -> ReferenceFlow:
     """The thesis' highest-first loop in plain Python (one point at a time): same result as
     :func:`cascade_flow` on :func:`build_levels`, up to float rounding. For tests and benchmarks only."""
     n = len(z)
@@ -196,7 +278,7 @@ def cascade_reference(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, al
         total = sum(d for _, d in lower)
         for j, d in lower:
             w[j] += r * (d / total)
-    return Flow(np.array(w), np.array(absorbed), np.array(kept), np.array(out))
+    return ReferenceFlow(np.array(w), np.array(absorbed), np.array(kept), np.array(out))
 
 
 def absorbed_fraction(grid: GridModel, shield: np.ndarray, absorption: float) -> np.ndarray:
@@ -219,7 +301,7 @@ def levels_for(cache: dict, grid: GridModel, destroyed: np.ndarray) -> tuple[Lev
         cache["levels"] = lv
     live = cache.get("live")
     if live is None or not np.array_equal(~destroyed, live.alive):
-        live = live_weights(lv, ~destroyed)
+        live = live_weights(lv, ~destroyed, live)
         cache["live"] = live
     return lv, live
 

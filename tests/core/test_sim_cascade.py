@@ -178,3 +178,19 @@ def test_cascade_step_moves_the_rain_layer_and_caches_its_levels():
     fresh = {}
     _, live2 = levels_for(fresh, grid, out.composite >= 1)
     np.testing.assert_array_equal(live2.frac, cache["live"].frac)
+
+
+def test_live_weights_updated_around_changes_equal_the_full_computation():
+    grid, z, _, _, _ = _random_scene(3)
+    lv = build_levels(z, grid.indptr, grid.indices, height_eps(grid))
+    rng = np.random.default_rng(1)
+    alive = np.ones(grid.n, bool)
+    live = live_weights(lv, alive)
+    for k in range(6):
+        flip = rng.random(grid.n) < 0.03
+        alive = alive & ~flip if k % 3 != 2 else alive | flip  # holes open, some are repaired
+        live = live_weights(lv, alive, live)
+        full = live_weights(lv, alive)
+        np.testing.assert_array_equal(live.frac, full.frac)
+        np.testing.assert_array_equal(live.has_out, full.has_out)
+        np.testing.assert_array_equal(live.alive, alive)
