@@ -314,12 +314,16 @@ class PointHash:
 
 def hash_cell(lo: np.ndarray, hi: np.ndarray, n_points: int, base: float) -> float:
     """A hash cell size for querying boxes (M, 3) ``lo``/``hi`` against ``n_points`` points: ``base``
-    doubled until the cells the boxes cover number at most about four times the points plus boxes."""
+    doubled until the cells the boxes cover number at most about four times the points plus 27 per box.
+
+    A box covers at least 8 cells however large they are, so the per-box allowance must exceed 8: with
+    less, many small boxes over few points (M > N) would double the cell until one cell held every point
+    and each box were tested against all of them (M × N pairs)."""
     h = float(base)
     if len(lo) == 0:
         return h
     size = np.maximum(np.asarray(hi) - np.asarray(lo), 0.0)
-    budget = 4.0 * (n_points + len(lo))
+    budget = 4.0 * n_points + 27.0 * len(lo)
     for _ in range(60):
         cells = np.prod(np.floor(size / h) + 2.0, axis=1).sum()
         if cells <= budget:
