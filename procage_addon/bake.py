@@ -165,7 +165,7 @@ class PROCAGE_OT_bake(bpy.types.Operator):
     def modal(self, context, event):
         if event.type in {"ESC", "RIGHTMOUSE"} and event.value == "PRESS":
             return self._stop(context, True)
-        if event.type != "TIMER" or event.timer is not self._timer:
+        if event.type != "TIMER":
             return {"PASS_THROUGH"}
         obj = bpy.data.objects.get(self._name)
         if obj is None:
@@ -173,10 +173,12 @@ class PROCAGE_OT_bake(bpy.types.Operator):
         try:
             run = runtime.get(obj).run
             t0 = time.perf_counter()
-            while self._frames and time.perf_counter() - t0 < SLICE_SECONDS:
+            while self._frames:  # at least one frame per tick, then as many as fit in the slice
                 f = self._frames.pop(0)
                 run.state(f)
                 _PROGRESS[self._name] = (self._first, f, self._last)
+                if time.perf_counter() - t0 >= SLICE_SECONDS:
+                    break
         except ProcAgeError as exc:
             self.report({"ERROR"}, str(exc))
             return self._stop(context, True)

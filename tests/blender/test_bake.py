@@ -117,3 +117,49 @@ def test_cache_panel_and_tool_hooks_draw(blender, tmp_path):
     log.clear()
     bake.draw_cache(_Recorder(log), bpy.context, obj)
     assert any("outdated" in str(kw.get("text", "")) for op, a, kw in log if op == "label")
+
+
+class _ModalBake:
+    """The bake operator's modal methods on a plain object (modal operators need a window, which the
+    background bpy module has not): ticks simulate frames, ESC stops and keeps what was done."""
+
+    def __init__(self, op_cls, name, first, last):
+        self.reports = []
+        self._timer = None
+        self._name, self._first, self._last = name, first, last
+        self._frames = list(range(first, last + 1))
+        for meth in ("modal", "_stop", "_finish"):
+            setattr(self, meth, getattr(op_cls, meth).__get__(self))
+
+    def report(self, kind, text):
+        self.reports.append((set(kind), text))
+
+
+class _Event:
+    def __init__(self, type_, value="NOTHING"):
+        self.type, self.value = type_, value
+
+
+def test_modal_bake_ticks_and_esc_keeps_the_frames_done(blender, tmp_path, monkeypatch):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    bake = blender.mod("procage_addon.bake")
+    runtime = blender.mod("procage_addon.runtime")
+    monkeypatch.setattr(bake, "SLICE_SECONDS", 0.0)  # one frame per tick
+    op = _ModalBake(bake.PROCAGE_OT_bake, name, 1, 10)
+    ctx = bpy.context
+    assert op.modal(ctx, _Event("MOUSEMOVE")) == {"PASS_THROUGH"}
+    for _ in range(3):
+        assert op.modal(ctx, _Event("TIMER")) == {"RUNNING_MODAL"}
+    assert bake.progress_of(name) == (1, 3, 10)
+    assert op.modal(ctx, _Event("ESC", "PRESS")) == {"CANCELLED"}
+    assert any("cancelled" in text and "3" in text for _, text in op.reports)
+    assert runtime.cache_status(bpy.data.objects[name])["frames"] == [1, 2, 3]
+    assert bake.progress_of(name) is None
+    # a full run finishes by itself
+    op = _ModalBake(bake.PROCAGE_OT_bake, name, 1, 4)
+    results = [op.modal(ctx, _Event("TIMER")) for _ in range(4)]
+    assert results[-1] == {"FINISHED"} and results[:-1] == [{"RUNNING_MODAL"}] * 3
+    assert runtime.cache_status(bpy.data.objects[name])["frames"] == [1, 2, 3, 4]
