@@ -296,6 +296,7 @@ def demo(outdir: str, frames: int = 60, width: int = 640, height: int = 480, sam
     os.makedirs(outdir, exist_ok=True)
     t_all = time.perf_counter()
     bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.context.preferences.filepaths.save_version = 0  # no demo.blend1 backups
     context = bpy.context
     scene = context.scene
     scene.frame_start, scene.frame_end = 0, frames
