@@ -2,12 +2,14 @@
 
 An orthographic depth buffer along the rain direction ``d`` (unit, pointing down): a position ``p``
 projects to ``(u, v) = (p·e1, p·e2)`` on the image plane (``e1, e2 ⟂ d``) and has depth ``t = p·d``
-(smaller = nearer the sky). Triangles are rasterized vectorized in bounding-box chunks: every pixel
+(smaller = nearer the sky). Triangles are rasterized vectorized — small ones (grid cells) in groups of
+equal bounding-box size by broadcasting, large ones (occluders) in bounding-box chunks: every pixel
 centre inside a triangle gets a fragment ``(pixel, depth, triangle)``; the buffer keeps the front-most
-fragment per pixel (depth ``Z`` and triangle ``I``).
+fragment per pixel (its triangle ``I``).
 
 A point is decided from the four pixel centres around its projection. At each centre the front
-triangle's plane is evaluated *at the point's own (u, v)* (so a sloped surface needs no depth bias):
+triangle's plane is evaluated *at the point's own (u, v)* — the exact form of a slope-scaled depth
+bias, so a sloped or grazing surface never shadows itself:
 
 - every centre is covered by a surface lying in front of the point (by more than ``tol``) → shadowed;
 - every centre is empty or its surface passes through / behind the point → lit;
@@ -18,8 +20,10 @@ triangle's plane is evaluated *at the point's own (u, v)* (so a sloped surface n
 
 The exact test is the ray–triangle test along ``-d`` (orthographic barycentrics equal Möller–Trumbore's),
 so the map agrees with brute-force ray casting except for occluders thinner than a pixel.
-Occluders (static meshes) are rasterized once; the building's fragments are kept and only re-reduced
-when the set of live triangles changes.
+Occluders (static meshes) are rasterized once; the building's fragments are kept, and when some
+building triangles die (holes) or come back, only the pixels holding their fragments are reduced again
+and only the points around those pixels decided again (:meth:`ShadowMap.lit`), with the same rules,
+so the answer is bit-identical to a fresh map's.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ from ..errors import ParameterError
 
 CHUNK = 1 << 21  # candidate pixels processed per vectorized chunk
 BARY_TOL = 1e-9  # tolerance on barycentric coordinates: borders belong to both triangles (no cracks)
-MAX_PIXELS = 1 << 27
+MAX_PIXELS = 1 << 25  # about 0.6 GB of buffers
 
 
 def rain_basis(direction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -370,7 +374,7 @@ class ShadowMap:
     by_bucket: np.ndarray  # points sorted by bucket (stable)
     bucket_sorted: np.ndarray
     tol: float
-    state: dict | None = None  # last answer: alive, z, ids, lit, unsure
+    state: dict | None = None  # last answer: alive, ids, lit, unsure
 
     @classmethod
     def build(cls, direction, points: np.ndarray, building, occluders, pixel: float, tol: float = 1e-6,
@@ -427,8 +431,8 @@ class ShadowMap:
         closer = bz < self.occ_z
         return np.where(closer, bz, self.occ_z), np.where(closer, bi, self.occ_i)
 
-    def _repixel(self, pixels: np.ndarray, alive: np.ndarray, z: np.ndarray, ids: np.ndarray) -> None:
-        """Reduce again the (sorted, distinct) ``pixels`` holding building fragments, in place in ``z``/``ids``."""
+    def _repixel(self, pixels: np.ndarray, alive: np.ndarray, ids: np.ndarray) -> None:
+        """Reduce again the (sorted, distinct) ``pixels`` holding building fragments, in place in ``ids``."""
         pos = np.searchsorted(self.upix, pixels)
         start = self.uptr[pos]
         counts = self.uptr[pos + 1] - start
@@ -442,7 +446,6 @@ class ShadowMap:
         bi = np.maximum.reduceat(np.where(win, self.frag[2][f], -1), seg).astype(np.int32)
         oz = self.occ_z[pixels]
         closer = bz < oz
-        z[pixels] = np.where(closer, bz, oz)
         ids[pixels] = np.where(closer, bi, self.occ_i[pixels])
 
     def _decide(self, idx: np.ndarray, ids: np.ndarray, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -500,14 +503,14 @@ class ShadowMap:
                 return st["lit"]
             if len(changed) <= full_above * max(self.n_building, 1):
                 return self._update(alive, changed)
-        z, ids = self.depth_buffer(alive)
+        ids = self.depth_buffer(alive)[1]
         lit, unsure = self._decide(np.arange(len(self.uvt), dtype=np.int64), ids, alive)
-        self.state = {"alive": alive.copy(), "z": z, "ids": ids, "lit": lit, "unsure": unsure}
+        self.state = {"alive": alive.copy(), "ids": ids, "lit": lit, "unsure": unsure}
         return lit
 
     def _update(self, alive: np.ndarray, changed: np.ndarray) -> np.ndarray:
         st = self.state
-        z, ids = st["z"], st["ids"]  # updated in place: the map's own buffers
+        ids = st["ids"]  # updated in place: the map's own buffer
         start = self.tri_ptr[changed]
         counts = self.tri_ptr[changed + 1] - start
         f = np.repeat(start - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()), dtype=np.int64)
@@ -516,7 +519,7 @@ class ShadowMap:
         moved = np.zeros(0, np.int64)
         if len(pixels):
             old = ids[pixels].copy()
-            self._repixel(pixels, alive, z, ids)
+            self._repixel(pixels, alive, ids)
             moved = pixels[ids[pixels] != old]
         w = self.raster.width
         bases = np.unique(np.concatenate([moved, moved - 1, moved - w, moved - w - 1]))
@@ -527,7 +530,7 @@ class ShadowMap:
         idx = np.unique(np.concatenate(redo))
         if len(idx):
             lit[idx], unsure[idx] = self._decide(idx, ids, alive)
-        self.state = {"alive": alive.copy(), "z": z, "ids": ids, "lit": lit, "unsure": unsure}
+        self.state = {"alive": alive.copy(), "ids": ids, "lit": lit, "unsure": unsure}
         return lit
 
 
