@@ -50,6 +50,7 @@ test-blender: venv
 	$(VPY) -m pytest $(PYTEST_FLAGS) tests/blender
 
 demo: venv
+	$(VPY) -m pip install --quiet matplotlib
 	$(VPY) procage_addon/batch.py --demo out
 
 bench: venv

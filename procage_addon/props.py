@@ -247,6 +247,14 @@ def _object_class(node_cls: type) -> type:
             ("MATERIAL", "Material", "Symbols from the faces' materials"),
             ("ATTRIBUTE", "Attribute", "Symbols from an INT or STRING face attribute")], default="MATERIAL"),
         "map_attribute": bpy.props.StringProperty(name="Attribute", description="Face attribute to map"),
+        "cache_dir": bpy.props.StringProperty(
+            name="Cache Folder", subtype="DIR_PATH", default="",
+            description="Frame cache root; each object caches in <root>/<object name>/ (empty: //procage_cache/)"),
+        "live": bpy.props.BoolProperty(name="Live", default=True,
+                                       description="Follow the timeline: load or simulate the current frame"),
+        "frame_offset": bpy.props.IntProperty(
+            name="Frame Offset", default=0,
+            description="Scene frame at which the simulation's frame 0 stands"),
     }
     return type("PROCAGE_PG_object", (bpy.types.PropertyGroup,), {
         "__annotations__": ann, "__doc__": "ProcAge settings of an object"})
