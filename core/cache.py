@@ -7,9 +7,11 @@ A cache folder holds one file per frame plus ``manifest.json``::
     frame_000012.state   128-byte header + the four float32 layers (rain, shield, support, composite)
 
 Frame file header (little-endian): magic ``PAFRAME\\0``, format version (u32), layer count (u32), frame
-(i64), point count (i64), CRC-32 of the payload (u32), reserved (u32), the parameter hash (64 ASCII
-bytes), zero padding, and a CRC-32 of the first 124 header bytes (u32). The payload is the raw
-(4, N) float32 array: writing and reading cost about what ``np.save``/``np.load`` do, plus one CRC pass.
+(i64), point count (i64), the CRC-32 of each layer (4 × u32), the parameter hash (64 ASCII bytes), zero
+padding, and a CRC-32 of the first 124 header bytes (u32). The payload is the raw (4, N) float32
+array. The frame's checksum in the manifest is the CRC-32 of the four layer CRCs. The layer CRCs are
+computed on worker threads (zlib releases the GIL) while the file is written or after it is read, so
+writing and reading cost about what ``np.save``/``np.load`` do.
 
 Guarantees:
 
@@ -33,6 +35,8 @@ import os
 import struct
 import uuid
 import zlib
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -45,10 +49,32 @@ CACHE_VERSION = 1
 MAGIC = b"PAFRAME\x00"
 MANIFEST = "manifest.json"
 HEADER_SIZE = 128
-_FIELDS = struct.Struct("<8sIIqqII64s")  # magic, version, layers, frame, points, payload crc, reserved, hash
+_FIELDS = struct.Struct("<8sIIqq4I64s")  # magic, version, layers, frame, points, 4 layer CRCs, param hash
 _PAD = HEADER_SIZE - 4 - _FIELDS.size
 _SUFFIX = ".state"
 _TMP = ".tmp"
+_THREADED_BYTES = 1 << 20  # layers at least this big get their CRCs on worker threads
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _layer_crcs(views: list[memoryview]) -> list:
+    """CRC-32 of each buffer, as ints, or as Futures computed on worker threads for big buffers."""
+    if sum(v.nbytes for v in views) < _THREADED_BYTES:
+        return [zlib.crc32(v) for v in views]
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="procage-cache-crc")
+    return [_POOL.submit(zlib.crc32, v) for v in views]
+
+
+def _result(crcs: list) -> list[int]:
+    """The ints of :func:`_layer_crcs`' result (waits for the worker threads)."""
+    return [c.result() if isinstance(c, Future) else c for c in crcs]
+
+
+def frame_checksum(layer_crcs: list[int]) -> int:
+    """The manifest checksum of a frame: CRC-32 of its packed layer CRCs."""
+    return zlib.crc32(struct.pack(f"<{len(layer_crcs)}I", *layer_crcs))
 
 
 def frame_name(frame: int) -> str:
@@ -158,16 +184,15 @@ class FrameCache:
         doc = {"version": CACHE_VERSION, "param_hash": self.param_hash, "n_points": self.n_points,
                "frames": {str(f): self._frames[f] for f in sorted(self._frames)}}
         data = json.dumps(doc, indent=1).encode("utf-8")
-        self._atomic_write(self.manifest_path, [data])
+        self._atomic_write(self.manifest_path, lambda fh: fh.write(data))
 
-    def _atomic_write(self, final: str, chunks: list) -> None:
-        """Write ``chunks`` (bytes-like) to a temporary file beside ``final``, then rename it over ``final``."""
+    def _atomic_write(self, final: str, writer: Callable[[Any], None]) -> None:
+        """Run ``writer(file)`` on a temporary file beside ``final``, then rename it over ``final``."""
         tmp = os.path.join(self.folder, f".{os.path.basename(final)}.{uuid.uuid4().hex[:12]}{_TMP}")
         try:
             fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o644)
             with os.fdopen(fd, "wb") as fh:
-                for c in chunks:
-                    fh.write(c)
+                writer(fh)
                 if self.fsync:
                     fh.flush()
                     os.fsync(fh.fileno())
@@ -230,15 +255,22 @@ class FrameCache:
                 raise CacheError(f"state layer {name!r} has shape {arr.shape}, the cache {self.folder} holds "
                                  f"{self.n_points} points")
             layers.append(arr)
-        crc = 0
         views = [memoryview(a).cast("B") for a in layers]
-        for v in views:
-            crc = zlib.crc32(v, crc)
-        header = self._header(frame, crc)
+        crcs: list[int] = []
+
+        def writer(fh) -> None:
+            pending = _layer_crcs(views)  # checksums on worker threads while the payload is written
+            fh.write(b"\0" * HEADER_SIZE)
+            for v in views:
+                fh.write(v)
+            crcs.extend(_result(pending))
+            fh.seek(0)
+            fh.write(self._header(frame, crcs))
+
         if not os.path.isdir(self.folder):  # removed behind our back (a user freeing the cache by hand)
             self._ensure_folder()
-        self._atomic_write(self.path(frame), [header, *views])
-        self._frames[frame] = crc
+        self._atomic_write(self.path(frame), writer)
+        self._frames[frame] = frame_checksum(crcs)
         self._save_manifest()
 
     def read(self, frame: int) -> State | None:
@@ -306,8 +338,8 @@ class FrameCache:
             raise CacheError(f"frame numbers are whole numbers >= 0, got {frame!r}")
         return int(frame)
 
-    def _header(self, frame: int, crc: int) -> bytes:
-        head = _FIELDS.pack(MAGIC, CACHE_VERSION, len(LAYERS), frame, self.n_points, crc, 0, self._hash_bytes)
+    def _header(self, frame: int, crcs: list[int]) -> bytes:
+        head = _FIELDS.pack(MAGIC, CACHE_VERSION, len(LAYERS), frame, self.n_points, *crcs, self._hash_bytes)
         head += b"\0" * _PAD
         return head + struct.pack("<I", zlib.crc32(head))
 
@@ -320,9 +352,10 @@ class FrameCache:
                 head = fh.read(HEADER_SIZE)
                 if len(head) != HEADER_SIZE or struct.unpack("<I", head[-4:])[0] != zlib.crc32(head[:-4]):
                     return None
-                magic, version, nl, f, n, crc, _res, h = _FIELDS.unpack(head[:_FIELDS.size])
+                magic, version, nl, f, n, *crcs, h = _FIELDS.unpack(head[:_FIELDS.size])
                 if (magic != MAGIC or version != CACHE_VERSION or nl != len(LAYERS) or f != frame
-                        or n != self.n_points or h != self._hash_bytes or crc != self._frames.get(frame)):
+                        or n != self.n_points or h != self._hash_bytes
+                        or frame_checksum(crcs) != self._frames.get(frame)):
                     return None
                 arr = np.empty((len(LAYERS), self.n_points), dtype=np.float32)
                 view = memoryview(arr).cast("B")
@@ -331,7 +364,7 @@ class FrameCache:
                     return None
         except OSError:
             return None
-        if zlib.crc32(view) != crc:
+        if _result(_layer_crcs([memoryview(arr[i]).cast("B") for i in range(len(LAYERS))])) != crcs:
             return None
         return arr
 

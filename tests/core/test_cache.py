@@ -51,6 +51,19 @@ def test_round_trip_is_bit_exact_and_survives_a_new_instance(tmp_path, cache):
         [str(f) for f in range(6)]
 
 
+def test_big_frames_checksum_on_threads_and_still_catch_a_flipped_byte(tmp_path):
+    n = 300_000  # 4.8 MB: layer checksums run on worker threads
+    c = FrameCache(tmp_path / "big", "h", n)
+    c.write(7, make_state(1, n))
+    assert same_bits(c.read(7), make_state(1, n))
+    with open(c.path(7), "r+b") as fh:
+        fh.seek(HEADER_SIZE + 3 * 4 * n + 12345)  # in the last layer
+        b = fh.read(1)
+        fh.seek(-1, 1)
+        fh.write(bytes([b[0] ^ 1]))
+    assert c.read(7) is None and c.frames() == []
+
+
 def test_rewriting_a_frame_replaces_it(cache):
     cache.write(2, make_state(42))
     assert same_bits(cache.read(2), make_state(42))
