@@ -23,7 +23,7 @@ from ..errors import GeometryError
 from ..grid import GridModel
 
 _CHUNK_QUERIES = 1 << 15  # queries per chunk: temporaries of a few MB, reused between chunks
-_FIRST_LEVEL_SCALE = 1.0  # level-0 cube side in cell sizes
+_FIRST_LEVEL_SCALE = 1.5  # level-0 cube side in cell sizes: on-surface points resolve in the first pass
 _MAX_PAIRS = 1 << 22  # (query, cell) pairs of one descent step before the queries are split
 _SLACK = 1e-9  # relative slack of the pruning test against rounding at cube boundaries
 
