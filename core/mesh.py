@@ -123,26 +123,28 @@ class Mesh:
         return {s: int(c) for s, c in zip(self.symbols, counts) if c}
 
     # ------------------------------------------------------------------ geometry
-    def normals(self) -> np.ndarray:
-        """(F, 3) float64 unit normals by Newell's method (zero for degenerate faces)."""
+    def vector_areas(self) -> np.ndarray:
+        """(F, 3) float64 Newell vector areas ×2 (direction = normal, length = twice the area)."""
+        if self.n_faces == 0 or len(self.face_points) == 0:
+            return np.zeros((self.n_faces, 3))
         p = self.points[self.face_points]
         q = self.points[self.face_points[self.next_corner()]]
-        cr = np.cross(p, q)
-        if len(cr) == 0:
-            return np.zeros((self.n_faces, 3))
-        n = np.add.reduceat(cr, self.face_offsets[:-1], axis=0) if self.n_faces else np.zeros((0, 3))
-        n[self.face_sizes() == 0] = 0.0
-        length = np.linalg.norm(n, axis=1, keepdims=True)
+        cr = _cross(p, q)
+        sizes = self.face_sizes()
+        n = np.add.reduceat(cr, np.minimum(self.face_offsets[:-1], len(cr) - 1), axis=0)
+        n[sizes == 0] = 0.0
+        return n
+
+    def normals(self) -> np.ndarray:
+        """(F, 3) float64 unit normals by Newell's method (zero for degenerate faces)."""
+        n = self.vector_areas()
+        length = np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
         return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
     def areas(self) -> np.ndarray:
         """(F,) float64 polygon areas (planar faces; Newell's vector area)."""
-        p = self.points[self.face_points]
-        q = self.points[self.face_points[self.next_corner()]]
-        if self.n_faces == 0:
-            return np.zeros(0)
-        n = np.add.reduceat(np.cross(p, q), self.face_offsets[:-1], axis=0)
-        return 0.5 * np.linalg.norm(n, axis=1)
+        n = self.vector_areas()
+        return 0.5 * np.sqrt(np.einsum("ij,ij->i", n, n))
 
     def centroids(self) -> np.ndarray:
         """(F, 3) float64 area centroids (vertex mean for degenerate faces)."""
@@ -218,18 +220,26 @@ class Mesh:
         return tris, tri_face
 
     def _concave_faces(self) -> np.ndarray:
-        """(F,) bool: faces with a reflex corner (turn against the face normal)."""
-        if self.n_faces == 0:
-            return np.zeros(0, dtype=bool)
-        nxt = self.next_corner()
-        nxt2 = nxt[nxt]
-        a = self.points[self.face_points]
-        b = self.points[self.face_points[nxt]]
-        c = self.points[self.face_points[nxt2]]
-        turn = np.einsum("ij,ij->i", np.cross(b - a, c - b), np.repeat(self.normals(), self.face_sizes(), axis=0))
-        scale = np.repeat(self.areas(), self.face_sizes()) + 1e-30
+        """(F,) bool: faces with a reflex corner (turn against the face normal); triangles never are."""
+        out = np.zeros(self.n_faces, dtype=bool)
+        big = self.face_sizes() > 3
+        if not big.any():
+            return out
+        sub = self if big.all() else Mesh(self.points, np.r_[0, np.cumsum(self.face_sizes()[big])],
+                                          self.face_points[np.repeat(big, self.face_sizes())],
+                                          self.symbol[big], self.symbols, self.facade[big])
+        nxt = sub.next_corner()
+        fp = sub.face_points
+        a = sub.points[fp]
+        b = sub.points[fp[nxt]]
+        c = sub.points[fp[nxt[nxt]]]
+        va = sub.vector_areas()
+        sizes = sub.face_sizes()
+        turn = np.einsum("ij,ij->i", _cross(b - a, c - b), np.repeat(va, sizes, axis=0))
+        scale = np.repeat(np.einsum("ij,ij->i", va, va), sizes) + 1e-300
         reflex = turn < -1e-9 * scale
-        return np.logical_or.reduceat(reflex, self.face_offsets[:-1]) & (self.face_sizes() > 3)
+        out[big] = np.logical_or.reduceat(reflex, sub.face_offsets[:-1])
+        return out
 
     def edges(self) -> np.ndarray:
         """(E, 2) int64 unique undirected edges (sorted pairs) over all faces."""
@@ -306,6 +316,15 @@ class Mesh:
     def set_symbol(self, mask: np.ndarray, name: str) -> None:
         """Give the faces in ``mask`` the symbol ``name`` (in place)."""
         self.symbol[np.asarray(mask, bool)] = self.symbol_id(name)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of two (K, 3) float64 arrays (faster than np.cross for tall arrays)."""
+    out = np.empty_like(a, dtype=np.float64)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 def merge(meshes: Sequence[Mesh]) -> Mesh:
