@@ -133,17 +133,16 @@ def run() -> dict:
     casc_node = default_nodes()[2]
     assert casc_node.type == "cascade"
 
-    def procage_cascade():  # cold: the height levels are built inside
-        sim = Simulator(grid, [casc_node], seed=0, check=False)
-        st = State(water.copy(), shield.copy(), np.zeros(n, np.float32), np.where(alive, 0.0, 1.0).astype(np.float32))
-        return sim.step(st, 1)
-
-    cascade_s, _ = timed(procage_cascade)
+    st = State(water.copy(), shield.copy(), np.zeros(n, np.float32), np.where(alive, 0.0, 1.0).astype(np.float32))
+    sim = Simulator(grid, [casc_node], seed=0, check=False)
+    cold_s, _ = timed(lambda: sim.step(st, 1))  # builds the height levels (once per topology)
+    cascade_s, _ = timed(lambda: sim.step(st, 2), repeat=3)  # a frame's cost: levels cached
     loop_s, _ = timed(lambda: cascade_reference(z, grid.indptr, grid.indices, alive, water, absorb, eps))
     levels = build_levels(z, grid.indptr, grid.indices, eps)
     out["cascade"] = {"points": int(n), "procage_s": cascade_s, "python_loop_s": loop_s,
-                      "levels": int(levels.n_levels)}
-    print(f"   cascade: procage {cascade_s:.3f} s, python loop {loop_s:.2f} s", flush=True)
+                      "procage_cold_s": cold_s, "levels": int(levels.n_levels)}
+    print(f"   cascade: procage {cascade_s:.3f} s per frame ({cold_s:.3f} s with the levels), "
+          f"python loop {loop_s:.2f} s", flush=True)
 
     # ---------------------------------------------------------------- a full frame
     sim = Simulator(grid, default_nodes(), seed=1)
