@@ -1,8 +1,12 @@
-"""Vectorized slab splitting of convex polygons: the one cutting primitive of grammar and grid.
+"""Vectorized slab splitting of convex polygons: the cutting primitives of grammar and grid.
 
 A face is cut by a family of parallel planes ``dot(p, d) = c``. Every output corner is either an
 original corner or the crossing of an original edge with a cut plane, computed from the original edge
 endpoints, so two neighbouring pieces (or two faces sharing an edge) get bit-identical cut points.
+
+:func:`split_faces` cuts along any direction and gives every piece its own corners;
+:func:`slice_lattice` cuts by the axis-aligned planes ``x[axis] = k * cell`` and makes every crossing of
+an edge with a plane one point, shared by the pieces and faces on both sides of the edge (no weld needed).
 """
 
 from __future__ import annotations
@@ -124,3 +128,181 @@ def replace_faces(mesh: Mesh, faces: np.ndarray, pieces: Mesh) -> Mesh:
     keep = np.ones(mesh.n_faces, dtype=bool)
     keep[np.asarray(faces, dtype=np.int64)] = False
     return merge([mesh.subset(keep), pieces])
+
+
+def _below(t: np.ndarray, cell: float) -> np.ndarray:
+    """(n,) int64: the largest k with ``k * cell < t`` (exact comparison with the products ``k * cell``)."""
+    g = np.floor(t / cell).astype(np.int64)
+    g += (g + 1) * cell < t
+    g -= g * cell >= t
+    return g
+
+
+def _above(t: np.ndarray, cell: float) -> np.ndarray:
+    """(n,) int64: the smallest k with ``k * cell > t``."""
+    g = np.floor(t / cell).astype(np.int64)
+    g -= (g - 1) * cell > t
+    g += g * cell <= t
+    return g
+
+
+def slice_lattice(mesh: Mesh, faces: np.ndarray, axis: int, cell: float, k0: np.ndarray,
+                  k1: np.ndarray) -> tuple[Mesh, np.ndarray, np.ndarray]:
+    """Cut each selected convex face by the planes ``x[axis] = k * cell``, ``k0[s] <= k <= k1[s]``.
+
+    Parameters
+    ----------
+    mesh : the source mesh (faces that share an edge share its two point indices)
+    faces : (S,) int64 indices of the faces to cut (convex, each listed once)
+    axis : 0, 1 or 2; cell : float lattice spacing
+    k0, k1 : (S,) int64 first and last plane index of each face (``k1 < k0``: the face stays whole)
+
+    Returns
+    -------
+    out : Mesh whose points are ``mesh.points`` (same indices) followed by the crossings, and whose faces are
+        the faces not in ``faces`` (in order, untouched) followed by the pieces, ordered by (parent, section).
+        Each crossing of an edge with a plane is one point, computed once from the edge's end of lower
+        ``x[axis]`` (as :func:`split_faces` does) with ``x[axis]`` set to exactly ``k * cell``: the pieces on
+        both sides of a chord, and two cut faces sharing an edge, share it. Pieces get their parent's symbol,
+        facade and attrs. Empty pieces (fewer than three corners, no area) are dropped, and a face lying in
+        a plane goes to the slab below it only (as in :func:`split_faces`). Points no face uses may remain.
+    parent : (Q,) int64 index into ``faces`` of each piece
+    section : (Q,) int64 slab index of each piece (slab j lies between planes ``k0 + j - 1`` and ``k0 + j``)
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    k0 = np.asarray(k0, dtype=np.int64)
+    k1 = np.maximum(np.asarray(k1, dtype=np.int64), k0 - 1)
+    cell = float(cell)
+    nslab = k1 - k0 + 2
+    sizes = mesh.face_sizes()[faces]
+    n_s, n_c, n_p = len(faces), int(sizes.sum()), mesh.n_points
+    # the corners of the selected faces: corner i runs from point pa to point pb
+    coff = np.zeros(n_s + 1, dtype=np.int64)
+    np.cumsum(sizes, out=coff[1:])
+    fl = np.repeat(np.arange(n_s, dtype=np.int64), sizes)
+    local = np.arange(n_c, dtype=np.int64) - coff[fl]
+    start = mesh.face_offsets[faces][fl]
+    pa = mesh.face_points[start + local]
+    pb = mesh.face_points[start + (local + 1) % sizes[fl]]
+    t = mesh.points[:, axis]
+    ta, tb = t[pa], t[pb]
+    # the planes strictly crossing each edge, [ke0, ke1]; those of the corner's face too, [kc0, kc1]
+    ke0 = _above(np.minimum(ta, tb), cell)
+    ke1 = _below(np.maximum(ta, tb), cell)
+    kf0, kf1 = k0[fl], k1[fl]
+    kc0, kc1 = np.maximum(ke0, kf0), np.minimum(ke1, kf1)
+    ncross = np.maximum(kc1 - kc0 + 1, 0)
+    # one point per (edge, plane): each edge some face crosses gets a block of ke1 - ke0 + 1 points
+    crossed = np.flatnonzero(ncross)
+    low_first = ta[crossed] <= tb[crossed]
+    u = np.where(low_first, pa[crossed], pb[crossed])  # the end of lower x[axis]
+    v = np.where(low_first, pb[crossed], pa[crossed])
+    edge_codes, first, edge = np.unique(u * np.int64(n_p) + v, return_index=True, return_inverse=True)
+    eu, ev, ek0 = u[first], v[first], ke0[crossed][first]
+    nper = ke1[crossed][first] - ek0 + 1
+    ebase = np.zeros(len(edge_codes) + 1, dtype=np.int64)
+    np.cumsum(nper, out=ebase[1:])
+    owner = np.repeat(np.arange(len(edge_codes), dtype=np.int64), nper)
+    c = (ek0[owner] + np.arange(int(ebase[-1]), dtype=np.int64) - ebase[owner]) * cell
+    pu, pv = mesh.points[eu[owner]], mesh.points[ev[owner]]
+    tu = pu[:, axis]
+    xp = pu + ((c - tu) / (pv[:, axis] - tu))[:, None] * (pv - pu)
+    xp[:, axis] = c
+    # the boundary of each face walked with its crossings: per corner its start point, then its crossings
+    # in walking order; element e has point ep[e] and slab es[e] (and es[e] + 1 when it lies on a plane)
+    nel = 1 + ncross
+    eoff = np.zeros(n_c + 1, dtype=np.int64)
+    np.cumsum(nel, out=eoff[1:])
+    n_e = int(eoff[-1])
+    at_corner = eoff[:-1]
+    ep = np.empty(n_e, dtype=np.int64)
+    es = np.empty(n_e, dtype=np.int64)
+    on = np.ones(n_e, dtype=bool)
+    ep[at_corner] = pa
+    s_v = np.clip(_below(ta, cell) - kf0 + 1, 0, nslab[fl] - 1)
+    es[at_corner] = s_v
+    on[at_corner] = (s_v < nslab[fl] - 1) & ((kf0 + s_v) * cell == ta)
+    xc = np.repeat(crossed, ncross[crossed])  # corner of each crossing element
+    rank = np.arange(len(xc), dtype=np.int64) - np.repeat(np.cumsum(ncross[crossed]) - ncross[crossed],
+                                                           ncross[crossed])
+    kx = np.where(tb[xc] > ta[xc], kc0[xc] + rank, kc1[xc] - rank)
+    xe = eoff[xc] + 1 + rank
+    ecross = np.empty(n_c, dtype=np.int64)
+    ecross[crossed] = edge
+    ep[xe] = n_p + ebase[ecross[xc]] + kx - ke0[xc]
+    es[xe] = kx - kf0[xc]
+    # records (slab, element): sorted by global slab id, then by the element's order along the boundary
+    sbase = np.zeros(n_s + 1, dtype=np.int64)
+    np.cumsum(nslab, out=sbase[1:])
+    gid = sbase[np.repeat(fl, nel)] + es
+    twin = np.flatnonzero(on)
+    rec_e = np.concatenate([np.arange(n_e, dtype=np.int64), twin])
+    rec_g = np.concatenate([gid, gid[twin] + 1])
+    if int(sbase[-1]) * max(n_e, 1) < 2 ** 62:
+        key = np.sort(rec_g * n_e + rec_e)
+        rec_g, rec_e = key // n_e, key % n_e
+    else:
+        order = np.lexsort((rec_e, rec_g))
+        rec_g, rec_e = rec_g[order], rec_e[order]
+    return _assemble(mesh, faces, sbase, rec_g, rec_e, rec_g == gid[rec_e] + 1, ep, xp, pa, pb, coff)
+
+
+def _assemble(mesh, faces, sbase, rec_g, rec_e, upper, ep, xp, pa, pb, coff):
+    """The output of :func:`slice_lattice` from its sorted records (runs of equal ``rec_g`` are pieces)."""
+    n = len(rec_g)
+    run = np.ones(n, dtype=bool)
+    run[1:] = rec_g[1:] != rec_g[:-1]
+    starts = np.flatnonzero(run)
+    count = np.diff(np.append(starts, n))
+    g = rec_g[starts]
+    parent = np.searchsorted(sbase, g, side="right") - 1
+    section = g - sbase[parent]
+    # a piece made only of upper copies of points on a plane lies in its slab's lower plane: drop it
+    keep = (count >= 3) & ~np.logical_and.reduceat(upper, starts) if n else np.zeros(0, dtype=bool)
+    points = np.concatenate([mesh.points, xp])
+    corner_piece = np.repeat(np.arange(len(starts), dtype=np.int64), count)
+    corner_keep = keep[corner_piece]
+    fp = ep[rec_e[corner_keep]]
+    count, parent, section = count[keep], parent[keep], section[keep]
+    offsets = np.zeros(len(count) + 1, dtype=np.int64)
+    np.cumsum(count, out=offsets[1:])
+    # pieces without area (a cut through collinear corners, or grazing a corner) are empty: drop them
+    area = _areas(points, fp, offsets)
+    parent_area = _areas(mesh.points, pa, coff, pb)
+    good = area > SLIVER * parent_area[parent]
+    if not good.all():
+        fp = fp[np.repeat(good, count)]
+        count, parent, section = count[good], parent[good], section[good]
+        offsets = np.zeros(len(count) + 1, dtype=np.int64)
+        np.cumsum(count, out=offsets[1:])
+    src = faces[parent]
+    keep_f = np.ones(mesh.n_faces, dtype=bool)
+    keep_f[faces] = False
+    sizes = mesh.face_sizes()
+    out_sizes = np.concatenate([sizes[keep_f], count])
+    out_offsets = np.zeros(len(out_sizes) + 1, dtype=np.int64)
+    np.cumsum(out_sizes, out=out_offsets[1:])
+    out_fp = np.concatenate([mesh.face_points[np.repeat(keep_f, sizes)], fp])
+    sel = np.concatenate([np.flatnonzero(keep_f), src])
+    out = Mesh(points, out_offsets, out_fp, mesh.symbol[sel], list(mesh.symbols), mesh.facade[sel],
+               {k: v[sel] for k, v in mesh.attrs.items()})
+    return out, parent, section
+
+
+def _areas(points: np.ndarray, fp: np.ndarray, offsets: np.ndarray, nxt: np.ndarray | None = None) -> np.ndarray:
+    """(F,) float64 Newell areas of the CSR faces (``nxt``: the next corner's point, default cyclic)."""
+    nf = len(offsets) - 1
+    if nf == 0:
+        return np.zeros(0)
+    if nxt is None:
+        sizes = np.diff(offsets)
+        c = np.arange(len(fp), dtype=np.int64) + 1
+        last = offsets[1:] - 1
+        c[last[sizes > 0]] = offsets[:-1][sizes > 0]
+        nxt = fp[c]
+    p, q = points[fp], points[nxt]
+    cr = np.empty_like(p)
+    cr[:, 0] = p[:, 1] * q[:, 2] - p[:, 2] * q[:, 1]
+    cr[:, 1] = p[:, 2] * q[:, 0] - p[:, 0] * q[:, 2]
+    cr[:, 2] = p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
+    return 0.5 * np.linalg.norm(np.add.reduceat(cr, offsets[:-1], axis=0), axis=1)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .clip import split_faces
+from .clip import slice_lattice
 from .errors import BudgetError, GeometryError, ParameterError
 from .mesh import Mesh, merge
 from .schema import NodeSchema, Param, register
@@ -31,7 +31,6 @@ CUT_EPS = 1e-6
 WELD_REL = 1e-4
 """Points closer than about ``WELD_REL * cell_size`` are one grid point."""
 
-_SLABS_PER_CALL = 1 << 16  # bounds the temporary arrays of one split_faces call
 _M1, _M2, _M3 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB), np.uint64(0x9E3779B97F4A7C15)
 
 
@@ -522,35 +521,19 @@ def _convex_faces(mesh: Mesh) -> Mesh:
 
 def _cut_axis(mesh: Mesh, mask: np.ndarray, axis: int, cell: float) -> Mesh:
     """Cut the faces in ``mask`` (F,) bool by the lattice planes ``x[axis] = k * cell`` strictly inside
-    their extent; the other faces are kept. Returns the new mesh (uncut faces first, then the pieces)."""
+    their extent (by more than ``CUT_EPS * cell``); the other faces are kept. Returns the new mesh (uncut
+    faces first, then the pieces); the pieces share their points (:func:`core.clip.slice_lattice`)."""
     coord = mesh.points[mesh.face_points, axis]
     starts = mesh.face_offsets[:-1]
     fmin = np.minimum.reduceat(coord, starts)
     fmax = np.maximum.reduceat(coord, starts)
     k0 = np.ceil(fmin / cell + CUT_EPS).astype(np.int64)
     k1 = np.floor(fmax / cell - CUT_EPS).astype(np.int64)
-    ncut = np.where(mask, np.maximum(k1 - k0 + 1, 0), 0)
-    cut = np.flatnonzero(ncut > 0)
+    cut = np.flatnonzero(mask & (k1 >= k0))
     if len(cut) == 0:
         return mesh
-    direction = np.zeros(3)
-    direction[axis] = 1.0
-    slabs = np.cumsum(ncut[cut] + 1)
-    parts = [mesh.subset(ncut == 0)]
-    i0 = 0
-    while i0 < len(cut):
-        base = slabs[i0 - 1] if i0 else 0
-        i1 = max(int(np.searchsorted(slabs, base + _SLABS_PER_CALL, side="right")), i0 + 1)
-        faces = cut[i0:i1]
-        nc = ncut[faces]
-        offsets = np.zeros(len(faces) + 1, dtype=np.int64)
-        np.cumsum(nc, out=offsets[1:])
-        local = np.arange(int(offsets[-1]), dtype=np.int64) - np.repeat(offsets[:-1], nc)
-        cuts = (np.repeat(k0[faces], nc) + local) * cell
-        pieces, _, _ = split_faces(mesh, faces, direction, offsets, cuts)
-        parts.append(pieces)
-        i0 = i1
-    return merge(parts)
+    out, _, _ = slice_lattice(mesh, cut, axis, cell, k0[cut], k1[cut])
+    return out
 
 
 def _repair_t_junctions(mesh: Mesh, tol: float, cell: float) -> Mesh:

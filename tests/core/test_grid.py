@@ -433,3 +433,93 @@ def test_hash_cell_stays_near_the_box_size_for_many_small_boxes_over_few_points(
         got |= set(zip(b.tolist(), p.tolist()))
     inside = np.all((pts[None] >= lo[:, None]) & (pts[None] <= hi[:, None]), axis=2)
     assert got == set(zip(*map(lambda a: a.tolist(), np.nonzero(inside))))
+
+
+# ---------------------------------------------------------------------------------------------- slice_lattice
+
+
+def convex_polygon(rng, n):
+    """n points on a random ellipse in a random plane, counter-clockwise about the plane normal."""
+    normal = rng.normal(size=3)
+    a = np.cross(normal, [0.3, 0.5, 0.8])
+    a /= np.linalg.norm(a)
+    b = np.cross(normal / np.linalg.norm(normal), a)
+    ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+    r1, r2 = rng.uniform(0.2, 1.5, 2)
+    return rng.uniform(-2, 2, 3) + np.outer(r1 * np.cos(ang), a) + np.outer(r2 * np.sin(ang), b)
+
+
+def test_slice_lattice_matches_split_faces_on_random_convex_faces():
+    from core.clip import slice_lattice
+
+    rng = np.random.default_rng(11)
+    for _ in range(150):
+        n = int(rng.integers(3, 9))
+        poly = convex_polygon(rng, n)
+        axis = int(rng.integers(0, 3))
+        cell = 0.25
+        if rng.random() < 0.4:  # a corner exactly on a lattice plane: move the face there
+            i = int(rng.integers(0, n))
+            k = np.round(poly[i, axis] / cell) * cell
+            poly[:, axis] += k - poly[i, axis]
+            poly[i, axis] = k
+        m = Mesh.from_faces(poly, [list(range(n))])
+        if m._concave_faces()[0] or m.areas()[0] < 1e-6:
+            continue
+        k0 = np.array([int(np.floor(poly[:, axis].min() / cell)) - int(rng.integers(0, 2))])
+        k1 = np.array([int(np.ceil(poly[:, axis].max() / cell)) + int(rng.integers(-2, 2))])
+        out, parent, section = slice_lattice(m, np.array([0]), axis, cell, k0, k1)
+        direction = np.eye(3)[axis]
+        cuts = np.arange(k0[0], k1[0] + 1) * cell
+        ref, rparent, rsection = split_faces(m, np.array([0]), direction, np.array([0, len(cuts)]), cuts)
+        assert section.tolist() == rsection.tolist() and parent.tolist() == rparent.tolist()
+        np.testing.assert_allclose(out.areas(), ref.areas(), rtol=1e-12, atol=1e-15)
+        assert out.areas().sum() == pytest.approx(m.areas()[0], rel=1e-12)
+        assert (out.normals() @ m.normals()[0] > 0.999).all()
+        # the same corners in the same cyclic order, up to rounding
+        for q in range(out.n_faces):
+            a = out.points[out.face_points[out.face_offsets[q]:out.face_offsets[q + 1]]]
+            b = ref.points[ref.face_points[ref.face_offsets[q]:ref.face_offsets[q + 1]]]
+            assert len(a) == len(b)
+            shift = int(np.argmin(np.linalg.norm(b - a[0], axis=1)))
+            np.testing.assert_allclose(np.roll(b, -shift, axis=0), a, atol=1e-12)
+        # new points lie exactly on their plane
+        new = out.points[m.n_points:]
+        assert np.array_equal(new[:, axis], np.round(new[:, axis] / cell) * cell)
+
+
+def test_slice_lattice_shares_crossings_between_pieces_and_faces():
+    from core.clip import slice_lattice
+
+    # three quads in a row along X (shared edges at x = 1 and x = 2); the middle one is not cut
+    p = [(x, y, 0.0) for y in (0.0, 1.0) for x in (0.0, 1.0, 2.0, 3.0)]
+    m = Mesh.from_faces(np.array(p), [[0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6]])
+    m.facade = np.array([7, 8, 9])
+    out, parent, section = slice_lattice(m, np.array([0, 2]), 1, 0.25, np.array([1, 1]), np.array([3, 3]))
+    assert out.n_faces == 1 + 8 and parent.tolist() == [0] * 4 + [1] * 4 and section.tolist() == [0, 1, 2, 3] * 2
+    assert out.facade.tolist() == [8] + [7] * 4 + [9] * 4
+    assert np.array_equal(out.points[:m.n_points], m.points)
+    assert out.face_points[:4].tolist() == [1, 2, 6, 5]  # the uncut face is untouched
+    # 4 edges along Y are crossed 3 times each: 12 new points, each used by two pieces
+    assert out.n_points == m.n_points + 12
+    assert np.array_equal(np.bincount(out.face_points[4:], minlength=out.n_points)[m.n_points:], np.full(12, 2))
+    assert out.areas().sum() == pytest.approx(3.0)
+    assert set(edge_uses(out.subset(np.arange(out.n_faces) > 0)).tolist()) == {1, 2}
+
+
+def test_slice_lattice_planes_through_corners_and_faces_in_a_plane():
+    from core.clip import slice_lattice
+
+    # a diamond with corners on the planes x = 0, 1, 2: those planes cross no edge
+    m = Mesh.from_faces(np.array([(0, 0, 0), (1, -1, 0), (2, 0, 0), (1, 1, 0)], float), [[0, 1, 2, 3]])
+    out, _, section = slice_lattice(m, np.array([0]), 0, 1.0, np.array([0]), np.array([2]))
+    assert section.tolist() == [1, 2] and out.n_points == 4  # the planes through the tips add nothing
+    assert out.face_points.tolist() == [0, 1, 3, 1, 2, 3]
+    out, _, section = slice_lattice(m, np.array([0]), 0, 0.5, np.array([0]), np.array([4]))
+    assert section.tolist() == [1, 2, 3, 4] and out.n_points == 8  # each edge crossed once
+    # a wall lying in the plane x = 1 goes to the slab below only; k1 < k0 keeps a face whole
+    wall = Mesh.from_faces(np.array([[1, 0, 0], [1, 1, 0], [1, 1, 1], [1, 0, 1]], float), [[0, 1, 2, 3]])
+    out, _, section = slice_lattice(wall, np.array([0]), 0, 1.0, np.array([1]), np.array([2]))
+    assert out.n_faces == 1 and section.tolist() == [0] and out.areas()[0] == pytest.approx(1.0)
+    out, _, section = slice_lattice(wall, np.array([0]), 1, 1.0, np.array([1]), np.array([0]))
+    assert out.n_faces == 1 and section.tolist() == [0] and out.face_points.tolist() == [0, 1, 2, 3]
