@@ -74,10 +74,16 @@ class Run:
         self.simulator = Simulator(self.grid, pipeline.stage("simulation"), self.seed, self.occluders)
         self._memory: dict[int, State] = {}
         self.cache = None
+        self.notice = ""
         if cache_dir is not None:
             from .cache import FrameCache, pipeline_hash
 
             self.cache = FrameCache(cache_dir, pipeline_hash(pipeline, self.seed), self.grid.n)
+            if self.cache.outdated:
+                # frames of other parameters are never served: start anew in the same folder
+                self.notice = (f"cache {cache_dir} was made with other parameters "
+                               f"({self.cache.status()['reason']}); starting anew")
+                self.cache.reset()
 
     # ------------------------------------------------------------------ frames
     def initial(self) -> State:
@@ -166,6 +172,8 @@ def simulate(path: str, frames: int | None = None, seed: int | None = None, cach
     if n_frames < 1:
         raise ProcAgeError(f"--frames {n_frames}: expected a whole number >= 1")
     run = Run(pipeline, seed, cache_dir)
+    if run.notice and progress is not None:
+        progress(f"note: {run.notice}")
     stats = {"scenario": pipeline.name, "seed": run.seed, "cell_size": run.grid.cell_size, "points": run.grid.n,
              "frames": []}
     for f in range(1, n_frames + 1):

@@ -149,3 +149,14 @@ def test_cli_simulate_bad_input_is_a_clear_error(tmp_path):
     assert out.returncode == 2
     assert "scenario.frames" in out.stderr and "amount" in out.stderr and str(bad) in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_a_changed_parameter_outdates_the_cache_and_the_run_starts_anew(tmp_path):
+    path = preset_path("scenarios", "roof_beams")
+    cache = str(tmp_path / "cache")
+    simulate(path, frames=4, seed=1, cache_dir=cache)
+    lines = []
+    other = simulate(path, frames=4, seed=2, cache_dir=cache, progress=lines.append)
+    assert any("starting anew" in line for line in lines)
+    assert other == simulate(path, frames=4, seed=2)  # nothing of the seed-1 frames was served
+    assert Run(load_scenario(path), seed=2, cache_dir=cache).cache.frames() == [0, 1, 2, 3, 4]
