@@ -244,10 +244,11 @@ def slice_lattice(mesh: Mesh, faces: np.ndarray, axis: int, cell: float, k0: np.
     else:
         order = np.lexsort((rec_e, rec_g))
         rec_g, rec_e = rec_g[order], rec_e[order]
-    return _assemble(mesh, faces, sbase, rec_g, rec_e, rec_g == gid[rec_e] + 1, ep, xp, pa, pb, coff)
+    return _assemble(mesh, faces, axis, cell, sbase, rec_g, rec_e, rec_g == gid[rec_e] + 1, ep, xp, pa, pb,
+                     coff)
 
 
-def _assemble(mesh, faces, sbase, rec_g, rec_e, upper, ep, xp, pa, pb, coff):
+def _assemble(mesh, faces, axis, cell, sbase, rec_g, rec_e, upper, ep, xp, pa, pb, coff):
     """The output of :func:`slice_lattice` from its sorted records (runs of equal ``rec_g`` are pieces)."""
     n = len(rec_g)
     run = np.ones(n, dtype=bool)
@@ -266,10 +267,25 @@ def _assemble(mesh, faces, sbase, rec_g, rec_e, upper, ep, xp, pa, pb, coff):
     count, parent, section = count[keep], parent[keep], section[keep]
     offsets = np.zeros(len(count) + 1, dtype=np.int64)
     np.cumsum(count, out=offsets[1:])
-    # pieces without area (a cut through collinear corners, or grazing a corner) are empty: drop them
-    area = _areas(points, fp, offsets)
-    parent_area = _areas(mesh.points, pa, coff, pb)
-    good = area > SLIVER * parent_area[parent]
+    # pieces without area (a cut through collinear corners, or grazing a corner) are empty: drop them. A
+    # piece of a convex face reaching into the open slab has area, so only the pieces thin along the axis
+    # (all corners within about 1e-9 cell of one plane) are measured
+    t = points[:, axis][fp]
+    thin = np.flatnonzero(np.maximum.reduceat(t, offsets[:-1]) - np.minimum.reduceat(t, offsets[:-1])
+                          <= 1e-9 * cell) if len(fp) else np.zeros(0, dtype=np.int64)
+    good = np.ones(len(count), dtype=bool)
+    if len(thin):
+        tc = count[thin]
+        toff = np.zeros(len(thin) + 1, dtype=np.int64)
+        np.cumsum(tc, out=toff[1:])
+        tfp = fp[np.repeat(offsets[thin], tc) + np.arange(int(toff[-1])) - np.repeat(toff[:-1], tc)]
+        par = np.unique(parent[thin])
+        psz = np.diff(coff)[par]
+        poff = np.zeros(len(par) + 1, dtype=np.int64)
+        np.cumsum(psz, out=poff[1:])
+        pc = np.repeat(coff[par], psz) + np.arange(int(poff[-1])) - np.repeat(poff[:-1], psz)
+        parent_area = _areas(mesh.points, pa[pc], poff, pb[pc])
+        good[thin] = _areas(points, tfp, toff) > SLIVER * parent_area[np.searchsorted(par, parent[thin])]
     if not good.all():
         fp = fp[np.repeat(good, count)]
         count, parent, section = count[good], parent[good], section[good]
@@ -290,19 +306,17 @@ def _assemble(mesh, faces, sbase, rec_g, rec_e, upper, ep, xp, pa, pb, coff):
 
 
 def _areas(points: np.ndarray, fp: np.ndarray, offsets: np.ndarray, nxt: np.ndarray | None = None) -> np.ndarray:
-    """(F,) float64 Newell areas of the CSR faces (``nxt``: the next corner's point, default cyclic)."""
+    """(F,) float64 Newell areas of the CSR faces (``nxt``: the next corner's point of each corner, default
+    cyclic within each face)."""
     nf = len(offsets) - 1
     if nf == 0:
         return np.zeros(0)
     if nxt is None:
         sizes = np.diff(offsets)
         c = np.arange(len(fp), dtype=np.int64) + 1
-        last = offsets[1:] - 1
-        c[last[sizes > 0]] = offsets[:-1][sizes > 0]
+        c[offsets[1:][sizes > 0] - 1] = offsets[:-1][sizes > 0]
         nxt = fp[c]
     p, q = points[fp], points[nxt]
-    cr = np.empty_like(p)
-    cr[:, 0] = p[:, 1] * q[:, 2] - p[:, 2] * q[:, 1]
-    cr[:, 1] = p[:, 2] * q[:, 0] - p[:, 0] * q[:, 2]
-    cr[:, 2] = p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
+    cr = np.stack([p[:, 1] * q[:, 2] - p[:, 2] * q[:, 1], p[:, 2] * q[:, 0] - p[:, 0] * q[:, 2],
+                   p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]], axis=1)
     return 0.5 * np.linalg.norm(np.add.reduceat(cr, offsets[:-1], axis=0), axis=1)

@@ -31,6 +31,8 @@ CUT_EPS = 1e-6
 WELD_REL = 1e-4
 """Points closer than about ``WELD_REL * cell_size`` are one grid point."""
 
+_BLOCK = 1 << 18  # corners per block of the blockwise corner passes
+
 _M1, _M2, _M3 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB), np.uint64(0x9E3779B97F4A7C15)
 
 
@@ -91,46 +93,123 @@ class GridModel:
         come from the adjacent face of largest area (ties: lowest face index).
         """
         tol = cell_size * WELD_REL if weld_tol is None else float(weld_tol)
-        m = weld_mesh(mesh, tol) if tol > 0 else mesh.drop_repeated_corners()
+        m = weld_mesh(mesh, tol) if tol > 0 else _drop_repeated_corners(mesh)
         n = m.n_points
         a = m.face_points
         b = a[m.next_corner()]
         # undirected edges once each, then both directions sorted by (src, dst): the CSR rows
         und = np.unique(np.minimum(a, b) * np.int64(n) + np.maximum(a, b))
+        del b
         lo, hi = und // n, und % n
         code = np.sort(np.concatenate([lo * np.int64(n) + hi, hi * np.int64(n) + lo]))
-        src, dst = code // n, code % n
+        del und, lo, hi
         indptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
+        np.cumsum(np.bincount(code // n, minlength=n), out=indptr[1:])
+        dst = (code % n).astype(np.int32)
+        del code
         # one Newell pass gives face normals and areas; normals: area-weighted face normals at the points
         cf = m.corner_face()
         newell = _newell(m)
         fa = 0.5 * np.linalg.norm(newell, axis=1)
-        acc = np.stack([np.bincount(a, weights=0.5 * newell[cf, k], minlength=n) for k in range(3)], axis=1)
+        acc = np.empty((n, 3))
+        for k in range(3):
+            acc[:, k] = np.bincount(a, weights=(0.5 * newell[:, k])[cf], minlength=n)
         ln = np.linalg.norm(acc, axis=1, keepdims=True)
         normals = np.divide(acc, ln, out=np.zeros_like(acc), where=ln > 0).astype(np.float32)
-        # dominant face per point: largest area, then lowest index
-        best = np.full(n, -1.0)
-        np.maximum.at(best, a, fa[cf])
-        cand = fa[cf] == best[a]
-        dom = np.full(n, m.n_faces, dtype=np.int64)
-        np.minimum.at(dom, a[cand], cf[cand])
-        dom = np.minimum(dom, max(m.n_faces - 1, 0))
+        # symbol and facade of the dominant face; a point whose faces agree on both takes any of them
+        same = _facade_code(m)
+        dom = _dominant_face(a, cf, fa, n, same)
         return cls(m.points.copy(), normals, m.symbol[dom].astype(np.int32), list(m.symbols),
-                   m.facade[dom].astype(np.int64), indptr, dst.astype(np.int32), float(cell_size), m)
+                   m.facade[dom].astype(np.int64), indptr, dst, float(cell_size), m)
+
+
+def _drop_repeated_corners(mesh: Mesh) -> Mesh:
+    """``mesh.drop_repeated_corners()``, or ``mesh`` itself when it has no repeated corner, no face with
+    fewer than three corners and no unused point (checked without building a new mesh)."""
+    fp = mesh.face_points
+    used = np.zeros(mesh.n_points, dtype=bool)
+    used[fp] = True
+    if (mesh.n_faces == 0 or mesh.face_sizes().min() >= 3) and used.all() and not (fp == fp[mesh.next_corner()]).any():
+        return mesh
+    return mesh.drop_repeated_corners()
+
+
+def _facade_code(mesh: Mesh) -> np.ndarray | None:
+    """(F,) int64 equal for faces with equal (symbol, facade), or None when the facade ids are too large."""
+    if mesh.n_faces == 0:
+        return None
+    lo, hi = int(mesh.facade.min()), int(mesh.facade.max())
+    ns = max(len(mesh.symbols), 1)
+    if (hi - lo + 1) * ns >= 2 ** 62:
+        return None
+    return (mesh.facade - lo) * ns + mesh.symbol
+
+
+def _dominant_face(point: np.ndarray, face: np.ndarray, area: np.ndarray, n: int,
+                   same: np.ndarray | None = None) -> np.ndarray:
+    """(n,) int64: for each point the face of largest ``area`` among its corners, ties to the lowest index.
+
+    point, face : (C,) int64 point and face of each corner; area : (F,) float64. With ``same`` (F,) int64,
+    faces of equal ``same`` are interchangeable: a point whose faces all have one value gets any of them
+    (only the other points are ranked). A point no corner uses gets face 0. The corners are grouped by
+    point with one sort of an int64 key (point, corner)."""
+    dom = np.zeros(n, dtype=np.int64)
+    if len(point) == 0:
+        return dom
+    if same is not None:
+        dom[point] = face  # any face of each point
+        code = same[face]
+        mixed = np.zeros(n, dtype=bool)
+        mixed[point[code != same[dom[point]]]] = True
+        del code
+        sel = np.flatnonzero(mixed[point])
+        point, face = point[sel], face[sel]
+        if len(point) == 0:
+            return dom
+    n_c = len(point)
+    if n * n_c < 2 ** 62:
+        order = np.sort(point * np.int64(n_c) + np.arange(n_c, dtype=np.int64)) % n_c
+    else:
+        order = np.argsort(point, kind="stable")
+    p, f = point[order], face[order]
+    run = _run_starts(p)
+    starts = np.flatnonzero(run)
+    fa = area[f]
+    best = np.maximum.reduceat(fa, starts)
+    lowest = np.minimum.reduceat(np.where(fa == best[np.cumsum(run) - 1], f, np.iinfo(np.int64).max), starts)
+    dom[p[starts]] = lowest
+    return dom
+
+
+def _face_blocks(offsets: np.ndarray, block: int = _BLOCK) -> Iterator[tuple[int, int]]:
+    """Yield ``(f0, f1)`` ranges of consecutive faces with about ``block`` corners each (at least one face):
+    corner-level temporaries of one block stay small enough to be reused from the cache."""
+    n_f = len(offsets) - 1
+    f0 = 0
+    while f0 < n_f:
+        f1 = min(max(int(np.searchsorted(offsets, offsets[f0] + block, side="right")) - 1, f0 + 1), n_f)
+        yield f0, f1
+        f0 = f1
 
 
 def _newell(mesh: Mesh) -> np.ndarray:
-    """(F, 3) float64 Newell vector of each face: twice its vector area (normal × 2 area)."""
-    if mesh.n_faces == 0:
-        return np.zeros((0, 3))
-    p = mesh.points[mesh.face_points]
-    q = mesh.points[mesh.face_points[mesh.next_corner()]]
-    cr = np.empty_like(p)
-    cr[:, 0] = p[:, 1] * q[:, 2] - p[:, 2] * q[:, 1]
-    cr[:, 1] = p[:, 2] * q[:, 0] - p[:, 0] * q[:, 2]
-    cr[:, 2] = p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
-    return np.add.reduceat(cr, mesh.face_offsets[:-1], axis=0)
+    """(F, 3) float64 Newell vector of each face: twice its vector area (normal × 2 area); block by block."""
+    out = np.zeros((mesh.n_faces, 3))
+    cols = np.ascontiguousarray(mesh.points.T)  # gathers of contiguous columns are cheaper than of rows
+    off = mesh.face_offsets
+    for f0, f1 in _face_blocks(off):
+        o = off[f0:f1 + 1] - off[f0]
+        fp = mesh.face_points[off[f0]:off[f1]]
+        sizes = np.diff(o)
+        nxt = np.arange(1, len(fp) + 1)
+        nxt[o[1:][sizes > 0] - 1] = o[:-1][sizes > 0]
+        p = [c[fp] for c in cols]
+        q = [c[fp[nxt]] for c in cols]
+        for k in range(3):
+            a, b = (k + 1) % 3, (k + 2) % 3
+            out[f0:f1, k] = np.add.reduceat(p[a] * q[b] - p[b] * q[a], np.minimum(o[:-1], max(len(fp) - 1, 0)))
+        out[f0:f1][sizes == 0] = 0.0
+    return out
 
 
 # ---------------------------------------------------------------------------------------------- hashing
@@ -198,13 +277,15 @@ def weld_labels(points: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]
     """Cluster points closer than about ``tol``.
 
     Exact duplicates are merged first. The remaining points are grouped by the cells of a lattice of
-    spacing ``tol``; the points within ``tol / 64`` of a cell wall are also grouped by three more
-    lattices shifted by ``tol / 4``, ``tol / 2`` and ``3 tol / 4``, and all groups are joined
-    transitively. Two points closer than ``tol / 64`` always merge: if a cell wall of the first lattice
-    separates them, both are near it, and of the three shifted lattices at most two are separated by
-    the two other axes. Plain rounding, instead, splits a pair that straddles a rounding boundary
-    however close its points are. Points share a cell only when closer than ``tol`` in every coordinate;
-    farther points merge only through a chain of such pairs.
+    spacing ``tol`` whose walls lie halfway between multiples of ``tol``; the points within ``tol / 64`` of
+    a cell wall are also grouped by three more lattices shifted by ``tol / 4``, ``tol / 2`` and
+    ``3 tol / 4``, and all groups are joined transitively. (Grid points mostly have coordinates on the
+    world lattice, multiples of ``cell_size = tol / WELD_REL``: halfway walls keep them away from walls,
+    so few points need the shifted lattices.) Two points closer than ``tol / 64`` always merge: if a
+    cell wall of the first lattice separates them, both are near it, and of the three shifted lattices
+    at most two are separated by the two other axes. Plain rounding, instead, splits a pair that
+    straddles a rounding boundary however close its points are. Points share a cell only when closer
+    than ``tol`` in every coordinate; farther points merge only through a chain of such pairs.
 
     Returns ``(labels (P,) int64 cluster of each point, reps (G,) int64 index of one point per cluster)``.
     """
@@ -214,7 +295,7 @@ def weld_labels(points: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]
     inv0, first0 = group_rows(p.view(np.int64).reshape(-1, 3))
     u = p[first0]
     lab = np.arange(len(u), dtype=np.int64)
-    q = u / tol
+    q = u / tol + 0.5
     frac = q - np.floor(q)
     risky = np.flatnonzero(np.any((frac < 1.0 / 64) | (frac > 63.0 / 64), axis=1))
     lattices = []
@@ -536,6 +617,25 @@ def _cut_axis(mesh: Mesh, mask: np.ndarray, axis: int, cell: float) -> Mesh:
     return out
 
 
+def _single(values: np.ndarray) -> np.ndarray:
+    """(K,) bool: the entries of (K,) int64 ``values`` that occur once (one sort, no argsort)."""
+    s = np.sort(values)
+    once = np.ones(len(s), dtype=bool)
+    once[1:] = s[1:] != s[:-1]
+    once[:-1] &= s[1:] != s[:-1]
+    lone = s[once]
+    out = np.zeros(len(values), dtype=bool)
+    if len(lone) == 0:
+        return out
+    # look up only the values that share their 20 lowest bits with a single one (few, when singles are rare)
+    bucket = np.zeros(1 << 20, dtype=bool)
+    bucket[lone & 0xFFFFF] = True
+    maybe = np.flatnonzero(bucket[values & 0xFFFFF])
+    pos = np.minimum(np.searchsorted(lone, values[maybe]), len(lone) - 1)
+    out[maybe] = lone[pos] == values[maybe]
+    return out
+
+
 def _repair_t_junctions(mesh: Mesh, tol: float, cell: float) -> Mesh:
     """Insert into each unshared edge the points of other unshared edges that lie on it (within ``tol``).
 
@@ -546,8 +646,7 @@ def _repair_t_junctions(mesh: Mesh, tol: float, cell: float) -> Mesh:
     nxt = fp[mesh.next_corner()]
     a, b = np.minimum(fp, nxt), np.maximum(fp, nxt)
     code = a * np.int64(mesh.n_points) + b
-    _, inv, cnt = np.unique(code, return_inverse=True, return_counts=True)
-    lone = np.flatnonzero(cnt[inv.reshape(-1)] == 1)  # corners whose edge no other face has
+    lone = np.flatnonzero(_single(code))  # corners whose edge no other face has
     if len(lone) == 0:
         return mesh
     ea, eb = fp[lone], nxt[lone]

@@ -523,3 +523,36 @@ def test_slice_lattice_planes_through_corners_and_faces_in_a_plane():
     assert out.n_faces == 1 and section.tolist() == [0] and out.areas()[0] == pytest.approx(1.0)
     out, _, section = slice_lattice(wall, np.array([0]), 1, 1.0, np.array([1]), np.array([0]))
     assert out.n_faces == 1 and section.tolist() == [0] and out.face_points.tolist() == [0, 1, 2, 3]
+    # a corner a few ulps above the plane x = 1: the sliver above it has no area (as in split_faces)
+    tri = Mesh.from_faces(np.array([(0, 0, 0), (np.nextafter(np.nextafter(1.0, 2), 2), 0.5, 0), (0, 1, 0)]),
+                          [[0, 1, 2]])
+    out, _, section = slice_lattice(tri, np.array([0]), 0, 1.0, np.array([1]), np.array([1]))
+    ref, _, rsection = split_faces(tri, np.array([0]), np.array([1.0, 0, 0]), np.array([0, 1]), np.array([1.0]))
+    assert section.tolist() == rsection.tolist() == [0]
+    assert out.areas().sum() == pytest.approx(0.5)
+
+
+def test_dominant_face_shortcut_gives_the_symbol_and_facade_of_the_largest_face():
+    import core.grid as grid_module
+
+    rng = np.random.default_rng(4)
+    n, n_f = 300, 400
+    sizes = rng.integers(3, 6, n_f)
+    face = np.repeat(np.arange(n_f), sizes)
+    point = rng.integers(0, n, len(face))
+    area = rng.choice([0.5, 1.0, 2.0], n_f)  # many ties: the lowest face index wins
+    symbol = rng.integers(0, 3, n_f)
+    facade = rng.integers(-1, 2, n_f)
+    symbol[:200] = 0  # the first faces agree: many points see a single (symbol, facade)
+    facade[:200] = 1
+    expected = np.full(n, -1)
+    for p in range(n):
+        fs = face[point == p]
+        if len(fs):
+            expected[p] = min(fs, key=lambda f: (-area[f], f))
+    used = expected >= 0
+    full = grid_module._dominant_face(point, face, area, n)
+    assert np.array_equal(full[used], expected[used])
+    same = (facade + 1) * 3 + symbol
+    short = grid_module._dominant_face(point, face, area, n, same)
+    assert np.array_equal(same[short[used]], same[expected[used]])
