@@ -636,6 +636,44 @@ def _single(values: np.ndarray) -> np.ndarray:
     return out
 
 
+def _faces_of(mesh: Mesh, mask: np.ndarray) -> Mesh:
+    """The faces where ``mask`` (F,) bool is true, over the same points (no compaction: indices stay)."""
+    sizes = mesh.face_sizes()
+    offsets = np.zeros(int(mask.sum()) + 1, dtype=np.int64)
+    np.cumsum(sizes[mask], out=offsets[1:])
+    return Mesh(mesh.points, offsets, mesh.face_points[np.repeat(mask, sizes)], mesh.symbol[mask], mesh.symbols,
+                mesh.facade[mask], {k: v[mask] for k, v in mesh.attrs.items()})
+
+
+def _lattice_cells(mesh: Mesh, cell: float) -> Mesh:
+    """The faces of ``mesh`` (convex, welded) cut along X, then Y, then Z by the families :func:`cut_families`
+    gives them; pieces share their points.
+
+    The cuts run on a light copy whose only face data is the source face index: faces that need no later cut
+    are set aside before each axis (the roofs before Z), so each cut handles only the faces it may cut, and
+    symbol, facade and attrs are gathered once at the end. Faces keep their relative order; set-aside faces
+    come before the later ones.
+    """
+    fam = cut_families(mesh.normals()) @ np.array([1, 2, 4])
+    cur = Mesh(mesh.points, mesh.face_offsets, mesh.face_points, np.zeros(mesh.n_faces, np.int32), [""],
+               np.zeros(mesh.n_faces, np.int64), {"src": np.arange(mesh.n_faces, dtype=np.int64),
+                                                  "fam": fam.astype(np.int8)})
+    done = []
+    for axis in range(3):  # X, then Y, then Z (vertical faces only)
+        pending = (cur.attrs["fam"] >> axis) > 0
+        if not pending.all():
+            done.append(_faces_of(cur, ~pending))
+            cur = _faces_of(cur, pending)
+        cur = _cut_axis(cur, (cur.attrs["fam"] & (1 << axis)) > 0, axis, cell)
+    parts = [*done, cur]
+    sizes = np.concatenate([p.face_sizes() for p in parts])
+    offsets = np.zeros(len(sizes) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=offsets[1:])
+    src = np.concatenate([p.attrs["src"] for p in parts])
+    return Mesh(cur.points, offsets, np.concatenate([p.face_points for p in parts]), mesh.symbol[src],
+                list(mesh.symbols), mesh.facade[src], {k: v[src] for k, v in mesh.attrs.items()})
+
+
 def _repair_t_junctions(mesh: Mesh, tol: float, cell: float) -> Mesh:
     """Insert into each unshared edge the points of other unshared edges that lie on it (within ``tol``).
 
@@ -739,11 +777,6 @@ def subdivide_grid(mesh: Mesh, params) -> GridModel:
                           f"{int(params.max_points):,}; a cell_size of {fit:g} m or more would fit "
                           f"(about {estimate_points(src, fit):,} points)")
     tol = cell * WELD_REL
-    m = weld_mesh(_convex_faces(weld_mesh(src, tol)), tol)
-    fam = cut_families(m.normals())
-    m.attrs["_families"] = (fam * np.array([1, 2, 4])).sum(axis=1).astype(np.int8)
-    for axis in range(3):  # X, then Y, then Z (vertical faces only)
-        m = _cut_axis(m, (m.attrs["_families"] & (1 << axis)) > 0, axis, cell)
-    del m.attrs["_families"]
+    m = _lattice_cells(weld_mesh(_convex_faces(weld_mesh(src, tol)), tol), cell)
     m = _repair_t_junctions(weld_mesh(m, tol), tol, cell)
     return GridModel.from_mesh(m, cell, weld_tol=0.0)
