@@ -236,24 +236,31 @@ def slice_lattice(mesh: Mesh, faces: np.ndarray, axis: int, cell: float, k0: np.
     np.cumsum(nslab, out=sbase[1:])
     gid = sbase[np.repeat(fl, nel)] + es
     twin = np.flatnonzero(on)
-    rec_e = np.concatenate([np.arange(n_e, dtype=np.int64), twin])
-    rec_g = np.concatenate([gid, gid[twin] + 1])
-    if int(sbase[-1]) * max(n_e, 1) < 2 ** 62:
-        key = np.sort(rec_g * n_e + rec_e)
-        rec_g, rec_e = key // n_e, key % n_e
+    shift = max(int(n_e).bit_length(), 1)
+    if int(sbase[-1]) < 2 ** (62 - shift):  # one int64 key (slab id, element)
+        key = np.concatenate([(gid << shift) + np.arange(n_e, dtype=np.int64), ((gid[twin] + 1) << shift) + twin])
+        key.sort()
+        rec_g, rec_e = key >> shift, key & ((1 << shift) - 1)
+        del key
     else:
+        rec_e = np.concatenate([np.arange(n_e, dtype=np.int64), twin])
+        rec_g = np.concatenate([gid, gid[twin] + 1])
         order = np.lexsort((rec_e, rec_g))
         rec_g, rec_e = rec_g[order], rec_e[order]
-    return _assemble(mesh, faces, axis, cell, sbase, rec_g, rec_e, rec_g == gid[rec_e] + 1, ep, xp, pa, pb,
-                     coff)
+    # the extent of each face along the axis, for the pieces' extents
+    tmin = np.minimum.reduceat(ta, coff[:-1]) if n_c else np.zeros(0)
+    tmax = np.maximum.reduceat(ta, coff[:-1]) if n_c else np.zeros(0)
+    return _assemble(mesh, faces, cell, k0, sbase, rec_g, rec_e, rec_g == gid[rec_e] + 1, ep, xp, pa, pb, coff,
+                     tmin, tmax)
 
 
-def _assemble(mesh, faces, axis, cell, sbase, rec_g, rec_e, upper, ep, xp, pa, pb, coff):
+def _assemble(mesh, faces, cell, k0, sbase, rec_g, rec_e, upper, ep, xp, pa, pb, coff, tmin, tmax):
     """The output of :func:`slice_lattice` from its sorted records (runs of equal ``rec_g`` are pieces)."""
     n = len(rec_g)
     run = np.ones(n, dtype=bool)
     run[1:] = rec_g[1:] != rec_g[:-1]
     starts = np.flatnonzero(run)
+    del run
     count = np.diff(np.append(starts, n))
     g = rec_g[starts]
     parent = np.searchsorted(sbase, g, side="right") - 1
@@ -261,18 +268,20 @@ def _assemble(mesh, faces, axis, cell, sbase, rec_g, rec_e, upper, ep, xp, pa, p
     # a piece made only of upper copies of points on a plane lies in its slab's lower plane: drop it
     keep = (count >= 3) & ~np.logical_and.reduceat(upper, starts) if n else np.zeros(0, dtype=bool)
     points = np.concatenate([mesh.points, xp])
-    corner_piece = np.repeat(np.arange(len(starts), dtype=np.int64), count)
-    corner_keep = keep[corner_piece]
-    fp = ep[rec_e[corner_keep]]
-    count, parent, section = count[keep], parent[keep], section[keep]
+    if keep.all():
+        fp = ep[rec_e]
+    else:
+        fp = ep[rec_e[np.repeat(keep, count)]]
+        count, parent, section = count[keep], parent[keep], section[keep]
     offsets = np.zeros(len(count) + 1, dtype=np.int64)
     np.cumsum(count, out=offsets[1:])
     # pieces without area (a cut through collinear corners, or grazing a corner) are empty: drop them. A
     # piece of a convex face reaching into the open slab has area, so only the pieces thin along the axis
-    # (all corners within about 1e-9 cell of one plane) are measured
-    t = points[:, axis][fp]
-    thin = np.flatnonzero(np.maximum.reduceat(t, offsets[:-1]) - np.minimum.reduceat(t, offsets[:-1])
-                          <= 1e-9 * cell) if len(fp) else np.zeros(0, dtype=np.int64)
+    # are measured: a piece spans [max(lo, tmin), min(hi, tmax)] of its slab [lo, hi] and face [tmin, tmax]
+    lo = np.where(section > 0, (k0[parent] + section - 1) * cell, -np.inf)
+    hi = np.where(section < np.diff(sbase)[parent] - 1, (k0[parent] + section) * cell, np.inf)
+    thin = np.flatnonzero(np.minimum(hi, tmax[parent]) - np.maximum(lo, tmin[parent]) <= 1e-9 * cell)
+    del lo, hi
     good = np.ones(len(count), dtype=bool)
     if len(thin):
         tc = count[thin]
@@ -292,14 +301,17 @@ def _assemble(mesh, faces, axis, cell, sbase, rec_g, rec_e, upper, ep, xp, pa, p
         offsets = np.zeros(len(count) + 1, dtype=np.int64)
         np.cumsum(count, out=offsets[1:])
     src = faces[parent]
-    keep_f = np.ones(mesh.n_faces, dtype=bool)
-    keep_f[faces] = False
-    sizes = mesh.face_sizes()
-    out_sizes = np.concatenate([sizes[keep_f], count])
-    out_offsets = np.zeros(len(out_sizes) + 1, dtype=np.int64)
-    np.cumsum(out_sizes, out=out_offsets[1:])
-    out_fp = np.concatenate([mesh.face_points[np.repeat(keep_f, sizes)], fp])
-    sel = np.concatenate([np.flatnonzero(keep_f), src])
+    if len(faces) == mesh.n_faces and np.array_equal(faces, np.arange(mesh.n_faces)):  # every face is cut
+        out_offsets, out_fp, sel = offsets, fp, src
+    else:
+        keep_f = np.ones(mesh.n_faces, dtype=bool)
+        keep_f[faces] = False
+        sizes = mesh.face_sizes()
+        out_sizes = np.concatenate([sizes[keep_f], count])
+        out_offsets = np.zeros(len(out_sizes) + 1, dtype=np.int64)
+        np.cumsum(out_sizes, out=out_offsets[1:])
+        out_fp = np.concatenate([mesh.face_points[np.repeat(keep_f, sizes)], fp])
+        sel = np.concatenate([np.flatnonzero(keep_f), src])
     out = Mesh(points, out_offsets, out_fp, mesh.symbol[sel], list(mesh.symbols), mesh.facade[sel],
                {k: v[sel] for k, v in mesh.attrs.items()})
     return out, parent, section
