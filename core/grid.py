@@ -273,38 +273,82 @@ def group_rows(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return inverse, first
 
 
+def _member(values: np.ndarray, sorted_set: np.ndarray) -> np.ndarray:
+    """(K,) bool: which of the (K,) int64 ``values`` are in the sorted (S,) int64 ``sorted_set``.
+
+    Only the values sharing their 20 lowest bits with a member are looked up (few, when the set is small)."""
+    out = np.zeros(len(values), dtype=bool)
+    if len(sorted_set) == 0:
+        return out
+    bucket = np.zeros(1 << 20, dtype=bool)
+    bucket[sorted_set & 0xFFFFF] = True
+    maybe = np.flatnonzero(bucket[values & 0xFFFFF])
+    pos = np.minimum(np.searchsorted(sorted_set, values[maybe]), len(sorted_set) - 1)
+    out[maybe] = sorted_set[pos] == values[maybe]
+    return out
+
+
+def _repeated_rows(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The groups of equal rows of (P, 3) int64 ``keys`` that have two rows or more.
+
+    Returns ``(idx (M,) int64, starts (G,) int64)``: the rows of each group contiguous in ``idx``, groups
+    starting at ``starts``. The hashes are sorted once (``np.sort``, no argsort); only the rows whose hash
+    occurs twice or more are then grouped exactly (:func:`_group`, collisions checked).
+    """
+    h = _hash3(keys)
+    s = np.sort(h)
+    rep = s[1:][s[1:] == s[:-1]]
+    del s
+    if len(rep) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    cand = np.flatnonzero(_member(h, np.unique(rep)))
+    _, _, order, run = _group(keys[cand])
+    starts = np.flatnonzero(run)
+    size = np.diff(np.append(starts, len(run)))
+    many = size >= 2
+    idx = cand[order[np.repeat(many, size)]]
+    new_starts = np.zeros(int(many.sum()), dtype=np.int64)
+    np.cumsum(size[many][:-1], out=new_starts[1:])
+    return idx, new_starts
+
+
 def weld_labels(points: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Cluster points closer than about ``tol``.
 
-    Exact duplicates are merged first. The remaining points are grouped by the cells of a lattice of
-    spacing ``tol`` whose walls lie halfway between multiples of ``tol``; the points within ``tol / 64`` of
-    a cell wall are also grouped by three more lattices shifted by ``tol / 4``, ``tol / 2`` and
-    ``3 tol / 4``, and all groups are joined transitively. (Grid points mostly have coordinates on the
-    world lattice, multiples of ``cell_size = tol / WELD_REL``: halfway walls keep them away from walls,
-    so few points need the shifted lattices.) Two points closer than ``tol / 64`` always merge: if a
-    cell wall of the first lattice separates them, both are near it, and of the three shifted lattices
-    at most two are separated by the two other axes. Plain rounding, instead, splits a pair that
-    straddles a rounding boundary however close its points are. Points share a cell only when closer
-    than ``tol`` in every coordinate; farther points merge only through a chain of such pairs.
+    Points are grouped by the cells of a lattice of spacing ``tol`` whose walls lie halfway between
+    multiples of ``tol`` (exact duplicates share a cell); the points within ``tol / 64`` of a cell wall
+    are also grouped by three more lattices shifted by ``tol / 4``, ``tol / 2`` and ``3 tol / 4``, and all
+    groups are joined transitively. (Grid points mostly have coordinates on the world lattice, multiples
+    of ``cell_size = tol / WELD_REL``: halfway walls keep them away from walls, so few points need the
+    shifted lattices.) Two points closer than ``tol / 64`` always merge: if a cell wall of the first
+    lattice separates them, both are near it, and of the three shifted lattices at most two are
+    separated by the two other axes. Plain rounding, instead, splits a pair that straddles a rounding
+    boundary however close its points are. Points share a cell only when closer than ``tol`` in every
+    coordinate; farther points merge only through a chain of such pairs. Only cells holding two points
+    or more are grouped (:func:`_repeated_rows`), so the cost is one hash and one sort when few merge.
 
-    Returns ``(labels (P,) int64 cluster of each point, reps (G,) int64 index of one point per cluster)``.
+    Returns ``(labels (P,) int64 cluster of each point, reps (G,) int64 index of one point per cluster)``:
+    each cluster is represented by its lowest point index, and clusters are numbered in that order.
     """
-    p = np.ascontiguousarray(points, dtype=np.float64) + 0.0  # -0.0 -> 0.0
-    if len(p) == 0:
+    p = np.asarray(points, dtype=np.float64)
+    n = len(p)
+    if n == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    inv0, first0 = group_rows(p.view(np.int64).reshape(-1, 3))
-    u = p[first0]
-    lab = np.arange(len(u), dtype=np.int64)
-    q = u / tol + 0.5
-    frac = q - np.floor(q)
+    q = p / tol + 0.5
+    cells = np.floor(q)
+    frac = q - cells
     risky = np.flatnonzero(np.any((frac < 1.0 / 64) | (frac > 63.0 / 64), axis=1))
-    lattices = []
-    for s, members in ((0, None), (1, risky), (2, risky), (3, risky)):
-        sub = q if members is None else q[members]
-        _, first, order, run = _group(np.floor(sub + s / 4.0).astype(np.int64))
-        if len(first) < len(sub):  # this lattice merges something
-            idx = order if members is None else members[order]
-            lattices.append((idx, np.flatnonzero(run), np.cumsum(run) - 1))
+    del frac
+    groups = [_repeated_rows(cells.astype(np.int64))]
+    del cells
+    if len(risky):
+        qr = q[risky]
+        for s in (1, 2, 3):
+            idx, starts = _repeated_rows(np.floor(qr + s / 4.0).astype(np.int64))
+            groups.append((risky[idx], starts))
+    lattices = [(idx, starts, np.repeat(np.arange(len(starts)), np.diff(np.append(starts, len(idx)))))
+                for idx, starts in groups if len(idx)]
+    lab = np.arange(n, dtype=np.int64)
     changed = bool(lattices)
     while changed:  # join the groups of all lattices: every point takes the least label of its cells
         changed = False
@@ -314,9 +358,9 @@ def weld_labels(points: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]
                 lab[idx] = new
                 changed = True
     # every label is the least index of its cluster: the clusters' own points are its representatives
-    is_rep = lab == np.arange(len(lab))
+    is_rep = lab == np.arange(n)
     new_id = np.cumsum(is_rep) - 1
-    return new_id[lab][inv0], first0[is_rep]
+    return new_id[lab], np.flatnonzero(is_rep)
 
 
 def weld_mesh(mesh: Mesh, tol: float) -> Mesh:
@@ -623,17 +667,7 @@ def _single(values: np.ndarray) -> np.ndarray:
     once = np.ones(len(s), dtype=bool)
     once[1:] = s[1:] != s[:-1]
     once[:-1] &= s[1:] != s[:-1]
-    lone = s[once]
-    out = np.zeros(len(values), dtype=bool)
-    if len(lone) == 0:
-        return out
-    # look up only the values that share their 20 lowest bits with a single one (few, when singles are rare)
-    bucket = np.zeros(1 << 20, dtype=bool)
-    bucket[lone & 0xFFFFF] = True
-    maybe = np.flatnonzero(bucket[values & 0xFFFFF])
-    pos = np.minimum(np.searchsorted(lone, values[maybe]), len(lone) - 1)
-    out[maybe] = lone[pos] == values[maybe]
-    return out
+    return _member(values, s[once])
 
 
 def _faces_of(mesh: Mesh, mask: np.ndarray) -> Mesh:
