@@ -94,33 +94,34 @@ class GridModel:
         """
         tol = cell_size * WELD_REL if weld_tol is None else float(weld_tol)
         m = weld_mesh(mesh, tol) if tol > 0 else _drop_repeated_corners(mesh)
-        n = m.n_points
-        a = m.face_points
-        b = a[m.next_corner()]
-        # undirected edges once each, then both directions sorted by (src, dst): the CSR rows
-        und = np.unique(np.minimum(a, b) * np.int64(n) + np.maximum(a, b))
-        del b
-        lo, hi = und // n, und % n
-        code = np.sort(np.concatenate([lo * np.int64(n) + hi, hi * np.int64(n) + lo]))
-        del und, lo, hi
-        indptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(code // n, minlength=n), out=indptr[1:])
-        dst = (code % n).astype(np.int32)
-        del code
-        # one Newell pass gives face normals and areas; normals: area-weighted face normals at the points
-        cf = m.corner_face()
-        newell = _newell(m)
-        fa = 0.5 * np.linalg.norm(newell, axis=1)
-        acc = np.empty((n, 3))
-        for k in range(3):
-            acc[:, k] = np.bincount(a, weights=(0.5 * newell[:, k])[cf], minlength=n)
-        ln = np.linalg.norm(acc, axis=1, keepdims=True)
-        normals = np.divide(acc, ln, out=np.zeros_like(acc), where=ln > 0).astype(np.float32)
-        # symbol and facade of the dominant face; a point whose faces agree on both takes any of them
-        same = _facade_code(m)
-        dom = _dominant_face(a, cf, fa, n, same)
-        return cls(m.points.copy(), normals, m.symbol[dom].astype(np.int32), list(m.symbols),
-                   m.facade[dom].astype(np.int64), indptr, dst, float(cell_size), m)
+        return _grid_model(cls, m, np.unique(_edge_codes(m)), cell_size)
+
+
+def _grid_model(cls, m: Mesh, edges: np.ndarray, cell_size: float) -> GridModel:
+    """The :class:`GridModel` over the points and faces of ``m`` (welded, no repeated corners), whose graph is
+    the sorted unique undirected edge codes ``edges`` (see :func:`_edge_codes`)."""
+    n = m.n_points
+    a = m.face_points
+    # both directions of each edge sorted by (src, dst): the CSR rows
+    lo, hi = edges // n, edges % n
+    code = np.concatenate([edges, hi * np.int64(n) + lo])
+    del lo, hi
+    code.sort()
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(code // n, minlength=n), out=indptr[1:])
+    dst = (code % n).astype(np.int32)
+    del code
+    # one Newell pass gives face normals and areas; normals: area-weighted face normals at the points
+    cf = m.corner_face()
+    newell = np.ascontiguousarray(_newell(m).T)
+    fa = 0.5 * np.sqrt(newell[0] ** 2 + newell[1] ** 2 + newell[2] ** 2)
+    acc = np.stack([np.bincount(a, weights=newell[k][cf], minlength=n) for k in range(3)])
+    ln = np.sqrt(acc[0] ** 2 + acc[1] ** 2 + acc[2] ** 2)
+    normals = (acc / np.where(ln > 0, ln, 1.0)).T.astype(np.float32)
+    # symbol and facade of the dominant face; a point whose faces agree on both takes any of them
+    dom = _dominant_face(a, cf, fa, n, _facade_code(m))
+    return cls(m.points.copy(), normals, m.symbol[dom].astype(np.int32), list(m.symbols),
+               m.facade[dom].astype(np.int64), indptr, dst, float(cell_size), m)
 
 
 def _drop_repeated_corners(mesh: Mesh) -> Mesh:
@@ -708,20 +709,35 @@ def _lattice_cells(mesh: Mesh, cell: float) -> Mesh:
                 list(mesh.symbols), mesh.facade[src], {k: v[src] for k, v in mesh.attrs.items()})
 
 
-def _repair_t_junctions(mesh: Mesh, tol: float, cell: float) -> Mesh:
+def _edge_codes(mesh: Mesh) -> np.ndarray:
+    """(C,) int64 code ``min * P + max`` of the undirected edge from each corner to the next."""
+    fp = mesh.face_points
+    nxt = fp[mesh.next_corner()]
+    return np.minimum(fp, nxt) * np.int64(mesh.n_points) + np.maximum(fp, nxt)
+
+
+def _repair_t_junctions(mesh: Mesh, tol: float, cell: float) -> tuple[Mesh, np.ndarray]:
     """Insert into each unshared edge the points of other unshared edges that lie on it (within ``tol``).
 
     A vertical face is cut along Z and its sloped neighbour is not, so the shared edge (a gable's rake)
-    has the wall's cut points on one side only; inserting them makes the grid mesh conforming.
+    has the wall's cut points on one side only; inserting them makes the grid mesh conforming. Returns
+    ``(mesh, edges)``: the repaired mesh and its sorted unique undirected edge codes (see :func:`_edge_codes`).
     """
     fp = mesh.face_points
-    nxt = fp[mesh.next_corner()]
-    a, b = np.minimum(fp, nxt), np.maximum(fp, nxt)
-    code = a * np.int64(mesh.n_points) + b
-    lone = np.flatnonzero(_single(code))  # corners whose edge no other face has
+    n = np.int64(mesh.n_points)
+    code = _edge_codes(mesh)
+    s = np.sort(code)
+    new = _run_starts(s)
+    edges = s[new]
+    once = new.copy()
+    once[:-1] &= new[1:]
+    lone = np.flatnonzero(_member(code, s[once]))  # corners whose edge no other face has
+    del s, new, once
     if len(lone) == 0:
-        return mesh
-    ea, eb = fp[lone], nxt[lone]
+        return mesh, edges
+    ea = fp[lone]
+    eb = np.where(code[lone] // n == ea, code[lone] % n, code[lone] // n)  # the other end (code = min n + max)
+    del code
     cand = np.unique(np.concatenate([ea, eb]))
     pa, pb = mesh.points[ea], mesh.points[eb]
     lo = np.minimum(pa, pb) - tol
@@ -741,24 +757,26 @@ def _repair_t_junctions(mesh: Mesh, tol: float, cell: float) -> Mesh:
         hit_p.append(q[on])
         hit_t.append(t[on])
     if not hit_e or not sum(len(x) for x in hit_e):
-        return mesh
+        return mesh, edges
     he, hp, ht = np.concatenate(hit_e), np.concatenate(hit_p), np.concatenate(hit_t)
-    _, uniq = np.unique(he * np.int64(mesh.n_points) + hp, return_index=True)
+    _, uniq = np.unique(he * n + hp, return_index=True)
     he, hp, ht = he[uniq], hp[uniq], ht[uniq]
     order = np.lexsort((ht, he))
     he, hp = he[order], hp[order]
     corner = lone[he]  # insert after this corner, in order along its edge
-    extra = np.bincount(corner, minlength=len(fp))
-    per_corner = 1 + extra
-    new_pos = np.cumsum(per_corner) - per_corner  # position of each old corner in the new list
-    out = np.empty(int(per_corner.sum()), dtype=np.int64)
-    out[new_pos] = fp
-    run = _run_starts(corner)
-    rank = np.arange(len(corner)) - np.flatnonzero(run)[np.cumsum(run) - 1]
-    out[new_pos[corner] + 1 + rank] = hp
-    face_extra = np.add.reduceat(extra, mesh.face_offsets[:-1]) if mesh.n_faces else extra[:0]
-    offsets = mesh.face_offsets + np.concatenate([[0], np.cumsum(face_extra)])
-    return Mesh(mesh.points, offsets, out, mesh.symbol, list(mesh.symbols), mesh.facade, dict(mesh.attrs))
+    # the new edges: each repaired edge a -> b becomes a -> q1 -> ... -> qk -> b
+    run = _run_starts(he)
+    prev = np.where(run, ea[he], np.roll(hp, 1))
+    last = np.append(run[1:], True)
+    ends = np.concatenate([np.stack([prev, hp], axis=1), np.stack([hp[last], eb[he[last]]], axis=1)])
+    added = np.sort(np.minimum(ends[:, 0], ends[:, 1]) * n + np.maximum(ends[:, 0], ends[:, 1]))
+    gone = np.unique(np.minimum(ea[he], eb[he]) * n + np.maximum(ea[he], eb[he]))
+    edges = np.union1d(edges[~_member(edges, gone)], added)
+    # the new corner list: the hits go in after their corner (np.insert keeps their order)
+    out = np.insert(fp, corner + 1, hp)
+    face = np.searchsorted(mesh.face_offsets, corner, side="right") - 1
+    offsets = mesh.face_offsets + np.searchsorted(face, np.arange(mesh.n_faces + 1), side="left")
+    return Mesh(mesh.points, offsets, out, mesh.symbol, list(mesh.symbols), mesh.facade, dict(mesh.attrs)), edges
 
 
 GRID_SCHEMA = NodeSchema(
@@ -812,5 +830,5 @@ def subdivide_grid(mesh: Mesh, params) -> GridModel:
                           f"(about {estimate_points(src, fit):,} points)")
     tol = cell * WELD_REL
     m = _lattice_cells(weld_mesh(_convex_faces(weld_mesh(src, tol)), tol), cell)
-    m = _repair_t_junctions(weld_mesh(m, tol), tol, cell)
-    return GridModel.from_mesh(m, cell, weld_tol=0.0)
+    m, edges = _repair_t_junctions(weld_mesh(m, tol), tol, cell)
+    return _grid_model(GridModel, m, edges, cell)

@@ -556,3 +556,23 @@ def test_dominant_face_shortcut_gives_the_symbol_and_facade_of_the_largest_face(
     same = (facade + 1) * 3 + symbol
     short = grid_module._dominant_face(point, face, area, n, same)
     assert np.array_equal(same[short[used]], same[expected[used]])
+
+
+def test_t_junction_repair_returns_the_edges_of_the_repaired_mesh():
+    import core.grid as grid_module
+
+    cell = 0.1
+    tol = cell * grid_module.WELD_REL
+    m = gable_house(6.0, 4.0, 3.0, 1.7, origin=(0.03, 0.04, 0.0))
+    cut = grid_module._lattice_cells(grid_module.weld_mesh(m, tol), cell)
+    welded = grid_module.weld_mesh(cut, tol)
+    assert not set(edge_uses(welded).tolist()) == {2}  # the rakes have T-junctions before the repair
+    repaired, edges = grid_module._repair_t_junctions(welded, tol, cell)
+    assert repaired.n_faces == welded.n_faces and repaired.n_points == welded.n_points
+    assert len(repaired.face_points) > len(welded.face_points)
+    assert set(edge_uses(repaired).tolist()) == {2}
+    assert np.array_equal(edges, np.unique(grid_module._edge_codes(repaired)))
+    assert repaired.areas().sum() == pytest.approx(m.areas().sum(), rel=1e-12)
+    # a mesh without T-junctions comes back as it is
+    same, edges2 = grid_module._repair_t_junctions(repaired, tol, cell)
+    assert same is repaired and np.array_equal(edges2, edges)
