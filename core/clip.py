@@ -208,6 +208,39 @@ def slice_lattice(mesh: Mesh, faces: np.ndarray, axis: int, cell: float, k0: np.
     tu = pu[:, axis]
     xp = pu + ((c - tu) / (pv[:, axis] - tu))[:, None] * (pv - pu)
     xp[:, axis] = c
+    ecross = np.zeros(n_c, dtype=np.int64)  # point of plane k on corner c's edge: ecross[c] + k
+    ecross[crossed] = n_p + ebase[edge] - ke0[crossed]
+    del u, v, low_first, edge, owner, c, pu, pv, tu, ke1
+    # the pieces, block by block of faces (their temporaries stay small)
+    sbase = np.zeros(n_s + 1, dtype=np.int64)
+    np.cumsum(nslab, out=sbase[1:])
+    blocks = []
+    f0 = 0
+    while f0 < n_s:
+        f1 = min(max(int(np.searchsorted(coff, coff[f0] + _BLOCK, side="right")) - 1, f0 + 1), n_s)
+        c0, c1 = int(coff[f0]), int(coff[f1])
+        blocks.append(_block_pieces(cell, f0, sbase[f0:f1 + 1] - sbase[f0], fl[c0:c1] - f0, k0[f0:f1],
+                                    nslab[f0:f1], pa[c0:c1], ta[c0:c1], tb[c0:c1], kc0[c0:c1], kc1[c0:c1],
+                                    ncross[c0:c1], ecross[c0:c1]))
+        f0 = f1
+    fp = np.concatenate([b[0] for b in blocks]) if blocks else np.zeros(0, np.int64)
+    count = np.concatenate([b[1] for b in blocks]) if blocks else np.zeros(0, np.int64)
+    parent = np.concatenate([b[2] for b in blocks]) if blocks else np.zeros(0, np.int64)
+    section = np.concatenate([b[3] for b in blocks]) if blocks else np.zeros(0, np.int64)
+    # the extent of each face along the axis, for the pieces' extents
+    tmin = np.minimum.reduceat(ta, coff[:-1]) if n_c else np.zeros(0)
+    tmax = np.maximum.reduceat(ta, coff[:-1]) if n_c else np.zeros(0)
+    return _assemble(mesh, faces, cell, k0, nslab, fp, count, parent, section, xp, pa, pb, coff, tmin, tmax)
+
+
+_BLOCK = 1 << 18  # corners per block of faces in slice_lattice
+
+
+def _block_pieces(cell, f_base, sbase, fl, k0, nslab, pa, ta, tb, kc0, kc1, ncross, ecross):
+    """The pieces of one block of faces: ``(fp, count, parent, section)`` (faces with fewer than three
+    corners and those lying in their slab's lower plane left out; parent counted from ``f_base``)."""
+    n_c = len(pa)
+    kf0 = k0[fl]
     # the boundary of each face walked with its crossings: per corner its start point, then its crossings
     # in walking order; element e has point ep[e] and slab es[e] (and es[e] + 1 when it lies on a plane)
     nel = 1 + ncross
@@ -222,18 +255,16 @@ def slice_lattice(mesh: Mesh, faces: np.ndarray, axis: int, cell: float, k0: np.
     s_v = np.clip(_below(ta, cell) - kf0 + 1, 0, nslab[fl] - 1)
     es[at_corner] = s_v
     on[at_corner] = (s_v < nslab[fl] - 1) & ((kf0 + s_v) * cell == ta)
+    crossed = np.flatnonzero(ncross)
     xc = np.repeat(crossed, ncross[crossed])  # corner of each crossing element
     rank = np.arange(len(xc), dtype=np.int64) - np.repeat(np.cumsum(ncross[crossed]) - ncross[crossed],
                                                            ncross[crossed])
     kx = np.where(tb[xc] > ta[xc], kc0[xc] + rank, kc1[xc] - rank)
     xe = eoff[xc] + 1 + rank
-    ecross = np.empty(n_c, dtype=np.int64)
-    ecross[crossed] = edge
-    ep[xe] = n_p + ebase[ecross[xc]] + kx - ke0[xc]
+    ep[xe] = ecross[xc] + kx
     es[xe] = kx - kf0[xc]
-    # records (slab, element): sorted by global slab id, then by the element's order along the boundary
-    sbase = np.zeros(n_s + 1, dtype=np.int64)
-    np.cumsum(nslab, out=sbase[1:])
+    del xc, rank, kx, xe
+    # records (slab, element): sorted by slab id, then by the element's order along the boundary
     gid = sbase[np.repeat(fl, nel)] + es
     twin = np.flatnonzero(on)
     shift = max(int(n_e).bit_length(), 1)
@@ -247,39 +278,34 @@ def slice_lattice(mesh: Mesh, faces: np.ndarray, axis: int, cell: float, k0: np.
         rec_g = np.concatenate([gid, gid[twin] + 1])
         order = np.lexsort((rec_e, rec_g))
         rec_g, rec_e = rec_g[order], rec_e[order]
-    # the extent of each face along the axis, for the pieces' extents
-    tmin = np.minimum.reduceat(ta, coff[:-1]) if n_c else np.zeros(0)
-    tmax = np.maximum.reduceat(ta, coff[:-1]) if n_c else np.zeros(0)
-    return _assemble(mesh, faces, cell, k0, sbase, rec_g, rec_e, rec_g == gid[rec_e] + 1, ep, xp, pa, pb, coff,
-                     tmin, tmax)
-
-
-def _assemble(mesh, faces, cell, k0, sbase, rec_g, rec_e, upper, ep, xp, pa, pb, coff, tmin, tmax):
-    """The output of :func:`slice_lattice` from its sorted records (runs of equal ``rec_g`` are pieces)."""
+    upper = rec_g == gid[rec_e] + 1
     n = len(rec_g)
+    if n == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
     run = np.ones(n, dtype=bool)
     run[1:] = rec_g[1:] != rec_g[:-1]
     starts = np.flatnonzero(run)
-    del run
     count = np.diff(np.append(starts, n))
     g = rec_g[starts]
     parent = np.searchsorted(sbase, g, side="right") - 1
     section = g - sbase[parent]
     # a piece made only of upper copies of points on a plane lies in its slab's lower plane: drop it
-    keep = (count >= 3) & ~np.logical_and.reduceat(upper, starts) if n else np.zeros(0, dtype=bool)
-    points = np.concatenate([mesh.points, xp])
+    keep = (count >= 3) & ~np.logical_and.reduceat(upper, starts)
     if keep.all():
-        fp = ep[rec_e]
-    else:
-        fp = ep[rec_e[np.repeat(keep, count)]]
-        count, parent, section = count[keep], parent[keep], section[keep]
+        return ep[rec_e], count, parent + f_base, section
+    return ep[rec_e[np.repeat(keep, count)]], count[keep], parent[keep] + f_base, section[keep]
+
+
+def _assemble(mesh, faces, cell, k0, nslab, fp, count, parent, section, xp, pa, pb, coff, tmin, tmax):
+    """The output of :func:`slice_lattice` from its pieces (CSR ``fp``/``count``, ``parent``, ``section``)."""
+    points = np.concatenate([mesh.points, xp])
     offsets = np.zeros(len(count) + 1, dtype=np.int64)
     np.cumsum(count, out=offsets[1:])
     # pieces without area (a cut through collinear corners, or grazing a corner) are empty: drop them. A
     # piece of a convex face reaching into the open slab has area, so only the pieces thin along the axis
     # are measured: a piece spans [max(lo, tmin), min(hi, tmax)] of its slab [lo, hi] and face [tmin, tmax]
     lo = np.where(section > 0, (k0[parent] + section - 1) * cell, -np.inf)
-    hi = np.where(section < np.diff(sbase)[parent] - 1, (k0[parent] + section) * cell, np.inf)
+    hi = np.where(section < nslab[parent] - 1, (k0[parent] + section) * cell, np.inf)
     thin = np.flatnonzero(np.minimum(hi, tmax[parent]) - np.maximum(lo, tmin[parent]) <= 1e-9 * cell)
     del lo, hi
     good = np.ones(len(count), dtype=bool)

@@ -576,3 +576,19 @@ def test_t_junction_repair_returns_the_edges_of_the_repaired_mesh():
     # a mesh without T-junctions comes back as it is
     same, edges2 = grid_module._repair_t_junctions(repaired, tol, cell)
     assert same is repaired and np.array_equal(edges2, edges)
+
+
+def test_slice_lattice_blocks_give_the_same_pieces(monkeypatch):
+    import core.clip as clip_module
+
+    m = box((0.013, -0.021, 0.007), (1.33, 0.71, 1.05))
+    faces = np.arange(m.n_faces)
+    args = (m, faces, 0, 0.1, np.full(m.n_faces, 1), np.full(m.n_faces, 13))
+    whole = clip_module.slice_lattice(*args)
+    monkeypatch.setattr(clip_module, "_BLOCK", 5)  # one or two faces per block
+    blocked = clip_module.slice_lattice(*args)
+    assert np.array_equal(whole[1], blocked[1]) and np.array_equal(whole[2], blocked[2])
+    assert np.array_equal(whole[0].face_offsets, blocked[0].face_offsets)
+    assert np.array_equal(whole[0].face_points, blocked[0].face_points)
+    assert np.array_equal(whole[0].points, blocked[0].points)
+    assert whole[0].n_faces > 2 * m.n_faces
