@@ -662,15 +662,6 @@ def _cut_axis(mesh: Mesh, mask: np.ndarray, axis: int, cell: float) -> Mesh:
     return out
 
 
-def _single(values: np.ndarray) -> np.ndarray:
-    """(K,) bool: the entries of (K,) int64 ``values`` that occur once (one sort, no argsort)."""
-    s = np.sort(values)
-    once = np.ones(len(s), dtype=bool)
-    once[1:] = s[1:] != s[:-1]
-    once[:-1] &= s[1:] != s[:-1]
-    return _member(values, s[once])
-
-
 def _faces_of(mesh: Mesh, mask: np.ndarray) -> Mesh:
     """The faces where ``mask`` (F,) bool is true, over the same points (no compaction: indices stay)."""
     sizes = mesh.face_sizes()
