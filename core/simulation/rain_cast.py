@@ -111,10 +111,12 @@ def _setup(cache: dict, grid: GridModel, occluders: Mesh | None, params) -> None
     pixel = params.pixel_size if params.pixel_size > 0 else grid.cell_size / 2.0
     tris, tri_face = mesh_triangles(grid.mesh)
     occ = None if occluders is None or occluders.n_faces == 0 else (occluders.points, mesh_triangles(occluders)[0])
-    cache["map"] = ShadowMap.build(d, grid.points, (grid.mesh.points, tris), occ, pixel)
+    facing = np.maximum(-(grid.normals.astype(np.float64) @ d), 0.0)
+    wet = np.flatnonzero(facing > 0)  # only points facing the rain can get any: the map decides those
+    cache["map"] = ShadowMap.build(d, grid.points[wet], (grid.mesh.points, tris), occ, pixel)
+    cache["facing"] = wet
     cache["tri_face"] = tri_face
     cache["faces_of_points"] = _faces_of_points(grid.mesh)
-    facing = np.maximum(-(grid.normals.astype(np.float64) @ d), 0.0)
     area = (grid.cell_size / REFERENCE_CELL) ** 2
     cache["gain"] = (params.amount * area * facing).astype(np.float32)
 
@@ -153,7 +155,8 @@ def _update_dead_faces(cache: dict, mesh: Mesh, destroyed: np.ndarray) -> np.nda
 
 
 def lit_points(cache: dict, grid: GridModel, destroyed: np.ndarray) -> np.ndarray:
-    """(N,) bool lit points for the destroyed points ``destroyed`` (N,) bool, using and updating ``cache``.
+    """(N,) bool: points facing the rain whose way to the sky is free, for the destroyed points ``destroyed``
+    (N,) bool, using and updating ``cache``; points turned away from the rain (they get none) are False.
 
     Destroyed faces are updated around the points that changed; the shadow map updates itself from its
     previous answer when few faces changed. Both give exactly what a fresh computation gives."""
@@ -161,7 +164,8 @@ def lit_points(cache: dict, grid: GridModel, destroyed: np.ndarray) -> np.ndarra
     if "lit" in cache and dead_faces is cache["dead_faces"]:
         return cache["lit"]
     smap: ShadowMap = cache["map"]
-    lit = smap.lit(~dead_faces[cache["tri_face"]])
+    lit = np.zeros(grid.n, bool)
+    lit[cache["facing"]] = smap.lit(~dead_faces[cache["tri_face"]])
     cache["dead_faces"] = dead_faces
     cache["lit"] = lit
     return lit

@@ -3,27 +3,31 @@
 An orthographic depth buffer along the rain direction ``d`` (unit, pointing down): a position ``p``
 projects to ``(u, v) = (p·e1, p·e2)`` on the image plane (``e1, e2 ⟂ d``) and has depth ``t = p·d``
 (smaller = nearer the sky). Triangles are rasterized vectorized — small ones (grid cells) in groups of
-equal bounding-box size by broadcasting, large ones (occluders) in bounding-box chunks: every pixel
-centre inside a triangle gets a fragment ``(pixel, depth, triangle)``; the buffer keeps the front-most
-fragment per pixel (its triangle ``I``).
+equal bounding-box size by broadcasting, large ones (occluders) in chunks: every pixel centre inside a
+triangle gets a fragment ``(pixel, depth, triangle)``; per pixel the front-most fragment wins (smallest
+depth, then the highest triangle index — a total order, so the buffer does not depend on the order in
+which fragments arrive), and the buffer keeps its triangle.
 
-A point is decided from the four pixel centres around its projection. At each centre the front
-triangle's plane is evaluated *at the point's own (u, v)* — the exact form of a slope-scaled depth
-bias, so a sloped or grazing surface never shadows itself:
+A point is decided from the pixel centres around its projection. At a centre the front triangle's plane
+is evaluated *at the point's own (u, v)* — the exact form of a slope-scaled depth bias, so a sloped or
+grazing surface never shadows itself and a crease never shadows its own points (every face through a
+point has its plane through the point):
 
-- every centre is covered by a surface lying in front of the point (by more than ``tol``) → shadowed;
-- every centre is empty or its surface passes through / behind the point → lit;
-- otherwise (a silhouette edge, a crease, a hole border passes by) → an exact test against the
-  triangles of the point's bucket (a coarse 2D grid of triangle lists): shadowed when a triangle
-  contains the point's projection (border included) and lies in front of it by more than ``tol``.
-  The point's own triangles pass through it, so they never shadow it.
+- all four centres around the point are covered by a surface lying in front of it (by more than
+  ``tol``) → shadowed;
+- none of the four is → lit;
+- otherwise (a silhouette edge, a crease, a hole border passes by) → the exact ray–triangle test along
+  ``-d`` (orthographic barycentrics, border included) against the front triangles of the
+  ``(2·REACH)²`` centres around the point: shadowed when one of them contains the point's projection and
+  lies in front of it by more than ``tol``. A triangle that covers the point's projection is the front
+  one at some centre nearby unless it is thinner than a pixel or seen only through a gap thinner than a
+  pixel, so the map agrees with brute-force ray casting except for such features.
 
-The exact test is the ray–triangle test along ``-d`` (orthographic barycentrics equal Möller–Trumbore's),
-so the map agrees with brute-force ray casting except for occluders thinner than a pixel.
-Occluders (static meshes) are rasterized once; the building's fragments are kept, and when some
-building triangles die (holes) or come back, only the pixels holding their fragments are reduced again
-and only the points around those pixels decided again (:meth:`ShadowMap.lit`), with the same rules,
-so the answer is bit-identical to a fresh map's.
+A point's answer is a function of the front triangles of the ``(2·REACH)²`` centres around it only.
+Occluders (static meshes) are rasterized once. When building triangles die (holes) or come back
+(:meth:`ShadowMap.lit`), the pixels they cover are reduced again from the live triangles near them
+(found through a tile index) and the points near the pixels whose front triangle changed are decided
+again with the same rules, so the answer is bit-identical to a fresh map's.
 """
 
 from __future__ import annotations
@@ -34,9 +38,15 @@ import numpy as np
 
 from ..errors import ParameterError
 
-CHUNK = 1 << 21  # candidate pixels processed per vectorized chunk
+CHUNK = 1 << 16  # triangles, points or (point, triangle) pairs per vectorized batch (temporaries stay in cache)
 BARY_TOL = 1e-9  # tolerance on barycentric coordinates: borders belong to both triangles (no cracks)
 MAX_PIXELS = 1 << 25  # about 0.6 GB of buffers
+SMALL_BOX = 16  # bounding boxes of up to this many pixel centres are rasterized by exact-size groups
+REACH = 3  # the exact test reads the front triangles of the (2·REACH)² pixel centres around a point
+TILE = 16  # side (pixels) of the tiles indexing triangles and points for updates (grown to fit uint16)
+FINE = 4  # side (pixels) of the buckets that pair unsure points with the triangles over them
+
+X0, Y0, T0, PA, PB, GA0, GB0, GA1, GB1 = range(9)  # columns of Triangles.coef
 
 
 def rain_basis(direction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -68,13 +78,13 @@ class Raster:
         return pts @ np.stack([self.e1, self.e2, self.d], axis=1)
 
     @classmethod
-    def around(cls, direction, points: np.ndarray, pixel: float, margin: int = 3) -> Raster:
+    def around(cls, direction, points: np.ndarray, pixel: float, margin: int = REACH) -> Raster:
         """A raster covering the projections of ``points`` (N, 3) plus ``margin`` pixels."""
         if not (pixel > 0 and np.isfinite(pixel)):
             raise ParameterError(f"rain_cast.pixel_size = {pixel!r}: expected a positive number of metres")
         d, e1, e2 = rain_basis(direction)
         if len(points) == 0:
-            return cls(d, e1, e2, 0.0, 0.0, pixel, 1, 1)
+            return cls(d, e1, e2, 0.0, 0.0, pixel, 2 * margin + 1, 2 * margin + 1)
         u = points @ e1
         v = points @ e2
         u0 = float(u.min()) - margin * pixel
@@ -90,98 +100,148 @@ class Raster:
 
 @dataclass
 class Triangles:
-    """Projected triangles, each (T,) float64 unless noted.
+    """Projected triangles.
 
-    ``x0, y0, t0``: the first corner's ``(u, v, t)``; barycentrics are ``b0 = 1 + ga0·du + gb0·dv``,
-    ``b1 = ga1·du + gb1·dv``, ``b2 = 1 − b0 − b1`` and the depth plane ``t0 + pa·du + pb·dv`` with
-    ``du = u − x0``, ``dv = v − y0`` (local, so large coordinates lose no precision). ``lo``, ``hi``
-    (T, 2): bounding box in ``(u, v)``. ``ok`` (T,) bool: not degenerate (edge-on) in projection.
+    ``coef`` (T + 1, 9) float64, one row per triangle plus a last all-NaN row (so the index -1 of an
+    empty pixel reads a triangle that contains nothing and is in front of nothing). Columns
+    ``X0, Y0, T0``: the first corner's ``(u, v, t)``; with ``du = u − x0``, ``dv = v − y0`` (local, so
+    large coordinates lose no precision) the depth plane is ``t0 + pa·du + pb·dv`` and the barycentrics
+    ``b0 = 1 + ga0·du + gb0·dv``, ``b1 = ga1·du + gb1·dv``, ``b2 = 1 − b0 − b1``. ``box`` (4, T) float64:
+    the bounding box ``(u_min, v_min, u_max, v_max)`` in rows. ``ok`` (T,) bool: not degenerate (edge-on)
+    in projection.
     """
 
-    x0: np.ndarray
-    y0: np.ndarray
-    t0: np.ndarray
-    ga0: np.ndarray
-    gb0: np.ndarray
-    ga1: np.ndarray
-    gb1: np.ndarray
-    pa: np.ndarray
-    pb: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
+    coef: np.ndarray
+    box: np.ndarray
     ok: np.ndarray
 
     @classmethod
     def from_points(cls, raster: Raster, corners: np.ndarray) -> Triangles:
         """From (T, 3, 3) float64 world-space triangle corners."""
         c = np.asarray(corners, np.float64).reshape(-1, 3)
-        return cls.from_indexed(raster, c, np.arange(len(c), dtype=np.int64).reshape(-1, 3))
+        return cls.from_parts(raster, [(raster.project(c), np.arange(len(c), dtype=np.int64).reshape(-1, 3))])
 
     @classmethod
     def from_indexed(cls, raster: Raster, verts: np.ndarray, tris: np.ndarray) -> Triangles:
         """From vertices (V, 3) float64 and triangles (T, 3) int of vertex indices (projected once per vertex)."""
-        uvt = raster.project(np.asarray(verts, np.float64))
-        pu, pv, pt = (np.ascontiguousarray(uvt[:, k]) for k in range(3))
-        a, b, c = (np.ascontiguousarray(tris[:, k]) for k in range(3))
-        x0, y0, t0 = pu[a], pv[a], pt[a]
-        x1, y1, x2, y2 = pu[b], pv[b], pu[c], pv[c]
-        dx1, dy1, dt1 = x1 - x0, y1 - y0, pt[b] - t0
-        dx2, dy2, dt2 = x2 - x0, y2 - y0, pt[c] - t0
-        area2 = dx1 * dy2 - dy1 * dx2
-        scale = np.maximum(np.maximum(np.abs(dx1), np.abs(dy1)), np.maximum(np.abs(dx2), np.abs(dy2))) ** 2
-        ok = np.abs(area2) > 1e-12 * np.maximum(scale, 1e-300)
-        inv = np.where(ok, 1.0 / np.where(ok, area2, 1.0), 0.0)
-        ga0 = (dy1 - dy2) * inv
-        gb0 = (dx2 - dx1) * inv
-        ga1 = dy2 * inv
-        gb1 = -dx2 * inv
-        pa = (dt1 * dy2 - dt2 * dy1) * inv
-        pb = (dt2 * dx1 - dt1 * dx2) * inv
-        lo = np.stack([np.minimum(np.minimum(x0, x1), x2), np.minimum(np.minimum(y0, y1), y2)], axis=1)
-        hi = np.stack([np.maximum(np.maximum(x0, x1), x2), np.maximum(np.maximum(y0, y1), y2)], axis=1)
-        return cls(x0, y0, t0, ga0, gb0, ga1, gb1, pa, pb, lo, hi, ok)
+        return cls.from_parts(raster, [(raster.project(np.asarray(verts, np.float64)), tris)])
 
     @classmethod
-    def concat(cls, parts: list[Triangles]) -> Triangles:
-        """The triangles of ``parts``, in order."""
-        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in
-                     ("x0", "y0", "t0", "ga0", "gb0", "ga1", "gb1", "pa", "pb", "lo", "hi", "ok")))
+    def from_parts(cls, raster: Raster, parts: list[tuple[np.ndarray, np.ndarray]]) -> Triangles:
+        """The triangles of every part ``(uvt (V, 3) float64 projected vertices, tris (T, 3) int)``, in order."""
+        parts = [(uvt, np.asarray(tris).reshape(-1, 3)) for uvt, tris in parts]
+        n = sum(len(tris) for _, tris in parts)
+        coef = np.empty((n + 1, 9))
+        coef[n] = np.nan
+        box = np.empty((4, n))
+        ok = np.empty(n, bool)
+        step = CHUNK // 4  # rows of coef written column by column stay in cache
+        offset = 0
+        for uvt, tris in parts:
+            uvt = np.ascontiguousarray(uvt, np.float64)
+            for s in range(0, len(tris), step):  # chunks of triangles
+                e = min(len(tris), s + step)
+                # one row gather per corner: a vertex's (u, v, t) share a cache line
+                a, b, c = (np.take(uvt, np.ascontiguousarray(tris[s:e, k]), axis=0) for k in range(3))
+                x0, y0, t0 = a[:, 0], a[:, 1], a[:, 2]
+                x1, y1, x2, y2 = b[:, 0], b[:, 1], c[:, 0], c[:, 1]
+                dx1, dy1, dt1 = x1 - x0, y1 - y0, b[:, 2] - t0
+                dx2, dy2, dt2 = x2 - x0, y2 - y0, c[:, 2] - t0
+                area2 = dx1 * dy2 - dy1 * dx2
+                scale = np.maximum(np.maximum(np.abs(dx1), np.abs(dy1)), np.maximum(np.abs(dx2), np.abs(dy2)))
+                good = np.abs(area2) > 1e-12 * np.maximum(scale * scale, 1e-300)
+                inv = np.divide(1.0, area2, out=np.zeros(e - s), where=good)
+                o0, o1 = offset + s, offset + e
+                rows = coef[o0:o1]
+                rows[:, X0:T0 + 1] = a
+                rows[:, PA] = (dt1 * dy2 - dt2 * dy1) * inv
+                rows[:, PB] = (dt2 * dx1 - dt1 * dx2) * inv
+                rows[:, GA0] = (dy1 - dy2) * inv
+                rows[:, GB0] = (dx2 - dx1) * inv
+                rows[:, GA1] = dy2 * inv
+                rows[:, GB1] = -dx2 * inv
+                np.minimum(np.minimum(x0, x1), x2, out=box[0, o0:o1])
+                np.minimum(np.minimum(y0, y1), y2, out=box[1, o0:o1])
+                np.maximum(np.maximum(x0, x1), x2, out=box[2, o0:o1])
+                np.maximum(np.maximum(y0, y1), y2, out=box[3, o0:o1])
+                ok[o0:o1] = good
+            offset += len(tris)
+        return cls(coef, box, ok)
 
     def __len__(self) -> int:
-        return len(self.x0)
+        return len(self.ok)
 
-    def take(self, sel) -> Triangles:
-        """The triangles ``sel`` (slice, index or mask)."""
-        return Triangles(*(getattr(self, f)[sel] for f in ("x0", "y0", "t0", "ga0", "gb0", "ga1", "gb1", "pa", "pb",
-                                                            "lo", "hi", "ok")))
+    def rows(self, tri: np.ndarray) -> np.ndarray:
+        """(..., 9) float64 coefficient rows of triangles ``tri`` (int, any shape; -1 = the NaN row)."""
+        return np.take(self.coef, tri, axis=0)
 
     def depth_at(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Depth of the planes of triangles ``tri`` at ``(u, v)`` (all (M,)), float64."""
-        return self.t0[tri] + self.pa[tri] * (u - self.x0[tri]) + self.pb[tri] * (v - self.y0[tri])
+        """Depth of the planes of triangles ``tri`` at ``(u, v)`` (all broadcastable), float64 (NaN for -1)."""
+        c = self.rows(tri)
+        return (c[..., T0] + c[..., PA] * (u - c[..., X0])) + c[..., PB] * (v - c[..., Y0])
 
     def inside(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """(M,) bool: ``(u, v)`` inside or on the border of triangle ``tri`` (barycentrics >= -BARY_TOL)."""
-        du = u - self.x0[tri]
-        dv = v - self.y0[tri]
-        b0 = 1.0 + self.ga0[tri] * du + self.gb0[tri] * dv
-        b1 = self.ga1[tri] * du + self.gb1[tri] * dv
-        return self.ok[tri] & (b0 >= -BARY_TOL) & (b1 >= -BARY_TOL) & (1.0 - b0 - b1 >= -BARY_TOL)
+        """bool: ``(u, v)`` inside or on the border of triangle ``tri`` (barycentrics >= -BARY_TOL)."""
+        c = self.rows(tri)
+        du = u - c[..., X0]
+        dv = v - c[..., Y0]
+        b0 = (1.0 + c[..., GA0] * du) + c[..., GB0] * dv
+        b1 = c[..., GA1] * du + c[..., GB1] * dv
+        return (b0 >= -BARY_TOL) & (b1 >= -BARY_TOL) & (1.0 - b0 - b1 >= -BARY_TOL)
+
+    def shadows(self, tri: np.ndarray, u: np.ndarray, v: np.ndarray, t: np.ndarray, tol: float) -> np.ndarray:
+        """bool: triangle ``tri`` contains ``(u, v)`` (border included) and lies in front of depth ``t`` by more
+        than ``tol`` (all (M,)): the ray–triangle test along ``-d``."""
+        c = self.rows(tri)
+        du = u - c[:, X0]
+        dv = v - c[:, Y0]
+        b0 = (1.0 + c[:, GA0] * du) + c[:, GB0] * dv
+        b1 = c[:, GA1] * du + c[:, GB1] * dv
+        depth = (c[:, T0] + c[:, PA] * du) + c[:, PB] * dv
+        return (b0 >= -BARY_TOL) & (b1 >= -BARY_TOL) & (1.0 - b0 - b1 >= -BARY_TOL) & (depth < t - tol)
 
 
-def _bbox_pixels(raster: Raster, tris: Triangles, cell: float, limit_w: int, limit_h: int):
-    """Per triangle the inclusive index range of the cells (size ``cell``, origin u0/v0) whose *centres*
-    fall inside its bounding box, clamped to ``limit_w`` × ``limit_h``; ``(i0, i1, j0, j1)`` int64."""
-    umin, vmin = tris.lo[:, 0], tris.lo[:, 1]
-    umax, vmax = tris.hi[:, 0], tris.hi[:, 1]
-    i0 = np.ceil((umin - raster.u0) / cell - 0.5).astype(np.int64)
-    i1 = np.floor((umax - raster.u0) / cell - 0.5).astype(np.int64)
-    j0 = np.ceil((vmin - raster.v0) / cell - 0.5).astype(np.int64)
-    j1 = np.floor((vmax - raster.v0) / cell - 0.5).astype(np.int64)
-    np.clip(i0, 0, limit_w - 1, out=i0)
-    np.clip(j0, 0, limit_h - 1, out=j0)
-    np.clip(i1, -1, limit_w - 1, out=i1)
-    np.clip(j1, -1, limit_h - 1, out=j1)
-    return i0, i1, j0, j1
+@dataclass
+class Ranges:
+    """Per triangle the pixel centres its bounding box holds: columns ``i0 .. i0 + bw − 1`` and rows
+    ``j0 .. j0 + bh − 1``, clamped to the raster; each (T,) int64, ``bw = bh = 0`` for degenerate ones."""
+
+    i0: np.ndarray
+    j0: np.ndarray
+    bw: np.ndarray
+    bh: np.ndarray
+
+    @classmethod
+    def of(cls, raster: Raster, tris: Triangles, sel: np.ndarray) -> Ranges:
+        """The ranges of triangles ``sel`` (K,) int64 of ``tris``."""
+        p = raster.pixel
+        umin, vmin, umax, vmax = np.take(tris.box, sel, axis=1)
+        i0 = np.ceil((umin - raster.u0) / p - 0.5).astype(np.int64)
+        i1 = np.floor((umax - raster.u0) / p - 0.5).astype(np.int64)
+        j0 = np.ceil((vmin - raster.v0) / p - 0.5).astype(np.int64)
+        j1 = np.floor((vmax - raster.v0) / p - 0.5).astype(np.int64)
+        np.clip(i0, 0, raster.width - 1, out=i0)
+        np.clip(j0, 0, raster.height - 1, out=j0)
+        np.clip(i1, -1, raster.width - 1, out=i1)
+        np.clip(j1, -1, raster.height - 1, out=j1)
+        ok = tris.ok[sel]
+        bw = np.where(ok, np.maximum(i1 - i0 + 1, 0), 0)
+        bh = np.where(ok, np.maximum(j1 - j0 + 1, 0), 0)
+        return cls(i0, j0, bw, bh)
+
+    def take(self, sel: np.ndarray) -> Ranges:
+        """The ranges of triangles ``sel``."""
+        return Ranges(self.i0[sel], self.j0[sel], self.bw[sel], self.bh[sel])
+
+    def count(self) -> np.ndarray:
+        """(T,) int64 pixel centres per triangle's bounding box."""
+        return self.bw * self.bh
+
+    def pixels(self, width: int) -> np.ndarray:
+        """(S,) int64 every pixel of every range (with repeats across triangles)."""
+        owner, local = _ragged(self.count())
+        bw = self.bw[owner]
+        return (self.j0[owner] + local // bw) * width + self.i0[owner] + local % bw
 
 
 def _ragged(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -193,7 +253,7 @@ def _ragged(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _chunks(counts: np.ndarray, limit: int):
-    """Consecutive slices of triangles whose total candidate count stays near ``limit``."""
+    """Consecutive slices of items whose total count stays near ``limit``."""
     csum = np.cumsum(counts)
     start = 0
     n = len(counts)
@@ -206,142 +266,174 @@ def _chunks(counts: np.ndarray, limit: int):
         start = stop
 
 
-def _fragments(raster: Raster, tris: Triangles, tri: np.ndarray, pi: np.ndarray, pj: np.ndarray):
-    """Inside test and depth of candidate pixel centres ``(pi, pj)`` of triangles ``tri`` (broadcastable)."""
-    du = raster.u0 + (pi + 0.5) * raster.pixel - tris.x0[tri]
-    dv = raster.v0 + (pj + 0.5) * raster.pixel - tris.y0[tri]
-    b0 = 1.0 + tris.ga0[tri] * du + tris.gb0[tri] * dv
-    b1 = tris.ga1[tri] * du + tris.gb1[tri] * dv
-    inside = (b0 >= -BARY_TOL) & (b1 >= -BARY_TOL) & (1.0 - b0 - b1 >= -BARY_TOL)
-    depth = tris.t0[tri] + tris.pa[tri] * du + tris.pb[tri] * dv
-    return inside, depth
-
-
-SMALL_BOX = 16  # bounding boxes of up to this many pixels are rasterized by exact-size groups
-
-
-def rasterize(raster: Raster, tris: Triangles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Fragments of ``tris``: ``(pixel (F,) int64, depth (F,) float64, tri (F,) int32)``, sorted by triangle.
+def fragments(raster: Raster, tris: Triangles, sel: np.ndarray):
+    """Fragments of triangles ``sel`` (K,) int64 of ``tris``, in batches
+    ``(pixel (F,) int64, depth (F,) float64, tri (F,) int64)``.
 
     A pixel gets a fragment when its centre lies inside the triangle (barycentrics >= -BARY_TOL, so shared
-    edges are covered by both triangles and a closed surface has no cracks). Degenerate (edge-on) triangles
-    have none. Small triangles (grid cells) are handled in groups of equal bounding-box size by
-    broadcasting; large ones (occluders) in chunks of about CHUNK candidate pixels.
+    edges are covered by both triangles and a closed surface has no cracks). A fragment's depth is a
+    function of its triangle and pixel only (whatever the batch), so any subset rasterizes identically.
+    Triangles go in chunks; in a chunk, small bounding boxes in groups of one size by broadcasting.
     """
-    i0, i1, j0, j1 = _bbox_pixels(raster, tris, raster.pixel, raster.width, raster.height)
-    bw = np.maximum(i1 - i0 + 1, 0)
-    bh = np.maximum(j1 - j0 + 1, 0)
-    counts = np.where(tris.ok, bw * bh, 0)
-    out_p, out_d, out_t = [], [], []
-    small = (counts > 0) & (counts <= SMALL_BOX)
-    key = np.where(small, bh * (SMALL_BOX + 1) + bw, -1)
-    for k in np.unique(key[small]):  # a few distinct small box sizes
-        h, w = divmod(int(k), SMALL_BOX + 1)
-        sel = np.flatnonzero(key == k)
-        step = max(1, CHUNK // (w * h))
-        for s in range(0, len(sel), step):  # chunks of triangles
-            tri = sel[s:s + step][:, None, None]
-            pi = i0[tri] + np.arange(w)[None, None, :]
-            pj = j0[tri] + np.arange(h)[None, :, None]
-            inside, depth = _fragments(raster, tris, tri, pi, pj)
-            out_p.append((pj * raster.width + pi)[inside])
-            out_d.append(depth[inside])
-            out_t.append(np.broadcast_to(tri, inside.shape)[inside].astype(np.int32))
-    large = np.where(counts > SMALL_BOX, counts, 0)
-    for a, b in _chunks(large, CHUNK):  # a few chunks of whole large triangles
-        owner, local = _ragged(large[a:b])
-        if len(owner) == 0:
-            continue
-        tri = owner + a
-        w = bw[tri]
-        pi = i0[tri] + local % w
-        pj = j0[tri] + local // w
-        inside, depth = _fragments(raster, tris, tri, pi, pj)
-        out_p.append(pj[inside] * raster.width + pi[inside])
-        out_d.append(depth[inside])
-        out_t.append(tri[inside].astype(np.int32))
-    if not out_p:
-        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int32)
-    pix, dep, tri = np.concatenate(out_p), np.concatenate(out_d), np.concatenate(out_t)
-    order = np.argsort(tri, kind="stable")
-    return pix[order], dep[order], tri[order]
+    w_all = raster.width
+    p = raster.pixel
+    c_all = tris.coef
+    for s in range(0, len(sel), CHUNK):  # chunks of triangles
+        part = sel[s:s + CHUNK]
+        rng = Ranges.of(raster, tris, part)
+        counts = rng.count()
+        small = (counts > 0) & (counts <= SMALL_BOX)
+        key = np.where(small, rng.bh * (SMALL_BOX + 1) + rng.bw, -1)
+        for k in np.unique(key[small]):  # a few distinct small box sizes
+            h, w = divmod(int(k), SMALL_BOX + 1)
+            g = np.flatnonzero(key == k)
+            t = part[g]
+            c = np.take(c_all, t, axis=0)
+            i0, j0 = rng.i0[g], rng.j0[g]
+            du = (raster.u0 + ((i0[:, None] + np.arange(w)) + 0.5) * p) - c[:, X0, None]  # (K, w)
+            dv = (raster.v0 + ((j0[:, None] + np.arange(h)) + 0.5) * p) - c[:, Y0, None]  # (K, h)
+            b0 = (1.0 + c[:, GA0, None] * du)[:, None, :] + (c[:, GB0, None] * dv)[:, :, None]
+            b1 = (c[:, GA1, None] * du)[:, None, :] + (c[:, GB1, None] * dv)[:, :, None]
+            inside = (b0 >= -BARY_TOL) & (b1 >= -BARY_TOL) & (1.0 - b0 - b1 >= -BARY_TOL)
+            kk, yy, xx = np.nonzero(inside)
+            depth = (c[:, T0, None] + c[:, PA, None] * du)[kk, xx] + (c[:, PB, None] * dv)[kk, yy]
+            yield (j0[kk] + yy) * w_all + (i0[kk] + xx), depth, t[kk]
+        large = np.where(counts > SMALL_BOX, counts, 0)
+        for a, b in _chunks(large, CHUNK):  # whole large triangles, about CHUNK pixels at a time
+            owner, local = _ragged(large[a:b])
+            if len(owner) == 0:
+                continue
+            g = owner + a
+            t = part[g]
+            c = np.take(c_all, t, axis=0)
+            w = rng.bw[g]
+            pi = rng.i0[g] + local % w
+            pj = rng.j0[g] + local // w
+            du = (raster.u0 + (pi + 0.5) * p) - c[:, X0]
+            dv = (raster.v0 + (pj + 0.5) * p) - c[:, Y0]
+            b0 = (1.0 + c[:, GA0] * du) + c[:, GB0] * dv
+            b1 = c[:, GA1] * du + c[:, GB1] * dv
+            inside = (b0 >= -BARY_TOL) & (b1 >= -BARY_TOL) & (1.0 - b0 - b1 >= -BARY_TOL)
+            depth = (c[inside, T0] + c[inside, PA] * du[inside]) + c[inside, PB] * dv[inside]
+            yield pj[inside] * w_all + pi[inside], depth, t[inside]
 
 
-def front(raster: Raster, pixel: np.ndarray, depth: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Depth buffer of fragments: ``(Z (W*H,) float64, +inf where empty; I (W*H,) int32, -1 where empty)``.
+def reduce_front(z: np.ndarray, ids: np.ndarray, slot: np.ndarray, loc: np.ndarray, depth: np.ndarray,
+                 tri: np.ndarray) -> None:
+    """In place: ``z[loc]``, ``ids[loc]`` become the front-most of themselves and the fragments
+    ``(depth, tri)`` (smallest depth, then highest triangle index), whatever the order of the fragments.
 
-    The front-most fragment wins; among equal depths the highest triangle index.
+    ``z`` float64, ``ids`` int32 and ``slot`` int32 (scratch) share one shape; ``loc``, ``depth``, ``tri``
+    are (F,). Each round writes one winner per location and drops the fragments no better than it.
     """
-    z = np.full(raster.width * raster.height, np.inf)
-    ids = np.full(raster.width * raster.height, -1, np.int32)
-    if len(pixel):
-        np.minimum.at(z, pixel, depth)
-        win = depth == z[pixel]
-        np.maximum.at(ids, pixel[win], tri[win].astype(np.int32))
+    while len(loc):
+        cz = z[loc]
+        better = (depth < cz) | ((depth == cz) & (tri > ids[loc]))
+        loc, depth, tri = loc[better], depth[better], tri[better]
+        if len(loc) == 0:
+            return
+        k = np.arange(len(loc), dtype=slot.dtype)
+        slot[loc] = k
+        won = slot[loc] == k
+        z[loc[won]] = depth[won]
+        ids[loc[won]] = tri[won]
+        lost = ~won
+        loc, depth, tri = loc[lost], depth[lost], tri[lost]
+
+
+def front(raster: Raster, tris: Triangles, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Depth buffer of triangles ``sel`` (K,) int64: ``(Z (W*H,) float64, +inf where empty; I (W*H,) int32,
+    -1 where empty)``; per pixel the front-most fragment, among equal depths the highest triangle index."""
+    size = raster.width * raster.height
+    z = np.full(size, np.inf)
+    ids = np.full(size, -1, np.int32)
+    slot = np.empty(size, np.int32)
+    for pix, depth, tri in fragments(raster, tris, sel):
+        reduce_front(z, ids, slot, pix, depth, tri)
     return z, ids
 
 
-@dataclass
-class Buckets:
-    """Triangle lists per coarse 2D bucket (``size`` metres, same origin as the raster), CSR by bucket."""
+def _pixel_box(raster: Raster, box: np.ndarray):
+    """Inclusive pixel ranges ``(i0, j0, i1, j1)`` (each (K,) int64, not clamped) of the bounding boxes
+    ``box`` (4, K) float64: the pixels whose squares they overlap."""
+    p = raster.pixel
+    origin = (raster.u0, raster.v0, raster.u0, raster.v0)
+    return tuple(np.floor((box[k] - origin[k]) / p).astype(np.int64) for k in range(4))
 
-    size: float
-    width: int
-    height: int
-    indptr: np.ndarray
-    tris: np.ndarray
+
+WIDE = -2  # tile key of a triangle spanning more than a tile (-1: none, no pixel of the raster under it)
+
+
+def _tile_keys(raster: Raster, tris: Triangles, side: int) -> np.ndarray:
+    """(T,) int64 per triangle the tile of the lowest pixel its bounding box meets (clamped to the raster),
+    WIDE when the box spans more than ``side`` pixels on an axis, -1 when degenerate or off the raster."""
+    w, h = raster.width, raster.height
+    tw = -(-w // side)
+    out = np.empty(len(tris), np.int64)
+    for s in range(0, len(tris), CHUNK):  # chunks of triangles
+        e = min(len(tris), s + CHUNK)
+        i0, j0, i1, j1 = _pixel_box(raster, tris.box[:, s:e])
+        over = tris.ok[s:e] & (i1 >= 0) & (j1 >= 0) & (i0 < w) & (j0 < h)
+        np.clip(i0, 0, w - 1, out=i0)
+        np.clip(j0, 0, h - 1, out=j0)
+        np.clip(i1, 0, w - 1, out=i1)
+        np.clip(j1, 0, h - 1, out=j1)
+        key = (j0 // side) * tw + i0 // side
+        key[(i1 - i0 >= side) | (j1 - j0 >= side)] = WIDE
+        key[~over] = -1
+        out[s:e] = key
+    return out
+
+
+@dataclass
+class TileIndex:
+    """Items grouped by the ``side`` × ``side`` pixel tile of a pixel of theirs (CSR over ``tw × th`` tiles)."""
+
+    side: int
+    tw: int
+    th: int
+    ptr: np.ndarray  # (tw·th + 1,) int64
+    items: np.ndarray  # (K,) int64
+
+    @staticmethod
+    def side_for(raster: Raster) -> int:
+        """The tile side (pixels, at least TILE) for which the tile count fits 16 bits."""
+        side = TILE
+        while -(-raster.width // side) * -(-raster.height // side) > 1 << 16:
+            side *= 2
+        return side
 
     @classmethod
-    def build(cls, raster: Raster, tris: Triangles, size: float) -> Buckets:
-        """Insert every non-degenerate triangle into every bucket its bounding box overlaps."""
-        w = max(1, int(np.ceil(raster.width * raster.pixel / size)) + 1)
-        h = max(1, int(np.ceil(raster.height * raster.pixel / size)) + 1)
-        umin, vmin = tris.lo[:, 0], tris.lo[:, 1]
-        umax, vmax = tris.hi[:, 0], tris.hi[:, 1]
-        i0 = np.clip(np.floor((umin - raster.u0) / size), 0, w - 1).astype(np.int64)
-        i1 = np.clip(np.floor((umax - raster.u0) / size), -1, w - 1).astype(np.int64)
-        j0 = np.clip(np.floor((vmin - raster.v0) / size), 0, h - 1).astype(np.int64)
-        j1 = np.clip(np.floor((vmax - raster.v0) / size), -1, h - 1).astype(np.int64)
-        bw = np.maximum(i1 - i0 + 1, 0)
-        bh = np.maximum(j1 - j0 + 1, 0)
-        counts = np.where(tris.ok, bw * bh, 0)
-        owner, local = _ragged(counts)
-        bucket = (j0[owner] + local // bw[owner]) * w + i0[owner] + local % bw[owner]
-        order = np.argsort(bucket, kind="stable")
-        indptr = np.zeros(w * h + 1, np.int64)
-        np.cumsum(np.bincount(bucket, minlength=w * h), out=indptr[1:])
-        return cls(size, w, h, indptr, owner[order].astype(np.int32))
+    def build(cls, raster: Raster, side: int, items: np.ndarray, i: np.ndarray, j: np.ndarray) -> TileIndex:
+        """Group ``items`` (K,) int64 by the tile of their pixel ``(i, j)`` (each (K,) int64, in the raster)."""
+        return cls.from_keys(raster, side, items, (j // side) * -(-raster.width // side) + i // side)
 
-    def of(self, raster: Raster, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """(M,) int64 bucket index of positions ``(u, v)``."""
-        i = np.clip(np.floor((u - raster.u0) / self.size), 0, self.width - 1).astype(np.int64)
-        j = np.clip(np.floor((v - raster.v0) / self.size), 0, self.height - 1).astype(np.int64)
-        return j * self.width + i
+    @classmethod
+    def from_keys(cls, raster: Raster, side: int, items: np.ndarray, key: np.ndarray) -> TileIndex:
+        """Group ``items`` (K,) int64 by their tile ``key`` (K,) int (``row · tw + column``)."""
+        tw = -(-raster.width // side)
+        th = -(-raster.height // side)
+        order = np.argsort(key.astype(np.uint16), kind="stable")  # a radix sort: the keys fit 16 bits
+        ptr = np.zeros(tw * th + 1, np.int64)
+        np.cumsum(np.bincount(key, minlength=tw * th), out=ptr[1:])
+        return cls(side, tw, th, ptr, items[order])
 
+    def tiles_in(self, i0: np.ndarray, j0: np.ndarray, i1: np.ndarray, j1: np.ndarray) -> np.ndarray:
+        """Sorted distinct tiles meeting the pixel boxes ``[i0, i1] × [j0, j1]`` (each (M,) int64; clamped)."""
+        ti0 = np.clip(i0 // self.side, 0, self.tw - 1)
+        tj0 = np.clip(j0 // self.side, 0, self.th - 1)
+        ti1 = np.clip(i1 // self.side, 0, self.tw - 1)
+        tj1 = np.clip(j1 // self.side, 0, self.th - 1)
+        bw = np.maximum(ti1 - ti0 + 1, 0)
+        owner, local = _ragged(bw * np.maximum(tj1 - tj0 + 1, 0))
+        bw = bw[owner]
+        return np.unique((tj0[owner] + local // bw) * self.tw + ti0[owner] + local % bw)
 
-def exact_shadowed(raster: Raster, tris: Triangles, buckets: Buckets, alive: np.ndarray, uvt: np.ndarray,
-                   tol: float) -> np.ndarray:
-    """(M,) bool: a live triangle contains the projection of each point ``uvt`` (M, 3) (border included) and
-    lies in front of it by more than ``tol``. Vectorized over (point, bucket triangle) pairs in chunks."""
-    m = len(uvt)
-    out = np.zeros(m, bool)
-    if m == 0:
-        return out
-    b = buckets.of(raster, uvt[:, 0], uvt[:, 1])
-    start = buckets.indptr[b]
-    counts = buckets.indptr[b + 1] - start
-    for a, z in _chunks(counts, CHUNK):  # a few chunks of points
-        owner, local = _ragged(counts[a:z])
-        if len(owner) == 0:
-            continue
-        pt = owner + a
-        tri = buckets.tris[start[pt] + local]
-        keep = alive[tri]
-        pt, tri = pt[keep], tri[keep]
-        u, v, t = uvt[pt, 0], uvt[pt, 1], uvt[pt, 2]
-        hit = tris.inside(tri, u, v) & (tris.depth_at(tri, u, v) < t - tol)
-        out[pt[hit]] = True
-    return out
+    def members(self, tiles: np.ndarray) -> np.ndarray:
+        """The items of ``tiles`` (distinct), tile by tile."""
+        start = self.ptr[tiles]
+        counts = self.ptr[tiles + 1] - start
+        return self.items[np.repeat(start - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))]
 
 
 @dataclass
@@ -350,144 +442,173 @@ class ShadowMap:
 
     Build with :meth:`build`; :meth:`lit` gives the per-point result for a set of live building
     triangles. The map remembers its last answer: when only some triangles changed, only the pixels
-    holding their fragments are reduced again and only the points around those pixels (or whose exact
-    test could involve them) are decided again — with the same rules, so the answer is exactly the one a
-    fresh map would give.
+    they cover are reduced again and only the points near them are decided again — with the same rules,
+    so the answer is exactly the one a fresh map would give.
     """
 
     raster: Raster
     tris: Triangles  # building triangles first, then occluders
     n_building: int
-    frag: tuple[np.ndarray, np.ndarray, np.ndarray]  # building fragments (pixel, depth, tri), by triangle
-    tri_ptr: np.ndarray  # (Tb + 1,) fragment range of each building triangle
-    by_pixel: np.ndarray  # fragment indices sorted by pixel (stable)
-    upix: np.ndarray  # distinct pixels holding building fragments, sorted
-    uptr: np.ndarray  # (len(upix) + 1,) range of each of them in by_pixel
-    occ_z: np.ndarray
-    occ_i: np.ndarray
-    buckets: Buckets
+    tiles: TileIndex  # triangles over the raster spanning at most a tile, by the tile of their lowest pixel
+    wide: np.ndarray  # (K,) int64 the other triangles over the raster
+    wide_box: np.ndarray  # (K, 4) int64 their pixel boxes (i0, j0, i1, j1), clamped to the raster
+    occ_z: np.ndarray | None  # (W*H,) float64 occluder depth buffer (None: no occluder fragment)
+    occ_i: np.ndarray | None  # (W*H,) int32
     uvt: np.ndarray  # (N, 3) projected points
-    corners: np.ndarray  # (N, 4) int64 pixel indices of the four centres around each point
-    point_bucket: np.ndarray  # (N,) int64
-    by_base: np.ndarray  # points sorted by their first corner pixel (stable)
-    base_sorted: np.ndarray  # that pixel, in the same order
-    by_bucket: np.ndarray  # points sorted by bucket (stable)
-    bucket_sorted: np.ndarray
+    base: np.ndarray  # (N,) int64 pixel of the lower-left of the four centres around each point
+    point_tiles: TileIndex  # points by the tile of their base pixel
     tol: float
-    state: dict | None = None  # last answer: alive, ids, lit, unsure
+    state: dict | None = None  # last answer: alive, ids, lit
+    scratch: dict | None = None  # per-bucket arrays of the exact test (kept zeroed between calls)
 
     @classmethod
-    def build(cls, direction, points: np.ndarray, building, occluders, pixel: float, tol: float = 1e-6,
-              bucket_pixels: int = 4) -> ShadowMap:
+    def build(cls, direction, points: np.ndarray, building, occluders, pixel: float, tol: float = 1e-6
+              ) -> ShadowMap:
         """From the points (N, 3) float64 and the building and occluder triangles, each either a (T, 3, 3)
-        float64 array of corners or a pair ``(vertices (V, 3) float64, triangles (T, 3) int)`` (or None)."""
+        float64 array of corners or a pair ``(vertices (V, 3) float64, triangles (T, 3) int)`` (or None).
+        The raster covers the points' projections: triangles elsewhere cannot shadow them."""
+        points = np.asarray(points, np.float64)
         raster = Raster.around(direction, points, pixel)
-
-        def tri_set(x) -> Triangles:
-            if x is None:
-                return Triangles.from_points(raster, np.zeros((0, 3, 3)))
-            if isinstance(x, tuple):
-                return Triangles.from_indexed(raster, x[0], np.asarray(x[1], np.int64).reshape(-1, 3))
-            return Triangles.from_points(raster, x)
-
-        bld = tri_set(building)
-        oct_ = tri_set(occluders)
-        nb = len(bld)
-        tris = Triangles.concat([bld, oct_])
-        frag = rasterize(raster, bld)
-        tri_ptr = np.zeros(nb + 1, np.int64)
-        np.cumsum(np.bincount(frag[2], minlength=nb), out=tri_ptr[1:])
-        by_pixel = np.argsort(frag[0], kind="stable")
-        sp = frag[0][by_pixel]
-        starts = np.flatnonzero(np.r_[True, sp[1:] != sp[:-1]]) if len(sp) else np.zeros(0, np.int64)
-        upix = sp[starts]
-        uptr = np.append(starts, len(sp)).astype(np.int64)
-        op, od, ot = rasterize(raster, oct_)
-        occ_z, occ_i = front(raster, op, od, ot + np.int32(nb))
-        buckets = Buckets.build(raster, tris, bucket_pixels * raster.pixel)
         uvt = raster.project(points)
+
+        def part(x) -> tuple[np.ndarray, np.ndarray]:
+            if x is None:
+                return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+            if isinstance(x, tuple):
+                verts = np.asarray(x[0], np.float64)
+                return (uvt if verts is points else raster.project(verts)), x[1]
+            c = np.asarray(x, np.float64).reshape(-1, 3)
+            return raster.project(c), np.arange(len(c), dtype=np.int64).reshape(-1, 3)
+
+        parts = [part(building), part(occluders)]
+        nb = len(parts[0][1])
+        tris = Triangles.from_parts(raster, parts)
+        del parts
+        w, h = raster.width, raster.height
+        side = TileIndex.side_for(raster)
+        key = _tile_keys(raster, tris, side)
+        small = np.flatnonzero(key >= 0)
+        tiles = TileIndex.from_keys(raster, side, small, key[small])
+        wide = np.flatnonzero(key == WIDE)
+        i0, j0, i1, j1 = _pixel_box(raster, np.take(tris.box, wide, axis=1))
+        wide_box = np.stack([np.clip(i0, 0, w - 1), np.clip(j0, 0, h - 1), np.clip(i1, 0, w - 1),
+                             np.clip(j1, 0, h - 1)], axis=1)
+        occ = np.arange(nb, len(tris), dtype=np.int64)
+        occ_z, occ_i = front(raster, tris, occ) if len(occ) else (None, None)
         fi = (uvt[:, 0] - raster.u0) / raster.pixel - 0.5
         fj = (uvt[:, 1] - raster.v0) / raster.pixel - 0.5
-        i0 = np.clip(np.floor(fi).astype(np.int64), 0, max(raster.width - 2, 0))
-        j0 = np.clip(np.floor(fj).astype(np.int64), 0, max(raster.height - 2, 0))
-        base = j0 * raster.width + i0
-        corners = np.stack([base, base + 1, base + raster.width, base + raster.width + 1], axis=1)
-        np.minimum(corners, raster.width * raster.height - 1, out=corners)
-        point_bucket = buckets.of(raster, uvt[:, 0], uvt[:, 1])
-        by_base = np.argsort(corners[:, 0], kind="stable")
-        by_bucket = np.argsort(point_bucket, kind="stable")
-        return cls(raster, tris, nb, frag, tri_ptr, by_pixel, upix, uptr, occ_z, occ_i, buckets, uvt, corners,
-                   point_bucket, by_base, corners[by_base, 0], by_bucket, point_bucket[by_bucket], tol)
+        bi = np.clip(np.floor(fi).astype(np.int64), 0, w - 2)
+        bj = np.clip(np.floor(fj).astype(np.int64), 0, h - 2)
+        point_tiles = TileIndex.build(raster, side, np.arange(len(points), dtype=np.int64), bi, bj)
+        return cls(raster, tris, nb, tiles, wide, wide_box, occ_z, occ_i, uvt, bj * w + bi, point_tiles, tol)
+
+    def _combine(self, bz: np.ndarray, bi: np.ndarray, pixels=slice(None)) -> np.ndarray:
+        """Front triangle of building ``(bz, bi)`` and occluders at ``pixels``: the building wins only when
+        strictly nearer."""
+        if self.occ_z is None:
+            return bi
+        return np.where(bz < self.occ_z[pixels], bi, self.occ_i[pixels])
 
     def depth_buffer(self, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Combined ``(Z, I)`` for live building triangles ``alive`` (Tb,) bool (occluders always live).
+        """Combined ``(Z (W*H,) float64, I (W*H,) int32)`` for live building triangles ``alive`` (Tb,) bool
+        (occluders always live), computed from scratch.
 
         Per pixel the nearest fragment wins; among equal depths the highest triangle index; the building
         wins over an occluder only when strictly nearer.
         """
-        p, d, t = self.frag
-        keep = alive[t]
-        bz, bi = front(self.raster, p[keep], d[keep], t[keep])
-        closer = bz < self.occ_z
-        return np.where(closer, bz, self.occ_z), np.where(closer, bi, self.occ_i)
+        sel = np.flatnonzero(alive)
+        bz, bi = front(self.raster, self.tris, sel)
+        ids = self._combine(bz, bi)
+        return (bz if self.occ_z is None else np.minimum(bz, self.occ_z)), ids
 
-    def _repixel(self, pixels: np.ndarray, alive: np.ndarray, ids: np.ndarray) -> None:
-        """Reduce again the (sorted, distinct) ``pixels`` holding building fragments, in place in ``ids``."""
-        pos = np.searchsorted(self.upix, pixels)
-        start = self.uptr[pos]
-        counts = self.uptr[pos + 1] - start
-        owner = np.repeat(np.arange(len(pixels), dtype=np.int64), counts)
-        f = self.by_pixel[np.repeat(start - np.cumsum(counts) + counts, counts)
-                          + np.arange(int(counts.sum()), dtype=np.int64)]
-        d = np.where(alive[self.frag[2][f]], self.frag[1][f], np.inf)
-        seg = np.cumsum(counts) - counts
-        bz = np.minimum.reduceat(d, seg)
-        win = np.isfinite(d) & (d == bz[owner])
-        bi = np.maximum.reduceat(np.where(win, self.frag[2][f], -1), seg).astype(np.int32)
-        oz = self.occ_z[pixels]
-        closer = bz < oz
-        ids[pixels] = np.where(closer, bi, self.occ_i[pixels])
+    def _near(self, i0: np.ndarray, j0: np.ndarray, i1: np.ndarray, j1: np.ndarray) -> np.ndarray:
+        """Triangles (building and occluders, live or not) whose bounding box may meet a pixel of the boxes
+        ``[i0, i1] × [j0, j1]`` (each (M,) int64): those of the tiles holding a pixel up to a tile side
+        lower, and the wide ones meeting the boxes' hull."""
+        s = self.tiles.side
+        cand = self.tiles.members(self.tiles.tiles_in(i0 - s + 1, j0 - s + 1, i1, j1))
+        if len(self.wide) and len(i0):
+            b = self.wide_box
+            hit = (b[:, 0] <= i1.max()) & (b[:, 2] >= i0.min()) & (b[:, 1] <= j1.max()) & (b[:, 3] >= j0.min())
+            cand = np.concatenate([cand, self.wide[hit]])
+        return cand
 
-    def _decide(self, idx: np.ndarray, ids: np.ndarray, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(lit, unsure)`` (M,) bool for the points ``idx`` (M,) int64 given the front buffer ``ids``."""
-        m = len(idx)
+    def _live(self, tri: np.ndarray, alive: np.ndarray) -> np.ndarray:
+        """The triangles of ``tri`` that are occluders or live building triangles."""
+        keep = tri >= self.n_building
+        b = np.flatnonzero(~keep)
+        keep[b] = alive[tri[b]]
+        return tri[keep]
+
+    def _decide(self, idx: np.ndarray, ids: np.ndarray, alive: np.ndarray) -> np.ndarray:
+        """(M,) bool lit for the points ``idx`` (M,) int64 given the front buffer ``ids``."""
+        coef = self.tris.coef
+        w = self.raster.width
+        out = np.empty(len(idx), bool)
+        step = CHUNK
+        for s in range(0, len(idx), step):  # chunks of points
+            pt = idx[s:s + step]
+            base = self.base[pt]
+            u, v, t = (self.uvt[pt, k] for k in range(3))
+            limit = t - self.tol
+            all_front = np.ones(len(pt), bool)
+            any_front = np.zeros(len(pt), bool)
+            for off in (0, 1, w, w + 1):  # the four pixel centres around each point
+                c = np.take(coef, ids[base + off], axis=0)
+                in_front = (c[:, T0] + c[:, PA] * (u - c[:, X0])) + c[:, PB] * (v - c[:, Y0]) < limit
+                all_front &= in_front
+                any_front |= in_front
+            lit = ~any_front
+            unsure = np.flatnonzero(any_front & ~all_front)
+            if len(unsure):
+                lit[unsure] = ~self._exact(pt[unsure], alive)
+            out[s:s + step] = lit
+        return out
+
+    def _exact(self, idx: np.ndarray, alive: np.ndarray) -> np.ndarray:
+        """(M,) bool: a live triangle contains the projection of each point ``idx`` (border included) and lies
+        in front of it by more than ``tol`` (the ray–triangle test along ``-d``).
+
+        Points and the triangles near them are paired through buckets of FINE × FINE pixels: a pair when the
+        triangle's bounding box meets the point's bucket."""
+        r = self.raster
         uvt = self.uvt[idx]
         u, v, t = uvt[:, 0], uvt[:, 1], uvt[:, 2]
-        all_front = np.ones(m, bool)
-        all_clear = np.ones(m, bool)
-        for k in range(4):  # the four pixel centres around each point
-            g = ids[self.corners[idx, k]]
-            covered = g >= 0
-            depth = self.tris.depth_at(np.where(covered, g, 0), u, v)
-            in_front = covered & (depth < t - self.tol)
-            all_front &= in_front
-            all_clear &= ~in_front
-        lit = all_clear.copy()
-        unsure = ~all_front & ~all_clear
-        if unsure.any():
-            live = np.concatenate([alive, np.ones(len(self.tris) - self.n_building, bool)])
-            lit[unsure] = ~exact_shadowed(self.raster, self.tris, self.buckets, live, uvt[unsure], self.tol)
-        return lit, unsure
-
-    def _tri_buckets(self, tri: np.ndarray) -> np.ndarray:
-        """Sorted distinct buckets the bounding boxes of triangles ``tri`` overlap, int64."""
-        bk = self.buckets
-        lo = np.floor((self.tris.lo[tri] - [self.raster.u0, self.raster.v0]) / bk.size).astype(np.int64)
-        hi = np.floor((self.tris.hi[tri] - [self.raster.u0, self.raster.v0]) / bk.size).astype(np.int64)
-        i0, j0 = np.clip(lo[:, 0], 0, bk.width - 1), np.clip(lo[:, 1], 0, bk.height - 1)
-        i1, j1 = np.clip(hi[:, 0], -1, bk.width - 1), np.clip(hi[:, 1], -1, bk.height - 1)
-        bw = np.maximum(i1 - i0 + 1, 0)
-        counts = bw * np.maximum(j1 - j0 + 1, 0)
-        owner, local = _ragged(counts)
-        return np.unique((j0[owner] + local // bw[owner]) * bk.width + i0[owner] + local % bw[owner])
-
-    @staticmethod
-    def _members(keys: np.ndarray, sorted_keys: np.ndarray, order: np.ndarray) -> np.ndarray:
-        """Points whose key (``sorted_keys``, in ``order``) is one of ``keys`` (sorted, distinct)."""
-        a = np.searchsorted(sorted_keys, keys, side="left")
-        b = np.searchsorted(sorted_keys, keys, side="right")
-        counts = b - a
-        return order[np.repeat(a - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))]
+        qi = np.floor((u - r.u0) / r.pixel).astype(np.int64)
+        qj = np.floor((v - r.v0) / r.pixel).astype(np.int64)
+        out = np.zeros(len(idx), bool)
+        cand = self._live(self._near(qi, qj, qi, qj), alive)
+        if len(cand) == 0:
+            return out
+        fw = -(-r.width // FINE)
+        fh = -(-r.height // FINE)
+        if self.scratch is None:
+            self.scratch = {"count": np.zeros(fw * fh, np.int64), "start": np.zeros(fw * fh, np.int64)}
+        count, start = self.scratch["count"], self.scratch["start"]
+        bucket = (qj // FINE) * fw + qi // FINE
+        order = np.argsort(bucket, kind="stable")
+        ub, first, n = np.unique(bucket[order], return_index=True, return_counts=True)
+        count[ub] = n
+        start[ub] = first
+        try:
+            bi0, bj0, bi1, bj1 = (np.clip(x // FINE, 0, lim - 1) for x, lim in
+                                  zip(_pixel_box(r, np.take(self.tris.box, cand, axis=1)), (fw, fh, fw, fh)))
+            bw = bi1 - bi0 + 1
+            owner, local = _ragged(bw * (bj1 - bj0 + 1))
+            bwo = bw[owner]
+            b = (bj0[owner] + local // bwo) * fw + bi0[owner] + local % bwo
+            k = count[b]
+            keep = np.flatnonzero(k)
+            owner, b, k = owner[keep], b[keep], k[keep]
+            for a, z in _chunks(k, CHUNK):  # chunks of (triangle, point) pairs
+                po, pl = _ragged(k[a:z])
+                tri = cand[owner[a:z][po]]
+                pt = order[start[b[a:z][po]] + pl]
+                hit = self.tris.shadows(tri, u[pt], v[pt], t[pt], self.tol)
+                out[pt[hit]] = True
+        finally:
+            count[ub] = 0
+        return out
 
     def lit(self, alive: np.ndarray, full_above: float = 0.05) -> np.ndarray:
         """(N,) bool: points that see the sky against the rain, given live building triangles ``alive`` (Tb,).
@@ -504,33 +625,38 @@ class ShadowMap:
             if len(changed) <= full_above * max(self.n_building, 1):
                 return self._update(alive, changed)
         ids = self.depth_buffer(alive)[1]
-        lit, unsure = self._decide(np.arange(len(self.uvt), dtype=np.int64), ids, alive)
-        self.state = {"alive": alive.copy(), "ids": ids, "lit": lit, "unsure": unsure}
+        lit = self._decide(np.arange(len(self.uvt), dtype=np.int64), ids, alive)
+        self.state = {"alive": alive.copy(), "ids": ids, "lit": lit}
         return lit
 
     def _update(self, alive: np.ndarray, changed: np.ndarray) -> np.ndarray:
         st = self.state
         ids = st["ids"]  # updated in place: the map's own buffer
-        start = self.tri_ptr[changed]
-        counts = self.tri_ptr[changed + 1] - start
-        f = np.repeat(start - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()), dtype=np.int64)
-        pixels = np.unique(self.frag[0][f])
-        lit, unsure = st["lit"].copy(), st["unsure"].copy()
-        moved = np.zeros(0, np.int64)
+        lit = st["lit"].copy()
+        r = self.raster
+        w = r.width
+        rng = Ranges.of(r, self.tris, changed)
+        pixels = np.unique(rng.pixels(w))  # every pixel centre a changed triangle may cover
         if len(pixels):
-            old = ids[pixels].copy()
-            self._repixel(pixels, alive, ids)
-            moved = pixels[ids[pixels] != old]
-        w = self.raster.width
-        bases = np.unique(np.concatenate([moved, moved - 1, moved - w, moved - w - 1]))
-        redo = [self._members(bases, self.base_sorted, self.by_base)]
-        buckets = self._tri_buckets(changed)
-        around = self._members(buckets, self.bucket_sorted, self.by_bucket)
-        redo.append(around[unsure[around]])
-        idx = np.unique(np.concatenate(redo))
+            pi, pj = pixels % w, pixels // w
+            cand = self._near(pi, pj, pi, pj)
+            cand = cand[cand < self.n_building]
+            cand = cand[alive[cand]]
+            bz = np.full(len(pixels), np.inf)
+            bi = np.full(len(pixels), -1, np.int32)
+            slot = np.empty(len(pixels), np.int32)
+            for pix, depth, tri in fragments(r, self.tris, cand):
+                pos = np.minimum(np.searchsorted(pixels, pix), len(pixels) - 1)
+                keep = pixels[pos] == pix
+                reduce_front(bz, bi, slot, pos[keep], depth[keep], tri[keep])
+            ids[pixels] = self._combine(bz, bi, pixels)
+        # the points whose four centres or exact test may involve a changed triangle: their base pixel lies
+        # at most one pixel below / left of its bounding box
+        i0, j0, i1, j1 = _pixel_box(r, np.take(self.tris.box, changed, axis=1))
+        idx = self.point_tiles.members(self.point_tiles.tiles_in(i0 - 1, j0 - 1, i1, j1))
         if len(idx):
-            lit[idx], unsure[idx] = self._decide(idx, ids, alive)
-        self.state = {"alive": alive.copy(), "ids": ids, "lit": lit, "unsure": unsure}
+            lit[idx] = self._decide(idx, ids, alive)
+        self.state = {"alive": alive.copy(), "ids": ids, "lit": lit}
         return lit
 
 
