@@ -60,35 +60,46 @@ def check(grid: GridModel, params) -> None:
 
 
 def triangle_corners(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
-    """``(corners (T, 3, 3) float64, tri_face (T,) int64)``: the triangles of ``mesh`` (see
+    """``(corners (T, 3, 3) float64, tri_face (T,) int32)``: the triangles of ``mesh`` (see
     :func:`mesh_triangles`)."""
     tris, tri_face = mesh_triangles(mesh)
     return mesh.points[tris], tri_face
 
 
 def mesh_triangles(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
-    """``(tris (T, 3) int64 point indices, tri_face (T,) int64)``: the triangles of ``mesh``.
+    """``(tris (T, 3) int32 point indices, tri_face (T,) int32)``: the triangles of ``mesh``, face by face
+    (``tri_face`` is sorted).
 
     Triangles and quads (grid cells) are fanned from their first corner; larger faces, the only ones
     a lattice cut can leave concave, go through :meth:`Mesh.triangulate` (which ear-clips concave ones).
     """
+    if mesh.n_points >= 1 << 31 or mesh.n_faces >= 1 << 31:
+        raise GeometryError(f"rain_cast: a mesh of {mesh.n_points} points and {mesh.n_faces} faces is more than "
+                            f"the shadow map indexes (2^31 each)")
     sizes = mesh.face_sizes()
-    small = (sizes >= 3) & (sizes <= 4)
-    ntri = np.where(small, sizes - 2, 0)
-    tri_face = np.repeat(np.arange(mesh.n_faces, dtype=np.int64), ntri)
-    first = mesh.face_offsets[:-1][tri_face]
-    k = np.arange(len(tri_face), dtype=np.int64) - np.repeat(np.cumsum(ntri) - ntri, ntri)
+    starts = mesh.face_offsets[:-1]
     fp = mesh.face_points
-    tris = np.stack([fp[first], fp[first + k + 1], fp[first + k + 2]], axis=1)
+    ntri = np.where((sizes >= 3) & (sizes <= 4), sizes - 2, 0)
     big = np.flatnonzero(sizes >= 5)
+    t2 = f2 = None
     if len(big):
-        keep = np.repeat(np.isin(np.arange(mesh.n_faces), big), sizes)
         offs = np.zeros(len(big) + 1, np.int64)
         np.cumsum(sizes[big], out=offs[1:])
-        sub = Mesh(mesh.points, offs, fp[keep], mesh.symbol[big], list(mesh.symbols), mesh.facade[big], {})
-        t2, f2 = sub.triangulate()
-        tris = np.concatenate([tris, t2])
-        tri_face = np.concatenate([tri_face, big[f2]])
+        corner = np.repeat(starts[big] - offs[:-1], sizes[big]) + np.arange(int(offs[-1]))
+        sub = Mesh(mesh.points, offs, fp[corner], mesh.symbol[big], list(mesh.symbols), mesh.facade[big], {})
+        t2, f2 = sub.triangulate()  # grouped by face, in face order
+        ntri[big] = np.bincount(f2, minlength=len(big))
+    first = np.cumsum(ntri) - ntri
+    tris = np.empty((int(ntri.sum()), 3), np.int32)
+    for k, corners in ((1, (0, 1, 2)), (2, (0, 2, 3))):  # the fan of triangles and quads
+        f = np.flatnonzero((ntri >= k) & (sizes <= 4))
+        at, st = first[f] + (k - 1), starts[f]
+        for col, c in enumerate(corners):
+            tris[at, col] = fp[st + c]
+    if t2 is not None:
+        lead = np.cumsum(ntri[big]) - ntri[big]
+        tris[first[big][f2] + np.arange(len(f2)) - lead[f2]] = t2
+    tri_face = np.repeat(np.arange(mesh.n_faces, dtype=np.int32), ntri)
     return tris, tri_face
 
 
@@ -114,60 +125,81 @@ def _setup(cache: dict, grid: GridModel, occluders: Mesh | None, params) -> None
     facing = np.maximum(-(grid.normals.astype(np.float64) @ d), 0.0)
     wet = np.flatnonzero(facing > 0)  # only points facing the rain can get any: the map decides those
     cache["map"] = ShadowMap.build(d, grid.points[wet], (grid.mesh.points, tris), occ, pixel)
+    del tris
     cache["facing"] = wet
     cache["tri_face"] = tri_face
-    cache["faces_of_points"] = _faces_of_points(grid.mesh)
     area = (grid.cell_size / REFERENCE_CELL) ** 2
     cache["gain"] = (params.amount * area * facing).astype(np.float32)
 
 
 def _faces_of_points(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
-    """Point → face CSR of ``mesh``: ``(ptr (P+1,) int64, faces (C,) int64)``."""
-    order = np.argsort(mesh.face_points, kind="stable")
+    """Point → face CSR of ``mesh``: ``(ptr (P+1,) int64, faces (C,) int64)`` (faces of a point ascending).
+
+    The corners are grouped by point with one sort of an int64 key (point, corner)."""
+    fp = mesh.face_points
+    c = len(fp)
     ptr = np.zeros(mesh.n_points + 1, np.int64)
-    np.cumsum(np.bincount(mesh.face_points, minlength=mesh.n_points), out=ptr[1:])
+    np.cumsum(np.bincount(fp, minlength=mesh.n_points), out=ptr[1:])
+    if mesh.n_points * c < 2 ** 62:
+        order = np.sort(fp * np.int64(c) + np.arange(c, dtype=np.int64)) % c
+    else:
+        order = np.argsort(fp, kind="stable")
     return ptr, mesh.corner_face()[order]
 
 
-def _update_dead_faces(cache: dict, mesh: Mesh, destroyed: np.ndarray) -> np.ndarray:
-    """(F,) bool destroyed faces, recomputed only around the points whose state changed."""
-    prev = cache.get("dead_points")
-    if prev is None:
-        dead = destroyed_faces(mesh, destroyed)
-    else:
-        changed = np.flatnonzero(destroyed != prev)
-        dead = cache["dead_faces"]
-        if len(changed):
-            ptr, pf = cache["faces_of_points"]
-            start = ptr[changed]
-            counts = ptr[changed + 1] - start
-            idx = np.repeat(start - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
-            faces = np.unique(pf[idx])
-            fo = mesh.face_offsets
-            sizes = fo[faces + 1] - fo[faces]
-            corner = np.repeat(fo[faces] - np.cumsum(sizes) + sizes, sizes) + np.arange(int(sizes.sum()))
-            now = np.logical_and.reduceat(destroyed[mesh.face_points[corner]], np.cumsum(sizes) - sizes)
-            if not np.array_equal(now, dead[faces]):
-                dead = dead.copy()
-                dead[faces] = now
-    cache["dead_points"] = destroyed.copy()
-    return dead
+def _changed_faces(cache: dict, mesh: Mesh, points: np.ndarray, destroyed: np.ndarray) -> tuple:
+    """``(faces (K,) int64, dead (K,) bool)``: the faces around the points ``points`` (int64) whose state
+    changed, and whether each is destroyed now (all its points destroyed)."""
+    if "faces_of_points" not in cache:  # built when the first point changes
+        cache["faces_of_points"] = _faces_of_points(mesh)
+    ptr, pf = cache["faces_of_points"]
+    start = ptr[points]
+    counts = ptr[points + 1] - start
+    faces = np.unique(pf[np.repeat(start - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))])
+    fo = mesh.face_offsets
+    sizes = fo[faces + 1] - fo[faces]
+    faces, sizes = faces[sizes > 0], sizes[sizes > 0]
+    corner = np.repeat(fo[faces] - np.cumsum(sizes) + sizes, sizes) + np.arange(int(sizes.sum()))
+    return faces, np.logical_and.reduceat(destroyed[mesh.face_points[corner]], np.cumsum(sizes) - sizes)
 
 
 def lit_points(cache: dict, grid: GridModel, destroyed: np.ndarray) -> np.ndarray:
     """(N,) bool: points facing the rain whose way to the sky is free, for the destroyed points ``destroyed``
     (N,) bool, using and updating ``cache``; points turned away from the rain (they get none) are False.
 
-    Destroyed faces are updated around the points that changed; the shadow map updates itself from its
-    previous answer when few faces changed. Both give exactly what a fresh computation gives."""
-    dead_faces = _update_dead_faces(cache, grid.mesh, destroyed)
-    if "lit" in cache and dead_faces is cache["dead_faces"]:
-        return cache["lit"]
+    The first call decides every point; later ones update the faces around the points whose state changed
+    and the shadow map around the faces that changed (``cache["lit"]`` is updated in place and returned;
+    ``cache["lit_changed"]`` lists the points whose answer may have changed, None for all). Both give
+    exactly what a fresh computation gives."""
     smap: ShadowMap = cache["map"]
-    lit = np.zeros(grid.n, bool)
-    lit[cache["facing"]] = smap.lit(~dead_faces[cache["tri_face"]])
-    cache["dead_faces"] = dead_faces
-    cache["lit"] = lit
+    wet = cache["facing"]
+    prev = cache.get("dead_points")
+    cache["dead_points"] = destroyed.copy()
+    if prev is None or "lit" not in cache:
+        alive = ~destroyed_faces(grid.mesh, destroyed)[cache["tri_face"]]
+        lit = np.zeros(grid.n, bool)
+        lit[wet] = smap.lit(alive)
+        cache["lit"] = lit
+        cache["lit_changed"] = None
+        return lit
+    lit = cache["lit"]
+    cache["lit_changed"] = np.zeros(0, np.int64)
+    points = np.flatnonzero(destroyed != prev)
+    if len(points) == 0:
+        return lit
+    faces, dead = _changed_faces(cache, grid.mesh, points, destroyed)
+    tri_face = cache["tri_face"]
+    lo = np.searchsorted(tri_face, faces, side="left")
+    hi = np.searchsorted(tri_face, faces, side="right")
+    counts = hi - lo
+    tri = np.repeat(lo - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
+    redo = smap.change(tri, ~np.repeat(dead, counts))
+    if redo is None:
+        lit[wet] = smap.state["lit"]
+    elif len(redo):
+        lit[wet[redo]] = smap.state["lit"][redo]
+        redo = wet[redo]
+    cache["lit_changed"] = redo
     return lit
 
 
@@ -178,10 +210,12 @@ def rain_cast(ctx: StepContext, grid: GridModel, state: State, params) -> None:
     if "map" not in cache:
         _setup(cache, grid, ctx.occluders, params)
     destroyed = state.composite >= 1.0
-    if "destroyed" not in cache or not np.array_equal(destroyed, cache["destroyed"]):
-        lit = lit_points(cache, grid, destroyed)
-        cache["destroyed"] = destroyed
+    lit = lit_points(cache, grid, destroyed)
+    changed = cache["lit_changed"]
+    if changed is None:
         cache["new"] = np.where(lit, cache["gain"], np.float32(0))
+    elif len(changed):
+        cache["new"][changed] = np.where(lit[changed], cache["gain"][changed], np.float32(0))
     rain = state.rain
     np.multiply(rain, np.float32(1.0 - params.evaporation), out=rain)
     np.add(rain, cache["new"], out=rain)

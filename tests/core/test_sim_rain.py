@@ -175,19 +175,21 @@ def test_the_shadow_map_is_cached_and_rebuilt_only_when_faces_die(scene, occlude
     st = State.initial(scene.n)
     a = sim.step(st, 1)
     cache = sim.caches[0]
-    smap, lit = cache["map"], cache["lit"]
+    smap, lit0, answer = cache["map"], cache["lit"].copy(), cache["map"].state
     b = sim.step(a, 2)
-    assert cache["map"] is smap and cache["lit"] is lit
+    assert cache["map"] is smap and smap.state is answer and len(cache["lit_changed"]) == 0
     np.testing.assert_array_equal(b.rain, a.rain + a.rain)  # evaporation 0: the same rain again
     # one dead point kills no face: the occlusion is reused
     b.composite[np.argmax(scene.points[:, 2])] = 1.0
     sim.step(b, 3)
-    assert cache["lit"] is lit
+    assert smap.state is answer and len(cache["lit_changed"]) == 0
+    np.testing.assert_array_equal(cache["lit"], lit0)
     # a dead canopy patch changes it, and a fresh simulator (a restart) gets the same result
     p = scene.points
     b.composite[(p[:, 2] > 0.9) & (np.abs(p[:, 0]) < 0.3) & (np.abs(p[:, 1]) < 0.3)] = 1.0
     c = sim.step(b, 4)
-    assert cache["map"] is smap and cache["lit"] is not lit
+    assert cache["map"] is smap and smap.state is not answer and len(cache["lit_changed"]) > 0
+    assert (cache["lit"] & ~lit0).any()
     fresh = _rain_sim(scene, occluder, direction=(0.3, 0.0, -1.0)).step(b, 4)
     np.testing.assert_array_equal(c.rain, fresh.rain)
     assert ((c.rain - b.rain) > 0).sum() > (a.rain > 0).sum()  # the ground below the hole is wet now
@@ -197,6 +199,12 @@ def test_empty_occluder_mesh_and_tiny_scene():
     grid = GridModel.from_mesh(quad_lattice([0, 0, 0], [CELL, 0, 0], [0, CELL, 0], 1, 1, "flat"), CELL)
     out = _rain_sim(grid, Mesh.empty(), direction=(0.0, 0.0, -1.0)).step(State.initial(grid.n), 1)
     np.testing.assert_allclose(out.rain, 1.0)
+
+
+def _fresh_plane(smap, alive):
+    """The combined front buffer of ``smap`` recomputed from scratch for ``alive``."""
+    buf = smap._front(alive)
+    return buf.plane if smap.occ is None else buf.merge(smap.occ).plane
 
 
 def test_updating_the_map_as_faces_die_and_come_back_equals_a_fresh_map(scene, occluder):
@@ -219,5 +227,5 @@ def test_updating_the_map_as_faces_die_and_come_back_equals_a_fresh_map(scene, o
             updated += 1
         fresh = ShadowMap.build(d, scene.points, corners, occ, CELL / 2).lit(alive)
         np.testing.assert_array_equal(lit, fresh)
-        np.testing.assert_array_equal(kept.state["ids"], kept.depth_buffer(alive)[1])
+        np.testing.assert_array_equal(kept.buf.plane, _fresh_plane(kept, alive))  # the kept buffer itself
     assert updated >= 4  # the incremental path was taken
