@@ -3,10 +3,11 @@
 import importlib
 
 from .apply import AgedModel, age_model, aging_nodes, realize_aged
+from .plan import AgingPlan
 from .transfer import PointHash, grid_hash, nearest_grid_points, transfer_to_points
 
 for _name in ("deepening", "peeling", "no_insert", "debris"):  # each registers its node type, in panel order
     importlib.import_module(f"{__name__}.{_name}")
 
-__all__ = ["AgedModel", "PointHash", "age_model", "aging_nodes", "grid_hash", "nearest_grid_points",
+__all__ = ["AgedModel", "AgingPlan", "PointHash", "age_model", "aging_nodes", "grid_hash", "nearest_grid_points",
            "realize_aged", "transfer_to_points"]

@@ -3,12 +3,11 @@
 The aging nodes run in pipeline order on a working copy of the model (see ``context``); then the model
 is realized with the instances still placed — deformed where their slot moved — and the debris nodes
 drop their chunks onto the finished surface. Faces and instances no node selects pass through
-unchanged. The result is a function of (model, grid, state, nodes, seed) only.
+unchanged. The result is a function of (model, grid, state, nodes, seed) only; an :class:`AgingPlan`
+kept across frames makes it faster, never different.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -18,11 +17,13 @@ from ..grid import GridModel
 from ..mesh import Mesh, merge
 from ..schema import REGISTRY, Node, get_node_type
 from ..simulation.state import State
-from .context import AgingContext
+from .context import AgingContext, face_corners
+from .plan import AgingPlan
+from .raycast import drop_heights
+from .shell import AgedShell, shell_faces, shell_frame, with_debris
 from .transfer import PointHash
 
 
-@dataclass
 class AgedModel:
     """The aged procedural model of one frame.
 
@@ -32,12 +33,50 @@ class AgedModel:
     debris : Mesh of rubble chunks (symbol "debris", ``attrs["record"]`` the piece they fell from)
     stats : dict — ``faces_removed``, ``instances_dropped``, ``collapsed_area`` (m²), ``debris_chunks``
         and ``nodes`` (one dict per aging node run)
+    grid_index : (P,) int64 grid point whose state each point of ``mesh`` shows: the nearest grid point of
+        where the point was before aging moved it (for carrying layers over to the aged mesh)
+    debris_grid_index : (P_d,) int64 the same for the debris points: the grid point of the first corner of
+        the piece each chunk fell from
+    shell : AgedShell or None — the frame on a topology shared by every frame (when asked for)
+
+    ``mesh`` and ``grid_index`` may be given as a function returning both, called on first use (a viewer
+    that shows the shell never builds them).
     """
 
-    mesh: Mesh
-    kept: np.ndarray
-    debris: Mesh
-    stats: dict = field(default_factory=dict)
+    def __init__(self, mesh, kept: np.ndarray, debris: Mesh, stats: dict | None = None,
+                 grid_index: np.ndarray | None = None, debris_grid_index: np.ndarray | None = None,
+                 shell: AgedShell | None = None) -> None:
+        self._mesh = mesh
+        self._grid_index = grid_index
+        self.kept = kept
+        self.debris = debris
+        self.stats = {} if stats is None else stats
+        self.debris_grid_index = debris_grid_index
+        self.shell = shell
+
+    def _build(self) -> None:
+        if callable(self._mesh):
+            self._mesh, self._grid_index = self._mesh()
+
+    @property
+    def mesh(self) -> Mesh:
+        """The aged mesh (built on first use when made lazily)."""
+        self._build()
+        return self._mesh
+
+    @mesh.setter
+    def mesh(self, value: Mesh) -> None:
+        self._mesh = value
+
+    @property
+    def grid_index(self) -> np.ndarray | None:
+        """(P,) int64 grid point each point of :attr:`mesh` shows."""
+        self._build()
+        return self._grid_index
+
+    @grid_index.setter
+    def grid_index(self, value: np.ndarray | None) -> None:
+        self._grid_index = value
 
 
 def aging_nodes(nodes: list[Node]) -> list[Node]:
@@ -53,7 +92,8 @@ def aging_nodes(nodes: list[Node]) -> list[Node]:
 
 
 def age_model(model: ProceduralModel, grid: GridModel, state: State | np.ndarray, nodes: list[Node],
-              frame: int = 0, seed: int = 0, lookup: PointHash | None = None) -> AgedModel:
+              frame: int = 0, seed: int = 0, lookup: PointHash | None = None,
+              plan: AgingPlan | None = None, shell: int | None = None) -> AgedModel:
     """Age ``model`` by one frame's ``state`` with the aging nodes among ``nodes``.
 
     Parameters
@@ -63,25 +103,48 @@ def age_model(model: ProceduralModel, grid: GridModel, state: State | np.ndarray
     nodes : pipeline nodes; only enabled nodes of stage "aging" run, in order
     frame, seed : the frame number (reported in stats) and the scene seed (debris)
     lookup : optional prebuilt PointHash of the grid points (reuse it across frames)
+    plan : optional AgingPlan of this model and grid, kept across frames (one is made when None); the
+        result is the same with or without it, only faster when it was used for earlier frames
+    shell : when given, also return the frame on a fixed topology (``AgedModel.shell``) with at least this
+        many debris boxes; ``mesh`` is then built only when asked for
     """
     composite = np.asarray(state.composite if isinstance(state, State) else state)
     if composite.shape != (grid.n,):
         raise GeometryError(f"the state has {composite.shape[0] if composite.ndim else 0} points but the grid "
                             f"has {grid.n}: age with the grid the state was simulated on")
-    from .debris import empty_debris, make_debris  # here: node modules register in panel order (__init__)
+    if plan is None:
+        plan = AgingPlan(model, grid, lookup)
+    elif plan.model is not model or plan.grid is not grid:
+        raise GeometryError("the aging plan was made for another model or grid: make one with "
+                            "AgingPlan(model, grid) for the model and grid being aged")
+    from .debris import debris_chunks, empty_debris  # here: node modules register in panel order (__init__)
 
-    ctx = AgingContext.start(model, grid, composite, lookup, seed=seed, frame=frame)
+    ctx = AgingContext.start(model, grid, composite, lookup, seed=seed, frame=frame, plan=plan)
     for i, node in enumerate(aging_nodes(nodes)):
         ctx.node_index = i
         REGISTRY[node.type].run(ctx, node.params)
-    mesh = realize_aged(ctx)
-    pieces = []
+    placed = _placed(ctx)
+    faced = [_block_faces(ctx, bi, blk) for bi, blk in enumerate(plan.asset_blocks())]
+    if shell is not None:
+        top = shell_faces(ctx, faced)
+        surface, visible, surface_grid = shell_frame(ctx, top, placed, faced)
+        compact = None
+    else:
+        compact = _realize(ctx, placed, faced)
+        surface, visible = compact[0], None
+    pieces, origins = [], []
     if ctx.debris_requests:
-        zs = [m.points[:, 2].min() for m in (mesh, model.mesh) if m.n_points]
-        lo = float(min(zs)) if zs else 0.0  # the ground: the model's lowest point
+        z = _lowest(ctx, surface, visible, placed)
+        lo = float(min(z, model.mesh.points[:, 2].min())) if model.mesh.n_points else z
+        lo = 0.0 if not np.isfinite(lo) else lo  # the ground: the model's lowest point
+        drop = _dropper(ctx, surface, visible, placed)
         for params, upto in ctx.debris_requests:
-            pieces.append(make_debris(ctx.collapsed_mesh(upto), mesh, lo, params, seed))
+            fallen = ctx.collapsed_mesh(upto)
+            chunks, piece = debris_chunks(fallen, None, lo, params, seed, drop)
+            pieces.append(chunks)
+            origins.append(fallen.attrs["grid"][piece])
     debris = merge(pieces) if pieces else empty_debris()
+    debris_grid = np.repeat(np.concatenate(origins), 8) if origins else np.zeros(0, np.int64)
     collapsed = ctx.collapsed_mesh()
     stats = {
         "frame": int(frame),
@@ -91,38 +154,183 @@ def age_model(model: ProceduralModel, grid: GridModel, state: State | np.ndarray
         "debris_chunks": debris.n_faces // 6,
         "nodes": ctx.stats.get("nodes", []),
     }
-    return AgedModel(mesh, ctx.kept.copy(), debris, stats)
+    out_shell = None
+    if shell is not None:
+        out_shell = with_debris(ctx, top, surface, visible, surface_grid, debris, debris_grid, shell)
+    built = compact if compact is not None else (lambda: _realize(ctx, placed, faced))
+    if compact is not None:
+        return AgedModel(built[0], ctx.kept.copy(), debris, stats, built[1], debris_grid, out_shell)
+    return AgedModel(built, ctx.kept.copy(), debris, stats, None, debris_grid, out_shell)
 
 
 def realize_aged(ctx: AgingContext) -> Mesh:
     """The working mesh's live faces plus the placed instances, each deformed bilinearly by the
     displacement of its slot corners (``ctx.corner_disp``)."""
-    model = ctx.model
-    out = ProceduralModel(ctx.mesh, model.inserts, model.assets).realize(keep=ctx.kept, face_keep=ctx.alive)
-    moved = np.flatnonzero(np.any(ctx.corner_disp != 0.0, axis=(1, 2)) & ctx.kept)
-    if len(moved) == 0 or out.n_faces == 0:
-        return out
-    inst_face = out.attrs["instance"]
-    pinst = np.full(out.n_points, -1, np.int64)
-    pinst[out.face_points] = np.repeat(inst_face, out.face_sizes())
-    has = np.zeros(model.inserts.n, bool)
-    has[moved] = True
-    pts = np.flatnonzero((pinst >= 0) & has[np.maximum(pinst, 0)])
-    if len(pts) == 0:
-        return out
-    i = pinst[pts]
-    tr = model.inserts.transform[i]
-    o, ex, ey = tr[:, :3, 3], tr[:, :3, 0], tr[:, :3, 1]
-    r = out.points[pts] - o
-    g11, g12, g22 = (ex * ex).sum(1), (ex * ey).sum(1), (ey * ey).sum(1)
-    b1, b2 = (ex * r).sum(1), (ey * r).sum(1)
-    det = g11 * g22 - g12 * g12
-    ok = np.abs(det) > 1e-18
-    safe = np.where(ok, det, 1.0)
-    uu = np.where(ok, (g22 * b1 - g12 * b2) / safe, 0.5).clip(0.0, 1.0)
-    vv = np.where(ok, (g11 * b2 - g12 * b1) / safe, 0.5).clip(0.0, 1.0)
-    # bilinear weights of the unit corners in UNIT_CORNERS order: (0,0), (1,0), (1,1), (0,1)
-    w = np.stack([(1 - uu) * (1 - vv), uu * (1 - vv), uu * vv, (1 - uu) * vv], axis=1)
-    out.points = out.points.copy()
-    out.points[pts] += np.einsum("pk,pkj->pj", w, ctx.corner_disp[i])
+    faced = [_block_faces(ctx, bi, blk) for bi, blk in enumerate(ctx.plan.asset_blocks())]
+    return _realize(ctx, _placed(ctx), faced)[0]
+
+
+def _placed(ctx: AgingContext) -> list[np.ndarray]:
+    """Per asset block of the plan, (n, p, 3) float64 every instance's points deformed bilinearly by the
+    displacement of its slot corners (the plan's undeformed points where it has none)."""
+    out = []
+    for blk in ctx.plan.asset_blocks():
+        disp = ctx.corner_disp[blk.inst]
+        mv = np.flatnonzero(np.any(disp != 0.0, axis=(1, 2)))
+        if len(mv) == 0:
+            out.append(blk.world)
+            continue
+        world = blk.world.copy()
+        world[mv] += np.matmul(blk.weights[mv], disp[mv])
+        out.append(world)
     return out
+
+
+def _realize(ctx: AgingContext, placed: list[np.ndarray], faced: list[dict]) -> tuple[Mesh, np.ndarray]:
+    """:func:`realize_aged` and the grid point (P,) int64 each of its points shows.
+
+    Faces as :meth:`ProceduralModel.realize` orders them (the live non-slot faces, then the kept instances
+    asset by asset, each instance's faces in its asset's order)."""
+    m = ctx.mesh
+    faces = ~m.attrs["slot"].astype(bool) & ctx.alive
+    used = np.zeros(m.n_points, bool)
+    used[m.face_points[np.repeat(faces, m.face_sizes())]] = True
+    base = m.subset(faces)
+    base.attrs.pop("uid", None)  # working ids (int64, beyond 32 bits for refined faces); debris has "record"
+    n_pts, n_corners = base.n_points, len(base.face_points)
+    pts, fps, offs = [base.points], [base.face_points], [base.face_offsets]
+    sym, fac = [base.symbol], [base.facade]
+    attrs = {key: [v] for key, v in base.attrs.items()}
+    attrs["instance"] = [np.full(base.n_faces, -1, np.int64)]
+    grids = [ctx._point_grid(m.n_points)[used]]  # subset keeps the used points in order
+    for blk, world, f in zip(ctx.plan.asset_blocks(), placed, faced):
+        on = ctx.kept[blk.inst]
+        rows = np.flatnonzero(on)
+        k = len(rows)
+        if k == 0:
+            continue
+        fmask = np.repeat(on, blk.mesh.n_faces)
+        asset = blk.mesh
+        pts.append(world[rows].reshape(-1, 3))
+        fps.append((asset.face_points[None, :] + (n_pts + np.arange(k) * asset.n_points)[:, None]).reshape(-1))
+        offs.append(n_corners + (asset.face_offsets[1:][None, :] + (np.arange(k) * len(asset.face_points))[:, None])
+                    .reshape(-1))
+        n_pts += k * asset.n_points
+        n_corners += k * len(asset.face_points)
+        sym.append(f["symbol"][fmask])
+        fac.append(f["facade"][fmask])
+        for key in attrs:
+            attrs[key].append(f["attrs"][key][fmask])
+        grids.append(blk.grid[rows].reshape(-1))
+    out = Mesh(np.concatenate(pts), np.concatenate(offs), np.concatenate(fps),
+               np.concatenate(sym), list(m.symbols), np.concatenate(fac),
+               {key: np.concatenate(v) for key, v in attrs.items()})
+    return out, np.concatenate(grids).astype(np.int64, copy=False)
+
+
+def _block_faces(ctx: AgingContext, bi: int, blk) -> dict:
+    """Per-face symbol, facade and attrs (the working mesh's at each slot, ``slot`` 0, ``instance``) of every
+    instance of block ``blk``, in block order; kept in the plan while the slots' values stay the same."""
+    m = ctx.mesh
+    ins = ctx.model.inserts
+    slots = ins.slot[blk.inst]
+    keys = tuple(k for k in m.attrs if k != "uid")
+    inputs = (ins.symbol[blk.inst], m.facade[slots], keys) + tuple(m.attrs[k][slots] for k in keys)
+
+    def compute() -> dict:
+        nf = blk.mesh.n_faces
+        attrs = {k: np.repeat(m.attrs[k][slots], nf) for k in keys}
+        if "slot" in attrs:
+            attrs["slot"][:] = 0
+        attrs["instance"] = np.repeat(blk.inst.astype(np.int64), nf)
+        return {"symbol": np.repeat(ins.symbol[blk.inst], nf).astype(np.int32),
+                "facade": np.repeat(m.facade[slots], nf), "attrs": attrs}
+
+    return ctx.plan.memo(("realize", bi), inputs, compute)
+
+
+def _lowest(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: list[np.ndarray]) -> float:
+    """Lowest z of the realized aged mesh's points (inf when it has none): of ``mesh`` itself, or, for a
+    shell, of the points its visible non-instance faces use and of every kept instance's points."""
+    if visible is None:
+        return float(mesh.points[:, 2].min()) if mesh.n_points else np.inf
+    base = visible & (mesh.attrs["instance"] < 0)
+    corners = np.repeat(base, mesh.face_sizes())
+    z = [mesh.points[mesh.face_points[corners], 2]]
+    z += [w[ctx.kept[blk.inst], :, 2].reshape(-1) for blk, w in zip(ctx.plan.asset_blocks(), placed)]
+    z = np.concatenate(z)
+    return float(z.min()) if len(z) else np.inf
+
+
+_PAD = 1e-9  # m: bounds grown by this hold every point drop_heights counts as inside a triangle
+
+
+def _under_any(lo: np.ndarray, hi: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """(n,) bool boxes ``lo``/``hi`` (n, 3) that hold one of ``starts`` (R, 3) in XY and reach below it."""
+    out = np.zeros(len(lo), bool)
+    step = max(1, (1 << 20) // max(len(starts), 1))
+    for i in range(0, len(lo), step):  # blocks of boxes, every start at once
+        a, b = lo[i:i + step, None, :] - _PAD, hi[i:i + step, None, :] + _PAD
+        p = starts[None, :, :]
+        hit = ((p[..., 0] >= a[..., 0]) & (p[..., 0] <= b[..., 0]) & (p[..., 1] >= a[..., 1])
+               & (p[..., 1] <= b[..., 1]) & (a[..., 2] < p[..., 2]))
+        out[i:i + step] = hit.any(axis=1)
+    return out
+
+
+def _dropper(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: list[np.ndarray]):
+    """``drop(starts, ground_z)`` onto the (``visible``) faces of ``mesh`` — the realized aged mesh or the
+    shell, base faces first — casting only against the faces a start may land on; the same answer as
+    casting onto all of them (raycast.drop_heights, which meets each face through its own corners):
+
+    - instances whose undeformed bounds, grown by the largest shift of their slot corners, hold the start
+      in XY and reach below it (a tile deforms within the hull of its corners' shifts);
+    - the other faces whose bounds overlap the starts' and whose XY bounds have an area (every triangle of
+      a vertical face has none, and drop_heights skips those).
+    """
+    inst_face = mesh.attrs["instance"]
+    n_inst = ctx.model.inserts.n
+    is_inst = inst_face >= 0
+    n_base = int(np.argmax(is_inst)) if is_inst.any() else mesh.n_faces  # base faces come first
+    base = np.arange(n_base) if visible is None else np.flatnonzero(visible[:n_base])
+    corner, offsets = face_corners(mesh, base)
+    p = mesh.points[mesh.face_points[corner]]
+    lo = hi = np.zeros((0, 3))
+    if len(base):
+        lo = np.minimum.reduceat(p, offsets[:-1], axis=0)
+        hi = np.maximum.reduceat(p, offsets[:-1], axis=0)
+        w = hi[:, :2] - lo[:, :2]
+        flat = w[:, 0] * w[:, 1] <= 0.49e-14
+        base, lo, hi = base[~flat], lo[~flat], hi[~flat]
+
+    def drop(starts: np.ndarray, ground_z: float) -> np.ndarray:
+        if len(starts) == 0:
+            return np.full(0, float(ground_z))
+        faces = [base[_under_any(lo, hi, starts)]]
+        if n_inst:
+            cd = ctx.corner_disp
+            shift = np.sqrt((cd ** 2).sum(axis=2).max(axis=1))  # (I,) bound of any point's shift
+            ray, inst = ctx.plan.instance_bins().below(starts, shift * (1 + 1e-9) + 1e-9)
+            on = ctx.kept[inst]
+            ray, inst = ray[on], inst[on]
+            if len(inst):  # the instances' bounds as placed this frame
+                cand, back = np.unique(inst, return_inverse=True)
+                block, row = ctx.plan.instance_rows()
+                c_lo, c_hi = np.empty((len(cand), 3)), np.empty((len(cand), 3))
+                for bi in np.unique(block[cand]):  # loop over the few asset blocks
+                    sel = np.flatnonzero(block[cand] == bi)
+                    w = placed[bi][row[cand[sel]]]
+                    c_lo[sel], c_hi[sel] = w.min(axis=1), w.max(axis=1)
+                p = starts[ray]
+                lo_i, hi_i = c_lo[back] - _PAD, c_hi[back] + _PAD
+                ok = np.all((p[:, :2] >= lo_i[:, :2]) & (p[:, :2] <= hi_i[:, :2]), axis=1) & (lo_i[:, 2] < p[:, 2])
+                near = np.zeros(n_inst, bool)
+                near[inst[ok]] = True
+                faces.append(np.flatnonzero(near[np.maximum(inst_face, 0)] & is_inst))
+        faces = np.concatenate(faces)
+        c, off = face_corners(mesh, faces)
+        part = Mesh(mesh.points[mesh.face_points[c]], off, np.arange(len(c), dtype=np.int64),
+                    np.zeros(len(faces), np.int32), [""], np.full(len(faces), -1, np.int64))
+        return drop_heights(part, starts, ground_z)
+
+    return drop

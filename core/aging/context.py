@@ -2,7 +2,9 @@
 
 The working mesh starts as a copy of the procedural model's mesh (slot faces included) and only grows:
 faces are never reordered or deleted while nodes run (a removed face is marked dead in ``alive``), so
-instance slot indices stay valid; new faces (peeling's side walls) are appended at the end.
+instance slot indices stay valid; new faces (peeling's side walls) are appended at the end. Every
+working point remembers the grid point whose state it shows (``point_grid``): the nearest grid point
+of where it was before aging moved it.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ import numpy as np
 from ..grammar.model import ProceduralModel
 from ..grid import GridModel
 from ..mesh import Mesh, merge
-from .transfer import PointHash, grid_hash
+from .plan import AgingPlan
+from .transfer import PointHash
 
 WELD_TOL = 1e-5
 """Points of aged faces closer than about this (metres) are one point (shared by neighbouring faces)."""
@@ -36,10 +39,12 @@ class AgingContext:
     corner_disp : (I, 4, 3) float64 displacement of each instance's slot corners (UNIT_CORNERS order);
         the instance is deformed bilinearly by it when realized (tiles lean into holes)
     collapsed : pieces of surface that fell this frame; each a Mesh with ``attrs["record"]`` (int64 stable
-        id: the face's ``uid`` — its model face index unless refined — or ``-1 - i`` for instance ``i``),
-        read by debris
+        id: the face's ``uid`` — its model face index unless refined — or ``-1 - i`` for instance ``i``)
+        and ``attrs["grid"]`` (int64 grid point its first corner shows), read by debris
     node_index : index of the aging node running; faces_fallen : faces removed as fallen so far
     debris_requests : (params, number of collapsed pieces recorded before the node) of each debris node
+    plan : the AgingPlan keeping state-independent results between frames
+    point_grid : (P_w,) int64 grid point whose state each working point shows
     """
 
     model: ProceduralModel
@@ -57,11 +62,17 @@ class AgingContext:
     collapsed: list[Mesh] = field(default_factory=list)
     debris_requests: list[tuple] = field(default_factory=list)
     stats: dict = field(default_factory=dict)
+    plan: AgingPlan | None = None
+    point_grid: np.ndarray | None = None
 
     @classmethod
     def start(cls, model: ProceduralModel, grid: GridModel, composite: np.ndarray,
-              lookup: PointHash | None = None, seed: int = 0, frame: int = 0) -> AgingContext:
-        """A fresh context: the working mesh is a copy of the model mesh with ``slot`` and ``layer`` attrs."""
+              lookup: PointHash | None = None, seed: int = 0, frame: int = 0,
+              plan: AgingPlan | None = None) -> AgingContext:
+        """A fresh context: the working mesh is a copy of the model mesh with ``slot``, ``layer`` and ``uid``
+        attrs; ``plan`` (made when None) keeps the state-independent work between frames."""
+        if plan is None:
+            plan = AgingPlan(model, grid, lookup)
         mesh = model.mesh.copy()
         nf = mesh.n_faces
         mesh.attrs["slot"] = (mesh.attrs["slot"].astype(np.int8) if "slot" in mesh.attrs
@@ -70,19 +81,46 @@ class AgingContext:
         mesh.attrs["uid"] = np.arange(nf, dtype=np.int64)  # stable face ids (pieces of refined faces get new ones)
         ni = model.inserts.n
         return cls(model, grid, composite, lookup, mesh, np.ones(nf, bool), np.ones(ni, bool),
-                   np.zeros((ni, 4, 3)), seed, frame)
+                   np.zeros((ni, 4, 3)), seed, frame, plan=plan, point_grid=plan.model_point_grid())
 
     @property
     def n_model_faces(self) -> int:
         """Number of faces of the model mesh F (working-mesh faces below F are the model's)."""
         return self.model.mesh.n_faces
 
-    def composite_at(self, points: np.ndarray) -> np.ndarray:
-        """(M,) float64 composite in [0, 1] at ``points`` (M, 3) by nearest grid point."""
-        if self.lookup is None:
-            self.lookup = grid_hash(self.grid)
-        idx = self.lookup.nearest(points)[0]
-        return np.clip(self.composite[idx].astype(np.float64), 0.0, 1.0)
+    def grid_index(self, points: np.ndarray, key: tuple | None = None) -> np.ndarray:
+        """(M,) int64 nearest grid point of ``points`` (M, 3); with a ``key`` the answer is kept in the plan
+        (and reused while the same points are asked under that key)."""
+        plan = self.plan if self.plan is not None else AgingPlan(self.model, self.grid, self.lookup)
+        self.plan = plan
+        if key is None:
+            return plan.nearest(points)
+        return plan.memo(("nearest",) + tuple(key), (np.asarray(points),), lambda: plan.nearest(points))
+
+    def composite_at(self, points: np.ndarray, key: tuple | None = None) -> np.ndarray:
+        """(M,) float64 composite in [0, 1] at ``points`` (M, 3) by nearest grid point (see :meth:`grid_index`)."""
+        return self.composite_of(self.grid_index(points, key))
+
+    def composite_of(self, grid_points: np.ndarray) -> np.ndarray:
+        """(M,) float64 composite in [0, 1] of grid points ``grid_points`` (M,) int."""
+        return np.clip(self.composite[grid_points].astype(np.float64), 0.0, 1.0)
+
+    def append_points(self, points: np.ndarray, grid_points: np.ndarray | None = None) -> int:
+        """Append ``points`` (P', 3) float64 to the working mesh (with the grid point each shows, nearest when
+        None); returns the index of the first one."""
+        m = self.mesh
+        base = m.n_points
+        points = np.asarray(points, np.float64).reshape(-1, 3)
+        if grid_points is None:
+            grid_points = self.grid_index(points)
+        m.points = np.concatenate([m.points, points])
+        self.point_grid = np.concatenate([self._point_grid(base), np.asarray(grid_points, np.int64)])
+        return base
+
+    def _point_grid(self, n: int) -> np.ndarray:
+        if self.point_grid is None or len(self.point_grid) != n:  # points set from outside: look them up
+            self.point_grid = self.grid_index(self.mesh.points[:n])
+        return self.point_grid
 
     def slot_faces(self, instances: np.ndarray) -> np.ndarray:
         """(K,) int64 slot face of each instance index in ``instances``, -1 where the slot is not a face."""
@@ -97,14 +135,20 @@ class AgingContext:
         if len(faces) == 0:
             return 0
         self.alive[faces] = False
-        piece = self.mesh.subset(np.isin(np.arange(self.mesh.n_faces), faces))
-        piece.attrs = {"record": self.mesh.attrs["uid"][faces]}
+        corner, offsets = face_corners(self.mesh, faces)  # the pieces, each with points of its own
+        m = self.mesh
+        grid = self._point_grid(m.n_points)[m.face_points[corner[offsets[:-1]]]]
+        piece = Mesh(m.points[m.face_points[corner]], offsets, np.arange(len(corner), dtype=np.int64),
+                     m.symbol[faces], list(m.symbols), m.facade[faces], {"record": m.attrs["uid"][faces],
+                                                                          "grid": grid})
         self.collapsed.append(piece)
         self.faces_fallen += len(faces)
         ins = self.model.inserts
         if ins.n == 0:
             return 0
-        on = self.kept & np.isin(ins.slot, faces)
+        gone = np.zeros(m.n_faces, bool)
+        gone[faces] = True
+        on = self.kept & gone[np.clip(ins.slot, 0, m.n_faces - 1)] & (ins.slot >= 0) & (ins.slot < m.n_faces)
         self.kept[on] = False
         return int(on.sum())
 
@@ -125,7 +169,10 @@ class AgingContext:
             # one polygon per instance even when several share a slot
             uniq, inv = np.unique(slots[has], return_inverse=True)
             sub = self.mesh.subset(mask)  # faces in increasing index order == uniq order
-            pieces.append(_repeat_faces(sub, inv.reshape(-1), -1 - inst[has]))
+            piece = _repeat_faces(sub, inv.reshape(-1), -1 - inst[has])
+            m = self.mesh
+            piece.attrs["grid"] = self._point_grid(m.n_points)[m.face_points[m.face_offsets[slots[has]]]]
+            pieces.append(piece)
         if (~has).any():
             tr = self.model.inserts.transform[inst[~has]]
             corners = np.c_[UNIT_CORNERS, np.zeros(4), np.ones(4)]  # (4, 4)
@@ -133,13 +180,13 @@ class AgingContext:
             k = len(tr)
             offsets = np.arange(k + 1, dtype=np.int64) * 4
             sq = Mesh(world, offsets, np.arange(4 * k, dtype=np.int64), np.zeros(k, np.int32), [""],
-                      np.full(k, -1, np.int64), {"record": -1 - inst[~has]})
+                      np.full(k, -1, np.int64), {"record": -1 - inst[~has], "grid": self.grid_index(world[::4])})
             pieces.append(sq)
         self.collapsed.extend(pieces)
         return len(inst)
 
     def append_faces(self, points: np.ndarray, sizes: np.ndarray, face_points: np.ndarray, parent: np.ndarray,
-                     layer: np.ndarray) -> None:
+                     layer: np.ndarray, grid_points: np.ndarray | None = None) -> None:
         """Append faces to the working mesh.
 
         points : (P', 3) float64 new points (appended to the mesh's points first)
@@ -147,11 +194,13 @@ class AgingContext:
         face_points : (sum sizes,) int64 point indices into the mesh's points (after ``points`` are appended)
         parent : (F',) int64 existing face each new face copies symbol, facade and attrs from
         layer : (F',) int64 the new faces' ``layer`` attr
+        grid_points : (P',) int64 grid point each new point shows (nearest grid point when None)
         """
         m = self.mesh
         if len(sizes) == 0:
             return
-        m.points = np.concatenate([m.points, points])
+        if len(points):
+            self.append_points(points, grid_points)
         m.face_points = np.concatenate([m.face_points, np.asarray(face_points, np.int64)])
         m.face_offsets = np.concatenate([m.face_offsets, m.face_offsets[-1] + np.cumsum(sizes)])
         m.symbol = np.concatenate([m.symbol, m.symbol[parent]])
@@ -171,6 +220,7 @@ class AgingContext:
         if not pieces:
             out = Mesh.empty()
             out.attrs["record"] = np.zeros(0, np.int64)
+            out.attrs["grid"] = np.zeros(0, np.int64)
             return out
         return merge(pieces)
 
@@ -182,7 +232,7 @@ def face_corners(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     ``faces[j]`` are ``corner[offsets[j]:offsets[j + 1]]`` in winding order.
     """
     faces = np.asarray(faces, np.int64)
-    sizes = mesh.face_sizes()[faces]
+    sizes = mesh.face_offsets[faces + 1] - mesh.face_offsets[faces]
     offsets = np.zeros(len(faces) + 1, np.int64)
     np.cumsum(sizes, out=offsets[1:])
     local = np.arange(int(offsets[-1]), dtype=np.int64) - np.repeat(offsets[:-1], sizes)
@@ -198,15 +248,32 @@ def next_in_face(offsets: np.ndarray) -> np.ndarray:
     return c
 
 
+def weld_index(pos: np.ndarray, tol: float = WELD_TOL) -> tuple[np.ndarray, np.ndarray]:
+    """Merge positions (C, 3) closer than about ``tol``: ``(first (U,) int64, inverse (C,) int64)`` — the
+    first position of each merged point, in the order of the sorted rounded keys (x, then y, then z),
+    and the merged point of every position."""
+    if len(pos) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    key = np.round(pos / tol).astype(np.int64)
+    lo = key.min(axis=0)
+    span = [int(v) + 1 for v in key.max(axis=0) - lo]
+    if span[0] * span[1] * span[2] < 2**62:  # one int64 key keeps the lexicographic order: a 1-D unique
+        k = key - lo
+        flat = (k[:, 0] * span[1] + k[:, 1]) * span[2] + k[:, 2]
+        _, first, inverse = np.unique(flat, return_index=True, return_inverse=True)
+    else:
+        _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    return first.astype(np.int64), inverse.reshape(-1).astype(np.int64)
+
+
 def weld_positions(pos: np.ndarray, tol: float = WELD_TOL) -> tuple[np.ndarray, np.ndarray]:
     """Merge positions closer than about ``tol``: ``(unique points (U, 3) float64, inverse (C,) int64)``.
 
     Unique points keep the first occurrence's exact coordinates (their order follows the sorted keys)."""
     if len(pos) == 0:
         return np.zeros((0, 3)), np.zeros(0, np.int64)
-    key = np.round(pos / tol).astype(np.int64)
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return pos[first], inverse.reshape(-1).astype(np.int64)
+    first, inverse = weld_index(pos, tol)
+    return pos[first], inverse
 
 
 def face_normals_of(points: np.ndarray, corner_points: np.ndarray, offsets: np.ndarray) -> np.ndarray:

@@ -70,26 +70,35 @@ _BOX_CORNERS = np.array([[-0.5, -0.5, 0], [0.5, -0.5, 0], [0.5, 0.5, 0], [-0.5, 
                          [-0.5, -0.5, 1], [0.5, -0.5, 1], [0.5, 0.5, 1], [-0.5, 0.5, 1]], dtype=np.float64)
 
 
-def make_debris(collapsed: Mesh, surface: Mesh, ground_z: float, params, seed: int) -> Mesh:
+def make_debris(collapsed: Mesh, surface: Mesh | None, ground_z: float, params, seed: int,
+                drop=None) -> Mesh:
     """Chunks for the collapsed pieces.
 
     collapsed : Mesh of the fallen pieces with ``attrs["record"]`` (F_c,) int64 stable ids
     surface : the aged mesh the chunks land on
     ground_z : float, the ground plane height
     params : debris parameters (density, chunk_size, seed_offset); seed : the scene seed
+    drop : optional ``drop(starts (T, 3), ground_z) -> (T,) heights`` used instead of
+        ``raycast.drop_heights(surface, ...)`` (the same answer from a prepared part of the surface)
 
     Returns a Mesh of boxes (6 quads each): symbol ``"debris"``, ``attrs["record"]`` the piece each came
     from, ``attrs["instance"]`` and ``attrs["layer"]`` -1.
     """
+    return debris_chunks(collapsed, surface, ground_z, params, seed, drop)[0]
+
+
+def debris_chunks(collapsed: Mesh, surface: Mesh | None, ground_z: float, params, seed: int,
+                  drop=None) -> tuple[Mesh, np.ndarray]:
+    """:func:`make_debris` and, per chunk, the collapsed face it fell from: ``(Mesh, (T,) int64)``."""
     if collapsed.n_faces == 0 or params.density <= 0:
-        return empty_debris()
+        return empty_debris(), np.zeros(0, np.int64)
     seed = int(seed) * 1_000_003 + int(params.seed_offset)
     rec = collapsed.attrs["record"].astype(np.int64)
     area = collapsed.areas()
     count = np.floor(area * params.density + hash_uniform(seed, rec, 0)).astype(np.int64)
     total = int(count.sum())
     if total == 0:
-        return empty_debris()
+        return empty_debris(), np.zeros(0, np.int64)
     if total > MAX_CHUNKS:
         count = np.floor(count * (MAX_CHUNKS / total)).astype(np.int64)
         total = int(count.sum())
@@ -97,8 +106,10 @@ def make_debris(collapsed: Mesh, surface: Mesh, ground_z: float, params, seed: i
     k = np.arange(total, dtype=np.int64) - np.repeat(np.cumsum(count) - count, count)
     rid = rec[face]
 
+    table = hash_uniform(seed, rid[:, None], k[:, None], np.arange(1, 10)[None, :])  # (T, 9) channels 1..9
+
     def u(channel: int) -> np.ndarray:
-        return hash_uniform(seed, rid, k, channel)
+        return table[:, channel - 1]
 
     # a uniform point on the piece: triangle by area, then barycentric
     tris, tri_face = collapsed.triangulate()
@@ -118,7 +129,7 @@ def make_debris(collapsed: Mesh, surface: Mesh, ground_z: float, params, seed: i
     n = collapsed.normals()[face]
     side = np.where(np.abs(n[:, 2]) >= 0.5, 1.0, np.where(u(4) < 0.5, 1.0, -1.0))
     start = pos - n * (side * params.chunk_size * (0.5 + u(5)))[:, None]
-    land = drop_heights(surface, start, ground_z)
+    land = drop(start, ground_z) if drop is not None else drop_heights(surface, start, ground_z)
     size = params.chunk_size * np.stack([0.5 + u(6), 0.5 + u(7), 0.3 + 0.7 * u(8)], axis=1)
     yaw = 2.0 * np.pi * u(9)
     local = _BOX_CORNERS[None, :, :] * size[:, None, :]  # (T, 8, 3)
@@ -129,9 +140,10 @@ def make_debris(collapsed: Mesh, surface: Mesh, ground_z: float, params, seed: i
     fp = (_BOX_FACES.reshape(1, -1) + 8 * np.arange(total)[:, None]).reshape(-1)
     offsets = np.arange(6 * total + 1, dtype=np.int64) * 4
     nf = 6 * total
-    return Mesh(world.reshape(-1, 3), offsets, fp.astype(np.int64), np.zeros(nf, np.int32), ["debris"],
+    mesh = Mesh(world.reshape(-1, 3), offsets, fp.astype(np.int64), np.zeros(nf, np.int32), ["debris"],
                 np.full(nf, -1, np.int64), {"record": np.repeat(rid, 6), "instance": np.full(nf, -1, np.int64),
                                             "layer": np.full(nf, -1, np.int64)})
+    return mesh, face
 
 
 def empty_debris() -> Mesh:

@@ -15,6 +15,8 @@ applies ``strength × mean(p − a)`` to the current positions (Jacobi).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..schema import NodeSchema, Param, register
@@ -41,6 +43,49 @@ SCHEMA = NodeSchema(
 )
 
 
+@dataclass
+class _Surface:
+    """The state-independent part of deepening a face set (kept in the plan).
+
+    pts (U, 3) welded points, wid (C,) welded point of each corner, grid (U,) their grid points,
+    normal (U, 3) area-weighted point normals, src/dst (2E,) the surface's edges in both directions,
+    follow (K,) instances whose slot is among the faces, near (K, 4) the corner each of their unit
+    corners follows.
+    """
+
+    pts: np.ndarray
+    wid: np.ndarray
+    grid: np.ndarray
+    normal: np.ndarray
+    src: np.ndarray
+    dst: np.ndarray
+    follow: np.ndarray
+    near: np.ndarray
+
+
+def _surface(ctx: AgingContext, faces: np.ndarray, offsets: np.ndarray, pos: np.ndarray) -> _Surface:
+    pts, wid = weld_positions(pos)
+    u = len(pts)
+    grid = ctx.grid_index(pts)
+    # point normals: area-weighted (Newell vector) mean of the adjacent selected faces
+    nxt = wid[next_in_face(offsets)]
+    p0, p1 = pts[wid], pts[nxt]
+    vec_area = np.add.reduceat(np.cross(p0, p1), offsets[:-1], axis=0)  # 2 × area × unit normal
+    owner = np.repeat(np.arange(len(faces)), np.diff(offsets))
+    acc = np.stack([np.bincount(wid, weights=vec_area[owner, k], minlength=u) for k in range(3)], axis=1)
+    acc = acc.astype(np.float64, copy=False)
+    ln = np.linalg.norm(acc, axis=1, keepdims=True)
+    normal = np.divide(acc, ln, out=np.zeros_like(acc), where=ln > 0)
+    e = np.unique(np.sort(np.stack([wid, nxt], axis=1), axis=1), axis=0)
+    e = e[e[:, 0] != e[:, 1]]
+    src = np.concatenate([e[:, 0], e[:, 1]])
+    dst = np.concatenate([e[:, 1], e[:, 0]])
+    ins = ctx.model.inserts
+    follow = np.flatnonzero(np.isin(ins.slot, faces)) if ins.n else np.zeros(0, np.int64)
+    near = _slot_corners(ctx, follow, faces, offsets, pos)
+    return _Surface(pts, wid, grid, normal, src, dst, follow, near)
+
+
 @register(SCHEMA)
 def deepening(ctx: AgingContext, params) -> None:
     """Apply deepening to the faces and instances selected by ``params.input`` (in place on ``ctx``)."""
@@ -48,8 +93,9 @@ def deepening(ctx: AgingContext, params) -> None:
     ins = ctx.model.inserts
     inst_sel = select_instances(ins, m.symbols, params.input) & ctx.kept
     slot = m.attrs["slot"].astype(bool)
-    plain = np.flatnonzero(select_faces(m, params.input) & ctx.alive & ~slot)
-    slots_sel = select_faces(m, params.input) & ctx.alive & slot
+    sel = select_faces(m, params.input) & ctx.alive
+    plain = np.flatnonzero(sel & ~slot)
+    slots_sel = sel & slot
     slots = ctx.slot_faces(np.flatnonzero(inst_sel))
     slots_sel[slots[slots >= 0]] = True
     slots_sel &= ctx.alive
@@ -61,27 +107,15 @@ def deepening(ctx: AgingContext, params) -> None:
         return
     corner, offsets = face_corners(m, faces)
     pos = m.points[m.face_points[corner]]
-    pts, wid = weld_positions(pos)
-    u = len(pts)
-    comp = ctx.composite_at(pts)
-    # point normals: area-weighted (Newell vector) mean of the adjacent selected faces
-    p0, p1 = pts[wid], pts[wid[next_in_face(offsets)]]
-    vec_area = np.add.reduceat(np.cross(p0, p1), offsets[:-1], axis=0)  # 2 × area × unit normal
-    owner = np.repeat(np.arange(len(faces)), np.diff(offsets))
-    acc = np.stack([np.bincount(wid, weights=vec_area[owner, k], minlength=u) for k in range(3)], axis=1)
-    acc = acc.astype(np.float64, copy=False)
-    ln = np.linalg.norm(acc, axis=1, keepdims=True)
-    normal = np.divide(acc, ln, out=np.zeros_like(acc), where=ln > 0)
-    moved = pts - normal * (comp * params.depth)[:, None]
+    s = ctx.plan.memo((ctx.node_index, "deepening"), (faces, offsets, pos),
+                      lambda: _surface(ctx, faces, offsets, pos))
+    u = len(s.pts)
+    comp = ctx.composite_of(s.grid)
+    moved = s.pts - s.normal * (comp * params.depth)[:, None]
     destroyed = comp >= params.hole_threshold
     # anti-aliasing over the surface's edges
     if params.antialias_iterations > 0 and params.antialias_strength > 0 and destroyed.any():
-        a = wid
-        b = wid[next_in_face(offsets)]
-        e = np.unique(np.sort(np.stack([a, b], axis=1), axis=1), axis=0)
-        e = e[e[:, 0] != e[:, 1]]
-        src = np.concatenate([e[:, 0], e[:, 1]])
-        dst = np.concatenate([e[:, 1], e[:, 0]])
+        src, dst = s.src, s.dst
         near_hole = np.bincount(src, weights=destroyed[dst].astype(np.float64), minlength=u) > 0
         alive_edge = ~destroyed[dst] & near_hole[src]
         src, dst = src[alive_edge], dst[alive_edge]
@@ -93,33 +127,35 @@ def deepening(ctx: AgingContext, params) -> None:
             mean = mean.astype(np.float64, copy=False)  # bincount of nothing is int
             mean[movers] /= n_alive[movers, None]
             moved[movers] += params.antialias_strength * mean[movers]
-    disp = moved - pts
+    disp = moved - s.pts
     # holes: faces whose points are all destroyed fall (recorded where they were) with their instances
-    dead = np.logical_and.reduceat(destroyed[wid], offsets[:-1])
+    dead = np.logical_and.reduceat(destroyed[s.wid], offsets[:-1])
     if dead.any():
         stats["instances_removed"] = ctx.remove_faces(faces[dead])
         stats["removed"] = int(dead.sum())
     # write back: the selected faces now share the welded, moved points
-    base = m.n_points
-    m.points = np.concatenate([m.points, moved])
-    m.face_points[corner] = base + wid
+    base = ctx.append_points(moved, s.grid)
+    m.face_points[corner] = base + s.wid
     # instances still on the surface follow their slot corners
-    follow = ctx.kept & np.isin(ins.slot, faces) if ins.n else np.zeros(0, bool)
-    if follow.any():
-        _follow_slots(ctx, np.flatnonzero(follow), faces, corner, offsets, pos, disp[wid])
+    on = ctx.kept[s.follow]
+    if on.any():
+        ctx.corner_disp[s.follow[on]] += disp[s.wid][s.near[on]]
     stats["max_displacement"] = float(np.linalg.norm(disp, axis=1).max())
     stats["destroyed_points"] = int(destroyed.sum())
     ctx.stats["nodes"][-1].update(stats)
 
 
-def _follow_slots(ctx: AgingContext, inst: np.ndarray, faces: np.ndarray, corner: np.ndarray,
-                  offsets: np.ndarray, pos: np.ndarray, corner_disp: np.ndarray) -> None:
-    """Add to ``ctx.corner_disp`` of instances ``inst`` the displacement of their slot corners.
+def _slot_corners(ctx: AgingContext, inst: np.ndarray, faces: np.ndarray, offsets: np.ndarray,
+                  pos: np.ndarray) -> np.ndarray:
+    """(K, 4) int64 corner (index into the corners of ``faces``) whose displacement each of the four unit
+    corners of instances ``inst`` (K,) takes: the slot corner nearest to it.
 
-    pos, corner_disp : (C,) per corner of ``faces`` (original position, displacement). Each of the
-    instance's four unit corners takes the displacement of the slot corner nearest to it.
+    pos : (C,) original position of each corner of ``faces``.
     """
     ins = ctx.model.inserts
+    near = np.zeros((len(inst), 4), np.int64)
+    if len(inst) == 0:
+        return near
     where = np.full(ctx.mesh.n_faces, -1, np.int64)
     where[faces] = np.arange(len(faces))
     j = where[ins.slot[inst]]
@@ -130,5 +166,5 @@ def _follow_slots(ctx: AgingContext, inst: np.ndarray, faces: np.ndarray, corner
         sel = np.flatnonzero(sizes == n)
         cidx = offsets[j[sel]][:, None] + np.arange(n)[None, :]  # (k, n)
         d2 = ((uc[sel][:, :, None, :] - pos[cidx][:, None, :, :]) ** 2).sum(axis=3)  # (k, 4, n)
-        near = np.take_along_axis(cidx, d2.argmin(axis=2), axis=1)  # (k, 4)
-        ctx.corner_disp[inst[sel]] += corner_disp[near]
+        near[sel] = np.take_along_axis(cidx, d2.argmin(axis=2), axis=1)  # (k, 4)
+    return near

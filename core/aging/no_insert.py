@@ -53,14 +53,20 @@ def instance_points(ctx: AgingContext, inst: np.ndarray) -> tuple[np.ndarray, np
 def no_insert(ctx: AgingContext, params) -> None:
     """Drop the selected instances whose points are destroyed (in place on ``ctx``)."""
     ins = ctx.model.inserts
-    inst = np.flatnonzero(select_instances(ins, ctx.mesh.symbols, params.input) & ctx.kept)
-    stats = {"type": "no_insert", "instances": int(len(inst)), "dropped": 0}
+    chosen = np.flatnonzero(select_instances(ins, ctx.mesh.symbols, params.input))
+    on = ctx.kept[chosen]
+    stats = {"type": "no_insert", "instances": int(on.sum()), "dropped": 0}
     ctx.stats.setdefault("nodes", []).append(stats)
-    if len(inst) == 0:
+    if not on.any():
         return
-    pts, owner = instance_points(ctx, inst)
-    destroyed = ctx.composite_at(pts) >= params.threshold
-    n_pts = np.bincount(owner, minlength=len(inst))
-    n_bad = np.bincount(owner, weights=destroyed.astype(np.float64), minlength=len(inst))
+
+    def points_of():
+        pts, owner = instance_points(ctx, chosen)
+        return owner, np.bincount(owner, minlength=len(chosen)), ctx.grid_index(pts)
+
+    # the instances' own points never move: their grid points are kept in the plan
+    owner, n_pts, grid = ctx.plan.memo((ctx.node_index, "no_insert"), (chosen,), points_of)
+    destroyed = ctx.composite_of(grid) >= params.threshold
+    n_bad = np.bincount(owner, weights=destroyed.astype(np.float64), minlength=len(chosen))
     drop = (n_bad > 0) if params.mode == "any" else (n_bad >= n_pts) & (n_pts > 0)
-    stats["dropped"] = ctx.drop_instances(inst[drop])
+    stats["dropped"] = ctx.drop_instances(chosen[drop & on])

@@ -21,12 +21,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import Problem, ProblemList
 from ..schema import NodeSchema, Param, register
-from .context import AgingContext, face_corners, face_normals_of, next_in_face, weld_positions
+from .context import AgingContext, face_corners, face_normals_of, next_in_face, weld_index, weld_positions
 from .refine import refine
 from .select import select_faces
 
@@ -98,6 +99,50 @@ def parse_layers(layers, where: str = "peeling") -> tuple[list[str], np.ndarray,
     return names, np.array(lo, float), np.array(hi, float), np.array(depth, float)
 
 
+@dataclass
+class _Layers:
+    """The state-independent part of peeling a face set (kept in the plan): the welded surface ``pts``
+    (U, 3) with its grid points ``grid`` (U,), each corner's welded point ``wid`` (C,), face ``owner``
+    (C,), corner counts ``sizes`` (S,), face normals ``normal`` (S, 3), and per half-edge (a -> b, one per
+    corner) the face across it ``g`` (C,) (-1 at the selection's border); per half-edge the normals of its
+    face ``nf`` and of the face across ``ng`` (C, 3) (0 at the border) and its end points ``pa``, ``pb``."""
+
+    pts: np.ndarray
+    grid: np.ndarray
+    wid: np.ndarray
+    owner: np.ndarray
+    sizes: np.ndarray
+    normal: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    g: np.ndarray
+    nf: np.ndarray
+    ng: np.ndarray
+    pa: np.ndarray
+    pb: np.ndarray
+
+
+def _layers(ctx: AgingContext, offsets: np.ndarray, pos: np.ndarray) -> _Layers:
+    sizes = np.diff(offsets)
+    pts, wid = weld_positions(pos)
+    grid = ctx.grid_index(pts)
+    normal = face_normals_of(pts, wid, offsets)
+    owner = np.repeat(np.arange(len(sizes)), sizes)
+    # side walls over half-edges (a -> b) of the selected faces; the twin is the half-edge (b -> a)
+    nxt = next_in_face(offsets)
+    a, b = wid, wid[nxt]
+    u = len(pts)
+    hkey = a * u + b
+    order = np.argsort(hkey, kind="stable")
+    skey = hkey[order]
+    rkey = b * u + a
+    at = np.minimum(np.searchsorted(skey, rkey), len(skey) - 1)
+    twin = np.where(skey[at] == rkey, order[at], -1)
+    g = np.where(twin >= 0, owner[np.maximum(twin, 0)], -1)
+    ng = np.where((g >= 0)[:, None], normal[np.maximum(g, 0)], 0.0)
+    return _Layers(pts, grid, wid, owner, sizes, normal, a, b, g, normal[owner], ng, pts[a], pts[b])
+
+
 @register(SCHEMA)
 def peeling(ctx: AgingContext, params) -> None:
     """Apply peeling to the faces selected by ``params.input`` (in place on ``ctx``)."""
@@ -114,54 +159,51 @@ def peeling(ctx: AgingContext, params) -> None:
     if len(faces) == 0:
         return
     corner, offsets = face_corners(m, faces)
-    sizes = np.diff(offsets)
     pos = m.points[m.face_points[corner]]
-    pts, wid = weld_positions(pos)
-    comp = ctx.composite_at(pts)
-    face_c = np.add.reduceat(comp[wid], offsets[:-1]) / sizes
+    s = ctx.plan.memo((ctx.node_index, "peeling"), (offsets, pos), lambda: _layers(ctx, offsets, pos))
+    wid, owner, a, b, g = s.wid, s.owner, s.a, s.b, s.g
+    comp = ctx.composite_of(s.grid)
+    face_c = np.add.reduceat(comp[wid], offsets[:-1]) / s.sizes
     layer = np.searchsorted(hi, face_c, side="right")  # first layer whose max exceeds the composite
     hole = layer >= n_layers
     hole_level = max(float(params.thickness), float(ldepth[-1]))
     level = np.where(hole, hole_level, ldepth[np.minimum(layer, n_layers - 1)])
-    normal = face_normals_of(pts, wid, offsets)
-    owner = np.repeat(np.arange(len(faces)), sizes)
-    # side walls over half-edges (a -> b) of the selected faces; the twin is the half-edge (b -> a)
-    nxt = next_in_face(offsets)
-    a, b = wid, wid[nxt]
-    u = len(pts)
-    hkey = a * u + b
-    order = np.argsort(hkey, kind="stable")
-    skey = hkey[order]
-    rkey = b * u + a
-    at = np.minimum(np.searchsorted(skey, rkey), len(skey) - 1)
-    twin = np.where(skey[at] == rkey, order[at], -1)
-    g = np.where(twin >= 0, owner[np.maximum(twin, 0)], -1)
     has = g >= 0
+    g0 = np.maximum(g, 0)
     lf = level[owner]
-    lg = np.where(has, level[np.maximum(g, 0)], 0.0)
-    nf = normal[owner]
-    ng = np.where(has[:, None], normal[np.maximum(g, 0)], 0.0)
-    up_a, up_b = pts[a] - ng * lg[:, None], pts[b] - ng * lg[:, None]
-    low_a, low_b = pts[a] - nf * lf[:, None], pts[b] - nf * lf[:, None]
-    apart = (np.linalg.norm(up_a - low_a, axis=1) > 1e-7) | (np.linalg.norm(up_b - low_b, axis=1) > 1e-7)
-    both_holes = hole[owner] & np.where(has, hole[np.maximum(g, 0)], False)
+    lg = np.where(has, level[g0], 0.0)
+    nf, ng = s.nf, s.ng
+    up_a, up_b = s.pa - ng * lg[:, None], s.pb - ng * lg[:, None]
+    low_a, low_b = s.pa - nf * lf[:, None], s.pb - nf * lf[:, None]
+    da, db = up_a - low_a, up_b - low_b
+    apart = (np.einsum("ij,ij->i", da, da) > 1e-14) | (np.einsum("ij,ij->i", db, db) > 1e-14)  # |d| > 1e-7
+    both_holes = hole[owner] & np.where(has, hole[g0], False)
     owns = (lf > lg + _EPS) | (has & (np.abs(lf - lg) <= _EPS) & (owner > g))
     wall = apart & owns & ~both_holes
-    wall_layer = np.where(has, np.minimum(layer[np.maximum(g, 0)], n_layers - 1), 0)[wall]
+    wall_layer = np.where(has, np.minimum(layer[g0], n_layers - 1), 0)
     # new geometry: alive faces at their layer's depth, then the walls, welded together
     alive_c = ~hole[owner]
     face_pos = pos[alive_c] - nf[alive_c] * lf[alive_c, None]
-    wpos = np.stack([up_a[wall], up_b[wall], low_b[wall], low_a[wall]], axis=1).reshape(-1, 3)
-    new_pts, new_idx = weld_positions(np.concatenate([face_pos, wpos]))
-    base = m.n_points
-    m.points = np.concatenate([m.points, new_pts])
+    w = np.flatnonzero(wall)
+    quad = np.stack([up_a[w], up_b[w], low_b[w], low_a[w]], axis=1).reshape(-1, 3)  # the side walls
+    all_pos = np.concatenate([face_pos, quad])
+    first, new_idx = weld_index(all_pos)
+    # each new point shows the grid point of the surface point it was set back from
+    ga, gb = s.grid[a[w]], s.grid[b[w]]
+    origin = np.concatenate([s.grid[wid[alive_c]], np.stack([ga, gb, gb, ga], axis=1).reshape(-1)])
+    base = ctx.append_points(all_pos[first], origin[first])
     m.face_points[corner[alive_c]] = base + new_idx[:len(face_pos)]
     alive_faces = faces[~hole]
     m.attrs["layer"][alive_faces] = layer[~hole]
-    n_wall = int(wall.sum())
-    if n_wall:
-        ctx.append_faces(np.zeros((0, 3)), np.full(n_wall, 4, np.int64), base + new_idx[len(face_pos):],
-                         faces[owner[wall]], wall_layer)
+    # every half-edge gets its wall face, so the working mesh has the same faces every frame; the walls not
+    # needed are dead (and degenerate: all four corners on one point of the surface)
+    n_wall = len(w)
+    wall_fp = np.full((len(wall), 4), m.face_points[corner[0]], np.int64)
+    wall_fp[w] = (base + new_idx[len(face_pos):]).reshape(-1, 4)
+    n_before = m.n_faces
+    ctx.append_faces(np.zeros((0, 3)), np.full(len(wall), 4, np.int64), wall_fp.reshape(-1), faces[owner],
+                     wall_layer)
+    ctx.alive[n_before + np.flatnonzero(~wall)] = False
     if hole.any():
         ctx.remove_faces(faces[hole])
     counts = np.bincount(layer[~hole], minlength=n_layers)

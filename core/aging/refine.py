@@ -36,14 +36,40 @@ def _concave(mesh: Mesh, faces: np.ndarray) -> np.ndarray:
 
 def refine(ctx: AgingContext, faces: np.ndarray, resolution: float, node_index: int) -> np.ndarray:
     """Replace the convex faces among ``faces`` (int indices of the working mesh) by their lattice pieces
-    of side ``resolution`` (m); returns the face indices to age in their place (pieces and uncut faces)."""
+    of side ``resolution`` (m); returns the face indices to age in their place (pieces and uncut faces).
+
+    The pieces are a function of the faces' corners and ids: they are kept in the plan and reused while
+    those are the same (every frame, unless an earlier node changed the faces)."""
     faces = np.asarray(faces, np.int64)
     if resolution <= 0 or len(faces) == 0:
         return faces
     m = ctx.mesh
+    corner, offsets = face_corners(m, faces)
+    pos = m.points[m.face_points[corner]]
+    uid = m.attrs["uid"][faces]
+    cut = ctx.plan.memo((node_index, "refine"), (faces, offsets, pos, uid, float(resolution)),
+                        lambda: _pieces(ctx, faces, resolution, node_index))
+    if cut is None:
+        return faces
+    convex, points, sizes, face_points, parent, piece_uid, grid = cut
+    base = m.n_points
+    n_before = m.n_faces
+    ctx.append_faces(points, sizes, face_points + base, parent, m.attrs["layer"][parent], grid)
+    m.attrs["uid"][n_before:] = piece_uid
+    ctx.alive[convex] = False
+    cut_now = np.zeros(m.n_faces, bool)
+    cut_now[convex] = True
+    keep_whole = faces[~cut_now[faces]]  # faces is sorted and unique (a selection), so is this
+    return np.concatenate([keep_whole, np.arange(n_before, m.n_faces, dtype=np.int64)])
+
+
+def _pieces(ctx: AgingContext, faces: np.ndarray, resolution: float, node_index: int) -> tuple | None:
+    """``(convex faces, piece points, sizes, face points (into the piece points), parent, uid, grid points)``
+    of the lattice pieces of ``faces``, or None when no face is convex."""
+    m = ctx.mesh
     convex = faces[~_concave(m, faces)]
     if len(convex) == 0:
-        return faces
+        return None
     mask = np.zeros(m.n_faces, bool)
     mask[convex] = True
     work = m.subset(mask)
@@ -57,13 +83,7 @@ def refine(ctx: AgingContext, faces: np.ndarray, resolution: float, node_index: 
     first = np.searchsorted(parent, parent, side="left")
     rank = np.arange(len(parent), dtype=np.int64) - first
     uid = ((np.int64(node_index) + 1) << np.int64(44)) + (m.attrs["uid"][parent] << np.int64(_RANK_BITS)) + rank
-    base = m.n_points
-    n_before = m.n_faces
-    ctx.append_faces(work.points, work.face_sizes(), work.face_points + base, parent, m.attrs["layer"][parent])
-    m.attrs["uid"][n_before:] = uid
-    ctx.alive[convex] = False
-    keep_whole = np.setdiff1d(faces, convex)
-    return np.concatenate([keep_whole, np.arange(n_before, m.n_faces, dtype=np.int64)])
+    return (convex, work.points, work.face_sizes(), work.face_points, parent, uid, ctx.grid_index(work.points))
 
 
 def _reorder(mesh: Mesh, order: np.ndarray) -> Mesh:

@@ -20,7 +20,12 @@ def _names(names: str | Iterable[str]) -> list[str]:
 
 def select_faces(mesh: Mesh, names: str | Iterable[str]) -> np.ndarray:
     """(F,) bool faces of ``mesh`` whose symbol is one of ``names`` ("*" = all)."""
-    return mesh.select(_names(names))
+    names = _names(names)
+    if "*" in names:
+        return np.ones(mesh.n_faces, dtype=bool)
+    wanted = set(names)
+    table = np.array([s in wanted for s in mesh.symbols], dtype=bool)  # per symbol: one gather per face
+    return table[mesh.symbol] if len(table) else np.zeros(mesh.n_faces, dtype=bool)
 
 
 def select_instances(inserts: Inserts, symbols: list[str], names: str | Iterable[str]) -> np.ndarray:

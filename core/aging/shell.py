@@ -1,0 +1,173 @@
+"""The aged frame on a topology that stays the same from frame to frame, for display (a "shell").
+
+Aging changes which faces a frame shows — faces fall, tiles are dropped, peeling's side walls come and
+go, debris piles up — so the aged mesh of every frame has a topology of its own, and a viewer that
+rewrites a mesh's topology per frame pays far more than one that moves points. A shell holds every
+face the pipeline can show, each working face with points of its own: the working mesh's faces (model
+faces, refined pieces, every potential side wall), every instance, and a number of debris boxes. A
+frame then sets the points, the per-face ``hidden`` flags and ``layer``; the faces not hidden are the
+aged mesh and its debris, face for face, in the same order and with the same corner coordinates (only
+points shared between faces are not shared in the shell).
+
+The topology is kept in the plan and identified by :attr:`AgedShell.key`: while the pipeline's faces do
+not depend on the state (the usual case), every frame has the same key. Debris boxes are a capacity:
+a frame with more chunks than the requested number of boxes gets the next power of two.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..mesh import Mesh
+from .context import AgingContext, face_corners
+from .debris import _BOX_FACES
+
+MIN_BOXES = 512
+
+
+@dataclass
+class AgedShell:
+    """One frame of the aged model on a fixed topology.
+
+    mesh : Mesh with every face the pipeline can show (points at this frame's positions); per-face attrs
+        of the aged mesh (``instance``, ``layer``, ``part`` …, no working ids)
+    hidden : (F,) bool faces this frame does not show
+    grid_index : (P,) int64 grid point whose state each point shows
+    key : hashable; shells with equal keys have equal faces and corners (only points and attrs differ)
+    boxes : number of debris boxes the shell holds (the last ``6 * boxes`` faces)
+    """
+
+    mesh: Mesh
+    hidden: np.ndarray
+    grid_index: np.ndarray
+    key: tuple
+    boxes: int
+
+
+@dataclass
+class ShellFaces:
+    """The state-independent part of a shell without its debris boxes (kept in the plan).
+
+    serial : int, unique per topology; base_faces (S,) working faces shown (the non-slot ones),
+    base_corner (C,) index into the working mesh's ``face_points`` of each of their corners, face by face;
+    mesh : points unset (empty), faces, symbol, facade and attrs of the base faces then every instance
+    (block order); inst_grid (Q,) int64 grid point of every instance point; n_base_points = C.
+    """
+
+    serial: int
+    base_faces: np.ndarray
+    base_corner: np.ndarray
+    mesh: Mesh
+    inst_grid: np.ndarray
+    n_base_points: int
+
+
+def shell_faces(ctx: AgingContext, faced: list[dict]) -> ShellFaces:
+    """The shell's faces for the working mesh of ``ctx`` after the aging nodes ran (kept in the plan while
+    the working mesh has the same faces). ``faced``: per asset block, its per-face arrays (apply)."""
+    m = ctx.mesh
+    keys = [k for k in m.attrs if k not in ("uid", "layer")]
+    # the blocks' per-face arrays are functions of these too (the working mesh's values at the slots)
+    inputs = (m.face_offsets, m.symbol, m.facade, tuple(m.symbols), tuple(keys), "layer" in m.attrs,
+              *[m.attrs[k] for k in keys])
+
+    def compute() -> ShellFaces:
+        slot = m.attrs["slot"].astype(bool) if "slot" in m.attrs else np.zeros(m.n_faces, bool)
+        bf = np.flatnonzero(~slot)
+        corner, offsets = face_corners(m, bf)
+        c = len(corner)
+        offs, fps = [offsets], [np.arange(c, dtype=np.int64)]
+        sym, fac = [m.symbol[bf]], [m.facade[bf]]
+        names = keys + ["layer", "instance"]
+        attrs = {k: [m.attrs[k][bf]] for k in keys}
+        attrs["layer"] = [m.attrs["layer"][bf] if "layer" in m.attrs else np.full(len(bf), -1, np.int64)]
+        attrs["instance"] = [np.full(len(bf), -1, np.int64)]
+        n_pts, n_corners = c, c
+        grids = []
+        for blk, f in zip(ctx.plan.asset_blocks(), faced):
+            asset = blk.mesh
+            n = len(blk.inst)
+            fps.append((asset.face_points[None, :] + (n_pts + np.arange(n) * asset.n_points)[:, None]).reshape(-1))
+            offs.append(n_corners + (asset.face_offsets[1:][None, :]
+                                     + (np.arange(n) * len(asset.face_points))[:, None]).reshape(-1))
+            n_pts += n * asset.n_points
+            n_corners += n * len(asset.face_points)
+            sym.append(f["symbol"])
+            fac.append(f["facade"])
+            for k in names:
+                attrs[k].append(f["attrs"][k] if k in f["attrs"] else
+                                np.full(len(f["symbol"]), -1, attrs[k][0].dtype))
+            grids.append(blk.grid.reshape(-1))
+        mesh = Mesh(np.zeros((0, 3)), np.concatenate(offs), np.concatenate(fps), np.concatenate(sym),
+                    list(m.symbols), np.concatenate(fac), {k: np.concatenate(v) for k, v in attrs.items()})
+        inst_grid = np.concatenate(grids) if grids else np.zeros(0, np.int64)
+        return ShellFaces(ctx.plan.next_serial(), bf, corner, mesh, inst_grid.astype(np.int64), c)
+
+    return ctx.plan.memo(("shell",), inputs, compute)
+
+
+def shell_frame(ctx: AgingContext, top: ShellFaces, placed: list[np.ndarray],
+                faced: list[dict]) -> tuple[Mesh, np.ndarray, np.ndarray]:
+    """This frame on ``top``: ``(mesh with points and layer set, visible (F,) bool, grid index (P,) int64)``
+    — the base faces and the instances, debris not yet added."""
+    m = ctx.mesh
+    fp = m.face_points[top.base_corner]
+    points = [m.points[fp]] + [w.reshape(-1, 3) for w in placed]
+    grids = [ctx._point_grid(m.n_points)[fp], top.inst_grid]
+    visible = [ctx.alive[top.base_faces]]
+    layer = [m.attrs["layer"][top.base_faces] if "layer" in m.attrs else np.full(len(top.base_faces), -1)]
+    for blk, f in zip(ctx.plan.asset_blocks(), faced):
+        visible.append(np.repeat(ctx.kept[blk.inst], blk.mesh.n_faces))
+        layer.append(f["attrs"]["layer"] if "layer" in f["attrs"] else np.full(len(f["symbol"]), -1))
+    base = top.mesh
+    attrs = dict(base.attrs)
+    attrs["layer"] = np.concatenate(layer).astype(base.attrs["layer"].dtype, copy=False)
+    mesh = Mesh(np.concatenate(points), base.face_offsets, base.face_points, base.symbol, base.symbols,
+                base.facade, attrs)
+    return mesh, np.concatenate(visible), np.concatenate(grids)
+
+
+def with_debris(ctx: AgingContext, top: ShellFaces, mesh: Mesh, visible: np.ndarray, grid: np.ndarray,
+                debris: Mesh, debris_grid: np.ndarray, boxes: int) -> AgedShell:
+    """The shell of ``mesh`` (from :func:`shell_frame`) with ``boxes`` debris boxes (more when the frame's
+    chunks need them: the next power of two), the first ones holding ``debris``'s chunks."""
+    t = debris.n_faces // 6
+    boxes = max(int(boxes), 0)
+    if t > boxes:
+        boxes = max(MIN_BOXES, 1 << (t - 1).bit_length())
+    full = _boxed(ctx, top, boxes)
+    pad = 8 * (boxes - t)
+    points = np.concatenate([mesh.points, debris.points.reshape(-1, 3), np.zeros((pad, 3))])
+    grid_index = np.concatenate([grid, np.asarray(debris_grid, np.int64), np.zeros(pad, np.int64)])
+    hidden = ~np.concatenate([visible, np.repeat(np.arange(boxes) < t, 6)])
+    attrs = dict(full.attrs)
+    attrs["layer"] = np.concatenate([mesh.attrs["layer"], np.full(6 * boxes, -1, mesh.attrs["layer"].dtype)])
+    out = Mesh(points, full.face_offsets, full.face_points, full.symbol, full.symbols, full.facade, attrs)
+    return AgedShell(out, hidden, grid_index, ("shell", id(ctx.plan), top.serial, boxes), boxes)
+
+
+def _boxed(ctx: AgingContext, top: ShellFaces, boxes: int) -> Mesh:
+    """``top``'s faces followed by ``boxes`` debris boxes (6 quads of 8 points each; kept in the plan)."""
+
+    def compute() -> Mesh:
+        base = top.mesh
+        n_pts = top.n_base_points + len(top.inst_grid)
+        symbols = list(base.symbols)
+        if "debris" not in symbols:
+            symbols.append("debris")
+        d = symbols.index("debris")
+        nf = 6 * boxes
+        fp = (_BOX_FACES.reshape(1, -1) + n_pts + 8 * np.arange(boxes)[:, None]).reshape(-1)
+        offsets = base.face_offsets[-1] + 4 * np.arange(1, nf + 1, dtype=np.int64)
+        attrs = {}
+        for k, v in base.attrs.items():
+            fill = -1 if np.issubdtype(v.dtype, np.integer) else 0
+            attrs[k] = np.concatenate([v, np.full(nf, fill, v.dtype)])
+        return Mesh(np.zeros((0, 3)), np.concatenate([base.face_offsets, offsets]),
+                    np.concatenate([base.face_points, fp.astype(np.int64)]),
+                    np.concatenate([base.symbol, np.full(nf, d, np.int32)]).astype(np.int32), symbols,
+                    np.concatenate([base.facade, np.full(nf, -1, np.int64)]), attrs)
+
+    return ctx.plan.memo(("shell boxes",), (top.serial, boxes), compute)
