@@ -22,8 +22,8 @@ import tomllib
 from collections.abc import Mapping
 from typing import Any
 
-from .errors import Problem, ProblemList
-from .schema import STAGES, FrozenDict, Node, Pipeline, get_node_type
+from .errors import Problem, ProblemList, ProcAgeError
+from .schema import STAGES, VALIDATORS, FrozenDict, Node, Pipeline, get_node_type
 
 HEADERS = {
     "building": {"name": str, "seed": int, "description": str},
@@ -89,6 +89,17 @@ def parse_nodes(items: Any, where: str, key: str = "nodes") -> tuple[list[Node],
             continue
         params, probs = nt.schema.parse(item, where, k)
         problems.extend(probs)
+        check = VALIDATORS.get(t)
+        if params is not None and check is not None:
+            try:
+                check(params)
+            except ProblemList as exc:
+                problems.extend(Problem(where, f"{k}.{p.key}" if p.key else k, p.value, p.expected)
+                                for p in exc.problems)
+                params = None
+            except ProcAgeError as exc:
+                problems.append(Problem(where, k, t, f"valid {t} parameters: {exc}"))
+                params = None
         stage = STAGES.index(nt.schema.stage)
         if stage < last_stage and nt.schema.stage not in ("mass", "component", "facade", "insert"):
             problems.append(Problem(where, f"{k}.type", t, f"a node of stage {STAGES[last_stage]!r} or later "

@@ -131,11 +131,9 @@ class Run:
     def _resume_point(self, frame: int) -> tuple[int, State | None]:
         best = max((f for f in self._memory if f <= frame), default=None)
         if self.cache is not None:
-            f = self.cache.last_good(frame)
-            if f is not None and (best is None or f > best):
-                st = self.cache.read(f)
-                if st is not None:
-                    return f, st
+            got = self.cache.load_last_good(frame)
+            if got is not None and (best is None or got[0] > best):
+                return got
         if best is not None:
             return best, self._memory[best]
         return FRAME0, None
@@ -190,13 +188,22 @@ def simulate(path: str, frames: int | None = None, seed: int | None = None, cach
 
 
 def write_json_atomic(path: str, doc: dict) -> None:
-    """Write ``doc`` as JSON to ``path`` through a temporary file and a rename."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
+    """Write ``doc`` as JSON to ``path`` through a temporary file and a rename.
+
+    Raises ProcAgeError naming the path when it cannot be written."""
     tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(doc, fh, indent=1)
-    os.replace(tmp, path)
+    try:
+        folder = os.path.dirname(os.path.abspath(path))
+        os.makedirs(folder, exist_ok=True)
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(doc, fh, indent=1)
+        os.replace(tmp, path)
+    except OSError as exc:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise ProcAgeError(f"cannot write {path}: {exc.strerror or exc}") from None
 
 
 def plot_stats(stats: dict, path: str) -> bool:
@@ -222,8 +229,13 @@ def plot_stats(stats: dict, path: str) -> bool:
     axes[1].legend(fontsize=7)
     fig.suptitle(stats["scenario"])
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    try:
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        fig.savefig(path, dpi=100)
+    except OSError as exc:
+        raise ProcAgeError(f"cannot write the plot {path}: {exc.strerror or exc}") from None
+    finally:
+        plt.close(fig)
     return True
 
 

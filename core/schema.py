@@ -347,6 +347,20 @@ class NodeType:
 
 REGISTRY: dict[str, NodeType] = {}
 
+VALIDATORS: dict[str, Callable[[Any], None]] = {}
+"""Checks beyond the schema's kinds and bounds (e.g. the tables of weak points or peeling layers):
+``fn(params)`` raises a ProcAgeError naming the parameter and value. Presets run them at load time."""
+
+
+def validator(schema: NodeSchema) -> Callable[[Callable[[Any], None]], Callable[[Any], None]]:
+    """Decorator: register ``fn(params) -> None`` as the load-time check of ``schema``'s node type."""
+
+    def deco(fn: Callable[[Any], None]) -> Callable[[Any], None]:
+        VALIDATORS[schema.type] = fn
+        return fn
+
+    return deco
+
 
 def register(schema: NodeSchema) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """Decorator: register ``fn`` as the implementation of ``schema``; ``fn.schema`` is set too."""

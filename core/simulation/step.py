@@ -25,7 +25,7 @@ import numpy as np
 
 from ..errors import ParameterError, ProcAgeError
 from ..mesh import Mesh
-from ..schema import NodeSchema, register
+from ..schema import VALIDATORS, NodeSchema, register
 from .state import LAYERS
 
 REFERENCE_CELL = 0.1
@@ -109,10 +109,14 @@ def on_init(schema: NodeSchema) -> Callable[[Callable[..., None]], Callable[...,
 
 
 def on_check(schema: NodeSchema) -> Callable[[Callable[..., None]], Callable[..., None]]:
-    """Decorator: register ``fn(grid, params) -> None`` that raises :class:`ParameterError` for bad values."""
+    """Decorator: register ``fn(grid, params) -> None`` that raises :class:`ParameterError` for bad values.
+
+    It runs when a simulator is built and, with ``grid=None``, when a preset is loaded (so a check that
+    needs the grid must accept None and skip that part)."""
 
     def deco(fn: Callable[..., None]) -> Callable[..., None]:
         CHECK_HOOKS[schema.type] = fn
+        VALIDATORS[schema.type] = lambda params: fn(None, params)  # the checks need no grid: presets run them
         return fn
 
     return deco
