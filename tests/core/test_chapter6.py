@@ -160,3 +160,25 @@ def test_a_changed_parameter_outdates_the_cache_and_the_run_starts_anew(tmp_path
     assert any("starting anew" in line for line in lines)
     assert other == simulate(path, frames=4, seed=2)  # nothing of the seed-1 frames was served
     assert Run(load_scenario(path), seed=2, cache_dir=cache).cache.frames() == [0, 1, 2, 3, 4]
+
+
+def test_general_degradation_shows_all_three_aging_techniques():
+    """6.2: deepening removes roof tiles, peeling shows the inner layers of the walls, no_insert drops a
+    window, and what fell leaves debris."""
+    from core.aging import age_model
+
+    pipeline = load_scenario(preset_path("scenarios", "general_degradation"))
+    run = Run(pipeline)
+    nodes = pipeline.stage("aging")
+    assert {n.type for n in nodes} >= {"deepening", "peeling", "no_insert", "debris"}
+    fresh = age_model(run.model, run.grid, run.state(0), nodes, frame=0, seed=run.seed)
+    aged = age_model(run.model, run.grid, run.state(60), nodes, frame=60, seed=run.seed)
+    ins = run.model.inserts
+    tiles = ins.asset == ins.names.index("tile")
+    windows = ins.asset == ins.names.index("window")
+    assert aged.kept[tiles].sum() < 0.8 * fresh.kept[tiles].sum()  # tiles fell through the roof holes
+    assert aged.kept[windows].sum() < windows.sum()  # the weak west window dropped out
+    layers = aged.mesh.attrs["layer"]
+    # bricks show through the plaster on more and more of the walls (a weak spot shows them from frame 0)
+    assert (layers >= 1).sum() > 2 * max((fresh.mesh.attrs["layer"] >= 1).sum(), 1)
+    assert aged.debris.n_faces > 0 and fresh.debris.n_faces <= aged.debris.n_faces
