@@ -73,7 +73,7 @@ def mesh_triangles(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
     Triangles and quads (grid cells) are fanned from their first corner; larger faces, the only ones
     a lattice cut can leave concave, go through :meth:`Mesh.triangulate` (which ear-clips concave ones).
     """
-    if mesh.n_points >= 1 << 31 or mesh.n_faces >= 1 << 31:
+    if mesh.n_points >= 1 << 31 or mesh.n_faces >= 1 << 31:  # so that point × face keys fit 62 bits
         raise GeometryError(f"rain_cast: a mesh of {mesh.n_points} points and {mesh.n_faces} faces is more than "
                             f"the shadow map indexes (2^31 each)")
     sizes = mesh.face_sizes()
@@ -133,18 +133,22 @@ def _setup(cache: dict, grid: GridModel, occluders: Mesh | None, params) -> None
 
 
 def _faces_of_points(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
-    """Point → face CSR of ``mesh``: ``(ptr (P+1,) int64, faces (C,) int64)`` (faces of a point ascending).
+    """Point → face CSR of ``mesh``: ``(ptr (P+1,) int64, faces (C,) int32)`` (faces of a point ascending).
 
-    The corners are grouped by point with one sort of an int64 key (point, corner)."""
+    The corners are grouped by point with one sort of an int64 key (point, face)."""
     fp = mesh.face_points
-    c = len(fp)
+    n_f = max(mesh.n_faces, 1)
     ptr = np.zeros(mesh.n_points + 1, np.int64)
     np.cumsum(np.bincount(fp, minlength=mesh.n_points), out=ptr[1:])
-    if mesh.n_points * c < 2 ** 62:
-        order = np.sort(fp * np.int64(c) + np.arange(c, dtype=np.int64)) % c
-    else:
-        order = np.argsort(fp, kind="stable")
-    return ptr, mesh.corner_face()[order]
+    face = np.repeat(np.arange(mesh.n_faces, dtype=np.int32), mesh.face_sizes())
+    key = fp * np.int64(n_f)
+    key += face
+    del face
+    key.sort()
+    out = np.empty(len(key), np.int32)
+    for s in range(0, len(key), 1 << 20):  # small temporaries
+        np.remainder(key[s:s + (1 << 20)], n_f, out=out[s:s + (1 << 20)], casting="unsafe")
+    return ptr, out
 
 
 def _changed_faces(cache: dict, mesh: Mesh, points: np.ndarray, destroyed: np.ndarray) -> tuple:
@@ -189,6 +193,7 @@ def lit_points(cache: dict, grid: GridModel, destroyed: np.ndarray) -> np.ndarra
         return lit
     faces, dead = _changed_faces(cache, grid.mesh, points, destroyed)
     tri_face = cache["tri_face"]
+    faces = faces.astype(tri_face.dtype)  # same dtype: searchsorted would convert the whole tri_face
     lo = np.searchsorted(tri_face, faces, side="left")
     hi = np.searchsorted(tri_face, faces, side="right")
     counts = hi - lo

@@ -317,11 +317,13 @@ class TileIndex:
 
     @classmethod
     def build(cls, raster: Raster, side: int, items: np.ndarray, i: np.ndarray, j: np.ndarray) -> TileIndex:
-        """Group ``items`` (K,) int64 by the tile of their pixel ``(i, j)`` (each (K,) int64, in the raster)."""
+        """Group ``items`` (K,) int by the tile of their pixel ``(i, j)`` (each (K,) int, in the raster)."""
         tw = -(-raster.width // side)
         th = -(-raster.height // side)
-        key = (j // side) * tw + i // side
-        order = np.argsort(key.astype(np.uint16), kind="stable")  # a radix sort: the keys fit 16 bits
+        key = (j // side).astype(np.uint16)  # tile counts fit 16 bits
+        key *= np.uint16(tw)
+        key += (i // side).astype(np.uint16)
+        order = np.argsort(key, kind="stable")  # a radix sort of 16-bit keys
         ptr = np.zeros(tw * th + 1, np.int64)
         np.cumsum(np.bincount(key, minlength=tw * th), out=ptr[1:])
         return cls(side, tw, th, ptr, items[order])
@@ -640,8 +642,8 @@ class ShadowMap:
         """Triangles (not big, over the raster) by the tile of their lowest bucket; built on first use."""
         if self._tiles is None:
             side = TileIndex.side_for(self.raster)
-            tri = np.flatnonzero(self.fkey >= 0)
-            key = self.fkey[tri].astype(np.int64)
+            tri = np.flatnonzero(self.fkey >= 0).astype(np.int32)
+            key = self.fkey[tri]
             self._tiles = TileIndex.build(self.raster, side, tri, (key % self.fw) * FINE, (key // self.fw) * FINE)
         return self._tiles
 
