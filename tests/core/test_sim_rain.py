@@ -229,3 +229,168 @@ def test_updating_the_map_as_faces_die_and_come_back_equals_a_fresh_map(scene, o
         np.testing.assert_array_equal(lit, fresh)
         np.testing.assert_array_equal(kept.buf.plane, _fresh_plane(kept, alive))  # the kept buffer itself
     assert updated >= 4  # the incremental path was taken
+
+
+def _rotated(mesh: Mesh, angle: float) -> Mesh:
+    c, s = np.cos(angle), np.sin(angle)
+    out = merge([mesh])
+    out.points = mesh.points @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    return out
+
+
+@pytest.mark.parametrize("angle", [0.0, 0.4])
+def test_creases_and_corners_of_a_convex_solid_never_shadow_its_own_points(angle):
+    """Every rain-facing point of a convex surface sees the sky (the ray leaves the solid and never comes
+    back), however the pixel centres around a ridge, an eave or a corner fall on the neighbouring face."""
+    box = box_lattice([0.0, 0.0, 0.0], [1.3, 0.9, 0.7], CELL, "box")
+    grid = GridModel.from_mesh(_rotated(box, angle), CELL)
+    corners, _ = triangle_corners(grid.mesh)
+    for d in [(0.3, 0.0, -1.0), (0.37, 0.11, -1.0), (-0.8, 0.45, -1.0), (0.0, 0.0, -1.0), (2.5, -0.3, -1.0)]:
+        facing = (grid.normals.astype(np.float64) @ np.asarray(d)) < 0
+        assert not brute_force_shadowed(grid.points[facing], corners, d).any()
+        for px in (CELL / 2, CELL, CELL / 4, 0.037):
+            lit = ShadowMap.build(d, grid.points, corners, None, px).lit(np.ones(len(corners), bool))
+            assert lit[facing].all(), (d, px, np.flatnonzero(facing & ~lit)[:5])
+
+
+def test_a_grazing_slope_does_not_shadow_itself():
+    """The depth is compared with the front plane evaluated at the point (a slope-scaled bias): a surface
+    the rain meets at a grazing angle stays lit everywhere, even where a pixel centre lies a cell away."""
+    for rise in (0.02, 0.2, 0.8):
+        roof = shed_roof(2.0, 1.5, 1.0, 2.0 * rise, CELL)  # falls toward +x
+        grid = GridModel.from_mesh(roof, CELL)
+        corners, _ = triangle_corners(grid.mesh)
+        d = np.array([1.0, 0.0, -rise - 0.015])  # just steeper than the slope: it still faces the rain
+        facing = (grid.normals.astype(np.float64) @ d) < 0
+        assert facing.all()
+        for px in (CELL / 2, CELL, CELL / 4):
+            smap = ShadowMap.build(d, grid.points, corners, None, px)
+            assert smap.lit(np.ones(len(corners), bool)).all(), (rise, px)
+            # decided from the four centres alone: the plane through the point is never in front of it
+            assert not smap._classify(np.arange(grid.n))[1].any()
+
+
+def test_a_concave_crease_agrees_exactly_with_brute_force():
+    """A low block against a tall one: the inner crease, the low roof in the tall one's shadow and the
+    tall wall above it, decided point by point as a ray cast decides them."""
+    tall = box_lattice([0.0, 0.0, 0.0], [1.0, 1.2, 1.0], CELL, "tall")
+    low = box_lattice([1.0, 0.0, 0.0], [2.0, 1.2, 0.5], CELL, "low")
+    grid = GridModel.from_mesh(merge([tall, low]), CELL)
+    corners, _ = triangle_corners(grid.mesh)
+    p = grid.points
+    crease = (np.abs(p[:, 0] - 1.0) < 1e-9) & (np.abs(p[:, 2] - 0.5) < 1e-9)
+    for d in [(0.3, 0.0, -1.0), (0.25, 0.2, -1.0), (-0.5, 0.1, -1.0), (1.2, 0.0, -1.0)]:
+        facing = (grid.normals.astype(np.float64) @ np.asarray(d)) < 0
+        ref = ~brute_force_shadowed(p, corners, d)
+        assert ref[facing].any() and not ref[facing].all()
+        for px in (CELL / 2, CELL, CELL / 4):
+            lit = ShadowMap.build(d, p, corners, None, px).lit(np.ones(len(corners), bool))
+            np.testing.assert_array_equal(lit[facing], ref[facing])
+            np.testing.assert_array_equal(lit[crease], ref[crease])
+
+
+def test_the_front_buffer_does_not_depend_on_the_order_of_fragments():
+    from core.simulation.shadow import Buffer
+
+    rng = np.random.default_rng(2)
+    n, m = 50, 2000
+    loc = rng.integers(n, size=m)
+    depth = rng.integers(0, 6, size=m).astype(np.float64)  # many equal depths: the triangle index decides
+    tri = rng.integers(0, 300, size=m)
+    pa, pb = tri * 0.5, tri * -0.25  # a fragment's plane belongs to its triangle
+    ref = None
+    for k in range(5):
+        order = rng.permutation(m)
+        buf = Buffer(n)
+        slot = np.empty(n, np.int32)
+        for part in np.array_split(order, k + 1):  # in one batch or several
+            buf.reduce(slot, loc[part], depth[part], tri[part], pa[part], pb[part])
+        ref = buf.plane if ref is None else ref
+        np.testing.assert_array_equal(buf.plane, ref)
+    best = np.lexsort((-tri, depth))  # smallest depth, then highest triangle
+    want = np.full(n, -1)
+    for i in best[::-1]:
+        want[loc[i]] = tri[i]
+    np.testing.assert_array_equal(buf.ids, want)
+    assert (buf.ids[np.setdiff1d(np.arange(n), loc)] == -1).all()
+
+
+def test_tile_index_groups_every_item_once_and_fits_sixteen_bits():
+    from core.simulation.shadow import TILE, Raster, TileIndex
+
+    big = Raster(np.zeros(3), np.zeros(3), np.zeros(3), 0.0, 0.0, 0.05, 9000, 7000)
+    side = TileIndex.side_for(big)
+    assert side % TILE == 0 and -(-9000 // side) * -(-7000 // side) <= 1 << 16
+    assert -(-9000 // (side // 2)) * -(-7000 // (side // 2)) > 1 << 16  # the smallest that fits
+    rng = np.random.default_rng(0)
+    i, j = rng.integers(9000, size=5000), rng.integers(7000, size=5000)
+    index = TileIndex.build(big, side, np.arange(5000), i, j)
+    tiles = index.tiles_in(i, j, i, j)
+    np.testing.assert_array_equal(np.sort(index.members(tiles)), np.arange(5000))
+    one = index.members(index.tiles_in(i[:1], j[:1], i[:1], j[:1]))
+    assert 0 in one and ((i[one] // side == i[0] // side) & (j[one] // side == j[0] // side)).all()
+
+
+def test_changing_triangles_in_place_equals_a_fresh_map(scene, occluder):
+    """The incremental interface (few triangles flip, work proportional to them) gives what a fresh map
+    gives, reports the points it decided again, and falls back to a full pass when many change."""
+    corners, tri_face = triangle_corners(scene.mesh)
+    occ = triangle_corners(occluder)[0]
+    d = (0.3, 0.12, -1.0)
+    kept = ShadowMap.build(d, scene.points, corners, occ, CELL / 2)
+    alive = np.ones(len(corners), bool)
+    kept.lit(alive)
+    rng = np.random.default_rng(9)
+    p = scene.points
+    dead = np.zeros(scene.n, bool)
+    for k in range(6):
+        blob = np.linalg.norm(p - p[rng.integers(scene.n)], axis=1) < rng.uniform(0.15, 0.3)
+        dead = dead | blob if k != 3 else dead & ~blob
+        now = ~destroyed_faces(scene.mesh, dead)[tri_face]
+        before = kept.state["lit"].copy()
+        flip = np.flatnonzero(now != alive)
+        redo = kept.change(flip, now[flip])
+        alive = now
+        fresh = ShadowMap.build(d, scene.points, corners, occ, CELL / 2).lit(alive)
+        np.testing.assert_array_equal(kept.state["lit"], fresh)
+        assert redo is not None and len(redo) < scene.n
+        moved = np.flatnonzero(before != fresh)
+        assert np.isin(moved, redo).all()
+    assert kept.change(np.arange(len(corners)), np.zeros(len(corners), bool)) is None  # all die: a full pass
+    np.testing.assert_array_equal(kept.state["lit"],
+                                  ShadowMap.build(d, scene.points, corners, occ, CELL / 2).lit(~alive & alive))
+
+
+def test_rain_reaches_only_points_facing_it_and_follows_holes_incrementally(scene, occluder):
+    """lit_points: False on points turned away from the rain; after holes open it equals a fresh cache."""
+    from core.simulation.rain_cast import _setup, lit_points
+
+    params = make_node("rain_cast", direction=(0.37, 0.11, -1.0)).params
+    cache: dict = {}
+    _setup(cache, scene, occluder, params)
+    lit = lit_points(cache, scene, np.zeros(scene.n, bool)).copy()
+    facing = (scene.normals.astype(np.float64) @ np.array([0.37, 0.11, -1.0])) < 0
+    assert not lit[~facing].any() and lit[facing].mean() > 0.3
+    p = scene.points
+    dead = (p[:, 2] > 0.9) & (np.abs(p[:, 0]) < 0.35) & (np.abs(p[:, 1] - 0.3) < 0.25)
+    got = lit_points(cache, scene, dead)
+    fresh: dict = {}
+    _setup(fresh, scene, occluder, params)
+    np.testing.assert_array_equal(got, lit_points(fresh, scene, dead))
+    assert (got & ~lit).sum() > 10 and len(cache["lit_changed"]) > 0
+
+
+def test_triangles_of_n_gons_come_face_by_face_and_cover_each_face():
+    from core.simulation.rain_cast import mesh_triangles
+
+    pts = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [1, 1, 0], [1, 2, 0], [0, 2, 0],  # an L (concave hexagon)
+                    [3, 0, 0], [4, 0, 0], [4, 1, 0], [3, 1, 0],  # a quad
+                    [5, 0, 0], [6, 0, 0], [6.5, 0.8, 0], [5.5, 1.5, 0], [4.8, 0.7, 0]], float)  # a pentagon
+    faces = [[6, 7, 8, 9], [0, 1, 2, 3, 4, 5], [10, 11, 12], [10, 12, 13, 14]]
+    mesh = Mesh(pts, np.cumsum([0] + [len(f) for f in faces]), np.concatenate(faces), np.zeros(4, np.int32),
+                ["x"], np.zeros(4, np.int64), {})
+    tris, tri_face = mesh_triangles(mesh)
+    assert (np.diff(tri_face) >= 0).all() and np.bincount(tri_face).tolist() == [2, 4, 1, 2]
+    a, b, c = (pts[tris[:, k]] for k in range(3))
+    area = 0.5 * np.abs(np.cross(b - a, c - a)[:, 2])
+    np.testing.assert_allclose(np.bincount(tri_face, weights=area), mesh.areas())
