@@ -86,15 +86,17 @@ def write_grid_state(grid_obj, state, layer: str = "composite") -> None:
     me.update()
 
 
-def _topology_unchanged(orun, me, mesh) -> bool:
-    """True when ``me`` still holds the topology last written for ``orun`` and ``mesh`` has the same one."""
+def _same_topology(orun, me, mesh, key) -> bool:
+    """True when ``me`` still holds what was last written for ``orun`` and ``mesh`` has the same faces and
+    corners: the same shell ``key``, or (``key`` None) the same corner array."""
     last = orun.aged_topology
     if last is None:
         return False
-    pointer, n_points, n_faces, n_corners, face_points = last
-    return (pointer == me.as_pointer() and n_points == mesh.n_points == len(me.vertices)
-            and n_faces == mesh.n_faces == len(me.polygons) and n_corners == len(mesh.face_points) == len(me.loops)
-            and np.array_equal(face_points, mesh.face_points))
+    pointer, last_key, n_points, n_faces, n_corners, face_points = last
+    if not (pointer == me.as_pointer() and last_key == key and n_points == mesh.n_points == len(me.vertices)
+            and n_faces == mesh.n_faces == len(me.polygons) and n_corners == len(mesh.face_points) == len(me.loops)):
+        return False
+    return key is not None or np.array_equal(face_points, mesh.face_points)
 
 
 def peeling_layers(pipeline) -> list[str]:
@@ -105,88 +107,220 @@ def peeling_layers(pipeline) -> list[str]:
     return []
 
 
-MAP_CACHE_FRAMES = 512  # aged-mesh → grid point maps kept per run (a few hundred KB each)
+_NOT_WRITTEN = ("uid", "record")  # working ids of the aging (int64, beyond Blender's 32-bit INT attributes)
+HIDDEN_ATTR = "procage_hidden"
+"""BOOLEAN face attribute of an aged shell: faces the frame does not show (deleted by :data:`HIDE_MODIFIER`)."""
+HIDE_MODIFIER = "ProcAge Hide"
+HIDE_GROUP = "ProcAge Hide Faces"
 
 
-def _aged_map(orun, mesh, frame: int | None) -> np.ndarray:
-    """(P,) int64 nearest grid point of every point of ``mesh``; remembered per frame, since a frame's aged
-    mesh is always the same (scrubbing back to a frame costs no lookup)."""
-    from ..core.aging import grid_hash, nearest_grid_points
-
-    if frame is not None:
-        hit = orun.aged_maps.get(frame)
-        if hit is not None and len(hit) == mesh.n_points:
-            return hit
-    if orun.lookup is None:
-        orun.lookup = grid_hash(orun.run.grid)
-    idx = nearest_grid_points(orun.lookup, mesh.points) if mesh.n_points else np.zeros(0, np.int64)
-    if frame is not None:
-        if len(orun.aged_maps) >= MAP_CACHE_FRAMES:
-            orun.aged_maps.pop(next(iter(orun.aged_maps)))
-        orun.aged_maps[frame] = idx
+def material_index(mesh, layers: list[str]) -> np.ndarray:
+    """(F,) int32 material slot of every face of an aged ``mesh`` for the slots of
+    ``shading.assign_aged_materials`` (one per symbol, then one per peeling layer): a face whose ``layer``
+    attr is a layer shows that layer's material, the others their symbol's."""
+    idx = np.ascontiguousarray(mesh.symbol, dtype=np.int32).copy()
+    lay = mesh.attrs.get("layer")
+    if lay is not None and len(layers):
+        lay = np.asarray(lay)
+        peeled = (lay >= 0) & (lay < len(layers))
+        idx[peeled] = len(mesh.symbols) + lay[peeled].astype(np.int32)
     return idx
 
 
-def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite", frame: int | None = None) -> None:
-    """Replace the building's geometry by the aged ``mesh`` (positions only when the topology is
-    unchanged) and carry ``rain``, ``composite`` and the display colour of ``layer`` over from the grid
-    (nearest grid point of each mesh point)."""
+def _blender_mesh(mesh, layers: list[str], hidden: np.ndarray | None = None):
+    """``mesh`` as written to Blender: without the working ids, with ``material_index`` as a face attribute
+    (one attribute write instead of a per-polygon property loop) and the shell's ``hidden`` flags."""
+    from ..core.mesh import Mesh
+
+    attrs = {k: v for k, v in mesh.attrs.items() if k not in _NOT_WRITTEN}
+    attrs["material_index"] = material_index(mesh, layers)
+    if hidden is not None:
+        attrs[HIDDEN_ATTR] = np.asarray(hidden, bool)
+    return Mesh(mesh.points, mesh.face_offsets, mesh.face_points, mesh.symbol, mesh.symbols, mesh.facade, attrs)
+
+
+def hide_group():
+    """The Geometry Nodes group that deletes the faces whose :data:`HIDDEN_ATTR` is set (made once)."""
+    ng = bpy.data.node_groups.get(HIDE_GROUP)
+    if ng is not None and ng.bl_idname == "GeometryNodeTree" and ng.get("procage_hide") == 1:
+        return ng
+    if ng is None or ng.bl_idname != "GeometryNodeTree":
+        ng = bpy.data.node_groups.new(HIDE_GROUP, "GeometryNodeTree")
+    ng.nodes.clear()
+    ng.interface.clear()
+    ng.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    ng.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    gin = ng.nodes.new("NodeGroupInput")
+    gout = ng.nodes.new("NodeGroupOutput")
+    flag = ng.nodes.new("GeometryNodeInputNamedAttribute")
+    flag.data_type = "BOOLEAN"
+    flag.inputs["Name"].default_value = HIDDEN_ATTR
+    delete = ng.nodes.new("GeometryNodeDeleteGeometry")
+    delete.domain = "FACE"
+    delete.mode = "ALL"
+    gin.location, flag.location, delete.location, gout.location = (-400, 0), (-400, -150), (-150, 0), (100, 0)
+    ng.links.new(gin.outputs[0], delete.inputs["Geometry"])
+    ng.links.new(flag.outputs["Attribute"], delete.inputs["Selection"])
+    ng.links.new(delete.outputs[0], gout.inputs[0])
+    ng["procage_hide"] = 1
+    return ng
+
+
+def ensure_hide_modifier(obj) -> None:
+    """Give ``obj`` the modifier that removes the hidden faces of an aged shell (first in the stack)."""
+    mod = obj.modifiers.get(HIDE_MODIFIER)
+    if mod is not None and mod.type != "NODES":
+        obj.modifiers.remove(mod)
+        mod = None
+    if mod is None:
+        mod = obj.modifiers.new(HIDE_MODIFIER, "NODES")
+        if len(obj.modifiers) > 1:
+            obj.modifiers.move(len(obj.modifiers) - 1, 0)
+    group = hide_group()
+    if mod.node_group is not group:
+        mod.node_group = group
+
+
+def _write_topology(orun, aged_obj, mesh, layers: list[str], key, hidden=None) -> None:
     me = aged_obj.data
-    if not _topology_unchanged(orun, me, mesh):
-        bridge.write_mesh(me, mesh)
+    bridge.write_mesh(me, _blender_mesh(mesh, layers, hidden))
+    mkey = (me.as_pointer(), tuple(mesh.symbols), tuple(layers))
+    if orun.material_key != mkey or len(me.materials) != len(mesh.symbols) + len(layers):
         from . import shading
 
-        shading.assign_aged_materials(aged_obj, list(mesh.symbols), mesh.symbol, mesh.attrs.get("layer"),
-                                      peeling_layers(orun.run.pipeline))
-        orun.aged_topology = (me.as_pointer(), mesh.n_points, mesh.n_faces, len(mesh.face_points),
-                              mesh.face_points)
-        orun.aged_map = _aged_map(orun, mesh, frame)
-    else:
-        bridge.write_points(me, mesh.points)
-        if frame is not None and frame not in orun.aged_maps:
-            orun.aged_maps[frame] = orun.aged_map
-    idx = orun.aged_map
+        shading.assign_aged_materials(aged_obj, list(mesh.symbols), mesh.symbol, mesh.attrs.get("layer"), layers)
+        orun.material_key = mkey
+    orun.aged_topology = (me.as_pointer(), key, mesh.n_points, mesh.n_faces, len(mesh.face_points),
+                          None if key is not None else mesh.face_points)
+
+
+def _write_face_attrs(me, out) -> None:
+    """Rewrite the face attributes of ``out`` (a :func:`_blender_mesh`) on ``me`` (same faces)."""
+    bridge.write_attribute(me, bridge.SYMBOL_ATTR, out.symbol, "INT", "FACE")
+    bridge.write_attribute(me, bridge.FACADE_ATTR, out.facade, "INT", "FACE")
+    for k, v in out.attrs.items():
+        bridge.write_attribute(me, k, v, bridge._blender_type(np.asarray(v).dtype), "FACE")
+
+
+def _carry_layers(me, state, grid_index: np.ndarray, layer: str) -> None:
+    idx = np.asarray(grid_index, np.int64)
     bridge.write_point_layers(me, {name: state.layer(name)[idx] for name in ("rain", "composite")})
     _write_colors(me, state.layer(layer)[idx], _display_max(state, layer))
     me.update()
 
 
-AGED_CACHE_BYTES = 256 * 2**20  # aged meshes kept in memory per building, for scrubbing back and forth
+def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite", frame: int | None = None,
+                    grid_index: np.ndarray | None = None) -> None:
+    """Replace the building's geometry by the aged ``mesh`` (positions only when the topology is
+    unchanged) and carry ``rain``, ``composite`` and the display colour of ``layer`` over from the grid.
+
+    grid_index : (P,) int grid point each mesh point shows (``AgedModel.grid_index``); the nearest grid
+    point of each mesh point when None. ``frame`` is accepted for callers that name it (unused)."""
+    me = aged_obj.data
+    layers = peeling_layers(orun.run.pipeline)
+    if grid_index is None:
+        from ..core.aging import grid_hash, nearest_grid_points
+
+        if orun.lookup is None:
+            orun.lookup = grid_hash(orun.run.grid)
+        grid_index = nearest_grid_points(orun.lookup, mesh.points) if mesh.n_points else np.zeros(0, np.int64)
+    out = _blender_mesh(mesh, layers)
+    if not _same_topology(orun, me, mesh, None):
+        _write_topology(orun, aged_obj, mesh, layers, None)
+    else:  # same corners: move the points and rewrite the face attributes (other instances or layers)
+        bridge.write_points(me, mesh.points)
+        _write_face_attrs(me, out)
+    orun.aged_map = np.asarray(grid_index, np.int64)
+    _carry_layers(me, state, orun.aged_map, layer)
 
 
-def _mesh_bytes(mesh) -> int:
+def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite") -> None:
+    """Show an aged frame given as a shell (``AgedModel.shell``): while the building holds the shell's
+    topology only the points, the ``hidden`` and ``layer`` face flags and the material slots are written;
+    the faces the frame does not show are removed by the :data:`HIDE_MODIFIER` Geometry Nodes modifier.
+    ``rain``, ``composite`` and the display colour are carried over from the grid as for a mesh."""
+    me = aged_obj.data
+    mesh = shell.mesh
+    layers = peeling_layers(orun.run.pipeline)
+    if not _same_topology(orun, me, mesh, shell.key):
+        _write_topology(orun, aged_obj, mesh, layers, shell.key, shell.hidden)
+        ensure_hide_modifier(aged_obj)
+    else:
+        bridge.write_points(me, mesh.points)
+        bridge.write_attribute(me, HIDDEN_ATTR, shell.hidden, "BOOLEAN", "FACE")
+        bridge.write_attribute(me, "material_index", material_index(mesh, layers), "INT", "FACE")
+        if "layer" in mesh.attrs:
+            bridge.write_attribute(me, "layer", mesh.attrs["layer"], "INT", "FACE")
+    orun.aged_map = np.asarray(shell.grid_index, np.int64)
+    _carry_layers(me, state, orun.aged_map, layer)
+
+
+AGED_CACHE_BYTES = 256 * 2**20  # aged frames kept in memory per building, for scrubbing back and forth
+
+
+def _frame_bytes(shown) -> int:
+    if hasattr(shown, "hidden"):  # a shell: its faces are shared by the frames, count what is its own
+        return int(shown.mesh.points.nbytes + shown.hidden.nbytes + shown.grid_index.nbytes
+                   + shown.mesh.attrs["layer"].nbytes)
+    mesh, grid_index = shown
     return int(mesh.points.nbytes + mesh.face_points.nbytes + mesh.face_offsets.nbytes + mesh.symbol.nbytes
-               + mesh.facade.nbytes + sum(a.nbytes for a in mesh.attrs.values()))
+               + mesh.facade.nbytes + sum(a.nbytes for a in mesh.attrs.values()) + grid_index.nbytes)
 
 
-def aged_mesh(orun, state, frame: int):
-    """The aged mesh of ``orun``'s model for ``state`` at ``frame`` (core.aging.age_model), with the debris
-    that fell merged in. The grid's point lookup is built once per run; the aged meshes of the last
-    frames shown are kept (up to :data:`AGED_CACHE_BYTES`), since a frame's aged mesh is a function of its
-    cached state and the parameters only."""
-    from ..core.aging import age_model, grid_hash
-    from ..core.mesh import merge
+def aging_plan(orun):
+    """The run's :class:`core.aging.AgingPlan` (made on first use): the aging work that does not depend
+    on the frame — done once, so that every frame, seen or not, ages in a few milliseconds."""
+    from ..core.aging import AgingPlan, grid_hash
+
+    run = orun.run
+    if orun.plan is None or orun.plan.model is not run.model or orun.plan.grid is not run.grid:
+        if orun.lookup is None:
+            orun.lookup = grid_hash(run.grid)
+        orun.plan = AgingPlan(run.model, run.grid, orun.lookup)
+    return orun.plan
+
+
+def aged_frame(orun, state, frame: int):
+    """``orun``'s model aged by ``state`` at ``frame`` as a shell (core.aging.age_model with the run's plan;
+    the debris that fell included). The frames shown last are kept (up to :data:`AGED_CACHE_BYTES`),
+    since a frame's aged model is a function of its cached state and the parameters only."""
+    from ..core.aging import age_model
 
     cache = orun.aged_cache
     hit = cache.get(frame)
-    if hit is not None:
+    shown = orun.aged_topology[1] if orun.aged_topology else None  # the shell key the building holds
+    boxes = shown[-1] if shown else 0
+    # a kept frame on the shell shown but with fewer debris boxes would flip the topology back and forth
+    if hit is not None and not (shown and hit.key[:-1] == shown[:-1] and hit.boxes < boxes):
         cache.move_to_end(frame)
         return hit
+    if hit is not None:
+        orun.aged_cache_bytes -= _frame_bytes(cache.pop(frame))
     run = orun.run
-    if orun.lookup is None:
-        orun.lookup = grid_hash(run.grid)
     aged = age_model(run.model, run.grid, state, run.pipeline.stage("aging"), frame=frame, seed=run.seed,
-                     lookup=orun.lookup)
+                     plan=aging_plan(orun), shell=boxes)
     orun.aged_stats = aged.stats
-    mesh = merge([aged.mesh, aged.debris]) if aged.debris is not None and aged.debris.n_faces else aged.mesh
-    size = _mesh_bytes(mesh)
+    out = aged.shell
+    size = _frame_bytes(out)
     if size <= AGED_CACHE_BYTES:
-        cache[frame] = mesh
+        cache[frame] = out
         orun.aged_cache_bytes += size
         while orun.aged_cache_bytes > AGED_CACHE_BYTES and len(cache) > 1:
             _, old = cache.popitem(last=False)
-            orun.aged_cache_bytes -= _mesh_bytes(old)
-    return mesh
+            orun.aged_cache_bytes -= _frame_bytes(old)
+    return out
+
+
+def aged_mesh(orun, state, frame: int):
+    """The aged mesh of ``orun``'s model at ``frame`` with its debris merged in (core.aging.age_model with
+    the run's plan)."""
+    from ..core.aging import age_model
+    from ..core.mesh import merge
+
+    run = orun.run
+    aged = age_model(run.model, run.grid, state, run.pipeline.stage("aging"), frame=frame, seed=run.seed,
+                     plan=aging_plan(orun))
+    return merge([aged.mesh, aged.debris]) if aged.debris.n_faces else aged.mesh
 
 
 class _Progress:
@@ -255,9 +389,9 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False) 
         bridge.write_mesh(grid_obj.data, run.grid.mesh)
     write_grid_state(grid_obj, state, layer)
     t2 = time.perf_counter()
-    mesh = aged_mesh(orun, state, frame)
+    shell = aged_frame(orun, state, frame)
     t3 = time.perf_counter()
-    write_aged_mesh(orun, obj, mesh, state, layer, frame)
+    write_aged_shell(orun, obj, shell, state, layer)
     t4 = time.perf_counter()
     orun.shown["key"] = _key(frame, layer, grid_obj, obj)
     orun.shown["frame"] = frame

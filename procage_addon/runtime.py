@@ -35,9 +35,12 @@ class ObjectRun:
     name : source object name; key : parameter hash; cache_dir : absolute cache folder;
     temporary : the folder is a temporary one (the .blend is unsaved); run : the core runner;
     shown : what the handler last wrote ((frame, mesh pointers)), for idempotence;
-    aged_map : (P,) int64 grid point of every aged-mesh point, keyed by the aged topology;
-    lookup : the grid's point hash (built once, reused by aging every frame); aged_stats : the last
-    frame's aging statistics.
+    aged_topology : what the building's mesh holds (pointer, sizes, corners) when the handler wrote it;
+    aged_map : (P,) int64 grid point whose state each point of the shown aged mesh carries;
+    lookup : the grid's point hash (built once); plan : the core.aging.AgingPlan of the run (the
+    state-independent aging work, done once and reused by every frame); aged_stats : the last frame's
+    aging statistics; aged_cache : the aged meshes of the frames shown last (in memory, for scrubbing
+    back) and their size in bytes; material_key : the symbols and layers the material slots were made for.
     """
 
     name: str
@@ -49,10 +52,11 @@ class ObjectRun:
     aged_topology: tuple | None = None
     aged_map: np.ndarray | None = None
     lookup: object = None
+    plan: object = None
     aged_stats: dict = field(default_factory=dict)
-    aged_maps: dict = field(default_factory=dict)
     aged_cache: OrderedDict = field(default_factory=OrderedDict)
     aged_cache_bytes: int = 0
+    material_key: tuple | None = None
 
 
 _RUNS: dict[str, ObjectRun] = {}
@@ -135,13 +139,26 @@ def _model_digest(model) -> str:
     return h.hexdigest()[:16]
 
 
+_HASHES: dict = {}  # (pipeline, extra) -> parameter hash: the frame handler asks on every frame
+
+
 def param_hash(obj) -> str:
     """The parameter hash of ``obj``'s simulation (what the cache manifest records)."""
     from ..core.cache import pipeline_hash
 
     pipeline = pipeline_of(obj)
     extra = {"model": _model_digest(source_model(obj))} if obj.procage.source == "MESH" else None
-    return pipeline_hash(pipeline, pipeline.seed, extra)
+    try:
+        key = (pipeline, None if extra is None else tuple(sorted(extra.items())))
+        hit = _HASHES.get(key)
+    except TypeError:  # a parameter value that cannot be hashed: no memo
+        return pipeline_hash(pipeline, pipeline.seed, extra)
+    if hit is None:
+        hit = pipeline_hash(pipeline, pipeline.seed, extra)
+        if len(_HASHES) >= 256:
+            _HASHES.clear()
+        _HASHES[key] = hit
+    return hit
 
 
 # ---------------------------------------------------------------------------------------- cache folders

@@ -176,13 +176,10 @@ def _placed(ctx: AgingContext) -> list[np.ndarray]:
     out = []
     for blk in ctx.plan.asset_blocks():
         disp = ctx.corner_disp[blk.inst]
-        mv = np.flatnonzero(np.any(disp != 0.0, axis=(1, 2)))
-        if len(mv) == 0:
+        if not disp.any():
             out.append(blk.world)
             continue
-        world = blk.world.copy()
-        world[mv] += np.matmul(blk.weights[mv], disp[mv])
-        out.append(world)
+        out.append(blk.world + np.matmul(blk.weights, disp))  # + 0.0 where a slot did not move: unchanged
     return out
 
 

@@ -1,5 +1,10 @@
-"""Scrubbing cached frames in Blender: frame-handler time including the cache load, the grid attribute
+"""Scrubbing cached frames in Blender: frame-change time including the cache load, the grid attribute
 writes and the aged-mesh update, at about 10^5 and 10^6 grid points (issue 4: >= 60 and >= 10 frames/s).
+
+Frames 1..BAKED are baked, frame 1 is shown (that first frame also builds the aging plan), then the
+timeline is scrubbed back and forth: the first visit of each frame ages it (a freshly baked cache),
+later visits show the frame kept in memory. Measured in the same run, as references: loading one frame
+from the cache alone, and a plain copy of its four layers.
 
 Runs in this process through the ``bpy`` module with the repository loaded as the package ``procage``
 (as ``procage_addon/batch.py`` does). ``run()`` returns ``{"scrub": {...}}`` for ``out/bench.json``.
@@ -18,7 +23,7 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 TARGETS = (100_000, 1_000_000)
-BAKED = 6  # frames baked, then scrubbed back and forth
+BAKED = 8  # frames baked, then scrubbed back and forth
 PASSES = 3
 SCENARIO = "general_degradation"
 
@@ -77,32 +82,49 @@ def _one(pkg, target: int, workdir: str) -> dict:
     importlib.import_module(f"{pkg}.procage_addon.bake").bake_frames(bpy.data.objects[name], 1, BAKED, say=None)
     bake_s = time.perf_counter() - t0
     scene = ctx.scene
+    t0 = time.perf_counter()
     scene.frame_set(1)
+    first_s = time.perf_counter() - t0
     frames = list(range(1, BAKED + 1))
     order = []
     for _ in range(PASSES):
         order += frames[1:] + frames[::-1][1:]
     per: list[float] = []
     cold: list[float] = []
-    parts: dict[str, list[float]] = {}
+    parts: dict[str, dict[str, list[float]]] = {"first": {}, "again": {}}
     seen = {1}
     for f in order:
         t = time.perf_counter()
         scene.frame_set(f)
         dt = time.perf_counter() - t
+        kind = "again" if f in seen else "first"
         (per if f in seen else cold).append(dt)
         seen.add(f)
         for k, v in handlers.TIMINGS.get(name, {}).items():
-            parts.setdefault(k, []).append(v)
+            parts[kind].setdefault(k, []).append(v)
+    # references in the same run: one frame's cache load alone, and a plain copy of its four layers
+    cache = orun.run.cache
+    loads, copies = [], []
+    for f in frames * 2:
+        t = time.perf_counter()
+        st = cache.read(f)
+        loads.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        _ = [getattr(st, k).copy() for k in ("rain", "shield", "support", "composite")]
+        copies.append(time.perf_counter() - t)
     mean = statistics.fmean(per + cold)
     aged = bpy.data.objects[name].data
+    shown = bpy.data.objects[name].evaluated_get(ctx.evaluated_depsgraph_get()).data
     out = {"points": int(orun.run.grid.n), "cell_size": round(cell, 5), "frame_s": mean,
            "fps": 1.0 / mean if mean > 0 else float("inf"),
            "first_visit_fps": 1.0 / statistics.fmean(cold), "revisit_fps": 1.0 / statistics.fmean(per),
-           "aged_faces": len(aged.polygons),
+           "first_visit_s": statistics.fmean(cold), "revisit_s": statistics.fmean(per),
+           "first_frame_s": first_s, "load_s": statistics.median(loads), "copy_s": statistics.median(copies),
+           "aged_faces": len(shown.polygons), "shell_faces": len(aged.polygons),
            "build_s": build_s, "bake_s_per_frame": bake_s / BAKED}
-    for k, v in parts.items():
-        out[k] = statistics.fmean(v)
+    for kind, tag in (("first", "first_"), ("again", "revisit_")):
+        for k, v in parts[kind].items():
+            out[tag + k] = statistics.fmean(v)
     return out
 
 
@@ -110,7 +132,8 @@ def run() -> dict:
     """Measure scrubbing at each target size; returns ``{"scrub": {...}}`` (flat keys per size).
 
     ``first_visit_fps`` counts frames shown for the first time (cache load + aging + writes);
-    ``revisit_fps`` frames shown again (the aged mesh is then kept in memory); ``fps`` all of them."""
+    ``revisit_fps`` frames shown again (the aged frame is then kept in memory); ``fps`` all of them.
+    ``first_*`` / ``revisit_*`` are the handler's parts (seconds); ``load_s`` and ``copy_s`` the references."""
     root = _package()
     pkg = root.__name__
     doc: dict = {}
@@ -120,11 +143,16 @@ def run() -> dict:
             res = _one(pkg, target, work)
             for k, v in res.items():
                 doc[f"{tag}_{k}"] = v
+            ms = {k: v * 1000 for k, v in res.items() if isinstance(v, float)}
             print(f"   scrub {tag}: {res['points']:,} points, {res['fps']:.1f} frames/s (first visit "
-                  f"{res['first_visit_fps']:.1f}, revisit {res['revisit_fps']:.1f}) "
-                  f"(state {res.get('state_s', 0) * 1000:.1f} ms, grid {res.get('grid_write_s', 0) * 1000:.1f} ms, "
-                  f"aging {res.get('age_s', 0) * 1000:.1f} ms, aged write {res.get('aged_write_s', 0) * 1000:.1f} ms)",
-                  flush=True)
+                  f"{res['first_visit_fps']:.1f}, revisit {res['revisit_fps']:.1f}); first frame shown "
+                  f"{ms['first_frame_s']:.0f} ms; reference: cache load {ms['load_s']:.2f} ms, copy "
+                  f"{ms['copy_s']:.2f} ms", flush=True)
+            for kind in ("first", "revisit"):
+                print(f"     {kind:7s}: frame {ms[kind + '_visit_s' if kind == 'first' else 'revisit_s']:.1f} ms = "
+                      f"state {ms.get(kind + '_state_s', 0):.1f} + grid {ms.get(kind + '_grid_write_s', 0):.1f} + "
+                      f"aging {ms.get(kind + '_age_s', 0):.1f} + aged write {ms.get(kind + '_aged_write_s', 0):.1f} "
+                      f"(handler {ms.get(kind + '_total_s', 0):.1f}, rest is Blender's update)", flush=True)
     doc["target_fps_100k"] = 60.0
     doc["target_fps_1m"] = 10.0
     return {"scrub": doc}

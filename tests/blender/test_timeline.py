@@ -366,3 +366,57 @@ def test_subdivide_grid_operator_sets_the_node_and_rebuilds_the_grid(blender, tm
     node = next(i for i in obj.procage.nodes if i.type == "subdivide_grid")
     assert abs(props.node_params(node).cell_size - cell * 2) < 1e-6
     assert runtime.peek(name).run.grid.n == n_coarse
+
+
+def _polygons(me) -> np.ndarray:
+    """(F, 3) float64 vertex means of a Blender mesh's faces."""
+    n = len(me.polygons)
+    pts = np.empty(len(me.vertices) * 3, np.float32)
+    me.attributes["position"].data.foreach_get("vector", pts)
+    pts = pts.reshape(-1, 3)
+    corners = np.empty(len(me.loops), np.int32)
+    me.attributes[".corner_vert"].data.foreach_get("value", corners)
+    starts = np.empty(n, np.int32)
+    me.polygons.foreach_get("loop_start", starts)
+    sizes = np.diff(np.append(starts, len(corners)))
+    return np.add.reduceat(pts[corners].astype(np.float64), starts, axis=0) / sizes[:, None]
+
+
+def test_scrubbing_moves_points_only_and_shows_exactly_the_aged_frame(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    obj = bpy.data.objects[name]
+    runtime = blender.mod("procage_addon.runtime")
+    bridge = blender.mod("procage_addon.bridge")
+    aging = blender.mod("core.aging")
+    merge = blender.mod("core.mesh").merge
+    assert bpy.ops.procage.bake(frame_start=1, frame_end=8) == {"FINISHED"}
+    scene = bpy.context.scene
+    scene.frame_set(1)
+    assert obj.modifiers.get("ProcAge Hide") is not None
+    writes = []
+    real = bridge.write_mesh
+    bridge.write_mesh = lambda me, mesh: writes.append(me.name) or real(me, mesh)
+    try:
+        for f in (4, 8, 2, 8, 5, 1):
+            scene.frame_set(f)
+            run = runtime.peek(name).run
+            aged = aging.age_model(run.model, run.grid, run.state(f), run.pipeline.stage("aging"), frame=f,
+                                   seed=run.seed)
+            want = merge([aged.mesh, aged.debris])
+            shown = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+            assert len(shown.polygons) == want.n_faces, f
+            sizes = want.face_sizes()
+            mean = np.add.reduceat(want.points[want.face_points], want.face_offsets[:-1], axis=0) / sizes[:, None]
+            got = _polygons(shown)
+            for a, b in ((got, mean), (mean, got)):  # every face shown is an aged face and the other way round
+                assert aging.PointHash(b, 0.05).nearest(a)[1].max() < 1e-4, f"frame {f}"
+    finally:
+        bridge.write_mesh = real
+    assert writes == [], "scrubbing baked frames rewrote the building's topology"
+    # the hidden faces stay in the data; the modifier removes them from what is drawn and rendered
+    assert len(obj.data.polygons) > len(obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.polygons)
+    comp = bridge.read_point_float(obj.data, "composite")
+    assert comp is not None and len(comp) == len(obj.data.vertices)
