@@ -6,11 +6,14 @@ The faces' materials (or an INT/STRING face attribute) are mapped to symbols thr
 keeps an unaged copy of the mesh (``obj.procage.source_mesh``, a fake-user datablock) as the model for
 grid, simulation and aging, and gives the object a default aging pipeline: the grid, semantics,
 simulation and aging nodes of the scenario preset ``general_degradation`` (or, without it, one node of
-every registered type of those stages, with defaults).
+every registered type of those stages, with defaults). :func:`fit_grid_input` adapts such a stack to the
+symbols of another model (Add Building uses it for buildings no scenario was written for).
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Iterable
 from typing import Any
 
 import bpy
@@ -43,6 +46,22 @@ def aging_pipeline(scenario: str = DEFAULT_SCENARIO) -> Pipeline:
         for t in node_types(stage):
             nodes.append(Node(t.schema.type, t.schema.defaults()))
     return Pipeline(tuple(nodes), "aging")
+
+
+def fit_grid_input(pipeline: Pipeline, symbols: Iterable[str]) -> Pipeline:
+    """``pipeline`` with the ``input`` of every grid node cut down to the symbols in ``symbols`` (those a
+    model's faces carry), or ``("*",)`` when none of them is there, so that a stack written for another
+    building grids this one. Other nodes are unchanged."""
+    present = set(symbols)
+    nodes = []
+    for node in pipeline.nodes:
+        wanted = tuple(getattr(node.params, "input", ()) or ())
+        if node.schema.stage == "grid" and wanted:
+            keep = tuple(s for s in wanted if s == "*" or s in present) or ("*",)
+            if keep != wanted:
+                node = Node(node.type, dataclasses.replace(node.params, input=keep), node.enabled)
+        nodes.append(node)
+    return dataclasses.replace(pipeline, nodes=tuple(nodes))
 
 
 # ---------------------------------------------------------------------------------------- the face keys

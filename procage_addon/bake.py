@@ -6,6 +6,9 @@ right-click) cancels, keeping every frame done so far (each frame is written to 
 moment it is computed). In background mode (``blender -b``, the ``bpy`` module) ``INVOKE_DEFAULT``
 calls ``execute()`` directly, timers never fire and progress bars draw nothing: ``execute()`` bakes
 synchronously and prints one progress line per frame.
+
+A stack without an enabled simulation node bakes frames that never change: the bake says so (a
+WARNING report, printed in background mode) and so does the Cache panel (:func:`simulation_warning`).
 """
 
 from __future__ import annotations
@@ -33,12 +36,43 @@ def _target(op, context):
     return runtime.source_of(obj)
 
 
+NO_SIMULATION = "no simulation step in the pipeline: nothing will change"
+
+
+def simulation_warning(obj) -> str:
+    """``"<object>: no simulation step in the pipeline: nothing will change"`` when the stack of ``obj`` has no
+    enabled simulation node (every frame would equal frame 0), else "" (also for a stack that cannot be read:
+    its own error is shown elsewhere)."""
+    try:
+        pipeline = runtime.pipeline_of(obj)
+    except ProcAgeError:
+        return ""
+    return "" if pipeline.stage("simulation") else f"{obj.name}: {NO_SIMULATION}"
+
+
+def frame_range_owner(obj, scene):
+    """What holds the frame range of ``obj``: its own settings when they have ``frame_start`` and ``frame_end``,
+    else the scene."""
+    st = getattr(obj, "procage", None)
+    if st is not None and hasattr(st, "frame_start") and hasattr(st, "frame_end"):
+        return st
+    return scene
+
+
+def frame_range(obj, scene) -> tuple[int, int]:
+    """(first, last) simulation frames of the frame range of ``obj`` (see :func:`frame_range_owner`), with the
+    object's frame offset applied."""
+    owner = frame_range_owner(obj, scene)
+    return handlers.sim_frame(obj, owner.frame_start), handlers.sim_frame(obj, owner.frame_end)
+
+
 def bake_range(op, context, obj) -> tuple[int, int]:
-    """Simulation frames (first, last) to bake: the operator's, else the scene's frame range; ``to_current``
-    ends at the current frame."""
+    """Simulation frames (first, last) to bake: the operator's, else the object's (or scene's) frame range;
+    ``to_current`` ends at the current frame."""
     scene = context.scene
-    first = op.frame_start if op.frame_start >= 0 else handlers.sim_frame(obj, scene.frame_start)
-    last = op.frame_end if op.frame_end >= 0 else handlers.sim_frame(obj, scene.frame_end)
+    own_first, own_last = frame_range(obj, scene)
+    first = op.frame_start if op.frame_start >= 0 else own_first
+    last = op.frame_end if op.frame_end >= 0 else own_last
     if op.to_current:
         last = handlers.sim_frame(obj, scene.frame_current)
     return max(first, 0), max(last, 0)
@@ -97,11 +131,16 @@ class PROCAGE_OT_bake(bpy.types.Operator):
         obj = _target(self, context)
         if obj is None or not runtime.is_source(obj):
             raise ProcAgeError("select a ProcAge building with a grid node (run Subdivide Grid first)")
+        if runtime.grid_object(obj) is None:
+            raise ProcAgeError(f"{obj.name} has no grid object yet: run Subdivide Grid first")
         if obj.mode == "EDIT":
             raise ProcAgeError(f"{obj.name}: leave Edit Mode before baking")
         first, last = bake_range(self, context, obj)
         if last < first:
             raise ProcAgeError(f"nothing to bake: frame range {first}–{last} is empty")
+        warning = simulation_warning(obj)
+        if warning:
+            self.report({"WARNING"}, warning)
         orun = runtime.get(obj)
         if orun.temporary:
             self.report({"WARNING"}, runtime.notice(obj))
@@ -244,6 +283,12 @@ def draw_cache(layout, context, obj) -> None:
     status = runtime.cache_status(obj)
     icon = {"cached": "CHECKMARK", "outdated": "ERROR", "error": "CANCEL"}.get(status["state"], "INFO")
     col.label(text=status["text"], icon=icon)
+    warning = simulation_warning(obj)
+    if warning:
+        box = col.box()
+        box.alert = True
+        box.label(text=NO_SIMULATION, icon="ERROR")
+        box.label(text="add a step in the Simulation panel", icon="BLANK1")
     if status.get("folder"):
         col.label(text=status["folder"], icon="FILE_FOLDER")
     note = runtime.notice(obj)

@@ -6,8 +6,14 @@ those (a parameter, a toggle, the order, the seed) regenerates the mesh in place
 for the change holds the matching mesh. A failing regeneration keeps the previous mesh and stores the
 message in ``obj.procage.last_error`` (drawn in red by the Building panel).
 
+A building made from a preset gets an aging stack with it (:func:`default_stack`), so that Subdivide Grid
+and Bake age it at once: the nodes of the shipped scenario written for that building (e.g.
+``general_degradation`` for ``mudbrick_house``), or of the scenario the user picks, or — for a building no
+scenario uses — the default of :func:`ageable.aging_pipeline`. ``scenario="none"`` keeps the grammar only.
+
 Public API for other modules: :func:`model_of` (the ProceduralModel of a building object, cached),
-:func:`regenerate`, :func:`create_building`.
+:func:`regenerate`, :func:`create_building`, :func:`default_stack`, :func:`scenarios_for`, and the
+semantics helpers :func:`symbol_materials`, :func:`material`, :func:`has_technique`.
 """
 
 from __future__ import annotations
@@ -18,24 +24,22 @@ from typing import Any
 
 import bpy
 
-from ..core.errors import GeometryError, ProcAgeError
+from ..core.errors import GeometryError, ParameterError, ProblemList, ProcAgeError
+from ..core.grammar import build as grammar_build
 from ..core.grammar.model import ProceduralModel
-from ..core.presets import list_presets, load_building, preset_path
+from ..core.presets import list_presets, load_building, load_scenario, preset_path, read_toml
 from ..core.schema import Pipeline, get_node_type
 from . import ageable, bridge, props
+
+AUTO_SCENARIO = "auto"
+NO_SCENARIO = "none"
+SCENARIO_PROP = "procage_scenario"
+"""Custom property of a building: the scenario its aging stack came from ("" for none)."""
 
 _models: dict[str, tuple[Any, ProceduralModel]] = {}
 
 
 # ---------------------------------------------------------------------------------------- model
-def _grammar_build(pipeline: Pipeline, seed: int) -> ProceduralModel:
-    try:
-        from ..core.grammar import build
-    except ImportError as exc:  # pragma: no cover - only while the grammar package is incomplete
-        raise GeometryError(f"the grammar is not available ({exc})") from None
-    return build(pipeline, seed)
-
-
 def model_of(obj: bpy.types.Object) -> ProceduralModel:
     """The procedural model of a building object: built from its stack's grammar nodes (cached until they
     or the seed change), or for a mesh made ageable, its unaged source mesh. Raises ProcAgeError."""
@@ -54,7 +58,7 @@ def model_of(obj: bpy.types.Object) -> ProceduralModel:
     hit = _models.get(obj.name)
     if hit is not None and hit[0] == pipeline:
         return hit[1]
-    model = _grammar_build(pipeline, pipeline.seed)
+    model = grammar_build(pipeline, pipeline.seed)
     _models[obj.name] = (pipeline, model)
     return model
 
@@ -109,20 +113,89 @@ def _on_change(obj: bpy.types.Object, stage: str | None) -> None:
         try_regenerate(obj)
 
 
+# ---------------------------------------------------------------------------------------- aging stack
+def _same_file(a: str, b: str) -> bool:
+    return bool(a) and bool(b) and os.path.realpath(a) == os.path.realpath(b)
+
+
+def _scenario_building(path: str) -> str:
+    """Absolute path of the building file a scenario preset names (``[scenario] building``), or ""."""
+    try:
+        head = read_toml(path).get("scenario", {})
+    except ProcAgeError:
+        return ""
+    bpath = head.get("building") if isinstance(head, dict) else None
+    if not isinstance(bpath, str) or not bpath:
+        return ""
+    return bpath if os.path.isabs(bpath) else os.path.normpath(os.path.join(os.path.dirname(path), bpath))
+
+
+def scenarios_for(building_path: str) -> list[str]:
+    """Names of the shipped scenarios (sorted) whose ``building`` is the file ``building_path``."""
+    if not building_path:
+        return []
+    return [n for n in list_presets("scenarios")
+            if _same_file(_scenario_building(preset_path("scenarios", n)), building_path)]
+
+
+def default_stack(building: Pipeline, building_path: str = "", scenario: str = AUTO_SCENARIO
+                  ) -> tuple[Pipeline, str, bool]:
+    """The pipeline a new building object gets: ``building`` (grammar nodes) followed by an aging stack.
+
+    scenario : "auto" — the first shipped scenario written for ``building_path`` (see :func:`scenarios_for`),
+    else the default of :func:`ageable.aging_pipeline`; "none" — no aging stack; or a shipped scenario name.
+    A scenario written for this building contributes all its own nodes (a protective wall included) and its
+    seed, so the object equals ``python -m core simulate`` of that scenario; another scenario contributes its
+    grid, semantics, simulation and aging nodes only (fit them with :func:`ageable.fit_grid_input`). A
+    pipeline that already has nodes of those stages is kept as it is.
+
+    Returns (pipeline, scenario used — "" for none, own — True when the scenario is the building's own).
+    Raises ParameterError for an unknown scenario and ProblemList for a broken preset."""
+    if scenario == NO_SCENARIO or any(n.schema.stage in ageable.AGING_STAGES for n in building.nodes):
+        return building, "", False
+    shipped = list_presets("scenarios")
+    if scenario == AUTO_SCENARIO:
+        mine = scenarios_for(building_path)
+        scenario = mine[0] if mine else (ageable.DEFAULT_SCENARIO if ageable.DEFAULT_SCENARIO in shipped else "")
+    elif scenario not in shipped:
+        raise ParameterError(f"scenario {scenario!r}: expected one of {', '.join(shipped) or '(none shipped)'}, "
+                             f"{AUTO_SCENARIO!r} or {NO_SCENARIO!r}")
+    if scenario and scenario in scenarios_for(building_path):
+        full = load_scenario(preset_path("scenarios", scenario))
+        n = len(building.nodes)
+        if full.nodes[:n] == building.nodes:
+            return Pipeline(building.nodes + full.nodes[n:], building.name, full.seed, building.settings), \
+                scenario, True
+    aging = ageable.aging_pipeline(scenario)
+    nodes = building.nodes + tuple(node for node in aging.nodes if node.schema.stage in ageable.AGING_STAGES)
+    return Pipeline(nodes, building.name, building.seed, building.settings), scenario or "defaults", False
+
+
 def create_building(context: Any, pipeline: Pipeline, name: str, preset: str = "",
-                    seed: int | None = None) -> bpy.types.Object:
+                    seed: int | None = None, scenario: str = AUTO_SCENARIO,
+                    building_path: str = "") -> bpy.types.Object:
     """A new building object for ``pipeline`` at the 3D cursor, linked to the active collection, selected
-    and active. Raises ProcAgeError (nothing is left behind then)."""
+    and active. A grammar-only ``pipeline`` gets the aging stack of ``scenario`` (:func:`default_stack`;
+    ``building_path`` is the building file, by default the shipped preset ``preset``). Raises ProcAgeError
+    (nothing is left behind then)."""
+    if not building_path and preset and preset in list_presets("buildings"):
+        building_path = preset_path("buildings", preset)
+    stack, used, own = default_stack(pipeline, building_path, scenario)
+    if seed is not None:
+        stack = Pipeline(stack.nodes, stack.name, int(seed), stack.settings)
     me = bpy.data.meshes.new(name)
     obj = bpy.data.objects.new(name, me)
     try:
         obj.procage.role = "BUILDING"
         obj.procage.source = "GRAMMAR"
-        props.load_pipeline(obj, pipeline, preset or pipeline.name)
-        if seed is not None:
-            with props.schema_props.suspended():
-                obj.procage.seed = seed
-        regenerate(obj)
+        preset = preset or pipeline.name
+        props.load_pipeline(obj, stack, preset)
+        model = regenerate(obj)
+        if used and not own:  # a stack written for another building: grid the symbols this one has
+            fitted = ageable.fit_grid_input(stack, model.mesh.symbol_counts())
+            if fitted != stack:
+                props.load_pipeline(obj, fitted, preset)
+        obj[SCENARIO_PROP] = used
     except BaseException:
         forget(obj.name)
         bpy.data.objects.remove(obj)
@@ -151,6 +224,19 @@ def _presets(self: Any, context: Any) -> list[tuple[str, str, str]]:
     return _preset_items
 
 
+_scenario_items: list[tuple[str, str, str]] = []
+
+
+def _scenarios(self: Any, context: Any) -> list[tuple[str, str, str]]:
+    _scenario_items[:] = [
+        (AUTO_SCENARIO, "Matching Scenario", "The shipped scenario made for this building (else a default aging "
+                                             "stack)"),
+        (NO_SCENARIO, "None", "Grammar nodes only: no grid, semantics, simulation or aging nodes"),
+        *[(n, n.replace("_", " ").title(), f"Aging stack of presets/scenarios/{n}.toml")
+          for n in list_presets("scenarios")]]
+    return _scenario_items
+
+
 class PROCAGE_OT_add_building(bpy.types.Operator):
     """Add a procedural building from a preset (its pipeline is kept on the object for editing)"""
 
@@ -163,6 +249,9 @@ class PROCAGE_OT_add_building(bpy.types.Operator):
                                        subtype="FILE_PATH", options={"SKIP_SAVE"})
     seed: bpy.props.IntProperty(name="Seed", description="Seed of the stochastic choices (-1: the preset's)",
                                 default=-1, min=-1)
+    scenario: bpy.props.EnumProperty(name="Aging", items=_scenarios,
+                                     description="Aging stack (grid, semantics, simulation and aging nodes) the "
+                                                 "building starts with")
 
     @classmethod
     def poll(cls, context):
@@ -173,7 +262,8 @@ class PROCAGE_OT_add_building(bpy.types.Operator):
         name = os.path.splitext(os.path.basename(path))[0]
         try:
             pipeline = load_building(path)
-            create_building(context, pipeline, name, name, None if self.seed < 0 else self.seed)
+            create_building(context, pipeline, name, name, None if self.seed < 0 else self.seed,
+                            self.scenario, path)
         except ProcAgeError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
@@ -298,6 +388,101 @@ class PROCAGE_OT_node_move(_StackOp, bpy.types.Operator):
         return {"FINISHED"}
 
 
+# ---------------------------------------------------------------------------------------- semantics
+_materials: dict[tuple[str, float], Any] = {}
+
+
+def material(name: str) -> Any:
+    """The :class:`core.semantics.Material` of preset ``name`` (a shipped name or a .toml path), read once per
+    file version; a ``str`` saying why when it cannot be read."""
+    from ..core.semantics import load_material, material_path
+
+    path = material_path(name)
+    try:
+        key = (path, os.path.getmtime(path))
+    except OSError:
+        key = (path, -1.0)
+    hit = _materials.get(key)
+    if hit is None:
+        try:
+            hit = load_material(name)
+        except ProcAgeError as exc:
+            hit = str(exc).splitlines()[0]
+        if len(_materials) > 64:
+            _materials.clear()
+        _materials[key] = hit
+    return hit
+
+
+def _covers(inputs: Any, symbol: str) -> bool:
+    names = (inputs,) if isinstance(inputs, str) else tuple(inputs or ())
+    return "*" in names or symbol in names
+
+
+def symbol_materials(obj: bpy.types.Object, symbols: list[str]) -> dict[str, str]:
+    """Symbol → material preset name given by the stack's enabled ``material`` nodes (the last node whose input
+    covers a symbol wins, as the nodes run in order); symbols no material node covers are left out."""
+    try:
+        nodes = props.pipeline_from_object(obj, ("semantics",)).stage("semantics")
+    except ProcAgeError:
+        return {}
+    out: dict[str, str] = {}
+    for node in nodes:
+        if node.type != "material":
+            continue
+        for sym in symbols:
+            if _covers(node.params.input, sym):
+                out[sym] = node.params.preset
+    return out
+
+
+def has_technique(obj: bpy.types.Object, technique: str, symbol: str) -> bool:
+    """True when an enabled aging node of type ``technique`` acts on ``symbol`` (its input names it or "*")."""
+    try:
+        nodes = props.pipeline_from_object(obj, ("aging",)).stage("aging")
+    except ProcAgeError:
+        return False
+    return any(n.type == technique and _covers(getattr(n.params, "input", ("*",)), symbol) for n in nodes)
+
+
+class PROCAGE_OT_technique_add(_StackOp, bpy.types.Operator):
+    """Add the aging node the symbol's material suggests, acting on that symbol"""
+
+    bl_idname = "procage.technique_add"
+    bl_label = "Add Suggested Aging"
+    bl_options = {"REGISTER", "UNDO", "INTERNAL"}
+
+    symbol: bpy.props.StringProperty(name="Symbol", description="Symbol whose material's technique to add")
+
+    def execute(self, context):
+        obj = _target(self, context)
+        if obj is None or obj.type != "MESH":
+            self.report({"ERROR"}, "no mesh object to add an aging node to")
+            return {"CANCELLED"}
+        preset = symbol_materials(obj, [self.symbol]).get(self.symbol)
+        if preset is None:
+            self.report({"ERROR"}, f"{obj.name}: no material node covers symbol {self.symbol!r}")
+            return {"CANCELLED"}
+        mat = material(preset)
+        if isinstance(mat, str):
+            self.report({"ERROR"}, mat)
+            return {"CANCELLED"}
+        if has_technique(obj, mat.technique, self.symbol):
+            self.report({"INFO"}, f"{obj.name}: {mat.technique} already acts on {self.symbol!r}")
+            return {"CANCELLED"}
+        try:
+            node = mat.aging_node((self.symbol,))
+        except ProblemList as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        idx = props.insert_index(obj, node.type)
+        props.add_node(obj, node.type, node.params, index=idx)
+        obj.procage.active_node = idx
+        props.notify(obj, "aging")
+        self.report({"INFO"}, f"{obj.name}: {node.type} added for {self.symbol!r} ({mat.name})")
+        return {"FINISHED"}
+
+
 def menu_func(self: Any, context: Any) -> None:
     """Add › Mesh › ProcAge Building (a submenu with one entry per preset)."""
     self.layout.operator_menu_enum(PROCAGE_OT_add_building.bl_idname, "preset", text="ProcAge Building",
@@ -305,7 +490,7 @@ def menu_func(self: Any, context: Any) -> None:
 
 
 CLASSES = (PROCAGE_OT_add_building, PROCAGE_OT_rebuild, PROCAGE_OT_node_add, PROCAGE_OT_node_remove,
-           PROCAGE_OT_node_move)
+           PROCAGE_OT_node_move, PROCAGE_OT_technique_add)
 
 
 def register() -> None:
@@ -325,4 +510,5 @@ def unregister() -> None:
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)
     forget()
+    _materials.clear()
 

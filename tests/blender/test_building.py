@@ -25,6 +25,8 @@ def m(blender):
         props = blender.mod("procage_addon.props")
         schema_props = blender.mod("procage_addon.schema_props")
         ops_building = blender.mod("procage_addon.ops_building")
+        ageable = blender.mod("procage_addon.ageable")
+        semantics = blender.mod("core.semantics")
 
     return M
 
@@ -178,21 +180,88 @@ def _building_presets(m):
     return m.presets.list_presets("buildings")
 
 
+GRAMMAR = ("mass", "component", "facade", "insert")
+AGING = ("grid", "semantics", "simulation", "aging")
+
+
+def _nodes(pipeline, stages=None):
+    return [(n.type, n.enabled, n.params) for n in pipeline.nodes if stages is None or n.schema.stage in stages]
+
+
+def test_scenarios_written_for_each_building(m):
+    path = m.presets.preset_path
+    found = {n: m.ops_building.scenarios_for(path("buildings", n)) for n in _building_presets(m)}
+    assert found["mudbrick_house"] == ["general_degradation"]
+    assert found["shed_house"] == ["humidity_unprotected", "humidity_wall"]
+    assert found["roof_test"] == ["roof_beams", "roof_no_beams"]
+    assert found["cga_example"] == []
+    assert m.ops_building.scenarios_for("") == []
+
+
 def test_add_building_for_each_preset(m):
     names = _building_presets(m)
     assert "mudbrick_house" in names
+    ageable = m.ageable
     for name in names:
         bpy.ops.wm.read_homefile(use_empty=True)
         assert bpy.ops.procage.add_building(preset=name) == {"FINISHED"}
         obj = bpy.context.active_object
         assert obj.name == name and obj.select_get() and obj.procage.role == "BUILDING"
-        pipeline = m.presets.load_building(m.presets.preset_path("buildings", name))
-        expect = m.grammar.build(pipeline).realize()
+        building = m.presets.load_building(m.presets.preset_path("buildings", name))
+        got = m.props.pipeline_from_object(obj)
+        mine = m.ops_building.scenarios_for(m.presets.preset_path("buildings", name))
+        if mine:  # the building's own scenario, exactly: what `python -m core simulate` runs
+            scenario = m.presets.load_scenario(m.presets.preset_path("scenarios", mine[0]))
+            assert _nodes(got) == _nodes(scenario) and got.seed == scenario.seed
+            assert obj[m.ops_building.SCENARIO_PROP] == mine[0]
+            expect = m.grammar.build(scenario, scenario.seed).realize()
+        else:  # the default aging stack, gridding the symbols this building has
+            assert _nodes(got, GRAMMAR) == _nodes(building) and got.seed == building.seed
+            model = m.grammar.build(building, building.seed)
+            default = ageable.fit_grid_input(ageable.aging_pipeline(), model.mesh.symbol_counts())
+            assert _nodes(got, AGING) == _nodes(default, AGING)
+            expect = model.realize()
+        assert {n.schema.stage for n in got.nodes} >= set(AGING), name
+        assert got.stage("simulation"), name
+        assert m.ops_building.model_of(obj).mesh.select(got.stage("grid")[-1].params.input).any(), name
         assert len(obj.data.polygons) == expect.n_faces > 0
-        assert len(obj.procage.nodes) == len(pipeline.nodes)
-        got = m.bridge.read_mesh(obj.data)
-        assert got.symbol_counts() == expect.symbol_counts()
+        assert m.bridge.read_mesh(obj.data).symbol_counts() == expect.symbol_counts()
         assert obj.procage.last_error == ""
+
+
+def test_add_building_scenario_option(m):
+    path = m.presets.preset_path
+    mudbrick = m.presets.load_building(path("buildings", "mudbrick_house"))
+    # none: the grammar only
+    assert bpy.ops.procage.add_building(preset="mudbrick_house", scenario="none") == {"FINISHED"}
+    obj = bpy.context.active_object
+    assert _nodes(m.props.pipeline_from_object(obj)) == _nodes(mudbrick)
+    assert obj[m.ops_building.SCENARIO_PROP] == ""
+    # a scenario written for another building: its aging stages only, gridding the symbols this one has
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert bpy.ops.procage.add_building(preset="roof_test", scenario="general_degradation") == {"FINISHED"}
+    obj = bpy.context.active_object
+    got = m.props.pipeline_from_object(obj)
+    roof_test = m.presets.load_building(path("buildings", "roof_test"))
+    other = m.presets.load_scenario(path("scenarios", "general_degradation"))
+    assert _nodes(got, GRAMMAR) == _nodes(roof_test) and got.seed == roof_test.seed
+    assert [n.type for n in got.nodes if n.schema.stage in AGING] == [
+        n.type for n in other.nodes if n.schema.stage in AGING]
+    assert tuple(other.stage("grid")[0].params.input) == ("wall", "window", "door", "tile")
+    assert tuple(got.stage("grid")[0].params.input) == ("wall", "tile")  # roof_test has no window or door
+    # the building's own scenario brings its own grammar nodes too (the protective wall of 6.3)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert bpy.ops.procage.add_building(preset="shed_house", scenario="humidity_wall") == {"FINISHED"}
+    obj = bpy.context.active_object
+    wall = m.presets.load_scenario(path("scenarios", "humidity_wall"))
+    assert _nodes(m.props.pipeline_from_object(obj)) == _nodes(wall)
+    assert "protective_wall" in m.bridge.read_mesh(obj.data).symbol_counts()
+    # a pipeline that already ages (a whole scenario, as the batch script passes) is kept as it is
+    assert m.ops_building.default_stack(wall, path("buildings", "shed_house")) == (wall, "", False)
+    with pytest.raises(TypeError):
+        bpy.ops.procage.add_building(preset="mudbrick_house", scenario="no_such_scenario")
+    with pytest.raises(m.errors.ParameterError, match="no_such_scenario"):
+        m.ops_building.default_stack(mudbrick, "", "no_such_scenario")
 
 
 def test_unknown_preset_is_refused(m):
@@ -246,7 +315,7 @@ def test_bad_parameter_keeps_the_mesh_and_reports(m):
 
 
 def test_stack_editing_operators(m):
-    bpy.ops.procage.add_building(preset="mudbrick_house")
+    bpy.ops.procage.add_building(preset="mudbrick_house", scenario="none")
     obj = bpy.context.active_object
     n0, faces0 = len(obj.procage.nodes), len(obj.data.polygons)
     i, _ = _first(obj, "insert")
@@ -494,7 +563,7 @@ def _draw_all(m, blender, obj):
 
 
 def test_panels_draw_every_part_of_the_stack(m, blender):
-    bpy.ops.procage.add_building(preset="mudbrick_house")
+    bpy.ops.procage.add_building(preset="mudbrick_house", scenario="none")
     obj = bpy.context.active_object
     bpy.ops.procage.node_add(node_type="subdivide_grid")
     log = _draw_all(m, blender, obj)
