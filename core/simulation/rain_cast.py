@@ -12,9 +12,11 @@ point: ``A`` makes one point's share proportional to the surface it stands for, 
 on the resolution (at the reference cell of 0.1 m, ``A = 1``).
 
 Occlusion comes from the rain shadow map of :mod:`.shadow` (pixel ``pixel_size``, default half the
-cell size). The occluder part is rasterized once per simulator; the building part is reduced again only
-when the set of destroyed faces changes, and nothing is recomputed while the destroyed points stay the
-same.
+cell size), which decides only the points facing the rain (the others get none whatever the occlusion).
+The occluder part is rasterized once per simulator. When points become destroyed (or not), the faces
+around them are checked again, and the shadow map is updated around the triangles of the faces that
+changed; nothing is recomputed while the destroyed points stay the same. Every update gives exactly
+what a fresh computation gives, so a run resumed from the cache reproduces the frames bit for bit.
 """
 
 from __future__ import annotations
@@ -79,7 +81,7 @@ def mesh_triangles(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
     sizes = mesh.face_sizes()
     starts = mesh.face_offsets[:-1]
     fp = mesh.face_points
-    ntri = np.where((sizes >= 3) & (sizes <= 4), sizes - 2, 0)
+    ntri = np.maximum(sizes - 2, 0)
     big = np.flatnonzero(sizes >= 5)
     t2 = f2 = None
     if len(big):
@@ -90,16 +92,26 @@ def mesh_triangles(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
         t2, f2 = sub.triangulate()  # grouped by face, in face order
         ntri[big] = np.bincount(f2, minlength=len(big))
     first = np.cumsum(ntri) - ntri
-    tris = np.empty((int(ntri.sum()), 3), np.int32)
-    for k, corners in ((1, (0, 1, 2)), (2, (0, 2, 3))):  # the fan of triangles and quads
-        f = np.flatnonzero((ntri >= k) & (sizes <= 4))
-        at, st = first[f] + (k - 1), starts[f]
-        for col, c in enumerate(corners):
-            tris[at, col] = fp[st + c]
-    if t2 is not None:
+    n_t = int(ntri.sum())
+    tris = np.empty((n_t, 3), np.int32)
+    tri_face = np.empty(n_t, np.int32)
+    last = max(len(fp) - 1, 0)
+    step = 1 << 16
+    for f0 in range(0, mesh.n_faces, step):  # chunks of faces: fans from the first corner
+        f1 = min(mesh.n_faces, f0 + step)
+        nt = ntri[f0:f1]
+        t0 = int(first[f0]) if f1 > f0 else 0
+        t1 = t0 + int(nt.sum())
+        face = np.repeat(np.arange(f0, f1, dtype=np.int32), nt)
+        lead = starts[face]
+        k = np.arange(t1 - t0, dtype=np.int64) - np.repeat(first[f0:f1] - t0, nt)
+        tri_face[t0:t1] = face
+        tris[t0:t1, 0] = fp[lead]
+        tris[t0:t1, 1] = fp[np.minimum(lead + k + 1, last)]
+        tris[t0:t1, 2] = fp[np.minimum(lead + k + 2, last)]
+    if t2 is not None:  # the ear-clipped n-gons replace their fans
         lead = np.cumsum(ntri[big]) - ntri[big]
         tris[first[big][f2] + np.arange(len(f2)) - lead[f2]] = t2
-    tri_face = np.repeat(np.arange(mesh.n_faces, dtype=np.int32), ntri)
     return tris, tri_face
 
 
@@ -180,7 +192,10 @@ def lit_points(cache: dict, grid: GridModel, destroyed: np.ndarray) -> np.ndarra
     prev = cache.get("dead_points")
     cache["dead_points"] = destroyed.copy()
     if prev is None or "lit" not in cache:
-        alive = ~destroyed_faces(grid.mesh, destroyed)[cache["tri_face"]]
+        if destroyed.any():
+            alive = ~destroyed_faces(grid.mesh, destroyed)[cache["tri_face"]]
+        else:
+            alive = np.ones(len(cache["tri_face"]), bool)
         lit = np.zeros(grid.n, bool)
         lit[wet] = smap.lit(alive)
         cache["lit"] = lit

@@ -42,7 +42,7 @@ from ..errors import ParameterError
 
 CHUNK = 1 << 16  # triangles, points or (point, triangle) pairs per vectorized batch (temporaries stay in cache)
 BARY_TOL = 1e-9  # tolerance on barycentric coordinates: borders belong to both triangles (no cracks)
-MAX_PIXELS = 1 << 25  # about 1 GB of buffers
+MAX_PIXELS = 1 << 25  # 36 bytes a pixel (72 with occluders): 1.2 GB at the limit
 SMALL_BOX = 16  # bounding boxes of up to this many pixel centres are rasterized by exact-size groups
 MARGIN = 2  # pixels around the points' projections
 FINE = 4  # side (pixels) of the buckets that pair unsure points with the triangles over them
@@ -351,8 +351,9 @@ class ShadowMap:
     they may cover are reduced again and only the points near them are decided again — with the same
     rules, so the answer is exactly the one a fresh map would give.
 
-    Kept per triangle: its vertex indices and its bucket key (16 bytes); per pixel: the front triangle and
-    its plane (28 bytes, twice with occluders); per point: its projection and base pixel.
+    Kept per triangle: its vertex indices and its bucket key (17 bytes); per pixel: the front triangle and
+    its plane (32 bytes, twice with occluders); per point: its projection and base pixel (32 bytes). The
+    indices for updates are built on the first update.
     """
 
     def __init__(self, raster: Raster, uvt: np.ndarray, tris: np.ndarray, n_building: int, points: np.ndarray,
@@ -373,7 +374,7 @@ class ShadowMap:
         # degenerate or big (more than two buckets on an axis: those are listed in ``big``); SPAN_* flags
         self.fkey = np.full(len(tris), -1, np.int32)
         self.fspan = np.zeros(len(tris), np.int8)
-        self.keyed = np.zeros(len(tris), bool)  # keys computed (building triangles: on the first full pass)
+        self.keyed = False  # building triangles' keys computed (on the first full pass; occluders' at build)
         self.big: list[np.ndarray] = []
         self.big_box: list[np.ndarray] = []  # (K, 4) int64 bucket boxes (i0, j0, i1, j1), clamped
         self.occ: Buffer | None = None
@@ -439,7 +440,6 @@ class ShadowMap:
         small = over & ~big
         self.fkey[tri] = np.where(small, bj0 * self.fw + bi0, -1)
         self.fspan[tri] = np.where(small, (si == 1) * SPAN_I + (sj == 1) * SPAN_J, 0)
-        self.keyed[tri] = True
         if big.any():
             self.big.append(tri[big])
             self.big_box.append(np.stack([bi0[big], bj0[big], bi1[big], bj1[big]], axis=1))
@@ -460,29 +460,24 @@ class ShadowMap:
         return keep
 
     def _front(self, alive: np.ndarray) -> Buffer:
-        """The building's front buffer for live triangles ``alive`` (Tb,) bool, from scratch (keys computed
-        on the way for the triangles not keyed yet)."""
+        """The building's front buffer for live triangles ``alive`` (Tb,) bool, from scratch (the first pass
+        also computes every building triangle's bucket key)."""
         r = self.raster
         buf = Buffer(r.width * r.height)
         slot = np.empty(r.width * r.height, np.int32)
-        todo = ~self.keyed[:self.n_building]
+        key = not self.keyed
         for s in range(0, self.n_building, CHUNK):  # chunks of triangles
             e = min(self.n_building, s + CHUNK)
-            tri = np.arange(s, e, dtype=np.int64)
-            need = todo[s:e]
             live = np.flatnonzero(alive[s:e])
-            if need.any():
-                c = Coefs(self.vuvt, self.tris[s:e])
-                if need.all():
-                    self._key(tri, c)
-                else:
-                    self._key(tri[need], _take(c, need))
-            elif len(live):
-                c = Coefs(self.vuvt, self.tris[s:e])
-            else:
+            if not (key or len(live)):
                 continue
+            tri = np.arange(s, e, dtype=np.int64)
+            c = Coefs(self.vuvt, self.tris[s:e])
+            if key:
+                self._key(tri, c)
             for frag in fragments(r, c, live, tri):
                 buf.reduce(slot, *frag)
+        self.keyed = True
         return buf
 
     def depth_buffer(self, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -616,6 +611,8 @@ class ShadowMap:
         or None when all were decided again (more than ``full_above`` of the triangles changed). Requires a
         first :meth:`lit`. Work is proportional to the change (the same answer as :meth:`lit`)."""
         st = self.state
+        if st is None:
+            raise ValueError("ShadowMap.change before a first ShadowMap.lit: there is no answer to update")
         cur = st["alive"]
         tri = np.asarray(tri, np.int64)
         alive = np.asarray(alive, bool)
@@ -710,14 +707,6 @@ class ShadowMap:
             lit[idx] = self._decide(idx, alive, self._near_points)
         self.state = {"alive": alive, "lit": lit, "redo": idx}
         return lit
-
-
-def _take(c: Coefs, sel) -> Coefs:
-    """The coefficients of triangles ``sel`` of ``c``."""
-    out = Coefs.__new__(Coefs)
-    for f in Coefs.__slots__:
-        setattr(out, f, getattr(c, f)[sel])
-    return out
 
 
 def brute_force_shadowed(points: np.ndarray, corners: np.ndarray, direction, tol: float = 1e-6) -> np.ndarray:
