@@ -289,11 +289,7 @@ def draw_semantics(layout, context, obj) -> None:
 
 
 def draw_simulation(layout, context, obj) -> None:
-    """Simulation panel hook: the live toggle and frame offset (when the settings have them), one-step tools."""
-    st = getattr(obj, "procage", None)
-    for name in ("live", "frame_offset"):
-        if st is not None and hasattr(st, name):
-            layout.prop(st, name)
+    """Simulation panel hook: the one-step tools (the panel itself draws seed, frame range and live toggle)."""
     box = layout.box()
     box.label(text="Run one step on the grid", icon="PHYSICS")
     _tool_buttons(box, SIM_TOOLS)

@@ -278,8 +278,41 @@ def _palette():
     return getattr(shading, "palette_key", None)
 
 
+def semantics_rows(obj: bpy.types.Object) -> list[dict[str, Any]]:
+    """One row per symbol of the building's model (faces > 0), in symbol-table order:
+    ``{"symbol", "faces", "preset" (material preset name or ""), "technique" (its suggested aging technique
+    or ""), "present" (an enabled aging node of that technique acts on the symbol), "error" (why the material
+    cannot be read, or "")}``."""
+    from . import ops_building
+
+    try:
+        counts = ops_building.model_of(obj).mesh.symbol_counts()
+    except ProcAgeError:
+        me = obj.data
+        names = bridge.symbols_of(me)
+        sym = bridge.read_attribute(me, bridge.SYMBOL_ATTR, "FACE")
+        counts = {}
+        if sym is not None and len(sym):
+            per = np.bincount(np.clip(sym, 0, len(names) - 1), minlength=len(names))
+            counts = {n: int(c) for n, c in zip(names, per) if c}
+    presets = ops_building.symbol_materials(obj, list(counts))
+    rows = []
+    for name, faces in counts.items():
+        row = {"symbol": name, "faces": int(faces), "preset": presets.get(name, ""), "technique": "",
+               "present": False, "error": ""}
+        if row["preset"]:
+            mat = ops_building.material(row["preset"])
+            if isinstance(mat, str):
+                row["error"] = mat
+            else:
+                row["technique"] = mat.technique
+                row["present"] = ops_building.has_technique(obj, mat.technique, name)
+        rows.append(row)
+    return rows
+
+
 class PROCAGE_PT_semantics(_Panel, bpy.types.Panel):
-    """Symbols of the model and the semantics nodes that seed the layers from them"""
+    """Symbols of the model, their material presets and suggested aging, and the semantics nodes"""
 
     bl_label = "Semantics"
     bl_order = 2
@@ -288,31 +321,67 @@ class PROCAGE_PT_semantics(_Panel, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         obj = building_of(context.active_object)
-        me = obj.data
-        symbols = bridge.symbols_of(me)
-        sym = bridge.read_attribute(me, bridge.SYMBOL_ATTR, "FACE")
-        if sym is not None and len(sym):
-            counts = np.bincount(np.clip(sym, 0, len(symbols) - 1), minlength=len(symbols))
+        rows = semantics_rows(obj)
+        if rows:
             box = layout.box()
-            box.label(text="Symbol: faces → material", icon="GROUP_VERTEX")
+            box.label(text="Symbol → material → aging", icon="GROUP_VERTEX")
             palette = _palette()
             col = box.column(align=True)
-            for name, c in zip(symbols, counts):
-                if c:
-                    col.label(text=f"{name or '(none)'}: {int(c)}" + (f" → {palette(name)}" if palette else ""))
+            for r in rows:
+                line = col.row(align=True)
+                name = r["symbol"] or "(none)"
+                if not r["preset"]:
+                    hint = f" (colour: {palette(r['symbol'])})" if palette else ""
+                    line.label(text=f"{name}: {r['faces']} faces, no material{hint}", icon="DOT")
+                elif r["error"]:
+                    line.alert = True
+                    line.label(text=f"{name}: {r['preset']}: {r['error']}"[:120], icon="ERROR")
+                else:
+                    line.label(text=f"{name}: {r['faces']} faces → {r['preset']} → {r['technique']}",
+                               icon="CHECKMARK" if r["present"] else "DOT")
+                    if not r["present"]:
+                        op = line.operator("procage.technique_add", text=f"Add {r['technique']}", icon="ADD")
+                        op.symbol, op.object_name = r["symbol"], obj.name
         draw_stack(layout, obj, ("semantics",), MENUS["semantics"].bl_idname)
         _call_hook("semantics", layout, context, obj)
 
 
 class PROCAGE_PT_simulation(_Panel, bpy.types.Panel):
-    """The simulation steps run every frame, in order"""
+    """The simulation: seed, frame range and live toggle, then the steps run every frame, in order"""
 
     bl_label = "Simulation"
     bl_order = 3
 
     def draw(self, context):
+        from . import bake, handlers
+
         layout = self.layout
         obj = building_of(context.active_object)
+        st = obj.procage
+        scene = getattr(context, "scene", None) or bpy.context.scene
+        col = layout.column(align=True)
+        col.prop(st, "seed")
+        owner = bake.frame_range_owner(obj, scene)
+        row = col.row(align=True)
+        row.prop(owner, "frame_start", text="Start")
+        row.prop(owner, "frame_end", text="End")
+        if hasattr(st, "frame_offset"):
+            col.prop(st, "frame_offset")
+        first, last = bake.frame_range(obj, scene)
+        where = "object" if owner is not scene else "scene"
+        col.label(text=f"simulation frames {first}–{last} ({where} range)", icon="TIME")
+        if hasattr(st, "live"):
+            col.prop(st, "live", icon="PLAY" if handlers.is_live(obj) else "PAUSE")
+        from . import ops_building
+
+        origin = obj.get(ops_building.SCENARIO_PROP, "")
+        if origin:
+            col.label(text=f"aging stack from {origin}", icon="PRESET")
+        warning = bake.simulation_warning(obj)
+        if warning:
+            box = layout.box()
+            box.alert = True
+            box.label(text=bake.NO_SIMULATION, icon="ERROR")
         draw_stack(layout, obj, ("simulation",), MENUS["simulation"].bl_idname)
         _call_hook("simulation", layout, context, obj)
 

@@ -611,6 +611,80 @@ def test_panel_hooks(m, blender):
     assert any(x[0] == "label" and "ZeroDivisionError" in x[1] for x in log)
 
 
+def _draw_panel(blender, name, obj):
+    import types
+
+    panels = blender.mod("procage_addon.panels")
+    cls = getattr(panels, f"PROCAGE_PT_{name}")
+    ctx = types.SimpleNamespace(active_object=obj, object=obj, mode="OBJECT", scene=bpy.context.scene)
+    log = []
+    cls.draw(types.SimpleNamespace(layout=_Layout(log)), ctx)
+    return log
+
+
+def _labels(log):
+    return [x[1] for x in log if x[0] == "label"]
+
+
+def test_simulation_panel_shows_seed_frame_range_and_live(m, blender):
+    bpy.ops.procage.add_building(preset="mudbrick_house")
+    obj = bpy.context.active_object
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 3, 42
+    log = _draw_panel(blender, "simulation", obj)
+    drawn = [x[1] for x in log if x[0] == "prop"]
+    for name in ("seed", "frame_start", "frame_end", "live"):
+        assert name in drawn, name
+    assert drawn.count("expanded") == len(m.props.pipeline_from_object(obj).stage("simulation"))
+    assert "simulation frames 3–42 (scene range)" in _labels(log)
+    assert "aging stack from general_degradation" in _labels(log)
+    obj.procage.frame_offset = 2
+    assert "simulation frames 1–40 (scene range)" in _labels(_draw_panel(blender, "simulation", obj))
+    bake = blender.mod("procage_addon.bake")
+    assert bake.NO_SIMULATION not in _labels(log)
+    # without a simulation step the panel says nothing will change
+    while m.props.pipeline_from_object(obj).stage("simulation"):
+        i = next(i for i, n in enumerate(obj.procage.nodes) if m.props.stage_of(n.type) == "simulation")
+        assert bpy.ops.procage.node_remove(index=i) == {"FINISHED"}
+    assert bake.NO_SIMULATION in _labels(_draw_panel(blender, "simulation", obj))
+    assert bake.simulation_warning(obj) == f"{obj.name}: {bake.NO_SIMULATION}"
+
+
+def test_semantics_panel_shows_materials_and_adds_the_suggested_aging(m, blender):
+    bpy.ops.procage.add_building(preset="mudbrick_house")
+    obj = bpy.context.active_object
+    panels = blender.mod("procage_addon.panels")
+    rows = {r["symbol"]: r for r in panels.semantics_rows(obj)}
+    counts = m.ops_building.model_of(obj).mesh.symbol_counts()
+    assert {s: r["faces"] for s, r in rows.items()} == counts
+    presets = {"wall": "plaster", "tile": "roof_tile", "window": "window", "door": "door"}  # general_degradation
+    for sym, preset in presets.items():
+        r = rows[sym]
+        assert r["preset"] == preset and r["error"] == "", r
+        assert r["technique"] == m.semantics.load_material(preset).technique
+        assert r["present"], r  # the scenario's aging nodes cover every material's technique
+    assert rows["ground"]["preset"] == "" and rows["ground"]["technique"] == ""
+    log = _draw_panel(blender, "semantics", obj)
+    assert f"wall: {counts['wall']} faces → plaster → peeling" in _labels(log)
+    assert ("operator", "procage.technique_add") not in log
+    # without the peeling node the panel offers it, and the button adds it for the walls
+    i = next(i for i, n in enumerate(obj.procage.nodes) if n.type == "peeling")
+    bpy.ops.procage.node_remove(index=i)
+    assert not {r["symbol"]: r for r in panels.semantics_rows(obj)}["wall"]["present"]
+    assert ("operator", "procage.technique_add") in _draw_panel(blender, "semantics", obj)
+    assert bpy.ops.procage.technique_add(symbol="wall") == {"FINISHED"}
+    pipeline = m.props.pipeline_from_object(obj)
+    peel = [n for n in pipeline.stage("aging") if n.type == "peeling"]
+    assert len(peel) == 1 and peel[0].params == m.semantics.load_material("plaster").aging_node(("wall",)).params
+    assert [n.schema.stage for n in pipeline.nodes][-len(pipeline.stage("aging")):] == ["aging"] * len(
+        pipeline.stage("aging"))
+    assert {r["symbol"]: r for r in panels.semantics_rows(obj)}["wall"]["present"]
+    assert bpy.ops.procage.technique_add(symbol="wall") == {"CANCELLED"}  # present already: nothing doubled
+    assert len([n for n in obj.procage.nodes if n.type == "peeling"]) == 1
+    with pytest.raises(RuntimeError, match="no material node covers symbol 'ground'"):
+        bpy.ops.procage.technique_add(symbol="ground")
+
+
 def test_redo_panel_section_count_resizes_the_split(m):
     obj = _cube(m, [])
     top = _face_index(m, obj, (0, 0, 1))
