@@ -3,7 +3,7 @@ and disable/re-enable leaves no doubled handlers or missing classes."""
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import os
 import zipfile
 
@@ -23,7 +23,7 @@ OPERATORS = {
     "bake": ["bake", "free_cache"],
 }
 OWN_EXTRA = ["make_ageable", "symbol_map_refresh", "rebuild", "node_add", "node_remove", "node_move",
-             "section_edit"]
+             "section_edit", "technique_add"]
 
 
 def _names(zip_path):
@@ -72,17 +72,18 @@ def test_addon_package_helper(extension):
         os.path.realpath(os.path.dirname(importlib.import_module(extension.package).__file__)))
 
 
-@pytest.mark.parametrize("name", OPERATORS["ops_building"] + OPERATORS["ops_grammar"] + OWN_EXTRA)
-def test_own_operator_exists(extension, name):
+@pytest.mark.parametrize("name", [n for names in OPERATORS.values() for n in names] + OWN_EXTRA)
+def test_operator_exists(extension, name):
     assert name in dir(bpy.ops.procage), f"bpy.ops.procage.{name} missing"
     assert getattr(bpy.ops.procage, name).idname() == f"PROCAGE_OT_{name}"
 
 
-@pytest.mark.parametrize("module,name", [(m, n) for m in ("ops_sim", "bake") for n in OPERATORS[m]])
-def test_timeline_operator_exists(extension, module, name):
-    if importlib.util.find_spec(f"{extension.package}.procage_addon.{module}") is None:
-        pytest.skip(f"procage_addon/{module}.py is not written yet")
-    assert name in dir(bpy.ops.procage), f"bpy.ops.procage.{name} missing"
+@pytest.mark.parametrize("module,names", sorted(OPERATORS.items()))
+def test_operators_come_from_their_module(extension, module, names):
+    mod = extension.mod(f"procage_addon.{module}")
+    for name in names:
+        cls = getattr(bpy.types, f"PROCAGE_OT_{name}")
+        assert cls.__module__ == mod.__name__, (name, cls.__module__)
 
 
 def _handler_counts():
