@@ -58,7 +58,9 @@ def test_materials_map_to_symbols_through_the_editable_table(m):
 def test_the_object_gets_the_default_aging_pipeline(m):
     obj = _cube_with_materials(["Plaster"], [0] * 6)
     m.ageable.make_ageable(obj)
-    expect = m.ageable.aging_pipeline()
+    # the default pipeline, its grid cut down to the symbols this mesh has (its one material: "plaster")
+    expect = m.ageable.fit_grid_input(m.ageable.aging_pipeline(), ["plaster"])
+    assert expect.stage("grid")[0].params.input == ("*",)
     got = m.props.pipeline_from_object(obj)
     assert [n.type for n in got.nodes] == [n.type for n in expect.nodes]
     assert all(n.params == e.params for n, e in zip(got.nodes, expect.nodes))

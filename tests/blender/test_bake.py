@@ -56,7 +56,7 @@ def test_free_from_current_frame_and_free_all(blender, tmp_path):
     assert st["frames"] == [] and st["text"] == "not cached"
 
 
-def test_bake_without_grid_node_is_a_clear_error(blender):
+def test_bake_without_grid_object_is_a_clear_error(blender):
     import bpy
 
     assert bpy.ops.procage.add_building(preset="mudbrick_house") == {"FINISHED"}
