@@ -133,19 +133,22 @@ def age_model(model: ProceduralModel, grid: GridModel, state: State | np.ndarray
         compact = _realize(ctx, placed, faced)
         surface, visible = compact[0], None
     pieces, origins = [], []
+    collapsed = None
     if ctx.debris_requests:
-        z = _lowest(ctx, surface, visible, placed)
+        drop, z = _dropper(ctx, surface, visible, placed, None if shell is None else top)
         lo = float(min(z, model.mesh.points[:, 2].min())) if model.mesh.n_points else z
         lo = 0.0 if not np.isfinite(lo) else lo  # the ground: the model's lowest point
-        drop = _dropper(ctx, surface, visible, placed)
         for params, upto in ctx.debris_requests:
             fallen = ctx.collapsed_mesh(upto)
+            if upto == len(ctx.collapsed):
+                collapsed = fallen
             chunks, piece = debris_chunks(fallen, None, lo, params, seed, drop)
             pieces.append(chunks)
             origins.append(fallen.attrs["grid"][piece])
     debris = merge(pieces) if pieces else empty_debris()
     debris_grid = np.repeat(np.concatenate(origins), 8) if origins else np.zeros(0, np.int64)
-    collapsed = ctx.collapsed_mesh()
+    if collapsed is None:
+        collapsed = ctx.collapsed_mesh()
     stats = {
         "frame": int(frame),
         "faces_removed": ctx.faces_fallen,
@@ -188,7 +191,7 @@ def _realize(ctx: AgingContext, placed: list[np.ndarray], faced: list[dict]) -> 
 
     Faces as :meth:`ProceduralModel.realize` orders them (the live non-slot faces, then the kept instances
     asset by asset, each instance's faces in its asset's order)."""
-    m = ctx.mesh
+    m, point_grid = ctx.welded()
     faces = ~m.attrs["slot"].astype(bool) & ctx.alive
     used = np.zeros(m.n_points, bool)
     used[m.face_points[np.repeat(faces, m.face_sizes())]] = True
@@ -199,7 +202,7 @@ def _realize(ctx: AgingContext, placed: list[np.ndarray], faced: list[dict]) -> 
     sym, fac = [base.symbol], [base.facade]
     attrs = {key: [v] for key, v in base.attrs.items()}
     attrs["instance"] = [np.full(base.n_faces, -1, np.int64)]
-    grids = [ctx._point_grid(m.n_points)[used]]  # subset keeps the used points in order
+    grids = [point_grid[used]]  # subset keeps the used points in order
     for blk, world, f in zip(ctx.plan.asset_blocks(), placed, faced):
         on = ctx.kept[blk.inst]
         rows = np.flatnonzero(on)
@@ -246,19 +249,6 @@ def _block_faces(ctx: AgingContext, bi: int, blk) -> dict:
     return ctx.plan.memo(("realize", bi), inputs, compute)
 
 
-def _lowest(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: list[np.ndarray]) -> float:
-    """Lowest z of the realized aged mesh's points (inf when it has none): of ``mesh`` itself, or, for a
-    shell, of the points its visible non-instance faces use and of every kept instance's points."""
-    if visible is None:
-        return float(mesh.points[:, 2].min()) if mesh.n_points else np.inf
-    base = visible & (mesh.attrs["instance"] < 0)
-    corners = np.repeat(base, mesh.face_sizes())
-    z = [mesh.points[mesh.face_points[corners], 2]]
-    z += [w[ctx.kept[blk.inst], :, 2].reshape(-1) for blk, w in zip(ctx.plan.asset_blocks(), placed)]
-    z = np.concatenate(z)
-    return float(z.min()) if len(z) else np.inf
-
-
 _PAD = 1e-9  # m: bounds grown by this hold every point drop_heights counts as inside a triangle
 
 
@@ -275,23 +265,33 @@ def _under_any(lo: np.ndarray, hi: np.ndarray, starts: np.ndarray) -> np.ndarray
     return out
 
 
-def _dropper(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: list[np.ndarray]):
-    """``drop(starts, ground_z)`` onto the (``visible``) faces of ``mesh`` — the realized aged mesh or the
-    shell, base faces first — casting only against the faces a start may land on; the same answer as
-    casting onto all of them (raycast.drop_heights, which meets each face through its own corners):
+def _dropper(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: list[np.ndarray], top=None):
+    """``(drop, lowest)``: ``drop(starts, ground_z)`` onto the (``visible``) faces of ``mesh`` — the realized
+    aged mesh, or the shell ``top`` of this frame — and the lowest z of the realized aged mesh's points
+    (inf when it has none).
+
+    ``drop`` casts only against the faces a start may land on, with the same answer as casting onto all of
+    them (raycast.drop_heights, which meets each face through its own corners):
 
     - instances whose undeformed bounds, grown by the largest shift of their slot corners, hold the start
-      in XY and reach below it (a tile deforms within the hull of its corners' shifts);
+      in XY and reach below it (a tile deforms within the hull of its corners' shifts), and whose bounds
+      as placed this frame do too;
     - the other faces whose bounds overlap the starts' and whose XY bounds have an area (every triangle of
       a vertical face has none, and drop_heights skips those).
     """
     inst_face = mesh.attrs["instance"]
     n_inst = ctx.model.inserts.n
-    is_inst = inst_face >= 0
-    n_base = int(np.argmax(is_inst)) if is_inst.any() else mesh.n_faces  # base faces come first
+    if top is not None:
+        n_base = len(top.base_faces)
+    else:
+        is_inst = inst_face >= 0
+        n_base = int(np.argmax(is_inst)) if is_inst.any() else mesh.n_faces  # base faces come first
     base = np.arange(n_base) if visible is None else np.flatnonzero(visible[:n_base])
     corner, offsets = face_corners(mesh, base)
     p = mesh.points[mesh.face_points[corner]]
+    zs = [p[:, 2]] + [w[ctx.kept[blk.inst], :, 2].reshape(-1) for blk, w in zip(ctx.plan.asset_blocks(), placed)]
+    zs = np.concatenate(zs)
+    lowest = float(zs.min()) if len(zs) else np.inf
     lo = hi = np.zeros((0, 3))
     if len(base):
         lo = np.minimum.reduceat(p, offsets[:-1], axis=0)
@@ -321,13 +321,19 @@ def _dropper(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: 
                 p = starts[ray]
                 lo_i, hi_i = c_lo[back] - _PAD, c_hi[back] + _PAD
                 ok = np.all((p[:, :2] >= lo_i[:, :2]) & (p[:, :2] <= hi_i[:, :2]), axis=1) & (lo_i[:, 2] < p[:, 2])
-                near = np.zeros(n_inst, bool)
-                near[inst[ok]] = True
-                faces.append(np.flatnonzero(near[np.maximum(inst_face, 0)] & is_inst))
+                hit = np.unique(inst[ok])
+                if top is not None:  # the shell: each instance's faces are one run
+                    nf = top.inst_faces[hit]
+                    first = np.repeat(top.inst_first[hit] - np.cumsum(nf) + nf, nf)
+                    faces.append(first + np.arange(int(nf.sum()), dtype=np.int64))
+                else:
+                    near = np.zeros(n_inst, bool)
+                    near[hit] = True
+                    faces.append(np.flatnonzero(near[np.maximum(inst_face, 0)] & (inst_face >= 0)))
         faces = np.concatenate(faces)
         c, off = face_corners(mesh, faces)
         part = Mesh(mesh.points[mesh.face_points[c]], off, np.arange(len(c), dtype=np.int64),
                     np.zeros(len(faces), np.int32), [""], np.full(len(faces), -1, np.int64))
         return drop_heights(part, starts, ground_z)
 
-    return drop
+    return drop, lowest

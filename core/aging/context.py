@@ -45,6 +45,9 @@ class AgingContext:
     debris_requests : (params, number of collapsed pieces recorded before the node) of each debris node
     plan : the AgingPlan keeping state-independent results between frames
     point_grid : (P_w,) int64 grid point whose state each working point shows
+    welds : (start, count) ranges of working points that are one point where they coincide (within
+        WELD_TOL): merged by :meth:`welded` when the mesh is realized, not while nodes run (every node
+        reads positions, so a frame shown as a shell never pays for the merge)
     """
 
     model: ProceduralModel
@@ -64,6 +67,7 @@ class AgingContext:
     stats: dict = field(default_factory=dict)
     plan: AgingPlan | None = None
     point_grid: np.ndarray | None = None
+    welds: list[tuple[int, int]] = field(default_factory=list)
 
     @classmethod
     def start(cls, model: ProceduralModel, grid: GridModel, composite: np.ndarray,
@@ -116,6 +120,25 @@ class AgingContext:
         m.points = np.concatenate([m.points, points])
         self.point_grid = np.concatenate([self._point_grid(base), np.asarray(grid_points, np.int64)])
         return base
+
+    def welded(self) -> tuple[Mesh, np.ndarray]:
+        """The working mesh with each range of :attr:`welds` merged by position (:func:`weld_index`: the
+        merged points in the order of their sorted keys, at the first position of each, in the range's
+        place) and the grid point (P,) int64 of every point. Faces, attrs and other points unchanged."""
+        m = self.mesh
+        grid = self._point_grid(m.n_points)
+        if not self.welds:
+            return m, grid
+        points, fp = m.points, m.face_points
+        for start, n in sorted(self.welds, reverse=True):  # the last range first: earlier indices stay put
+            first, inverse = weld_index(points[start:start + n])
+            u = len(first)
+            remap = np.concatenate([np.arange(start, dtype=np.int64), start + inverse,
+                                    np.arange(start + n, len(points), dtype=np.int64) - (n - u)])
+            fp = remap[fp]
+            points = np.concatenate([points[:start], points[start:start + n][first], points[start + n:]])
+            grid = np.concatenate([grid[:start], grid[start:start + n][first], grid[start + n:]])
+        return Mesh(points, m.face_offsets, fp, m.symbol, list(m.symbols), m.facade, dict(m.attrs)), grid
 
     def _point_grid(self, n: int) -> np.ndarray:
         if self.point_grid is None or len(self.point_grid) != n:  # points set from outside: look them up

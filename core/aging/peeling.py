@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import Problem, ProblemList
 from ..schema import NodeSchema, Param, register
-from .context import AgingContext, face_corners, face_normals_of, next_in_face, weld_index, weld_positions
+from .context import AgingContext, face_corners, face_normals_of, next_in_face, weld_positions
 from .refine import refine
 from .select import select_faces
 
@@ -187,11 +187,13 @@ def peeling(ctx: AgingContext, params) -> None:
     w = np.flatnonzero(wall)
     quad = np.stack([up_a[w], up_b[w], low_b[w], low_a[w]], axis=1).reshape(-1, 3)  # the side walls
     all_pos = np.concatenate([face_pos, quad])
-    first, new_idx = weld_index(all_pos)
-    # each new point shows the grid point of the surface point it was set back from
+    # each new point shows the grid point of the surface point it was set back from; the new points are one
+    # where they coincide (welded when the mesh is realized)
     ga, gb = s.grid[a[w]], s.grid[b[w]]
     origin = np.concatenate([s.grid[wid[alive_c]], np.stack([ga, gb, gb, ga], axis=1).reshape(-1)])
-    base = ctx.append_points(all_pos[first], origin[first])
+    base = ctx.append_points(all_pos, origin)
+    ctx.welds.append((base, len(all_pos)))
+    new_idx = np.arange(len(all_pos), dtype=np.int64)
     m.face_points[corner[alive_c]] = base + new_idx[:len(face_pos)]
     alive_faces = faces[~hole]
     m.attrs["layer"][alive_faces] = layer[~hole]

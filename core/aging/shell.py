@@ -6,8 +6,9 @@ rewrites a mesh's topology per frame pays far more than one that moves points. A
 face the pipeline can show, each working face with points of its own: the working mesh's faces (model
 faces, refined pieces, every potential side wall), every instance, and a number of debris boxes. A
 frame then sets the points, the per-face ``hidden`` flags and ``layer``; the faces not hidden are the
-aged mesh and its debris, face for face, in the same order and with the same corner coordinates (only
-points shared between faces are not shared in the shell).
+aged mesh and its debris, face for face, in the same order, with the same corners (the shell does not
+merge coinciding points, so a corner may differ from the aged mesh's merged point by rounding, within
+``context.WELD_TOL``).
 
 The topology is kept in the plan and identified by :attr:`AgedShell.key`: while the pipeline's faces do
 not depend on the state (the usual case), every frame has the same key. Debris boxes are a capacity:
@@ -53,7 +54,8 @@ class ShellFaces:
     serial : int, unique per topology; base_faces (S,) working faces shown (the non-slot ones),
     base_corner (C,) index into the working mesh's ``face_points`` of each of their corners, face by face;
     mesh : points unset (empty), faces, symbol, facade and attrs of the base faces then every instance
-    (block order); inst_grid (Q,) int64 grid point of every instance point; n_base_points = C.
+    (block order); inst_grid (Q,) int64 grid point of every instance point; n_base_points = C;
+    inst_first, inst_faces (I,) int64 first face and face count of every instance (-1, 0 when not placed).
     """
 
     serial: int
@@ -62,6 +64,8 @@ class ShellFaces:
     mesh: Mesh
     inst_grid: np.ndarray
     n_base_points: int
+    inst_first: np.ndarray
+    inst_faces: np.ndarray
 
 
 def shell_faces(ctx: AgingContext, faced: list[dict]) -> ShellFaces:
@@ -84,11 +88,16 @@ def shell_faces(ctx: AgingContext, faced: list[dict]) -> ShellFaces:
         attrs = {k: [m.attrs[k][bf]] for k in keys}
         attrs["layer"] = [m.attrs["layer"][bf] if "layer" in m.attrs else np.full(len(bf), -1, np.int64)]
         attrs["instance"] = [np.full(len(bf), -1, np.int64)]
-        n_pts, n_corners = c, c
+        n_pts, n_corners, n_faces = c, c, len(bf)
         grids = []
+        n_inst = ctx.model.inserts.n
+        inst_first, inst_faces = np.full(n_inst, -1, np.int64), np.zeros(n_inst, np.int64)
         for blk, f in zip(ctx.plan.asset_blocks(), faced):
             asset = blk.mesh
             n = len(blk.inst)
+            inst_first[blk.inst] = n_faces + np.arange(n) * asset.n_faces
+            inst_faces[blk.inst] = asset.n_faces
+            n_faces += n * asset.n_faces
             fps.append((asset.face_points[None, :] + (n_pts + np.arange(n) * asset.n_points)[:, None]).reshape(-1))
             offs.append(n_corners + (asset.face_offsets[1:][None, :]
                                      + (np.arange(n) * len(asset.face_points))[:, None]).reshape(-1))
@@ -103,7 +112,8 @@ def shell_faces(ctx: AgingContext, faced: list[dict]) -> ShellFaces:
         mesh = Mesh(np.zeros((0, 3)), np.concatenate(offs), np.concatenate(fps), np.concatenate(sym),
                     list(m.symbols), np.concatenate(fac), {k: np.concatenate(v) for k, v in attrs.items()})
         inst_grid = np.concatenate(grids) if grids else np.zeros(0, np.int64)
-        return ShellFaces(ctx.plan.next_serial(), bf, corner, mesh, inst_grid.astype(np.int64), c)
+        return ShellFaces(ctx.plan.next_serial(), bf, corner, mesh, inst_grid.astype(np.int64), c, inst_first,
+                          inst_faces)
 
     return ctx.plan.memo(("shell",), inputs, compute)
 

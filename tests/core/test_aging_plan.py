@@ -141,7 +141,9 @@ def test_the_shell_shows_the_aged_mesh_and_its_debris_face_for_face(scene, boxes
         assert len(shell.hidden) == m.n_faces and m.n_faces == shown.sum() + (~shown).sum()
         np.testing.assert_array_equal(m.face_sizes()[shown], want.face_sizes())
         corners = np.repeat(shown, m.face_sizes())
-        np.testing.assert_array_equal(m.points[m.face_points[corners]], want.points[want.face_points])
+        # the same corners; the shell's are not merged, so they may differ by rounding within the weld tolerance
+        np.testing.assert_allclose(m.points[m.face_points[corners]], want.points[want.face_points], rtol=0,
+                                   atol=1e-9)
         assert [m.symbols[i] for i in m.symbol[shown]] == [want.symbols[i] for i in want.symbol]
         for k in ("instance", "layer", "part", "floor"):
             if k in want.attrs:
@@ -207,7 +209,9 @@ def test_debris_lands_where_a_cast_onto_the_whole_aged_mesh_lands(scene):
         assert fallen.n_faces
         lo = min(aged.mesh.points[:, 2].min(), model.mesh.points[:, 2].min())
         params = nodes[-1].params
-        fast, _ = debris_chunks(fallen, None, lo, params, 7, _dropper(ctx, aged.mesh, None, _placed(ctx)))
+        drop, lowest = _dropper(ctx, aged.mesh, None, _placed(ctx))
+        assert lowest == aged.mesh.points[:, 2].min()
+        fast, _ = debris_chunks(fallen, None, lo, params, 7, drop)
         full, _ = debris_chunks(fallen, aged.mesh, lo, params, 7)
         assert fast.n_faces > 0
         np.testing.assert_array_equal(fast.points, full.points)
