@@ -346,7 +346,6 @@ class FrameCache:
     def _load(self, frame: int) -> np.ndarray | None:
         """(4, N) float32 payload of a frame file that verifies completely, else None."""
         path = self.path(frame)
-        nbytes = 4 * len(LAYERS) * self.n_points
         try:
             with open(path, "rb") as fh:
                 head = fh.read(HEADER_SIZE)
@@ -358,13 +357,17 @@ class FrameCache:
                         or frame_checksum(crcs) != self._frames.get(frame)):
                     return None
                 arr = np.empty((len(LAYERS), self.n_points), dtype=np.float32)
-                view = memoryview(arr).cast("B")
-                got = fh.readinto(view) if nbytes else 0
-                if got != nbytes or fh.read(1):
+                pending = []
+                for i in range(len(LAYERS)):  # each layer's CRC runs on a worker while the next is read
+                    view = memoryview(arr[i]).cast("B")
+                    if (fh.readinto(view) if len(view) else 0) != len(view):
+                        return None
+                    pending.extend(_layer_crcs([view]))
+                if fh.read(1):
                     return None
         except OSError:
             return None
-        if _result(_layer_crcs([memoryview(arr[i]).cast("B") for i in range(len(LAYERS))])) != crcs:
+        if _result(pending) != crcs:
             return None
         return arr
 

@@ -155,14 +155,25 @@ def run() -> dict:
 
     # ---------------------------------------------------------------- cache
     with tempfile.TemporaryDirectory() as tmp:
+        # a bake writes each frame once to a new file, a scrub reads it: time exactly that, against
+        # np.save to new files and np.load of them
         cache = FrameCache(os.path.join(tmp, "cache"), "bench", n)
         arr = state2.stack()
-        write_s, _ = timed(lambda: cache.write(2, state2), repeat=3)
-        read_s, got = timed(lambda: cache.read(2), repeat=3)
+        frames = iter(range(2, 100))
+        write_s, _ = timed(lambda: cache.write(next(frames), state2), repeat=3)
+        reads = iter(range(2, 5))
+        read_s, got = timed(lambda: cache.read(next(reads)), repeat=3)
         assert got is not None and np.array_equal(got.stack(), arr)
-        path = os.path.join(tmp, "frame.npy")
-        npsave_s, _ = timed(lambda: np.save(path, arr), repeat=3)
-        npload_s, _ = timed(lambda: np.load(path), repeat=3)
+        paths = iter(os.path.join(tmp, f"frame{i}.npy") for i in range(100))
+        saved: list[str] = []
+
+        def npsave():
+            saved.append(next(paths))
+            np.save(saved[-1], arr)
+
+        npsave_s, _ = timed(npsave, repeat=3)
+        loads = iter(saved)
+        npload_s, _ = timed(lambda: np.load(next(loads)), repeat=3)
     out["cache"] = {"points": int(n), "write_s": write_s, "read_s": read_s, "npsave_s": npsave_s,
                     "npload_s": npload_s}
     print(f"   cache: write {write_s * 1000:.1f} ms read {read_s * 1000:.1f} ms, "
