@@ -73,17 +73,27 @@ def _write_colors(me, values: np.ndarray, hi: float) -> None:
     bridge.write_layer_color(me, values, 0.0, hi)
 
 
+def _write_color_rows(me, rows: np.ndarray) -> None:
+    """Write (P, 4) float32 colours (``bridge.layer_colors`` of a layer) as the display colour attribute."""
+    bridge.write_attribute(me, bridge.COLOR_ATTR, rows, "FLOAT_COLOR", "POINT")
+    colors = me.color_attributes
+    if colors.active_color_name != bridge.COLOR_ATTR:
+        colors.active_color_name = bridge.COLOR_ATTR
+
+
 def _display_max(state, layer: str) -> float:
     return max(float(state.rain.max(initial=0.0)), 1.0) if layer == "rain" else 1.0
 
 
-def write_grid_state(grid_obj, state, layer: str = "composite") -> None:
+def write_grid_state(grid_obj, state, layer: str = "composite") -> np.ndarray:
     """Write the four layers of ``state`` ((N,) float32 each) and the colour of ``layer`` onto the grid
-    object's mesh (N points)."""
+    object's mesh (N points); returns the (N, 4) float32 colours (the aged mesh shows the same ones)."""
     me = grid_obj.data
     bridge.write_point_layers(me, {name: state.layer(name) for name in LAYERS})
-    _write_colors(me, state.layer(layer), _display_max(state, layer))
+    rows = bridge.layer_colors(state.layer(layer), 0.0, _display_max(state, layer))
+    _write_color_rows(me, rows)
     me.update()
+    return rows
 
 
 def _same_topology(orun, me, mesh, key) -> bool:
@@ -202,10 +212,15 @@ def _write_face_attrs(me, out) -> None:
         bridge.write_attribute(me, k, v, bridge._blender_type(np.asarray(v).dtype), "FACE")
 
 
-def _carry_layers(me, state, grid_index: np.ndarray, layer: str) -> None:
-    idx = np.asarray(grid_index, np.int64)
+def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None) -> None:
+    """``rain``, ``composite`` and the display colour of ``layer`` of each point's grid point; ``colors``:
+    the grid's (N, 4) colours of ``layer`` when already made (gathered instead of made again)."""
+    idx = np.asarray(grid_index, np.intp)
     bridge.write_point_layers(me, {name: state.layer(name)[idx] for name in ("rain", "composite")})
-    _write_colors(me, state.layer(layer)[idx], _display_max(state, layer))
+    if colors is not None and len(colors) == state.n:
+        _write_color_rows(me, colors[idx])
+    else:
+        _write_colors(me, state.layer(layer)[idx], _display_max(state, layer))
     me.update()
 
 
@@ -234,11 +249,12 @@ def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite", frame
     _carry_layers(me, state, orun.aged_map, layer)
 
 
-def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite") -> None:
+def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", colors: np.ndarray | None = None) -> None:
     """Show an aged frame given as a shell (``AgedModel.shell``): while the building holds the shell's
     topology only the points, the ``hidden`` and ``layer`` face flags and the material slots are written;
     the faces the frame does not show are removed by the :data:`HIDE_MODIFIER` Geometry Nodes modifier.
-    ``rain``, ``composite`` and the display colour are carried over from the grid as for a mesh."""
+    ``rain``, ``composite`` and the display colour are carried over from the grid as for a mesh
+    (``colors``: the grid's colours of ``layer`` when :func:`write_grid_state` just made them)."""
     me = aged_obj.data
     mesh = shell.mesh
     layers = peeling_layers(orun.run.pipeline)
@@ -251,8 +267,8 @@ def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite") -> 
         bridge.write_attribute(me, "material_index", material_index(mesh, layers), "INT", "FACE")
         if "layer" in mesh.attrs:
             bridge.write_attribute(me, "layer", mesh.attrs["layer"], "INT", "FACE")
-    orun.aged_map = np.asarray(shell.grid_index, np.int64)
-    _carry_layers(me, state, orun.aged_map, layer)
+    orun.aged_map = shell.grid_index
+    _carry_layers(me, state, orun.aged_map, layer, colors)
 
 
 AGED_CACHE_BYTES = 256 * 2**20  # aged frames kept in memory per building, for scrubbing back and forth
@@ -301,6 +317,9 @@ def aged_frame(orun, state, frame: int):
                      plan=aging_plan(orun), shell=boxes)
     orun.aged_stats = aged.stats
     out = aged.shell
+    # kept as Blender takes them: float32 points, int32 grid points (half the memory, no conversion later)
+    out.mesh.points = np.ascontiguousarray(out.mesh.points, dtype=np.float32)
+    out.grid_index = out.grid_index.astype(np.int32)
     size = _frame_bytes(out)
     if size <= AGED_CACHE_BYTES:
         cache[frame] = out
@@ -387,11 +406,11 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False) 
     t1 = time.perf_counter()
     if len(grid_obj.data.vertices) != run.grid.n:
         bridge.write_mesh(grid_obj.data, run.grid.mesh)
-    write_grid_state(grid_obj, state, layer)
+    colors = write_grid_state(grid_obj, state, layer)
     t2 = time.perf_counter()
     shell = aged_frame(orun, state, frame)
     t3 = time.perf_counter()
-    write_aged_shell(orun, obj, shell, state, layer)
+    write_aged_shell(orun, obj, shell, state, layer, colors)
     t4 = time.perf_counter()
     orun.shown["key"] = _key(frame, layer, grid_obj, obj)
     orun.shown["frame"] = frame

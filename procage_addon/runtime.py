@@ -36,7 +36,7 @@ class ObjectRun:
     temporary : the folder is a temporary one (the .blend is unsaved); run : the core runner;
     shown : what the handler last wrote ((frame, mesh pointers)), for idempotence;
     aged_topology : what the building's mesh holds (pointer, sizes, corners) when the handler wrote it;
-    aged_map : (P,) int64 grid point whose state each point of the shown aged mesh carries;
+    aged_map : (P,) int grid point whose state each point of the shown aged mesh carries;
     lookup : the grid's point hash (built once); plan : the core.aging.AgingPlan of the run (the
     state-independent aging work, done once and reused by every frame); aged_stats : the last frame's
     aging statistics; aged_cache : the aged meshes of the frames shown last (in memory, for scrubbing

@@ -134,26 +134,31 @@ def age_model(model: ProceduralModel, grid: GridModel, state: State | np.ndarray
         surface, visible = compact[0], None
     pieces, origins = [], []
     collapsed = None
+    if ctx.debris_requests and model.inserts.n:  # state-independent: made on the first frame, not the first fall
+        plan.instance_bins()
+        plan.instance_rows()
     if ctx.debris_requests:
         drop, z = _dropper(ctx, surface, visible, placed, None if shell is None else top)
         lo = float(min(z, model.mesh.points[:, 2].min())) if model.mesh.n_points else z
         lo = 0.0 if not np.isfinite(lo) else lo  # the ground: the model's lowest point
         for params, upto in ctx.debris_requests:
             fallen = ctx.collapsed_mesh(upto)
+            area = fallen.areas() if fallen.n_faces else np.zeros(0)
             if upto == len(ctx.collapsed):
-                collapsed = fallen
-            chunks, piece = debris_chunks(fallen, None, lo, params, seed, drop)
+                collapsed, collapsed_area = fallen, area
+            chunks, piece = debris_chunks(fallen, None, lo, params, seed, drop, area)
             pieces.append(chunks)
             origins.append(fallen.attrs["grid"][piece])
     debris = merge(pieces) if pieces else empty_debris()
     debris_grid = np.repeat(np.concatenate(origins), 8) if origins else np.zeros(0, np.int64)
     if collapsed is None:
         collapsed = ctx.collapsed_mesh()
+        collapsed_area = collapsed.areas() if collapsed.n_faces else np.zeros(0)
     stats = {
         "frame": int(frame),
         "faces_removed": ctx.faces_fallen,
         "instances_dropped": int((~ctx.kept).sum()),
-        "collapsed_area": float(collapsed.areas().sum()) if collapsed.n_faces else 0.0,
+        "collapsed_area": float(collapsed_area.sum()) if collapsed.n_faces else 0.0,
         "debris_chunks": debris.n_faces // 6,
         "nodes": ctx.stats.get("nodes", []),
     }

@@ -88,13 +88,14 @@ def make_debris(collapsed: Mesh, surface: Mesh | None, ground_z: float, params, 
 
 
 def debris_chunks(collapsed: Mesh, surface: Mesh | None, ground_z: float, params, seed: int,
-                  drop=None) -> tuple[Mesh, np.ndarray]:
-    """:func:`make_debris` and, per chunk, the collapsed face it fell from: ``(Mesh, (T,) int64)``."""
+                  drop=None, area: np.ndarray | None = None) -> tuple[Mesh, np.ndarray]:
+    """:func:`make_debris` and, per chunk, the collapsed face it fell from: ``(Mesh, (T,) int64)``.
+    ``area``: the (F_c,) areas of the collapsed faces when known."""
     if collapsed.n_faces == 0 or params.density <= 0:
         return empty_debris(), np.zeros(0, np.int64)
     seed = int(seed) * 1_000_003 + int(params.seed_offset)
     rec = collapsed.attrs["record"].astype(np.int64)
-    area = collapsed.areas()
+    area = collapsed.areas() if area is None else area
     count = np.floor(area * params.density + hash_uniform(seed, rec, 0)).astype(np.int64)
     total = int(count.sum())
     if total == 0:

@@ -139,7 +139,7 @@ def deepening(ctx: AgingContext, params) -> None:
     # instances still on the surface follow their slot corners
     on = ctx.kept[s.follow]
     if on.any():
-        ctx.corner_disp[s.follow[on]] += disp[s.wid][s.near[on]]
+        ctx.corner_disp[s.follow[on]] += disp[s.wid[s.near[on]]]
     stats["max_displacement"] = float(np.linalg.norm(disp, axis=1).max())
     stats["destroyed_points"] = int(destroyed.sum())
     ctx.stats["nodes"][-1].update(stats)

@@ -182,7 +182,7 @@ def peeling(ctx: AgingContext, params) -> None:
     wall = apart & owns & ~both_holes
     wall_layer = np.where(has, np.minimum(layer[g0], n_layers - 1), 0)
     # new geometry: alive faces at their layer's depth, then the walls, welded together
-    alive_c = ~hole[owner]
+    alive_c = np.flatnonzero(~hole[owner])
     face_pos = pos[alive_c] - nf[alive_c] * lf[alive_c, None]
     w = np.flatnonzero(wall)
     quad = np.stack([up_a[w], up_b[w], low_b[w], low_a[w]], axis=1).reshape(-1, 3)  # the side walls
