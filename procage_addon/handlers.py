@@ -7,14 +7,21 @@ Rules it follows (design.md §8, each one a bug shipped before):
 - idempotent: it fires again for the same frame, and then writes nothing;
 - subframes (motion-blur renders) are skipped: the integer frame's data stays;
 - objects in Edit Mode are skipped (their attribute data is empty there);
-- objects are looked up by name on every call; nothing is added to or removed from the file here;
+- objects are looked up by name on every call; no object is added or removed here (a building shown as a
+  shell for the first time gets the :data:`HIDE_MODIFIER` modifier, and the file its node group, once);
 - a cached frame loads from disk; an uncached one is simulated from the last good frame (the gap after
   a jump ahead is simulated with progress) and saved — all through :class:`core.run.Run`, so the
   frame is the one ``python -m core simulate`` gives.
 
 Per source object the handler writes the grid object's ``rain``, ``shield``, ``support`` and
-``composite`` FLOAT point attributes and its FLOAT_COLOR display attribute, and rebuilds the aged
-object's mesh (with ``rain`` and ``composite`` carried over, for the shipped material).
+``composite`` FLOAT point attributes and its FLOAT_COLOR display attribute, and shows the aged frame on
+the building (with ``rain`` and ``composite`` carried over, for the shipped material). The aged frame
+comes as a shell (core.aging.shell): every face the pipeline can show, on a topology that stays the same
+from frame to frame, with the faces a frame does not show flagged ``procage_hidden`` and removed by a
+Geometry Nodes modifier. So scrubbing writes points and face flags only; the building's mesh is rebuilt
+when the shell's topology changes (the first frame, a parameter change, more debris than it holds).
+The aging work that does not depend on the frame is done once per run (the run's AgingPlan), and the
+frames shown last are kept in memory for scrubbing back.
 """
 
 from __future__ import annotations

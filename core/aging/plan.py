@@ -210,7 +210,10 @@ class AgingPlan:
     def asset_blocks(self) -> list[AssetBlock]:
         """Every instance placed, one block per asset with a mesh, in ``Inserts.names`` order."""
         if self._blocks is None:
-            self._blocks = [_freeze(b) for b in _asset_blocks(self)]
+            blocks = _asset_blocks(self)
+            for b in blocks:  # the plan's own arrays only: the asset meshes belong to the model
+                _freeze((b.inst, b.world, b.weights, b.grid, b.lo, b.hi))
+            self._blocks = blocks
         return self._blocks
 
     def instance_rows(self) -> tuple[np.ndarray, np.ndarray]:

@@ -38,6 +38,9 @@ class AgedShell:
     grid_index : (P,) int64 grid point whose state each point shows
     key : hashable; shells with equal keys have equal faces and corners (only points and attrs differ)
     boxes : number of debris boxes the shell holds (the last ``6 * boxes`` faces)
+
+    The face arrays of ``mesh`` (offsets, corners, symbol, facade and the attrs but ``layer``) are shared by
+    every frame of the same key and read-only.
     """
 
     mesh: Mesh

@@ -217,3 +217,10 @@ def test_debris_lands_where_a_cast_onto_the_whole_aged_mesh_lands(scene):
         np.testing.assert_array_equal(fast.points, full.points)
         landed = full.points.reshape(-1, 8, 3)[:, :, 2].min(axis=1)
         assert (landed > lo + 1e-6).any()  # some chunks land on the surface, not only on the ground
+
+
+def test_the_plan_leaves_the_model_writable(scene):
+    model, grid, states = scene
+    age_model(model, grid, states[3], all_nodes(), plan=AgingPlan(model, grid), shell=0)
+    assert model.mesh.points.flags.writeable
+    assert all(a.points.flags.writeable and a.face_points.flags.writeable for a in model.assets.values())
