@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import Problem, ProblemList
-from ..schema import NodeSchema, Param, register
+from ..schema import NodeSchema, Param, register, validator
 from .context import AgingContext, face_corners, face_normals_of, next_in_face, weld_positions
 from .refine import refine
 from .select import select_faces
@@ -141,6 +141,12 @@ def _layers(ctx: AgingContext, offsets: np.ndarray, pos: np.ndarray) -> _Layers:
     g = np.where(twin >= 0, owner[np.maximum(twin, 0)], -1)
     ng = np.where((g >= 0)[:, None], normal[np.maximum(g, 0)], 0.0)
     return _Layers(pts, grid, wid, owner, sizes, normal, a, b, g, normal[owner], ng, pts[a], pts[b])
+
+
+@validator(SCHEMA)
+def check(params) -> None:
+    """Load-time check of the layer list: presets report every bad entry with the file and key."""
+    parse_layers(params.layers)
 
 
 @register(SCHEMA)

@@ -60,3 +60,20 @@ def test_a_mesh_file_with_non_finite_coordinates_is_refused(tmp_path):
     good = tmp_path / "good.obj"
     good.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     assert np.isfinite(read_obj(str(good)).points).all()
+
+
+def test_peeling_layers_are_checked_when_the_scenario_loads(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(f'''[scenario]
+name = "bad"
+building = "{preset_path("buildings", "shed_house")}"
+[[nodes]]
+type = "subdivide_grid"
+[[nodes]]
+type = "peeling"
+layers = [{{ name = "plaster", min = 0.5, max = 0.2, depth = 0.0 }}]
+''')
+    with pytest.raises(ProblemList) as err:
+        load_scenario(str(bad))
+    assert [p.key.split(".")[0] for p in err.value.problems] == ["nodes[1]"]
+    assert "layers[0]" in str(err.value) and str(bad) in str(err.value)
