@@ -7,8 +7,9 @@ Rules it follows (design.md §8, each one a bug shipped before):
 - idempotent: it fires again for the same frame, and then writes nothing;
 - subframes (motion-blur renders) are skipped: the integer frame's data stays;
 - objects in Edit Mode are skipped (their attribute data is empty there);
-- objects are looked up by name on every call; no object is added or removed here (a building shown as a
-  shell for the first time gets the :data:`HIDE_MODIFIER` modifier, and the file its node group, once);
+- objects are looked up by name on every call; no datablock, object or modifier is added or removed here:
+  the :data:`HIDE_MODIFIER` modifier and its node group are made when the grid object is made and when a
+  run is set up (runtime.ensure_hide_modifier); a building without them shows the plain aged mesh;
 - a cached frame loads from disk; an uncached one is simulated from the last good frame (the gap after
   a jump ahead is simulated with progress) and saved — all through :class:`core.run.Run`, so the
   frame is the one ``python -m core simulate`` gives.
@@ -142,10 +143,8 @@ def peeling_layers(pipeline) -> list[str]:
 
 
 _NOT_WRITTEN = ("uid", "record")  # working ids of the aging (int64, beyond Blender's 32-bit INT attributes)
-HIDDEN_ATTR = "procage_hidden"
-"""BOOLEAN face attribute of an aged shell: faces the frame does not show (deleted by :data:`HIDE_MODIFIER`)."""
-HIDE_MODIFIER = "ProcAge Hide"
-HIDE_GROUP = "ProcAge Hide Faces"
+HIDDEN_ATTR = runtime.HIDDEN_ATTR
+HIDE_MODIFIER = runtime.HIDE_MODIFIER
 
 
 def material_index(mesh, layers: list[str]) -> np.ndarray:
@@ -171,48 +170,6 @@ def _blender_mesh(mesh, layers: list[str], hidden: np.ndarray | None = None):
     if hidden is not None:
         attrs[HIDDEN_ATTR] = np.asarray(hidden, bool)
     return Mesh(mesh.points, mesh.face_offsets, mesh.face_points, mesh.symbol, mesh.symbols, mesh.facade, attrs)
-
-
-def hide_group():
-    """The Geometry Nodes group that deletes the faces whose :data:`HIDDEN_ATTR` is set (made once)."""
-    ng = bpy.data.node_groups.get(HIDE_GROUP)
-    if ng is not None and ng.bl_idname == "GeometryNodeTree" and ng.get("procage_hide") == 1:
-        return ng
-    if ng is None or ng.bl_idname != "GeometryNodeTree":
-        ng = bpy.data.node_groups.new(HIDE_GROUP, "GeometryNodeTree")
-    ng.nodes.clear()
-    ng.interface.clear()
-    ng.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
-    ng.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
-    gin = ng.nodes.new("NodeGroupInput")
-    gout = ng.nodes.new("NodeGroupOutput")
-    flag = ng.nodes.new("GeometryNodeInputNamedAttribute")
-    flag.data_type = "BOOLEAN"
-    flag.inputs["Name"].default_value = HIDDEN_ATTR
-    delete = ng.nodes.new("GeometryNodeDeleteGeometry")
-    delete.domain = "FACE"
-    delete.mode = "ALL"
-    gin.location, flag.location, delete.location, gout.location = (-400, 0), (-400, -150), (-150, 0), (100, 0)
-    ng.links.new(gin.outputs[0], delete.inputs["Geometry"])
-    ng.links.new(flag.outputs["Attribute"], delete.inputs["Selection"])
-    ng.links.new(delete.outputs[0], gout.inputs[0])
-    ng["procage_hide"] = 1
-    return ng
-
-
-def ensure_hide_modifier(obj) -> None:
-    """Give ``obj`` the modifier that removes the hidden faces of an aged shell (first in the stack)."""
-    mod = obj.modifiers.get(HIDE_MODIFIER)
-    if mod is not None and mod.type != "NODES":
-        obj.modifiers.remove(mod)
-        mod = None
-    if mod is None:
-        mod = obj.modifiers.new(HIDE_MODIFIER, "NODES")
-        if len(obj.modifiers) > 1:
-            obj.modifiers.move(len(obj.modifiers) - 1, 0)
-    group = hide_group()
-    if mod.node_group is not group:
-        mod.node_group = group
 
 
 def _write_topology(orun, aged_obj, mesh, layers: list[str], key, hidden=None) -> None:
@@ -276,7 +233,8 @@ def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite", frame
 def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", colors: np.ndarray | None = None) -> None:
     """Show an aged frame given as a shell (``AgedModel.shell``): while the building holds the shell's
     topology only the points, the ``hidden`` and ``layer`` face flags and the material slots are written;
-    the faces the frame does not show are removed by the :data:`HIDE_MODIFIER` Geometry Nodes modifier.
+    the faces the frame does not show are removed by the :data:`HIDE_MODIFIER` Geometry Nodes modifier
+    (which the building must already have: :func:`runtime.hide_ready`).
     ``rain``, ``composite`` and the display colour are carried over from the grid as for a mesh
     (``colors``: the grid's colours of ``layer`` when :func:`write_grid_state` just made them)."""
     me = aged_obj.data
@@ -284,7 +242,6 @@ def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", col
     layers = peeling_layers(orun.run.pipeline)
     if not _same_topology(orun, me, mesh, shell.key):
         _write_topology(orun, aged_obj, mesh, layers, shell.key, shell.hidden)
-        ensure_hide_modifier(aged_obj)
     else:
         bridge.write_points(me, mesh.points)
         bridge.write_attribute(me, HIDDEN_ATTR, shell.hidden, "BOOLEAN", "FACE")
@@ -414,7 +371,7 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False) 
     if grid_obj is None or _in_edit_mode(obj, grid_obj):
         return False
     frame = sim_frame(obj, scene.frame_current if scene_frame is None else scene_frame)
-    orun = runtime.get(obj)
+    orun = runtime.get(obj, prepare=False)
     run = orun.run
     layer = display_layer(obj)
     if not force and orun.shown.get("key") == _key(frame, layer, grid_obj, obj):
@@ -432,9 +389,14 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False) 
         bridge.write_mesh(grid_obj.data, run.grid.mesh)
     colors = write_grid_state(grid_obj, state, layer)
     t2 = time.perf_counter()
-    shell = aged_frame(orun, state, frame)
-    t3 = time.perf_counter()
-    write_aged_shell(orun, obj, shell, state, layer, colors)
+    if runtime.hide_ready(obj):
+        shell = aged_frame(orun, state, frame)
+        t3 = time.perf_counter()
+        write_aged_shell(orun, obj, shell, state, layer, colors)
+    else:  # no hide modifier (removed, or never set up): the plain aged mesh, and nothing is added
+        mesh = aged_mesh(orun, state, frame)
+        t3 = time.perf_counter()
+        write_aged_mesh(orun, obj, mesh, state, layer)
     t4 = time.perf_counter()
     orun.shown["key"] = _key(frame, layer, grid_obj, obj)
     orun.shown["frame"] = frame

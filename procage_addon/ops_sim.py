@@ -53,7 +53,8 @@ def read_state(grid_obj, n: int) -> State | None:
 
 def ensure_grid_object(context, obj):
     """The grid object of building ``obj``, created (named ``<building> Grid``, parented to the building,
-    hidden in renders) when missing. Call from operators only, never from a frame handler."""
+    hidden in renders) when missing, and the building's hide modifier (runtime.ensure_hide_modifier). Call
+    from operators only, never from a frame handler."""
     grid_obj = runtime.grid_object(obj)
     if grid_obj is None:
         name = obj.name + GRID_SUFFIX
@@ -70,6 +71,7 @@ def ensure_grid_object(context, obj):
     grid_obj.matrix_parent_inverse.identity()
     grid_obj.matrix_basis.identity()
     grid_obj.hide_render = True
+    runtime.ensure_hide_modifier(obj)  # the frame handler only uses it (it adds no data)
     from . import shading
 
     mat = shading.display_material()

@@ -59,6 +59,11 @@ class ObjectRun:
     material_key: tuple | None = None
 
 
+HIDDEN_ATTR = "procage_hidden"
+"""BOOLEAN face attribute of an aged shell: faces the frame does not show (deleted by :data:`HIDE_MODIFIER`)."""
+HIDE_MODIFIER = "ProcAge Hide"
+HIDE_GROUP = "ProcAge Hide Faces"
+
 _RUNS: dict[str, ObjectRun] = {}
 _NOTICES: dict[str, str] = {}
 
@@ -194,10 +199,66 @@ def notice(obj) -> str:
     return _NOTICES.get(obj.name, "") if obj is not None else ""
 
 
+# ---------------------------------------------------------------------------------------- hide modifier
+def hide_group():
+    """The Geometry Nodes group that deletes the faces whose :data:`HIDDEN_ATTR` is set (made once; call
+    outside the frame handler)."""
+    ng = bpy.data.node_groups.get(HIDE_GROUP)
+    if ng is not None and ng.bl_idname == "GeometryNodeTree" and ng.get("procage_hide") == 1:
+        return ng
+    if ng is None or ng.bl_idname != "GeometryNodeTree":
+        ng = bpy.data.node_groups.new(HIDE_GROUP, "GeometryNodeTree")
+    ng.nodes.clear()
+    ng.interface.clear()
+    ng.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    ng.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    gin = ng.nodes.new("NodeGroupInput")
+    gout = ng.nodes.new("NodeGroupOutput")
+    flag = ng.nodes.new("GeometryNodeInputNamedAttribute")
+    flag.data_type = "BOOLEAN"
+    flag.inputs["Name"].default_value = HIDDEN_ATTR
+    delete = ng.nodes.new("GeometryNodeDeleteGeometry")
+    delete.domain = "FACE"
+    delete.mode = "ALL"
+    gin.location, flag.location, delete.location, gout.location = (-400, 0), (-400, -150), (-150, 0), (100, 0)
+    ng.links.new(gin.outputs[0], delete.inputs["Geometry"])
+    ng.links.new(flag.outputs["Attribute"], delete.inputs["Selection"])
+    ng.links.new(delete.outputs[0], gout.inputs[0])
+    ng["procage_hide"] = 1
+    return ng
+
+
+def ensure_hide_modifier(obj) -> None:
+    """Give ``obj`` the modifier that removes the hidden faces of an aged shell (first in the stack) and the
+    file its node group. Call outside the frame handler (it adds data): when the grid object is made and
+    when a run is set up."""
+    mod = obj.modifiers.get(HIDE_MODIFIER)
+    if mod is not None and mod.type != "NODES":
+        obj.modifiers.remove(mod)
+        mod = None
+    if mod is None:
+        mod = obj.modifiers.new(HIDE_MODIFIER, "NODES")
+        if len(obj.modifiers) > 1:
+            obj.modifiers.move(len(obj.modifiers) - 1, 0)
+    group = hide_group()
+    if mod.node_group is not group:
+        mod.node_group = group
+
+def hide_ready(obj) -> bool:
+    """True when ``obj`` has the :data:`HIDE_MODIFIER` modifier with the hide node group (adds nothing; the
+    frame handler shows the plain aged mesh otherwise)."""
+    mod = obj.modifiers.get(HIDE_MODIFIER)
+    ng = mod.node_group if mod is not None and mod.type == "NODES" else None
+    return ng is not None and ng.bl_idname == "GeometryNodeTree" and ng.get("procage_hide") == 1
+
+
 # ---------------------------------------------------------------------------------------- runs
-def get(obj, create: bool = True) -> ObjectRun | None:
+def get(obj, create: bool = True, prepare: bool = True) -> ObjectRun | None:
     """The current :class:`ObjectRun` of source object ``obj``: reused while its name, parameter hash and
-    cache folder stay the same, rebuilt otherwise (``create`` False returns None instead of building)."""
+    cache folder stay the same, rebuilt otherwise (``create`` False returns None instead of building).
+
+    A run set up with ``prepare`` also gives the building its :data:`HIDE_MODIFIER` (:func:`ensure_hide_modifier`);
+    the frame handler passes ``prepare=False``: it adds no data."""
     key = param_hash(obj)
     folder, temporary = cache_folder(obj)
     cur = _RUNS.get(obj.name)
@@ -218,6 +279,8 @@ def get(obj, create: bool = True) -> ObjectRun | None:
     run.cache = cache
     cur = ObjectRun(obj.name, key, folder, temporary, run)
     _RUNS[obj.name] = cur
+    if prepare:
+        ensure_hide_modifier(obj)
     return cur
 
 

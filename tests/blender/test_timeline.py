@@ -431,3 +431,55 @@ def test_display_colours_are_the_bridge_colours(blender, hi):
     got = handlers.layer_colors(values, hi)
     assert got.dtype == np.float32 and got.shape == (len(values), 4)
     np.testing.assert_array_equal(got, bridge.layer_colors(values, 0.0, hi))
+
+
+def _counts(obj) -> tuple:
+    import bpy
+
+    return (len(bpy.data.node_groups), len(obj.modifiers), len(bpy.data.objects), len(bpy.data.meshes),
+            len(bpy.data.materials))
+
+
+def test_the_handler_adds_no_datablocks_to_a_prepared_building(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    obj = bpy.data.objects[name]
+    runtime = blender.mod("procage_addon.runtime")
+    assert runtime.hide_ready(obj), "Subdivide Grid did not give the building its hide modifier"
+    assert obj.modifiers[0].name == runtime.HIDE_MODIFIER
+    before = _counts(obj)
+    runtime.forget()  # a run set up inside the handler (as after loading a file) prepares nothing either
+    scene = bpy.context.scene
+    for f in (3, 7, 2):
+        scene.frame_set(f)
+        assert _counts(obj) == before, f"frame {f}"
+    assert runtime.peek(name).shown["frame"] == 2
+
+
+def test_without_the_hide_modifier_the_handler_shows_the_plain_aged_mesh_and_adds_nothing(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    name = make_house(blender)
+    obj = bpy.data.objects[name]
+    runtime = blender.mod("procage_addon.runtime")
+    aging = blender.mod("core.aging")
+    merge = blender.mod("core.mesh").merge
+    obj.modifiers.remove(obj.modifiers[runtime.HIDE_MODIFIER])
+    before = _counts(obj)
+    scene = bpy.context.scene
+    scene.frame_set(4)
+    assert _counts(obj) == before and not runtime.hide_ready(obj)
+    run = runtime.peek(name).run
+    aged = aging.age_model(run.model, run.grid, run.state(4), run.pipeline.stage("aging"), frame=4, seed=run.seed)
+    want = merge([aged.mesh, aged.debris])
+    assert len(obj.data.polygons) == want.n_faces and len(obj.data.vertices) == want.n_points
+    assert obj.data.attributes.get(runtime.HIDDEN_ATTR) is None
+    # a run set up outside the handler (Subdivide Grid) gives the modifier back, and the shell is shown again
+    assert bpy.ops.procage.subdivide_grid() == {"FINISHED"}
+    assert runtime.hide_ready(obj)
+    shown = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    assert len(obj.data.polygons) >= len(shown.polygons)
+    assert obj.data.attributes.get(runtime.HIDDEN_ATTR) is not None
