@@ -121,6 +121,21 @@ def draw_stack(layout: Any, obj: bpy.types.Object, stages: tuple[str, ...], menu
     col.menu(menu, icon="ADD")
 
 
+def draw_stage(layout: Any, context: Any, stage: str, content: Callable[[Any, Any, Any], None] | None = None,
+               stack: str | None = "after") -> None:
+    """A stage panel's body for the building of the active object: ``content(layout, context, obj)`` with the
+    building's stack entries of ``stage`` and its Add Node menu ``stack`` ("before" or "after" it, None: no
+    stack), then the panel hook ``draw_<stage>``."""
+    obj = building_of(context.active_object)
+    if stack == "before":
+        draw_stack(layout, obj, (stage,), MENUS[stage].bl_idname)
+    if content is not None:
+        content(layout, context, obj)
+    if stack == "after":
+        draw_stack(layout, obj, (stage,), MENUS[stage].bl_idname)
+    _call_hook(stage, layout, context, obj)
+
+
 def _menu_class(key: str, stages: tuple[str, ...]) -> type:
     def draw(self, context):
         target = building_of(context.active_object) or context.active_object
@@ -248,26 +263,27 @@ class PROCAGE_PT_grid(_Panel, bpy.types.Panel):
     bl_order = 1
 
     def draw(self, context):
-        layout = self.layout
-        obj = building_of(context.active_object)
-        draw_stack(layout, obj, ("grid",), MENUS["grid"].bl_idname)
-        settings = _grid_settings(obj)
-        box = layout.box()
-        if settings is None:
-            box.label(text="Add a grid node to choose the cell size", icon="INFO")
+        draw_stage(self.layout, context, "grid", _draw_grid_estimate, stack="before")
+
+
+def _draw_grid_estimate(layout: Any, context: Any, obj: bpy.types.Object) -> None:
+    """The point count and memory the first grid node would cost, and the grid object's name."""
+    settings = _grid_settings(obj)
+    box = layout.box()
+    if settings is None:
+        box.label(text="Add a grid node to choose the cell size", icon="INFO")
+    else:
+        cell, symbols = settings
+        est = grid_estimate(obj, cell, symbols)
+        if isinstance(est, int):
+            box.label(text=f"≈ {est:,} points at {cell:g} m", icon="MESH_GRID")
+            box.label(text=f"grid ≈ {est * GRID_BYTES_PER_POINT / 2**20:.1f} MB, "
+                           f"{est * STATE_BYTES_PER_POINT / 2**20:.1f} MB per cached frame")
         else:
-            cell, symbols = settings
-            est = grid_estimate(obj, cell, symbols)
-            if isinstance(est, int):
-                box.label(text=f"≈ {est:,} points at {cell:g} m", icon="MESH_GRID")
-                box.label(text=f"grid ≈ {est * GRID_BYTES_PER_POINT / 2**20:.1f} MB, "
-                               f"{est * STATE_BYTES_PER_POINT / 2**20:.1f} MB per cached frame")
-            else:
-                box.label(text=est, icon="ERROR")
-        st = obj.procage
-        if st.grid:
-            box.label(text=f"grid object: {st.grid}", icon="OBJECT_DATA")
-        _call_hook("grid", layout, context, obj)
+            box.label(text=est, icon="ERROR")
+    st = obj.procage
+    if st.grid:
+        box.label(text=f"grid object: {st.grid}", icon="OBJECT_DATA")
 
 
 def _palette():
@@ -319,31 +335,34 @@ class PROCAGE_PT_semantics(_Panel, bpy.types.Panel):
     bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
-        layout = self.layout
-        obj = building_of(context.active_object)
-        rows = semantics_rows(obj)
-        if rows:
-            box = layout.box()
-            box.label(text="Symbol → material → aging", icon="GROUP_VERTEX")
-            palette = _palette()
-            col = box.column(align=True)
-            for r in rows:
-                line = col.row(align=True)
-                name = r["symbol"] or "(none)"
-                if not r["preset"]:
-                    hint = f" (colour: {palette(r['symbol'])})" if palette else ""
-                    line.label(text=f"{name}: {r['faces']} faces, no material{hint}", icon="DOT")
-                elif r["error"]:
-                    line.alert = True
-                    line.label(text=f"{name}: {r['preset']}: {r['error']}"[:120], icon="ERROR")
-                else:
-                    line.label(text=f"{name}: {r['faces']} faces → {r['preset']} → {r['technique']}",
-                               icon="CHECKMARK" if r["present"] else "DOT")
-                    if not r["present"]:
-                        op = line.operator("procage.technique_add", text=f"Add {r['technique']}", icon="ADD")
-                        op.symbol, op.object_name = r["symbol"], obj.name
-        draw_stack(layout, obj, ("semantics",), MENUS["semantics"].bl_idname)
-        _call_hook("semantics", layout, context, obj)
+        draw_stage(self.layout, context, "semantics", _draw_semantics_table)
+
+
+def _draw_semantics_table(layout: Any, context: Any, obj: bpy.types.Object) -> None:
+    """One line per symbol (:func:`semantics_rows`): faces, material preset, technique, and an Add button for a
+    technique no aging node covers."""
+    rows = semantics_rows(obj)
+    if not rows:
+        return
+    box = layout.box()
+    box.label(text="Symbol → material → aging", icon="GROUP_VERTEX")
+    palette = _palette()
+    col = box.column(align=True)
+    for r in rows:
+        line = col.row(align=True)
+        name = r["symbol"] or "(none)"
+        if not r["preset"]:
+            hint = f" (colour: {palette(r['symbol'])})" if palette else ""
+            line.label(text=f"{name}: {r['faces']} faces, no material{hint}", icon="DOT")
+        elif r["error"]:
+            line.alert = True
+            line.label(text=f"{name}: {r['preset']}: {r['error']}"[:120], icon="ERROR")
+        else:
+            line.label(text=f"{name}: {r['faces']} faces → {r['preset']} → {r['technique']}",
+                       icon="CHECKMARK" if r["present"] else "DOT")
+            if not r["present"]:
+                op = line.operator("procage.technique_add", text=f"Add {r['technique']}", icon="ADD")
+                op.symbol, op.object_name = r["symbol"], obj.name
 
 
 class PROCAGE_PT_simulation(_Panel, bpy.types.Panel):
@@ -353,37 +372,37 @@ class PROCAGE_PT_simulation(_Panel, bpy.types.Panel):
     bl_order = 3
 
     def draw(self, context):
-        from . import bake, handlers
+        draw_stage(self.layout, context, "simulation", _draw_simulation_settings)
 
-        layout = self.layout
-        obj = building_of(context.active_object)
-        st = obj.procage
-        scene = getattr(context, "scene", None) or bpy.context.scene
-        col = layout.column(align=True)
-        col.prop(st, "seed")
-        owner = bake.frame_range_owner(obj, scene)
-        row = col.row(align=True)
-        row.prop(owner, "frame_start", text="Start")
-        row.prop(owner, "frame_end", text="End")
-        if hasattr(st, "frame_offset"):
-            col.prop(st, "frame_offset")
-        first, last = bake.frame_range(obj, scene)
-        where = "object" if owner is not scene else "scene"
-        col.label(text=f"simulation frames {first}–{last} ({where} range)", icon="TIME")
-        if hasattr(st, "live"):
-            col.prop(st, "live", icon="PLAY" if handlers.is_live(obj) else "PAUSE")
-        from . import ops_building
 
-        origin = obj.get(ops_building.SCENARIO_PROP, "")
-        if origin:
-            col.label(text=f"aging stack from {origin}", icon="PRESET")
-        warning = bake.simulation_warning(obj)
-        if warning:
-            box = layout.box()
-            box.alert = True
-            box.label(text=bake.NO_SIMULATION, icon="ERROR")
-        draw_stack(layout, obj, ("simulation",), MENUS["simulation"].bl_idname)
-        _call_hook("simulation", layout, context, obj)
+def _draw_simulation_settings(layout: Any, context: Any, obj: bpy.types.Object) -> None:
+    """Seed, frame range (the object's or the scene's), live toggle, the scenario the stack came from, and a
+    warning when no simulation step would change anything."""
+    from . import bake, handlers, ops_building
+
+    st = obj.procage
+    scene = getattr(context, "scene", None) or bpy.context.scene
+    col = layout.column(align=True)
+    col.prop(st, "seed")
+    owner = bake.frame_range_owner(obj, scene)
+    row = col.row(align=True)
+    row.prop(owner, "frame_start", text="Start")
+    row.prop(owner, "frame_end", text="End")
+    if hasattr(st, "frame_offset"):
+        col.prop(st, "frame_offset")
+    first, last = bake.frame_range(obj, scene)
+    where = "object" if owner is not scene else "scene"
+    col.label(text=f"simulation frames {first}–{last} ({where} range)", icon="TIME")
+    if hasattr(st, "live"):
+        col.prop(st, "live", icon="PLAY" if handlers.is_live(obj) else "PAUSE")
+    origin = obj.get(ops_building.SCENARIO_PROP, "")
+    if origin:
+        col.label(text=f"aging stack from {origin}", icon="PRESET")
+    warning = bake.simulation_warning(obj)
+    if warning:
+        box = layout.box()
+        box.alert = True
+        box.label(text=bake.NO_SIMULATION, icon="ERROR")
 
 
 class PROCAGE_PT_cache(_Panel, bpy.types.Panel):
@@ -405,10 +424,7 @@ class PROCAGE_PT_aging(_Panel, bpy.types.Panel):
     bl_order = 5
 
     def draw(self, context):
-        layout = self.layout
-        obj = building_of(context.active_object)
-        draw_stack(layout, obj, ("aging",), MENUS["aging"].bl_idname)
-        _call_hook("aging", layout, context, obj)
+        draw_stage(self.layout, context, "aging")
 
 
 class PROCAGE_PT_display(_Panel, bpy.types.Panel):
@@ -418,10 +434,11 @@ class PROCAGE_PT_display(_Panel, bpy.types.Panel):
     bl_order = 6
 
     def draw(self, context):
-        layout = self.layout
-        obj = building_of(context.active_object)
-        layout.prop(obj.procage, "display_layer", expand=True)
-        _call_hook("display", layout, context, obj)
+        draw_stage(self.layout, context, "display", _draw_display_layer, stack=None)
+
+
+def _draw_display_layer(layout: Any, context: Any, obj: bpy.types.Object) -> None:
+    layout.prop(obj.procage, "display_layer", expand=True)
 
 
 PANELS = (PROCAGE_PT_building, PROCAGE_PT_grid, PROCAGE_PT_semantics, PROCAGE_PT_simulation, PROCAGE_PT_cache,
