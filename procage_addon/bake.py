@@ -36,6 +36,26 @@ def _target(op, context):
     return runtime.source_of(obj)
 
 
+def _building(op, context, hint: str = ""):
+    """The building ``op`` acts on (its ``object_name``, else the active object's); raises ProcAgeError when
+    that is no building with a grid node (``hint`` ends the message)."""
+    obj = _target(op, context)
+    if obj is None or not runtime.is_source(obj):
+        raise ProcAgeError(f"select a ProcAge building with a grid node{hint}")
+    return obj
+
+
+class _CacheOperator:
+    """What the cache operators share: their options and the poll (the active object is, or belongs to, a
+    building with a grid node)."""
+
+    bl_options = {"REGISTER"}
+
+    @classmethod
+    def poll(cls, context):
+        return runtime.source_of(context.active_object) is not None
+
+
 NO_SIMULATION = "no simulation step in the pipeline: nothing will change"
 
 
@@ -103,12 +123,11 @@ def bake_frames(obj, first: int, last: int, say=print, should_stop=None) -> int:
     return done
 
 
-class PROCAGE_OT_bake(bpy.types.Operator):
+class PROCAGE_OT_bake(_CacheOperator, bpy.types.Operator):
     """Simulate and cache the frame range (ESC cancels and keeps the frames done)"""
 
     bl_idname = "procage.bake"
     bl_label = "Bake"
-    bl_options = {"REGISTER"}
 
     object_name: bpy.props.StringProperty(name="Object", description="Building to bake (empty: the active one)",
                                           options={"SKIP_SAVE"})
@@ -123,14 +142,8 @@ class PROCAGE_OT_bake(bpy.types.Operator):
     _frames: list[int]
     _name: str
 
-    @classmethod
-    def poll(cls, context):
-        return runtime.source_of(context.active_object) is not None
-
     def _prepare(self, context):
-        obj = _target(self, context)
-        if obj is None or not runtime.is_source(obj):
-            raise ProcAgeError("select a ProcAge building with a grid node (run Subdivide Grid first)")
+        obj = _building(self, context, " (run Subdivide Grid first)")
         if runtime.grid_object(obj) is None:
             raise ProcAgeError(f"{obj.name} has no grid object yet: run Subdivide Grid first")
         if obj.mode == "EDIT":
@@ -233,28 +246,20 @@ class PROCAGE_OT_bake(bpy.types.Operator):
         self._stop(context, True)
 
 
-class PROCAGE_OT_free_cache(bpy.types.Operator):
+class PROCAGE_OT_free_cache(_CacheOperator, bpy.types.Operator):
     """Delete the cached frames (all, or from the current frame on)"""
 
     bl_idname = "procage.free_cache"
     bl_label = "Free Cache"
-    bl_options = {"REGISTER"}
 
     object_name: bpy.props.StringProperty(name="Object", description="Building (empty: the active one)",
                                           options={"SKIP_SAVE"})
     from_current: bpy.props.BoolProperty(name="From Current Frame", default=False, options={"SKIP_SAVE"},
                                          description="Keep the frames before the current one")
 
-    @classmethod
-    def poll(cls, context):
-        return runtime.source_of(context.active_object) is not None
-
     def execute(self, context):
-        obj = _target(self, context)
-        if obj is None or not runtime.is_source(obj):
-            self.report({"ERROR"}, "select a ProcAge building with a grid node")
-            return {"CANCELLED"}
         try:
+            obj = _building(self, context)
             orun = runtime.get(obj)
         except ProcAgeError as exc:
             self.report({"ERROR"}, str(exc))
