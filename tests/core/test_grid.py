@@ -10,6 +10,7 @@ from core.errors import BudgetError, GeometryError, ProblemList
 from core.grid import (
     GRID_SCHEMA,
     GridModel,
+    _convex_faces,
     cut_families,
     estimate_points,
     fitting_cell_size,
@@ -323,6 +324,48 @@ def test_oblique_wall_and_l_shaped_ngon():
         src = np.repeat(np.arange(g.n), np.diff(g.indptr))
         assert np.linalg.norm(g.points[src] - g.points[g.indices], axis=1).max() <= cell + 1e-9
         assert g.n < 1.25 * 8.25 / cell ** 2  # no lines of points along triangulation diagonals
+
+
+def many_concave_faces(k, seed=0):
+    """``k`` disjoint non-convex faces (L- and U-shaped footprints and walls, random scale and height); one
+    facade id per face."""
+    rng = np.random.default_rng(seed)
+    ell = np.array([(0, 0, 0), (4, 0, 0), (4, 1.5, 0), (1.5, 1.5, 0), (1.5, 3, 0), (0, 3, 0)], float)
+    u = np.array([(0, 0, 0), (3, 0, 0), (3, 3, 0), (2, 3, 0), (2, 1, 0), (1, 1, 0), (1, 3, 0), (0, 3, 0)], float)
+    pts, faces, n = [], [], 0
+    for i in range(k):
+        q = (ell if i % 2 == 0 else u) * rng.uniform(0.5, 1.5) + (i % 50 * 6.0, i // 50 * 6.0, rng.uniform(0, 3))
+        if i % 3 == 0:
+            q = q[:, [0, 2, 1]][::-1]  # standing up
+        pts.append(q)
+        faces.append(list(range(n, n + len(q))))
+        n += len(q)
+    return named(np.concatenate(pts), faces, ["floor"] * k)
+
+
+def test_many_concave_faces_split_as_one_by_one():
+    m = many_concave_faces(2000)
+    out = _convex_faces(m)
+    assert not out._concave_faces().any()
+    ell = np.arange(2000) % 2 == 0
+    # an L splits into 2 pieces with 1 new point, a U into 3 pieces with 2 new points
+    assert out.n_faces == 2 * ell.sum() + 3 * (~ell).sum()
+    assert out.n_points == m.n_points + ell.sum() + 2 * (~ell).sum()
+    assert np.allclose(np.bincount(out.facade, out.areas(), minlength=2000), m.areas(), rtol=1e-12)
+    for f in range(0, 2000, 97):  # each face split alone gives the same pieces
+        one = _convex_faces(m.subset(np.arange(2000) == f))
+        mine = out.subset(out.facade == f)
+        assert mine.n_faces == one.n_faces
+        assert np.array_equal(np.sort(mine.points, axis=0), np.sort(one.points, axis=0))
+        assert np.allclose(np.sort(mine.areas()), np.sort(one.areas()))
+    # the flat L (face 2) is cut along the extension of its edge into the reflex corner: new point (0, 1.5)
+    two = out.subset(out.facade == 2)
+    lo = m.points[m.face_points[m.face_offsets[2]]]
+    scale = (m.points[m.face_points[m.face_offsets[2] + 1]] - lo)[0] / 4
+    new = two.points[~(two.points[:, None] == m.points[None]).all(axis=2).any(axis=1)]
+    assert np.allclose(new, lo + scale * np.array([0, 1.5, 0]))
+    g = grid_of(m, 0.5)
+    assert g.mesh.areas().sum() == pytest.approx(m.areas().sum(), rel=1e-9)
 
 
 def test_window_points_carry_the_window_symbol():
