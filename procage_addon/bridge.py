@@ -41,7 +41,9 @@ _WIDTH = {"FLOAT_VECTOR": 3, "FLOAT_COLOR": 4}
 _INT32 = np.iinfo(np.int32)
 
 
-def _blender_type(dtype: np.dtype) -> str:
+def blender_type(dtype: np.dtype) -> str:
+    """The Blender attribute type (``"BOOLEAN"``, ``"FLOAT"``, ``"INT8"`` or ``"INT"``) that stores values of
+    numpy ``dtype``; GeometryError for a dtype Blender cannot store (complex, strings, objects)."""
     dtype = np.dtype(dtype)
     if dtype.kind == "b":
         return "BOOLEAN"
@@ -122,7 +124,10 @@ DEFAULT_RAMP = np.array([[0.05, 0.10, 0.40, 1.0], [0.95, 0.95, 0.95, 1.0], [0.70
 _LUT_STEPS = 512  # table entries per ramp segment: stops land exactly on entries
 
 
-def _ramp_table(ramp: np.ndarray) -> np.ndarray:
+def ramp_table(ramp: np.ndarray) -> np.ndarray:
+    """((K-1)·512 + 1, 4) float32 lookup table of the colour ramp ``ramp`` ((K, 4) float32 evenly spaced RGBA
+    stops), interpolated linearly; every stop lands exactly on an entry. (1, 4) for a single stop."""
+    ramp = np.asarray(ramp, np.float32).reshape(-1, 4)
     k = len(ramp)
     if k == 1:
         return ramp.copy()
@@ -130,17 +135,34 @@ def _ramp_table(ramp: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(x, np.arange(k), ramp[:, c]) for c in range(4)], axis=1).astype(np.float32)
 
 
+_TABLES: dict[bytes, tuple[int, np.ndarray]] = {}  # ramp bytes -> (entries, table rows as 16-byte items)
+
+
+def _table_items(ramp: np.ndarray) -> tuple[int, np.ndarray]:
+    """(entries, (T,) complex128) :func:`ramp_table` of ``ramp`` with each RGBA row one 16-byte item: a 1-D
+    take of items is several times faster than taking rows of the (T, 4) table, with the same bytes."""
+    key = ramp.tobytes()
+    hit = _TABLES.get(key)
+    if hit is None:
+        table = np.ascontiguousarray(ramp_table(ramp), dtype=np.float32)
+        hit = (len(table), table.view(np.complex128).reshape(-1))
+        if len(_TABLES) >= 16:
+            _TABLES.clear()
+        _TABLES[key] = hit
+    return hit
+
+
 def layer_colors(values: np.ndarray, lo: float = 0.0, hi: float = 1.0, ramp: np.ndarray | None = None) -> np.ndarray:
     """(N, 4) float32 RGBA of (N,) values mapped from [lo, hi] onto ``ramp`` ((K, 4) evenly spaced stops),
     through a lookup table of 512 entries per segment (values between entries round to the nearest)."""
-    ramp = DEFAULT_RAMP if ramp is None else np.asarray(ramp, np.float32).reshape(-1, 4)
-    table = _ramp_table(ramp)
+    ramp = DEFAULT_RAMP if ramp is None else np.ascontiguousarray(ramp, np.float32).reshape(-1, 4)
+    n_entries, items = _table_items(ramp)
     span = hi - lo if hi > lo else 1.0
-    scale = np.float32((len(table) - 1) / span)
+    scale = np.float32((n_entries - 1) / span)
     t = (np.asarray(values, np.float32) - np.float32(lo)) * scale
-    np.clip(t, 0.0, len(table) - 1, out=t)
+    np.clip(t, 0.0, n_entries - 1, out=t)
     np.rint(t, out=t)
-    return table[t.astype(np.intp)]
+    return items[t.astype(np.intp).reshape(-1)].view(np.float32).reshape(-1, 4)
 
 
 def write_layer_color(me: bpy.types.Mesh, values: np.ndarray, lo: float = 0.0, hi: float = 1.0,
@@ -172,7 +194,7 @@ def write_mesh(me: bpy.types.Mesh, mesh: Mesh) -> None:
     for k, v in attrs.items():
         if len(v) != mesh.n_faces:
             raise GeometryError(f"face attribute {k!r} has {len(v)} values for {mesh.n_faces} faces")
-        kind = _blender_type(v.dtype)
+        kind = blender_type(v.dtype)
         if kind == "INT" and len(v) and (int(v.min()) < _INT32.min or int(v.max()) > _INT32.max):
             raise GeometryError(f"face attribute {k!r} does not fit in 32-bit integers")
 
@@ -191,7 +213,7 @@ def write_mesh(me: bpy.types.Mesh, mesh: Mesh) -> None:
     write_attribute(me, FACADE_ATTR, mesh.facade, "INT", "FACE")
     me[SYMBOLS_PROP] = [str(s) for s in mesh.symbols]
     for k, v in attrs.items():
-        write_attribute(me, k, v, _blender_type(v.dtype), "FACE")
+        write_attribute(me, k, v, blender_type(v.dtype), "FACE")
     me[FACE_ATTRS_PROP] = {k: v.dtype.str for k, v in attrs.items()}
 
 

@@ -81,23 +81,6 @@ def _write_colors(me, values: np.ndarray, hi: float) -> None:
     bridge.write_layer_color(me, values, 0.0, hi)
 
 
-_RAMP_ITEMS: list = []  # the default ramp's lookup table, each RGBA entry one 16-byte item
-
-
-def layer_colors(values: np.ndarray, hi: float) -> np.ndarray:
-    """``bridge.layer_colors(values, 0.0, hi)`` (the default ramp) — the same numbers, with the table rows
-    gathered as single 16-byte items (a 1-D take, several times faster than taking rows of a 2-D table)."""
-    if not _RAMP_ITEMS:
-        table = np.ascontiguousarray(bridge._ramp_table(bridge.DEFAULT_RAMP), dtype=np.float32)
-        _RAMP_ITEMS[:] = [table, table.view(np.complex128).reshape(-1)]
-    table, items = _RAMP_ITEMS
-    span = hi if hi > 0.0 else 1.0
-    t = np.asarray(values, np.float32) * np.float32((len(table) - 1) / span)  # - lo (0) dropped: exact
-    np.clip(t, 0.0, len(table) - 1, out=t)
-    np.rint(t, out=t)
-    return items[t.astype(np.intp)].view(np.float32).reshape(-1, 4)
-
-
 def _write_color_rows(me, rows: np.ndarray) -> None:
     """Write (P, 4) float32 colours (``bridge.layer_colors`` of a layer) as the display colour attribute."""
     bridge.write_attribute(me, bridge.COLOR_ATTR, rows, "FLOAT_COLOR", "POINT")
@@ -115,7 +98,7 @@ def write_grid_state(grid_obj, state, layer: str = "composite") -> np.ndarray:
     object's mesh (N points); returns the (N, 4) float32 colours (the aged mesh shows the same ones)."""
     me = grid_obj.data
     bridge.write_point_layers(me, {name: state.layer(name) for name in LAYERS})
-    rows = layer_colors(state.layer(layer), _display_max(state, layer))
+    rows = bridge.layer_colors(state.layer(layer), 0.0, _display_max(state, layer))
     _write_color_rows(me, rows)
     me.update()
     return rows
@@ -190,7 +173,7 @@ def _write_face_attrs(me, out) -> None:
     bridge.write_attribute(me, bridge.SYMBOL_ATTR, out.symbol, "INT", "FACE")
     bridge.write_attribute(me, bridge.FACADE_ATTR, out.facade, "INT", "FACE")
     for k, v in out.attrs.items():
-        bridge.write_attribute(me, k, v, bridge._blender_type(np.asarray(v).dtype), "FACE")
+        bridge.write_attribute(me, k, v, bridge.blender_type(np.asarray(v).dtype), "FACE")
 
 
 def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None) -> None:

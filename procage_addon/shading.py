@@ -19,6 +19,8 @@ import zlib
 import bpy
 import numpy as np
 
+from . import bridge
+
 PREFIX = "ProcAge "
 DISPLAY_ATTRIBUTE = "procage_color"  # bridge.COLOR_ATTR: the chosen layer as FLOAT_COLOR
 DISPLAY_MATERIAL = "ProcAge Layer View"
@@ -246,7 +248,7 @@ def assign_aged_materials(obj, symbols: list[str], face_symbol: np.ndarray, face
         lay = np.asarray(face_layer)
         peeled = (lay >= 0) & (lay < len(layers))
         idx[peeled] = len(symbols) + lay[peeled].astype(np.int32)
-    me.polygons.foreach_set("material_index", idx)
+    bridge.write_attribute(me, "material_index", idx, "INT", "FACE")  # one attribute write, no polygon loop
     me.update()
 
 

@@ -173,3 +173,58 @@ def test_selection_round_trip_and_plain_mesh(mods):
     obj.data.polygons.foreach_set("material_index", np.array([0, 1, 0, 1, 2, 1], np.int32))
     extra = bridge.read_mesh(obj.data, ("material_index",))
     assert extra.attrs["material_index"].tolist() == [0, 1, 0, 1, 2, 1]
+
+
+def _row_gather(bridge, values, lo, hi, ramp):
+    """The colours as rows of the 2-D lookup table (what layer_colors returned before it gathered items)."""
+    ramp = bridge.DEFAULT_RAMP if ramp is None else np.asarray(ramp, np.float32).reshape(-1, 4)
+    table = bridge.ramp_table(ramp)
+    span = hi - lo if hi > lo else 1.0
+    t = (np.asarray(values, np.float32) - np.float32(lo)) * np.float32((len(table) - 1) / span)
+    np.clip(t, 0.0, len(table) - 1, out=t)
+    np.rint(t, out=t)
+    return table[t.astype(np.intp)]
+
+
+@pytest.mark.parametrize("lo, hi, ramp", [
+    (0.0, 1.0, None), (0.0, 3.7, None), (0.0, 0.0, None), (-0.5, 2.0, None),
+    (0.0, 1.0, [[0.0, 0.0, 0.0, 1.0], [1.0, 0.5, 0.25, 0.5]]), (0.0, 1.0, [[0.2, 0.4, 0.6, 0.8]]),
+    (0.25, 0.75, np.linspace(0.0, 1.0, 20, dtype=np.float32).reshape(5, 4)),
+])
+def test_layer_colours_equal_the_row_gather_of_the_table(mods, lo, hi, ramp):
+    bridge, _, _ = mods
+    rng = np.random.default_rng(7)
+    values = np.r_[rng.uniform(-0.5, 4.5, 5000), 0.0, -0.0, lo, hi, 1.0, 1e30, -1e30].astype(np.float32)
+    for _ in range(2):  # the second call reads the kept table
+        got = bridge.layer_colors(values, lo, hi, ramp)
+        assert got.dtype == np.float32 and got.shape == (len(values), 4) and got.flags.c_contiguous
+        np.testing.assert_array_equal(got, _row_gather(bridge, values, lo, hi, ramp))
+    assert bridge.layer_colors(np.zeros(0, np.float32), lo, hi, ramp).shape == (0, 4)
+
+
+def test_ramp_table_lands_on_every_stop(mods):
+    bridge, _, _ = mods
+    ramp = bridge.DEFAULT_RAMP
+    table = bridge.ramp_table(ramp)
+    assert table.dtype == np.float32 and table.shape == (2 * 512 + 1, 4)
+    np.testing.assert_array_equal(table[[0, 512, 1024]], ramp)
+    assert bridge.blender_type(np.dtype(np.int64)) == "INT" and bridge.blender_type(np.dtype(bool)) == "BOOLEAN"
+
+
+def test_aged_material_slots_and_indices(blender):
+    bridge = blender.mod("procage_addon.bridge")
+    shading = blender.mod("procage_addon.shading")
+    core_mesh = blender.mod("core.mesh")
+    src = _sample(core_mesh)
+    me = bpy.data.meshes.new("aged")
+    bridge.write_mesh(me, src)
+    obj = bpy.data.objects.new("aged", me)
+    bpy.context.scene.collection.objects.link(obj)
+    shading.assign_aged_materials(obj, ["", "wall", "door wall"], np.array([2, 0, 1]), np.array([-1, 1, 0]),
+                                  ["plaster", "brick"])
+    assert [m.name for m in me.materials] == ["ProcAge surface", "ProcAge wall", "ProcAge door wall",
+                                              "ProcAge layer plaster", "ProcAge layer brick"]
+    got = np.empty(3, np.int32)
+    me.polygons.foreach_get("material_index", got)
+    assert got.tolist() == [2, 4, 3]
+    assert (me.attributes["material_index"].data_type, me.attributes["material_index"].domain) == ("INT", "FACE")

@@ -422,17 +422,6 @@ def test_scrubbing_moves_points_only_and_shows_exactly_the_aged_frame(blender, t
     assert comp is not None and len(comp) == len(obj.data.vertices)
 
 
-@pytest.mark.parametrize("hi", [1.0, 3.7, 0.0])
-def test_display_colours_are_the_bridge_colours(blender, hi):
-    handlers = blender.mod("procage_addon.handlers")
-    bridge = blender.mod("procage_addon.bridge")
-    rng = np.random.default_rng(1)
-    values = np.r_[rng.uniform(-0.5, 4.5, 5000), 0.0, -0.0, 1.0, hi].astype(np.float32)
-    got = handlers.layer_colors(values, hi)
-    assert got.dtype == np.float32 and got.shape == (len(values), 4)
-    np.testing.assert_array_equal(got, bridge.layer_colors(values, 0.0, hi))
-
-
 def _counts(obj) -> tuple:
     import bpy
 
