@@ -33,7 +33,6 @@ import hashlib
 import json
 import os
 import struct
-import uuid
 import zlib
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -41,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from .atomic import TMP_SUFFIX, write_atomic
 from .errors import CacheError
 from .schema import Pipeline
 from .simulation.state import LAYERS, State
@@ -52,7 +52,7 @@ HEADER_SIZE = 128
 _FIELDS = struct.Struct("<8sIIqq4I64s")  # magic, version, layers, frame, points, 4 layer CRCs, param hash
 _PAD = HEADER_SIZE - 4 - _FIELDS.size
 _SUFFIX = ".state"
-_TMP = ".tmp"
+_TMP = TMP_SUFFIX
 _THREADED_BYTES = 1 << 20  # layers at least this big get their CRCs on worker threads
 _POOL: ThreadPoolExecutor | None = None
 
@@ -188,23 +188,7 @@ class FrameCache:
 
     def _atomic_write(self, final: str, writer: Callable[[Any], None]) -> None:
         """Run ``writer(file)`` on a temporary file beside ``final``, then rename it over ``final``."""
-        tmp = os.path.join(self.folder, f".{os.path.basename(final)}.{uuid.uuid4().hex[:12]}{_TMP}")
-        try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o644)
-            with os.fdopen(fd, "wb") as fh:
-                writer(fh)
-                if self.fsync:
-                    fh.flush()
-                    os.fsync(fh.fileno())
-            os.replace(tmp, final)
-        except BaseException as exc:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            if isinstance(exc, OSError):
-                raise CacheError(f"cannot write {final}: {exc.strerror or exc}") from None
-            raise
+        write_atomic(final, writer, fsync=self.fsync, error=CacheError)
 
     # ------------------------------------------------------------------ status
     @property

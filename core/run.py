@@ -8,7 +8,6 @@ after a restart.
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -17,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .atomic import write_json_atomic
 from .errors import ProcAgeError
 from .grammar import build
 from .grammar.model import ProceduralModel
@@ -185,25 +185,6 @@ def simulate(path: str, frames: int | None = None, seed: int | None = None, cach
             progress(f"frame {f}/{n_frames}: {dt * 1000:.0f} ms, destroyed {a['destroyed']:.3f}, "
                      f"composite {a['composite']:.3f}, rain {a['rain']:.3f}")
     return stats
-
-
-def write_json_atomic(path: str, doc: dict) -> None:
-    """Write ``doc`` as JSON to ``path`` through a temporary file and a rename.
-
-    Raises ProcAgeError naming the path when it cannot be written."""
-    tmp = f"{path}.tmp{os.getpid()}"
-    try:
-        folder = os.path.dirname(os.path.abspath(path))
-        os.makedirs(folder, exist_ok=True)
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=1)
-        os.replace(tmp, path)
-    except OSError as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise ProcAgeError(f"cannot write {path}: {exc.strerror or exc}") from None
 
 
 def plot_stats(stats: dict, path: str) -> bool:
