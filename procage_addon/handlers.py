@@ -15,8 +15,9 @@ Rules it follows (design.md §8, each one a bug shipped before):
   frame is the one ``python -m core simulate`` gives.
 
 Per source object the handler writes the grid object's ``rain``, ``shield``, ``support`` and
-``composite`` FLOAT point attributes and its FLOAT_COLOR display attribute, and shows the aged frame on
-the building (with ``rain`` and ``composite`` carried over, for the shipped material). The aged frame
+``composite`` FLOAT point attributes, their ``wetness`` (``rain`` per reference cell: the same look at
+any cell size) and its FLOAT_COLOR display attribute, and shows the aged frame on the building (with
+``rain``, ``composite`` and ``wetness`` carried over, for the shipped material). The aged frame
 comes as a shell (core.aging.shell): every face the pipeline can show, on a topology that stays the same
 from frame to frame, with the faces a frame does not show flagged ``procage_hidden`` and removed by a
 Geometry Nodes modifier. So scrubbing writes points and face flags only; the building's mesh is rebuilt
@@ -93,11 +94,30 @@ def _display_max(state, layer: str) -> float:
     return max(float(state.rain.max(initial=0.0)), 1.0) if layer == "rain" else 1.0
 
 
-def write_grid_state(grid_obj, state, layer: str = "composite") -> np.ndarray:
-    """Write the four layers of ``state`` ((N,) float32 each) and the colour of ``layer`` onto the grid
-    object's mesh (N points); returns the (N, 4) float32 colours (the aged mesh shows the same ones)."""
+WETNESS_ATTR = "wetness"
+"""FLOAT point attribute the shipped material darkens with: :func:`wetness` of ``rain``."""
+
+
+def wetness(rain: np.ndarray, cell_size: float | None) -> np.ndarray:
+    """(N,) float32 wetness of (N,) ``rain``: ``rain`` is a water volume per grid point, growing with the
+    surface a point stands for (cell_size², core.simulation.rain_cast), so it is scaled back to the
+    reference cell — ``max(rain, 0) · (REFERENCE_CELL / cell_size)²`` — and looks the same at any cell
+    size. ``cell_size`` None or not positive: ``max(rain, 0)``."""
+    from ..core.simulation.step import REFERENCE_CELL
+
+    out = np.maximum(np.asarray(rain, np.float32), np.float32(0.0))
+    if cell_size is not None and cell_size > 0.0:
+        out *= np.float32((REFERENCE_CELL / float(cell_size)) ** 2)
+    return out
+
+
+def write_grid_state(grid_obj, state, layer: str = "composite", cell_size: float | None = None) -> np.ndarray:
+    """Write the four layers of ``state`` ((N,) float32 each), their :data:`WETNESS_ATTR` (for the grid's
+    ``cell_size``, see :func:`wetness`) and the colour of ``layer`` onto the grid object's mesh (N points);
+    returns the (N, 4) float32 colours (the aged mesh shows the same ones)."""
     me = grid_obj.data
     bridge.write_point_layers(me, {name: state.layer(name) for name in LAYERS})
+    bridge.write_point_float(me, WETNESS_ATTR, wetness(state.rain, cell_size))
     rows = bridge.layer_colors(state.layer(layer), 0.0, _display_max(state, layer))
     _write_color_rows(me, rows)
     me.update()
@@ -176,11 +196,15 @@ def _write_face_attrs(me, out) -> None:
         bridge.write_attribute(me, k, v, bridge.blender_type(np.asarray(v).dtype), "FACE")
 
 
-def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None) -> None:
-    """``rain``, ``composite`` and the display colour of ``layer`` of each point's grid point; ``colors``:
-    the grid's (N, 4) colours of ``layer`` when already made (gathered instead of made again)."""
+def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None,
+                  cell_size: float | None = None) -> None:
+    """``rain``, ``composite``, the wetness (for ``cell_size``) and the display colour of ``layer`` of each
+    point's grid point; ``colors``: the grid's (N, 4) colours of ``layer`` when already made (gathered
+    instead of made again)."""
     idx = np.asarray(grid_index, np.intp)
-    bridge.write_point_layers(me, {name: state.layer(name)[idx] for name in ("rain", "composite")})
+    rain = state.rain[idx]
+    bridge.write_point_layers(me, {"rain": rain, "composite": state.composite[idx],
+                                   WETNESS_ATTR: wetness(rain, cell_size)})
     if colors is not None and len(colors) == state.n:
         _write_color_rows(me, colors[idx])
     else:
@@ -210,7 +234,7 @@ def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite", frame
         bridge.write_points(me, mesh.points)
         _write_face_attrs(me, out)
     orun.aged_map = np.asarray(grid_index, np.int64)
-    _carry_layers(me, state, orun.aged_map, layer)
+    _carry_layers(me, state, orun.aged_map, layer, cell_size=orun.run.grid.cell_size)
 
 
 def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", colors: np.ndarray | None = None) -> None:
@@ -232,7 +256,7 @@ def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", col
         if "layer" in mesh.attrs:
             bridge.write_attribute(me, "layer", mesh.attrs["layer"], "INT", "FACE")
     orun.aged_map = shell.grid_index
-    _carry_layers(me, state, orun.aged_map, layer, colors)
+    _carry_layers(me, state, orun.aged_map, layer, colors, orun.run.grid.cell_size)
 
 
 AGED_CACHE_BYTES = 256 * 2**20  # aged frames kept in memory per building, for scrubbing back and forth
@@ -370,7 +394,7 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False) 
     t1 = time.perf_counter()
     if len(grid_obj.data.vertices) != run.grid.n:
         bridge.write_mesh(grid_obj.data, run.grid.mesh)
-    colors = write_grid_state(grid_obj, state, layer)
+    colors = write_grid_state(grid_obj, state, layer, run.grid.cell_size)
     t2 = time.perf_counter()
     if runtime.hide_ready(obj):
         shell = aged_frame(orun, state, frame)

@@ -168,7 +168,7 @@ def run_tool(context, node_type: str, params) -> str:
         raise ProcAgeError(f"{node_type}: not a grid tool")
     from . import handlers
 
-    handlers.write_grid_state(grid_obj, state, handlers.display_layer(obj))
+    handlers.write_grid_state(grid_obj, state, handlers.display_layer(obj), run.grid.cell_size)
     orun.shown.clear()
     destroyed = float(np.mean(state.composite >= 1.0)) if state.n else 0.0
     return f"{node_type}: {state.n} points, {destroyed:.1%} destroyed, mean rain {float(state.rain.mean()):.3f}"

@@ -1,9 +1,11 @@
 """The shipped aging materials, built by node code.
 
-Every material reads the point attributes the frame handler writes (``rain`` and ``composite``,
+Every material reads the point attributes the frame handler writes (``wetness`` and ``composite``,
 design.md §7) through Attribute nodes, so a Cycles render of any frame shows that frame's aging:
 
-- wet darkening: the base colour darkens and the surface turns glossier with ``rain``;
+- wet darkening: the base colour darkens and the surface turns glossier with ``wetness`` (``rain``
+  scaled to the reference cell of 0.1 m: ``rain`` is a water volume per grid point and grows with the
+  cell size, the wetness does not);
 - grime: a dirty, darker tint grows with ``composite`` from its first traces;
 - exposed inner layer: past a composite threshold the inner layer (brick under plaster, mudbrick
   under its render, wood under paint) shows through, with a noise-broken edge.
@@ -23,6 +25,7 @@ from . import bridge
 
 PREFIX = "ProcAge "
 DISPLAY_ATTRIBUTE = "procage_color"  # bridge.COLOR_ATTR: the chosen layer as FLOAT_COLOR
+WETNESS_ATTRIBUTE = "wetness"  # handlers.WETNESS_ATTR: rain per reference cell, what wet darkening reads
 DISPLAY_MATERIAL = "ProcAge Layer View"
 
 # linear-ish RGB base colours and the inner layer that shows when the surface is eroded
@@ -130,11 +133,11 @@ def _mix(nt, a, b, fac, x: float, y: float, blend: str = "MIX"):
 def build_aging_material(mat, base, exposed, roughness: float = 0.85, wet_full: float = 1.0,
                          grime_range: tuple[float, float] = (0.03, 0.45),
                          exposed_range: tuple[float, float] = (0.4, 0.7)):
-    """(Re)build ``mat``'s node tree: Principled BSDF whose colour and roughness follow ``rain`` and
+    """(Re)build ``mat``'s node tree: Principled BSDF whose colour and roughness follow ``wetness`` and
     ``composite``.
 
     base, exposed : RGB triples (linear) of the surface and of the inner layer
-    wet_full : rain value at which the surface is fully wet
+    wet_full : wetness at which the surface is fully wet (rain at the 0.1 m reference cell)
     grime_range, exposed_range : composite intervals over which grime and the inner layer fade in
     """
     nt = _new_nodes(mat)
@@ -144,7 +147,7 @@ def build_aging_material(mat, base, exposed, roughness: float = 0.85, wet_full: 
     bsdf.location = (600, 0)
     nt.links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
 
-    rain = _attr(nt, "rain", -900, 200)
+    rain = _attr(nt, WETNESS_ATTRIBUTE, -900, 200)
     comp = _attr(nt, "composite", -900, -100)
     coord = nt.nodes.new("ShaderNodeTexCoord")
     coord.location = (-1100, -350)

@@ -65,8 +65,40 @@ def test_aging_material_reads_the_attributes(blender):
     shading = blender.mod("procage_addon.shading")
     mat = shading.aging_material("wall")
     names = {n.attribute_name for n in mat.node_tree.nodes if n.type == "ATTRIBUTE"}
-    assert {"rain", "composite"} <= names
+    assert {"wetness", "composite"} <= names and "rain" not in names  # rain grows with the cell size
     assert any(n.type == "BSDF_PRINCIPLED" for n in mat.node_tree.nodes)
     again = shading.aging_material("wall")
     assert again == mat and len([m for m in bpy.data.materials if m.name.startswith("ProcAge wall")]) == 1
     assert shading.palette_key("roof tile") == "roof_tile" and shading.palette_key("window_frame") == "window"
+
+
+def _roof_means(blender, name: str) -> tuple[float, float]:
+    """(mean rain, mean wetness) over the roof points of building ``name``'s grid object."""
+    import bpy
+
+    bridge = blender.mod("procage_addon.bridge")
+    runtime = blender.mod("procage_addon.runtime")
+    obj = bpy.data.objects[name]
+    grid = runtime.peek(name).run.grid
+    roof = np.isin(grid.symbol, [grid.symbols.index("tile")])  # the roof tiles
+    assert roof.sum() > 50
+    me = runtime.grid_object(obj).data
+    rain, wet = bridge.read_point_float(me, "rain"), bridge.read_point_float(me, "wetness")
+    assert rain is not None and wet is not None and len(wet) == grid.n
+    np.testing.assert_allclose(wet, np.maximum(rain, 0.0) * (0.1 / grid.cell_size) ** 2, rtol=1e-6)
+    # the building's aged mesh carries the wetness of its points' grid points, as rain and composite
+    aged = bridge.read_point_float(obj.data, "wetness")
+    np.testing.assert_array_equal(aged, wet[runtime.peek(name).aged_map])
+    return float(rain[roof].mean()), float(wet[roof].mean())
+
+
+def test_wetness_does_not_depend_on_the_cell_size(blender, tmp_path):
+    import bpy
+
+    save_as(tmp_path)
+    bpy.context.scene.frame_set(4)
+    fine = _roof_means(blender, make_house(blender, cell_size=0.1))
+    coarse = _roof_means(blender, make_house(blender, cell_size=0.2))
+    assert fine[1] > 0.05
+    assert 3.0 < coarse[0] / fine[0] < 5.0, (fine, coarse)  # rain: a water volume per point, ∝ cell_size²
+    assert 1 / 1.5 < coarse[1] / fine[1] < 1.5, (fine, coarse)
