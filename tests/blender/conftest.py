@@ -9,7 +9,9 @@ the installed modules through it (``extension.mod("procage_addon.bridge")``) —
 every class otherwise).
 
 Use the ``blender`` fixture in tests: it is ``extension`` after ``read_homefile(use_empty=True)`` (never
-``read_factory_settings``, which disables extensions).
+``read_factory_settings``, which disables extensions). Shared set-up for tests: ``m`` (the installed modules
+by short name), ``building_with_grid`` (a building with its grid object, saved and baked) and ``grid_layers``
+(the state layers its grid object shows).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import subprocess
 import sys
 import tempfile
 import tomllib
+import types
 from dataclasses import dataclass, field
 
 import pytest
@@ -29,6 +32,13 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 USER_RESOURCES = tempfile.mkdtemp(prefix="procage-blender-user-")
 os.environ["BLENDER_USER_RESOURCES"] = USER_RESOURCES  # must precede the first `import bpy`
 REPO = "user_default"
+SCENARIO = "general_degradation"  # the aging scenario of the default building
+LAYERS = ("rain", "shield", "support", "composite")  # the state layers on a grid object
+MODULES = {  # short name in the ``m`` fixture → module inside the extension
+    "ageable": "procage_addon.ageable", "bridge": "procage_addon.bridge", "ops_building": "procage_addon.ops_building",
+    "props": "procage_addon.props", "schema_props": "procage_addon.schema_props", "assets": "core.grammar.assets",
+    "errors": "core.errors", "grammar": "core.grammar", "grid": "core.grid", "presets": "core.presets",
+    "schema": "core.schema", "semantics": "core.semantics"}
 
 
 def blender_ext_tool(bpy) -> str:
@@ -104,3 +114,84 @@ def blender(extension) -> Extension:
 
     bpy.ops.wm.read_homefile(use_empty=True)
     return extension
+
+
+@pytest.fixture
+def m(blender) -> types.SimpleNamespace:
+    """The installed modules tests use, by the short names of :data:`MODULES` (``m.bridge``, ``m.schema``)."""
+    return types.SimpleNamespace(**{short: blender.mod(name) for short, name in MODULES.items()})
+
+
+@pytest.fixture
+def building_with_grid(blender, tmp_path):
+    """A function making a building with its grid object in the current file and returning the building:
+    ``building_with_grid(frames=0, *, save="scene.blend", preset=None, scenario=None, cell_size=None)``.
+
+    The file is first saved as ``tmp_path/<save>`` (``save=None``: left unsaved, the cache goes to a temporary
+    folder). Without ``preset`` the building is the default one of ``scenario`` (:data:`SCENARIO`), made by
+    ``batch.make_default_building``; with it, Add Building makes it from that building preset (and ``scenario``
+    when given). Subdivide Grid then makes the grid object (at ``cell_size`` when given) and, for ``frames`` > 0,
+    Bake simulates and caches frames 1..``frames``; each operator must report FINISHED."""
+    import bpy
+
+    def make(frames: int = 0, *, save: str | None = "scene.blend", preset: str | None = None,
+             scenario: str | None = None, cell_size: float | None = None):
+        if save is not None:
+            bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / save))
+        grid_args = {}
+        if preset is None:
+            batch = blender.mod("procage_addon.batch")
+            obj = batch.make_default_building(bpy.context, scenario or SCENARIO, cell_size=cell_size)
+        else:
+            add_args = {"scenario": scenario} if scenario is not None else {}
+            assert bpy.ops.procage.add_building(preset=preset, **add_args) == {"FINISHED"}
+            obj = bpy.context.active_object
+            grid_args = {"cell_size": cell_size} if cell_size is not None else {}
+        name = obj.name
+        assert bpy.ops.procage.subdivide_grid(**grid_args) == {"FINISHED"}
+        if frames > 0:
+            assert bpy.ops.procage.bake(frame_start=1, frame_end=frames) == {"FINISHED"}
+        return bpy.data.objects[name]
+
+    return make
+
+
+class GridLayers:
+    """The state layers (:data:`LAYERS`) on the grid object of a building, read through the installed bridge."""
+
+    def __init__(self, blender):
+        self.bridge = blender.mod("procage_addon.bridge")
+        self.runtime = blender.mod("procage_addon.runtime")
+
+    def __call__(self, building, frame: int | None = None) -> dict:
+        """``{layer: (N,) float32}`` of the grid object of ``building`` (after ``scene.frame_set(frame)`` when a
+        frame is given); fails when the grid object lacks a layer."""
+        import bpy
+
+        if frame is not None:
+            bpy.context.scene.frame_set(frame)
+        grid = self.runtime.grid_object(building)
+        out = {k: self.bridge.read_point_float(grid.data, k) for k in LAYERS}
+        assert all(v is not None for v in out.values()), f"{grid.name} lacks a layer attribute"
+        return out
+
+    def revisit(self, building, frame: int, other: int) -> tuple[dict, dict]:
+        """The layers at ``frame``, at ``other`` and at ``frame`` again: asserts the second visit shows float32
+        layers identical to the first and that ``other`` shows different ones; returns (``frame``'s, ``other``'s)."""
+        import numpy as np
+
+        first = self(building, frame)
+        second = self(building, other)
+        again = self(building, frame)
+        for k in LAYERS:
+            assert again[k].dtype == np.float32
+            np.testing.assert_array_equal(again[k], first[k], err_msg=k)
+        assert any(not np.array_equal(second[k], first[k]) for k in LAYERS), \
+            f"frames {other} and {frame} show the same layers"
+        return first, second
+
+
+@pytest.fixture
+def grid_layers(blender) -> GridLayers:
+    """:class:`GridLayers` of the installed extension: ``grid_layers(obj, 10)``, ``grid_layers.revisit(obj, 10, 5)``."""
+    return GridLayers(blender)

@@ -9,19 +9,6 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 
-@pytest.fixture
-def m(blender):
-    class M:
-        bridge = blender.mod("procage_addon.bridge")
-        props = blender.mod("procage_addon.props")
-        ageable = blender.mod("procage_addon.ageable")
-        ops_building = blender.mod("procage_addon.ops_building")
-        grid = blender.mod("core.grid")
-        schema = blender.mod("core.schema")
-
-    return M
-
-
 def _cube_with_materials(names, face_material):
     bpy.ops.mesh.primitive_cube_add(size=2.0)
     obj = bpy.context.active_object

@@ -16,15 +16,7 @@ bpy = pytest.importorskip("bpy")
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCENARIO = "general_degradation"
-LAYERS = ("rain", "shield", "support", "composite")
 MEANS = ("composite", "rain", "shield", "support")
-
-
-def _layers(blender, grid_obj) -> dict[str, np.ndarray]:
-    bridge = blender.mod("procage_addon.bridge")
-    out = {k: bridge.read_point_float(grid_obj.data, k) for k in LAYERS}
-    assert all(v is not None for v in out.values()), f"{grid_obj.name} lacks a layer attribute"
-    return out
 
 
 def _cli_stats(tmp_path, frames: int, seed: int) -> dict:
@@ -49,12 +41,9 @@ def _group_means(grid, values: dict[str, np.ndarray]) -> dict[str, dict[str, flo
     return out
 
 
-def test_add_grid_bake_scrub_equals_the_headless_run(blender, tmp_path):
-    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "artist.blend"))
-    assert bpy.ops.procage.add_building(preset="mudbrick_house") == {"FINISHED"}
-    obj = bpy.context.active_object
+def test_add_grid_bake_scrub_equals_the_headless_run(blender, tmp_path, building_with_grid, grid_layers):
+    obj = building_with_grid(save="artist.blend", preset="mudbrick_house")
     name = obj.name
-    assert bpy.ops.procage.subdivide_grid() == {"FINISHED"}
     runtime = blender.mod("procage_addon.runtime")
     grid_obj = runtime.grid_object(obj)
     assert grid_obj is not None and grid_obj.procage.role == "GRID"
@@ -64,16 +53,7 @@ def test_add_grid_bake_scrub_equals_the_headless_run(blender, tmp_path):
     obj = bpy.data.objects[name]
     assert runtime.cache_status(obj)["text"] == "frames 1–20 cached"
 
-    scene.frame_set(10)
-    first = _layers(blender, grid_obj)
-    scene.frame_set(5)
-    five = _layers(blender, grid_obj)
-    scene.frame_set(10)
-    again = _layers(blender, grid_obj)
-    for k in LAYERS:
-        assert again[k].dtype == np.float32
-        np.testing.assert_array_equal(again[k], first[k], err_msg=k)
-    assert any(not np.array_equal(five[k], first[k]) for k in LAYERS), "frames 5 and 10 show the same layers"
+    first, _five = grid_layers.revisit(obj, 10, 5)
 
     # the headless run of the same scenario and seed: per-symbol means of frame 10 agree
     seed = obj.procage.seed
@@ -92,20 +72,15 @@ def test_add_grid_bake_scrub_equals_the_headless_run(blender, tmp_path):
     assert destroyed == pytest.approx(ref["all"]["destroyed"], abs=1e-12)
 
     # the layers change over time: frame 20 is more corroded than frame 1
-    scene.frame_set(1)
-    one = _layers(blender, grid_obj)
-    scene.frame_set(20)
-    twenty = _layers(blender, grid_obj)
+    one = grid_layers(obj, 1)
+    twenty = grid_layers(obj, 20)
     assert float(twenty["composite"].mean()) > float(one["composite"].mean())
     assert float(twenty["composite"].mean()) == pytest.approx(stats["frames"][19]["all"]["composite"], rel=1e-6)
     assert float(one["composite"].mean()) == pytest.approx(stats["frames"][0]["all"]["composite"], rel=1e-6)
 
 
-def test_bake_warns_when_no_step_would_change_anything(blender, tmp_path, capfd):
-    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "static.blend"))
-    assert bpy.ops.procage.add_building(preset="mudbrick_house", scenario="none") == {"FINISHED"}
-    obj = bpy.context.active_object
-    assert bpy.ops.procage.subdivide_grid(cell_size=0.25) == {"FINISHED"}
+def test_bake_warns_when_no_step_would_change_anything(blender, building_with_grid, capfd):
+    obj = building_with_grid(save="static.blend", preset="mudbrick_house", scenario="none", cell_size=0.25)
     capfd.readouterr()
     assert bpy.ops.procage.bake(frame_start=1, frame_end=3) == {"FINISHED"}
     out = capfd.readouterr()
@@ -130,10 +105,7 @@ def test_bake_warns_when_no_step_would_change_anything(blender, tmp_path, capfd)
     assert ("label", bake.NO_SIMULATION) in log
     # with the scenario's steps the same bake does not warn
     bpy.ops.wm.read_homefile(use_empty=True)
-    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "aging.blend"))
-    assert bpy.ops.procage.add_building(preset="mudbrick_house") == {"FINISHED"}
-    obj = bpy.context.active_object
-    assert bpy.ops.procage.subdivide_grid(cell_size=0.25) == {"FINISHED"}
+    obj = building_with_grid(save="aging.blend", preset="mudbrick_house", cell_size=0.25)
     capfd.readouterr()
     assert bpy.ops.procage.bake(frame_start=1, frame_end=2) == {"FINISHED"}
     out = capfd.readouterr()

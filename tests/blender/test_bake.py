@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import os
 
-from test_timeline import make_house, save_as
 
-
-def test_bake_in_background_is_synchronous_and_prints_progress(blender, tmp_path, capfd):
+def test_bake_in_background_is_synchronous_and_prints_progress(blender, building_with_grid, capfd):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
+    name = building_with_grid().name
     runtime = blender.mod("procage_addon.runtime")
     # INVOKE_DEFAULT calls execute() directly in background mode: the frames are done on return
     assert bpy.ops.procage.bake("INVOKE_DEFAULT", frame_start=1, frame_end=4) == {"FINISHED"}
@@ -24,13 +21,11 @@ def test_bake_in_background_is_synchronous_and_prints_progress(blender, tmp_path
     assert len(files) >= 5  # frames 0..4 plus the manifest
 
 
-def test_bake_to_current_frame_and_scene_range(blender, tmp_path):
+def test_bake_to_current_frame_and_scene_range(blender, building_with_grid):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
+    obj = building_with_grid()
     runtime = blender.mod("procage_addon.runtime")
-    obj = bpy.data.objects[name]
     scene = bpy.context.scene
     scene.frame_current = 3  # no frame change handler: nothing simulated yet beyond what the grid needed
     assert bpy.ops.procage.bake(to_current=True) == {"FINISHED"}
@@ -40,14 +35,11 @@ def test_bake_to_current_frame_and_scene_range(blender, tmp_path):
     assert runtime.cache_status(obj)["frames"] == [1, 2, 3, 4, 5]
 
 
-def test_free_from_current_frame_and_free_all(blender, tmp_path):
+def test_free_from_current_frame_and_free_all(blender, building_with_grid):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
+    obj = building_with_grid(frames=6)
     runtime = blender.mod("procage_addon.runtime")
-    obj = bpy.data.objects[name]
-    assert bpy.ops.procage.bake(frame_start=1, frame_end=6) == {"FINISHED"}
     bpy.context.scene.frame_current = 4
     assert bpy.ops.procage.free_cache(from_current=True) == {"FINISHED"}
     assert runtime.cache_status(obj)["frames"] == [1, 2, 3]
@@ -88,15 +80,12 @@ class _Recorder:
             self.log.append(("set", name, value))
 
 
-def test_cache_panel_and_tool_hooks_draw(blender, tmp_path):
+def test_cache_panel_and_tool_hooks_draw(blender, building_with_grid):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
-    obj = bpy.data.objects[name]
+    obj = building_with_grid(frames=2)
     bake = blender.mod("procage_addon.bake")
     ops_sim = blender.mod("procage_addon.ops_sim")
-    assert bpy.ops.procage.bake(frame_start=1, frame_end=2) == {"FINISHED"}
     log: list = []
     bake.draw_cache(_Recorder(log), bpy.context, obj)
     labels = [kw.get("text", a[0] if a else "") for op, a, kw in log if op == "label"]
@@ -140,11 +129,10 @@ class _Event:
         self.type, self.value = type_, value
 
 
-def test_modal_bake_ticks_and_esc_keeps_the_frames_done(blender, tmp_path, monkeypatch):
+def test_modal_bake_ticks_and_esc_keeps_the_frames_done(blender, building_with_grid, monkeypatch):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
+    name = building_with_grid().name
     bake = blender.mod("procage_addon.bake")
     runtime = blender.mod("procage_addon.runtime")
     monkeypatch.setattr(bake, "SLICE_SECONDS", 0.0)  # one frame per tick

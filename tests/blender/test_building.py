@@ -11,26 +11,6 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 
-@pytest.fixture
-def m(blender):
-    """The installed modules a test needs."""
-
-    class M:
-        schema = blender.mod("core.schema")
-        errors = blender.mod("core.errors")
-        presets = blender.mod("core.presets")
-        grammar = blender.mod("core.grammar")
-        assets = blender.mod("core.grammar.assets")
-        bridge = blender.mod("procage_addon.bridge")
-        props = blender.mod("procage_addon.props")
-        schema_props = blender.mod("procage_addon.schema_props")
-        ops_building = blender.mod("procage_addon.ops_building")
-        ageable = blender.mod("procage_addon.ageable")
-        semantics = blender.mod("core.semantics")
-
-    return M
-
-
 # ---------------------------------------------------------------------------------------- schema → properties
 def _all_kinds(schema):
     P = schema.Param
