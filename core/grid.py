@@ -738,10 +738,13 @@ def _convex_faces(mesh: Mesh) -> Mesh:
     return merge([mesh.subset(keep), split.compact()])
 
 
-def _cut_axis(mesh: Mesh, mask: np.ndarray, axis: int, cell: float) -> Mesh:
-    """Cut the faces in ``mask`` (F,) bool by the lattice planes ``x[axis] = k * cell`` strictly inside
-    their extent (by more than ``CUT_EPS * cell``); the other faces are kept. Returns the new mesh (uncut
-    faces first, then the pieces); the pieces share their points (:func:`core.clip.slice_lattice`)."""
+def cut_lattice_axis(mesh: Mesh, mask: np.ndarray, axis: int, cell: float) -> Mesh:
+    """Cut the convex faces in ``mask`` (F,) bool by the lattice planes ``x[axis] = k * cell`` (``axis`` 0, 1
+    or 2) strictly inside their extent (by more than ``CUT_EPS * cell``); the other faces are kept. Returns
+    the new mesh (uncut faces first, then the pieces by (parent, section)); the pieces share their points
+    (:func:`core.clip.slice_lattice`), and points no face uses may remain."""
+    if mesh.n_faces == 0:
+        return mesh
     coord = mesh.points[mesh.face_points, axis]
     starts = mesh.face_offsets[:-1]
     fmin = np.minimum.reduceat(coord, starts)
@@ -783,7 +786,7 @@ def _lattice_cells(mesh: Mesh, cell: float) -> Mesh:
         if not pending.all():
             done.append(_faces_of(cur, ~pending))
             cur = _faces_of(cur, pending)
-        cur = _cut_axis(cur, (cur.attrs["fam"] & (1 << axis)) > 0, axis, cell)
+        cur = cut_lattice_axis(cur, (cur.attrs["fam"] & (1 << axis)) > 0, axis, cell)
     parts = [*done, cur]
     sizes = np.concatenate([p.face_sizes() for p in parts])
     offsets = np.zeros(len(sizes) + 1, dtype=np.int64)

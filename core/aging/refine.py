@@ -12,12 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..clip import split_faces
-from ..grid import cut_families
-from ..mesh import Mesh, merge
+from ..grid import cut_families, cut_lattice_axis
+from ..mesh import Mesh
 from .context import AgingContext, face_corners, next_in_face
 
-_CUT_EPS = 1e-9
 _RANK_BITS = 20
 
 
@@ -77,8 +75,8 @@ def _pieces(ctx: AgingContext, faces: np.ndarray, resolution: float, node_index:
     fam = cut_families(work.normals())
     work.attrs["_fam"] = (fam * np.array([1, 2, 4])).sum(axis=1)
     for axis in range(3):
-        work = _cut_axis(work, (work.attrs["_fam"] & (1 << axis)) > 0, axis, resolution)
-    work = _reorder(work, np.argsort(work.attrs["_parent"], kind="stable"))
+        work = cut_lattice_axis(work, (work.attrs["_fam"] & (1 << axis)) > 0, axis, resolution)
+    work = _reorder(work, np.argsort(work.attrs["_parent"], kind="stable")).compact()
     parent = work.attrs["_parent"]
     first = np.searchsorted(parent, parent, side="left")
     rank = np.arange(len(parent), dtype=np.int64) - first
@@ -90,27 +88,3 @@ def _reorder(mesh: Mesh, order: np.ndarray) -> Mesh:
     corner, offsets = face_corners(mesh, order)
     return Mesh(mesh.points, offsets, mesh.face_points[corner], mesh.symbol[order], list(mesh.symbols),
                 mesh.facade[order], {k: v[order] for k, v in mesh.attrs.items()})
-
-
-def _cut_axis(mesh: Mesh, mask: np.ndarray, axis: int, cell: float) -> Mesh:
-    """Cut the faces in ``mask`` by the planes ``x[axis] = k * cell`` strictly inside their extent."""
-    if mesh.n_faces == 0:
-        return mesh
-    coord = mesh.points[mesh.face_points, axis]
-    starts = mesh.face_offsets[:-1]
-    fmin = np.minimum.reduceat(coord, starts)
-    fmax = np.maximum.reduceat(coord, starts)
-    k0 = np.ceil(fmin / cell + _CUT_EPS).astype(np.int64)
-    k1 = np.floor(fmax / cell - _CUT_EPS).astype(np.int64)
-    ncut = np.where(mask, np.maximum(k1 - k0 + 1, 0), 0)
-    cut = np.flatnonzero(ncut > 0)
-    if len(cut) == 0:
-        return mesh
-    direction = np.zeros(3)
-    direction[axis] = 1.0
-    nc = ncut[cut]
-    offsets = np.zeros(len(cut) + 1, dtype=np.int64)
-    np.cumsum(nc, out=offsets[1:])
-    local = np.arange(int(offsets[-1]), dtype=np.int64) - np.repeat(offsets[:-1], nc)
-    pieces, _, _ = split_faces(mesh, cut, direction, offsets, (np.repeat(k0[cut], nc) + local) * cell)
-    return merge([mesh.subset(ncut == 0), pieces])
