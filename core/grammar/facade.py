@@ -46,6 +46,29 @@ def _register(model_mesh: Mesh, names: list[str]) -> None:
             model_mesh.symbol_id(n)
 
 
+def _unchanged(model, names: list[str]):
+    """The model on a copy of its mesh with the symbols ``names`` registered (when no face is selected)."""
+    out = model.mesh.copy()
+    _register(out, names)
+    return with_mesh(model, out)
+
+
+def _split_faces(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, offsets: np.ndarray,
+                 cuts: np.ndarray) -> tuple[Mesh, np.ndarray]:
+    """The pieces of ``faces`` (S,) int64 cut by ``split`` (the planes ``cuts`` (K,) float64 along ``direction``,
+    CSR ``offsets`` (S + 1,) int64), with the grammar attrs, and the (Q,) int64 section of each piece."""
+    pieces, _, section = split(mesh, faces, direction, offsets, cuts)
+    ensure_attrs(pieces)
+    return pieces, section
+
+
+def _replaced(model, faces: np.ndarray, pieces: Mesh):
+    """The model with ``faces`` (S,) int64 replaced by ``pieces``."""
+    remove = np.zeros(model.mesh.n_faces, bool)
+    remove[faces] = True
+    return replace(model, remove, pieces)
+
+
 def split_sections(model, faces: np.ndarray, direction: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                    sections, remainder: str, set_floor: bool):
     """Split each face between ``lo`` and ``hi`` along ``direction`` into the given sections.
@@ -56,9 +79,7 @@ def split_sections(model, faces: np.ndarray, direction: np.ndarray, lo: np.ndarr
     mesh = model.mesh
     names = [s.symbol for s in sections] + [remainder]
     if len(faces) == 0:
-        out = mesh.copy()
-        _register(out, names)
-        return with_mesh(model, out)
+        return _unchanged(model, names)
     extent = hi - lo
     try:
         lengths, _ = section_lengths([s.size for s in sections], extent)
@@ -71,15 +92,12 @@ def split_sections(model, faces: np.ndarray, direction: np.ndarray, lo: np.ndarr
     k = lengths.shape[1]
     ends = lo[:, None] + np.cumsum(lengths, axis=1)
     offsets = np.arange(len(faces) + 1, dtype=np.int64) * k
-    pieces, parent, section = split(mesh, faces, direction, offsets, ends.reshape(-1))
-    ensure_attrs(pieces)
+    pieces, section = _split_faces(mesh, faces, direction, offsets, ends.reshape(-1))
     _assign(pieces, section, names)
     if set_floor:
         inside = section < k
         pieces.attrs["floor"] = np.where(inside, section, pieces.attrs["floor"]).astype(np.int64)
-    remove = np.zeros(mesh.n_faces, bool)
-    remove[faces] = True
-    return replace(model, remove, pieces)
+    return _replaced(model, faces, pieces)
 
 
 # ---------------------------------------------------------------------------------------------- nodes
@@ -162,9 +180,7 @@ def repeat(model, params, ctx):
     else:
         d, lo, hi = part_scope(mesh, faces, params.axis)
     if len(faces) == 0:
-        out = mesh.copy()
-        _register(out, [params.symbol])
-        return with_mesh(model, out)
+        return _unchanged(model, [params.symbol])
     extent = hi - lo
     try:
         n, step = repeat_counts(extent, params.size, params.count)
@@ -172,15 +188,12 @@ def repeat(model, params, ctx):
         raise NodeInputError("size", str(params.size), str(exc)) from None
     offsets, cuts = repeat_cuts(extent, n, step)
     owner = np.repeat(np.arange(len(faces)), np.diff(offsets))
-    pieces, parent, section = split(mesh, faces, d, offsets, lo[owner] + cuts)
-    ensure_attrs(pieces)
+    pieces, section = _split_faces(mesh, faces, d, offsets, lo[owner] + cuts)
     if params.symbol:
         pieces.symbol[:] = pieces.symbol_id(params.symbol)
     if params.set_floor:
         pieces.attrs["floor"] = section.astype(np.int64)
-    remove = np.zeros(mesh.n_faces, bool)
-    remove[faces] = True
-    return replace(model, remove, pieces)
+    return _replaced(model, faces, pieces)
 
 
 COPY = NodeSchema(

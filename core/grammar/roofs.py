@@ -80,6 +80,14 @@ ROOF = NodeSchema(
 )
 
 
+def _require_quads(faces: np.ndarray, sizes: np.ndarray, key: str, value, expected: str) -> None:
+    """Raise NodeInputError(``key``, ``value``, ``expected``) naming the first of ``faces`` (S,) int64 whose
+    corner count in ``sizes`` (S,) int64 is not 4."""
+    bad = np.flatnonzero(sizes != 4)
+    if len(bad):
+        raise NodeInputError(key, value, f"{expected} (face {int(faces[bad[0]])} has {int(sizes[bad[0]])} corners)")
+
+
 @register(ROOF)
 def roof(model, params, ctx):
     """Build one roof per rectangular top face, vectorized over faces."""
@@ -88,10 +96,8 @@ def roof(model, params, ctx):
     if len(faces) == 0:
         return _noop(model, params)
     sizes = mesh.face_sizes()[faces]
-    if params.kind != "pyramid" and (sizes != 4).any():
-        f = int(faces[np.flatnonzero(sizes != 4)[0]])
-        raise NodeInputError("input", list(params.input), f"rectangular top faces for a {params.kind} roof "
-                             f"(face {f} has {int(mesh.face_sizes()[f])} corners)")
+    if params.kind != "pyramid":
+        _require_quads(faces, sizes, "input", list(params.input), f"rectangular top faces for a {params.kind} roof")
     rect = sizes == 4
     pieces = []
     if rect.any():
@@ -234,10 +240,9 @@ def roof_extrude(model, params, ctx):
     if len(faces) == 0:
         return _noop(model, params)
     sizes = mesh.face_sizes()[faces]
-    if params.collapse in ("short", "long") and (sizes != 4).any():
-        f = int(faces[np.flatnonzero(sizes != 4)[0]])
-        raise NodeInputError("collapse", params.collapse, f"'all' or 'none' for top faces that are not four-sided "
-                             f"(face {f} has {int(mesh.face_sizes()[f])} corners)")
+    if params.collapse in ("short", "long"):
+        _require_quads(faces, sizes, "collapse", params.collapse, "'all' or 'none' for top faces that are not "
+                       "four-sided")
     normals = mesh.normals()[faces]
     out = []
     for n in np.unique(sizes):  # loop over distinct corner counts
