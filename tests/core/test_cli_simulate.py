@@ -19,6 +19,18 @@ def _simulate(*args):
                           text=True, timeout=300)
 
 
+def _shed_scenario(tmp_path, nodes: str):
+    """A scenario file over the shed house: its grid node, then ``nodes`` (TOML [[nodes]] tables)."""
+    path = tmp_path / "bad.toml"
+    path.write_text(f'''[scenario]
+name = "bad"
+building = "{preset_path("buildings", "shed_house")}"
+[[nodes]]
+type = "subdivide_grid"
+''' + nodes)
+    return path
+
+
 def test_an_unwritable_stats_path_is_named_in_the_error(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
@@ -28,15 +40,9 @@ def test_an_unwritable_stats_path_is_named_in_the_error(tmp_path):
 
 
 def test_step_parameters_are_checked_when_the_scenario_loads(tmp_path):
-    bad = tmp_path / "bad.toml"
-    bad.write_text(f'''[scenario]
-name = "bad"
-building = "{preset_path("buildings", "shed_house")}"
-[[nodes]]
-type = "subdivide_grid"
-[[nodes]]
+    bad = _shed_scenario(tmp_path, '''[[nodes]]
 type = "ruin_shield"
-weak_points = [{{ position = [1, 2], radius = 0.5 }}]
+weak_points = [{ position = [1, 2], radius = 0.5 }]
 [[nodes]]
 type = "rain_cast"
 direction = [0.0, 0.0, 1.0]
@@ -63,15 +69,9 @@ def test_a_mesh_file_with_non_finite_coordinates_is_refused(tmp_path):
 
 
 def test_peeling_layers_are_checked_when_the_scenario_loads(tmp_path):
-    bad = tmp_path / "bad.toml"
-    bad.write_text(f'''[scenario]
-name = "bad"
-building = "{preset_path("buildings", "shed_house")}"
-[[nodes]]
-type = "subdivide_grid"
-[[nodes]]
+    bad = _shed_scenario(tmp_path, '''[[nodes]]
 type = "peeling"
-layers = [{{ name = "plaster", min = 0.5, max = 0.2, depth = 0.0 }}]
+layers = [{ name = "plaster", min = 0.5, max = 0.2, depth = 0.0 }]
 ''')
     with pytest.raises(ProblemList) as err:
         load_scenario(str(bad))
