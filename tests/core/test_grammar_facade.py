@@ -2,19 +2,11 @@
 
 import numpy as np
 import pytest
+from grammar_util import run
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from core.errors import ProblemList
-from core.grammar import build
-from core.presets import parse_nodes
-from core.schema import Pipeline
-
-
-def run(*nodes, seed=0):
-    parsed, problems = parse_nodes(list(nodes), "test")
-    assert not problems, problems
-    return build(Pipeline(tuple(parsed), "test", seed))
 
 
 def face_polygon(mesh, f):

@@ -2,24 +2,10 @@
 
 import numpy as np
 import pytest
+from grammar_util import run, signed_volume
 
 from core.errors import ProblemList
-from core.grammar import build
 from core.grammar.component import orientation_labels
-from core.presets import parse_nodes
-from core.schema import Pipeline
-
-
-def run(*nodes, seed=0):
-    parsed, problems = parse_nodes(list(nodes), "test")
-    assert not problems, problems
-    return build(Pipeline(tuple(parsed), "test", seed))
-
-
-def signed_volume(mesh):
-    tris, _ = mesh.triangulate()
-    p = mesh.points[tris]
-    return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
 
 
 def assert_closed(mesh):

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from grammar_util import signed_volume
 
 from core.grammar import build
 from core.grammar.occlusion import winding_numbers
@@ -17,12 +18,6 @@ def prefix(pipe, upto_type, occurrence=0):
     """The pipeline cut just after the ``occurrence``-th node of type ``upto_type``."""
     idx = [i for i, n in enumerate(pipe.nodes) if n.type == upto_type][occurrence]
     return Pipeline(pipe.nodes[:idx + 1], pipe.name, pipe.seed)
-
-
-def signed_volume(mesh):
-    tris, _ = mesh.triangulate()
-    p = mesh.points[tris]
-    return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
 
 
 def assert_same_model(a, b):

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from grammar_util import signed_volume
 
 from core.errors import ProcAgeError
 from core.mesh import Mesh, merge
@@ -14,12 +15,6 @@ def unit_box(size=(1.0, 1.0, 1.0)):
     i = np.arange(8)
     pts = np.stack([(i & 1) > 0, (i & 2) > 0, (i & 4) > 0], 1) * np.asarray(size, float)
     return Mesh.from_faces(pts, UNIT_BOX_FACES, symbol="box")
-
-
-def signed_volume(mesh):
-    tris, _ = mesh.triangulate()
-    p = mesh.points[tris]
-    return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
 
 
 L_SHAPE = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [1, 1, 0], [1, 2, 0], [0, 2, 0]], float)
