@@ -31,6 +31,7 @@ import numpy as np
 
 from ..grid import GridModel
 from ..schema import NodeSchema, Param
+from .graph import ranges, row_entries
 from .state import State
 from .step import REFERENCE_CELL, StepContext, step
 
@@ -118,12 +119,10 @@ def build_levels(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, eps: fl
     frontier = np.flatnonzero(indeg == 0)
     edge_order, edge_ptr, targets, inverse = [], [0], [], []
     while len(frontier):  # one iteration per level (the longest downhill path)
-        starts = out_ptr[frontier]
-        counts = out_ptr[frontier + 1] - starts
-        total = int(counts.sum())
+        e, counts = row_entries(out_ptr, frontier)
+        total = len(e)
         if total == 0:
             break
-        e = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total, dtype=np.int64)
         edge_order.append(e)
         edge_ptr.append(edge_ptr[-1] + total)
         u, inv = np.unique(dst[e], return_inverse=True)
@@ -143,11 +142,6 @@ def build_levels(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, eps: fl
                   in_edges, in_ptr)
 
 
-def _ranges(start: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """Concatenated ``arange(start[i], start[i] + count[i])``, int64."""
-    return np.repeat(start - np.cumsum(count) + count, count) + np.arange(int(count.sum()), dtype=np.int64)
-
-
 def live_weights(levels: Levels, alive: np.ndarray, previous: Live | None = None) -> Live:
     """Split of each live point's outflow among its live lower neighbours, by height drop.
 
@@ -162,7 +156,7 @@ def live_weights(levels: Levels, alive: np.ndarray, previous: Live | None = None
         has_out = np.zeros(levels.n, bool)
     else:
         changed = np.flatnonzero(alive != previous.alive)
-        upstream = levels.src[levels.in_edges[_ranges(levels.in_ptr[changed],
+        upstream = levels.src[levels.in_edges[ranges(levels.in_ptr[changed],
                                                       levels.in_ptr[changed + 1] - levels.in_ptr[changed])]]
         pts = np.unique(np.concatenate([changed, upstream]))
         pts = pts[levels.out_count[pts] > 0]
@@ -171,7 +165,7 @@ def live_weights(levels: Levels, alive: np.ndarray, previous: Live | None = None
         has_out[changed] = False
     if len(pts):
         counts = levels.out_count[pts]
-        e = _ranges(levels.out_start[pts], counts)
+        e = ranges(levels.out_start[pts], counts)
         w = np.where(alive[levels.src[e]] & alive[levels.dst[e]], levels.drop[e], 0.0)
         total = np.add.reduceat(w, np.cumsum(counts) - counts)
         tot_e = np.repeat(total, counts)

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..grid import GridModel
 from ..schema import NodeSchema, Param
+from .graph import row_entries
 from .state import State
 from .step import REFERENCE_CELL, StepContext, bad_param, on_check, step
 
@@ -90,12 +91,9 @@ def circular_bfs(points: np.ndarray, indptr: np.ndarray, indices: np.ndarray, se
     for _ in range(max_hops):  # one pass per hop
         if len(frontier) == 0:
             break
-        starts = indptr[frontier]
-        counts = indptr[frontier + 1] - starts
-        total = int(counts.sum())
-        if total == 0:
+        offs, counts = row_entries(indptr, frontier)
+        if len(offs) == 0:
             break
-        offs = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total, dtype=np.int64)
         cand = indices[offs].astype(np.int64)
         src = np.repeat(source[frontier], counts)
         via = np.repeat(path[frontier], counts)
@@ -143,10 +141,7 @@ def _static(cache: dict, grid: GridModel, params) -> dict:
 
 def _around(grid: GridModel, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(owner, neighbour)`` int64 for every edge leaving the points ``pts`` (owner indexes ``pts``)."""
-    starts = grid.indptr[pts]
-    counts = grid.indptr[pts + 1] - starts
-    total = int(counts.sum())
-    offs = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total, dtype=np.int64)
+    offs, counts = row_entries(grid.indptr, pts)
     return np.repeat(np.arange(len(pts), dtype=np.int64), counts), grid.indices[offs].astype(np.int64)
 
 
