@@ -3,18 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
-from test_timeline import make_house, save_as
 
 
-def test_tiny_cycles_render_differs_between_frame_1_and_60(blender, tmp_path):
+def test_tiny_cycles_render_differs_between_frame_1_and_60(blender, tmp_path, building_with_grid):
     import bpy
 
     render = blender.mod("procage_addon.render")
-    save_as(tmp_path)
-    name = make_house(blender)
-    obj = bpy.data.objects[name]
+    obj = building_with_grid(frames=60)
     scene = bpy.context.scene
-    assert bpy.ops.procage.bake(frame_start=1, frame_end=60) == {"FINISHED"}
     scene.frame_set(1)
     render.setup_scene(scene, [obj], width=64, height=48, samples=4)
     assert scene.render.engine == "CYCLES" and scene.cycles.device == "CPU"
@@ -92,13 +88,12 @@ def _roof_means(blender, name: str) -> tuple[float, float]:
     return float(rain[roof].mean()), float(wet[roof].mean())
 
 
-def test_wetness_does_not_depend_on_the_cell_size(blender, tmp_path):
+def test_wetness_does_not_depend_on_the_cell_size(blender, building_with_grid):
     import bpy
 
-    save_as(tmp_path)
     bpy.context.scene.frame_set(4)
-    fine = _roof_means(blender, make_house(blender, cell_size=0.1))
-    coarse = _roof_means(blender, make_house(blender, cell_size=0.2))
+    fine = _roof_means(blender, building_with_grid(cell_size=0.1).name)
+    coarse = _roof_means(blender, building_with_grid(cell_size=0.2, save=None).name)
     assert fine[1] > 0.05
     assert 3.0 < coarse[0] / fine[0] < 5.0, (fine, coarse)  # rain: a water volume per point, ∝ cell_size²
     assert 1 / 1.5 < coarse[1] / fine[1] < 1.5, (fine, coarse)

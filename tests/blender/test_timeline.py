@@ -13,43 +13,6 @@ SCENARIO = "general_degradation"
 LAYERS = ("rain", "shield", "support", "composite")
 
 
-def make_house(blender, cell_size: float | None = None) -> str:
-    """The scenario's building with its grid object in the current file; returns the building's name."""
-    import bpy
-
-    batch = blender.mod("procage_addon.batch")
-    obj = batch.make_default_building(bpy.context, SCENARIO)
-    if cell_size is not None:
-        set_param(blender, obj, "subdivide_grid", "cell_size", cell_size)
-    assert bpy.ops.procage.subdivide_grid() == {"FINISHED"}
-    return obj.name
-
-
-def set_param(blender, obj, node_type: str, name: str, value) -> None:
-    props = blender.mod("procage_addon.props")
-    item = next(i for i in obj.procage.nodes if i.type == node_type)
-    setattr(props.node_params(item), name, value)
-
-
-def layers(blender, obj_name: str) -> dict[str, np.ndarray]:
-    import bpy
-
-    bridge = blender.mod("procage_addon.bridge")
-    runtime = blender.mod("procage_addon.runtime")
-    grid = runtime.grid_object(bpy.data.objects[obj_name])
-    out = {k: bridge.read_point_float(grid.data, k) for k in LAYERS}
-    assert all(v is not None for v in out.values()), "grid object lacks a layer attribute"
-    return out
-
-
-def save_as(tmp_path, name="scene.blend") -> str:
-    import bpy
-
-    path = str(tmp_path / name)
-    bpy.ops.wm.save_as_mainfile(filepath=path)
-    return path
-
-
 def core_state(blender, frame: int, pipeline=None):
     presets = blender.mod("core.presets")
     run = blender.mod("core.run")
@@ -57,11 +20,10 @@ def core_state(blender, frame: int, pipeline=None):
     return run.Run(pipe, None, None).state(frame)
 
 
-def test_bake_then_scrub_is_identical_and_equals_core(blender, tmp_path):
+def test_bake_then_scrub_is_identical_and_equals_core(blender, tmp_path, building_with_grid, grid_layers):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
+    name = building_with_grid().name
     obj = bpy.data.objects[name]
     runtime = blender.mod("procage_addon.runtime")
     grid = runtime.grid_object(obj)
@@ -72,18 +34,9 @@ def test_bake_then_scrub_is_identical_and_equals_core(blender, tmp_path):
     assert status["folder"] == os.path.join(str(tmp_path), "procage_cache", name)
     assert os.path.isdir(status["folder"])
 
-    scene = bpy.context.scene
-    scene.frame_set(10)
-    first = layers(blender, name)
+    bpy.context.scene.frame_set(10)
     verts10 = len(obj.data.vertices)
-    scene.frame_set(5)
-    five = layers(blender, name)
-    scene.frame_set(10)
-    again = layers(blender, name)
-    for k in LAYERS:
-        assert again[k].dtype == np.float32
-        np.testing.assert_array_equal(again[k], first[k], err_msg=k)
-    assert any(not np.array_equal(five[k], first[k]) for k in LAYERS), "frames 5 and 10 should differ"
+    first, _ = grid_layers.revisit(obj, 10, 5)
     assert len(obj.data.vertices) == verts10
 
     ref = core_state(blender, 10)
@@ -96,28 +49,24 @@ def test_bake_then_scrub_is_identical_and_equals_core(blender, tmp_path):
     assert obj.data.color_attributes.get(bridge.COLOR_ATTR) is not None
 
 
-def test_next_frame_after_cache_and_jump_ahead_are_simulated_and_saved(blender, tmp_path):
+def test_next_frame_after_cache_and_jump_ahead_are_simulated_and_saved(blender, building_with_grid, grid_layers):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
-    obj = bpy.data.objects[name]
+    obj = building_with_grid(frames=3)
     runtime = blender.mod("procage_addon.runtime")
-    assert bpy.ops.procage.bake(frame_start=1, frame_end=3) == {"FINISHED"}
     scene = bpy.context.scene
     scene.frame_set(4)  # the next frame after the last cached one
     assert runtime.cache_status(obj)["frames"] == [1, 2, 3, 4]
     scene.frame_set(9)  # a jump ahead simulates the gap
     assert runtime.cache_status(obj)["frames"] == list(range(1, 10))
     ref = core_state(blender, 9)
-    np.testing.assert_array_equal(layers(blender, name)["composite"], ref.composite)
+    np.testing.assert_array_equal(grid_layers(obj)["composite"], ref.composite)
 
 
-def test_same_frame_twice_does_not_recompute(blender, tmp_path):
+def test_same_frame_twice_does_not_recompute(blender, building_with_grid):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
+    name = building_with_grid().name
     runtime = blender.mod("procage_addon.runtime")
     scene = bpy.context.scene
     scene.frame_set(3)
@@ -135,18 +84,15 @@ def test_same_frame_twice_does_not_recompute(blender, tmp_path):
         orun.run.state = real
 
 
-def test_parameter_change_marks_cache_outdated_and_never_serves_stale_frames(blender, tmp_path):
+def test_parameter_change_marks_cache_outdated_and_never_serves_stale_frames(blender, building_with_grid,
+                                                                             grid_layers):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
-    obj = bpy.data.objects[name]
+    obj = building_with_grid(frames=6)
     runtime = blender.mod("procage_addon.runtime")
     props = blender.mod("procage_addon.props")
-    assert bpy.ops.procage.bake(frame_start=1, frame_end=6) == {"FINISHED"}
     scene = bpy.context.scene
-    scene.frame_set(6)
-    before = layers(blender, name)
+    before = grid_layers(obj, 6)
     item = next(i for i in obj.procage.nodes if props.stage_of(i.type) == "simulation")
     group = props.node_params(item)
     schema = blender.mod("core.schema").get_node_type(item.type).schema
@@ -156,8 +102,7 @@ def test_parameter_change_marks_cache_outdated_and_never_serves_stale_frames(ble
     status = runtime.cache_status(obj)
     assert status["state"] == "outdated" and "outdated" in status["text"]
     scene.frame_set(5)
-    scene.frame_set(6)
-    after = layers(blender, name)
+    after = grid_layers(obj, 6)
     ref = core_state(blender, 6, props.pipeline_from_object(obj))
     for k in LAYERS:
         np.testing.assert_array_equal(after[k], getattr(ref, k), err_msg=k)
@@ -165,18 +110,16 @@ def test_parameter_change_marks_cache_outdated_and_never_serves_stale_frames(ble
     assert runtime.cache_status(obj)["text"] == "frames 1–6 cached"
 
 
-def test_save_reload_keeps_pipeline_parameters_and_cache(blender, tmp_path):
+def test_save_reload_keeps_pipeline_parameters_and_cache(blender, tmp_path, building_with_grid, grid_layers):
     import bpy
 
-    path = save_as(tmp_path)
-    name = make_house(blender)
-    obj = bpy.data.objects[name]
+    path = str(tmp_path / "scene.blend")
+    obj = building_with_grid(frames=5)
+    name = obj.name
     props = blender.mod("procage_addon.props")
     runtime = blender.mod("procage_addon.runtime")
     pipeline = props.pipeline_from_object(obj)
-    assert bpy.ops.procage.bake(frame_start=1, frame_end=5) == {"FINISHED"}
-    bpy.context.scene.frame_set(4)
-    four = layers(blender, name)
+    four = grid_layers(obj, 4)
     bpy.ops.wm.save_mainfile()
 
     bpy.ops.wm.read_homefile(use_empty=True)
@@ -190,18 +133,15 @@ def test_save_reload_keeps_pipeline_parameters_and_cache(blender, tmp_path):
     orun = runtime.peek(name)
     assert orun is not None and orun.run.cache.frames()[-1] == 5  # nothing beyond the bake was simulated
     for k in LAYERS:
-        np.testing.assert_array_equal(layers(blender, name)[k], four[k], err_msg=k)
+        np.testing.assert_array_equal(grid_layers(obj)[k], four[k], err_msg=k)
 
 
-def test_edit_mode_is_skipped(blender, tmp_path):
+def test_edit_mode_is_skipped(blender, building_with_grid, grid_layers):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
+    obj = building_with_grid()
     scene = bpy.context.scene
-    scene.frame_set(2)
-    two = layers(blender, name)
-    obj = bpy.data.objects[name]
+    two = grid_layers(obj, 2)
     bpy.context.view_layer.objects.active = obj
     bpy.ops.object.mode_set(mode="EDIT")
     try:
@@ -209,31 +149,28 @@ def test_edit_mode_is_skipped(blender, tmp_path):
     finally:
         bpy.ops.object.mode_set(mode="OBJECT")
     for k in LAYERS:
-        np.testing.assert_array_equal(layers(blender, name)[k], two[k], err_msg=k)
+        np.testing.assert_array_equal(grid_layers(obj)[k], two[k], err_msg=k)
     scene.frame_set(5)
-    assert not np.array_equal(layers(blender, name)["composite"], two["composite"]) or not np.array_equal(
-        layers(blender, name)["rain"], two["rain"])
+    assert not np.array_equal(grid_layers(obj)["composite"], two["composite"]) or not np.array_equal(
+        grid_layers(obj)["rain"], two["rain"])
 
 
-def test_subframes_are_skipped(blender, tmp_path):
+def test_subframes_are_skipped(blender, building_with_grid, grid_layers):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
-    scene = bpy.context.scene
-    scene.frame_set(3)
-    three = layers(blender, name)
-    scene.frame_set(6, subframe=0.5)
+    obj = building_with_grid()
+    three = grid_layers(obj, 3)
+    bpy.context.scene.frame_set(6, subframe=0.5)
     for k in LAYERS:
-        np.testing.assert_array_equal(layers(blender, name)[k], three[k], err_msg=k)
+        np.testing.assert_array_equal(grid_layers(obj)[k], three[k], err_msg=k)
 
 
-def test_unsaved_file_caches_in_a_temporary_folder_and_says_so(blender):
+def test_unsaved_file_caches_in_a_temporary_folder_and_says_so(blender, building_with_grid):
     import bpy
 
     assert bpy.data.filepath == ""
-    name = make_house(blender)
-    obj = bpy.data.objects[name]
+    obj = building_with_grid(save=None)
+    name = obj.name
     runtime = blender.mod("procage_addon.runtime")
     folder, temporary = runtime.cache_folder(obj)
     assert temporary
@@ -246,28 +183,26 @@ def test_unsaved_file_caches_in_a_temporary_folder_and_says_so(blender):
     assert not os.path.exists(os.path.join(os.getcwd(), "procage_cache"))
 
 
-def test_first_save_moves_the_temporary_cache_beside_the_file(blender, tmp_path):
+def test_first_save_moves_the_temporary_cache_beside_the_file(blender, tmp_path, building_with_grid, grid_layers):
     import bpy
 
-    name = make_house(blender)
+    name = building_with_grid(save=None).name
     runtime = blender.mod("procage_addon.runtime")
-    bpy.context.scene.frame_set(3)
-    three = layers(blender, name)
-    save_as(tmp_path)
+    three = grid_layers(bpy.data.objects[name], 3)
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "scene.blend"))
     obj = bpy.data.objects[name]
     status = runtime.cache_status(obj)
     assert not status["temporary"] and status["folder"] == os.path.join(str(tmp_path), "procage_cache", name)
     assert status["text"] == "frames 1–3 cached"
     bpy.context.scene.frame_set(1)
-    bpy.context.scene.frame_set(3)
     for k in LAYERS:
-        np.testing.assert_array_equal(layers(blender, name)[k], three[k], err_msg=k)
+        np.testing.assert_array_equal(grid_layers(obj, 3)[k], three[k], err_msg=k)
 
 
-def test_a_mesh_that_never_went_through_the_grammar_ages_end_to_end(blender, tmp_path):
+def test_a_mesh_that_never_went_through_the_grammar_ages_end_to_end(blender, tmp_path, grid_layers):
     import bpy
 
-    save_as(tmp_path)
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "scene.blend"))
     bpy.ops.mesh.primitive_cube_add(size=3.0, location=(0.0, 0.0, 1.5))
     obj = bpy.context.active_object
     obj.name = "Shed"
@@ -281,9 +216,8 @@ def test_a_mesh_that_never_went_through_the_grammar_ages_end_to_end(blender, tmp
     runtime = blender.mod("procage_addon.runtime")
     assert runtime.grid_object(obj) is not None
     assert bpy.ops.procage.bake(frame_start=1, frame_end=8) == {"FINISHED"}
-    bpy.context.scene.frame_set(8)
-    grid_layers = layers(blender, "Shed")
-    assert len(grid_layers["composite"]) == runtime.peek("Shed").run.grid.n > n_source
+    shed = grid_layers(obj, 8)
+    assert len(shed["composite"]) == runtime.peek("Shed").run.grid.n > n_source
     assert runtime.cache_status(obj)["text"] == "frames 1–8 cached"
     bridge = blender.mod("procage_addon.bridge")
     assert bridge.read_point_float(obj.data, "composite") is not None  # the aged mesh shows the frame
@@ -293,7 +227,7 @@ def test_a_mesh_that_never_went_through_the_grammar_ages_end_to_end(blender, tmp
     ref = run_mod.Run(blender.mod("procage_addon.props").pipeline_from_object(obj), None, None,
                       model=blender.mod("procage_addon.ops_building").model_of(obj)).state(8)
     for k in LAYERS:
-        np.testing.assert_array_equal(grid_layers[k], getattr(ref, k), err_msg=k)
+        np.testing.assert_array_equal(shed[k], getattr(ref, k), err_msg=k)
 
 
 def test_handlers_are_installed_once(blender):
@@ -309,50 +243,43 @@ def test_handlers_are_installed_once(blender):
 
 
 @pytest.mark.parametrize("frame", [0])
-def test_frame_zero_is_the_initial_state(blender, tmp_path, frame):
-    import bpy
-
-    save_as(tmp_path)
-    name = make_house(blender)
-    bpy.context.scene.frame_set(frame)
+def test_frame_zero_is_the_initial_state(blender, building_with_grid, grid_layers, frame):
+    obj = building_with_grid()
+    shown = grid_layers(obj, frame)
     ref = core_state(blender, frame)
     for k in LAYERS:
-        np.testing.assert_array_equal(layers(blender, name)[k], getattr(ref, k), err_msg=k)
+        np.testing.assert_array_equal(shown[k], getattr(ref, k), err_msg=k)
 
 
-def test_tools_run_one_step_on_the_grid_and_the_timeline_recomputes(blender, tmp_path):
+def test_tools_run_one_step_on_the_grid_and_the_timeline_recomputes(blender, building_with_grid, grid_layers):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
+    obj = building_with_grid()
     schema_of = blender.mod("core.schema").get_node_type
-    scene = bpy.context.scene
-    scene.frame_set(0)
-    before = layers(blender, name)
+    before = grid_layers(obj, 0)
     assert bpy.ops.procage.ruin_shield(p=1.0, damage=0.5) == {"FINISHED"}
-    after = layers(blender, name)
+    after = grid_layers(obj)
     assert after["shield"].mean() < before["shield"].mean() and (after["shield"] <= before["shield"]).all()
     for k in set(LAYERS) - set(schema_of("ruin_shield").schema.writes):
         np.testing.assert_array_equal(after[k], before[k], err_msg=k)
     assert bpy.ops.procage.rain_cast() == {"FINISHED"}
-    wet = layers(blender, name)
+    wet = grid_layers(obj)
     assert wet["rain"].max() > after["rain"].max()
     np.testing.assert_array_equal(wet["shield"], after["shield"])
     assert bpy.ops.procage.transfer_support(input="*", layer="support", value=0.75, mode="set") == {"FINISHED"}
-    assert layers(blender, name)["support"].max() == np.float32(0.75)
+    assert grid_layers(obj)["support"].max() == np.float32(0.75)
     # the next frame change shows the pipeline's own frame again, not the hand-made state
-    scene.frame_set(1)
+    shown = grid_layers(obj, 1)
     ref = core_state(blender, 1)
     for k in LAYERS:
-        np.testing.assert_array_equal(layers(blender, name)[k], getattr(ref, k), err_msg=k)
+        np.testing.assert_array_equal(shown[k], getattr(ref, k), err_msg=k)
 
 
-def test_subdivide_grid_operator_sets_the_node_and_rebuilds_the_grid(blender, tmp_path):
+def test_subdivide_grid_operator_sets_the_node_and_rebuilds_the_grid(blender, building_with_grid):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
-    obj = bpy.data.objects[name]
+    obj = building_with_grid()
+    name = obj.name
     runtime = blender.mod("procage_addon.runtime")
     props = blender.mod("procage_addon.props")
     n_fine = len(runtime.grid_object(obj).data.vertices)
@@ -382,17 +309,15 @@ def _polygons(me) -> np.ndarray:
     return np.add.reduceat(pts[corners].astype(np.float64), starts, axis=0) / sizes[:, None]
 
 
-def test_scrubbing_moves_points_only_and_shows_exactly_the_aged_frame(blender, tmp_path):
+def test_scrubbing_moves_points_only_and_shows_exactly_the_aged_frame(blender, building_with_grid):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
-    obj = bpy.data.objects[name]
+    obj = building_with_grid(frames=8)
+    name = obj.name
     runtime = blender.mod("procage_addon.runtime")
     bridge = blender.mod("procage_addon.bridge")
     aging = blender.mod("core.aging")
     merge = blender.mod("core.mesh").merge
-    assert bpy.ops.procage.bake(frame_start=1, frame_end=8) == {"FINISHED"}
     scene = bpy.context.scene
     scene.frame_set(1)
     assert obj.modifiers.get("ProcAge Hide") is not None
@@ -429,12 +354,11 @@ def _counts(obj) -> tuple:
             len(bpy.data.materials))
 
 
-def test_the_handler_adds_no_datablocks_to_a_prepared_building(blender, tmp_path):
+def test_the_handler_adds_no_datablocks_to_a_prepared_building(blender, building_with_grid):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
-    obj = bpy.data.objects[name]
+    obj = building_with_grid()
+    name = obj.name
     runtime = blender.mod("procage_addon.runtime")
     assert runtime.hide_ready(obj), "Subdivide Grid did not give the building its hide modifier"
     assert obj.modifiers[0].name == runtime.HIDE_MODIFIER
@@ -447,12 +371,12 @@ def test_the_handler_adds_no_datablocks_to_a_prepared_building(blender, tmp_path
     assert runtime.peek(name).shown["frame"] == 2
 
 
-def test_without_the_hide_modifier_the_handler_shows_the_plain_aged_mesh_and_adds_nothing(blender, tmp_path):
+def test_without_the_hide_modifier_the_handler_shows_the_plain_aged_mesh_and_adds_nothing(blender,
+                                                                                          building_with_grid):
     import bpy
 
-    save_as(tmp_path)
-    name = make_house(blender)
-    obj = bpy.data.objects[name]
+    obj = building_with_grid()
+    name = obj.name
     runtime = blender.mod("procage_addon.runtime")
     aging = blender.mod("core.aging")
     merge = blender.mod("core.mesh").merge
