@@ -406,6 +406,17 @@ class Node:
         return get_node_type(self.type).schema
 
 
+def enabled_nodes(nodes, *stages: str) -> list[tuple[Node, NodeType]]:
+    """``(node, node type)`` of the enabled nodes among ``nodes`` whose stage is one of ``stages``, in order."""
+    out = []
+    for node in nodes:
+        if node.enabled:
+            nt = get_node_type(node.type)
+            if nt.schema.stage in stages:
+                out.append((node, nt))
+    return out
+
+
 @dataclass(frozen=True)
 class Pipeline:
     """An ordered list of nodes (the thesis' Houdini network); presets are pipelines."""
@@ -417,4 +428,4 @@ class Pipeline:
 
     def stage(self, *stages: str) -> list[Node]:
         """The enabled nodes of the given stages, in order."""
-        return [n for n in self.nodes if n.enabled and n.schema.stage in stages]
+        return [n for n, _ in enabled_nodes(self.nodes, *stages)]

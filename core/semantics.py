@@ -30,7 +30,7 @@ from .errors import ParameterError, Problem, ProblemList
 from .grid import GridModel, PointHash, hash_cell
 from .mesh import Mesh
 from .presets import PRESETS_DIR, read_toml
-from .schema import FrozenDict, Node, NodeSchema, Param, _freeze, get_node_type, register
+from .schema import FrozenDict, Node, NodeSchema, Param, _freeze, enabled_nodes, get_node_type, register
 from .state import State
 
 LAYER_NAMES = ("rain", "shield", "support", "composite")
@@ -300,11 +300,6 @@ def initial_state(grid: GridModel, model_mesh: Mesh, nodes: list[Node]) -> State
     Returns State with four (N,) float32 layers.
     """
     state = State.initial(grid.n)
-    for node in nodes:
-        if not node.enabled:
-            continue
-        nt = get_node_type(node.type)
-        if nt.schema.stage != "semantics":
-            continue
+    for node, nt in enabled_nodes(nodes, "semantics"):
         nt.run(grid, state, model_mesh, node.params)
     return state

@@ -15,7 +15,7 @@ from ..errors import GeometryError
 from ..grammar.model import ProceduralModel
 from ..grid import GridModel
 from ..mesh import Mesh, merge
-from ..schema import REGISTRY, Node, get_node_type
+from ..schema import REGISTRY, Node, enabled_nodes
 from ..simulation.state import State
 from .context import AgingContext, face_corners
 from .plan import AgingPlan
@@ -81,14 +81,7 @@ class AgedModel:
 
 def aging_nodes(nodes: list[Node]) -> list[Node]:
     """The enabled nodes of stage "aging", in order."""
-    out = []
-    for node in nodes:
-        if not node.enabled:
-            continue
-        nt = REGISTRY.get(node.type) or get_node_type(node.type)
-        if nt.schema.stage == "aging":
-            out.append(node)
-    return out
+    return [node for node, _ in enabled_nodes(nodes, "aging")]
 
 
 def age_model(model: ProceduralModel, grid: GridModel, state: State | np.ndarray, nodes: list[Node],

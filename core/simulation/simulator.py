@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import GeometryError, ParameterError
 from ..grid import GridModel
 from ..mesh import Mesh
-from ..schema import Node, NodeSchema, get_node_type
+from ..schema import Node, NodeSchema, enabled_nodes, get_node_type
 from .state import LAYERS, State
 from .step import CHECK_HOOKS, INIT_HOOKS, StepContext, StepDeclarationError, check_params, check_schema
 
@@ -115,12 +115,7 @@ class Simulator:
         self.occluders = occluders
         self.check = check
         self.steps: list[tuple[Node, NodeSchema, Any]] = []
-        for node in nodes:
-            if not node.enabled:
-                continue
-            nt = get_node_type(node.type)
-            if nt.schema.stage != "simulation":
-                continue
+        for node, nt in enabled_nodes(nodes, "simulation"):
             check_schema(nt.schema)
             check_params(nt.schema, node.params)
             hook = CHECK_HOOKS.get(node.type)
