@@ -4,8 +4,10 @@ Every frame each selected point loses ``damage`` of its shield with probability 
 [0, 1]). Without it a shielded surface would never change.
 
 Weak points (thesis 6.2) start damaged: at frame 0 the init hook sets shield 0 and composite to at least
-the given damage on every point within ``radius`` of a ``weak_points`` position, and on every point whose
-symbol is in ``weak_symbols`` (with ``weak_damage``).
+the given damage on every point within ``radius`` of a ``weak_points`` spot, on every point whose symbol
+is in ``weak_symbols`` (with ``weak_damage``), and around ``weak_density`` random spots per m² of the
+``weak_input`` surfaces. A spot is an absolute ``position`` or a ``relative`` one (fractions of the grid's
+bounding box, so one scenario fits any building).
 """
 
 from __future__ import annotations
@@ -27,34 +29,64 @@ SCHEMA = NodeSchema(
         Param("p", "float", 0.01, "Probability that a point is struck in one frame", min=0.0, max=1.0),
         Param("damage", "float", 0.2, "Shield lost by a struck point", min=0.0, max=1.0),
         Param("weak_points", "tables", (),
-              "Weak spots: tables {position = [x, y, z], radius = metres, damage = 0..1} damaged at frame 0"),
+              "Weak spots damaged at frame 0: tables {position = [x, y, z] or relative = [u, v, w] (fractions "
+              "of the bounding box), radius = metres, damage = 0..1}"),
         Param("weak_symbols", "strs", (), "Symbols whose points all start damaged (weak points by mask)"),
         Param("weak_damage", "float", 1.0, "Initial composite of the points of weak_symbols", min=0.0, max=1.0),
+        Param("weak_density", "float", 0.0, "Random weak spots per square metre of the weak_input surfaces",
+              min=0.0, max=10.0),
+        Param("weak_input", "strs", ("*",), "Symbols whose surfaces get the random weak spots ('*' = all)"),
+        Param("weak_radius", "float", 0.3, "Radius of each random weak spot in metres", min=0.01, max=10.0),
     ),
     reads=("shield", "composite"),
     writes=("shield", "composite"),
 )
 
 
-def _weak_table(i: int, table) -> tuple[np.ndarray, float, float]:
-    """(position (3,), radius, damage) of weak point ``i``; raises ParameterError naming the bad key."""
+def _finite_vec3(v) -> bool:
+    return (isinstance(v, list | tuple) and len(v) == 3
+            and all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in v))
+
+
+def _weak_table(i: int, table) -> tuple[np.ndarray, bool, float, float]:
+    """(spot (3,), relative?, radius, damage) of weak point ``i``; raises ParameterError naming the bad key."""
     where = f"weak_points[{i}]"
-    known = {"position", "radius", "damage"}
+    known = {"position", "relative", "radius", "damage"}
     extra = set(table) - known
     if extra:
         raise bad_param("ruin_shield", f"{where}.{sorted(extra)[0]}", table[sorted(extra)[0]],
-                        "only keys position, radius, damage")
-    pos = table.get("position")
-    if (not isinstance(pos, list | tuple) or len(pos) != 3
-            or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in pos)):
-        raise bad_param("ruin_shield", f"{where}.position", pos, "a list of three numbers [x, y, z]")
+                        "only keys position or relative, radius, damage")
+    if ("position" in table) == ("relative" in table):
+        raise bad_param("ruin_shield", where, dict(table), "exactly one of position = [x, y, z] or relative = "
+                        "[u, v, w]")
+    key = "position" if "position" in table else "relative"
+    pos = table[key]
+    if not _finite_vec3(pos):
+        raise bad_param("ruin_shield", f"{where}.{key}", pos, "a list of three numbers " +
+                        ("[x, y, z]" if key == "position" else "[u, v, w]"))
+    if key == "relative" and not all(0.0 <= v <= 1.0 for v in pos):
+        raise bad_param("ruin_shield", f"{where}.relative", pos, "fractions of the bounding box in [0, 1]")
     r = table.get("radius")
     if isinstance(r, bool) or not isinstance(r, int | float) or not math.isfinite(r) or r <= 0:
         raise bad_param("ruin_shield", f"{where}.radius", r, "a positive number of metres")
     d = table.get("damage", 1.0)
     if isinstance(d, bool) or not isinstance(d, int | float) or not (0.0 <= d <= 1.0):
         raise bad_param("ruin_shield", f"{where}.damage", d, "a number in [0, 1]")
-    return np.asarray(pos, dtype=np.float64), float(r), float(d)
+    return np.asarray(pos, dtype=np.float64), key == "relative", float(r), float(d)
+
+
+def random_spots(grid: GridModel, params, rng: np.random.Generator) -> np.ndarray:
+    """(K,) int64 grid points at the centres of the random weak spots: ``weak_density`` per m² of the grid
+    surface whose symbols are in ``weak_input`` (the count rounded), drawn without repeats by ``rng``."""
+    if params.weak_density <= 0 or grid.n == 0:
+        return np.zeros(0, np.int64)
+    surface = grid.mesh
+    faces = surface.select(params.weak_input)
+    count = int(round(params.weak_density * float(surface.areas()[faces].sum())))
+    pool = np.flatnonzero(grid.select(params.weak_input))
+    if count == 0 or len(pool) == 0:
+        return np.zeros(0, np.int64)
+    return np.sort(rng.choice(pool, size=min(count, len(pool)), replace=False))
 
 
 @on_check(SCHEMA)
@@ -76,13 +108,50 @@ def ruin_shield(ctx: StepContext, grid: GridModel, state: State, params) -> None
     np.maximum(shield, 0.0, out=shield)
 
 
-def weak_mask(grid: GridModel, params) -> tuple[np.ndarray, np.ndarray]:
-    """``(mask (N,) bool, damage (N,) float32)``: the weak points of ``params`` and their initial composite."""
+def near_any(points: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
+    """(N,) bool: points (N, 3) within ``radius`` of any of ``centres`` (K, 3), by cells of ``radius``
+    (each point meets only the centres of its own and the 26 neighbouring cells)."""
+    out = np.zeros(len(points), bool)
+    if len(centres) == 0 or len(points) == 0:
+        return out
+    origin = points.min(axis=0) - radius
+    pc = np.floor((points - origin) / radius).astype(np.int64)
+    cc = np.floor((centres - origin) / radius).astype(np.int64)
+    span = np.maximum(pc.max(axis=0), cc.max(axis=0)) + 3
+    key = ((cc[:, 0] + 1) * span[1] + cc[:, 1] + 1) * span[2] + cc[:, 2] + 1
+    order = np.argsort(key, kind="stable")
+    skey, sc = key[order], centres[order]
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            for dz in (-1, 0, 1):  # the 27 neighbouring cells, each one vectorized pass
+                q = ((pc[:, 0] + 1 + dx) * span[1] + pc[:, 1] + 1 + dy) * span[2] + pc[:, 2] + 1 + dz
+                lo_i, hi_i = np.searchsorted(skey, q, "left"), np.searchsorted(skey, q, "right")
+                has = np.flatnonzero((hi_i > lo_i) & ~out)
+                while len(has):  # cells hold few centres: loop over the rank within a cell
+                    d = points[has] - sc[lo_i[has]]
+                    hit = np.einsum("ij,ij->i", d, d) <= radius * radius
+                    out[has[hit]] = True
+                    lo_i[has] += 1
+                    has = has[~hit & (hi_i[has] > lo_i[has])]
+    return out
+
+
+def weak_mask(grid: GridModel, params, rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(mask (N,) bool, damage (N,) float32)``: the weak points of ``params`` and their initial composite.
+
+    Relative spots are placed in the bounding box of the grid points; the random spots of ``weak_density``
+    are drawn by ``rng`` (none without one)."""
     damage = np.zeros(grid.n, np.float32)
     mask = np.zeros(grid.n, bool)
+    lo, hi = (grid.points.min(axis=0), grid.points.max(axis=0)) if grid.n else (np.zeros(3), np.zeros(3))
+    if rng is not None:
+        near = near_any(grid.points, grid.points[random_spots(grid, params, rng)], params.weak_radius)
+        mask |= near
+        damage[near] = 1.0
     for i, t in enumerate(params.weak_points):  # a handful of user-placed spots
-        pos, r, d = _weak_table(i, t)
-        diff = grid.points - pos
+        pos, relative, r, d = _weak_table(i, t)
+        centre = lo + pos * (hi - lo) if relative else pos
+        diff = grid.points - centre
         near = np.einsum("ij,ij->i", diff, diff) <= r * r
         mask |= near
         damage[near] = np.maximum(damage[near], np.float32(d))
@@ -96,7 +165,7 @@ def weak_mask(grid: GridModel, params) -> tuple[np.ndarray, np.ndarray]:
 @on_init(SCHEMA)
 def init_weak_points(ctx: StepContext, grid: GridModel, state: State, params) -> None:
     """Frame 0: weak points get shield 0 and composite = max(composite, their damage)."""
-    mask, damage = weak_mask(grid, params)
+    mask, damage = weak_mask(grid, params, ctx.rng)
     if not mask.any():
         return
     state.shield[mask] = 0.0

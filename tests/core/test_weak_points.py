@@ -1,0 +1,80 @@
+"""Weak points that fit any building: spots relative to the bounding box and random spots per m²."""
+
+import numpy as np
+import pytest
+
+from core.errors import ParameterError, ProblemList
+from core.grid import GridModel
+from core.mesh import merge
+from core.simulation import Simulator, State, make_node
+from core.simulation.ruin_shield import near_any
+from core.simulation.scenes import quad_lattice
+
+CELL = 0.1
+
+
+@pytest.fixture(scope="module")
+def two_planes():
+    """A 4 m × 2 m 'wall' plane at z = 0 and a 2 m × 2 m 'roof' plane at z = 3 (points every 0.1 m)."""
+    wall = quad_lattice([0, 0, 0], [CELL, 0, 0], [0, CELL, 0], 40, 20, "wall")
+    roof = quad_lattice([0, 0, 3], [CELL, 0, 0], [0, CELL, 0], 20, 20, "roof")
+    return GridModel.from_mesh(merge([wall, roof]), CELL)
+
+
+def _init(grid, seed=0, **values):
+    sim = Simulator(grid, [make_node("ruin_shield", p=0.0, **values)], seed)
+    return sim.initialize(State.initial(grid.n))
+
+
+def test_near_any_matches_brute_force():
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-2, 5, (5000, 3))
+    centres = rng.uniform(-2, 5, (40, 3))
+    for r in (0.05, 0.4, 2.0):
+        d2 = ((pts[:, None, :] - centres[None]) ** 2).sum(axis=2)
+        np.testing.assert_array_equal(near_any(pts, centres, r), (d2 <= r * r).any(axis=1))
+    assert not near_any(pts, centres[:0], 0.3).any()
+
+
+def test_relative_spot_lands_in_the_bounding_box(two_planes):
+    g = two_planes
+    st = _init(g, weak_points=({"relative": [1.0, 0.0, 0.0], "radius": 0.25},))
+    hit = st.composite >= 1
+    lo, hi = g.points.min(axis=0), g.points.max(axis=0)
+    corner = np.array([hi[0], lo[1], lo[2]])  # x at its largest, y and z at their smallest
+    d = np.linalg.norm(g.points - corner, axis=1)
+    np.testing.assert_array_equal(hit, d <= 0.25)
+    assert hit.any() and (st.shield[hit] == 0).all()
+
+
+def test_density_is_per_square_metre_of_the_chosen_symbols(two_planes):
+    g = two_planes
+    st = _init(g, weak_density=2.0, weak_input=("wall",), weak_radius=0.05)  # 8 m² → 16 spots
+    hit = st.composite >= 1
+    assert not hit[g.select(["roof"])].any()
+    assert hit.sum() == 16  # a 0.05 m spot on a 0.1 m lattice holds its centre alone
+    again = _init(g, weak_density=2.0, weak_input=("wall",), weak_radius=0.05)
+    np.testing.assert_array_equal(hit, again.composite >= 1)  # seeded: the same spots every time
+    other = _init(g, seed=5, weak_density=2.0, weak_input=("wall",), weak_radius=0.05)
+    assert not np.array_equal(hit, other.composite >= 1)
+
+
+def test_density_does_not_depend_on_the_cell_size():
+    counts = []
+    for cell in (0.05, 0.1, 0.2):
+        n = int(round(4 / cell))
+        g = GridModel.from_mesh(quad_lattice([0, 0, 0], [cell, 0, 0], [0, cell, 0], n, n, "wall"), cell)
+        st = _init(g, weak_density=1.5, weak_radius=0.01)
+        counts.append(int((st.composite >= 1).sum()))
+    assert counts == [24, 24, 24]  # 16 m² × 1.5 spots per m²
+
+
+@pytest.mark.parametrize("table, key", [
+    ({"position": [0, 0, 0], "relative": [0, 0, 0], "radius": 1}, "weak_points[0]"),
+    ({"radius": 1}, "weak_points[0]"),
+    ({"relative": [0.5, 1.5, 0], "radius": 1}, "weak_points[0].relative"),
+    ({"relative": [0.5, 0.5], "radius": 1}, "weak_points[0].relative"),
+])
+def test_bad_spots_name_the_key(two_planes, table, key):
+    with pytest.raises((ParameterError, ProblemList), match=key.replace("[", r"\[").replace("]", r"\]")):
+        _init(two_planes, weak_points=(table,))
