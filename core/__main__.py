@@ -32,10 +32,10 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "build":
-            from .grammar.cli import build_main
+            from .cli.build import build_main
 
             return build_main(args)
-        from .run import simulate_main
+        from .cli.simulate import simulate_main
 
         return simulate_main(args)
     except ProcAgeError as exc:

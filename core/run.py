@@ -1,15 +1,13 @@
 """Scenario runner: building → grid → semantics → frames (with the on-disk cache) → statistics.
 
-This is the headless pipeline behind ``python -m core simulate`` and the Blender frame handler: both
-get frame N as ``Run.state(N)``, which loads it from the cache when a valid file exists and otherwise
-steps from the last good frame, so frame N is the same whether reached by stepping, by jumping or
-after a restart.
+This is the headless pipeline behind ``python -m core simulate`` (core/cli/simulate.py) and the Blender
+frame handler: both get frame N as ``Run.state(N)``, which loads it from the cache when a valid file
+exists and otherwise steps from the last good frame, so frame N is the same whether reached by
+stepping, by jumping or after a restart.
 """
 
 from __future__ import annotations
 
-import os
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .atomic import write_json_atomic
+from .cli.plots import plot_stats
 from .errors import ProcAgeError
 from .grammar import build
 from .grammar.model import ProceduralModel
@@ -187,52 +186,5 @@ def simulate(path: str, frames: int | None = None, seed: int | None = None, cach
     return stats
 
 
-def plot_stats(stats: dict, path: str) -> bool:
-    """Plot destroyed fraction and mean composite per group over frames; False when matplotlib is missing."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return False
-    frames = [f["frame"] for f in stats["frames"]]
-    groups = sorted({g for f in stats["frames"] for g in f["groups"]})
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for g in groups:
-        axes[0].plot(frames, [f["groups"].get(g, {}).get("destroyed", np.nan) for f in stats["frames"]], label=g)
-        axes[1].plot(frames, [f["groups"].get(g, {}).get("composite", np.nan) for f in stats["frames"]], label=g)
-    axes[0].set_title("destroyed fraction")
-    axes[1].set_title("mean composite")
-    for ax in axes:
-        ax.set_xlabel("frame")
-        ax.grid(alpha=0.3)
-    axes[1].legend(fontsize=7)
-    fig.suptitle(stats["scenario"])
-    fig.tight_layout()
-    try:
-        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-        fig.savefig(path, dpi=100)
-    except OSError as exc:
-        raise ProcAgeError(f"cannot write the plot {path}: {exc.strerror or exc}") from None
-    finally:
-        plt.close(fig)
-    return True
-
-
-def simulate_main(args) -> int:
-    """``python -m core simulate`` (see core/__main__.py)."""
-    def say(line: str) -> None:
-        if not args.quiet:
-            print(line, flush=True)
-
-    stats = simulate(args.scenario, args.frames, args.seed, args.cache, progress=say)
-    if args.stats:
-        write_json_atomic(args.stats, stats)
-    if args.plot:
-        if not plot_stats(stats, args.plot):
-            print("note: --plot needs matplotlib (pip install matplotlib); no plot written", file=sys.stderr)
-    return 0
-
-
-__all__ = ["Run", "frame_stats", "simulate", "simulate_main", "plot_stats", "LAYERS"]
+# plot_stats and write_json_atomic stay importable from here for the add-on's batch script (make demo)
+__all__ = ["Run", "frame_stats", "simulate", "plot_stats", "write_json_atomic", "LAYERS"]

@@ -6,9 +6,9 @@ import json
 import time
 
 from ..errors import Problem, ProblemList
+from ..grammar.build import build
 from ..meshio import write_ply
 from ..presets import load_building
-from .build import build
 
 
 def summary(mesh, inserts) -> dict:

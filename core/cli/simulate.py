@@ -1,0 +1,24 @@
+"""``python -m core simulate SCENARIO.toml [--frames N] [--seed S] [--cache DIR] [--stats JSON] [--plot PNG]``."""
+
+from __future__ import annotations
+
+import sys
+
+from ..atomic import write_json_atomic
+from ..run import simulate
+from .plots import plot_stats
+
+
+def simulate_main(args) -> int:
+    """``python -m core simulate`` (see core/__main__.py)."""
+    def say(line: str) -> None:
+        if not args.quiet:
+            print(line, flush=True)
+
+    stats = simulate(args.scenario, args.frames, args.seed, args.cache, progress=say)
+    if args.stats:
+        write_json_atomic(args.stats, stats)
+    if args.plot:
+        if not plot_stats(stats, args.plot):
+            print("note: --plot needs matplotlib (pip install matplotlib); no plot written", file=sys.stderr)
+    return 0
