@@ -368,35 +368,3 @@ class FrameCache:
                 raise CacheError(f"cannot remove {self.path(f)}: {exc.strerror}") from None
         if not self.outdated:
             self._save_manifest()
-
-
-def benchmark(folder: str | os.PathLike, n_points: int = 1_000_000, repeat: int = 5) -> dict:
-    """Time one frame's write and read against ``np.save``/``np.load`` of the same (4, N) float32 array in
-    ``folder`` (best of ``repeat``): ``{"points", "write_s", "read_s", "npsave_s", "npload_s"}``."""
-    import time
-
-    rng = np.random.default_rng(0)
-    state = State(*(rng.random(n_points, dtype=np.float32) for _ in range(len(LAYERS))))
-    cache = FrameCache(os.path.join(os.fspath(folder), "bench_cache"), "benchmark", n_points)
-    cache.reset()
-    npy = os.path.join(os.fspath(folder), "bench_frame.npy")
-    stacked = state.stack()
-    best = {"write_s": np.inf, "read_s": np.inf, "npsave_s": np.inf, "npload_s": np.inf}
-    for i in range(repeat + 1):  # the first round warms the page cache and the allocator
-        t0 = time.perf_counter()
-        cache.write(i, state)
-        t1 = time.perf_counter()
-        got = cache.read(i)
-        t2 = time.perf_counter()
-        np.save(npy, stacked)
-        t3 = time.perf_counter()
-        arr = np.load(npy)
-        t4 = time.perf_counter()
-        if got is None or arr.shape != (len(LAYERS), n_points):
-            raise CacheError(f"benchmark frame {i} did not read back from {cache.folder}")
-        if i:
-            for k, v in zip(best, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
-                best[k] = min(best[k], v)
-    cache.free()
-    os.unlink(npy)
-    return {"points": n_points, **{k: float(v) for k, v in best.items()}}

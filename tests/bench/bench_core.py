@@ -6,6 +6,8 @@ Every figure is paired with a reference measured on the same scene in the same r
 - ``frame``: a full frame of the five steps vs a plain copy of the four state arrays;
 - ``cache``: FrameCache write + read vs ``np.save`` + ``np.load`` of the same (4, N) float32 array;
 - ``grid``: building the grid model.
+
+:func:`cache_benchmark` times the cache alone on random layers of any size (not part of ``run()``).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import time
 import numpy as np
 
 from core.cache import FrameCache
+from core.errors import CacheError
 from core.grammar import build
 from core.grid import subdivide_grid
 from core.mesh import merge
@@ -26,7 +29,7 @@ from core.simulation import Simulator
 from core.simulation.cascade import absorbed_fraction, build_levels, cascade_reference, height_eps
 from core.simulation.rain_cast import rain_direction
 from core.simulation.simulator import default_nodes
-from core.state import State
+from core.state import LAYERS, State
 
 HOUSES = 50
 CELL = 0.1
@@ -179,6 +182,36 @@ def run() -> dict:
     print(f"   cache: write {write_s * 1000:.1f} ms read {read_s * 1000:.1f} ms, "
           f"np.save {npsave_s * 1000:.1f} ms np.load {npload_s * 1000:.1f} ms", flush=True)
     return out
+
+
+def cache_benchmark(folder: str | os.PathLike, n_points: int = 1_000_000, repeat: int = 5) -> dict:
+    """Time one frame's write and read against ``np.save``/``np.load`` of the same (4, N) float32 array in
+    ``folder`` (best of ``repeat``): ``{"points", "write_s", "read_s", "npsave_s", "npload_s"}``."""
+    rng = np.random.default_rng(0)
+    state = State(*(rng.random(n_points, dtype=np.float32) for _ in range(len(LAYERS))))
+    cache = FrameCache(os.path.join(os.fspath(folder), "bench_cache"), "benchmark", n_points)
+    cache.reset()
+    npy = os.path.join(os.fspath(folder), "bench_frame.npy")
+    stacked = state.stack()
+    best = {"write_s": np.inf, "read_s": np.inf, "npsave_s": np.inf, "npload_s": np.inf}
+    for i in range(repeat + 1):  # the first round warms the page cache and the allocator
+        t0 = time.perf_counter()
+        cache.write(i, state)
+        t1 = time.perf_counter()
+        got = cache.read(i)
+        t2 = time.perf_counter()
+        np.save(npy, stacked)
+        t3 = time.perf_counter()
+        arr = np.load(npy)
+        t4 = time.perf_counter()
+        if got is None or arr.shape != (len(LAYERS), n_points):
+            raise CacheError(f"benchmark frame {i} did not read back from {cache.folder}")
+        if i:
+            for k, v in zip(best, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
+                best[k] = min(best[k], v)
+    cache.free()
+    os.unlink(npy)
+    return {"points": n_points, **{k: float(v) for k, v in best.items()}}
 
 
 if __name__ == "__main__":
