@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-import core.semantics as sem
+import core.semantics.nodes as sem
 from core.errors import ProblemList
 from core.grid import GRID_SCHEMA, subdivide_grid
 from core.mesh import Mesh, merge
