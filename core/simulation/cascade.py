@@ -19,8 +19,8 @@ points of a level are final when it is reached and send only to later levels, so
 numpy gathers and one ``bincount``. The levels are built once, on the whole surface: removing points
 (holes) keeps every remaining edge going from an earlier to a later level, so only the split of each
 point's outflow among its *live* lower neighbours depends on the holes — it is recomputed around the
-points that changed when the set of destroyed points changes. :func:`cascade_reference` is the plain
-highest-first Python loop of the thesis, for tests and benchmarks.
+points that changed when the set of destroyed points changes. The plain highest-first Python loop of
+the thesis is ``cascade_reference`` in tests/oracles.py, the reference of the tests and the benchmark.
 """
 
 from __future__ import annotations
@@ -224,55 +224,6 @@ def cascade_flow(levels: Levels, live: Live, water: np.ndarray, absorb: np.ndarr
         flow = w[levels.src[a:b]] * coef[a:b]
         w[levels.targets[k]] += np.bincount(levels.inverse[k], weights=flow, minlength=len(levels.targets[k]))
     return Flow(w, np.asarray(water, np.float64), f, live)
-
-
-@dataclass
-class ReferenceFlow:
-    """The per-point figures of :func:`cascade_reference`, each (N,) float64 (same meaning as in Flow)."""
-
-    through: np.ndarray
-    absorbed: np.ndarray
-    kept: np.ndarray
-    outflow: np.ndarray
-
-    @property
-    def held(self) -> np.ndarray:
-        """(N,) float64 absorbed + kept."""
-        return self.absorbed + self.kept
-
-
-def cascade_reference(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, alive: np.ndarray,
-                      water: np.ndarray, absorb: np.ndarray, eps: float) -> ReferenceFlow:
-    """The thesis' highest-first loop in plain Python (one point at a time): same result as
-    :func:`cascade_flow` on :func:`build_levels`, up to float rounding. For tests and benchmarks only."""
-    n = len(z)
-    w = [float(x) if a else 0.0 for x, a in zip(water.tolist(), alive.tolist())]
-    zl = z.tolist()
-    al = alive.tolist()
-    fl = np.asarray(absorb, np.float64).tolist()
-    ip = indptr.tolist()
-    nb = indices.tolist()
-    absorbed = [0.0] * n
-    kept = [0.0] * n
-    out = [0.0] * n
-    order = sorted(range(n), key=lambda i: -zl[i])
-    for i in order:
-        if not al[i]:
-            kept[i] = float(water[i])
-            continue
-        zi = zl[i]
-        lower = [(j, zi - zl[j]) for j in nb[ip[i]:ip[i + 1]] if al[j] and zi - zl[j] > eps]
-        a = w[i] * fl[i]
-        absorbed[i] = a
-        r = w[i] - a
-        if not lower:
-            kept[i] = r
-            continue
-        out[i] = r
-        total = sum(d for _, d in lower)
-        for j, d in lower:
-            w[j] += r * (d / total)
-    return ReferenceFlow(np.array(w), np.array(absorbed), np.array(kept), np.array(out))
 
 
 def absorbed_fraction(grid: GridModel, shield: np.ndarray, absorption: float) -> np.ndarray:

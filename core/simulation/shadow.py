@@ -707,33 +707,3 @@ class ShadowMap:
             lit[idx] = self._decide(idx, alive, self._near_points)
         self.state = {"alive": alive, "lit": lit, "redo": idx}
         return lit
-
-
-def brute_force_shadowed(points: np.ndarray, corners: np.ndarray, direction, tol: float = 1e-6) -> np.ndarray:
-    """(N,) bool reference by Möller–Trumbore: the ray ``p + s·(-d)``, ``s > tol``, hits a triangle (border
-    included: barycentrics >= -BARY_TOL). ``corners`` (T, 3, 3) float64. O(N·T): for small scenes and tests."""
-    d = np.asarray(direction, np.float64)
-    rx, ry, rz = -d / np.linalg.norm(d)
-    out = np.zeros(len(points), bool)
-    v0 = corners[:, 0]
-    e1 = corners[:, 1] - v0
-    e2 = corners[:, 2] - v0
-    pv = np.cross(-d / np.linalg.norm(d), e2)
-    det = np.einsum("ij,ij->i", e1, pv)
-    good = np.abs(det) > 1e-14
-    inv = np.where(good, 1.0 / np.where(good, det, 1.0), 0.0)
-    step = max(1, (1 << 21) // max(1, len(corners)))
-    for s in range(0, len(points), step):  # chunks of points, all triangles at once
-        p = points[s:s + step]
-        tx = p[:, 0:1] - v0[:, 0]
-        ty = p[:, 1:2] - v0[:, 1]
-        tz = p[:, 2:3] - v0[:, 2]
-        uu = (tx * pv[:, 0] + ty * pv[:, 1] + tz * pv[:, 2]) * inv
-        qx = ty * e1[:, 2] - tz * e1[:, 1]
-        qy = tz * e1[:, 0] - tx * e1[:, 2]
-        qz = tx * e1[:, 1] - ty * e1[:, 0]
-        vv = (rx * qx + ry * qy + rz * qz) * inv
-        tt = (e2[:, 0] * qx + e2[:, 1] * qy + e2[:, 2] * qz) * inv
-        hit = good & (uu >= -BARY_TOL) & (vv >= -BARY_TOL) & (1.0 - uu - vv >= -BARY_TOL) & (tt > tol)
-        out[s:s + step] = hit.any(axis=1)
-    return out

@@ -26,10 +26,11 @@ from core.mesh import merge
 from core.presets import parse_nodes
 from core.schema import Pipeline, get_node_type
 from core.simulation import Simulator
-from core.simulation.cascade import absorbed_fraction, build_levels, cascade_reference, height_eps
+from core.simulation.cascade import absorbed_fraction, build_levels, height_eps
 from core.simulation.rain_cast import rain_direction
 from core.simulation.simulator import default_nodes
 from core.state import LAYERS, State
+from tests.oracles import cascade_reference
 
 HOUSES = 50
 CELL = 0.1

@@ -1,6 +1,6 @@
 """The benchmark figures can be produced (on a tiny scene; no timing is asserted)."""
 
-from core.simulation.benchmark import bench_grid, measure
+from tests.bench.sim_figures import bench_grid, measure
 
 
 def test_measure_reports_every_figure_on_a_small_scene():

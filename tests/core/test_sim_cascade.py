@@ -12,12 +12,12 @@ from core.simulation.cascade import (
     absorbed_fraction,
     build_levels,
     cascade_flow,
-    cascade_reference,
     height_eps,
     levels_for,
     live_weights,
 )
-from core.simulation.scenes import box_lattice, quad_lattice, shed_roof
+from tests.oracles import cascade_reference
+from tests.scenes import box_lattice, quad_lattice, shed_roof
 
 CELL = 0.1
 

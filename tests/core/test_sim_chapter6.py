@@ -7,7 +7,7 @@ import pytest
 from core.grid import GridModel
 from core.mesh import merge
 from core.simulation import Simulator, State, default_nodes
-from core.simulation.scenes import box_lattice, shed_roof
+from tests.scenes import box_lattice, shed_roof
 
 CELL = 0.1
 RAIN = (-0.6, 0.0, -1.0)  # from the right (+x), falling toward -x

@@ -17,7 +17,7 @@ from core.simulation import (
     make_node,
     step,
 )
-from core.simulation.scenes import box_lattice, shed_roof
+from tests.scenes import box_lattice, shed_roof
 
 CELL = 0.1
 
@@ -225,8 +225,8 @@ def test_a_frame_after_a_restart_equals_the_stepped_one(scene):
 def test_restart_equals_stepping_when_the_caches_update_incrementally(monkeypatch):
     """A scene large enough that holes change only a few faces per frame: the shadow map and the destroyed
     faces are updated in place, and a fresh simulator (empty caches) still gives the same frames."""
-    from core.simulation.scenes import block_of_boxes
     from core.simulation.shadow import ShadowMap
+    from tests.scenes import block_of_boxes
 
     grid = GridModel.from_mesh(merge([block_of_boxes(2, 1, size=(3.0, 2.5, 3.0), gap=1.0, cell=CELL),
                                       shed_roof(2.0, 2.0, 3.5, 0.5, CELL)]), CELL)

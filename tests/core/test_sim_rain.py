@@ -7,8 +7,9 @@ from core.grid import GridModel
 from core.mesh import Mesh, merge
 from core.simulation import Simulator, State, make_node
 from core.simulation.rain_cast import destroyed_faces, triangle_corners
-from core.simulation.scenes import box_lattice, quad_lattice, shed_roof
-from core.simulation.shadow import ShadowMap, brute_force_shadowed
+from core.simulation.shadow import ShadowMap
+from tests.oracles import brute_force_shadowed
+from tests.scenes import box_lattice, quad_lattice, shed_roof
 
 CELL = 0.1
 Z_CANOPY = 1.0

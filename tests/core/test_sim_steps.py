@@ -7,7 +7,7 @@ from core.grid import GridModel
 from core.mesh import merge
 from core.simulation import Simulator, State, make_node
 from core.simulation.collapse import circular_bfs
-from core.simulation.scenes import quad_lattice, shed_roof
+from tests.scenes import quad_lattice, shed_roof
 
 CELL = 0.1
 

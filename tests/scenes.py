@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..mesh import Mesh, merge
+from core.mesh import Mesh, merge
 
 
 def quad_lattice(origin, du, dv, nu: int, nv: int, symbol: str = "", facade: int = -1) -> Mesh:

@@ -13,13 +13,13 @@ import time
 
 import numpy as np
 
-from ..grid import GridModel
-from .cascade import absorbed_fraction, build_levels, cascade_flow, cascade_reference, height_eps, live_weights
-from .rain_cast import _setup, destroyed_faces, lit_points, triangle_corners
-from .scenes import block_of_boxes
-from .shadow import brute_force_shadowed
-from .simulator import Simulator, default_nodes, make_node
-from .state import LAYERS, State
+from core.grid import GridModel
+from core.simulation.cascade import absorbed_fraction, build_levels, cascade_flow, height_eps, live_weights
+from core.simulation.rain_cast import _setup, destroyed_faces, lit_points, triangle_corners
+from core.simulation.simulator import Simulator, default_nodes, make_node
+from core.state import LAYERS, State
+from tests.oracles import brute_force_shadowed, cascade_reference
+from tests.scenes import block_of_boxes
 
 
 def bench_grid(nx: int = 8, ny: int = 7, cell: float = 0.1, seed: int = 0) -> GridModel:
