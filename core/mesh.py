@@ -313,10 +313,6 @@ class Mesh:
         out.face_points = np.where(for_face, self.face_points[rev], self.face_points)
         return out
 
-    def set_symbol(self, mask: np.ndarray, name: str) -> None:
-        """Give the faces in ``mask`` the symbol ``name`` (in place)."""
-        self.symbol[np.asarray(mask, bool)] = self.symbol_id(name)
-
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of two (K, 3) float64 arrays (faster than np.cross for tall arrays)."""

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -28,14 +27,6 @@ from .simulation import Simulator
 from .simulation.state import LAYERS, State
 
 FRAME0 = 0
-
-
-@dataclass
-class Frame:
-    """One simulated frame: its number and state."""
-
-    frame: int
-    state: State
 
 
 class Run:

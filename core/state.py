@@ -46,11 +46,6 @@ class State:
         """(4, N) float32 array of the layers in LAYERS order."""
         return np.stack([getattr(self, k) for k in LAYERS])
 
-    @classmethod
-    def from_stack(cls, arr: np.ndarray) -> State:
-        """Inverse of :meth:`stack`; arrays are made contiguous float32 copies."""
-        return cls(*(np.ascontiguousarray(arr[i], dtype=np.float32).copy() for i in range(4)))
-
     def destroyed(self) -> np.ndarray:
         """(N,) bool points with composite >= 1."""
         return self.composite >= 1.0

@@ -254,11 +254,6 @@ class Buffer:
         self.plane = np.zeros((n, 4))
 
     @property
-    def z(self) -> np.ndarray:
-        """(P,) float64 depth at the pixel centres, +inf where empty."""
-        return np.where(self.plane[:, 3] > 0, self.plane[:, 0], np.inf)
-
-    @property
     def ids(self) -> np.ndarray:
         """(P,) int32 front triangle, -1 where empty."""
         return (self.plane[:, 3] - 1).astype(np.int32)
@@ -479,18 +474,6 @@ class ShadowMap:
                 buf.reduce(slot, *frag)
         self.keyed = True
         return buf
-
-    def depth_buffer(self, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Combined ``(Z (W*H,) float64, I (W*H,) int32)`` for live building triangles ``alive`` (Tb,) bool
-        (occluders always live), computed from scratch.
-
-        Per pixel the nearest fragment wins; among equal depths the highest triangle index; the building
-        wins over an occluder only when strictly nearer.
-        """
-        buf = self._front(np.asarray(alive, bool))
-        if self.occ is not None:
-            buf = buf.merge(self.occ)
-        return buf.z, buf.ids
 
     def _classify(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(lit, unsure)`` (M,) bool of the points ``idx`` (M,) int64 from their four centres."""
