@@ -43,7 +43,7 @@ import numpy as np
 from .atomic import TMP_SUFFIX, write_atomic
 from .errors import CacheError
 from .schema import Pipeline
-from .simulation.state import LAYERS, State
+from .state import LAYERS, State
 
 CACHE_VERSION = 1
 MAGIC = b"PAFRAME\x00"

@@ -24,7 +24,7 @@ from .presets import load_scenario
 from .schema import Pipeline
 from .semantics import initial_state
 from .simulation import Simulator
-from .simulation.state import LAYERS, State
+from .state import LAYERS, State
 
 FRAME0 = 0
 
