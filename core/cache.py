@@ -368,3 +368,16 @@ class FrameCache:
                 raise CacheError(f"cannot remove {self.path(f)}: {exc.strerror}") from None
         if not self.outdated:
             self._save_manifest()
+
+
+def read_manifest(folder: str | os.PathLike) -> dict | None:
+    """The parsed ``manifest.json`` (:data:`MANIFEST`) of the cache folder ``folder``: a dict with
+    ``version``, ``param_hash``, ``n_points`` and ``frames`` as written by :class:`FrameCache`, or None when
+    the file is missing, unreadable or not a JSON object. Only reads: nothing is checked against parameters
+    (a :class:`FrameCache` on the folder does that)."""
+    try:
+        with open(os.path.join(os.fspath(folder), MANIFEST), encoding="utf-8") as fh:
+            doc = json.load(fh)
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None

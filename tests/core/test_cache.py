@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import core.cache as cache_mod
-from core.cache import HEADER_SIZE, FrameCache, pipeline_hash
+from core.cache import HEADER_SIZE, MANIFEST, FrameCache, pipeline_hash, read_manifest
 from core.errors import CacheError
 from core.schema import Node, Pipeline, get_node_type
 from core.simulation.state import State
@@ -250,3 +250,18 @@ def test_pipeline_hash_is_stable_and_follows_what_the_state_depends_on():
     assert h != pipeline_hash(_pipeline(grid_enabled=False), 1)
     assert h == pipeline_hash(_pipeline(depth=0.5), 1)  # aging is recomputed from the state
     assert h != pipeline_hash(_pipeline(), 1, extra={"occluders": "abc"})
+
+
+def test_read_manifest_returns_the_manifest_or_none(tmp_path, cache):
+    doc = read_manifest(cache.folder)
+    assert doc == json.loads((tmp_path / "c" / MANIFEST).read_text())
+    assert doc["param_hash"] == "hash-a" and doc["n_points"] == N and set(doc["frames"]) == {str(f) for f in range(6)}
+    assert read_manifest(tmp_path / "nowhere") is None  # missing
+    (tmp_path / "c" / MANIFEST).write_text("{not json")
+    assert read_manifest(cache.folder) is None  # unreadable
+    (tmp_path / "c" / MANIFEST).write_bytes(b"\xff\xfe")
+    assert read_manifest(cache.folder) is None  # not UTF-8
+    (tmp_path / "c" / MANIFEST).write_text("[1, 2]")
+    assert read_manifest(cache.folder) is None  # not an object
+    (tmp_path / "f").write_text("a file")
+    assert read_manifest(tmp_path / "f") is None  # a file, not a folder
