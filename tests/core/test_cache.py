@@ -1,5 +1,6 @@
 """The frame cache: round trips, faults (truncated, corrupted, missing, killed writes), parameter changes."""
 
+import errno
 import json
 import os
 
@@ -225,15 +226,30 @@ def test_folder_errors_name_the_path(tmp_path):
         c.read(-1)
 
 
-@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root ignores folder permissions")
-def test_read_only_folder_raises_cache_error(tmp_path):
+@pytest.mark.parametrize("call", ["open", "replace"])
+def test_read_only_folder_raises_cache_error(tmp_path, monkeypatch, call):
+    # the file system refuses writes in the folder (EROFS), whoever runs the test: root ignores folder
+    # permissions, so the refusal comes from os.open (the temporary file) or os.replace (the rename)
     c = FrameCache(tmp_path / "ro", "h", 10)
-    os.chmod(c.folder, 0o555)
-    try:
-        with pytest.raises(CacheError, match="cannot write"):
-            c.write(0, make_state(0, n=10))
-    finally:
-        os.chmod(c.folder, 0o755)
+    kept = make_state(0, n=10)
+    c.write(0, kept)
+    real = getattr(os, call)
+
+    def read_only(path, *args, **kwargs):
+        if os.path.abspath(os.fspath(path)).startswith(c.folder + os.sep):
+            raise OSError(errno.EROFS, os.strerror(errno.EROFS), os.fspath(path))
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(os, call, read_only)
+    with pytest.raises(CacheError, match="cannot write"):
+        c.write(0, make_state(1, n=10))
+    with pytest.raises(CacheError, match="cannot write"):
+        c.write(1, make_state(1, n=10))
+    monkeypatch.undo()
+    # nothing lost: frame 0 is still served bit for bit, by this cache and by a new one; no temporary file left
+    assert same_bits(c.read(0), kept) and c.read(1) is None
+    assert same_bits(FrameCache(tmp_path / "ro", "h", 10).read(0), kept)
+    assert sorted(os.listdir(c.folder)) == ["frame_000000.state", "manifest.json"]
 
 
 def _pipeline(cell=0.1, depth=0.1, seed=0, grid_enabled=True):
