@@ -130,7 +130,7 @@ class Run:
 
 
 def frame_stats(grid: GridModel, state: State) -> dict:
-    """Per-group statistics of one frame (design.md §6): for each grid symbol and for "all":
+    """Per-group statistics of one frame (docs/DEVELOPING.md, "The pipeline"): for each grid symbol and "all":
     points, destroyed (fraction with composite >= 1) and the means of composite, rain, shield, support."""
     sym = grid.symbol
     k = len(grid.symbols)
@@ -153,7 +153,8 @@ def frame_stats(grid: GridModel, state: State) -> dict:
 
 def simulate(path: str, frames: int | None = None, seed: int | None = None, cache_dir: str | None = None,
              progress: Callable[[str], None] | None = None) -> dict:
-    """Run a scenario file for ``frames`` frames and return the stats document of design.md §6."""
+    """Run a scenario file for ``frames`` frames and return the stats document (docs/DEVELOPING.md, "The
+    pipeline"): ``{"scenario", "seed", "cell_size", "points", "frames": [{"frame", "groups", "all"}]}``."""
     pipeline = load_scenario(path)
     settings = dict(pipeline.settings)
     n_frames = int(frames if frames is not None else settings.get("frames", 30))

@@ -1,4 +1,5 @@
-"""Rain shadow map: which points see the sky against the rain direction (design.md §9).
+"""Rain shadow map: which points see the sky against the rain direction (docs/DEVELOPING.md,
+"Decisions taken here": rain occlusion).
 
 An orthographic depth buffer along the rain direction ``d`` (unit, pointing down): a position ``p``
 projects to ``(u, v) = (p·e1, p·e2)`` on the image plane (``e1, e2 ⟂ d``) and has depth ``t = p·d``
