@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.simulation.shadow import BARY_TOL
+from core.simulation.raster import BARY_TOL
 
 
 @dataclass

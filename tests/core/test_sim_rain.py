@@ -291,7 +291,7 @@ def test_a_concave_crease_agrees_exactly_with_brute_force():
 
 
 def test_the_front_buffer_does_not_depend_on_the_order_of_fragments():
-    from core.simulation.shadow import Buffer
+    from core.simulation.raster import Buffer
 
     rng = np.random.default_rng(2)
     n, m = 50, 2000
@@ -317,7 +317,7 @@ def test_the_front_buffer_does_not_depend_on_the_order_of_fragments():
 
 
 def test_tile_index_groups_every_item_once_and_fits_sixteen_bits():
-    from core.simulation.shadow import TILE, Raster, TileIndex
+    from core.simulation.raster import TILE, Raster, TileIndex
 
     big = Raster(np.zeros(3), np.zeros(3), np.zeros(3), 0.0, 0.0, 0.05, 9000, 7000)
     side = TileIndex.side_for(big)
