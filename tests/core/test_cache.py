@@ -1,5 +1,6 @@
 """The frame cache: round trips, faults (truncated, corrupted, missing, killed writes), parameter changes."""
 
+import errno
 import json
 import os
 
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 import core.cache as cache_mod
-from core.cache import HEADER_SIZE, FrameCache, pipeline_hash
+from core.cache import HEADER_SIZE, MANIFEST, FrameCache, pipeline_hash, read_manifest
 from core.errors import CacheError
 from core.schema import Node, Pipeline, get_node_type
 from core.simulation.state import State
@@ -225,15 +226,30 @@ def test_folder_errors_name_the_path(tmp_path):
         c.read(-1)
 
 
-@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root ignores folder permissions")
-def test_read_only_folder_raises_cache_error(tmp_path):
+@pytest.mark.parametrize("call", ["open", "replace"])
+def test_read_only_folder_raises_cache_error(tmp_path, monkeypatch, call):
+    # the file system refuses writes in the folder (EROFS), whoever runs the test: root ignores folder
+    # permissions, so the refusal comes from os.open (the temporary file) or os.replace (the rename)
     c = FrameCache(tmp_path / "ro", "h", 10)
-    os.chmod(c.folder, 0o555)
-    try:
-        with pytest.raises(CacheError, match="cannot write"):
-            c.write(0, make_state(0, n=10))
-    finally:
-        os.chmod(c.folder, 0o755)
+    kept = make_state(0, n=10)
+    c.write(0, kept)
+    real = getattr(os, call)
+
+    def read_only(path, *args, **kwargs):
+        if os.path.abspath(os.fspath(path)).startswith(c.folder + os.sep):
+            raise OSError(errno.EROFS, os.strerror(errno.EROFS), os.fspath(path))
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(os, call, read_only)
+    with pytest.raises(CacheError, match="cannot write"):
+        c.write(0, make_state(1, n=10))
+    with pytest.raises(CacheError, match="cannot write"):
+        c.write(1, make_state(1, n=10))
+    monkeypatch.undo()
+    # nothing lost: frame 0 is still served bit for bit, by this cache and by a new one; no temporary file left
+    assert same_bits(c.read(0), kept) and c.read(1) is None
+    assert same_bits(FrameCache(tmp_path / "ro", "h", 10).read(0), kept)
+    assert sorted(os.listdir(c.folder)) == ["frame_000000.state", "manifest.json"]
 
 
 def _pipeline(cell=0.1, depth=0.1, seed=0, grid_enabled=True):
@@ -250,3 +266,18 @@ def test_pipeline_hash_is_stable_and_follows_what_the_state_depends_on():
     assert h != pipeline_hash(_pipeline(grid_enabled=False), 1)
     assert h == pipeline_hash(_pipeline(depth=0.5), 1)  # aging is recomputed from the state
     assert h != pipeline_hash(_pipeline(), 1, extra={"occluders": "abc"})
+
+
+def test_read_manifest_returns_the_manifest_or_none(tmp_path, cache):
+    doc = read_manifest(cache.folder)
+    assert doc == json.loads((tmp_path / "c" / MANIFEST).read_text())
+    assert doc["param_hash"] == "hash-a" and doc["n_points"] == N and set(doc["frames"]) == {str(f) for f in range(6)}
+    assert read_manifest(tmp_path / "nowhere") is None  # missing
+    (tmp_path / "c" / MANIFEST).write_text("{not json")
+    assert read_manifest(cache.folder) is None  # unreadable
+    (tmp_path / "c" / MANIFEST).write_bytes(b"\xff\xfe")
+    assert read_manifest(cache.folder) is None  # not UTF-8
+    (tmp_path / "c" / MANIFEST).write_text("[1, 2]")
+    assert read_manifest(cache.folder) is None  # not an object
+    (tmp_path / "f").write_text("a file")
+    assert read_manifest(tmp_path / "f") is None  # a file, not a folder
