@@ -8,7 +8,7 @@ from core.grid import GridModel
 from core.mesh import merge
 from core.simulation import Simulator, State, make_node
 from core.simulation.ruin_shield import near_any
-from core.simulation.scenes import quad_lattice
+from tests.scenes import quad_lattice
 
 CELL = 0.1
 
