@@ -12,6 +12,8 @@ BANNED = {"bpy", "bmesh", "mathutils", "gpu", "gpu_extras", "bl_math", "bl_ui", 
 THIRD_PARTY_OK = {"numpy"}
 # data flows one way: grammar -> grid -> semantics -> simulation -> aging
 STAGE_ORDER = ["grammar", "grid", "semantics", "simulation", "aging"]
+# stage-neutral modules and packages: any stage may import them, and they import no stage
+STAGE_NEUTRAL = ["geom", "mesh", "clip", "state", "errors"]
 
 
 def _modules():
@@ -92,6 +94,18 @@ def test_stages_import_only_earlier_stages(path):
             continue
         assert STAGE_ORDER.index(theirs) <= STAGE_ORDER.index(mine), (
             f"{'/'.join(rel)}:{line} ({mine}) imports the later stage {theirs}")
+
+
+@pytest.mark.parametrize("path", [p for p in _modules() if p.relative_to(CORE).parts[0].removesuffix(".py")
+                                  in STAGE_NEUTRAL], ids=lambda p: str(p.relative_to(CORE)))
+def test_stage_neutral_modules_import_only_stage_neutral_modules(path):
+    rel = path.relative_to(CORE).parts
+    for level, module, line in _imports(path):
+        target = _resolve(path, level, module) if level else (module[5:] if module.startswith("core.") else None)
+        if not target:
+            continue
+        head = target.split(".")[0]
+        assert head in STAGE_NEUTRAL, f"{'/'.join(rel)}:{line} (stage-neutral) imports {target}"
 
 
 def test_scanner_catches_a_banned_import(tmp_path):
