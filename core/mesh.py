@@ -12,6 +12,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import GeometryError
+from .geom import polygon
+from .geom.csr import next_in_row, owners
+from .geom.select import symbol_mask
+from .geom.weld import weld_rounded
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -80,17 +84,11 @@ class Mesh:
 
     def corner_face(self) -> np.ndarray:
         """(C,) int64 face index of each corner."""
-        return np.repeat(np.arange(self.n_faces, dtype=np.int64), self.face_sizes())
+        return owners(self.face_sizes())
 
     def next_corner(self) -> np.ndarray:
         """(C,) int64 index of the next corner of the same face (cyclic)."""
-        c = np.arange(len(self.face_points), dtype=np.int64) + 1
-        ends = self.face_offsets[1:]
-        starts = self.face_offsets[:-1]
-        wrap = np.zeros(len(self.face_points), dtype=bool)
-        wrap[ends[ends > starts] - 1] = True
-        c[wrap] = np.repeat(starts, self.face_sizes())[wrap]
-        return c
+        return next_in_row(self.face_offsets)
 
     # ------------------------------------------------------------------ symbols
     def symbol_id(self, name: str, create: bool = True) -> int:
@@ -105,13 +103,7 @@ class Mesh:
 
     def select(self, names: str | Iterable[str]) -> np.ndarray:
         """(F,) bool mask of faces whose symbol is one of ``names`` ("*" selects every face)."""
-        if isinstance(names, str):
-            names = [names]
-        names = list(names)
-        if "*" in names:
-            return np.ones(self.n_faces, dtype=bool)
-        ids = [self.symbols.index(n) for n in names if n in self.symbols]
-        return np.isin(self.symbol, np.array(ids, dtype=np.int32))
+        return symbol_mask(self.symbol, self.symbols, names)
 
     def face_symbols(self) -> np.ndarray:
         """(F,) object array of symbol names."""
@@ -125,26 +117,15 @@ class Mesh:
     # ------------------------------------------------------------------ geometry
     def vector_areas(self) -> np.ndarray:
         """(F, 3) float64 Newell vector areas ×2 (direction = normal, length = twice the area)."""
-        if self.n_faces == 0 or len(self.face_points) == 0:
-            return np.zeros((self.n_faces, 3))
-        p = self.points[self.face_points]
-        q = self.points[self.face_points[self.next_corner()]]
-        cr = _cross(p, q)
-        sizes = self.face_sizes()
-        n = np.add.reduceat(cr, np.minimum(self.face_offsets[:-1], len(cr) - 1), axis=0)
-        n[sizes == 0] = 0.0
-        return n
+        return polygon.vector_areas(self.points, self.face_points, self.face_offsets)
 
     def normals(self) -> np.ndarray:
         """(F, 3) float64 unit normals by Newell's method (zero for degenerate faces)."""
-        n = self.vector_areas()
-        length = np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
-        return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+        return polygon.unit(self.vector_areas())
 
     def areas(self) -> np.ndarray:
         """(F,) float64 polygon areas (planar faces; Newell's vector area)."""
-        n = self.vector_areas()
-        return 0.5 * np.sqrt(np.einsum("ij,ij->i", n, n))
+        return 0.5 * polygon.lengths(self.vector_areas())
 
     def centroids(self) -> np.ndarray:
         """(F, 3) float64 area centroids (vertex mean for degenerate faces)."""
@@ -250,13 +231,11 @@ class Mesh:
         return np.unique(e, axis=0) if len(e) else e.reshape(0, 2)
 
     def weld(self, tol: float = 1e-6) -> Mesh:
-        """Merge points closer than about ``tol`` (grid quantization), drop repeated corners and
-        faces left with fewer than three corners. Returns a new mesh; face order is kept."""
+        """Merge points with equal rounded keys ``round(p / tol)`` (:func:`core.geom.weld.weld_rounded`), drop
+        repeated corners and faces left with fewer than three corners. Returns a new mesh; face order is kept."""
         if self.n_points == 0:
             return self.copy()
-        key = np.round(self.points / tol).astype(np.int64)
-        _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-        inverse = inverse.reshape(-1)
+        first, inverse = weld_rounded(self.points, tol)
         fp = inverse[self.face_points]
         out = Mesh(self.points[first], self.face_offsets, fp, self.symbol, list(self.symbols), self.facade,
                    dict(self.attrs))
