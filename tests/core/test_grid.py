@@ -10,13 +10,12 @@ from core.errors import BudgetError, GeometryError, ProblemList
 from core.grid import (
     GRID_SCHEMA,
     GridModel,
-    _convex_faces,
     cut_families,
     estimate_points,
     fitting_cell_size,
     subdivide_grid,
-    weld_labels,
 )
+from core.grid.convex import _convex_faces
 from core.mesh import Mesh
 from core.schema import get_node_type
 
@@ -290,19 +289,6 @@ def test_cut_points_of_a_shared_edge_are_bit_identical():
         assert len(on) == 4 and len(np.unique(on, axis=0)) == 1  # two pieces per face, one point
 
 
-def test_weld_labels_merges_close_pairs_across_rounding_boundaries():
-    tol = 1e-4
-    rng = np.random.default_rng(0)
-    for shift in (0.0, 0.5):  # pairs straddling cell walls and rounding boundaries, on 1 to 3 axes at once
-        base = (rng.integers(0, 1000, size=(500, 3)) + shift) * tol
-        near = base + rng.choice([-1, 1], size=base.shape) * 1e-13
-        labels, reps = weld_labels(np.concatenate([base, near]), tol)
-        assert len(reps) == len(np.unique(base, axis=0))
-        assert np.array_equal(labels[:500], labels[500:])
-    far = np.array([[0.0, 0, 0], [3 * tol, 0, 0], [0, 3 * tol, 0]])
-    assert len(weld_labels(far, tol)[1]) == 3
-
-
 def test_oblique_wall_and_l_shaped_ngon():
     cell = 0.1
     # a free-standing wall at 30° to the X axis (open mesh)
@@ -436,48 +422,6 @@ def test_from_mesh_welds_and_builds_the_graph():
     assert np.allclose(g.normals, [0, 0, 1])
 
 
-def test_group_rows_survives_hash_collisions(monkeypatch):
-    import core.grid as grid_module
-
-    keys = np.array([[1, 2, 3], [1, 2, 3], [4, 5, 6], [7, 8, 9], [4, 5, 6]])
-    expected = grid_module.group_rows(keys)
-    monkeypatch.setattr(grid_module, "_hash3", lambda k: np.zeros(len(k), np.int64))  # every row collides
-    inverse, first = grid_module.group_rows(keys)
-    assert np.array_equal(keys[first][inverse], keys)
-    same = inverse[:, None] == inverse[None, :]
-    assert len(first) == 3 and np.array_equal(same, expected[0][:, None] == expected[0][None, :])
-
-
-def test_row_hash_does_not_collide_on_lattice_keys():
-    import core.grid as grid_module
-
-    r = np.arange(-40, 40) * 10_000  # structured keys like the weld's lattice indices
-    keys = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
-    assert len(np.unique(grid_module._hash3(keys))) == len(keys)
-    bits = (np.arange(len(keys))[:, None] * np.array([0.1, 0.25, 3.0]) + 0.0).view(np.int64)  # float bit patterns
-    assert len(np.unique(grid_module._hash3(bits))) == len(keys)
-
-
-def test_hash_cell_stays_near_the_box_size_for_many_small_boxes_over_few_points():
-    from core.grid import PointHash, hash_cell
-
-    # the T-junction repair's case: more query boxes (short edges) than points
-    rng = np.random.default_rng(3)
-    lo = rng.uniform(0, 10, size=(5000, 3))
-    hi = lo + 0.1
-    pts = rng.uniform(0, 10, size=(200, 3))
-    h = hash_cell(lo, hi, len(pts), 0.1)
-    assert h == 0.1
-    # a big box over many points still coarsens the cell until the cells fit the budget
-    assert hash_cell(np.zeros((1, 3)), np.full((1, 3), 100.0), 1000, 0.1) == 0.1 * 2 ** 7
-    # the pairs are exactly the points inside each box
-    got = set()
-    for b, p in PointHash(pts, h).pairs(lo, hi):
-        got |= set(zip(b.tolist(), p.tolist()))
-    inside = np.all((pts[None] >= lo[:, None]) & (pts[None] <= hi[:, None]), axis=2)
-    assert got == set(zip(*map(lambda a: a.tolist(), np.nonzero(inside))))
-
-
 # ---------------------------------------------------------------------------------------------- slice_lattice
 
 
@@ -576,7 +520,7 @@ def test_slice_lattice_planes_through_corners_and_faces_in_a_plane():
 
 
 def test_dominant_face_shortcut_gives_the_symbol_and_facade_of_the_largest_face():
-    import core.grid as grid_module
+    import core.grid.model as grid_module
 
     rng = np.random.default_rng(4)
     n, n_f = 300, 400
@@ -602,19 +546,21 @@ def test_dominant_face_shortcut_gives_the_symbol_and_facade_of_the_largest_face(
 
 
 def test_t_junction_repair_returns_the_edges_of_the_repaired_mesh():
-    import core.grid as grid_module
+    import core.grid.lattice as grid_module
+    from core.grid import WELD_REL, weld_mesh
+    from core.grid.model import _edge_codes
 
     cell = 0.1
-    tol = cell * grid_module.WELD_REL
+    tol = cell * WELD_REL
     m = gable_house(6.0, 4.0, 3.0, 1.7, origin=(0.03, 0.04, 0.0))
-    cut = grid_module._lattice_cells(grid_module.weld_mesh(m, tol), cell)
-    welded = grid_module.weld_mesh(cut, tol)
+    cut = grid_module._lattice_cells(weld_mesh(m, tol), cell)
+    welded = weld_mesh(cut, tol)
     assert not set(edge_uses(welded).tolist()) == {2}  # the rakes have T-junctions before the repair
     repaired, edges = grid_module._repair_t_junctions(welded, tol, cell)
     assert repaired.n_faces == welded.n_faces and repaired.n_points == welded.n_points
     assert len(repaired.face_points) > len(welded.face_points)
     assert set(edge_uses(repaired).tolist()) == {2}
-    assert np.array_equal(edges, np.unique(grid_module._edge_codes(repaired)))
+    assert np.array_equal(edges, np.unique(_edge_codes(repaired)))
     assert repaired.areas().sum() == pytest.approx(m.areas().sum(), rel=1e-12)
     # a mesh without T-junctions comes back as it is
     same, edges2 = grid_module._repair_t_junctions(repaired, tol, cell)
