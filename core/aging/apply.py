@@ -12,16 +12,17 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import GeometryError
+from ..geom.csr import row_gather
+from ..geom.spatial import NearestHash
 from ..grammar.model import ProceduralModel
 from ..grid import GridModel
 from ..mesh import Mesh, merge
 from ..schema import REGISTRY, Node, enabled_nodes
 from ..simulation.state import State
-from .context import AgingContext, face_corners
+from .context import AgingContext
 from .plan import AgingPlan
 from .raycast import drop_heights
 from .shell import AgedShell, shell_faces, shell_frame, with_debris
-from .transfer import PointHash
 
 
 class AgedModel:
@@ -85,7 +86,7 @@ def aging_nodes(nodes: list[Node]) -> list[Node]:
 
 
 def age_model(model: ProceduralModel, grid: GridModel, state: State | np.ndarray, nodes: list[Node],
-              frame: int = 0, seed: int = 0, lookup: PointHash | None = None,
+              frame: int = 0, seed: int = 0, lookup: NearestHash | None = None,
               plan: AgingPlan | None = None, shell: int | None = None) -> AgedModel:
     """Age ``model`` by one frame's ``state`` with the aging nodes among ``nodes``.
 
@@ -95,7 +96,7 @@ def age_model(model: ProceduralModel, grid: GridModel, state: State | np.ndarray
     grid : its grid model; state : State over the grid (or its (N,) composite layer)
     nodes : pipeline nodes; only enabled nodes of stage "aging" run, in order
     frame, seed : the frame number (reported in stats) and the scene seed (debris)
-    lookup : optional prebuilt PointHash of the grid points (reuse it across frames)
+    lookup : optional prebuilt NearestHash of the grid points (reuse it across frames)
     plan : optional AgingPlan of this model and grid, kept across frames (one is made when None); the
         result is the same with or without it, only faster when it was used for earlier frames
     shell : when given, also return the frame on a fixed topology (``AgedModel.shell``) with at least this
@@ -285,7 +286,7 @@ def _dropper(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: 
         is_inst = inst_face >= 0
         n_base = int(np.argmax(is_inst)) if is_inst.any() else mesh.n_faces  # base faces come first
     base = np.arange(n_base) if visible is None else np.flatnonzero(visible[:n_base])
-    corner, offsets = face_corners(mesh, base)
+    corner, offsets = row_gather(mesh.face_offsets, base)
     p = mesh.points[mesh.face_points[corner]]
     zs = [p[:, 2]] + [w[ctx.kept[blk.inst], :, 2].reshape(-1) for blk, w in zip(ctx.plan.asset_blocks(), placed)]
     zs = np.concatenate(zs)
@@ -329,7 +330,7 @@ def _dropper(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: 
                     near[hit] = True
                     faces.append(np.flatnonzero(near[np.maximum(inst_face, 0)] & (inst_face >= 0)))
         faces = np.concatenate(faces)
-        c, off = face_corners(mesh, faces)
+        c, off = row_gather(mesh.face_offsets, faces)
         part = Mesh(mesh.points[mesh.face_points[c]], off, np.arange(len(c), dtype=np.int64),
                     np.zeros(len(faces), np.int32), [""], np.full(len(faces), -1, np.int64))
         return drop_heights(part, starts, ground_z)

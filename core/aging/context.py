@@ -1,4 +1,4 @@
-"""The working state shared by the aging nodes of one frame, and small CSR helpers they use.
+"""The working state shared by the aging nodes of one frame.
 
 The working mesh starts as a copy of the procedural model's mesh (slot faces included) and only grows:
 faces are never reordered or deleted while nodes run (a removed face is marked dead in ``alive``), so
@@ -13,11 +13,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..geom.csr import row_gather
+from ..geom.spatial import NearestHash
+from ..geom.weld import weld_rounded
 from ..grammar.model import ProceduralModel
 from ..grid import GridModel
 from ..mesh import Mesh, merge
 from .plan import AgingPlan
-from .transfer import PointHash
 
 WELD_TOL = 1e-5
 """Points of aged faces closer than about this (metres) are one point (shared by neighbouring faces)."""
@@ -32,7 +34,7 @@ class AgingContext:
 
     model : the procedural model being aged (not modified)
     grid, composite : the grid and its (N,) float32 composite layer for this frame
-    lookup : PointHash over the grid points (built on first use, once per frame)
+    lookup : NearestHash over the grid points (built on first use, once per frame)
     mesh : the working Mesh (model faces first, same indices; appended faces after)
     alive : (F_w,) bool faces still present
     kept : (I,) bool instances still placed
@@ -53,7 +55,7 @@ class AgingContext:
     model: ProceduralModel
     grid: GridModel
     composite: np.ndarray
-    lookup: PointHash | None
+    lookup: NearestHash | None
     mesh: Mesh
     alive: np.ndarray
     kept: np.ndarray
@@ -71,7 +73,7 @@ class AgingContext:
 
     @classmethod
     def start(cls, model: ProceduralModel, grid: GridModel, composite: np.ndarray,
-              lookup: PointHash | None = None, seed: int = 0, frame: int = 0,
+              lookup: NearestHash | None = None, seed: int = 0, frame: int = 0,
               plan: AgingPlan | None = None) -> AgingContext:
         """A fresh context: the working mesh is a copy of the model mesh with ``slot``, ``layer`` and ``uid``
         attrs; ``plan`` (made when None) keeps the state-independent work between frames."""
@@ -122,16 +124,17 @@ class AgingContext:
         return base
 
     def welded(self) -> tuple[Mesh, np.ndarray]:
-        """The working mesh with each range of :attr:`welds` merged by position (:func:`weld_index`: the
-        merged points in the order of their sorted keys, at the first position of each, in the range's
-        place) and the grid point (P,) int64 of every point. Faces, attrs and other points unchanged."""
+        """The working mesh with each range of :attr:`welds` merged by position
+        (:func:`core.geom.weld.weld_rounded`: the merged points in the order of their sorted keys, at the first
+        position of each, in the range's place) and the grid point (P,) int64 of every point. Faces, attrs and
+        other points unchanged."""
         m = self.mesh
         grid = self._point_grid(m.n_points)
         if not self.welds:
             return m, grid
         points, fp = m.points, m.face_points
         for start, n in sorted(self.welds, reverse=True):  # the last range first: earlier indices stay put
-            first, inverse = weld_index(points[start:start + n])
+            first, inverse = weld_rounded(points[start:start + n], WELD_TOL)
             u = len(first)
             remap = np.concatenate([np.arange(start, dtype=np.int64), start + inverse,
                                     np.arange(start + n, len(points), dtype=np.int64) - (n - u)])
@@ -158,7 +161,7 @@ class AgingContext:
         if len(faces) == 0:
             return 0
         self.alive[faces] = False
-        corner, offsets = face_corners(self.mesh, faces)  # the pieces, each with points of its own
+        corner, offsets = row_gather(self.mesh.face_offsets, faces)  # the pieces, each with points of its own
         m = self.mesh
         grid = self._point_grid(m.n_points)[m.face_points[corner[offsets[:-1]]]]
         piece = Mesh(m.points[m.face_points[corner]], offsets, np.arange(len(corner), dtype=np.int64),
@@ -248,82 +251,17 @@ class AgingContext:
         return merge(pieces)
 
 
-def face_corners(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Corners of the faces ``faces`` (S,) int64, face by face.
-
-    Returns ``(corner (C,) int64 index into mesh.face_points, offsets (S + 1,) int64)``: the corners of
-    ``faces[j]`` are ``corner[offsets[j]:offsets[j + 1]]`` in winding order.
-    """
-    faces = np.asarray(faces, np.int64)
-    sizes = mesh.face_offsets[faces + 1] - mesh.face_offsets[faces]
-    offsets = np.zeros(len(faces) + 1, np.int64)
-    np.cumsum(sizes, out=offsets[1:])
-    local = np.arange(int(offsets[-1]), dtype=np.int64) - np.repeat(offsets[:-1], sizes)
-    return np.repeat(mesh.face_offsets[faces], sizes) + local, offsets
-
-
-def next_in_face(offsets: np.ndarray) -> np.ndarray:
-    """(C,) int64 position of the next corner of the same face, for a CSR ``offsets`` (S + 1,)."""
-    c = np.arange(int(offsets[-1]), dtype=np.int64) + 1
-    sizes = np.diff(offsets)
-    ends = offsets[1:][sizes > 0] - 1
-    c[ends] = offsets[:-1][sizes > 0]
-    return c
-
-
-def weld_index(pos: np.ndarray, tol: float = WELD_TOL) -> tuple[np.ndarray, np.ndarray]:
-    """Merge positions (C, 3) closer than about ``tol``: ``(first (U,) int64, inverse (C,) int64)`` — the
-    first position of each merged point, in the order of the sorted rounded keys (x, then y, then z),
-    and the merged point of every position."""
-    if len(pos) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    key = np.round(pos / tol).astype(np.int64)
-    lo = key.min(axis=0)
-    span = [int(v) + 1 for v in key.max(axis=0) - lo]
-    if span[0] * span[1] * span[2] < 2**62:  # one int64 key keeps the lexicographic order: a 1-D unique
-        k = key - lo
-        flat = (k[:, 0] * span[1] + k[:, 1]) * span[2] + k[:, 2]
-        _, first, inverse = np.unique(flat, return_index=True, return_inverse=True)
-    else:
-        _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return first.astype(np.int64), inverse.reshape(-1).astype(np.int64)
-
-
 def weld_positions(pos: np.ndarray, tol: float = WELD_TOL) -> tuple[np.ndarray, np.ndarray]:
-    """Merge positions closer than about ``tol``: ``(unique points (U, 3) float64, inverse (C,) int64)``.
-
-    Unique points keep the first occurrence's exact coordinates (their order follows the sorted keys)."""
-    if len(pos) == 0:
-        return np.zeros((0, 3)), np.zeros(0, np.int64)
-    first, inverse = weld_index(pos, tol)
-    return pos[first], inverse
-
-
-def face_normals_of(points: np.ndarray, corner_points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """(S, 3) float64 Newell normals (unit; zero when degenerate) of faces given as CSR corner point
-    indices ``corner_points`` (C,) into ``points`` with ``offsets`` (S + 1,)."""
-    if len(offsets) <= 1:
-        return np.zeros((0, 3))
-    p = points[corner_points]
-    q = points[corner_points[next_in_face(offsets)]]
-    n = np.add.reduceat(np.cross(p, q), offsets[:-1], axis=0)
-    n[np.diff(offsets) == 0] = 0.0
-    ln = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
-
-
-def face_areas_of(points: np.ndarray, corner_points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """(S,) float64 polygon areas of CSR faces (see :func:`face_normals_of`)."""
-    if len(offsets) <= 1:
-        return np.zeros(0)
-    p = points[corner_points]
-    q = points[corner_points[next_in_face(offsets)]]
-    return 0.5 * np.linalg.norm(np.add.reduceat(np.cross(p, q), offsets[:-1], axis=0), axis=1)
+    """Merge positions closer than about ``tol`` (:func:`core.geom.weld.weld_rounded`): ``(unique points (U, 3)
+    float64, inverse (C,) int64)``; unique points keep the first occurrence's exact coordinates (their order
+    follows the sorted keys)."""
+    first, inverse = weld_rounded(pos, tol)
+    return np.asarray(pos, np.float64).reshape(-1, 3)[first], inverse
 
 
 def _repeat_faces(sub: Mesh, which: np.ndarray, record: np.ndarray) -> Mesh:
     """Faces ``which`` (K,) of ``sub`` (repeats allowed) as a new mesh with ``attrs["record"] = record``."""
-    corner, offsets = face_corners(sub, which)
+    corner, offsets = row_gather(sub.face_offsets, which)
     pts = sub.points[sub.face_points[corner]]
     return Mesh(pts, offsets, np.arange(len(corner), dtype=np.int64), sub.symbol[which], list(sub.symbols),
                 sub.facade[which], {"record": np.asarray(record, np.int64)})

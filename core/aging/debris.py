@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geom.csr import local_index, owners
+from ..geom.hashing import splitmix64
 from ..mesh import Mesh
 from ..schema import NodeSchema, Param, register
 from .context import AgingContext
@@ -35,26 +37,13 @@ SCHEMA = NodeSchema(
 MAX_CHUNKS = 500_000
 """Upper bound of chunks per node and frame (a density typo must not exhaust memory)."""
 
-_G = np.uint64(0x9E3779B97F4A7C15)
-_M1 = np.uint64(0xBF58476D1CE4E5B9)
-_M2 = np.uint64(0x94D049BB133111EB)
-
-
-def _mix(z: np.ndarray) -> np.ndarray:
-    """splitmix64 finalizer over a uint64 array (wrapping arithmetic)."""
-    z = z + _G
-    z = (z ^ (z >> np.uint64(30))) * _M1
-    z = (z ^ (z >> np.uint64(27))) * _M2
-    return z ^ (z >> np.uint64(31))
-
-
 def hash_uniform(seed: int, *keys: np.ndarray) -> np.ndarray:
     """Uniform float64 numbers in [0, 1), one per element of the broadcast ``keys`` (int arrays), a pure
     function of ``seed`` and the keys."""
     shape = np.broadcast_shapes(*(np.shape(k) for k in keys))
-    h = _mix(np.full(shape, np.uint64(seed & 0xFFFFFFFFFFFFFFFF), dtype=np.uint64))
+    h = splitmix64(np.full(shape, np.uint64(seed & 0xFFFFFFFFFFFFFFFF), dtype=np.uint64))
     for k in keys:
-        h = _mix(h ^ np.broadcast_to(np.asarray(k, np.int64), shape).astype(np.uint64))
+        h = splitmix64(h ^ np.broadcast_to(np.asarray(k, np.int64), shape).astype(np.uint64))
     return (h >> np.uint64(11)).astype(np.float64) * (1.0 / 2**53)
 
 
@@ -103,8 +92,8 @@ def debris_chunks(collapsed: Mesh, surface: Mesh | None, ground_z: float, params
     if total > MAX_CHUNKS:
         count = np.floor(count * (MAX_CHUNKS / total)).astype(np.int64)
         total = int(count.sum())
-    face = np.repeat(np.arange(collapsed.n_faces, dtype=np.int64), count)
-    k = np.arange(total, dtype=np.int64) - np.repeat(np.cumsum(count) - count, count)
+    face = owners(count)
+    k = local_index(count)
     rid = rec[face]
 
     table = hash_uniform(seed, rid[:, None], k[:, None], np.arange(1, 10)[None, :])  # (T, 9) channels 1..9

@@ -19,8 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geom.csr import next_in_row, owners, row_gather
+from ..geom.polygon import vector_areas
 from ..schema import NodeSchema, Param, register
-from .context import UNIT_CORNERS, AgingContext, face_corners, next_in_face, weld_positions
+from .context import UNIT_CORNERS, AgingContext, weld_positions
 from .refine import refine
 from .select import select_faces, select_instances
 
@@ -68,10 +70,9 @@ def _surface(ctx: AgingContext, faces: np.ndarray, offsets: np.ndarray, pos: np.
     u = len(pts)
     grid = ctx.grid_index(pts)
     # point normals: area-weighted (Newell vector) mean of the adjacent selected faces
-    nxt = wid[next_in_face(offsets)]
-    p0, p1 = pts[wid], pts[nxt]
-    vec_area = np.add.reduceat(np.cross(p0, p1), offsets[:-1], axis=0)  # 2 × area × unit normal
-    owner = np.repeat(np.arange(len(faces)), np.diff(offsets))
+    nxt = wid[next_in_row(offsets)]
+    vec_area = vector_areas(pts, wid, offsets)  # 2 × area × unit normal
+    owner = owners(np.diff(offsets))
     acc = np.stack([np.bincount(wid, weights=vec_area[owner, k], minlength=u) for k in range(3)], axis=1)
     acc = acc.astype(np.float64, copy=False)
     ln = np.linalg.norm(acc, axis=1, keepdims=True)
@@ -105,7 +106,7 @@ def deepening(ctx: AgingContext, params) -> None:
     ctx.stats.setdefault("nodes", []).append({"type": "deepening", **stats})
     if len(faces) == 0:
         return
-    corner, offsets = face_corners(m, faces)
+    corner, offsets = row_gather(m.face_offsets, faces)
     pos = m.points[m.face_points[corner]]
     s = ctx.plan.memo((ctx.node_index, "deepening"), (faces, offsets, pos),
                       lambda: _surface(ctx, faces, offsets, pos))

@@ -26,8 +26,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import Problem, ProblemList
+from ..geom.csr import next_in_row, owners, row_gather
+from ..geom.polygon import normals as polygon_normals
 from ..schema import NodeSchema, Param, register, validator
-from .context import AgingContext, face_corners, face_normals_of, next_in_face, weld_positions
+from .context import AgingContext, weld_positions
 from .refine import refine
 from .select import select_faces
 
@@ -126,10 +128,10 @@ def _layers(ctx: AgingContext, offsets: np.ndarray, pos: np.ndarray) -> _Layers:
     sizes = np.diff(offsets)
     pts, wid = weld_positions(pos)
     grid = ctx.grid_index(pts)
-    normal = face_normals_of(pts, wid, offsets)
-    owner = np.repeat(np.arange(len(sizes)), sizes)
+    normal = polygon_normals(pts, wid, offsets)
+    owner = owners(sizes)
     # side walls over half-edges (a -> b) of the selected faces; the twin is the half-edge (b -> a)
-    nxt = next_in_face(offsets)
+    nxt = next_in_row(offsets)
     a, b = wid, wid[nxt]
     u = len(pts)
     hkey = a * u + b
@@ -164,7 +166,7 @@ def peeling(ctx: AgingContext, params) -> None:
     ctx.stats.setdefault("nodes", []).append(stats)
     if len(faces) == 0:
         return
-    corner, offsets = face_corners(m, faces)
+    corner, offsets = row_gather(m.face_offsets, faces)
     pos = m.points[m.face_points[corner]]
     s = ctx.plan.memo((ctx.node_index, "peeling"), (offsets, pos), lambda: _layers(ctx, offsets, pos))
     wid, owner, a, b, g = s.wid, s.owner, s.a, s.b, s.g

@@ -20,9 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geom.csr import local_index, owners, ranges
+from ..geom.spatial import NearestHash
 from ..grammar.model import ProceduralModel
 from ..grid import GridModel
-from .transfer import PointHash, grid_hash
+from .transfer import grid_hash
 
 _SERIAL = itertools.count(1)
 
@@ -121,9 +123,8 @@ class InstanceBins:
         np.clip(c1, 0, self.dims - 1, out=c1)
         span = np.maximum(c1 - c0 + 1, 0)
         n = span[:, 0] * span[:, 1]
-        total = int(n.sum())
-        ray = np.repeat(np.arange(len(xy), dtype=np.int64), n)
-        local = np.arange(total, dtype=np.int64) - np.repeat(np.cumsum(n) - n, n)
+        ray = owners(n)
+        local = local_index(n)
         cx = c0[ray, 0] + local % span[ray, 0]
         cy = c0[ray, 1] + local // span[ray, 0]
         key = cx + self.dims[0] * cy
@@ -133,7 +134,7 @@ class InstanceBins:
         if m == 0:
             return none
         pair_ray = np.repeat(ray, count)
-        at = np.repeat(first, count) + (np.arange(m, dtype=np.int64) - np.repeat(np.cumsum(count) - count, count))
+        at = ranges(first, count)
         inst = self.inst[at]
         p = starts[pair_ray]
         grow = pads[inst][:, None]
@@ -148,12 +149,12 @@ class AgingPlan:
     Parameters
     ----------
     model : the procedural model to age; grid : its grid (both must be the ones passed to age_model)
-    lookup : optional prebuilt PointHash of the grid points
+    lookup : optional prebuilt NearestHash of the grid points
 
     ``hits`` / ``misses`` count the memo lookups that reused / computed a result.
     """
 
-    def __init__(self, model: ProceduralModel, grid: GridModel, lookup: PointHash | None = None) -> None:
+    def __init__(self, model: ProceduralModel, grid: GridModel, lookup: NearestHash | None = None) -> None:
         self.model = model
         self.grid = grid
         self._lookup = lookup
@@ -167,7 +168,7 @@ class AgingPlan:
 
     # ------------------------------------------------------------------ lookups
     @property
-    def lookup(self) -> PointHash:
+    def lookup(self) -> NearestHash:
         """The grid's point hash (built on first use)."""
         if self._lookup is None:
             self._lookup = grid_hash(self.grid)
@@ -284,8 +285,8 @@ def _instance_bins(n_inst: int, blocks: list[AssetBlock]) -> InstanceBins:
     dims = c1.max(axis=0) + 1
     span = c1 - c0 + 1
     n = span[:, 0] * span[:, 1]
-    owner = np.repeat(np.arange(len(has), dtype=np.int64), n)
-    local = np.arange(int(n.sum()), dtype=np.int64) - np.repeat(np.cumsum(n) - n, n)
+    owner = owners(n)
+    local = local_index(n)
     cx = c0[owner, 0] + local % span[owner, 0]
     cy = c0[owner, 1] + local // span[owner, 0]
     key = cx + dims[0] * cy

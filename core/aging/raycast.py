@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geom.csr import local_index, owners, ranges
 from ..mesh import Mesh
 
 _MAX_PAIRS = 4_000_000
@@ -65,8 +66,8 @@ def drop_heights(mesh: Mesh, starts: np.ndarray, ground_z: float, gap: float = 1
     ky0 = min(int(c0[:, 1].min()), int(rc[:, 1].min()))
     width = max(int(c1[:, 0].max()), int(rc[:, 0].max())) - kx0 + 1
     n = span[:, 0] * span[:, 1]
-    owner = np.repeat(np.arange(t, dtype=np.int64), n)
-    local = np.arange(pairs, dtype=np.int64) - np.repeat(np.cumsum(n) - n, n)
+    owner = owners(n)
+    local = local_index(n)
     px = c0[owner, 0] + local % span[owner, 0]
     py = c0[owner, 1] + local // span[owner, 0]
     key = (px - kx0) + width * (py - ky0)
@@ -78,9 +79,8 @@ def drop_heights(mesh: Mesh, starts: np.ndarray, ground_z: float, gap: float = 1
     total = int(count.sum())
     if total == 0:
         return out
-    ray = np.repeat(np.arange(r, dtype=np.int64), count)
-    cand = stri[np.repeat(first, count) + (np.arange(total, dtype=np.int64) - np.repeat(np.cumsum(count) - count,
-                                                                                         count))]
+    ray = owners(count)
+    cand = stri[ranges(first, count)]
     x, y = starts[ray, 0], starts[ray, 1]
     ax, ay, bx, by, cx, cy = a[cand, 0], a[cand, 1], b[cand, 0], b[cand, 1], c[cand, 0], c[cand, 1]
     inv = 1.0 / area2[cand]

@@ -12,18 +12,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geom.csr import next_in_row, row_gather
 from ..grid import cut_families, cut_lattice_axis
 from ..mesh import Mesh
-from .context import AgingContext, face_corners, next_in_face
+from .context import AgingContext
 
 _RANK_BITS = 20
 
 
 def _concave(mesh: Mesh, faces: np.ndarray) -> np.ndarray:
     """(S,) bool faces with a reflex corner (seen against their normal)."""
-    corner, offsets = face_corners(mesh, faces)
+    corner, offsets = row_gather(mesh.face_offsets, faces)
     p = mesh.points[mesh.face_points[corner]]
-    nxt = next_in_face(offsets)
+    nxt = next_in_row(offsets)
     q, r = p[nxt], p[nxt[nxt]]
     sizes = np.diff(offsets)
     n = np.add.reduceat(np.cross(p, q), offsets[:-1], axis=0)
@@ -42,7 +43,7 @@ def refine(ctx: AgingContext, faces: np.ndarray, resolution: float, node_index: 
     if resolution <= 0 or len(faces) == 0:
         return faces
     m = ctx.mesh
-    corner, offsets = face_corners(m, faces)
+    corner, offsets = row_gather(m.face_offsets, faces)
     pos = m.points[m.face_points[corner]]
     uid = m.attrs["uid"][faces]
     cut = ctx.plan.memo((node_index, "refine"), (faces, offsets, pos, uid, float(resolution)),
@@ -85,6 +86,6 @@ def _pieces(ctx: AgingContext, faces: np.ndarray, resolution: float, node_index:
 
 
 def _reorder(mesh: Mesh, order: np.ndarray) -> Mesh:
-    corner, offsets = face_corners(mesh, order)
+    corner, offsets = row_gather(mesh.face_offsets, order)
     return Mesh(mesh.points, offsets, mesh.face_points[corner], mesh.symbol[order], list(mesh.symbols),
                 mesh.facade[order], {k: v[order] for k, v in mesh.attrs.items()})

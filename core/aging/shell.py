@@ -21,8 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geom.csr import row_gather
 from ..mesh import Mesh
-from .context import AgingContext, face_corners
+from .context import AgingContext
 from .debris import _BOX_FACES
 
 MIN_BOXES = 512
@@ -83,7 +84,7 @@ def shell_faces(ctx: AgingContext, faced: list[dict]) -> ShellFaces:
     def compute() -> ShellFaces:
         slot = m.attrs["slot"].astype(bool) if "slot" in m.attrs else np.zeros(m.n_faces, bool)
         bf = np.flatnonzero(~slot)
-        corner, offsets = face_corners(m, bf)
+        corner, offsets = row_gather(m.face_offsets, bf)
         c = len(corner)
         offs, fps = [offsets], [np.arange(c, dtype=np.int64)]
         sym, fac = [m.symbol[bf]], [m.facade[bf]]

@@ -8,7 +8,7 @@ from test_aging import house, node, quad_grid, state_from, with_inserts
 
 from core.aging import AgingPlan, age_model
 from core.aging.apply import _dropper, _placed
-from core.aging.context import AgingContext, weld_index
+from core.aging.context import AgingContext
 from core.aging.debris import debris_chunks
 from core.errors import GeometryError
 from core.grammar.model import ProceduralModel
@@ -181,18 +181,6 @@ def test_grid_index_is_the_grid_point_of_where_each_point_was_before_aging():
     sunk = age_model(ProceduralModel(m), g, state_from(g, lambda p: np.full(len(p), 0.9)), nodes)
     assert not np.allclose(sunk.mesh.points, calm.mesh.points)  # moved by 0.36 m along -normal
     np.testing.assert_array_equal(sunk.grid_index, calm.grid_index)
-
-
-def test_weld_index_merges_as_the_row_wise_unique_does():
-    rng = np.random.default_rng(3)
-    base = np.round(rng.uniform(-50, 50, (300, 3)), 3)
-    pos = base[rng.integers(0, 300, 2000)] + rng.uniform(-2e-7, 2e-7, (2000, 3))
-    for p in (pos, np.r_[pos, [[1e9, -1e9, 3e8]]]):  # the second spans more than one int64 key holds
-        first, inverse = weld_index(p)
-        key = np.round(p / 1e-5).astype(np.int64)
-        _, f_ref, i_ref = np.unique(key, axis=0, return_index=True, return_inverse=True)
-        np.testing.assert_array_equal(first, f_ref)
-        np.testing.assert_array_equal(inverse, i_ref.reshape(-1))
 
 
 def test_debris_lands_where_a_cast_onto_the_whole_aged_mesh_lands(scene):

@@ -5,8 +5,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.aging.transfer import PointHash, nearest_grid_points, transfer_to_points
+from core.aging.transfer import nearest_grid_points, transfer_to_points
 from core.errors import GeometryError
+from core.geom.spatial import NearestHash as PointHash
 from core.grid import GridModel
 from core.mesh import Mesh
 
