@@ -11,8 +11,12 @@ an edge with a plane one point, shared by the pieces and faces on both sides of 
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
+
 import numpy as np
 
+from .geom import polygon
+from .geom.csr import local_index, offsets_of, owners, ranges, row_blocks, run_starts
 from .mesh import Mesh
 
 SLIVER = 1e-12
@@ -55,8 +59,8 @@ def split_faces(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, cut_offset
         t = np.einsum("mnk,mk->mn", pos, direction[sel])
         # slabs of these faces
         k_per = nslab[sel]
-        owner = np.repeat(np.arange(len(sel)), k_per)  # local face of each slab
-        k = np.arange(int(k_per.sum())) - np.repeat(np.cumsum(k_per) - k_per, k_per)
+        owner = owners(k_per)  # local face of each slab
+        k = local_index(k_per)
         lo_idx = cut_offsets[sel][owner] + k - 1
         hi_idx = cut_offsets[sel][owner] + k
         has_lo = k > 0
@@ -106,9 +110,8 @@ def split_faces(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, cut_offset
     order = np.lexsort((section, parent))
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     counts_o = counts[order]
-    offsets = np.zeros(len(order) + 1, dtype=np.int64)
-    np.cumsum(counts_o, out=offsets[1:])
-    corner_src = np.repeat(starts[order], counts_o) + (np.arange(int(offsets[-1])) - np.repeat(offsets[:-1], counts_o))
+    offsets = offsets_of(counts_o)
+    corner_src = ranges(starts[order], counts_o)
     src = faces[parent[order]]
     pieces = Mesh(points[corner_src], offsets, np.arange(int(offsets[-1]), dtype=np.int64), mesh.symbol[src].copy(),
                   list(mesh.symbols), mesh.facade[src].copy(), {k: v[src].copy() for k, v in mesh.attrs.items()})
@@ -175,12 +178,11 @@ def slice_lattice(mesh: Mesh, faces: np.ndarray, axis: int, cell: float, k0: np.
     cell = float(cell)
     nslab = k1 - k0 + 2
     sizes = mesh.face_sizes()[faces]
-    n_s, n_c, n_p = len(faces), int(sizes.sum()), mesh.n_points
+    n_p = mesh.n_points
     # the corners of the selected faces: corner i runs from point pa to point pb
-    coff = np.zeros(n_s + 1, dtype=np.int64)
-    np.cumsum(sizes, out=coff[1:])
-    fl = np.repeat(np.arange(n_s, dtype=np.int64), sizes)
-    local = np.arange(n_c, dtype=np.int64) - coff[fl]
+    coff = offsets_of(sizes)
+    fl = owners(sizes)
+    local = local_index(sizes)
     start = mesh.face_offsets[faces][fl]
     pa = mesh.face_points[start + local]
     pb = mesh.face_points[start + (local + 1) % sizes[fl]]
@@ -200,52 +202,90 @@ def slice_lattice(mesh: Mesh, faces: np.ndarray, axis: int, cell: float, k0: np.
     edge_codes, first, edge = np.unique(u * np.int64(n_p) + v, return_index=True, return_inverse=True)
     eu, ev, ek0 = u[first], v[first], ke0[crossed][first]
     nper = ke1[crossed][first] - ek0 + 1
-    ebase = np.zeros(len(edge_codes) + 1, dtype=np.int64)
-    np.cumsum(nper, out=ebase[1:])
-    owner = np.repeat(np.arange(len(edge_codes), dtype=np.int64), nper)
-    c = (ek0[owner] + np.arange(int(ebase[-1]), dtype=np.int64) - ebase[owner]) * cell
+    ebase = offsets_of(nper)
+    owner = owners(nper)
+    c = (ek0[owner] + local_index(nper)) * cell
     pu, pv = mesh.points[eu[owner]], mesh.points[ev[owner]]
     tu = pu[:, axis]
     xp = pu + ((c - tu) / (pv[:, axis] - tu))[:, None] * (pv - pu)
     xp[:, axis] = c
-    ecross = np.zeros(n_c, dtype=np.int64)  # point of plane k on corner c's edge: ecross[c] + k
+    ecross = np.zeros(len(pa), dtype=np.int64)  # point of plane k on corner c's edge: ecross[c] + k
     ecross[crossed] = n_p + ebase[edge] - ke0[crossed]
     del u, v, low_first, edge, owner, c, pu, pv, tu, ke1
     # the pieces, block by block of faces (their temporaries stay small)
-    sbase = np.zeros(n_s + 1, dtype=np.int64)
-    np.cumsum(nslab, out=sbase[1:])
-    blocks = []
-    f0 = 0
-    while f0 < n_s:
-        f1 = min(max(int(np.searchsorted(coff, coff[f0] + _BLOCK, side="right")) - 1, f0 + 1), n_s)
-        c0, c1 = int(coff[f0]), int(coff[f1])
-        blocks.append(_block_pieces(cell, f0, sbase[f0:f1 + 1] - sbase[f0], fl[c0:c1] - f0, k0[f0:f1],
-                                    nslab[f0:f1], pa[c0:c1], ta[c0:c1], tb[c0:c1], kc0[c0:c1], kc1[c0:c1],
-                                    ncross[c0:c1], ecross[c0:c1]))
-        f0 = f1
-    fp = np.concatenate([b[0] for b in blocks]) if blocks else np.zeros(0, np.int64)
-    count = np.concatenate([b[1] for b in blocks]) if blocks else np.zeros(0, np.int64)
-    parent = np.concatenate([b[2] for b in blocks]) if blocks else np.zeros(0, np.int64)
-    section = np.concatenate([b[3] for b in blocks]) if blocks else np.zeros(0, np.int64)
-    # the extent of each face along the axis, for the pieces' extents
-    tmin = np.minimum.reduceat(ta, coff[:-1]) if n_c else np.zeros(0)
-    tmax = np.maximum.reduceat(ta, coff[:-1]) if n_c else np.zeros(0)
-    return _assemble(mesh, faces, cell, k0, nslab, fp, count, parent, section, xp, pa, pb, coff, tmin, tmax)
+    cut = _Slicing(cell, faces, k0, nslab, coff, offsets_of(nslab), fl, pa, pb, ta, tb, kc0, kc1, ncross, ecross)
+    pieces = _Pieces.concat([_block_pieces(cut.block(f0, f1)) for f0, f1 in row_blocks(coff, _BLOCK)])
+    return _assemble(mesh, cut, pieces, xp)
 
 
 _BLOCK = 1 << 18  # corners per block of faces in slice_lattice
 
 
-def _block_pieces(cell, f_base, sbase, fl, k0, nslab, pa, ta, tb, kc0, kc1, ncross, ecross):
-    """The pieces of one block of faces: ``(fp, count, parent, section)`` (faces with fewer than three
-    corners and those lying in their slab's lower plane left out; parent counted from ``f_base``)."""
-    n_c = len(pa)
+@dataclass(frozen=True)
+class _Slicing:
+    """The faces one :func:`slice_lattice` call cuts, their planes and their corners.
+
+    Per face (S,): ``faces`` (mesh face indices), ``k0`` first plane, ``nslab`` slabs, ``coff`` (S + 1,) CSR
+    offsets of the corners, ``sbase`` (S + 1,) offsets of the slabs. Per corner (C,), face after face:
+    ``fl`` its face (index into ``faces``), ``pa``/``pb`` the points its edge runs from/to, ``ta``/``tb``
+    their coordinates along the axis, ``kc0``..``kc1`` the planes of its face crossing the edge, ``ncross``
+    how many, ``ecross`` the crossing point of plane k at ``ecross + k``. ``f_base``: index of the first face
+    in the whole call (a block of faces counts its faces from 0)."""
+
+    cell: float
+    faces: np.ndarray
+    k0: np.ndarray
+    nslab: np.ndarray
+    coff: np.ndarray
+    sbase: np.ndarray
+    fl: np.ndarray
+    pa: np.ndarray
+    pb: np.ndarray
+    ta: np.ndarray
+    tb: np.ndarray
+    kc0: np.ndarray
+    kc1: np.ndarray
+    ncross: np.ndarray
+    ecross: np.ndarray
+    f_base: int = 0
+
+    def block(self, f0: int, f1: int) -> _Slicing:
+        """The faces ``f0:f1`` and their corners, faces counted from ``f0``."""
+        c0, c1 = int(self.coff[f0]), int(self.coff[f1])
+        per_corner = {k: getattr(self, k)[c0:c1] for k in ("pa", "pb", "ta", "tb", "kc0", "kc1", "ncross", "ecross")}
+        return replace(self, faces=self.faces[f0:f1], k0=self.k0[f0:f1], nslab=self.nslab[f0:f1],
+                       coff=self.coff[f0:f1 + 1] - c0, sbase=self.sbase[f0:f1 + 1] - self.sbase[f0],
+                       fl=self.fl[c0:c1] - f0, f_base=self.f_base + f0, **per_corner)
+
+
+@dataclass(frozen=True)
+class _Pieces:
+    """Pieces in CSR form: corner points ``fp`` (sum count,), ``count``, ``parent`` (index into the sliced
+    faces) and ``section`` (slab index), each (Q,) int64."""
+
+    fp: np.ndarray
+    count: np.ndarray
+    parent: np.ndarray
+    section: np.ndarray
+
+    @classmethod
+    def concat(cls, parts: list[_Pieces]) -> _Pieces:
+        if not parts:
+            return cls(*(np.zeros(0, np.int64) for _ in range(4)))
+        return cls(*(np.concatenate([getattr(p, k) for p in parts]) for k in ("fp", "count", "parent", "section")))
+
+
+def _block_pieces(cut: _Slicing) -> _Pieces:
+    """The pieces of one block of faces (faces with fewer than three corners and those lying in their slab's
+    lower plane left out; parent counted from ``cut.f_base``)."""
+    cell, sbase, fl, k0, nslab = cut.cell, cut.sbase, cut.fl, cut.k0, cut.nslab
+    pa, ta, tb, kc0, kc1, ncross, ecross = cut.pa, cut.ta, cut.tb, cut.kc0, cut.kc1, cut.ncross, cut.ecross
+    f_base = cut.f_base
     kf0 = k0[fl]
     # the boundary of each face walked with its crossings: per corner its start point, then its crossings
     # in walking order; element e has point ep[e] and slab es[e] (and es[e] + 1 when it lies on a plane)
     nel = 1 + ncross
-    eoff = np.zeros(n_c + 1, dtype=np.int64)
-    np.cumsum(nel, out=eoff[1:])
+    eoff = offsets_of(nel)
     n_e = int(eoff[-1])
     at_corner = eoff[:-1]
     ep = np.empty(n_e, dtype=np.int64)
@@ -257,8 +297,7 @@ def _block_pieces(cell, f_base, sbase, fl, k0, nslab, pa, ta, tb, kc0, kc1, ncro
     on[at_corner] = (s_v < nslab[fl] - 1) & ((kf0 + s_v) * cell == ta)
     crossed = np.flatnonzero(ncross)
     xc = np.repeat(crossed, ncross[crossed])  # corner of each crossing element
-    rank = np.arange(len(xc), dtype=np.int64) - np.repeat(np.cumsum(ncross[crossed]) - ncross[crossed],
-                                                           ncross[crossed])
+    rank = local_index(ncross[crossed])
     kx = np.where(tb[xc] > ta[xc], kc0[xc] + rank, kc1[xc] - rank)
     xe = eoff[xc] + 1 + rank
     ep[xe] = ecross[xc] + kx
@@ -281,9 +320,8 @@ def _block_pieces(cell, f_base, sbase, fl, k0, nslab, pa, ta, tb, kc0, kc1, ncro
     upper = rec_g == gid[rec_e] + 1
     n = len(rec_g)
     if n == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
-    run = np.ones(n, dtype=bool)
-    run[1:] = rec_g[1:] != rec_g[:-1]
+        return _Pieces.concat([])
+    run = run_starts(rec_g)
     starts = np.flatnonzero(run)
     count = np.diff(np.append(starts, n))
     g = rec_g[starts]
@@ -292,15 +330,20 @@ def _block_pieces(cell, f_base, sbase, fl, k0, nslab, pa, ta, tb, kc0, kc1, ncro
     # a piece made only of upper copies of points on a plane lies in its slab's lower plane: drop it
     keep = (count >= 3) & ~np.logical_and.reduceat(upper, starts)
     if keep.all():
-        return ep[rec_e], count, parent + f_base, section
-    return ep[rec_e[np.repeat(keep, count)]], count[keep], parent[keep] + f_base, section[keep]
+        return _Pieces(ep[rec_e], count, parent + f_base, section)
+    return _Pieces(ep[rec_e[np.repeat(keep, count)]], count[keep], parent[keep] + f_base, section[keep])
 
 
-def _assemble(mesh, faces, cell, k0, nslab, fp, count, parent, section, xp, pa, pb, coff, tmin, tmax):
-    """The output of :func:`slice_lattice` from its pieces (CSR ``fp``/``count``, ``parent``, ``section``)."""
+def _assemble(mesh: Mesh, cut: _Slicing, pieces: _Pieces, xp: np.ndarray) -> tuple[Mesh, np.ndarray, np.ndarray]:
+    """The output of :func:`slice_lattice` from its ``pieces`` and the crossing points ``xp`` (appended to the
+    mesh's points)."""
+    faces, cell, k0, nslab, coff = cut.faces, cut.cell, cut.k0, cut.nslab, cut.coff
+    fp, count, parent, section = pieces.fp, pieces.count, pieces.parent, pieces.section
+    # the extent of each face along the axis, for the pieces' extents
+    tmin = np.minimum.reduceat(cut.ta, coff[:-1]) if len(cut.ta) else np.zeros(0)
+    tmax = np.maximum.reduceat(cut.ta, coff[:-1]) if len(cut.ta) else np.zeros(0)
     points = np.concatenate([mesh.points, xp])
-    offsets = np.zeros(len(count) + 1, dtype=np.int64)
-    np.cumsum(count, out=offsets[1:])
+    offsets = offsets_of(count)
     # pieces without area (a cut through collinear corners, or grazing a corner) are empty: drop them. A
     # piece of a convex face reaching into the open slab has area, so only the pieces thin along the axis
     # are measured: a piece spans [max(lo, tmin), min(hi, tmax)] of its slab [lo, hi] and face [tmin, tmax]
@@ -310,22 +353,15 @@ def _assemble(mesh, faces, cell, k0, nslab, fp, count, parent, section, xp, pa, 
     del lo, hi
     good = np.ones(len(count), dtype=bool)
     if len(thin):
-        tc = count[thin]
-        toff = np.zeros(len(thin) + 1, dtype=np.int64)
-        np.cumsum(tc, out=toff[1:])
-        tfp = fp[np.repeat(offsets[thin], tc) + np.arange(int(toff[-1])) - np.repeat(toff[:-1], tc)]
+        tfp, toff = fp[ranges(offsets[thin], count[thin])], offsets_of(count[thin])
         par = np.unique(parent[thin])
-        psz = np.diff(coff)[par]
-        poff = np.zeros(len(par) + 1, dtype=np.int64)
-        np.cumsum(psz, out=poff[1:])
-        pc = np.repeat(coff[par], psz) + np.arange(int(poff[-1])) - np.repeat(poff[:-1], psz)
-        parent_area = _areas(mesh.points, pa[pc], poff, pb[pc])
-        good[thin] = _areas(points, tfp, toff) > SLIVER * parent_area[np.searchsorted(par, parent[thin])]
+        pc, poff = ranges(coff[par], np.diff(coff)[par]), offsets_of(np.diff(coff)[par])
+        parent_area = polygon.areas(mesh.points, cut.pa[pc], poff)
+        good[thin] = polygon.areas(points, tfp, toff) > SLIVER * parent_area[np.searchsorted(par, parent[thin])]
     if not good.all():
         fp = fp[np.repeat(good, count)]
         count, parent, section = count[good], parent[good], section[good]
-        offsets = np.zeros(len(count) + 1, dtype=np.int64)
-        np.cumsum(count, out=offsets[1:])
+        offsets = offsets_of(count)
     src = faces[parent]
     if len(faces) == mesh.n_faces and np.array_equal(faces, np.arange(mesh.n_faces)):  # every face is cut
         out_offsets, out_fp, sel = offsets, fp, src
@@ -334,27 +370,9 @@ def _assemble(mesh, faces, cell, k0, nslab, fp, count, parent, section, xp, pa, 
         keep_f[faces] = False
         sizes = mesh.face_sizes()
         out_sizes = np.concatenate([sizes[keep_f], count])
-        out_offsets = np.zeros(len(out_sizes) + 1, dtype=np.int64)
-        np.cumsum(out_sizes, out=out_offsets[1:])
+        out_offsets = offsets_of(out_sizes)
         out_fp = np.concatenate([mesh.face_points[np.repeat(keep_f, sizes)], fp])
         sel = np.concatenate([np.flatnonzero(keep_f), src])
     out = Mesh(points, out_offsets, out_fp, mesh.symbol[sel], list(mesh.symbols), mesh.facade[sel],
                {k: v[sel] for k, v in mesh.attrs.items()})
     return out, parent, section
-
-
-def _areas(points: np.ndarray, fp: np.ndarray, offsets: np.ndarray, nxt: np.ndarray | None = None) -> np.ndarray:
-    """(F,) float64 Newell areas of the CSR faces (``nxt``: the next corner's point of each corner, default
-    cyclic within each face)."""
-    nf = len(offsets) - 1
-    if nf == 0:
-        return np.zeros(0)
-    if nxt is None:
-        sizes = np.diff(offsets)
-        c = np.arange(len(fp), dtype=np.int64) + 1
-        c[offsets[1:][sizes > 0] - 1] = offsets[:-1][sizes > 0]
-        nxt = fp[c]
-    p, q = points[fp], points[nxt]
-    cr = np.stack([p[:, 1] * q[:, 2] - p[:, 2] * q[:, 1], p[:, 2] * q[:, 0] - p[:, 0] * q[:, 2],
-                   p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]], axis=1)
-    return 0.5 * np.linalg.norm(np.add.reduceat(cr, offsets[:-1], axis=0), axis=1)
