@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ParameterError, Problem, ProblemList
+from .geom.csr import owners
 from .grid import GridModel, PointHash, hash_cell
 from .mesh import Mesh
 from .presets import PRESETS_DIR, read_toml
@@ -58,7 +59,7 @@ def face_boxes(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     sizes = mesh.face_sizes()[faces]
     starts = mesh.face_offsets[faces]
     corner = np.repeat(starts, sizes) + (np.arange(int(sizes.sum())) - np.repeat(np.cumsum(sizes) - sizes, sizes))
-    owner = np.repeat(np.arange(len(faces)), sizes)
+    owner = owners(sizes)
     origin = mesh.points[mesh.face_points[starts]]
     local = np.einsum("ckj,cj->ck", axes[owner][:, :2], mesh.points[mesh.face_points[corner]] - origin[owner])
     first = np.cumsum(sizes) - sizes

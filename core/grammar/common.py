@@ -11,6 +11,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from ..errors import GeometryError
+from ..geom.csr import offsets_of, row_gather
 from ..mesh import Mesh, merge
 from ..schema import Param
 from .model import Inserts, ProceduralModel
@@ -102,8 +103,7 @@ def face_arrays(points: np.ndarray, sizes: np.ndarray, corners: np.ndarray, symb
                 facade: np.ndarray | int = -1) -> Mesh:
     """A Mesh from CSR arrays: sizes (F,) int corner counts, corners (C,) int64 point indices."""
     sizes = np.asarray(sizes, np.int64)
-    offsets = np.zeros(len(sizes) + 1, np.int64)
-    np.cumsum(sizes, out=offsets[1:])
+    offsets = offsets_of(sizes)
     n = len(sizes)
     m = Mesh(np.asarray(points, np.float64).reshape(-1, 3), offsets, np.asarray(corners, np.int64),
              np.zeros(n, np.int32), [symbol], np.broadcast_to(np.asarray(facade, np.int64), (n,)).copy(), {})
@@ -171,10 +171,6 @@ def face_minmax(values: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np
 
 
 def corner_offsets(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Corners of the selected faces: ``(corner index (C',) int64, CSR offsets (S + 1,) int64)``."""
-    sizes = mesh.face_sizes()[faces]
-    offs = np.zeros(len(faces) + 1, np.int64)
-    np.cumsum(sizes, out=offs[1:])
-    start = np.repeat(mesh.face_offsets[faces], sizes)
-    local = np.arange(int(offs[-1]), dtype=np.int64) - np.repeat(offs[:-1], sizes)
-    return start + local, offs
+    """Corners of the selected faces ``faces`` (S,) int: ``(corner index (C',) int64, CSR offsets (S + 1,) int64)``
+    (:func:`core.geom.csr.row_gather` over the face offsets)."""
+    return row_gather(mesh.face_offsets, faces)

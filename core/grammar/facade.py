@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import GeometryError
+from ..geom.csr import owners
 from ..mesh import Mesh
 from ..schema import NodeSchema, Param, register
 from .common import (
@@ -187,7 +188,7 @@ def repeat(model, params, ctx):
     except GeometryError as exc:  # the budget guard
         raise NodeInputError("size", str(params.size), str(exc)) from None
     offsets, cuts = repeat_cuts(extent, n, step)
-    owner = np.repeat(np.arange(len(faces)), np.diff(offsets))
+    owner = owners(np.diff(offsets))
     pieces, section = _split_faces(mesh, faces, d, offsets, lo[owner] + cuts)
     if params.symbol:
         pieces.symbol[:] = pieces.symbol_id(params.symbol)

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..geom.csr import offsets_of
 from ..mesh import Mesh, merge
 
 
@@ -97,8 +98,7 @@ class ProceduralModel:
             world = np.einsum("ikl,pl->ipk", ins.transform[idx], hom)[..., :3].reshape(-1, 3)
             fp = (asset.face_points[None, :] + (np.arange(k) * asset.n_points)[:, None]).reshape(-1)
             sizes = np.tile(asset.face_sizes(), k)
-            offsets = np.zeros(len(sizes) + 1, np.int64)
-            np.cumsum(sizes, out=offsets[1:])
+            offsets = offsets_of(sizes)
             nf = asset.n_faces
             sym = np.repeat(ins.symbol[idx], nf).astype(np.int32)
             slots = ins.slot[idx]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geom.csr import owners
 from ..mesh import Mesh
 from .common import corner_offsets
 
@@ -61,7 +62,7 @@ def slot_samples(mesh: Mesh, faces: np.ndarray, reach: np.ndarray | float = 0.0)
     cent = mesh.centroids()[faces]
     nrm = mesh.normals()[faces]
     corners, offs = corner_offsets(mesh, faces)
-    owner_c = np.repeat(np.arange(len(faces)), np.diff(offs))
+    owner_c = owners(np.diff(offs))
     cp = mesh.points[mesh.face_points[corners]]
     cp = cp + SHRINK * (cent[owner_c] - cp)
     base = np.concatenate([cent, cp])

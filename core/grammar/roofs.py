@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geom.csr import owners
 from ..mesh import Mesh, merge
 from ..schema import NodeSchema, Param, register
 from .common import (
@@ -49,7 +50,7 @@ def _build(points: np.ndarray, faces_per_roof: list[list[int]], nper: int, parts
                     np.repeat(parts, len(faces_per_roof)))
     # coinciding points of one roof (collapsed edges, a hip ridge of length 0) become one point, so
     # repeated corners and collapsed faces disappear; points of different roofs are never merged
-    owner = np.repeat(np.arange(s), nper)
+    owner = owners(np.full(s, nper))
     key = np.c_[owner, (points.reshape(-1, 3) + 0.0).view(np.int64)]  # exact coincidence (+0.0 folds -0.0)
     _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
     m.points = m.points[first]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geom.csr import owners
 from ..mesh import Mesh
 from .common import corner_offsets, face_minmax, part_groups
 
@@ -21,7 +22,7 @@ def extent_along(mesh: Mesh, faces: np.ndarray, direction: np.ndarray) -> tuple[
     faces = np.asarray(faces, np.int64)
     corners, offs = corner_offsets(mesh, faces)
     d = np.broadcast_to(np.asarray(direction, np.float64), (len(faces), 3))
-    owner = np.repeat(np.arange(len(faces)), np.diff(offs))
+    owner = owners(np.diff(offs))
     t = np.einsum("ij,ij->i", mesh.points[mesh.face_points[corners]], d[owner])
     return face_minmax(t, offs)
 

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..errors import GeometryError
+from ..geom.csr import local_index, offsets_of, owners
 from ..schema import Size
 
 REL_TOL = 1e-9
@@ -131,9 +132,8 @@ def repeat_cuts(extent: np.ndarray, n: np.ndarray, step: np.ndarray) -> tuple[np
     cuts (K,) float64)``: cuts ``j·step`` for j = 1 … n − 1, measured from each scope's start.
     """
     ncut = np.maximum(np.asarray(n, np.int64) - 1, 0)
-    offsets = np.zeros(len(ncut) + 1, np.int64)
-    np.cumsum(ncut, out=offsets[1:])
-    owner = np.repeat(np.arange(len(ncut)), ncut)
-    j = np.arange(int(offsets[-1]), dtype=np.int64) - offsets[:-1][owner] + 1
+    offsets = offsets_of(ncut)
+    owner = owners(ncut)
+    j = local_index(ncut) + 1
     cuts = np.minimum(j * step[owner], extent[owner])
     return offsets, cuts

@@ -29,9 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geom.csr import offsets_of, owners, ranges, row_entries
 from ..grid import GridModel
 from ..schema import NodeSchema, Param
-from .graph import ranges, row_entries
 from .state import State
 from .step import REFERENCE_CELL, StepContext, step
 
@@ -108,13 +108,12 @@ def build_levels(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, eps: fl
     neighbour lower by more than ``eps``.
     """
     n = len(z)
-    src = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+    src = owners(np.diff(indptr))
     dst = indices.astype(np.int64)
     drop = z[src] - z[dst]
     keep = drop > eps
     src, dst, drop = src[keep], dst[keep], drop[keep]
-    out_ptr = np.zeros(n + 1, np.int64)
-    np.cumsum(np.bincount(src, minlength=n), out=out_ptr[1:])
+    out_ptr = offsets_of(np.bincount(src, minlength=n))
     indeg = np.bincount(dst, minlength=n)
     frontier = np.flatnonzero(indeg == 0)
     edge_order, edge_ptr, targets, inverse = [], [0], [], []
@@ -136,8 +135,7 @@ def build_levels(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, eps: fl
     out_start = np.full(n, len(src), np.int64)
     np.minimum.at(out_start, src, np.arange(len(src), dtype=np.int64))
     in_edges = np.argsort(dst, kind="stable")
-    in_ptr = np.zeros(n + 1, np.int64)
-    np.cumsum(np.bincount(dst, minlength=n), out=in_ptr[1:])
+    in_ptr = offsets_of(np.bincount(dst, minlength=n))
     return Levels(src, dst, drop, np.asarray(edge_ptr, np.int64), targets, inverse, n, out_start, out_count,
                   in_edges, in_ptr)
 
@@ -156,8 +154,7 @@ def live_weights(levels: Levels, alive: np.ndarray, previous: Live | None = None
         has_out = np.zeros(levels.n, bool)
     else:
         changed = np.flatnonzero(alive != previous.alive)
-        upstream = levels.src[levels.in_edges[ranges(levels.in_ptr[changed],
-                                                      levels.in_ptr[changed + 1] - levels.in_ptr[changed])]]
+        upstream = levels.src[levels.in_edges[row_entries(levels.in_ptr, changed)[0]]]
         pts = np.unique(np.concatenate([changed, upstream]))
         pts = pts[levels.out_count[pts] > 0]
         frac = previous.frac.copy()

@@ -27,9 +27,9 @@ import math
 
 import numpy as np
 
+from ..geom.csr import owners, row_entries
 from ..grid import GridModel
 from ..schema import NodeSchema, Param
-from .graph import row_entries
 from .state import State
 from .step import REFERENCE_CELL, StepContext, bad_param, on_check, step
 
@@ -128,7 +128,7 @@ def _static(cache: dict, grid: GridModel, params) -> dict:
     if st is None:
         nz = grid.normals[:, 2]
         slope = (nz > params.slope_min_nz) & (nz < params.slope_max_nz)
-        src = np.repeat(np.arange(grid.n, dtype=np.int64), grid.degree())
+        src = owners(grid.degree())
         dst = grid.indices.astype(np.int64)
         eps = 1e-6 * grid.cell_size
         up = slope[src] & (grid.points[dst, 2] > grid.points[src, 2] + eps)
@@ -142,7 +142,7 @@ def _static(cache: dict, grid: GridModel, params) -> dict:
 def _around(grid: GridModel, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(owner, neighbour)`` int64 for every edge leaving the points ``pts`` (owner indexes ``pts``)."""
     offs, counts = row_entries(grid.indptr, pts)
-    return np.repeat(np.arange(len(pts), dtype=np.int64), counts), grid.indices[offs].astype(np.int64)
+    return owners(counts), grid.indices[offs].astype(np.int64)
 
 
 def collapse_pull(grid: GridModel, destroyed: np.ndarray, support: np.ndarray, params,

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError
+from ..geom.csr import local_index, offsets_of, owners, row_entries
 
 CHUNK = 1 << 16  # triangles, points or (point, triangle) pairs per vectorized batch (temporaries stay in cache)
 BARY_TOL = 1e-9  # tolerance on barycentric coordinates: borders belong to both triangles (no cracks)
@@ -157,10 +158,7 @@ def _pixel_box(raster: Raster, c: Coefs, local=slice(None)):
 
 def _ragged(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For counts (T,) int64: ``(owner (S,), local (S,))`` with ``local`` running 0..count-1 per owner."""
-    owner = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
-    starts = np.cumsum(counts) - counts
-    local = np.arange(int(counts.sum()), dtype=np.int64) - np.repeat(starts, counts)
-    return owner, local
+    return owners(counts), local_index(counts)
 
 
 def _chunks(counts: np.ndarray, limit: int):
@@ -324,8 +322,7 @@ class TileIndex:
         key *= np.uint16(tw)
         key += (i // side).astype(np.uint16)
         order = np.argsort(key, kind="stable")  # a radix sort of 16-bit keys
-        ptr = np.zeros(tw * th + 1, np.int64)
-        np.cumsum(np.bincount(key, minlength=tw * th), out=ptr[1:])
+        ptr = offsets_of(np.bincount(key, minlength=tw * th))
         return cls(side, tw, th, ptr, items[order])
 
     def tiles_in(self, i0: np.ndarray, j0: np.ndarray, i1: np.ndarray, j1: np.ndarray) -> np.ndarray:
@@ -338,9 +335,7 @@ class TileIndex:
 
     def members(self, tiles: np.ndarray) -> np.ndarray:
         """The items of ``tiles`` (distinct), tile by tile."""
-        start = self.ptr[tiles]
-        counts = self.ptr[tiles + 1] - start
-        return self.items[np.repeat(start - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))]
+        return self.items[row_entries(self.ptr, tiles)[0]]
 
 
 class ShadowMap:
