@@ -20,7 +20,6 @@ def _plane_coords(p3: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return np.stack([np.einsum("mnk,mk->mn", rel, u), np.einsum("mnk,mk->mn", rel, v)], axis=2)
 
 
-
 def _convex_split(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                                              np.ndarray]:
     """Split the simple polygons ``faces`` (S,) int64 of ``mesh`` into convex pieces, all at once.
@@ -194,7 +193,6 @@ def _convex_split(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray
     offsets = offsets_of(cnt)
     gather = ranges(starts, cnt)
     return offsets, remap[oid[gather]], of[good][order], new_points, failed
-
 
 
 def _convex_faces(mesh: Mesh) -> Mesh:

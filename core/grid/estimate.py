@@ -11,7 +11,6 @@ VERTICAL_NZ = 1e-3
 """A face is vertical (gets the Z cut) when the Z component of its unit normal is below this."""
 
 
-
 def cut_families(normals: np.ndarray) -> np.ndarray:
     """(F, 3) bool: which lattice families (planes x = k c, y = k c, z = k c) cut each face.
 
@@ -27,7 +26,6 @@ def cut_families(normals: np.ndarray) -> np.ndarray:
     return np.stack([~vertical | along_x, ~vertical | ~along_x, vertical], axis=1)
 
 
-
 def _estimate_terms(mesh: Mesh) -> tuple[float, float, float]:
     """``(area term, edge term, corner term)`` so that points ≈ a / c² + b / c + k (see estimate_points)."""
     n = mesh.normals()
@@ -37,7 +35,6 @@ def _estimate_terms(mesh: Mesh) -> tuple[float, float, float]:
     d = np.abs(mesh.points[mesh.face_points[mesh.next_corner()]] - mesh.points[mesh.face_points])
     cross = (d * fam[mesh.corner_face()]).sum(axis=1)
     return float((mesh.areas() * dens).sum()), float(cross.sum()) / 2.0, 0.5 * len(mesh.face_points)
-
 
 
 def estimate_points(mesh: Mesh, cell_size: float) -> int:
@@ -53,7 +50,6 @@ def estimate_points(mesh: Mesh, cell_size: float) -> int:
     qa, qb, qc = _estimate_terms(mesh)
     c = float(cell_size)
     return int(np.ceil(qa / (c * c) + qb / c + qc))
-
 
 
 def fitting_cell_size(mesh: Mesh, max_points: int) -> float:

@@ -17,7 +17,6 @@ CUT_EPS = 1e-6
 """Lattice planes closer than ``CUT_EPS * cell_size`` to a face's extent along an axis do not cut it."""
 
 
-
 def cut_lattice_axis(mesh: Mesh, mask: np.ndarray, axis: int, cell: float) -> Mesh:
     """Cut the convex faces in ``mask`` (F,) bool by the lattice planes ``x[axis] = k * cell`` (``axis`` 0, 1
     or 2) strictly inside their extent (by more than ``CUT_EPS * cell``); the other faces are kept. Returns
@@ -38,14 +37,12 @@ def cut_lattice_axis(mesh: Mesh, mask: np.ndarray, axis: int, cell: float) -> Me
     return out
 
 
-
 def _faces_of(mesh: Mesh, mask: np.ndarray) -> Mesh:
     """The faces where ``mask`` (F,) bool is true, over the same points (no compaction: indices stay)."""
     sizes = mesh.face_sizes()
     offsets = offsets_of(sizes[mask])
     return Mesh(mesh.points, offsets, mesh.face_points[np.repeat(mask, sizes)], mesh.symbol[mask], mesh.symbols,
                 mesh.facade[mask], {k: v[mask] for k, v in mesh.attrs.items()})
-
 
 
 def _lattice_cells(mesh: Mesh, cell: float) -> Mesh:
@@ -74,7 +71,6 @@ def _lattice_cells(mesh: Mesh, cell: float) -> Mesh:
     src = np.concatenate([p.attrs["src"] for p in parts])
     return Mesh(cur.points, offsets, np.concatenate([p.face_points for p in parts]), mesh.symbol[src],
                 list(mesh.symbols), mesh.facade[src], {k: v[src] for k, v in mesh.attrs.items()})
-
 
 
 def _repair_t_junctions(mesh: Mesh, tol: float, cell: float) -> tuple[Mesh, np.ndarray]:

@@ -72,7 +72,6 @@ class GridModel:
         return _grid_model(cls, m, np.unique(_edge_codes(m)), cell_size)
 
 
-
 def _grid_model(cls, m: Mesh, edges: np.ndarray, cell_size: float) -> GridModel:
     """The :class:`GridModel` over the points and faces of ``m`` (welded, no repeated corners), whose graph is
     the sorted unique undirected edge codes ``edges`` (see :func:`_edge_codes`)."""
@@ -100,7 +99,6 @@ def _grid_model(cls, m: Mesh, edges: np.ndarray, cell_size: float) -> GridModel:
                m.facade[dom].astype(np.int64), indptr, dst, float(cell_size), m)
 
 
-
 def _drop_repeated_corners(mesh: Mesh) -> Mesh:
     """``mesh.drop_repeated_corners()``, or ``mesh`` itself when it has no repeated corner, no face with
     fewer than three corners and no unused point (checked without building a new mesh)."""
@@ -112,7 +110,6 @@ def _drop_repeated_corners(mesh: Mesh) -> Mesh:
     return mesh.drop_repeated_corners()
 
 
-
 def _facade_code(mesh: Mesh) -> np.ndarray | None:
     """(F,) int64 equal for faces with equal (symbol, facade), or None when the facade ids are too large."""
     if mesh.n_faces == 0:
@@ -122,7 +119,6 @@ def _facade_code(mesh: Mesh) -> np.ndarray | None:
     if (hi - lo + 1) * ns >= 2 ** 62:
         return None
     return (mesh.facade - lo) * ns + mesh.symbol
-
 
 
 def _dominant_face(point: np.ndarray, face: np.ndarray, area: np.ndarray, n: int,
@@ -159,7 +155,6 @@ def _dominant_face(point: np.ndarray, face: np.ndarray, area: np.ndarray, n: int
     lowest = np.minimum.reduceat(np.where(fa == best[np.cumsum(run) - 1], f, np.iinfo(np.int64).max), starts)
     dom[p[starts]] = lowest
     return dom
-
 
 
 def _edge_codes(mesh: Mesh) -> np.ndarray:

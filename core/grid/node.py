@@ -27,7 +27,6 @@ GRID_SCHEMA = NodeSchema(
 )
 
 
-
 @register(GRID_SCHEMA)
 def subdivide_grid(mesh: Mesh, params) -> GridModel:
     """Cut the faces of ``mesh`` whose symbol is in ``params.input`` by the world lattice of spacing

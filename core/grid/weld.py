@@ -13,7 +13,6 @@ WELD_REL = 1e-4
 """Points closer than about ``WELD_REL * cell_size`` are one grid point."""
 
 
-
 def weld_mesh(mesh: Mesh, tol: float) -> Mesh:
     """``mesh`` with points closer than about ``tol`` merged (:func:`weld_labels`), repeated corners
     and faces left with fewer than three corners removed. Face order and face data are kept."""
