@@ -1,20 +1,28 @@
 """The Blender side of ProcAge: properties, operators, panels, frame handler, bake and batch.
 
-Each submodule named in ``MODULES`` may define ``register()`` and ``unregister()``; they are called in
-order (and in reverse on unregister). Nothing here runs at import time.
+- ``ui/``: ``Object.procage`` and the properties generated from the node schemas, the panel hooks, the Add
+  Node menus and the sidebar panels;
+- ``ops/``: the operators (buildings and their stacks, Make Ageable, the grammar tools, the grid, simulation
+  and aging tools) and the building model cache;
+- ``timeline/``: the in-memory runs, the frame handler, what it writes, the aged-frame cache and the bake;
+- ``headless/``: the batch (its script entry is ``batch.py`` here) and the render set-up;
+- ``bridge.py`` (core meshes and layers ↔ Blender meshes) and ``shading.py`` (materials), used by all.
+
+Each submodule named in ``MODULES`` (dotted, relative to this package) may define ``register()`` and
+``unregister()``; they are called in order (and in reverse on unregister). Nothing here runs at import time.
 """
 
 import importlib
 
 MODULES = (
-    "props",
+    "ui.props",
     "shading",
-    "ops_grammar",
-    "ops_building",
-    "ops_sim",
-    "bake",
-    "handlers",
-    "panels",
+    "ops.grammar",
+    "ops.building",
+    "ops.sim",
+    "timeline.bake",
+    "timeline.handlers",
+    "ui.panels",
 )
 
 

@@ -1,4 +1,4 @@
-"""Headless batch: age every ProcAge building of a .blend (or the default building), render, export.
+"""The headless batch as a script: age every ProcAge building of a .blend, render, export.
 
 Inside Blender::
 
@@ -9,40 +9,21 @@ Through the ``bpy`` module::
     python procage_addon/batch.py --blend scene.blend [--frames A-B] [--render DIR] [--export FILE]
     python procage_addon/batch.py --demo out
 
-- Every building of the scene with a grid node is baked over the frames (``A-B``, or ``N`` for 1–N;
-  default: the scene's frame range), each frame printed as it is simulated; the cache goes to the
-  usual ``//procage_cache/<object>/`` folder (a temporary folder for an unsaved file, said so).
-- Without ``--blend`` (and with no ProcAge object in the open file) the default building is made:
-  the mudbrick house with the ``general_degradation`` scenario (``--scenario`` picks another).
-- ``--render DIR`` renders every frame of the range with Cycles on the CPU to ``DIR/frame_NNNN.png``
-  (a camera, sun and sky are added when the scene has none).
-- ``--export FILE`` writes the aged buildings and their grids at the last frame as glTF (``.glb``,
-  ``.gltf``; attributes as ``_RAIN``, ``_COMPOSITE`` …) or USD (``.usd``, ``.usda``, ``.usdc``;
-  attributes as primvars).
-- ``--save FILE`` saves the .blend afterwards (pipeline, parameters and cache link are kept).
-- ``--demo OUTDIR`` (``make demo``): builds the mudbrick house and renders it, ages it over 60 frames
-  with ``general_degradation``, bakes the cache, renders frames 0, 30 and 60 and writes
-  ``stats.json`` and the plot ``curves.png`` (when matplotlib is installed).
-
-Run as a script, this file finds the extension itself: the enabled ``bl_ext.<repo>.procage`` module
-when there is one, else the repository folder (the parent of ``procage_addon/``) loaded as the
-package ``procage``.
+The options are described in ``headless/batch.py``, the implementation. Run as a script, this file finds
+the extension itself: the enabled ``bl_ext.<repo>.procage`` module when there is one, else the repository
+folder (the parent of ``procage_addon/``) loaded as the package ``procage``; it registers the add-on when
+that is not done yet and runs ``headless.batch.main`` of that package. It imports nothing relatively, so it
+runs the same way from Blender's ``-P`` and from a plain interpreter.
 """
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import importlib.util
 import os
 import sys
-import time
-
-DEFAULT_SCENARIO = "general_degradation"
-EXPORT_LAYERS = ("rain", "shield", "support", "composite")
 
 
-# ---------------------------------------------------------------------------------------- locating the package
 def find_package():
     """The ProcAge root package: the enabled extension module, else the repository loaded as ``procage``."""
     for name, mod in list(sys.modules.items()):
@@ -71,15 +52,6 @@ def _argv(argv: list[str] | None) -> list[str]:
     return args[1:]
 
 
-# ---------------------------------------------------------------------------------------- helpers
-def _mods():
-    pkg = __package__ or ""
-    if not pkg:
-        raise RuntimeError("batch functions need the package: run this file as a script")
-    names = ("bake", "handlers", "runtime", "render", "ops_sim", "ops_building", "props", "shading")
-    return {n: importlib.import_module(f"{pkg}.{n}") for n in names}
-
-
 def _ensure_registered(root_pkg) -> None:
     import bpy
 
@@ -87,269 +59,17 @@ def _ensure_registered(root_pkg) -> None:
         root_pkg.register()
 
 
-def parse_frames(text: str | None) -> tuple[int, int] | None:
-    """``"A-B"`` → (A, B); ``"N"`` → (1, N); None → None. Raises ValueError for anything else."""
-    if text is None:
-        return None
-    t = text.replace("–", "-").strip()
-    try:
-        if "-" in t[1:]:
-            a, b = t.split("-", 1) if not t.startswith("-") else (t, "")
-            first, last = int(a), int(b)
-        else:
-            first, last = 1, int(t)
-    except ValueError:
-        raise ValueError(f"--frames {text!r}: expected A-B (e.g. 1-60) or N") from None
-    if first < 0 or last < first:
-        raise ValueError(f"--frames {text!r}: expected 0 <= A <= B")
-    return first, last
-
-
-def make_default_building(context, scenario: str = DEFAULT_SCENARIO, name: str | None = None,
-                          cell_size: float | None = None):
-    """The default building: a scenario's pipeline (building + grid, semantics, simulation, aging nodes)
-    on a new building object (``cell_size`` overrides the grid node's). Returns the building; its grid
-    object is made by :func:`ensure_grid`."""
-    from ..core.presets import load_scenario, preset_path
-
-    m = _mods()
-    pipeline = load_scenario(preset_path("scenarios", scenario))
-    obj = m["ops_building"].create_building(context, pipeline, name or pipeline.name or scenario, scenario)
-    if cell_size is not None:
-        props = m["props"]
-        item = next((i for i in obj.procage.nodes if i.type == "subdivide_grid"), None)
-        if item is None:
-            raise ValueError(f"scenario {scenario!r} has no subdivide_grid node to set the cell size of")
-        props.node_params(item).cell_size = float(cell_size)
-    return obj
-
-
-def ensure_grid(context, obj) -> None:
-    """Create the grid object of a building whose stack has a grid node but no grid object yet."""
-    m = _mods()
-    runtime, ops_sim, bridge = m["runtime"], m["ops_sim"], importlib.import_module(f"{__package__}.bridge")
-    if runtime.grid_object(obj) is None:
-        orun = runtime.get(obj)
-        grid_obj = ops_sim.ensure_grid_object(context, obj)
-        bridge.write_mesh(grid_obj.data, orun.run.grid.mesh)
-
-
-def sources(context) -> list:
-    """The buildings of the current scene that can be aged (their stack has a grid node)."""
-    import bpy
-
-    runtime = _mods()["runtime"]
-    return [ob for ob in context.scene.objects if runtime.is_source(ob) and ob.name in bpy.data.objects]
-
-
-def setup_render(context, objects, width: int, height: int, samples: int, ground: bool = True) -> None:
-    """Cycles CPU settings; camera, sun and sky only when the scene lacks them."""
-    render = _mods()["render"]
-    scene = context.scene
-    render.configure_cycles(scene, width, height, samples)
-    has_light = any(ob.type == "LIGHT" for ob in scene.objects)
-    if not has_light or scene.world is None:
-        render.setup_lighting(scene)
-        if ground:
-            render.add_ground(scene, objects)
-    if scene.camera is None or scene.camera.name == render.CAMERA:
-        render.frame_camera(scene, objects)
-
-
-def export(context, objects, path: str) -> str:
-    """Export ``objects`` (and their grids) at the current frame to glTF or USD, with the attributes."""
-    import bpy
-
-    m = _mods()
-    runtime = m["runtime"]
-    path = os.path.abspath(path)
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    ext = os.path.splitext(path)[1].lower()
-    chosen = []
-    for ob in objects:
-        chosen.append(ob)
-        g = runtime.grid_object(ob)
-        if g is not None:
-            chosen.append(g)
-    for ob in context.view_layer.objects:
-        ob.select_set(ob in chosen)
-    added: list[tuple] = []
-    try:
-        if ext in (".glb", ".gltf"):
-            # glTF keeps only application attributes whose names start with "_"
-            for ob in chosen:
-                me = ob.data
-                for name in EXPORT_LAYERS:
-                    a = me.attributes.get(name)
-                    if a is None or a.domain != "POINT":
-                        continue
-                    import numpy as np
-
-                    vals = np.empty(len(me.vertices), np.float32)
-                    a.data.foreach_get("value", vals)
-                    tmp = me.attributes.get("_" + name) or me.attributes.new("_" + name, "FLOAT", "POINT")
-                    tmp.data.foreach_set("value", vals)
-                    added.append((me.name, "_" + name))
-            bpy.ops.export_scene.gltf(filepath=path, export_format="GLB" if ext == ".glb" else "GLTF_SEPARATE",
-                                      use_selection=True, export_attributes=True, export_apply=True)
-        elif ext in (".usd", ".usda", ".usdc", ".usdz"):
-            known = {p.identifier for p in bpy.ops.wm.usd_export.get_rna_type().properties}
-            kw = {"selected_objects_only": True, "export_materials": True,
-                  "evaluation_mode": "VIEWPORT"}  # grids are hidden in renders; RENDER mode would drop them
-            bpy.ops.wm.usd_export(filepath=path, **{k: v for k, v in kw.items() if k in known})
-        else:
-            raise ValueError(f"--export {path!r}: expected a .glb, .gltf, .usd, .usda or .usdc file")
-    finally:
-        for me_name, attr in added:
-            me = bpy.data.meshes.get(me_name)
-            if me is not None and me.attributes.get(attr) is not None:
-                me.attributes.remove(me.attributes[attr])
-    if not os.path.isfile(path):
-        raise RuntimeError(f"export wrote no file at {path}")
-    return path
-
-
-# ---------------------------------------------------------------------------------------- the batch
-def age_all(context, frames: tuple[int, int] | None, say=print) -> tuple[list, tuple[int, int]]:
-    """Bake every source building of the scene over ``frames`` (default: the scene's range)."""
-    m = _mods()
-    handlers, bake = m["handlers"], m["bake"]
-    objs = sources(context)
-    if not objs:
-        raise RuntimeError("no ProcAge building with a grid node in this scene")
-    scene = context.scene
-    if frames is None:
-        frames = (handlers.sim_frame(objs[0], scene.frame_start), handlers.sim_frame(objs[0], scene.frame_end))
-    first, last = frames
-    for ob in objs:
-        ensure_grid(context, ob)
-        m["runtime"].get(ob)
-        note = m["runtime"].notice(ob)
-        if note:
-            say(f"note: {note}")
-        bake.bake_frames(ob, max(first, 1), last, say=say)
-    return objs, frames
-
-
-def main(argv: list[str] | None = None) -> int:
-    """The batch command line (see the module docstring)."""
-    import bpy
-
-    ap = argparse.ArgumentParser(prog="batch.py", description="Age ProcAge buildings headless.")
-    ap.add_argument("--blend", help="the .blend to open (bpy module mode; blender -b opens it itself)")
-    ap.add_argument("--frames", help="A-B or N (1-N); default: the scene's frame range")
-    ap.add_argument("--render", metavar="DIR", help="render every frame to DIR/frame_NNNN.png with Cycles")
-    ap.add_argument("--export", metavar="FILE", help="export the last frame to .glb/.gltf/.usd/.usda/.usdc")
-    ap.add_argument("--save", metavar="FILE", help="save the .blend afterwards")
-    ap.add_argument("--scenario", default=DEFAULT_SCENARIO, help="scenario of the default building")
-    ap.add_argument("--cell-size", type=float, help="grid cell size (metres) of the default building")
-    ap.add_argument("--resolution", default="640x480", help="render size WxH")
-    ap.add_argument("--samples", type=int, default=32, help="Cycles samples")
-    ap.add_argument("--demo", metavar="OUTDIR", help="the README demo: house, aging, renders, stats, plot")
-    args = ap.parse_args(argv)
-    try:
-        width, height = (int(v) for v in args.resolution.lower().split("x"))
-        frames = parse_frames(args.frames)
-    except ValueError as exc:
-        ap.error(str(exc))
-    if args.demo:
-        return demo(args.demo, frames[1] if frames else 60, width, height, args.samples, args.scenario)
-
-    if args.blend:
-        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.blend))
-    context = bpy.context
-    if not sources(context):
-        if args.blend or bpy.data.filepath:
-            print(f"no ProcAge building with a grid in {bpy.data.filepath}: adding the default building")
-        make_default_building(context, args.scenario, cell_size=args.cell_size)
-    t0 = time.perf_counter()
-    objs, (first, last) = age_all(context, frames, say=lambda line: print(line, flush=True))
-    names = [o.name for o in objs]
-    scene = context.scene
-    if args.render:
-        setup_render(context, [bpy.data.objects[n] for n in names], width, height, args.samples)
-        for f in range(first, last + 1):
-            scene.frame_set(f + _mods()["handlers"].frame_offset(bpy.data.objects[names[0]]))
-            out = _mods()["render"].render_png(scene, os.path.join(args.render, f"frame_{f:04d}.png"))
-            print(f"rendered frame {f}: {out}", flush=True)
-    if args.export:
-        scene.frame_set(last + _mods()["handlers"].frame_offset(bpy.data.objects[names[0]]))
-        out = export(context, [bpy.data.objects[n] for n in names], args.export)
-        print(f"exported frame {last}: {out}", flush=True)
-    if args.save:
-        bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(args.save))
-        print(f"saved {os.path.abspath(args.save)}")
-    print(f"aged {', '.join(names)} over frames {first}–{last} in {time.perf_counter() - t0:.1f} s", flush=True)
-    return 0
-
-
-def demo(outdir: str, frames: int = 60, width: int = 640, height: int = 480, samples: int = 32,
-         scenario: str = DEFAULT_SCENARIO) -> int:
-    """``make demo``: the mudbrick house generated and rendered, aged, baked, rendered at 0, frames/2 and
-    frames; ``stats.json`` and ``curves.png`` beside them. Everything goes to ``outdir``."""
-    import bpy
-
-    from ..core.run import frame_stats, plot_stats, write_json_atomic
-
-    m = _mods()
-    outdir = os.path.abspath(outdir)
-    os.makedirs(outdir, exist_ok=True)
-    t_all = time.perf_counter()
-    bpy.ops.wm.read_homefile(use_empty=True)
-    bpy.context.preferences.filepaths.save_version = 0  # no demo.blend1 backups
-    context = bpy.context
-    scene = context.scene
-    scene.frame_start, scene.frame_end = 0, frames
-    scene.frame_current = 0
-    obj = make_default_building(context, scenario)
-    name = obj.name
-    # save first so that the cache lives beside the .blend: OUTDIR/procage_cache/<name>/
-    blend = os.path.join(outdir, "demo.blend")
-    bpy.ops.wm.save_as_mainfile(filepath=blend)
-    obj = bpy.data.objects[name]
-    setup_render(context, [obj], width, height, samples)
-    house = m["render"].render_png(scene, os.path.join(outdir, "house.png"))
-    print(f"rendered the generated house: {house}", flush=True)
-
-    ensure_grid(context, bpy.data.objects[name])
-    obj = bpy.data.objects[name]
-    orun = m["runtime"].get(obj)
-    print(f"{name}: {orun.run.grid.n:,} grid points at {orun.run.grid.cell_size:g} m; cache {orun.cache_dir}",
-          flush=True)
-    m["bake"].bake_frames(obj, 1, frames, say=lambda line: print(line, flush=True))
-    run = orun.run
-    stats = {"scenario": run.pipeline.name, "seed": run.seed, "cell_size": run.grid.cell_size,
-             "points": run.grid.n, "frames": []}
-    for f in range(1, frames + 1):
-        stats["frames"].append({"frame": f, **frame_stats(run.grid, run.state(f))})
-    write_json_atomic(os.path.join(outdir, "stats.json"), stats)
-    if plot_stats(stats, os.path.join(outdir, "curves.png")):
-        print(f"wrote {os.path.join(outdir, 'curves.png')}")
-    else:
-        print("note: the plot needs matplotlib (pip install matplotlib); curves.png not written")
-    outs = []
-    for f in sorted({0, frames // 2, frames}):
-        scene.frame_set(f)
-        outs.append(m["render"].render_png(scene, os.path.join(outdir, f"aged_{f:03d}.png")))
-        a = stats["frames"][f - 1]["all"] if f >= 1 else None
-        extra = f" (destroyed {a['destroyed']:.3f}, composite {a['composite']:.3f})" if a else ""
-        print(f"rendered frame {f}: {outs[-1]}{extra}", flush=True)
-    bpy.ops.wm.save_mainfile()
-    print(f"demo done in {time.perf_counter() - t_all:.0f} s: {', '.join(os.path.basename(p) for p in outs)}, "
-          f"stats.json in {outdir}", flush=True)
-    return 0
-
-
 def _script_main() -> int:
     root = find_package()
     _ensure_registered(root)
-    mod = importlib.import_module(f"{root.__name__}.procage_addon.batch")
+    mod = importlib.import_module(f"{root.__name__}.procage_addon.headless.batch")
     errors = importlib.import_module(f"{root.__name__}.core.errors")
     try:
         return mod.main(_argv(None))
     except (errors.ProcAgeError, RuntimeError, ValueError) as exc:  # report like a command-line tool
         print(f"error: {exc}", file=sys.stderr)
         return 1
+
 
 if __name__ == "__main__":
     code = _script_main()

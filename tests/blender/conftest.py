@@ -35,10 +35,11 @@ REPO = "user_default"
 SCENARIO = "general_degradation"  # the aging scenario of the default building
 LAYERS = ("rain", "shield", "support", "composite")  # the state layers on a grid object
 MODULES = {  # short name in the ``m`` fixture → module inside the extension
-    "ageable": "procage_addon.ageable", "bridge": "procage_addon.bridge", "ops_building": "procage_addon.ops_building",
-    "props": "procage_addon.props", "schema_props": "procage_addon.schema_props", "assets": "core.grammar.assets",
-    "errors": "core.errors", "grammar": "core.grammar", "grid": "core.grid", "presets": "core.presets",
-    "schema": "core.schema", "semantics": "core.semantics"}
+    "ageable": "procage_addon.ops.ageable", "bridge": "procage_addon.bridge",
+    "ops_building": "procage_addon.ops.building", "props": "procage_addon.ui.props",
+    "schema_props": "procage_addon.ui.schema_props",
+    "assets": "core.grammar.assets", "errors": "core.errors", "grammar": "core.grammar", "grid": "core.grid",
+    "presets": "core.presets", "schema": "core.schema", "semantics": "core.semantics"}
 
 
 def blender_ext_tool(bpy) -> str:
@@ -140,7 +141,7 @@ def building_with_grid(blender, tmp_path):
             bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / save))
         grid_args = {}
         if preset is None:
-            batch = blender.mod("procage_addon.batch")
+            batch = blender.mod("procage_addon.headless.batch")
             obj = batch.make_default_building(bpy.context, scenario or SCENARIO, cell_size=cell_size)
         else:
             add_args = {"scenario": scenario} if scenario is not None else {}
@@ -161,7 +162,7 @@ class GridLayers:
 
     def __init__(self, blender):
         self.bridge = blender.mod("procage_addon.bridge")
-        self.runtime = blender.mod("procage_addon.runtime")
+        self.runtime = blender.mod("procage_addon.timeline.runtime")
 
     def __call__(self, building, frame: int | None = None) -> dict:
         """``{layer: (N,) float32}`` of the grid object of ``building`` (after ``scene.frame_set(frame)`` when a

@@ -44,7 +44,7 @@ def _group_means(grid, values: dict[str, np.ndarray]) -> dict[str, dict[str, flo
 def test_add_grid_bake_scrub_equals_the_headless_run(blender, tmp_path, building_with_grid, grid_layers):
     obj = building_with_grid(save="artist.blend", preset="mudbrick_house")
     name = obj.name
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     grid_obj = runtime.grid_object(obj)
     assert grid_obj is not None and grid_obj.procage.role == "GRID"
     scene = bpy.context.scene
@@ -84,7 +84,7 @@ def test_bake_warns_when_no_step_would_change_anything(blender, building_with_gr
     capfd.readouterr()
     assert bpy.ops.procage.bake(frame_start=1, frame_end=3) == {"FINISHED"}
     out = capfd.readouterr()
-    bake = blender.mod("procage_addon.bake")
+    bake = blender.mod("procage_addon.timeline.bake")
     assert bake.NO_SIMULATION == "no simulation step in the pipeline: nothing will change"
     assert f"{obj.name}: {bake.NO_SIMULATION}" in out.out + out.err
     # the Cache panel says so too

@@ -9,7 +9,7 @@ def test_bake_in_background_is_synchronous_and_prints_progress(blender, building
     import bpy
 
     name = building_with_grid().name
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     # INVOKE_DEFAULT calls execute() directly in background mode: the frames are done on return
     assert bpy.ops.procage.bake("INVOKE_DEFAULT", frame_start=1, frame_end=4) == {"FINISHED"}
     obj = bpy.data.objects[name]
@@ -25,7 +25,7 @@ def test_bake_to_current_frame_and_scene_range(blender, building_with_grid):
     import bpy
 
     obj = building_with_grid()
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     scene = bpy.context.scene
     scene.frame_current = 3  # no frame change handler: nothing simulated yet beyond what the grid needed
     assert bpy.ops.procage.bake(to_current=True) == {"FINISHED"}
@@ -39,7 +39,7 @@ def test_free_from_current_frame_and_free_all(blender, building_with_grid):
     import bpy
 
     obj = building_with_grid(frames=6)
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     bpy.context.scene.frame_current = 4
     assert bpy.ops.procage.free_cache(from_current=True) == {"FINISHED"}
     assert runtime.cache_status(obj)["frames"] == [1, 2, 3]
@@ -84,8 +84,8 @@ def test_cache_panel_and_tool_hooks_draw(blender, building_with_grid):
     import bpy
 
     obj = building_with_grid(frames=2)
-    bake = blender.mod("procage_addon.bake")
-    ops_sim = blender.mod("procage_addon.ops_sim")
+    bake = blender.mod("procage_addon.timeline.bake")
+    ops_sim = blender.mod("procage_addon.ops.sim")
     log: list = []
     bake.draw_cache(_Recorder(log), bpy.context, obj)
     labels = [kw.get("text", a[0] if a else "") for op, a, kw in log if op == "label"]
@@ -100,7 +100,7 @@ def test_cache_panel_and_tool_hooks_draw(blender, building_with_grid):
             if op == "operator":
                 assert hasattr(bpy.ops.procage, a[0].split(".")[1]), a[0]
     # an outdated cache says so
-    props = blender.mod("procage_addon.props")
+    props = blender.mod("procage_addon.ui.props")
     item = next(i for i in obj.procage.nodes if i.type == "corrode")
     props.node_params(item).rate = props.node_params(item).rate * 2
     log.clear()
@@ -133,8 +133,8 @@ def test_modal_bake_ticks_and_esc_keeps_the_frames_done(blender, building_with_g
     import bpy
 
     name = building_with_grid().name
-    bake = blender.mod("procage_addon.bake")
-    runtime = blender.mod("procage_addon.runtime")
+    bake = blender.mod("procage_addon.timeline.bake")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     monkeypatch.setattr(bake, "SLICE_SECONDS", 0.0)  # one frame per tick
     op = _ModalBake(bake.PROCAGE_OT_bake, name, 1, 10)
     ctx = bpy.context

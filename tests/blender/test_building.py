@@ -525,7 +525,7 @@ class _Layout:
 def _draw_all(m, blender, obj):
     import types
 
-    panels = blender.mod("procage_addon.panels")
+    panels = blender.mod("procage_addon.ui.panels")
     ctx = types.SimpleNamespace(active_object=obj, object=obj, mode="OBJECT", scene=bpy.context.scene)
     log = []
     names = ("building", "grid", "semantics", "simulation", "cache", "aging", "display")
@@ -553,7 +553,7 @@ def test_panels_draw_every_part_of_the_stack(m, blender):
     assert ("operator", "procage.node_add") in log and ("operator", "procage.section_edit") in log
     labels = " ".join(x[1] for x in log if x[0] == "label")
     assert "points at 0.1 m" in labels and "MB per cached frame" in labels  # the grid estimate
-    panels = blender.mod("procage_addon.panels")
+    panels = blender.mod("procage_addon.ui.panels")
     full = m.ops_building.model_of(obj).realize()
     expect = blender.mod("core.grid").estimate_points(full, 0.1)
     assert f"≈ {expect:,} points at 0.1 m" in labels
@@ -567,7 +567,7 @@ def test_panels_draw_every_part_of_the_stack(m, blender):
 
 
 def test_panel_hooks(m, blender):
-    panels = blender.mod("procage_addon.panels")
+    panels = blender.mod("procage_addon.ui.panels")
     bpy.ops.procage.add_building(preset="mudbrick_house")
     calls = []
     panels.set_hook("cache", lambda layout, context, obj: calls.append(obj.name))
@@ -594,7 +594,7 @@ def test_panel_hooks(m, blender):
 def _draw_panel(blender, name, obj):
     import types
 
-    panels = blender.mod("procage_addon.panels")
+    panels = blender.mod("procage_addon.ui.panels")
     cls = getattr(panels, f"PROCAGE_PT_{name}")
     ctx = types.SimpleNamespace(active_object=obj, object=obj, mode="OBJECT", scene=bpy.context.scene)
     log = []
@@ -620,7 +620,7 @@ def test_simulation_panel_shows_seed_frame_range_and_live(m, blender):
     assert "aging stack from general_degradation" in _labels(log)
     obj.procage.frame_offset = 2
     assert "simulation frames 1–40 (scene range)" in _labels(_draw_panel(blender, "simulation", obj))
-    bake = blender.mod("procage_addon.bake")
+    bake = blender.mod("procage_addon.timeline.bake")
     assert bake.NO_SIMULATION not in _labels(log)
     # without a simulation step the panel says nothing will change
     while m.props.pipeline_from_object(obj).stage("simulation"):
@@ -633,7 +633,7 @@ def test_simulation_panel_shows_seed_frame_range_and_live(m, blender):
 def test_semantics_panel_shows_materials_and_adds_the_suggested_aging(m, blender):
     bpy.ops.procage.add_building(preset="mudbrick_house")
     obj = bpy.context.active_object
-    panels = blender.mod("procage_addon.panels")
+    panels = blender.mod("procage_addon.ui.panels")
     rows = {r["symbol"]: r for r in panels.semantics_rows(obj)}
     counts = m.ops_building.model_of(obj).mesh.symbol_counts()
     assert {s: r["faces"] for s, r in rows.items()} == counts

@@ -16,11 +16,11 @@ import addon_utils  # noqa: E402  (only importable once bpy is)
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 OPERATORS = {
-    "ops_building": ["add_building"],
-    "ops_grammar": ["subdivide_scope", "subdivide_facade", "repeat", "insert"],
-    "ops_sim": ["subdivide_grid", "transfer_support", "ruin_shield", "rain_cast", "cascade", "corrode", "collapse",
+    "ops.building": ["add_building"],
+    "ops.grammar": ["subdivide_scope", "subdivide_facade", "repeat", "insert"],
+    "ops.sim": ["subdivide_grid", "transfer_support", "ruin_shield", "rain_cast", "cascade", "corrode", "collapse",
                 "deepening", "peeling", "no_insert"],
-    "bake": ["bake", "free_cache"],
+    "timeline.bake": ["bake", "free_cache"],
 }
 OWN_EXTRA = ["make_ageable", "symbol_map_refresh", "rebuild", "node_add", "node_remove", "node_move",
              "section_edit", "technique_add"]
@@ -40,7 +40,7 @@ def test_build_and_validate_succeed(extension):
 def test_zip_holds_the_extension_and_nothing_else(extension):
     names = _names(extension.zip_path)
     for required in ("blender_manifest.toml", "__init__.py", "core/schema.py", "core/mesh.py",
-                     "procage_addon/__init__.py", "procage_addon/bridge.py", "procage_addon/props.py"):
+                     "procage_addon/__init__.py", "procage_addon/bridge.py", "procage_addon/ui/props.py"):
         assert required in names, f"{required} missing from the zip"
     for name in names:
         parts = name.split("/")

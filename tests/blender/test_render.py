@@ -8,14 +8,14 @@ import numpy as np
 def test_tiny_cycles_render_differs_between_frame_1_and_60(blender, tmp_path, building_with_grid):
     import bpy
 
-    render = blender.mod("procage_addon.render")
+    render = blender.mod("procage_addon.headless.render")
     obj = building_with_grid(frames=60)
     scene = bpy.context.scene
     scene.frame_set(1)
     render.setup_scene(scene, [obj], width=64, height=48, samples=4)
     assert scene.render.engine == "CYCLES" and scene.cycles.device == "CPU"
     assert scene.camera is not None and bpy.data.objects.get(render.SUN) is not None
-    grid = blender.mod("procage_addon.runtime").grid_object(obj)
+    grid = blender.mod("procage_addon.timeline.runtime").grid_object(obj)
     assert grid.hide_render and not obj.hide_render
     a = render.read_png(render.render_png(scene, str(tmp_path / "f001.png")))
     scene.frame_set(60)
@@ -33,7 +33,7 @@ def test_tiny_cycles_render_differs_between_frame_1_and_60(blender, tmp_path, bu
 def test_camera_frames_the_objects(blender):
     import bpy
 
-    render = blender.mod("procage_addon.render")
+    render = blender.mod("procage_addon.headless.render")
     scene = bpy.context.scene
     bpy.ops.mesh.primitive_cube_add(size=2.0, location=(3.0, 1.0, 1.0))
     cube = bpy.context.active_object
@@ -73,7 +73,7 @@ def _roof_means(blender, name: str) -> tuple[float, float]:
     import bpy
 
     bridge = blender.mod("procage_addon.bridge")
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     obj = bpy.data.objects[name]
     grid = runtime.peek(name).run.grid
     roof = np.isin(grid.symbol, [grid.symbols.index("tile")])  # the roof tiles

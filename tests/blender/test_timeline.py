@@ -25,7 +25,7 @@ def test_bake_then_scrub_is_identical_and_equals_core(blender, tmp_path, buildin
 
     name = building_with_grid().name
     obj = bpy.data.objects[name]
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     grid = runtime.grid_object(obj)
     assert grid is not None and grid.procage.role == "GRID" and grid.procage.building == name
     assert bpy.ops.procage.bake(frame_start=1, frame_end=20) == {"FINISHED"}
@@ -53,7 +53,7 @@ def test_next_frame_after_cache_and_jump_ahead_are_simulated_and_saved(blender, 
     import bpy
 
     obj = building_with_grid(frames=3)
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     scene = bpy.context.scene
     scene.frame_set(4)  # the next frame after the last cached one
     assert runtime.cache_status(obj)["frames"] == [1, 2, 3, 4]
@@ -67,7 +67,7 @@ def test_same_frame_twice_does_not_recompute(blender, building_with_grid):
     import bpy
 
     name = building_with_grid().name
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     scene = bpy.context.scene
     scene.frame_set(3)
     orun = runtime.peek(name)
@@ -89,8 +89,8 @@ def test_parameter_change_marks_cache_outdated_and_never_serves_stale_frames(ble
     import bpy
 
     obj = building_with_grid(frames=6)
-    runtime = blender.mod("procage_addon.runtime")
-    props = blender.mod("procage_addon.props")
+    runtime = blender.mod("procage_addon.timeline.runtime")
+    props = blender.mod("procage_addon.ui.props")
     scene = bpy.context.scene
     before = grid_layers(obj, 6)
     item = next(i for i in obj.procage.nodes if props.stage_of(i.type) == "simulation")
@@ -116,8 +116,8 @@ def test_save_reload_keeps_pipeline_parameters_and_cache(blender, tmp_path, buil
     path = str(tmp_path / "scene.blend")
     obj = building_with_grid(frames=5)
     name = obj.name
-    props = blender.mod("procage_addon.props")
-    runtime = blender.mod("procage_addon.runtime")
+    props = blender.mod("procage_addon.ui.props")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     pipeline = props.pipeline_from_object(obj)
     four = grid_layers(obj, 4)
     bpy.ops.wm.save_mainfile()
@@ -171,7 +171,7 @@ def test_unsaved_file_caches_in_a_temporary_folder_and_says_so(blender, building
     assert bpy.data.filepath == ""
     obj = building_with_grid(save=None)
     name = obj.name
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     folder, temporary = runtime.cache_folder(obj)
     assert temporary
     assert os.path.commonpath([folder, tempfile.gettempdir()]) == tempfile.gettempdir()
@@ -187,7 +187,7 @@ def test_first_save_moves_the_temporary_cache_beside_the_file(blender, tmp_path,
     import bpy
 
     name = building_with_grid(save=None).name
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     three = grid_layers(bpy.data.objects[name], 3)
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "scene.blend"))
     obj = bpy.data.objects[name]
@@ -213,7 +213,7 @@ def test_a_mesh_that_never_went_through_the_grammar_ages_end_to_end(blender, tmp
     source = bpy.data.meshes[obj.procage.source_mesh]
     n_source = len(source.polygons)
     assert bpy.ops.procage.subdivide_grid() == {"FINISHED"}
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     assert runtime.grid_object(obj) is not None
     assert bpy.ops.procage.bake(frame_start=1, frame_end=8) == {"FINISHED"}
     shed = grid_layers(obj, 8)
@@ -224,8 +224,8 @@ def test_a_mesh_that_never_went_through_the_grammar_ages_end_to_end(blender, tmp
     assert len(source.polygons) == n_source  # the unaged source is left alone
     # frame 8 equals the core run of the same model and pipeline
     run_mod = blender.mod("core.run")
-    ref = run_mod.Run(blender.mod("procage_addon.props").pipeline_from_object(obj), None, None,
-                      model=blender.mod("procage_addon.ops_building").model_of(obj)).state(8)
+    ref = run_mod.Run(blender.mod("procage_addon.ui.props").pipeline_from_object(obj), None, None,
+                      model=blender.mod("procage_addon.ops.building").model_of(obj)).state(8)
     for k in LAYERS:
         np.testing.assert_array_equal(shed[k], getattr(ref, k), err_msg=k)
 
@@ -233,7 +233,7 @@ def test_a_mesh_that_never_went_through_the_grammar_ages_end_to_end(blender, tmp
 def test_handlers_are_installed_once(blender):
     import bpy
 
-    handlers = blender.mod("procage_addon.handlers")
+    handlers = blender.mod("procage_addon.timeline.handlers")
     handlers.register()
     handlers.register()
     names = [h.__name__ for h in bpy.app.handlers.frame_change_post]
@@ -280,8 +280,8 @@ def test_subdivide_grid_operator_sets_the_node_and_rebuilds_the_grid(blender, bu
 
     obj = building_with_grid()
     name = obj.name
-    runtime = blender.mod("procage_addon.runtime")
-    props = blender.mod("procage_addon.props")
+    runtime = blender.mod("procage_addon.timeline.runtime")
+    props = blender.mod("procage_addon.ui.props")
     n_fine = len(runtime.grid_object(obj).data.vertices)
     bpy.context.view_layer.objects.active = obj
     cell = props.node_params(next(i for i in obj.procage.nodes if i.type == "subdivide_grid")).cell_size
@@ -314,7 +314,7 @@ def test_scrubbing_moves_points_only_and_shows_exactly_the_aged_frame(blender, b
 
     obj = building_with_grid(frames=8)
     name = obj.name
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     bridge = blender.mod("procage_addon.bridge")
     aging = blender.mod("core.aging")
     merge = blender.mod("core.mesh").merge
@@ -359,7 +359,7 @@ def test_the_handler_adds_no_datablocks_to_a_prepared_building(blender, building
 
     obj = building_with_grid()
     name = obj.name
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     assert runtime.hide_ready(obj), "Subdivide Grid did not give the building its hide modifier"
     assert obj.modifiers[0].name == runtime.HIDE_MODIFIER
     before = _counts(obj)
@@ -377,7 +377,7 @@ def test_without_the_hide_modifier_the_handler_shows_the_plain_aged_mesh_and_add
 
     obj = building_with_grid()
     name = obj.name
-    runtime = blender.mod("procage_addon.runtime")
+    runtime = blender.mod("procage_addon.timeline.runtime")
     aging = blender.mod("core.aging")
     merge = blender.mod("core.mesh").merge
     obj.modifiers.remove(obj.modifiers[runtime.HIDE_MODIFIER])

@@ -17,7 +17,7 @@ import time
 
 import bpy
 
-from ..core.errors import ProcAgeError
+from ...core.errors import ProcAgeError
 from . import handlers, runtime
 
 TICK_SECONDS = 0.05  # modal timer interval

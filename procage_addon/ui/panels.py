@@ -25,9 +25,11 @@ from typing import Any
 import bpy
 import numpy as np
 
-from ..core.errors import ProcAgeError
-from ..core.schema import get_node_type, node_types
-from . import ageable, bridge, props, schema_props
+from ...core.errors import ProcAgeError
+from ...core.schema import get_node_type, node_types
+from .. import bridge
+from ..ops import ageable
+from . import props, schema_props
 
 HOOKS: dict[str, Callable[[Any, Any, Any], None]] = {}
 
@@ -52,9 +54,9 @@ def hook(panel: str) -> Callable[[Any, Any, Any], None] | None:
     fn = HOOKS.get(panel)
     if fn is not None:
         return fn
-    pkg = importlib.import_module(__package__)
+    pkg = importlib.import_module(__package__.rsplit(".", 1)[0])
     for name in getattr(pkg, "MODULES", ()):
-        mod = sys.modules.get(f"{__package__}.{name}")
+        mod = sys.modules.get(f"{pkg.__name__}.{name}")
         fn = getattr(mod, f"draw_{panel}", None) if mod is not None else None
         if callable(fn):
             return fn
@@ -221,7 +223,7 @@ class PROCAGE_PT_building(_Panel, bpy.types.Panel):
 def grid_estimate(obj: bpy.types.Object, cell_size: float, symbols: tuple[str, ...] = ("*",)) -> int | str:
     """Grid points the building's faces of ``symbols`` would get at ``cell_size`` (cached per model, cell size
     and symbols), or why not."""
-    from . import ops_building
+    from ..ops import building as ops_building
 
     try:
         model = ops_building.model_of(obj)
@@ -231,7 +233,7 @@ def grid_estimate(obj: bpy.types.Object, cell_size: float, symbols: tuple[str, .
     hit = _estimates.get(key)
     if hit is None:
         try:
-            from ..core.grid import estimate_points
+            from ...core.grid import estimate_points
 
             mesh = model.realize()
             if "*" not in symbols:
@@ -288,7 +290,7 @@ def _draw_grid_estimate(layout: Any, context: Any, obj: bpy.types.Object) -> Non
 
 def _palette():
     try:
-        from . import shading
+        from .. import shading
     except ImportError:  # pragma: no cover - materials are optional
         return None
     return getattr(shading, "palette_key", None)
@@ -299,7 +301,7 @@ def semantics_rows(obj: bpy.types.Object) -> list[dict[str, Any]]:
     ``{"symbol", "faces", "preset" (material preset name or ""), "technique" (its suggested aging technique
     or ""), "present" (an enabled aging node of that technique acts on the symbol), "error" (why the material
     cannot be read, or "")}``."""
-    from . import ops_building
+    from ..ops import building as ops_building
 
     try:
         counts = ops_building.model_of(obj).mesh.symbol_counts()
@@ -378,7 +380,8 @@ class PROCAGE_PT_simulation(_Panel, bpy.types.Panel):
 def _draw_simulation_settings(layout: Any, context: Any, obj: bpy.types.Object) -> None:
     """Seed, frame range (the object's or the scene's), live toggle, the scenario the stack came from, and a
     warning when no simulation step would change anything."""
-    from . import bake, handlers, ops_building
+    from ..ops import building as ops_building
+    from ..timeline import bake, handlers
 
     st = obj.procage
     scene = getattr(context, "scene", None) or bpy.context.scene

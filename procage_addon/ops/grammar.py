@@ -20,13 +20,14 @@ import dataclasses
 import bpy
 import numpy as np
 
-from ..core.errors import GeometryError, Problem, ProblemList, ProcAgeError
-from ..core.grammar.build import GrammarContext
-from ..core.grammar.common import ensure_attrs
-from ..core.grammar.model import ProceduralModel
-from ..core.mesh import Mesh
-from ..core.schema import get_node_type
-from . import bridge, schema_props
+from ...core.errors import GeometryError, Problem, ProblemList, ProcAgeError
+from ...core.grammar.build import GrammarContext
+from ...core.grammar.common import ensure_attrs
+from ...core.grammar.model import ProceduralModel
+from ...core.mesh import Mesh
+from ...core.schema import get_node_type
+from .. import bridge
+from ..ui import schema_props
 
 TOOLS = ("subdivide_scope", "subdivide_facade", "repeat", "insert")
 SELECTED = "\x00selected"  # temporary symbol of the selection (cannot clash with a user's symbol)

@@ -22,8 +22,8 @@ from typing import Any
 
 import bpy
 
-from ..core.errors import Problem, ProblemList
-from ..core.schema import STAGES, FrozenDict, Node, Pipeline, get_node_type
+from ...core.errors import Problem, ProblemList
+from ...core.schema import STAGES, FrozenDict, Node, Pipeline, get_node_type
 from . import schema_props
 
 GRAMMAR_STAGES = ("mass", "component", "facade", "insert")

@@ -35,9 +35,10 @@ import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 
-from ..core.errors import ProcAgeError
-from ..core.simulation.state import LAYERS
-from . import bridge, runtime
+from ...core.errors import ProcAgeError
+from ...core.simulation.state import LAYERS
+from .. import bridge
+from . import runtime
 
 _BUSY = [False]
 _ERRORS: dict[str, str] = {}
@@ -103,7 +104,7 @@ def wetness(rain: np.ndarray, cell_size: float | None) -> np.ndarray:
     surface a point stands for (cell_size², core.simulation.rain_cast), so it is scaled back to the
     reference cell — ``max(rain, 0) · (REFERENCE_CELL / cell_size)²`` — and looks the same at any cell
     size. ``cell_size`` None or not positive: ``max(rain, 0)``."""
-    from ..core.simulation.step import REFERENCE_CELL
+    from ...core.simulation.step import REFERENCE_CELL
 
     out = np.maximum(np.asarray(rain, np.float32), np.float32(0.0))
     if cell_size is not None and cell_size > 0.0:
@@ -166,7 +167,7 @@ def material_index(mesh, layers: list[str]) -> np.ndarray:
 def _blender_mesh(mesh, layers: list[str], hidden: np.ndarray | None = None):
     """``mesh`` as written to Blender: without the working ids, with ``material_index`` as a face attribute
     (one attribute write instead of a per-polygon property loop) and the shell's ``hidden`` flags."""
-    from ..core.mesh import Mesh
+    from ...core.mesh import Mesh
 
     attrs = {k: v for k, v in mesh.attrs.items() if k not in _NOT_WRITTEN}
     attrs["material_index"] = material_index(mesh, layers)
@@ -180,7 +181,7 @@ def _write_topology(orun, aged_obj, mesh, layers: list[str], key, hidden=None) -
     bridge.write_mesh(me, _blender_mesh(mesh, layers, hidden))
     mkey = (me.as_pointer(), tuple(mesh.symbols), tuple(layers))
     if orun.material_key != mkey or len(me.materials) != len(mesh.symbols) + len(layers):
-        from . import shading
+        from .. import shading
 
         shading.assign_aged_materials(aged_obj, list(mesh.symbols), mesh.symbol, mesh.attrs.get("layer"), layers)
         orun.material_key = mkey
@@ -222,7 +223,7 @@ def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite", frame
     me = aged_obj.data
     layers = peeling_layers(orun.run.pipeline)
     if grid_index is None:
-        from ..core.aging import grid_hash, nearest_grid_points
+        from ...core.aging import grid_hash, nearest_grid_points
 
         if orun.lookup is None:
             orun.lookup = grid_hash(orun.run.grid)
@@ -274,7 +275,7 @@ def _frame_bytes(shown) -> int:
 def aging_plan(orun):
     """The run's :class:`core.aging.AgingPlan` (made on first use): the aging work that does not depend
     on the frame — done once, so that every frame, seen or not, ages in a few milliseconds."""
-    from ..core.aging import AgingPlan, grid_hash
+    from ...core.aging import AgingPlan, grid_hash
 
     run = orun.run
     if orun.plan is None or orun.plan.model is not run.model or orun.plan.grid is not run.grid:
@@ -288,7 +289,7 @@ def aged_frame(orun, state, frame: int):
     """``orun``'s model aged by ``state`` at ``frame`` as a shell (core.aging.age_model with the run's plan;
     the debris that fell included). The frames shown last are kept (up to :data:`AGED_CACHE_BYTES`),
     since a frame's aged model is a function of its cached state and the parameters only."""
-    from ..core.aging import age_model
+    from ...core.aging import age_model
 
     cache = orun.aged_cache
     hit = cache.get(frame)
@@ -321,8 +322,8 @@ def aged_frame(orun, state, frame: int):
 def aged_mesh(orun, state, frame: int):
     """The aged mesh of ``orun``'s model at ``frame`` with its debris merged in (core.aging.age_model with
     the run's plan)."""
-    from ..core.aging import age_model
-    from ..core.mesh import merge
+    from ...core.aging import age_model
+    from ...core.mesh import merge
 
     run = orun.run
     aged = age_model(run.model, run.grid, state, run.pipeline.stage("aging"), frame=frame, seed=run.seed,
@@ -490,14 +491,14 @@ def register():
     for kind, fn in _HANDLERS:
         _remove(kind, fn.__name__)
         getattr(bpy.app.handlers, kind).append(fn)
-    from . import props
+    from ..ui import props
 
     props.add_change_hook(_on_change)
 
 
 def unregister():
     """Remove the handlers."""
-    from . import props
+    from ..ui import props
 
     props.remove_change_hook(_on_change)
     for kind, fn in _HANDLERS:

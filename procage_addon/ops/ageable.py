@@ -19,10 +19,11 @@ from typing import Any
 import bpy
 import numpy as np
 
-from ..core.errors import GeometryError, ProcAgeError
-from ..core.presets import list_presets, load_scenario, preset_path
-from ..core.schema import Node, Pipeline, node_types
-from . import bridge, props
+from ...core.errors import GeometryError, ProcAgeError
+from ...core.presets import list_presets, load_scenario, preset_path
+from ...core.schema import Node, Pipeline, node_types
+from .. import bridge
+from ..ui import props
 
 DEFAULT_SCENARIO = "general_degradation"
 AGING_STAGES = ("grid", "semantics", "simulation", "aging")
@@ -137,7 +138,7 @@ def apply_map(obj: bpy.types.Object) -> list[str]:
     for m in targets:
         bridge.write_attribute(m, bridge.SYMBOL_ATTR, face_symbol, "INT", "FACE")
         m[bridge.SYMBOLS_PROP] = symbols
-    from . import ops_building
+    from . import building as ops_building
 
     ops_building.forget(obj.name)
     return symbols

@@ -24,12 +24,14 @@ from typing import Any
 
 import bpy
 
-from ..core.errors import GeometryError, ParameterError, ProblemList, ProcAgeError
-from ..core.grammar import build as grammar_build
-from ..core.grammar.model import ProceduralModel
-from ..core.presets import list_presets, load_building, load_scenario, preset_path, read_toml
-from ..core.schema import Pipeline, get_node_type
-from . import ageable, bridge, props
+from ...core.errors import GeometryError, ParameterError, ProblemList, ProcAgeError
+from ...core.grammar import build as grammar_build
+from ...core.grammar.model import ProceduralModel
+from ...core.presets import list_presets, load_building, load_scenario, preset_path, read_toml
+from ...core.schema import Pipeline, get_node_type
+from .. import bridge
+from ..ui import props
+from . import ageable
 
 AUTO_SCENARIO = "auto"
 NO_SCENARIO = "none"
@@ -86,7 +88,7 @@ def regenerate(obj: bpy.types.Object) -> ProceduralModel:
 
 def _assign_materials(obj: bpy.types.Object, mesh: Any) -> None:
     try:
-        from . import shading
+        from .. import shading
     except ImportError:  # pragma: no cover - materials are optional
         return
     shading.assign_symbol_materials(obj, list(mesh.symbols), mesh.symbol)
@@ -395,7 +397,7 @@ _materials: dict[tuple[str, float], Any] = {}
 def material(name: str) -> Any:
     """The :class:`core.semantics.Material` of preset ``name`` (a shipped name or a .toml path), read once per
     file version; a ``str`` saying why when it cannot be read."""
-    from ..core.semantics import load_material, material_path
+    from ...core.semantics import load_material, material_path
 
     path = material_path(name)
     try:

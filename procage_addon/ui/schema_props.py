@@ -35,8 +35,8 @@ from typing import Any
 import bpy
 import numpy as np
 
-from ..core.errors import ProblemList
-from ..core.schema import NodeSchema, Section, Size, get_node_type, node_types
+from ...core.errors import ProblemList
+from ...core.schema import NodeSchema, Section, Size, get_node_type, node_types
 
 _INT_MIN, _INT_MAX = -(2**31), 2**31 - 1
 _OPERATOR_RESERVED = {"bl_idname", "bl_label", "bl_options", "bl_description", "layout", "properties", "report",
@@ -201,7 +201,7 @@ def annotations(schema: NodeSchema, operator: bool = False) -> dict[str, Any]:
 
 
 def _as_size(v: Any) -> Size:
-    from ..core.schema import parse_size
+    from ...core.schema import parse_size
 
     return parse_size(v)
 

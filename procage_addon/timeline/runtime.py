@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from ..core.errors import ProcAgeError
-from ..core.schema import Pipeline
+from ...core.errors import ProcAgeError
+from ...core.schema import Pipeline
 
 CACHE_ROOT = "//procage_cache"
 
@@ -82,14 +82,14 @@ def pipeline_of(obj) -> Pipeline:
     """The full pipeline (building, grid, semantics, simulation, aging nodes) of ``obj``'s stack.
 
     Raises ProblemList (a ProcAgeError) naming every bad parameter."""
-    from . import props
+    from ..ui import props
 
     return props.pipeline_from_object(obj)
 
 
 def source_model(obj):
     """The procedural model ``obj`` ages: its grammar output, or the unaged mesh of a mesh made ageable."""
-    from . import ops_building
+    from ..ops import building as ops_building
 
     return ops_building.model_of(obj)
 
@@ -149,7 +149,7 @@ _HASHES: dict = {}  # (pipeline, extra) -> parameter hash: the frame handler ask
 
 def param_hash(obj) -> str:
     """The parameter hash of ``obj``'s simulation (what the cache manifest records)."""
-    from ..core.cache import pipeline_hash
+    from ...core.cache import pipeline_hash
 
     pipeline = pipeline_of(obj)
     extra = {"model": _model_digest(source_model(obj))} if obj.procage.source == "MESH" else None
@@ -266,8 +266,8 @@ def get(obj, create: bool = True, prepare: bool = True) -> ObjectRun | None:
         return cur
     if not create:
         return None
-    from ..core.cache import FrameCache
-    from ..core.run import Run
+    from ...core.cache import FrameCache
+    from ...core.run import Run
 
     pipeline = pipeline_of(obj)
     run = Run(pipeline, pipeline.seed, None, model=source_model(obj))
@@ -352,7 +352,7 @@ def cache_status(obj) -> dict:
             return {**out, "state": "empty", "frames": [], "text": "not cached"}
         if man.get("param_hash") != key:
             return {**out, "state": "outdated", "frames": [], "text": "outdated (parameters changed)"}
-        from ..core.cache import FrameCache
+        from ...core.cache import FrameCache
 
         n = man.get("n_points")
         cache = FrameCache(folder, key, int(n)) if isinstance(n, int) and n >= 0 else None

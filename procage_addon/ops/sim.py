@@ -20,10 +20,12 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from ..core.errors import ProcAgeError
-from ..core.schema import Node, get_node_type
-from ..core.simulation.state import LAYERS, State
-from . import bridge, props, runtime, schema_props
+from ...core.errors import ProcAgeError
+from ...core.schema import Node, get_node_type
+from ...core.simulation.state import LAYERS, State
+from .. import bridge
+from ..timeline import runtime
+from ..ui import props, schema_props
 
 GRID_SUFFIX = " Grid"
 SIM_TOOLS = ("ruin_shield", "rain_cast", "cascade", "corrode", "collapse")
@@ -72,7 +74,7 @@ def ensure_grid_object(context, obj):
     grid_obj.matrix_basis.identity()
     grid_obj.hide_render = True
     runtime.ensure_hide_modifier(obj)  # the frame handler only uses it (it adds no data)
-    from . import shading
+    from .. import shading
 
     mat = shading.display_material()
     if list(grid_obj.data.materials) != [mat]:
@@ -101,7 +103,7 @@ def _set_grid_node(obj, params) -> None:
 def _current_state(orun, grid_obj, scene) -> tuple[State, int]:
     """The grid object's layers (or the pipeline's state at the current frame when they are missing) and
     the simulation frame they stand for."""
-    from . import handlers
+    from ..timeline import handlers
 
     obj = bpy.data.objects.get(orun.name)
     frame = handlers.sim_frame(obj, scene.frame_current)
@@ -115,7 +117,7 @@ def _current_state(orun, grid_obj, scene) -> tuple[State, int]:
 def run_subdivide_grid(context, obj, params):
     """Set the grid node of ``obj`` to ``params``, build the grid and write it with the current frame's
     layers into the grid object. Returns the grid object."""
-    from . import handlers
+    from ..timeline import handlers
 
     _set_grid_node(obj, params)
     runtime.forget(obj.name)
@@ -143,22 +145,22 @@ def run_tool(context, node_type: str, params) -> str:
     node = Node(node_type, params)
     stage = get_node_type(node_type).schema.stage
     if stage == "semantics":
-        from ..core.semantics import transfer_support
+        from ...core.semantics import transfer_support
 
         state = state.copy()
         transfer_support(run.grid, state, run.model.mesh, params)
     elif stage == "simulation":
-        from ..core.simulation import Simulator
+        from ...core.simulation import Simulator
 
         state = Simulator(run.grid, [node], run.seed, run.occluders).step(state, frame + 1)
     elif stage == "aging":
-        from ..core.aging import age_model
-        from . import handlers
+        from ...core.aging import age_model
+        from ..timeline import handlers
 
         aged = age_model(run.model, run.grid, state, [node], frame=frame, seed=run.seed)
         mesh = aged.mesh
         if aged.debris is not None and aged.debris.n_faces:
-            from ..core.mesh import merge
+            from ...core.mesh import merge
 
             mesh = merge([aged.mesh, aged.debris])
         handlers.write_aged_mesh(orun, obj, mesh, state, handlers.display_layer(obj))
@@ -166,7 +168,7 @@ def run_tool(context, node_type: str, params) -> str:
         return f"{node_type}: aged mesh with {aged.mesh.n_faces} faces"
     else:  # pragma: no cover - TOOLS lists the stages handled above
         raise ProcAgeError(f"{node_type}: not a grid tool")
-    from . import handlers
+    from ..timeline import handlers
 
     handlers.write_grid_state(grid_obj, state, handlers.display_layer(obj), run.grid.cell_size)
     orun.shown.clear()
