@@ -18,6 +18,7 @@ MODULES = (
     "ui.props",
     "shading",
     "ops.grammar",
+    "ops.ageable",
     "ops.building",
     "ops.sim",
     "timeline.bake",

@@ -6,63 +6,22 @@ The faces' materials (or an INT/STRING face attribute) are mapped to symbols thr
 keeps an unaged copy of the mesh (``obj.procage.source_mesh``, a fake-user datablock) as the model for
 grid, simulation and aging, and gives the object a default aging pipeline: the grid, semantics,
 simulation and aging nodes of the scenario preset ``general_degradation`` (or, without it, one node of
-every registered type of those stages, with defaults). :func:`fit_grid_input` adapts such a stack to the
-symbols of another model (Add Building uses it for buildings no scenario was written for).
+every registered type of those stages, with defaults: :func:`core.stacks.aging_pipeline`), fitted to the
+symbols it has (:func:`core.stacks.fit_grid_input`).
 """
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Iterable
 from typing import Any
 
 import bpy
 import numpy as np
 
 from ...core.errors import GeometryError, ProcAgeError
-from ...core.presets import list_presets, load_scenario, preset_path
-from ...core.schema import Node, Pipeline, node_types
+from ...core.stacks import AGING_STAGES, DEFAULT_SCENARIO, NO_MATERIAL, aging_pipeline, default_symbol, fit_grid_input
 from .. import bridge
 from ..ui import props
-
-DEFAULT_SCENARIO = "general_degradation"
-AGING_STAGES = ("grid", "semantics", "simulation", "aging")
-NO_MATERIAL = "surface"
-
-
-def default_symbol(name: str) -> str:
-    """The symbol proposed for a material or attribute value: its name in lower case, spaces kept."""
-    return name.strip().lower() or NO_MATERIAL
-
-
-def aging_pipeline(scenario: str = DEFAULT_SCENARIO) -> Pipeline:
-    """The default aging pipeline: the non-grammar nodes of a scenario preset, or one default node of every
-    registered grid/semantics/simulation/aging type when the preset does not exist."""
-    if scenario and scenario in list_presets("scenarios"):
-        full = load_scenario(preset_path("scenarios", scenario))
-        nodes = tuple(n for n in full.nodes if n.schema.stage in AGING_STAGES)
-        return Pipeline(nodes, full.name, full.seed, full.settings)
-    nodes = []
-    for stage in AGING_STAGES:
-        for t in node_types(stage):
-            nodes.append(Node(t.schema.type, t.schema.defaults()))
-    return Pipeline(tuple(nodes), "aging")
-
-
-def fit_grid_input(pipeline: Pipeline, symbols: Iterable[str]) -> Pipeline:
-    """``pipeline`` with the ``input`` of every grid node cut down to the symbols in ``symbols`` (those a
-    model's faces carry), or ``("*",)`` when none of them is there, so that a stack written for another
-    building grids this one. Other nodes are unchanged."""
-    present = set(symbols)
-    nodes = []
-    for node in pipeline.nodes:
-        wanted = tuple(getattr(node.params, "input", ()) or ())
-        if node.schema.stage == "grid" and wanted:
-            keep = tuple(s for s in wanted if s == "*" or s in present) or ("*",)
-            if keep != wanted:
-                node = Node(node.type, dataclasses.replace(node.params, input=keep), node.enabled)
-        nodes.append(node)
-    return dataclasses.replace(pipeline, nodes=tuple(nodes))
+from . import models
 
 
 # ---------------------------------------------------------------------------------------- the face keys
@@ -138,9 +97,7 @@ def apply_map(obj: bpy.types.Object) -> list[str]:
     for m in targets:
         bridge.write_attribute(m, bridge.SYMBOL_ATTR, face_symbol, "INT", "FACE")
         m[bridge.SYMBOLS_PROP] = symbols
-    from . import building as ops_building
-
-    ops_building.forget(obj.name)
+    models.forget(obj.name)
     return symbols
 
 
@@ -267,15 +224,15 @@ class PROCAGE_OT_make_ageable(bpy.types.Operator):
 CLASSES = (PROCAGE_UL_symbol_map, PROCAGE_OT_symbol_map_refresh, PROCAGE_OT_make_ageable)
 
 
-def register_classes() -> None:
-    """Register the list, the operators and the symbol-map hook (called by ops_building.register)."""
+def register() -> None:
+    """Register the list, the operators and the symbol-map hook."""
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     props.add_change_hook(_on_change)
 
 
-def unregister_classes() -> None:
-    """Undo :func:`register_classes`."""
+def unregister() -> None:
+    """Undo :func:`register`."""
     props.remove_change_hook(_on_change)
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

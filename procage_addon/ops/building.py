@@ -6,14 +6,14 @@ those (a parameter, a toggle, the order, the seed) regenerates the mesh in place
 for the change holds the matching mesh. A failing regeneration keeps the previous mesh and stores the
 message in ``obj.procage.last_error`` (drawn in red by the Building panel).
 
-A building made from a preset gets an aging stack with it (:func:`default_stack`), so that Subdivide Grid
-and Bake age it at once: the nodes of the shipped scenario written for that building (e.g.
+A building made from a preset gets an aging stack with it (:func:`core.stacks.default_stack`), so that
+Subdivide Grid and Bake age it at once: the nodes of the shipped scenario written for that building (e.g.
 ``general_degradation`` for ``mudbrick_house``), or of the scenario the user picks, or — for a building no
-scenario uses — the default of :func:`ageable.aging_pipeline`. ``scenario="none"`` keeps the grammar only.
+scenario uses — the default of :func:`core.stacks.aging_pipeline`. ``scenario="none"`` keeps the grammar only.
 
-Public API for other modules: :func:`model_of` (the ProceduralModel of a building object, cached),
-:func:`regenerate`, :func:`create_building`, :func:`default_stack`, :func:`scenarios_for`, and the
-semantics helpers :func:`symbol_materials`, :func:`material`, :func:`has_technique`.
+Public API for other modules: :func:`regenerate`, :func:`create_building`, and the semantics helpers
+:func:`symbol_materials`, :func:`material`, :func:`has_technique` (the model of a building object is
+:func:`ops.models.model_of`).
 """
 
 from __future__ import annotations
@@ -24,61 +24,25 @@ from typing import Any
 
 import bpy
 
-from ...core.errors import GeometryError, ParameterError, ProblemList, ProcAgeError
-from ...core.grammar import build as grammar_build
+from ...core.errors import GeometryError, ProblemList, ProcAgeError
 from ...core.grammar.model import ProceduralModel
-from ...core.presets import list_presets, load_building, load_scenario, preset_path, read_toml
+from ...core.presets import list_presets, load_building, preset_path
 from ...core.schema import Pipeline, get_node_type
+from ...core.stacks import AUTO_SCENARIO, NO_SCENARIO, acts_on, default_stack, fit_grid_input, symbol_presets
 from .. import bridge
 from ..ui import props
-from . import ageable
+from . import models
 
-AUTO_SCENARIO = "auto"
-NO_SCENARIO = "none"
 SCENARIO_PROP = "procage_scenario"
 """Custom property of a building: the scenario its aging stack came from ("" for none)."""
 
-_models: dict[str, tuple[Any, ProceduralModel]] = {}
-
-
-# ---------------------------------------------------------------------------------------- model
-def model_of(obj: bpy.types.Object) -> ProceduralModel:
-    """The procedural model of a building object: built from its stack's grammar nodes (cached until they
-    or the seed change), or for a mesh made ageable, its unaged source mesh. Raises ProcAgeError."""
-    st = obj.procage
-    if st.source == "MESH":
-        me = bpy.data.meshes.get(st.source_mesh) if st.source_mesh else None
-        me = me if me is not None else obj.data
-        key = ("MESH", me.name, len(me.vertices), len(me.polygons), tuple(bridge.symbols_of(me)))
-        hit = _models.get(obj.name)
-        if hit is not None and hit[0] == key:
-            return hit[1]
-        model = ProceduralModel(bridge.read_mesh(me, ("material_index",)))
-        _models[obj.name] = (key, model)
-        return model
-    pipeline = props.pipeline_from_object(obj, props.GRAMMAR_STAGES)
-    hit = _models.get(obj.name)
-    if hit is not None and hit[0] == pipeline:
-        return hit[1]
-    model = grammar_build(pipeline, pipeline.seed)
-    _models[obj.name] = (pipeline, model)
-    return model
-
-
-def forget(obj_name: str | None = None) -> None:
-    """Drop the cached model of one object (or of all)."""
-    if obj_name is None:
-        _models.clear()
-    else:
-        _models.pop(obj_name, None)
-
-
+# ---------------------------------------------------------------------------------------- regeneration
 def regenerate(obj: bpy.types.Object) -> ProceduralModel:
     """Rebuild the mesh of a grammar building from its stack, in place (the object and mesh datablock stay).
     Raises ProcAgeError (the mesh is left untouched then)."""
     if obj.mode == "EDIT":
         raise GeometryError(f"{obj.name}: leave Edit Mode to regenerate the building")
-    model = model_of(obj)
+    model = models.model_of(obj)
     mesh = model.realize()
     bridge.write_mesh(obj.data, mesh)
     _assign_materials(obj, mesh)
@@ -115,64 +79,7 @@ def _on_change(obj: bpy.types.Object, stage: str | None) -> None:
         try_regenerate(obj)
 
 
-# ---------------------------------------------------------------------------------------- aging stack
-def _same_file(a: str, b: str) -> bool:
-    return bool(a) and bool(b) and os.path.realpath(a) == os.path.realpath(b)
-
-
-def _scenario_building(path: str) -> str:
-    """Absolute path of the building file a scenario preset names (``[scenario] building``), or ""."""
-    try:
-        head = read_toml(path).get("scenario", {})
-    except ProcAgeError:
-        return ""
-    bpath = head.get("building") if isinstance(head, dict) else None
-    if not isinstance(bpath, str) or not bpath:
-        return ""
-    return bpath if os.path.isabs(bpath) else os.path.normpath(os.path.join(os.path.dirname(path), bpath))
-
-
-def scenarios_for(building_path: str) -> list[str]:
-    """Names of the shipped scenarios (sorted) whose ``building`` is the file ``building_path``."""
-    if not building_path:
-        return []
-    return [n for n in list_presets("scenarios")
-            if _same_file(_scenario_building(preset_path("scenarios", n)), building_path)]
-
-
-def default_stack(building: Pipeline, building_path: str = "", scenario: str = AUTO_SCENARIO
-                  ) -> tuple[Pipeline, str, bool]:
-    """The pipeline a new building object gets: ``building`` (grammar nodes) followed by an aging stack.
-
-    scenario : "auto" — the first shipped scenario written for ``building_path`` (see :func:`scenarios_for`),
-    else the default of :func:`ageable.aging_pipeline`; "none" — no aging stack; or a shipped scenario name.
-    A scenario written for this building contributes all its own nodes (a protective wall included) and its
-    seed, so the object equals ``python -m core simulate`` of that scenario; another scenario contributes its
-    grid, semantics, simulation and aging nodes only (fit them with :func:`ageable.fit_grid_input`). A
-    pipeline that already has nodes of those stages is kept as it is.
-
-    Returns (pipeline, scenario used — "" for none, own — True when the scenario is the building's own).
-    Raises ParameterError for an unknown scenario and ProblemList for a broken preset."""
-    if scenario == NO_SCENARIO or any(n.schema.stage in ageable.AGING_STAGES for n in building.nodes):
-        return building, "", False
-    shipped = list_presets("scenarios")
-    if scenario == AUTO_SCENARIO:
-        mine = scenarios_for(building_path)
-        scenario = mine[0] if mine else (ageable.DEFAULT_SCENARIO if ageable.DEFAULT_SCENARIO in shipped else "")
-    elif scenario not in shipped:
-        raise ParameterError(f"scenario {scenario!r}: expected one of {', '.join(shipped) or '(none shipped)'}, "
-                             f"{AUTO_SCENARIO!r} or {NO_SCENARIO!r}")
-    if scenario and scenario in scenarios_for(building_path):
-        full = load_scenario(preset_path("scenarios", scenario))
-        n = len(building.nodes)
-        if full.nodes[:n] == building.nodes:
-            return Pipeline(building.nodes + full.nodes[n:], building.name, full.seed, building.settings), \
-                scenario, True
-    aging = ageable.aging_pipeline(scenario)
-    nodes = building.nodes + tuple(node for node in aging.nodes if node.schema.stage in ageable.AGING_STAGES)
-    return Pipeline(nodes, building.name, building.seed, building.settings), scenario or "defaults", False
-
-
+# ---------------------------------------------------------------------------------------- creation
 def create_building(context: Any, pipeline: Pipeline, name: str, preset: str = "",
                     seed: int | None = None, scenario: str = AUTO_SCENARIO,
                     building_path: str = "") -> bpy.types.Object:
@@ -194,12 +101,12 @@ def create_building(context: Any, pipeline: Pipeline, name: str, preset: str = "
         props.load_pipeline(obj, stack, preset)
         model = regenerate(obj)
         if used and not own:  # a stack written for another building: grid the symbols this one has
-            fitted = ageable.fit_grid_input(stack, model.mesh.symbol_counts())
+            fitted = fit_grid_input(stack, model.mesh.symbol_counts())
             if fitted != stack:
                 props.load_pipeline(obj, fitted, preset)
         obj[SCENARIO_PROP] = used
     except BaseException:
-        forget(obj.name)
+        models.forget(obj.name)
         bpy.data.objects.remove(obj)
         bpy.data.meshes.remove(me)
         raise
@@ -286,7 +193,7 @@ class PROCAGE_OT_rebuild(bpy.types.Operator):
 
     def execute(self, context):
         obj = context.active_object
-        forget(obj.name)
+        models.forget(obj.name)
         try:
             regenerate(obj)
         except ProcAgeError as exc:
@@ -416,11 +323,6 @@ def material(name: str) -> Any:
     return hit
 
 
-def _covers(inputs: Any, symbol: str) -> bool:
-    names = (inputs,) if isinstance(inputs, str) else tuple(inputs or ())
-    return "*" in names or symbol in names
-
-
 def symbol_materials(obj: bpy.types.Object, symbols: list[str]) -> dict[str, str]:
     """Symbol → material preset name given by the stack's enabled ``material`` nodes (the last node whose input
     covers a symbol wins, as the nodes run in order); symbols no material node covers are left out."""
@@ -428,14 +330,7 @@ def symbol_materials(obj: bpy.types.Object, symbols: list[str]) -> dict[str, str
         nodes = props.pipeline_from_object(obj, ("semantics",)).stage("semantics")
     except ProcAgeError:
         return {}
-    out: dict[str, str] = {}
-    for node in nodes:
-        if node.type != "material":
-            continue
-        for sym in symbols:
-            if _covers(node.params.input, sym):
-                out[sym] = node.params.preset
-    return out
+    return symbol_presets(nodes, symbols)
 
 
 def has_technique(obj: bpy.types.Object, technique: str, symbol: str) -> bool:
@@ -444,7 +339,7 @@ def has_technique(obj: bpy.types.Object, technique: str, symbol: str) -> bool:
         nodes = props.pipeline_from_object(obj, ("aging",)).stage("aging")
     except ProcAgeError:
         return False
-    return any(n.type == technique and _covers(getattr(n.params, "input", ("*",)), symbol) for n in nodes)
+    return acts_on(nodes, technique, symbol)
 
 
 class PROCAGE_OT_technique_add(_StackOp, bpy.types.Operator):
@@ -496,10 +391,9 @@ CLASSES = (PROCAGE_OT_add_building, PROCAGE_OT_rebuild, PROCAGE_OT_node_add, PRO
 
 
 def register() -> None:
-    """Register the building operators, the Add menu entry, Make Ageable and the regeneration hook."""
+    """Register the building operators, the Add menu entry and the regeneration hook."""
     for cls in CLASSES:
         bpy.utils.register_class(cls)
-    ageable.register_classes()
     bpy.types.VIEW3D_MT_mesh_add.append(menu_func)
     props.add_change_hook(_on_change)
 
@@ -508,9 +402,8 @@ def unregister() -> None:
     """Undo :func:`register`."""
     props.remove_change_hook(_on_change)
     bpy.types.VIEW3D_MT_mesh_add.remove(menu_func)
-    ageable.unregister_classes()
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)
-    forget()
+    models.forget()
     _materials.clear()
 

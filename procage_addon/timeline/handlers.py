@@ -37,6 +37,7 @@ from bpy.app.handlers import persistent
 
 from ...core.errors import ProcAgeError
 from ...core.simulation.state import LAYERS
+from ...core.stacks import peeling_layers
 from .. import bridge
 from . import runtime
 
@@ -136,14 +137,6 @@ def _same_topology(orun, me, mesh, key) -> bool:
             and n_faces == mesh.n_faces == len(me.polygons) and n_corners == len(mesh.face_points) == len(me.loops)):
         return False
     return key is not None or np.array_equal(face_points, mesh.face_points)
-
-
-def peeling_layers(pipeline) -> list[str]:
-    """Names of the layers of the first enabled peeling node (outermost first), or []."""
-    for node in pipeline.stage("aging"):
-        if node.type == "peeling":
-            return [str(t.get("name", f"layer{i}")) for i, t in enumerate(getattr(node.params, "layers", ()))]
-    return []
 
 
 _NOT_WRITTEN = ("uid", "record")  # working ids of the aging (int64, beyond Blender's 32-bit INT attributes)

@@ -89,9 +89,9 @@ def pipeline_of(obj) -> Pipeline:
 
 def source_model(obj):
     """The procedural model ``obj`` ages: its grammar output, or the unaged mesh of a mesh made ageable."""
-    from ..ops import building as ops_building
+    from ..ops import models
 
-    return ops_building.model_of(obj)
+    return models.model_of(obj)
 
 
 def is_source(obj) -> bool:

@@ -223,10 +223,10 @@ class PROCAGE_PT_building(_Panel, bpy.types.Panel):
 def grid_estimate(obj: bpy.types.Object, cell_size: float, symbols: tuple[str, ...] = ("*",)) -> int | str:
     """Grid points the building's faces of ``symbols`` would get at ``cell_size`` (cached per model, cell size
     and symbols), or why not."""
-    from ..ops import building as ops_building
+    from ..ops import models
 
     try:
-        model = ops_building.model_of(obj)
+        model = models.model_of(obj)
     except ProcAgeError as exc:
         return str(exc).splitlines()[0]
     key = (obj.name, id(model), float(cell_size), tuple(symbols))
@@ -302,9 +302,10 @@ def semantics_rows(obj: bpy.types.Object) -> list[dict[str, Any]]:
     or ""), "present" (an enabled aging node of that technique acts on the symbol), "error" (why the material
     cannot be read, or "")}``."""
     from ..ops import building as ops_building
+    from ..ops import models
 
     try:
-        counts = ops_building.model_of(obj).mesh.symbol_counts()
+        counts = models.model_of(obj).mesh.symbol_counts()
     except ProcAgeError:
         me = obj.data
         names = bridge.symbols_of(me)

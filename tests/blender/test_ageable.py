@@ -37,7 +37,7 @@ def test_materials_map_to_symbols_through_the_editable_table(m):
     np.testing.assert_array_equal(mesh.face_points, before.face_points)
     src = bpy.data.meshes[st.source_mesh]
     assert src is not obj.data and src.use_fake_user
-    model = m.ops_building.model_of(obj)
+    model = m.models.model_of(obj)
     assert list(model.mesh.face_symbols()) == list(mesh.face_symbols())
     assert model.mesh.attrs["material_index"].tolist() == [0, 0, 2, 0, 1, 1]
 
@@ -46,13 +46,13 @@ def test_the_object_gets_the_default_aging_pipeline(m):
     obj = _cube_with_materials(["Plaster"], [0] * 6)
     m.ageable.make_ageable(obj)
     # the default pipeline, its grid cut down to the symbols this mesh has (its one material: "plaster")
-    expect = m.ageable.fit_grid_input(m.ageable.aging_pipeline(), ["plaster"])
+    expect = m.stacks.fit_grid_input(m.stacks.aging_pipeline(), ["plaster"])
     assert expect.stage("grid")[0].params.input == ("*",)
     got = m.props.pipeline_from_object(obj)
     assert [n.type for n in got.nodes] == [n.type for n in expect.nodes]
     assert all(n.params == e.params for n, e in zip(got.nodes, expect.nodes))
     stages = {m.props.stage_of(n.type) for n in obj.procage.nodes}
-    assert stages and stages <= set(m.ageable.AGING_STAGES)
+    assert stages and stages <= set(m.stacks.AGING_STAGES)
     assert not m.props.has_grammar(obj)  # parameter changes never regenerate (and destroy) the user's mesh
     faces = len(obj.data.polygons)
     obj.procage.seed = 5
@@ -67,7 +67,7 @@ def test_symbol_edit_after_make_ageable_rewrites_the_attribute(m):
             r.symbol = "beam"
     names = m.bridge.read_mesh(obj.data).face_symbols()
     assert list(names) == ["stone", "beam"] * 3
-    assert list(m.ops_building.model_of(obj).mesh.face_symbols()) == list(names)
+    assert list(m.models.model_of(obj).mesh.face_symbols()) == list(names)
 
 
 def test_int_and_string_face_attributes_map_too(m):
@@ -112,7 +112,7 @@ def test_refusals_leave_the_mesh_alone(m):
 def test_an_ageable_mesh_grids_like_a_generated_one(m):
     obj = _cube_with_materials(["Brick", "Roof"], [0, 0, 0, 0, 1, 1])
     m.ageable.make_ageable(obj)
-    model = m.ops_building.model_of(obj)
+    model = m.models.model_of(obj)
     params = m.schema.get_node_type("subdivide_grid").schema.make(cell_size=0.5)
     grid = m.grid.subdivide_grid(model.mesh, params)
     # a 2 m cube at 0.5 m: 5 x 5 lattice points per face, shared along edges and corners

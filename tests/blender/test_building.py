@@ -170,18 +170,18 @@ def _nodes(pipeline, stages=None):
 
 def test_scenarios_written_for_each_building(m):
     path = m.presets.preset_path
-    found = {n: m.ops_building.scenarios_for(path("buildings", n)) for n in _building_presets(m)}
+    found = {n: m.stacks.scenarios_for(path("buildings", n)) for n in _building_presets(m)}
     assert found["mudbrick_house"] == ["general_degradation"]
     assert found["shed_house"] == ["humidity_unprotected", "humidity_wall"]
     assert found["roof_test"] == ["roof_beams", "roof_no_beams"]
     assert found["cga_example"] == []
-    assert m.ops_building.scenarios_for("") == []
+    assert m.stacks.scenarios_for("") == []
 
 
 def test_add_building_for_each_preset(m):
     names = _building_presets(m)
     assert "mudbrick_house" in names
-    ageable = m.ageable
+    stacks = m.stacks
     for name in names:
         bpy.ops.wm.read_homefile(use_empty=True)
         assert bpy.ops.procage.add_building(preset=name) == {"FINISHED"}
@@ -189,7 +189,7 @@ def test_add_building_for_each_preset(m):
         assert obj.name == name and obj.select_get() and obj.procage.role == "BUILDING"
         building = m.presets.load_building(m.presets.preset_path("buildings", name))
         got = m.props.pipeline_from_object(obj)
-        mine = m.ops_building.scenarios_for(m.presets.preset_path("buildings", name))
+        mine = m.stacks.scenarios_for(m.presets.preset_path("buildings", name))
         if mine:  # the building's own scenario, exactly: what `python -m core simulate` runs
             scenario = m.presets.load_scenario(m.presets.preset_path("scenarios", mine[0]))
             assert _nodes(got) == _nodes(scenario) and got.seed == scenario.seed
@@ -198,12 +198,12 @@ def test_add_building_for_each_preset(m):
         else:  # the default aging stack, gridding the symbols this building has
             assert _nodes(got, GRAMMAR) == _nodes(building) and got.seed == building.seed
             model = m.grammar.build(building, building.seed)
-            default = ageable.fit_grid_input(ageable.aging_pipeline(), model.mesh.symbol_counts())
+            default = stacks.fit_grid_input(stacks.aging_pipeline(), model.mesh.symbol_counts())
             assert _nodes(got, AGING) == _nodes(default, AGING)
             expect = model.realize()
         assert {n.schema.stage for n in got.nodes} >= set(AGING), name
         assert got.stage("simulation"), name
-        assert m.ops_building.model_of(obj).mesh.select(got.stage("grid")[-1].params.input).any(), name
+        assert m.models.model_of(obj).mesh.select(got.stage("grid")[-1].params.input).any(), name
         assert len(obj.data.polygons) == expect.n_faces > 0
         assert m.bridge.read_mesh(obj.data).symbol_counts() == expect.symbol_counts()
         assert obj.procage.last_error == ""
@@ -237,11 +237,11 @@ def test_add_building_scenario_option(m):
     assert _nodes(m.props.pipeline_from_object(obj)) == _nodes(wall)
     assert "protective_wall" in m.bridge.read_mesh(obj.data).symbol_counts()
     # a pipeline that already ages (a whole scenario, as the batch script passes) is kept as it is
-    assert m.ops_building.default_stack(wall, path("buildings", "shed_house")) == (wall, "", False)
+    assert m.stacks.default_stack(wall, path("buildings", "shed_house")) == (wall, "", False)
     with pytest.raises(TypeError):
         bpy.ops.procage.add_building(preset="mudbrick_house", scenario="no_such_scenario")
     with pytest.raises(m.errors.ParameterError, match="no_such_scenario"):
-        m.ops_building.default_stack(mudbrick, "", "no_such_scenario")
+        m.stacks.default_stack(mudbrick, "", "no_such_scenario")
 
 
 def test_unknown_preset_is_refused(m):
@@ -554,7 +554,7 @@ def test_panels_draw_every_part_of_the_stack(m, blender):
     labels = " ".join(x[1] for x in log if x[0] == "label")
     assert "points at 0.1 m" in labels and "MB per cached frame" in labels  # the grid estimate
     panels = blender.mod("procage_addon.ui.panels")
-    full = m.ops_building.model_of(obj).realize()
+    full = m.models.model_of(obj).realize()
     expect = blender.mod("core.grid").estimate_points(full, 0.1)
     assert f"≈ {expect:,} points at 0.1 m" in labels
     roof_only = blender.mod("core.grid").estimate_points(full.subset(full.select(["roof"])), 0.1)
@@ -635,7 +635,7 @@ def test_semantics_panel_shows_materials_and_adds_the_suggested_aging(m, blender
     obj = bpy.context.active_object
     panels = blender.mod("procage_addon.ui.panels")
     rows = {r["symbol"]: r for r in panels.semantics_rows(obj)}
-    counts = m.ops_building.model_of(obj).mesh.symbol_counts()
+    counts = m.models.model_of(obj).mesh.symbol_counts()
     assert {s: r["faces"] for s, r in rows.items()} == counts
     presets = {"wall": "plaster", "tile": "roof_tile", "window": "window", "door": "door"}  # general_degradation
     for sym, preset in presets.items():
@@ -692,6 +692,6 @@ def test_save_and_reopen_keeps_the_pipeline(m, tmp_path):
     obj = bpy.data.objects["mudbrick_house"]
     assert m.props.pipeline_from_object(obj) == pipeline
     assert len(obj.data.polygons) == faces and obj.procage.role == "BUILDING"
-    m.ops_building.forget()
+    m.models.forget()
     bpy.context.view_layer.objects.active = obj
     assert bpy.ops.procage.rebuild() == {"FINISHED"} and len(obj.data.polygons) == faces

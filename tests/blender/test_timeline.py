@@ -225,7 +225,7 @@ def test_a_mesh_that_never_went_through_the_grammar_ages_end_to_end(blender, tmp
     # frame 8 equals the core run of the same model and pipeline
     run_mod = blender.mod("core.run")
     ref = run_mod.Run(blender.mod("procage_addon.ui.props").pipeline_from_object(obj), None, None,
-                      model=blender.mod("procage_addon.ops.building").model_of(obj)).state(8)
+                      model=blender.mod("procage_addon.ops.models").model_of(obj)).state(8)
     for k in LAYERS:
         np.testing.assert_array_equal(shed[k], getattr(ref, k), err_msg=k)
 
