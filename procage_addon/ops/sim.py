@@ -25,7 +25,7 @@ from ...core.schema import Node, get_node_type
 from ...core.simulation.state import LAYERS, State
 from .. import bridge
 from ..timeline import runtime
-from ..ui import props, schema_props
+from ..ui import hooks, props, schema_props
 
 GRID_SUFFIX = " Grid"
 SIM_TOOLS = ("ruin_shield", "rain_cast", "cascade", "corrode", "collapse")
@@ -306,8 +306,13 @@ def draw_aging(layout, context, obj) -> None:
     _tool_buttons(box, AGING_TOOLS)
 
 
+PANEL_HOOKS = (("grid", draw_grid), ("semantics", draw_semantics), ("simulation", draw_simulation),
+               ("aging", draw_aging))
+"""The panel hooks this module provides (ui/hooks.py)."""
+
+
 def register():
-    """Register one operator per tool whose node type exists."""
+    """Register one operator per tool whose node type exists, and the panel hooks."""
     _classes.clear()
     for name in TOOLS:
         try:
@@ -317,10 +322,14 @@ def register():
         cls = operator_class(name)
         bpy.utils.register_class(cls)
         _classes.append(cls)
+    for panel, fn in PANEL_HOOKS:
+        hooks.provide(panel, fn)
 
 
 def unregister():
-    """Unregister the tool operators."""
+    """Unregister the tool operators and the panel hooks."""
+    for panel, fn in PANEL_HOOKS:
+        hooks.withdraw(panel, fn)
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)
     _classes.clear()

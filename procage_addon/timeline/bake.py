@@ -18,6 +18,7 @@ import time
 import bpy
 
 from ...core.errors import ProcAgeError
+from ..ui import hooks
 from . import handlers, runtime
 
 TICK_SECONDS = 0.05  # modal timer interval
@@ -323,12 +324,14 @@ CLASSES = (PROCAGE_OT_bake, PROCAGE_OT_free_cache)
 
 
 def register():
-    """Register the bake and free operators."""
+    """Register the bake and free operators and the Cache panel's hook."""
     for cls in CLASSES:
         bpy.utils.register_class(cls)
+    hooks.provide("cache", draw_cache)
 
 
 def unregister():
     """Unregister them."""
+    hooks.withdraw("cache", draw_cache)
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

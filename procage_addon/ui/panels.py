@@ -4,21 +4,13 @@ Each stage panel draws the object's pipeline stack entries of its stages like a 
 per node with a header (collapse arrow, enable toggle, name, move up/down, remove) and its parameters
 through :func:`schema_props.draw_params`, then an "Add Node" menu grouped by stage.
 
-Hooks for other modules
------------------------
-After its own content every panel calls the hook ``draw_<panel>(layout, context, obj)`` where panel is
-one of ``building, grid, semantics, simulation, cache, aging, display`` and ``obj`` is the building
-object (the active object, or the building a grid object belongs to). A hook is found either in
-:data:`HOOKS` (``panels.set_hook("cache", fn)``) or as a module-level function of that name in any
-submodule listed in ``procage_addon.MODULES`` (e.g. ``bake.draw_cache``). The Cache panel shows only
-its hook; without one it says so.
+After its own content every panel calls its hook (``ui/hooks.py``: the function another module provides for
+that panel, e.g. ``bake.draw_cache`` for the Cache panel). The Cache panel shows only its hook; without one it
+says so.
 """
 
 from __future__ import annotations
 
-import importlib
-import sys
-import traceback
 from collections.abc import Callable
 from typing import Any
 
@@ -29,9 +21,7 @@ from ...core.errors import ProcAgeError
 from ...core.schema import get_node_type, node_types
 from .. import bridge
 from ..ops import ageable
-from . import props, schema_props
-
-HOOKS: dict[str, Callable[[Any, Any, Any], None]] = {}
+from . import hooks, props, schema_props
 
 STAGE_ICON = {"mass": "MESH_CUBE", "component": "SNAP_FACE", "facade": "MOD_TRIANGULATE", "insert": "MOD_INSTANCE",
               "grid": "MESH_GRID", "semantics": "GROUP_VERTEX", "simulation": "PHYSICS", "aging": "MOD_DECIM"}
@@ -39,40 +29,6 @@ STATE_BYTES_PER_POINT = 16  # four float32 layers per cached frame
 GRID_BYTES_PER_POINT = 120  # position + normal (float64), symbol, facade, CSR adjacency (~6 neighbours)
 
 _estimates: dict[tuple, int | str] = {}
-
-
-def set_hook(panel: str, fn: Callable[[Any, Any, Any], None] | None) -> None:
-    """Register (or with None remove) the drawing hook of a panel ("simulation", "cache", …)."""
-    if fn is None:
-        HOOKS.pop(panel, None)
-    else:
-        HOOKS[panel] = fn
-
-
-def hook(panel: str) -> Callable[[Any, Any, Any], None] | None:
-    """The hook ``draw_<panel>`` (see the module docstring), or None."""
-    fn = HOOKS.get(panel)
-    if fn is not None:
-        return fn
-    pkg = importlib.import_module(__package__.rsplit(".", 1)[0])
-    for name in getattr(pkg, "MODULES", ()):
-        mod = sys.modules.get(f"{pkg.__name__}.{name}")
-        fn = getattr(mod, f"draw_{panel}", None) if mod is not None else None
-        if callable(fn):
-            return fn
-    return None
-
-
-def _call_hook(panel: str, layout: Any, context: Any, obj: Any) -> bool:
-    fn = hook(panel)
-    if fn is None:
-        return False
-    try:
-        fn(layout, context, obj)
-    except Exception as exc:  # a failing hook must not hide the rest of the panel
-        traceback.print_exc()
-        layout.label(text=f"{panel}: {type(exc).__name__}: {exc}"[:120], icon="ERROR")
-    return True
 
 
 def building_of(obj: bpy.types.Object | None) -> bpy.types.Object | None:
@@ -127,7 +83,7 @@ def draw_stage(layout: Any, context: Any, stage: str, content: Callable[[Any, An
                stack: str | None = "after") -> None:
     """A stage panel's body for the building of the active object: ``content(layout, context, obj)`` with the
     building's stack entries of ``stage`` and its Add Node menu ``stack`` ("before" or "after" it, None: no
-    stack), then the panel hook ``draw_<stage>``."""
+    stack), then the panel's hook (:func:`hooks.call`)."""
     obj = building_of(context.active_object)
     if stack == "before":
         draw_stack(layout, obj, (stage,), MENUS[stage].bl_idname)
@@ -135,7 +91,7 @@ def draw_stage(layout: Any, context: Any, stage: str, content: Callable[[Any, An
         content(layout, context, obj)
     if stack == "after":
         draw_stack(layout, obj, (stage,), MENUS[stage].bl_idname)
-    _call_hook(stage, layout, context, obj)
+    hooks.call(stage, layout, context, obj)
 
 
 def _menu_class(key: str, stages: tuple[str, ...]) -> type:
@@ -196,7 +152,7 @@ class PROCAGE_PT_building(_Panel, bpy.types.Panel):
                 box = layout.box()
                 box.label(text=f"Age {active.name}:", icon="MOD_BUILD")
                 ageable.draw_map(box, active)
-            _call_hook("building", layout, context, active)
+            hooks.call("building", layout, context, active)
             return
         st = obj.procage
         head = layout.row(align=True)
@@ -217,7 +173,7 @@ class PROCAGE_PT_building(_Panel, bpy.types.Panel):
             ageable.draw_map(layout.box(), obj)
         else:
             draw_stack(layout, obj, props.GRAMMAR_STAGES, MENUS["building"].bl_idname)
-        _call_hook("building", layout, context, obj)
+        hooks.call("building", layout, context, obj)
 
 
 def grid_estimate(obj: bpy.types.Object, cell_size: float, symbols: tuple[str, ...] = ("*",)) -> int | str:
@@ -417,7 +373,7 @@ class PROCAGE_PT_cache(_Panel, bpy.types.Panel):
 
     def draw(self, context):
         obj = building_of(context.active_object)
-        if not _call_hook("cache", self.layout, context, obj):
+        if not hooks.call("cache", self.layout, context, obj):
             self.layout.label(text="Frame cache not available", icon="INFO")
 
 

@@ -526,19 +526,20 @@ def _draw_all(m, blender, obj):
     import types
 
     panels = blender.mod("procage_addon.ui.panels")
+    hooks = blender.mod("procage_addon.ui.hooks")
     ctx = types.SimpleNamespace(active_object=obj, object=obj, mode="OBJECT", scene=bpy.context.scene)
     log = []
     names = ("building", "grid", "semantics", "simulation", "cache", "aging", "display")
-    saved = dict(panels.HOOKS)
+    saved = dict(hooks.HOOKS)
     for name in names:  # draw our panels only, recording which hooks they call
-        panels.HOOKS.setdefault(name, lambda layout, context, o, name=name: log.append(("hook", name)))
+        hooks.HOOKS.setdefault(name, lambda layout, context, o, name=name: log.append(("hook", name)))
     try:
         for cls in (*panels.PANELS, *panels.MENUS.values()):
             if getattr(cls, "poll", None) is None or cls.poll(ctx):
                 cls.draw(types.SimpleNamespace(layout=_Layout(log)), ctx)
     finally:
-        panels.HOOKS.clear()
-        panels.HOOKS.update(saved)
+        hooks.HOOKS.clear()
+        hooks.HOOKS.update(saved)
     return log
 
 
@@ -567,27 +568,27 @@ def test_panels_draw_every_part_of_the_stack(m, blender):
 
 
 def test_panel_hooks(m, blender):
-    panels = blender.mod("procage_addon.ui.panels")
+    hooks = blender.mod("procage_addon.ui.hooks")
     bpy.ops.procage.add_building(preset="mudbrick_house")
     calls = []
-    panels.set_hook("cache", lambda layout, context, obj: calls.append(obj.name))
+    hooks.set_hook("cache", lambda layout, context, obj: calls.append(obj.name))
     try:
         log = _draw_all(m, blender, bpy.context.active_object)
     finally:
-        panels.set_hook("cache", None)
+        hooks.set_hook("cache", None)
     assert calls == ["mudbrick_house"]
     assert [x[1] for x in log if x[0] == "hook"] == ["building", "grid", "semantics", "simulation", "aging",
                                                       "display"]
-    # without a registered hook, a module-level draw_<panel> of a submodule is found
+    # without a hook set, the one a module provides (ui/hooks.provide in its register()) is found
     for name in ("simulation", "cache"):
-        fn = panels.hook(name)
+        fn = hooks.hook(name)
         if fn is not None:
             assert fn.__name__ == f"draw_{name}" and fn.__module__.startswith(blender.package)
-    panels.set_hook("display", lambda layout, context, obj: 1 / 0)  # a failing hook shows an error label
+    hooks.set_hook("display", lambda layout, context, obj: 1 / 0)  # a failing hook shows an error label
     try:
         log = _draw_all(m, blender, bpy.context.active_object)
     finally:
-        panels.set_hook("display", None)
+        hooks.set_hook("display", None)
     assert any(x[0] == "label" and "ZeroDivisionError" in x[1] for x in log)
 
 
