@@ -28,6 +28,7 @@ from ...core.mesh import Mesh
 from ...core.schema import get_node_type
 from .. import bridge
 from ..ui import schema_props
+from .generated import NodeOperator, register_operators, unregister_operators
 
 TOOLS = ("subdivide_scope", "subdivide_facade", "repeat", "insert")
 SELECTED = "\x00selected"  # temporary symbol of the selection (cannot clash with a user's symbol)
@@ -101,11 +102,17 @@ def run_on_selection(me: bpy.types.Mesh, node_type: str, params, seed: int = 0) 
     return len(sel), n
 
 
-class _GrammarTool:
-    """Shared behaviour of the generated grammar tool operators."""
+class GrammarTool(NodeOperator):
+    """What the grammar tool operators do (one is generated per tool: :func:`generated.operator_class`)."""
 
-    bl_options = {"REGISTER", "UNDO"}
-    node_type = ""
+    @classmethod
+    def class_text(cls, schema):
+        return {"__doc__": schema.description, "bl_description": f"{schema.description} — on the selected faces"}
+
+    @classmethod
+    def extra_annotations(cls, schema):
+        return {"seed": bpy.props.IntProperty(name="Seed", description="Seed of stochastic choices", default=0,
+                                              min=0)}
 
     @classmethod
     def poll(cls, context):
@@ -113,13 +120,13 @@ class _GrammarTool:
         return obj is not None and obj.type == "MESH" and context.mode in ("OBJECT", "EDIT_MESH")
 
     def invoke(self, context, event):
-        schema = get_node_type(self.node_type).schema
+        schema = self.node_schema()
         schema_props.fill_defaults(schema, self)
         schema_props.sync_counts(schema, self)
         return self.execute(context)
 
     def execute(self, context):
-        schema = get_node_type(self.node_type).schema
+        schema = self.node_schema()
         obj = context.active_object
         schema_props.fill_defaults(schema, self)  # only collections left empty
         schema_props.sync_counts(schema, self)
@@ -144,18 +151,8 @@ class _GrammarTool:
 
     def draw(self, context):
         layout = self.layout
-        schema_props.draw_params(layout, get_node_type(self.node_type).schema, self, skip=("input",))
+        schema_props.draw_params(layout, self.node_schema(), self, skip=("input",))
         layout.prop(self, "seed")
-
-
-def _operator(node_type: str) -> type:
-    schema = get_node_type(node_type).schema
-    ann = schema_props.annotations(schema, operator=True)
-    ann["seed"] = bpy.props.IntProperty(name="Seed", description="Seed of stochastic choices", default=0, min=0)
-    return type(f"PROCAGE_OT_{node_type}", (_GrammarTool, bpy.types.Operator), {
-        "bl_idname": f"procage.{node_type}", "bl_label": schema.label or node_type,
-        "bl_description": f"{schema.description} — on the selected faces",
-        "node_type": node_type, "__annotations__": ann, "__doc__": schema.description})
 
 
 def menu_func(self, context):
@@ -168,20 +165,11 @@ def menu_func(self, context):
 
 def register() -> None:
     """Register one operator per grammar tool whose node type exists."""
-    _classes.clear()
-    for t in TOOLS:
-        try:
-            cls = _operator(t)
-        except KeyError:
-            continue
-        bpy.utils.register_class(cls)
-        _classes.append(cls)
+    _classes[:] = register_operators(GrammarTool, TOOLS)
     bpy.types.VIEW3D_MT_edit_mesh_faces.append(menu_func)
 
 
 def unregister() -> None:
     """Unregister the tool operators."""
     bpy.types.VIEW3D_MT_edit_mesh_faces.remove(menu_func)
-    for cls in reversed(_classes):
-        bpy.utils.unregister_class(cls)
-    _classes.clear()
+    unregister_operators(_classes)

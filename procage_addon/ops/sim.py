@@ -26,6 +26,7 @@ from ...core.simulation.state import LAYERS, State
 from .. import bridge
 from ..timeline import runtime
 from ..ui import hooks, props, schema_props
+from .generated import NodeOperator, register_operators, unregister_operators
 
 GRID_SUFFIX = " Grid"
 SIM_TOOLS = ("ruin_shield", "rain_cast", "cascade", "corrode", "collapse")
@@ -204,70 +205,54 @@ def _fill_unset_from_node(op, schema, obj) -> None:
         schema_props.from_params(schema, params, op)
 
 
-def _execute(self, context):
-    schema = get_node_type(self.node_type_name).schema
-    try:
-        _fill_unset_from_node(self, schema, building_of_context(context))
-        schema_props.sync_counts(schema, self)
-        params = schema_props.to_params(schema, self, schema.type)
-        if schema.type == "subdivide_grid":
-            obj = building_of_context(context)
-            if obj is None or obj.type != "MESH" or obj.procage.role != "BUILDING":
-                raise ProcAgeError("select a ProcAge building (Add › Mesh › ProcAge Building, or Make Ageable)")
-            if obj.mode == "EDIT":
-                raise ProcAgeError(f"{obj.name}: leave Edit Mode first")
-            grid_obj = run_subdivide_grid(context, obj, params)
-            self.report({"INFO"}, f"{grid_obj.name}: {len(grid_obj.data.vertices):,} grid points")
-        else:
-            self.report({"INFO"}, run_tool(context, schema.type, params))
-    except ProcAgeError as exc:
-        self.report({"ERROR"}, str(exc))
-        return {"CANCELLED"}
-    return {"FINISHED"}
+class GridTool(NodeOperator):
+    """What the grid, semantics, simulation and aging tool operators do (one is generated per tool:
+    :func:`generated.operator_class`); they act on the active building, or the building of the active grid."""
 
+    @classmethod
+    def poll(cls, context):
+        obj = building_of_context(context)
+        if obj is None:
+            return False
+        if cls.node_type == "subdivide_grid":
+            return obj.procage.role == "BUILDING"
+        return bool(obj.procage.grid)
 
-def _invoke(self, context, event):
-    """Start from the building's node parameters when it has a node of this type."""
-    obj = building_of_context(context)
-    item = _node_item(obj, self.node_type_name)
-    if item is not None:
-        schema = get_node_type(item.type).schema
+    def invoke(self, context, event):
+        """Start from the building's node parameters when it has a node of this type."""
+        obj = building_of_context(context)
+        item = _node_item(obj, self.node_type)
+        if item is not None:
+            schema = get_node_type(item.type).schema
+            try:
+                schema_props.from_params(schema, schema_props.to_params(schema, props.node_params(item)), self)
+            except ProcAgeError:
+                pass
+        return self.execute(context)
+
+    def execute(self, context):
+        schema = self.node_schema()
         try:
-            schema_props.from_params(schema, schema_props.to_params(schema, props.node_params(item)), self)
-        except ProcAgeError:
-            pass
-    return self.execute(context)
+            _fill_unset_from_node(self, schema, building_of_context(context))
+            schema_props.sync_counts(schema, self)
+            params = schema_props.to_params(schema, self, schema.type)
+            if schema.type == "subdivide_grid":
+                obj = building_of_context(context)
+                if obj is None or obj.type != "MESH" or obj.procage.role != "BUILDING":
+                    raise ProcAgeError("select a ProcAge building (Add › Mesh › ProcAge Building, or Make Ageable)")
+                if obj.mode == "EDIT":
+                    raise ProcAgeError(f"{obj.name}: leave Edit Mode first")
+                grid_obj = run_subdivide_grid(context, obj, params)
+                self.report({"INFO"}, f"{grid_obj.name}: {len(grid_obj.data.vertices):,} grid points")
+            else:
+                self.report({"INFO"}, run_tool(context, schema.type, params))
+        except ProcAgeError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        return {"FINISHED"}
 
-
-def _poll(cls, context):
-    obj = building_of_context(context)
-    if obj is None:
-        return False
-    if cls.node_type_name == "subdivide_grid":
-        return obj.procage.role == "BUILDING"
-    return bool(obj.procage.grid)
-
-
-def _draw(self, context):
-    schema_props.draw_params(self.layout, get_node_type(self.node_type_name).schema, self)
-
-
-def operator_class(node_type: str) -> type:
-    """The generated operator class ``procage.<node_type>`` (properties from the node's schema)."""
-    schema = get_node_type(node_type).schema
-    ann = schema_props.annotations(schema, operator=True)
-    return type(f"PROCAGE_OT_{node_type}", (bpy.types.Operator,), {
-        "__annotations__": ann,
-        "__doc__": (schema.description or schema.label or node_type).split("\n")[0].rstrip("."),
-        "bl_idname": f"procage.{node_type}",
-        "bl_label": schema.label or node_type.replace("_", " ").title(),
-        "bl_options": {"REGISTER", "UNDO"},
-        "node_type_name": node_type,
-        "execute": _execute,
-        "invoke": _invoke,
-        "poll": classmethod(_poll),
-        "draw": _draw,
-    })
+    def draw(self, context):
+        schema_props.draw_params(self.layout, self.node_schema(), self)
 
 
 # ---------------------------------------------------------------------------------------- panel hooks
@@ -313,15 +298,7 @@ PANEL_HOOKS = (("grid", draw_grid), ("semantics", draw_semantics), ("simulation"
 
 def register():
     """Register one operator per tool whose node type exists, and the panel hooks."""
-    _classes.clear()
-    for name in TOOLS:
-        try:
-            get_node_type(name)
-        except KeyError:
-            continue
-        cls = operator_class(name)
-        bpy.utils.register_class(cls)
-        _classes.append(cls)
+    _classes[:] = register_operators(GridTool, TOOLS)
     for panel, fn in PANEL_HOOKS:
         hooks.provide(panel, fn)
 
@@ -330,6 +307,4 @@ def unregister():
     """Unregister the tool operators and the panel hooks."""
     for panel, fn in PANEL_HOOKS:
         hooks.withdraw(panel, fn)
-    for cls in reversed(_classes):
-        bpy.utils.unregister_class(cls)
-    _classes.clear()
+    unregister_operators(_classes)
