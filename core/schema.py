@@ -25,8 +25,6 @@ from typing import Any
 
 from .errors import Problem, ProblemList
 
-KINDS = ("float", "int", "bool", "str", "enum", "vec3", "floats", "strs", "size", "sections", "table", "tables")
-
 STAGES = ("mass", "component", "facade", "insert", "grid", "semantics", "simulation", "aging")
 """Pipeline stages in data-flow order; a pipeline's nodes must not go back to an earlier stage."""
 
@@ -108,111 +106,21 @@ class Param:
 
     def coerce(self, value: Any) -> Any:
         """Convert a TOML/Python value to this parameter's type; raise ValueError(expected) when it does not fit."""
-        k = self.kind
-        if k == "float":
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise ValueError(self.expected())
-            return self._bounded(float(value))
-        if k == "int":
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ValueError(self.expected())
-            return int(self._bounded(value))
-        if k == "bool":
-            if not isinstance(value, bool):
-                raise ValueError(self.expected())
-            return value
-        if k == "str":
-            if not isinstance(value, str):
-                raise ValueError(self.expected())
-            return value
-        if k == "enum":
-            if value not in self.choices:
-                raise ValueError(self.expected())
-            return value
-        if k == "vec3":
-            if (not isinstance(value, list | tuple) or len(value) != 3
-                    or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-                               for v in value)):
-                raise ValueError(self.expected())
-            return tuple(float(self._bounded(float(v))) for v in value)
-        if k == "floats":
-            if isinstance(value, int | float) and not isinstance(value, bool):
-                value = [value]
-            if (not isinstance(value, list | tuple)
-                    or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-                               for v in value)):
-                raise ValueError(self.expected())
-            return tuple(float(self._bounded(float(v))) for v in value)
-        if k == "strs":
-            if isinstance(value, str):
-                value = [value]
-            if not isinstance(value, list | tuple) or not all(isinstance(v, str) for v in value):
-                raise ValueError(self.expected())
-            return tuple(value)
-        if k == "size":
-            try:
-                return parse_size(value)
-            except ValueError as exc:
-                raise ValueError(f"{self.expected()} ({exc})") from None
-        if k == "sections":
-            return self._sections(value)
-        if k == "table":
-            if not isinstance(value, Mapping):
-                raise ValueError(self.expected())
-            return _freeze(value)
-        if k == "tables":
-            if not isinstance(value, list | tuple) or not all(isinstance(v, Mapping) for v in value):
-                raise ValueError(self.expected())
-            return tuple(_freeze(v) for v in value)
-        raise AssertionError(k)  # pragma: no cover - KINDS is closed
+        return KIND_TABLE[self.kind].coerce(self, value)
 
     def _bounded(self, v: float) -> float:
         if (self.min is not None and v < self.min) or (self.max is not None and v > self.max):
             raise ValueError(self.expected())
         return v
 
-    def _sections(self, value: Any) -> tuple[Section, ...]:
-        if not isinstance(value, list | tuple) or not value:
-            raise ValueError(self.expected())
-        out = []
-        for i, item in enumerate(value):
-            if isinstance(item, Mapping):
-                unknown = set(item) - {"size", "symbol"}
-                if unknown or "size" not in item:
-                    raise ValueError(f"{self.expected()} (item {i}: keys size and symbol)")
-                size, symbol = item["size"], item.get("symbol", "")
-            else:
-                size, symbol = item, ""
-            if not isinstance(symbol, str):
-                raise ValueError(f"{self.expected()} (item {i}: symbol must be a string)")
-            try:
-                out.append(Section(parse_size(size), symbol))
-            except ValueError as exc:
-                raise ValueError(f"{self.expected()} (item {i}: {exc})") from None
-        return tuple(out)
-
     def expected(self) -> str:
         """A sentence describing the accepted values."""
-        k = self.kind
         rng = ""
         if self.min is not None or self.max is not None:
             lo = "-inf" if self.min is None else f"{self.min:g}"
             hi = "inf" if self.max is None else f"{self.max:g}"
             rng = f" in [{lo}, {hi}]"
-        return {
-            "float": f"a number{rng}",
-            "int": f"a whole number{rng}",
-            "bool": "true or false",
-            "str": "a string",
-            "enum": "one of " + ", ".join(repr(c) for c in self.choices),
-            "vec3": f"a list of three numbers{rng}",
-            "floats": f"a list of numbers{rng}",
-            "strs": "a string or a list of strings",
-            "size": "a positive size in metres or a relative weight such as '1r'",
-            "sections": "a non-empty list of {size = <metres or 'Nr'>, symbol = '<name>'} tables",
-            "table": "a table",
-            "tables": "a list of tables",
-        }[k]
+        return KIND_TABLE[self.kind].expected(self, rng)
 
 
 class FrozenDict(dict):
@@ -233,6 +141,138 @@ def _freeze(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return tuple(_freeze(v) for v in value)
     return value
+
+
+# ---------------------------------------------------------------------------------------- the kinds
+@dataclass(frozen=True)
+class Kind:
+    """One parameter kind: how a value is read (from TOML, Python or the schema's default) and what it may be.
+
+    coerce : ``(param, value) -> value`` of the kind's type, raising ValueError (``param.expected()``) when the
+    value does not fit; expected : ``(param, range) -> sentence`` describing the accepted values (``range`` is
+    `` in [lo, hi]`` for a bounded parameter, else "")."""
+
+    coerce: Callable[[Param, Any], Any]
+    expected: Callable[[Param, str], str]
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _coerce_float(p: Param, value: Any) -> float:
+    if not _is_number(value):
+        raise ValueError(p.expected())
+    return p._bounded(float(value))
+
+
+def _coerce_int(p: Param, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(p.expected())
+    return int(p._bounded(value))
+
+
+def _coerce_instance(cls: type) -> Callable[[Param, Any], Any]:
+    def coerce(p: Param, value: Any) -> Any:
+        if not isinstance(value, cls):
+            raise ValueError(p.expected())
+        return value
+
+    return coerce
+
+
+def _coerce_enum(p: Param, value: Any) -> str:
+    if value not in p.choices:
+        raise ValueError(p.expected())
+    return value
+
+
+def _coerce_vec3(p: Param, value: Any) -> tuple[float, float, float]:
+    if not isinstance(value, list | tuple) or len(value) != 3 or not all(_is_number(v) for v in value):
+        raise ValueError(p.expected())
+    return tuple(float(p._bounded(float(v))) for v in value)
+
+
+def _coerce_floats(p: Param, value: Any) -> tuple[float, ...]:
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        value = [value]
+    if not isinstance(value, list | tuple) or not all(_is_number(v) for v in value):
+        raise ValueError(p.expected())
+    return tuple(float(p._bounded(float(v))) for v in value)
+
+
+def _coerce_strs(p: Param, value: Any) -> tuple[str, ...]:
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list | tuple) or not all(isinstance(v, str) for v in value):
+        raise ValueError(p.expected())
+    return tuple(value)
+
+
+def _coerce_size(p: Param, value: Any) -> Size:
+    try:
+        return parse_size(value)
+    except ValueError as exc:
+        raise ValueError(f"{p.expected()} ({exc})") from None
+
+
+def _coerce_sections(p: Param, value: Any) -> tuple[Section, ...]:
+    if not isinstance(value, list | tuple) or not value:
+        raise ValueError(p.expected())
+    out = []
+    for i, item in enumerate(value):
+        if isinstance(item, Mapping):
+            unknown = set(item) - {"size", "symbol"}
+            if unknown or "size" not in item:
+                raise ValueError(f"{p.expected()} (item {i}: keys size and symbol)")
+            size, symbol = item["size"], item.get("symbol", "")
+        else:
+            size, symbol = item, ""
+        if not isinstance(symbol, str):
+            raise ValueError(f"{p.expected()} (item {i}: symbol must be a string)")
+        try:
+            out.append(Section(parse_size(size), symbol))
+        except ValueError as exc:
+            raise ValueError(f"{p.expected()} (item {i}: {exc})") from None
+    return tuple(out)
+
+
+def _coerce_table(p: Param, value: Any) -> FrozenDict:
+    if not isinstance(value, Mapping):
+        raise ValueError(p.expected())
+    return _freeze(value)
+
+
+def _coerce_tables(p: Param, value: Any) -> tuple[FrozenDict, ...]:
+    if not isinstance(value, list | tuple) or not all(isinstance(v, Mapping) for v in value):
+        raise ValueError(p.expected())
+    return tuple(_freeze(v) for v in value)
+
+
+def _says(text: str) -> Callable[[Param, str], str]:
+    return lambda p, rng: text
+
+
+KIND_TABLE: dict[str, Kind] = {
+    "float": Kind(_coerce_float, lambda p, rng: f"a number{rng}"),
+    "int": Kind(_coerce_int, lambda p, rng: f"a whole number{rng}"),
+    "bool": Kind(_coerce_instance(bool), _says("true or false")),
+    "str": Kind(_coerce_instance(str), _says("a string")),
+    "enum": Kind(_coerce_enum, lambda p, rng: "one of " + ", ".join(repr(c) for c in p.choices)),
+    "vec3": Kind(_coerce_vec3, lambda p, rng: f"a list of three numbers{rng}"),
+    "floats": Kind(_coerce_floats, lambda p, rng: f"a list of numbers{rng}"),
+    "strs": Kind(_coerce_strs, _says("a string or a list of strings")),
+    "size": Kind(_coerce_size, _says("a positive size in metres or a relative weight such as '1r'")),
+    "sections": Kind(_coerce_sections,
+                     _says("a non-empty list of {size = <metres or 'Nr'>, symbol = '<name>'} tables")),
+    "table": Kind(_coerce_table, _says("a table")),
+    "tables": Kind(_coerce_tables, _says("a list of tables")),
+}
+"""Every parameter kind (see the module docstring) and how its values are read and described; the Blender side
+has the matching table of property factories (``procage_addon/ui/schema_props.py``)."""
+
+KINDS = tuple(KIND_TABLE)
+"""The parameter kinds, in the order of :data:`KIND_TABLE`."""
 
 
 @dataclass(frozen=True)
