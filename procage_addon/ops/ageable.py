@@ -20,7 +20,7 @@ import numpy as np
 from ...core.errors import GeometryError, ProcAgeError
 from ...core.stacks import AGING_STAGES, DEFAULT_SCENARIO, NO_MATERIAL, aging_pipeline, default_symbol, fit_grid_input
 from .. import bridge
-from ..ui import props
+from ..ui import listeners, props
 from . import models
 
 
@@ -63,7 +63,7 @@ def refresh_map(obj: bpy.types.Object) -> None:
     keys, face_key = _face_keys(obj, me)
     counts = np.bincount(face_key, minlength=len(keys)) if len(keys) else np.zeros(0, int)
     chosen = {row.name: row.symbol for row in st.symbol_map}
-    with props.schema_props.suspended():
+    with listeners.suspended():
         st.symbol_map.clear()
         for k, c in zip(keys, counts):
             row = st.symbol_map.add()
@@ -122,7 +122,7 @@ def make_ageable(obj: bpy.types.Object, scenario: str = DEFAULT_SCENARIO) -> Non
         src.name = f"{obj.name}.procage_source"
         src.use_fake_user = True
         st.source_mesh = src.name
-    with props.schema_props.suspended():
+    with listeners.suspended():
         st.role = "BUILDING"
         st.source = "MESH"
         if not any(props.stage_of(n.type) in AGING_STAGES for n in st.nodes):

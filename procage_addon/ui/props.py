@@ -24,7 +24,7 @@ import bpy
 
 from ...core.errors import Problem, ProblemList
 from ...core.schema import STAGES, FrozenDict, Node, Pipeline, get_node_type
-from . import schema_props
+from . import listeners, schema_props
 
 GRAMMAR_STAGES = ("mass", "component", "facade", "insert")
 LAYERS = ("rain", "shield", "support", "composite")
@@ -51,7 +51,7 @@ def remove_change_hook(fn: Callable[[bpy.types.Object, str | None], None]) -> No
 
 def notify(obj: bpy.types.Object, stage: str | None) -> None:
     """Call every change hook for ``obj`` (done automatically by property updates)."""
-    if schema_props.is_suspended():
+    if listeners.is_suspended():
         return
     for fn in list(_change_hooks):
         fn(obj, stage)
@@ -116,7 +116,7 @@ def add_node(obj: bpy.types.Object, node_type: str, params: Any = None, enabled:
             raise ProblemList(problems)
         params = parsed
     nodes = obj.procage.nodes
-    with schema_props.suspended():
+    with listeners.suspended():
         item = nodes.add()
         item.type = node_type
         item.name = schema.label or node_type
@@ -144,7 +144,7 @@ def insert_index(obj: bpy.types.Object, node_type: str) -> int:
 def load_pipeline(obj: bpy.types.Object, pipeline: Pipeline, preset: str | None = None) -> None:
     """Replace the stack of ``obj`` by ``pipeline`` (its nodes, seed and name); no hook fires."""
     st = obj.procage
-    with schema_props.suspended():
+    with listeners.suspended():
         st.nodes.clear()
         for node in pipeline.nodes:
             add_node(obj, node.type, node.params, node.enabled)
@@ -263,7 +263,7 @@ def _object_class(node_cls: type) -> type:
 def register() -> None:
     """Register the generated parameter groups, the stack entry and ``Object.procage``."""
     schema_props.register()
-    schema_props.add_listener(_on_param_change)
+    listeners.add_listener(_on_param_change)
     node_cls = _node_class()
     obj_cls = _object_class(node_cls)
     _classes[:] = [PROCAGE_PG_symbol_map, node_cls, obj_cls]
@@ -279,5 +279,5 @@ def unregister() -> None:
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)
     _classes.clear()
-    schema_props.remove_listener(_on_param_change)
+    listeners.remove_listener(_on_param_change)
     schema_props.unregister()

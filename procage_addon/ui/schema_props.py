@@ -14,9 +14,11 @@ sections   CollectionProperty of :class:`PROCAGE_PG_section` (value, relative, s
 table(s)   StringProperty holding JSON or a TOML inline value, validated through the schema
 =========  ====================================================================================
 
-:func:`to_params` turns properties into the core's frozen parameters through ``NodeSchema.parse`` (so
-every error is the core's, naming the key and the value); :func:`from_params` is its inverse and
-:func:`draw_params` draws any of them.
+Each kind is one row of :data:`PROP_KINDS`: its property factory, read, write and draw (core/schema.py's
+``KIND_TABLE`` holds the same kinds' parsing and checks). :func:`to_params` turns properties into the core's
+frozen parameters through ``NodeSchema.parse`` (so every error is the core's, naming the key and the value);
+:func:`from_params` is its inverse and :func:`draw_params` draws any of them. The section rows are in
+``ui/sections.py``, the change listeners every property calls in ``ui/listeners.py``.
 
 Float properties are stored as float32 by Blender; values read back are the shortest decimal that
 gives the same float32 (0.8 stays 0.8), so a preset loaded into Blender gives the same parameters.
@@ -24,75 +26,27 @@ gives the same float32 (0.8 stays 0.8), so a preset loaded into Blender gives th
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import re
 import tomllib
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import bpy
 import numpy as np
 
 from ...core.errors import ProblemList
-from ...core.schema import NodeSchema, Section, Size, get_node_type, node_types
+from ...core.schema import KINDS, NodeSchema, Size, get_node_type, node_types
+from . import sections
+from .listeners import changed, suspended
 
 _INT_MIN, _INT_MAX = -(2**31), 2**31 - 1
 _OPERATOR_RESERVED = {"bl_idname", "bl_label", "bl_options", "bl_description", "layout", "properties", "report",
                       "options", "name", "type", "execute", "invoke", "draw", "poll", "modal", "cancel"}
 
 _GROUPS: dict[str, type] = {}
-_listeners: list[Callable[[Any, Any], None]] = []
-_suspend = 0
-
-
-# ---------------------------------------------------------------------------------------- change listeners
-def add_listener(fn: Callable[[Any, Any], None]) -> None:
-    """Call ``fn(changed_struct, context)`` after any generated property changes (not while suspended)."""
-    if fn not in _listeners:
-        _listeners.append(fn)
-
-
-def remove_listener(fn: Callable[[Any, Any], None]) -> None:
-    """Stop calling ``fn``."""
-    if fn in _listeners:
-        _listeners.remove(fn)
-
-
-@contextlib.contextmanager
-def suspended() -> Iterator[None]:
-    """No listener is called inside this block (bulk edits such as loading a preset)."""
-    global _suspend
-    _suspend += 1
-    try:
-        yield
-    finally:
-        _suspend -= 1
-
-
-def is_suspended() -> bool:
-    """True inside :func:`suspended`."""
-    return _suspend > 0
-
-
-def _changed(self: Any, context: Any) -> None:
-    if _suspend:
-        return
-    for fn in list(_listeners):
-        fn(self, context)
-
-
-# ---------------------------------------------------------------------------------------- the section row
-class PROCAGE_PG_section(bpy.types.PropertyGroup):
-    """One successor of a split: its size (metres or relative weight) and the symbol it gets."""
-
-    value: bpy.props.FloatProperty(name="Size", description="Metres, or a weight when relative", default=1.0,
-                                   min=0.0, soft_max=100.0, update=_changed)
-    relative: bpy.props.BoolProperty(name="Relative", description="A relative weight (r) instead of metres",
-                                     default=False, update=_changed)
-    symbol: bpy.props.StringProperty(name="Symbol", description="Symbol of this section (empty keeps the old one)",
-                                     default="", update=_changed)
 
 
 # ---------------------------------------------------------------------------------------- generation
@@ -124,14 +78,174 @@ def _int_bounds(p: Any) -> dict[str, int]:
     return out
 
 
+# ---------------------------------------------------------------------------------------- the kinds
+def _float_kw(p: Any) -> tuple[dict[str, Any], Callable[[float], float]]:
+    """Subtype/unit keywords of a float parameter and the conversion of its values into Blender's (radians
+    for "deg")."""
+    if p.unit == "deg":
+        return {"subtype": "ANGLE", "unit": "ROTATION"}, math.radians
+    if p.unit == "m":
+        return {"subtype": "DISTANCE", "unit": "LENGTH"}, float
+    return {}, float
+
+
+def _define_float(p: Any, kw: dict[str, Any], operator: bool) -> dict[str, Any]:
+    extra, conv = _float_kw(p)
+    return {p.name: bpy.props.FloatProperty(default=conv(float(p.default)), **extra,
+                                            **_bounds(p, p.unit == "deg"), **kw)}
+
+
+def _define_enum(p: Any, kw: dict[str, Any], operator: bool) -> dict[str, Any]:
+    items = [(c, c.replace("_", " ").capitalize() if c.islower() else c, f"{p.title}: {c}") for c in p.choices]
+    return {p.name: bpy.props.EnumProperty(items=items, default=p.default, **kw)}
+
+
+def _define_vec3(p: Any, kw: dict[str, Any], operator: bool) -> dict[str, Any]:
+    angle = p.unit == "deg"
+    d = tuple(float(v) for v in p.default)
+    sub = "EULER" if angle else ("XYZ_LENGTH" if p.unit == "m" else "XYZ")
+    return {p.name: bpy.props.FloatVectorProperty(size=3, subtype=sub, default=tuple(math.radians(v) for v in d)
+                                                  if angle else d, **_bounds(p, angle), **kw)}
+
+
+def _define_string(text: Callable[[Any], str]) -> Callable[[Any, dict[str, Any], bool], dict[str, Any]]:
+    """A StringProperty holding ``text(p.default)`` by default."""
+    return lambda p, kw, operator: {p.name: bpy.props.StringProperty(default=text(p.default), **kw)}
+
+
+def _define_size(p: Any, kw: dict[str, Any], operator: bool) -> dict[str, Any]:
+    size = Size(1.0) if p.default is None else _as_size(p.default)
+    return {p.name: bpy.props.FloatProperty(default=size.value, min=0.0, soft_max=100.0, **kw),
+            f"{p.name}_relative": bpy.props.BoolProperty(
+                name="Relative", description=f"{p.title} is a relative weight (r) instead of metres",
+                default=size.relative, update=changed)}
+
+
+def _define_sections(p: Any, kw: dict[str, Any], operator: bool) -> dict[str, Any]:
+    out = {p.name: bpy.props.CollectionProperty(type=sections.PROCAGE_PG_section, name=p.title,
+                                                description=p.description)}
+    if operator:
+        out[f"{p.name}_count"] = bpy.props.IntProperty(name="Sections", description="Number of sections",
+                                                       default=0, min=0, max=256, options={"SKIP_SAVE"})
+    return out
+
+
+def _read_float(p: Any, props: Any) -> float:
+    v = getattr(props, p.name)
+    return _f32(math.degrees(v)) if p.unit == "deg" else _f32(v)
+
+
+def _read_vec3(p: Any, props: Any) -> list[float]:
+    return [_f32(math.degrees(x)) if p.unit == "deg" else _f32(x) for x in getattr(props, p.name)]
+
+
+def _read_as_is(p: Any, props: Any) -> Any:
+    return getattr(props, p.name)
+
+
+def _write_as_is(p: Any, props: Any, value: Any, plain: Any) -> None:
+    setattr(props, p.name, value)
+
+
+def _write_float(p: Any, props: Any, value: Any, plain: Any) -> None:
+    setattr(props, p.name, math.radians(value) if p.unit == "deg" else float(value))
+
+
+def _write_vec3(p: Any, props: Any, value: Any, plain: Any) -> None:
+    setattr(props, p.name, tuple(math.radians(x) if p.unit == "deg" else float(x) for x in value))
+
+
+def _write_text(text: Callable[[Any], str]) -> Callable[[Any, Any, Any, Any], None]:
+    """Write ``text(value)`` into the parameter's StringProperty."""
+    return lambda p, props, value, plain: setattr(props, p.name, text(value))
+
+
+def _write_size(p: Any, props: Any, value: Any, plain: Any) -> None:
+    setattr(props, p.name, value.value)
+    setattr(props, f"{p.name}_relative", value.relative)
+
+
+def _write_sections(p: Any, props: Any, value: Any, plain: Any) -> None:
+    sections.set_sections(getattr(props, p.name), value)
+    if hasattr(props, f"{p.name}_count"):
+        setattr(props, f"{p.name}_count", len(value))
+
+
+def _draw_prop(layout: Any, p: Any, props: Any) -> None:
+    layout.prop(props, p.name)
+
+
+def _draw_enum(layout: Any, p: Any, props: Any) -> None:
+    if len(p.choices) <= 4:
+        row = layout.row(align=True)
+        row.prop(props, p.name, expand=True)
+    else:
+        layout.prop(props, p.name)
+
+
+def _draw_size(layout: Any, p: Any, props: Any) -> None:
+    row = layout.row(align=True)
+    row.prop(props, p.name)
+    row.prop(props, f"{p.name}_relative", text="", icon="FULLSCREEN_ENTER")
+
+
+@dataclass(frozen=True)
+class PropKind:
+    """The Blender side of one parameter kind (a row of :data:`PROP_KINDS`; core/schema.py's ``KIND_TABLE``
+    reads and checks the values).
+
+    define : ``(param, kw, operator) -> {name: property}``: the parameter's property (``kw``: its name,
+    description and update callback) and the helper properties beside it (for an operator when ``operator``);
+    read : ``(param, props) -> value`` as a preset would hold it (not validated);
+    write : ``(param, props, value, plain)``: set the properties from the parsed ``value`` (``plain``: its
+    TOML-able form); draw : ``(layout, param, props)``: the parameter's row in a panel."""
+
+    define: Callable[[Any, dict[str, Any], bool], dict[str, Any]]
+    read: Callable[[Any, Any], Any]
+    write: Callable[[Any, Any, Any, Any], None]
+    draw: Callable[[Any, Any, Any], None] = _draw_prop
+
+
+_JSON = PropKind(_define_string(json.dumps), lambda p, props: _parse_text_table(getattr(props, p.name)),
+                 lambda p, props, value, plain: setattr(props, p.name, json.dumps(plain)))
+
+PROP_KINDS: dict[str, PropKind] = {
+    "float": PropKind(_define_float, _read_float, _write_float),
+    "int": PropKind(lambda p, kw, op: {p.name: bpy.props.IntProperty(default=int(p.default), **_int_bounds(p),
+                                                                     **kw)},
+                    lambda p, props: int(getattr(props, p.name)), _write_as_is),
+    "bool": PropKind(lambda p, kw, op: {p.name: bpy.props.BoolProperty(default=bool(p.default), **kw)},
+                     _read_as_is, _write_as_is),
+    "str": PropKind(_define_string(str), _read_as_is, _write_as_is),
+    "enum": PropKind(_define_enum, _read_as_is, _write_as_is, _draw_enum),
+    "vec3": PropKind(_define_vec3, _read_vec3, _write_vec3),
+    "floats": PropKind(_define_string(lambda v: ", ".join(_fmt(x) for x in v)),
+                       lambda p, props: [_number_or_raw(t) for t in _split(getattr(props, p.name))],
+                       _write_text(lambda v: ", ".join(_fmt(x) for x in v))),
+    "strs": PropKind(_define_string(", ".join), lambda p, props: _split(getattr(props, p.name)),
+                     _write_text(", ".join)),
+    "size": PropKind(_define_size,
+                     lambda p, props: _size_value(getattr(props, p.name), getattr(props, f"{p.name}_relative")),
+                     _write_size, _draw_size),
+    "sections": PropKind(_define_sections,
+                         lambda p, props: [{"size": _size_value(s.value, s.relative), "symbol": s.symbol}
+                                           for s in getattr(props, p.name)],
+                         _write_sections, sections.draw_sections),
+    "table": _JSON,
+    "tables": _JSON,
+}
+"""Per parameter kind: the Blender property factory, read, write and draw (see :class:`PropKind`)."""
+
+if set(PROP_KINDS) != set(KINDS):  # pragma: no cover - a kind added to core/schema.py needs its row here
+    raise AssertionError(f"PROP_KINDS and core.schema.KINDS differ: {sorted(set(PROP_KINDS) ^ set(KINDS))}")
+
+
+# ---------------------------------------------------------------------------------------- generation
 def aux_names(schema: NodeSchema, operator: bool = False) -> set[str]:
     """Names of the helper properties generated beside the parameters (``<size>_relative``, ``<sections>_count``)."""
     out = set()
     for p in schema.params:
-        if p.kind == "size":
-            out.add(f"{p.name}_relative")
-        elif p.kind == "sections" and operator:
-            out.add(f"{p.name}_count")
+        out |= set(PROP_KINDS[p.kind].define(p, {}, operator)) - {p.name}
     return out
 
 
@@ -146,57 +260,8 @@ def annotations(schema: NodeSchema, operator: bool = False) -> dict[str, Any]:
         raise ValueError(f"node {schema.type!r}: parameter names {sorted(clash)} clash with generated properties")
     ann: dict[str, Any] = {}
     for p in schema.params:
-        kw: dict[str, Any] = {"name": p.title, "description": p.description or p.title, "update": _changed}
-        k = p.kind
-        if k == "float":
-            angle = p.unit == "deg"
-            d = float(p.default)
-            if angle:
-                ann[p.name] = bpy.props.FloatProperty(default=math.radians(d), subtype="ANGLE", unit="ROTATION",
-                                                      **_bounds(p, True), **kw)
-            elif p.unit == "m":
-                ann[p.name] = bpy.props.FloatProperty(default=d, subtype="DISTANCE", unit="LENGTH",
-                                                      **_bounds(p, False), **kw)
-            else:
-                ann[p.name] = bpy.props.FloatProperty(default=d, **_bounds(p, False), **kw)
-        elif k == "int":
-            ann[p.name] = bpy.props.IntProperty(default=int(p.default), **_int_bounds(p), **kw)
-        elif k == "bool":
-            ann[p.name] = bpy.props.BoolProperty(default=bool(p.default), **kw)
-        elif k == "str":
-            ann[p.name] = bpy.props.StringProperty(default=str(p.default), **kw)
-        elif k == "enum":
-            items = [(c, c.replace("_", " ").capitalize() if c.islower() else c, f"{p.title}: {c}")
-                     for c in p.choices]
-            ann[p.name] = bpy.props.EnumProperty(items=items, default=p.default, **kw)
-        elif k == "vec3":
-            angle = p.unit == "deg"
-            d = tuple(float(v) for v in p.default)
-            sub = "EULER" if angle else ("XYZ_LENGTH" if p.unit == "m" else "XYZ")
-            ann[p.name] = bpy.props.FloatVectorProperty(
-                size=3, subtype=sub, default=tuple(math.radians(v) for v in d) if angle else d,
-                **_bounds(p, angle), **kw)
-        elif k == "floats":
-            ann[p.name] = bpy.props.StringProperty(default=", ".join(_fmt(v) for v in p.default), **kw)
-        elif k == "strs":
-            ann[p.name] = bpy.props.StringProperty(default=", ".join(p.default), **kw)
-        elif k == "size":
-            size = Size(1.0) if p.default is None else _as_size(p.default)
-            ann[p.name] = bpy.props.FloatProperty(default=size.value, min=0.0, soft_max=100.0, **kw)
-            ann[f"{p.name}_relative"] = bpy.props.BoolProperty(
-                name="Relative", description=f"{p.title} is a relative weight (r) instead of metres",
-                default=size.relative, update=_changed)
-        elif k == "sections":
-            ann[p.name] = bpy.props.CollectionProperty(type=PROCAGE_PG_section, name=p.title,
-                                                       description=p.description)
-            if operator:
-                ann[f"{p.name}_count"] = bpy.props.IntProperty(
-                    name="Sections", description="Number of sections", default=0, min=0, max=256,
-                    options={"SKIP_SAVE"})
-        elif k in ("table", "tables"):
-            ann[p.name] = bpy.props.StringProperty(default=json.dumps(p.default), **kw)
-        else:  # pragma: no cover - KINDS is closed
-            raise AssertionError(k)
+        kw: dict[str, Any] = {"name": p.title, "description": p.description or p.title, "update": changed}
+        ann.update(PROP_KINDS[p.kind].define(p, kw, operator))
     return ann
 
 
@@ -260,7 +325,7 @@ def fill_defaults(schema: NodeSchema, props: Any, only_empty: bool = True) -> No
     with suspended():
         for p in schema.params:
             if p.kind == "sections" and (not only_empty or len(getattr(props, p.name)) == 0):
-                _set_sections(getattr(props, p.name), p.coerce(p.default) if p.default else ())
+                sections.set_sections(getattr(props, p.name), p.coerce(p.default) if p.default else ())
 
 
 def sync_counts(schema: NodeSchema, props: Any) -> None:
@@ -283,29 +348,7 @@ def sync_counts(schema: NodeSchema, props: Any) -> None:
 
 def to_table(schema: NodeSchema, props: Any) -> dict[str, Any]:
     """The raw parameter table of ``props`` as a preset would hold it (not validated)."""
-    out: dict[str, Any] = {}
-    for p in schema.params:
-        v = getattr(props, p.name)
-        k = p.kind
-        if k == "float":
-            out[p.name] = _f32(math.degrees(v)) if p.unit == "deg" else _f32(v)
-        elif k == "int":
-            out[p.name] = int(v)
-        elif k in ("bool", "str", "enum"):
-            out[p.name] = v
-        elif k == "vec3":
-            out[p.name] = [_f32(math.degrees(x)) if p.unit == "deg" else _f32(x) for x in v]
-        elif k == "floats":
-            out[p.name] = [_number_or_raw(t) for t in _split(v)]
-        elif k == "strs":
-            out[p.name] = _split(v)
-        elif k == "size":
-            out[p.name] = _size_value(v, getattr(props, f"{p.name}_relative"))
-        elif k == "sections":
-            out[p.name] = [{"size": _size_value(s.value, s.relative), "symbol": s.symbol} for s in v]
-        elif k in ("table", "tables"):
-            out[p.name] = _parse_text_table(v)
-    return out
+    return {p.name: PROP_KINDS[p.kind].read(p, props) for p in schema.params}
 
 
 def to_params(schema: NodeSchema, props: Any, where: str = "", key: str = "") -> Any:
@@ -314,17 +357,6 @@ def to_params(schema: NodeSchema, props: Any, where: str = "", key: str = "") ->
     if problems:
         raise ProblemList(problems)
     return params
-
-
-def _set_sections(coll: Any, sections: Any) -> None:
-    coll.clear()
-    for s in sections:
-        if not isinstance(s, Section):
-            s = Section(_as_size(s))
-        item = coll.add()
-        item.value = s.size.value
-        item.relative = s.size.relative
-        item.symbol = s.symbol
 
 
 def from_params(schema: NodeSchema, params: Any, props: Any) -> None:
@@ -338,27 +370,7 @@ def from_params(schema: NodeSchema, params: Any, props: Any) -> None:
     plain = schema.to_table(params)
     with suspended():
         for p in schema.params:
-            v = getattr(params, p.name)
-            k = p.kind
-            if k == "float":
-                setattr(props, p.name, math.radians(v) if p.unit == "deg" else float(v))
-            elif k in ("int", "bool", "str", "enum"):
-                setattr(props, p.name, v)
-            elif k == "vec3":
-                setattr(props, p.name, tuple(math.radians(x) if p.unit == "deg" else float(x) for x in v))
-            elif k == "floats":
-                setattr(props, p.name, ", ".join(_fmt(x) for x in v))
-            elif k == "strs":
-                setattr(props, p.name, ", ".join(v))
-            elif k == "size":
-                setattr(props, p.name, v.value)
-                setattr(props, f"{p.name}_relative", v.relative)
-            elif k == "sections":
-                _set_sections(getattr(props, p.name), v)
-                if hasattr(props, f"{p.name}_count"):
-                    setattr(props, f"{p.name}_count", len(v))
-            elif k in ("table", "tables"):
-                setattr(props, p.name, json.dumps(plain[p.name]))
+            PROP_KINDS[p.kind].write(p, props, getattr(params, p.name), plain[p.name])
 
 
 def section_args(sections: list[Any]) -> list[dict[str, Any]]:
@@ -373,11 +385,6 @@ def section_args(sections: list[Any]) -> list[dict[str, Any]]:
 
 
 # ---------------------------------------------------------------------------------------- drawing
-def _owner_id(props: Any) -> Any:
-    idd = getattr(props, "id_data", None)
-    return idd if isinstance(idd, bpy.types.Object | bpy.types.Scene) else None
-
-
 def draw_params(layout: Any, schema: NodeSchema, props: Any, skip: tuple[str, ...] = ()) -> None:
     """Draw every parameter of ``schema`` from ``props`` (a generated group or an operator's properties)."""
     col = layout.column(align=False)
@@ -386,94 +393,14 @@ def draw_params(layout: Any, schema: NodeSchema, props: Any, skip: tuple[str, ..
     for p in schema.params:
         if p.name in skip:
             continue
-        if p.kind == "size":
-            row = col.row(align=True)
-            row.prop(props, p.name)
-            row.prop(props, f"{p.name}_relative", text="", icon="FULLSCREEN_ENTER")
-        elif p.kind == "sections":
-            _draw_sections(col, p, props)
-        elif p.kind == "enum" and len(p.choices) <= 4:
-            row = col.row(align=True)
-            row.prop(props, p.name, expand=True)
-        else:
-            col.prop(props, p.name)
-
-
-def _draw_sections(layout: Any, p: Any, props: Any) -> None:
-    box = layout.box()
-    coll = getattr(props, p.name)
-    head = box.row()
-    head.label(text=f"{p.title} ({len(coll)})")
-    owner = _owner_id(props)
-    path = props.path_from_id(p.name) if owner is not None else ""
-    if owner is None and hasattr(props, f"{p.name}_count"):
-        head.prop(props, f"{p.name}_count", text="")
-    grid = box.column(align=True)
-    for i, s in enumerate(coll):
-        row = grid.row(align=True)
-        row.prop(s, "value", text="")
-        row.prop(s, "relative", text="r", toggle=True)
-        row.prop(s, "symbol", text="")
-        if owner is not None:
-            for action, icon in (("UP", "TRIA_UP"), ("DOWN", "TRIA_DOWN"), ("REMOVE", "X")):
-                op = row.operator("procage.section_edit", text="", icon=icon)
-                op.id_type, op.id_name, op.data_path, op.action, op.index = (
-                    type(owner).__name__, owner.name, path, action, i)
-    if owner is not None:
-        op = box.operator("procage.section_edit", text="Add Section", icon="ADD")
-        op.id_type, op.id_name, op.data_path, op.action, op.index = (type(owner).__name__, owner.name, path,
-                                                                     "ADD", len(coll))
-
-
-class PROCAGE_OT_section_edit(bpy.types.Operator):
-    """Add, remove or move a section of a split"""
-
-    bl_idname = "procage.section_edit"
-    bl_label = "Edit Section"
-    bl_options = {"REGISTER", "UNDO", "INTERNAL"}
-
-    id_type: bpy.props.StringProperty(options={"HIDDEN"})
-    id_name: bpy.props.StringProperty(options={"HIDDEN"})
-    data_path: bpy.props.StringProperty(options={"HIDDEN"})
-    action: bpy.props.EnumProperty(items=[("ADD", "Add", ""), ("REMOVE", "Remove", ""), ("UP", "Up", ""),
-                                          ("DOWN", "Down", "")])
-    index: bpy.props.IntProperty(min=0)
-
-    def execute(self, context):
-        coll_of = {"Object": bpy.data.objects, "Scene": bpy.data.scenes}.get(self.id_type)
-        owner = coll_of.get(self.id_name) if coll_of is not None else None
-        if owner is None:
-            self.report({"ERROR"}, f"{self.id_type} {self.id_name!r} not found")
-            return {"CANCELLED"}
-        try:
-            coll = owner.path_resolve(self.data_path)
-        except ValueError:
-            self.report({"ERROR"}, f"{self.data_path!r} not found on {self.id_name!r}")
-            return {"CANCELLED"}
-        n, i = len(coll), self.index
-        with suspended():
-            if self.action == "ADD":
-                item = coll.add()
-                item.value, item.relative = 1.0, True
-                coll.move(len(coll) - 1, min(i, len(coll) - 1))
-            elif self.action == "REMOVE" and i < n:
-                coll.remove(i)
-            elif self.action == "UP" and 0 < i < n:
-                coll.move(i, i - 1)
-            elif self.action == "DOWN" and i < n - 1:
-                coll.move(i, i + 1)
-            else:
-                return {"CANCELLED"}
-        parent = owner.path_resolve(self.data_path.rsplit(".", 1)[0]) if "." in self.data_path else owner
-        _changed(parent, context)
-        return {"FINISHED"}
+        PROP_KINDS[p.kind].draw(col, p, props)
 
 
 # ---------------------------------------------------------------------------------------- registration
 def register() -> None:
     """Register the section row, the editing operator and one PropertyGroup per registered node type."""
-    bpy.utils.register_class(PROCAGE_PG_section)
-    bpy.utils.register_class(PROCAGE_OT_section_edit)
+    for cls in sections.CLASSES:
+        bpy.utils.register_class(cls)
     for schema in all_schemas():
         bpy.utils.register_class(group_class(schema))
 
@@ -484,5 +411,5 @@ def unregister() -> None:
         if getattr(cls, "is_registered", False):
             bpy.utils.unregister_class(cls)
     _GROUPS.clear()
-    bpy.utils.unregister_class(PROCAGE_OT_section_edit)
-    bpy.utils.unregister_class(PROCAGE_PG_section)
+    for cls in reversed(sections.CLASSES):
+        bpy.utils.unregister_class(cls)

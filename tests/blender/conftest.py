@@ -36,8 +36,9 @@ SCENARIO = "general_degradation"  # the aging scenario of the default building
 LAYERS = ("rain", "shield", "support", "composite")  # the state layers on a grid object
 MODULES = {  # short name in the ``m`` fixture → module inside the extension
     "ageable": "procage_addon.ops.ageable", "bridge": "procage_addon.bridge",
-    "models": "procage_addon.ops.models", "ops_building": "procage_addon.ops.building",
-    "props": "procage_addon.ui.props", "schema_props": "procage_addon.ui.schema_props",
+    "listeners": "procage_addon.ui.listeners", "models": "procage_addon.ops.models",
+    "ops_building": "procage_addon.ops.building", "props": "procage_addon.ui.props",
+    "schema_props": "procage_addon.ui.schema_props",
     "assets": "core.grammar.assets", "errors": "core.errors", "grammar": "core.grammar", "grid": "core.grid",
     "presets": "core.presets", "schema": "core.schema", "semantics": "core.semantics", "stacks": "core.stacks"}
 

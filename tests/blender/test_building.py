@@ -113,7 +113,7 @@ def test_listeners_fire_on_changes_but_not_on_bulk_loads(kinds, m):
     def listener(struct, context):
         seen.append(struct)
 
-    m.schema_props.add_listener(listener)
+    m.listeners.add_listener(listener)
     try:
         m.schema_props.from_params(schema, schema.defaults(), pg)
         assert seen == []
@@ -121,7 +121,7 @@ def test_listeners_fire_on_changes_but_not_on_bulk_loads(kinds, m):
         pg.sections[0].symbol = "b"
         assert len(seen) == 2
     finally:
-        m.schema_props.remove_listener(listener)
+        m.listeners.remove_listener(listener)
 
 
 def test_every_node_type_has_a_generated_group(m):

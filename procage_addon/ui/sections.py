@@ -1,0 +1,118 @@
+"""The sections of a split (``sections`` parameters): the row each one is, drawn as an editable list.
+
+A ``sections`` parameter is a CollectionProperty of :class:`PROCAGE_PG_section` (size, relative flag, symbol).
+In a panel (:func:`draw_sections`) the rows of an object's or a scene's node get up/down/remove buttons and an
+Add Section button: the operator :class:`PROCAGE_OT_section_edit`; an operator's redo panel gets the row count.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import bpy
+
+from ...core.schema import Section, parse_size
+from .listeners import changed, suspended
+
+
+class PROCAGE_PG_section(bpy.types.PropertyGroup):
+    """One successor of a split: its size (metres or relative weight) and the symbol it gets."""
+
+    value: bpy.props.FloatProperty(name="Size", description="Metres, or a weight when relative", default=1.0,
+                                   min=0.0, soft_max=100.0, update=changed)
+    relative: bpy.props.BoolProperty(name="Relative", description="A relative weight (r) instead of metres",
+                                     default=False, update=changed)
+    symbol: bpy.props.StringProperty(name="Symbol", description="Symbol of this section (empty keeps the old one)",
+                                     default="", update=changed)
+
+
+def set_sections(coll: Any, sections: Any) -> None:
+    """Make the rows of ``coll`` the ``sections`` (Section objects or sizes)."""
+    coll.clear()
+    for s in sections:
+        if not isinstance(s, Section):
+            s = Section(parse_size(s))
+        item = coll.add()
+        item.value = s.size.value
+        item.relative = s.size.relative
+        item.symbol = s.symbol
+
+
+def _owner_id(props: Any) -> Any:
+    idd = getattr(props, "id_data", None)
+    return idd if isinstance(idd, bpy.types.Object | bpy.types.Scene) else None
+
+
+def draw_sections(layout: Any, p: Any, props: Any) -> None:
+    """The rows of the ``sections`` parameter ``p`` of ``props``, with their editing buttons."""
+    box = layout.box()
+    coll = getattr(props, p.name)
+    head = box.row()
+    head.label(text=f"{p.title} ({len(coll)})")
+    owner = _owner_id(props)
+    path = props.path_from_id(p.name) if owner is not None else ""
+    if owner is None and hasattr(props, f"{p.name}_count"):
+        head.prop(props, f"{p.name}_count", text="")
+    grid = box.column(align=True)
+    for i, s in enumerate(coll):
+        row = grid.row(align=True)
+        row.prop(s, "value", text="")
+        row.prop(s, "relative", text="r", toggle=True)
+        row.prop(s, "symbol", text="")
+        if owner is not None:
+            for action, icon in (("UP", "TRIA_UP"), ("DOWN", "TRIA_DOWN"), ("REMOVE", "X")):
+                op = row.operator("procage.section_edit", text="", icon=icon)
+                op.id_type, op.id_name, op.data_path, op.action, op.index = (
+                    type(owner).__name__, owner.name, path, action, i)
+    if owner is not None:
+        op = box.operator("procage.section_edit", text="Add Section", icon="ADD")
+        op.id_type, op.id_name, op.data_path, op.action, op.index = (type(owner).__name__, owner.name, path,
+                                                                     "ADD", len(coll))
+
+
+class PROCAGE_OT_section_edit(bpy.types.Operator):
+    """Add, remove or move a section of a split"""
+
+    bl_idname = "procage.section_edit"
+    bl_label = "Edit Section"
+    bl_options = {"REGISTER", "UNDO", "INTERNAL"}
+
+    id_type: bpy.props.StringProperty(options={"HIDDEN"})
+    id_name: bpy.props.StringProperty(options={"HIDDEN"})
+    data_path: bpy.props.StringProperty(options={"HIDDEN"})
+    action: bpy.props.EnumProperty(items=[("ADD", "Add", ""), ("REMOVE", "Remove", ""), ("UP", "Up", ""),
+                                          ("DOWN", "Down", "")])
+    index: bpy.props.IntProperty(min=0)
+
+    def execute(self, context):
+        coll_of = {"Object": bpy.data.objects, "Scene": bpy.data.scenes}.get(self.id_type)
+        owner = coll_of.get(self.id_name) if coll_of is not None else None
+        if owner is None:
+            self.report({"ERROR"}, f"{self.id_type} {self.id_name!r} not found")
+            return {"CANCELLED"}
+        try:
+            coll = owner.path_resolve(self.data_path)
+        except ValueError:
+            self.report({"ERROR"}, f"{self.data_path!r} not found on {self.id_name!r}")
+            return {"CANCELLED"}
+        n, i = len(coll), self.index
+        with suspended():
+            if self.action == "ADD":
+                item = coll.add()
+                item.value, item.relative = 1.0, True
+                coll.move(len(coll) - 1, min(i, len(coll) - 1))
+            elif self.action == "REMOVE" and i < n:
+                coll.remove(i)
+            elif self.action == "UP" and 0 < i < n:
+                coll.move(i, i - 1)
+            elif self.action == "DOWN" and i < n - 1:
+                coll.move(i, i + 1)
+            else:
+                return {"CANCELLED"}
+        parent = owner.path_resolve(self.data_path.rsplit(".", 1)[0]) if "." in self.data_path else owner
+        changed(parent, context)
+        return {"FINISHED"}
+
+
+CLASSES = (PROCAGE_PG_section, PROCAGE_OT_section_edit)
+"""Registered by ``ui/schema_props.register`` before the groups that use the row."""
