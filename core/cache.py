@@ -400,3 +400,12 @@ def benchmark(folder: str | os.PathLike, n_points: int = 1_000_000, repeat: int 
     cache.free()
     os.unlink(npy)
     return {"points": n_points, **{k: float(v) for k, v in best.items()}}
+
+
+def read_manifest(folder: str) -> dict | None:
+    """The manifest of the cache folder `folder` as a dict, or None when it is missing or unreadable."""
+    try:
+        with open(os.path.join(folder, MANIFEST), encoding="utf-8") as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return None
