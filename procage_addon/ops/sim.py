@@ -22,7 +22,7 @@ import numpy as np
 
 from ...core.errors import ProcAgeError
 from ...core.schema import Node, get_node_type
-from ...core.simulation.state import LAYERS, State
+from ...core.state import LAYERS, State
 from .. import bridge
 from ..timeline import runtime
 from ..ui import hooks, props, schema_props

@@ -35,9 +35,10 @@ import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 
+from ...core.cache import MANIFEST
 from ...core.errors import ProcAgeError
-from ...core.simulation.state import LAYERS
 from ...core.stacks import peeling_layers
+from ...core.state import LAYERS
 from .. import bridge
 from . import runtime
 
@@ -461,7 +462,7 @@ def procage_save_post(*_args):
             if temporary or folder == orun.cache_dir:
                 continue
             try:
-                if not os.path.exists(os.path.join(folder, "manifest.json")) and os.path.isdir(orun.cache_dir):
+                if not os.path.exists(os.path.join(folder, MANIFEST)) and os.path.isdir(orun.cache_dir):
                     shutil.copytree(orun.cache_dir, folder, dirs_exist_ok=True)
                     print(f"ProcAge {name}: frame cache moved beside the saved file, to {folder}")
             except OSError as exc:

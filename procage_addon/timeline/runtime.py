@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
+from ...core.cache import MANIFEST, FrameCache, pipeline_hash, read_manifest
 from ...core.errors import ProcAgeError
 from ...core.schema import Pipeline
 
@@ -149,8 +150,6 @@ _HASHES: dict = {}  # (pipeline, extra) -> parameter hash: the frame handler ask
 
 def param_hash(obj) -> str:
     """The parameter hash of ``obj``'s simulation (what the cache manifest records)."""
-    from ...core.cache import pipeline_hash
-
     pipeline = pipeline_of(obj)
     extra = {"model": _model_digest(source_model(obj))} if obj.procage.source == "MESH" else None
     try:
@@ -266,7 +265,6 @@ def get(obj, create: bool = True, prepare: bool = True) -> ObjectRun | None:
         return cur
     if not create:
         return None
-    from ...core.cache import FrameCache
     from ...core.run import Run
 
     pipeline = pipeline_of(obj)
@@ -302,20 +300,6 @@ def is_outdated(obj) -> bool:
     return cache_status(obj)["state"] == "outdated"
 
 
-def _manifest(folder: str) -> dict | None:
-    import json
-
-    path = os.path.join(folder, "manifest.json")
-    if not os.path.isfile(path):
-        return None
-    try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except (OSError, ValueError):
-        return {}
-    return doc if isinstance(doc, dict) else {}
-
-
 def _ranges(frames: list[int]) -> str:
     if not frames:
         return ""
@@ -347,13 +331,11 @@ def cache_status(obj) -> dict:
     if cur is not None and cur.key == key and cur.cache_dir == folder:
         cache = cur.run.cache
     else:
-        man = _manifest(folder)
-        if man is None:
+        man = read_manifest(folder)
+        if man is None and not os.path.isfile(os.path.join(folder, MANIFEST)):
             return {**out, "state": "empty", "frames": [], "text": "not cached"}
-        if man.get("param_hash") != key:
+        if not isinstance(man, dict) or man.get("param_hash") != key:  # unreadable, or other parameters
             return {**out, "state": "outdated", "frames": [], "text": "outdated (parameters changed)"}
-        from ...core.cache import FrameCache
-
         n = man.get("n_points")
         cache = FrameCache(folder, key, int(n)) if isinstance(n, int) and n >= 0 else None
         if cache is None:

@@ -24,10 +24,10 @@ import bpy
 
 from ...core.errors import Problem, ProblemList
 from ...core.schema import STAGES, FrozenDict, Node, Pipeline, get_node_type
+from ...core.state import LAYERS
 from . import listeners, schema_props
 
 GRAMMAR_STAGES = ("mass", "component", "facade", "insert")
-LAYERS = ("rain", "shield", "support", "composite")
 
 _change_hooks: list[Callable[[bpy.types.Object, str | None], None]] = []
 _classes: list[type] = []
