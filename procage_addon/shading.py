@@ -25,7 +25,7 @@ from . import bridge
 
 PREFIX = "ProcAge "
 DISPLAY_ATTRIBUTE = "procage_color"  # bridge.COLOR_ATTR: the chosen layer as FLOAT_COLOR
-WETNESS_ATTRIBUTE = "wetness"  # handlers.WETNESS_ATTR: rain per reference cell, what wet darkening reads
+WETNESS_ATTRIBUTE = "wetness"  # timeline/display.WETNESS_ATTR: rain per reference cell, what wet darkening reads
 DISPLAY_MATERIAL = "ProcAge Layer View"
 
 # linear-ish RGB base colours and the inner layer that shows when the surface is eroded

@@ -24,7 +24,7 @@ from ...core.errors import ProcAgeError
 from ...core.schema import Node, get_node_type
 from ...core.state import LAYERS, State
 from .. import bridge
-from ..timeline import runtime
+from ..timeline import display, handlers, runtime
 from ..ui import hooks, props, schema_props
 from .generated import NodeOperator, register_operators, unregister_operators
 
@@ -104,8 +104,6 @@ def _set_grid_node(obj, params) -> None:
 def _current_state(orun, grid_obj, scene) -> tuple[State, int]:
     """The grid object's layers (or the pipeline's state at the current frame when they are missing) and
     the simulation frame they stand for."""
-    from ..timeline import handlers
-
     obj = bpy.data.objects.get(orun.name)
     frame = handlers.sim_frame(obj, scene.frame_current)
     state = read_state(grid_obj, orun.run.grid.n)
@@ -118,8 +116,6 @@ def _current_state(orun, grid_obj, scene) -> tuple[State, int]:
 def run_subdivide_grid(context, obj, params):
     """Set the grid node of ``obj`` to ``params``, build the grid and write it with the current frame's
     layers into the grid object. Returns the grid object."""
-    from ..timeline import handlers
-
     _set_grid_node(obj, params)
     runtime.forget(obj.name)
     orun = runtime.get(obj)
@@ -156,7 +152,6 @@ def run_tool(context, node_type: str, params) -> str:
         state = Simulator(run.grid, [node], run.seed, run.occluders).step(state, frame + 1)
     elif stage == "aging":
         from ...core.aging import age_model
-        from ..timeline import handlers
 
         aged = age_model(run.model, run.grid, state, [node], frame=frame, seed=run.seed)
         mesh = aged.mesh
@@ -164,14 +159,12 @@ def run_tool(context, node_type: str, params) -> str:
             from ...core.mesh import merge
 
             mesh = merge([aged.mesh, aged.debris])
-        handlers.write_aged_mesh(orun, obj, mesh, state, handlers.display_layer(obj))
+        display.write_aged_mesh(orun, obj, mesh, state, handlers.display_layer(obj))
         orun.shown.clear()
         return f"{node_type}: aged mesh with {aged.mesh.n_faces} faces"
     else:  # pragma: no cover - TOOLS lists the stages handled above
         raise ProcAgeError(f"{node_type}: not a grid tool")
-    from ..timeline import handlers
-
-    handlers.write_grid_state(grid_obj, state, handlers.display_layer(obj), run.grid.cell_size)
+    display.write_grid_state(grid_obj, state, handlers.display_layer(obj), run.grid.cell_size)
     orun.shown.clear()
     destroyed = float(np.mean(state.composite >= 1.0)) if state.n else 0.0
     return f"{node_type}: {state.n} points, {destroyed:.1%} destroyed, mean rain {float(state.rain.mean()):.3f}"

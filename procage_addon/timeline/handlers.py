@@ -8,7 +8,7 @@ Rules it follows (design.md §8, each one a bug shipped before):
 - subframes (motion-blur renders) are skipped: the integer frame's data stays;
 - objects in Edit Mode are skipped (their attribute data is empty there);
 - objects are looked up by name on every call; no datablock, object or modifier is added or removed here:
-  the :data:`HIDE_MODIFIER` modifier and its node group are made when the grid object is made and when a
+  the :data:`runtime.HIDE_MODIFIER` modifier and its node group are made when the grid object is made and when a
   run is set up (runtime.ensure_hide_modifier); a building without them shows the plain aged mesh;
 - a cached frame loads from disk; an uncached one is simulated from the last good frame (the gap after
   a jump ahead is simulated with progress) and saved — all through :class:`core.run.Run`, so the
@@ -23,7 +23,8 @@ from frame to frame, with the faces a frame does not show flagged ``procage_hidd
 Geometry Nodes modifier. So scrubbing writes points and face flags only; the building's mesh is rebuilt
 when the shell's topology changes (the first frame, a parameter change, more debris than it holds).
 The aging work that does not depend on the frame is done once per run (the run's AgingPlan), and the
-frames shown last are kept in memory for scrubbing back.
+frames shown last are kept in memory for scrubbing back (``timeline/aged.py``); the writing into Blender is
+``timeline/display.py``.
 """
 
 from __future__ import annotations
@@ -32,15 +33,13 @@ import sys
 import time
 
 import bpy
-import numpy as np
 from bpy.app.handlers import persistent
 
 from ...core.cache import MANIFEST
 from ...core.errors import ProcAgeError
-from ...core.stacks import peeling_layers
 from ...core.state import LAYERS
 from .. import bridge
-from . import runtime
+from . import aged, display, runtime
 
 _BUSY = [False]
 _ERRORS: dict[str, str] = {}
@@ -76,253 +75,8 @@ def last_error(name: str) -> str:
     return _ERRORS.get(name, "")
 
 
-# ---------------------------------------------------------------------------------------- writing
 def _in_edit_mode(*objs) -> bool:
     return any(o is not None and o.mode == "EDIT" for o in objs)
-
-
-def _write_colors(me, values: np.ndarray, hi: float) -> None:
-    bridge.write_layer_color(me, values, 0.0, hi)
-
-
-def _write_color_rows(me, rows: np.ndarray) -> None:
-    """Write (P, 4) float32 colours (``bridge.layer_colors`` of a layer) as the display colour attribute."""
-    bridge.write_attribute(me, bridge.COLOR_ATTR, rows, "FLOAT_COLOR", "POINT")
-    colors = me.color_attributes
-    if colors.active_color_name != bridge.COLOR_ATTR:
-        colors.active_color_name = bridge.COLOR_ATTR
-
-
-def _display_max(state, layer: str) -> float:
-    return max(float(state.rain.max(initial=0.0)), 1.0) if layer == "rain" else 1.0
-
-
-WETNESS_ATTR = "wetness"
-"""FLOAT point attribute the shipped material darkens with: :func:`wetness` of ``rain``."""
-
-
-def wetness(rain: np.ndarray, cell_size: float | None) -> np.ndarray:
-    """(N,) float32 wetness of (N,) ``rain``: ``rain`` is a water volume per grid point, growing with the
-    surface a point stands for (cell_size², core.simulation.rain_cast), so it is scaled back to the
-    reference cell — ``max(rain, 0) · (REFERENCE_CELL / cell_size)²`` — and looks the same at any cell
-    size. ``cell_size`` None or not positive: ``max(rain, 0)``."""
-    from ...core.simulation.step import REFERENCE_CELL
-
-    out = np.maximum(np.asarray(rain, np.float32), np.float32(0.0))
-    if cell_size is not None and cell_size > 0.0:
-        out *= np.float32((REFERENCE_CELL / float(cell_size)) ** 2)
-    return out
-
-
-def write_grid_state(grid_obj, state, layer: str = "composite", cell_size: float | None = None) -> np.ndarray:
-    """Write the four layers of ``state`` ((N,) float32 each), their :data:`WETNESS_ATTR` (for the grid's
-    ``cell_size``, see :func:`wetness`) and the colour of ``layer`` onto the grid object's mesh (N points);
-    returns the (N, 4) float32 colours (the aged mesh shows the same ones)."""
-    me = grid_obj.data
-    bridge.write_point_layers(me, {name: state.layer(name) for name in LAYERS})
-    bridge.write_point_float(me, WETNESS_ATTR, wetness(state.rain, cell_size))
-    rows = bridge.layer_colors(state.layer(layer), 0.0, _display_max(state, layer))
-    _write_color_rows(me, rows)
-    me.update()
-    return rows
-
-
-def _same_topology(orun, me, mesh, key) -> bool:
-    """True when ``me`` still holds what was last written for ``orun`` and ``mesh`` has the same faces and
-    corners: the same shell ``key``, or (``key`` None) the same corner array."""
-    last = orun.aged_topology
-    if last is None:
-        return False
-    pointer, last_key, n_points, n_faces, n_corners, face_points = last
-    if not (pointer == me.as_pointer() and last_key == key and n_points == mesh.n_points == len(me.vertices)
-            and n_faces == mesh.n_faces == len(me.polygons) and n_corners == len(mesh.face_points) == len(me.loops)):
-        return False
-    return key is not None or np.array_equal(face_points, mesh.face_points)
-
-
-_NOT_WRITTEN = ("uid", "record")  # working ids of the aging (int64, beyond Blender's 32-bit INT attributes)
-HIDDEN_ATTR = runtime.HIDDEN_ATTR
-HIDE_MODIFIER = runtime.HIDE_MODIFIER
-
-
-def material_index(mesh, layers: list[str]) -> np.ndarray:
-    """(F,) int32 material slot of every face of an aged ``mesh`` for the slots of
-    ``shading.assign_aged_materials`` (one per symbol, then one per peeling layer): a face whose ``layer``
-    attr is a layer shows that layer's material, the others their symbol's."""
-    idx = np.ascontiguousarray(mesh.symbol, dtype=np.int32).copy()
-    lay = mesh.attrs.get("layer")
-    if lay is not None and len(layers):
-        lay = np.asarray(lay)
-        peeled = (lay >= 0) & (lay < len(layers))
-        idx[peeled] = len(mesh.symbols) + lay[peeled].astype(np.int32)
-    return idx
-
-
-def _blender_mesh(mesh, layers: list[str], hidden: np.ndarray | None = None):
-    """``mesh`` as written to Blender: without the working ids, with ``material_index`` as a face attribute
-    (one attribute write instead of a per-polygon property loop) and the shell's ``hidden`` flags."""
-    from ...core.mesh import Mesh
-
-    attrs = {k: v for k, v in mesh.attrs.items() if k not in _NOT_WRITTEN}
-    attrs["material_index"] = material_index(mesh, layers)
-    if hidden is not None:
-        attrs[HIDDEN_ATTR] = np.asarray(hidden, bool)
-    return Mesh(mesh.points, mesh.face_offsets, mesh.face_points, mesh.symbol, mesh.symbols, mesh.facade, attrs)
-
-
-def _write_topology(orun, aged_obj, mesh, layers: list[str], key, hidden=None) -> None:
-    me = aged_obj.data
-    bridge.write_mesh(me, _blender_mesh(mesh, layers, hidden))
-    mkey = (me.as_pointer(), tuple(mesh.symbols), tuple(layers))
-    if orun.material_key != mkey or len(me.materials) != len(mesh.symbols) + len(layers):
-        from .. import shading
-
-        shading.assign_aged_materials(aged_obj, list(mesh.symbols), mesh.symbol, mesh.attrs.get("layer"), layers)
-        orun.material_key = mkey
-    orun.aged_topology = (me.as_pointer(), key, mesh.n_points, mesh.n_faces, len(mesh.face_points),
-                          None if key is not None else mesh.face_points)
-
-
-def _write_face_attrs(me, out) -> None:
-    """Rewrite the face attributes of ``out`` (a :func:`_blender_mesh`) on ``me`` (same faces)."""
-    bridge.write_attribute(me, bridge.SYMBOL_ATTR, out.symbol, "INT", "FACE")
-    bridge.write_attribute(me, bridge.FACADE_ATTR, out.facade, "INT", "FACE")
-    for k, v in out.attrs.items():
-        bridge.write_attribute(me, k, v, bridge.blender_type(np.asarray(v).dtype), "FACE")
-
-
-def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None,
-                  cell_size: float | None = None) -> None:
-    """``rain``, ``composite``, the wetness (for ``cell_size``) and the display colour of ``layer`` of each
-    point's grid point; ``colors``: the grid's (N, 4) colours of ``layer`` when already made (gathered
-    instead of made again)."""
-    idx = np.asarray(grid_index, np.intp)
-    rain = state.rain[idx]
-    bridge.write_point_layers(me, {"rain": rain, "composite": state.composite[idx],
-                                   WETNESS_ATTR: wetness(rain, cell_size)})
-    if colors is not None and len(colors) == state.n:
-        _write_color_rows(me, colors[idx])
-    else:
-        _write_colors(me, state.layer(layer)[idx], _display_max(state, layer))
-    me.update()
-
-
-def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite", frame: int | None = None,
-                    grid_index: np.ndarray | None = None) -> None:
-    """Replace the building's geometry by the aged ``mesh`` (positions only when the topology is
-    unchanged) and carry ``rain``, ``composite`` and the display colour of ``layer`` over from the grid.
-
-    grid_index : (P,) int grid point each mesh point shows (``AgedModel.grid_index``); the nearest grid
-    point of each mesh point when None. ``frame`` is accepted for callers that name it (unused)."""
-    me = aged_obj.data
-    layers = peeling_layers(orun.run.pipeline)
-    if grid_index is None:
-        from ...core.aging import grid_hash, nearest_grid_points
-
-        if orun.lookup is None:
-            orun.lookup = grid_hash(orun.run.grid)
-        grid_index = nearest_grid_points(orun.lookup, mesh.points) if mesh.n_points else np.zeros(0, np.int64)
-    out = _blender_mesh(mesh, layers)
-    if not _same_topology(orun, me, mesh, None):
-        _write_topology(orun, aged_obj, mesh, layers, None)
-    else:  # same corners: move the points and rewrite the face attributes (other instances or layers)
-        bridge.write_points(me, mesh.points)
-        _write_face_attrs(me, out)
-    orun.aged_map = np.asarray(grid_index, np.int64)
-    _carry_layers(me, state, orun.aged_map, layer, cell_size=orun.run.grid.cell_size)
-
-
-def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", colors: np.ndarray | None = None) -> None:
-    """Show an aged frame given as a shell (``AgedModel.shell``): while the building holds the shell's
-    topology only the points, the ``hidden`` and ``layer`` face flags and the material slots are written;
-    the faces the frame does not show are removed by the :data:`HIDE_MODIFIER` Geometry Nodes modifier
-    (which the building must already have: :func:`runtime.hide_ready`).
-    ``rain``, ``composite`` and the display colour are carried over from the grid as for a mesh
-    (``colors``: the grid's colours of ``layer`` when :func:`write_grid_state` just made them)."""
-    me = aged_obj.data
-    mesh = shell.mesh
-    layers = peeling_layers(orun.run.pipeline)
-    if not _same_topology(orun, me, mesh, shell.key):
-        _write_topology(orun, aged_obj, mesh, layers, shell.key, shell.hidden)
-    else:
-        bridge.write_points(me, mesh.points)
-        bridge.write_attribute(me, HIDDEN_ATTR, shell.hidden, "BOOLEAN", "FACE")
-        bridge.write_attribute(me, "material_index", material_index(mesh, layers), "INT", "FACE")
-        if "layer" in mesh.attrs:
-            bridge.write_attribute(me, "layer", mesh.attrs["layer"], "INT", "FACE")
-    orun.aged_map = shell.grid_index
-    _carry_layers(me, state, orun.aged_map, layer, colors, orun.run.grid.cell_size)
-
-
-AGED_CACHE_BYTES = 256 * 2**20  # aged frames kept in memory per building, for scrubbing back and forth
-
-
-def _frame_bytes(shown) -> int:
-    if hasattr(shown, "hidden"):  # a shell: its faces are shared by the frames, count what is its own
-        return int(shown.mesh.points.nbytes + shown.hidden.nbytes + shown.grid_index.nbytes
-                   + shown.mesh.attrs["layer"].nbytes)
-    mesh, grid_index = shown
-    return int(mesh.points.nbytes + mesh.face_points.nbytes + mesh.face_offsets.nbytes + mesh.symbol.nbytes
-               + mesh.facade.nbytes + sum(a.nbytes for a in mesh.attrs.values()) + grid_index.nbytes)
-
-
-def aging_plan(orun):
-    """The run's :class:`core.aging.AgingPlan` (made on first use): the aging work that does not depend
-    on the frame — done once, so that every frame, seen or not, ages in a few milliseconds."""
-    from ...core.aging import AgingPlan, grid_hash
-
-    run = orun.run
-    if orun.plan is None or orun.plan.model is not run.model or orun.plan.grid is not run.grid:
-        if orun.lookup is None:
-            orun.lookup = grid_hash(run.grid)
-        orun.plan = AgingPlan(run.model, run.grid, orun.lookup)
-    return orun.plan
-
-
-def aged_frame(orun, state, frame: int):
-    """``orun``'s model aged by ``state`` at ``frame`` as a shell (core.aging.age_model with the run's plan;
-    the debris that fell included). The frames shown last are kept (up to :data:`AGED_CACHE_BYTES`),
-    since a frame's aged model is a function of its cached state and the parameters only."""
-    from ...core.aging import age_model
-
-    cache = orun.aged_cache
-    hit = cache.get(frame)
-    shown = orun.aged_topology[1] if orun.aged_topology else None  # the shell key the building holds
-    boxes = shown[-1] if shown else 0
-    # a kept frame on the shell shown but with fewer debris boxes would flip the topology back and forth
-    if hit is not None and not (shown and hit.key[:-1] == shown[:-1] and hit.boxes < boxes):
-        cache.move_to_end(frame)
-        return hit
-    if hit is not None:
-        orun.aged_cache_bytes -= _frame_bytes(cache.pop(frame))
-    run = orun.run
-    aged = age_model(run.model, run.grid, state, run.pipeline.stage("aging"), frame=frame, seed=run.seed,
-                     plan=aging_plan(orun), shell=boxes)
-    orun.aged_stats = aged.stats
-    out = aged.shell
-    # kept as Blender takes them: float32 points, int32 grid points (half the memory, no conversion later)
-    out.mesh.points = np.ascontiguousarray(out.mesh.points, dtype=np.float32)
-    out.grid_index = out.grid_index.astype(np.int32)
-    size = _frame_bytes(out)
-    if size <= AGED_CACHE_BYTES:
-        cache[frame] = out
-        orun.aged_cache_bytes += size
-        while orun.aged_cache_bytes > AGED_CACHE_BYTES and len(cache) > 1:
-            _, old = cache.popitem(last=False)
-            orun.aged_cache_bytes -= _frame_bytes(old)
-    return out
-
-
-def aged_mesh(orun, state, frame: int):
-    """The aged mesh of ``orun``'s model at ``frame`` with its debris merged in (core.aging.age_model with
-    the run's plan)."""
-    from ...core.aging import age_model
-    from ...core.mesh import merge
-
-    run = orun.run
-    aged = age_model(run.model, run.grid, state, run.pipeline.stage("aging"), frame=frame, seed=run.seed,
-                     plan=aging_plan(orun))
-    return merge([aged.mesh, aged.debris]) if aged.debris.n_faces else aged.mesh
 
 
 class _Progress:
@@ -389,16 +143,16 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False) 
     t1 = time.perf_counter()
     if len(grid_obj.data.vertices) != run.grid.n:
         bridge.write_mesh(grid_obj.data, run.grid.mesh)
-    colors = write_grid_state(grid_obj, state, layer, run.grid.cell_size)
+    colors = display.write_grid_state(grid_obj, state, layer, run.grid.cell_size)
     t2 = time.perf_counter()
     if runtime.hide_ready(obj):
-        shell = aged_frame(orun, state, frame)
+        shell = aged.aged_frame(orun, state, frame)
         t3 = time.perf_counter()
-        write_aged_shell(orun, obj, shell, state, layer, colors)
+        display.write_aged_shell(orun, obj, shell, state, layer, colors)
     else:  # no hide modifier (removed, or never set up): the plain aged mesh, and nothing is added
-        mesh = aged_mesh(orun, state, frame)
+        mesh = aged.aged_mesh(orun, state, frame)
         t3 = time.perf_counter()
-        write_aged_mesh(orun, obj, mesh, state, layer)
+        display.write_aged_mesh(orun, obj, mesh, state, layer)
     t4 = time.perf_counter()
     orun.shown["key"] = _key(frame, layer, grid_obj, obj)
     orun.shown["frame"] = frame

@@ -1,0 +1,80 @@
+"""The aged-frame cache: each run's state-independent aging work, done once, and the aged frames shown last.
+
+A frame's aged model is a function of its cached state and the parameters only, so the frames shown last are
+kept in memory (up to :data:`AGED_CACHE_BYTES` per building) for scrubbing back and forth, as shells (see
+``core.aging.shell``) in the types Blender takes them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+AGED_CACHE_BYTES = 256 * 2**20  # aged frames kept in memory per building, for scrubbing back and forth
+
+
+def _frame_bytes(shown) -> int:
+    if hasattr(shown, "hidden"):  # a shell: its faces are shared by the frames, count what is its own
+        return int(shown.mesh.points.nbytes + shown.hidden.nbytes + shown.grid_index.nbytes
+                   + shown.mesh.attrs["layer"].nbytes)
+    mesh, grid_index = shown
+    return int(mesh.points.nbytes + mesh.face_points.nbytes + mesh.face_offsets.nbytes + mesh.symbol.nbytes
+               + mesh.facade.nbytes + sum(a.nbytes for a in mesh.attrs.values()) + grid_index.nbytes)
+
+
+def aging_plan(orun):
+    """The run's :class:`core.aging.AgingPlan` (made on first use): the aging work that does not depend
+    on the frame — done once, so that every frame, seen or not, ages in a few milliseconds."""
+    from ...core.aging import AgingPlan, grid_hash
+
+    run = orun.run
+    if orun.plan is None or orun.plan.model is not run.model or orun.plan.grid is not run.grid:
+        if orun.lookup is None:
+            orun.lookup = grid_hash(run.grid)
+        orun.plan = AgingPlan(run.model, run.grid, orun.lookup)
+    return orun.plan
+
+
+def aged_frame(orun, state, frame: int):
+    """``orun``'s model aged by ``state`` at ``frame`` as a shell (core.aging.age_model with the run's plan;
+    the debris that fell included). The frames shown last are kept (up to :data:`AGED_CACHE_BYTES`),
+    since a frame's aged model is a function of its cached state and the parameters only."""
+    from ...core.aging import age_model
+
+    cache = orun.aged_cache
+    hit = cache.get(frame)
+    shown = orun.aged_topology[1] if orun.aged_topology else None  # the shell key the building holds
+    boxes = shown[-1] if shown else 0
+    # a kept frame on the shell shown but with fewer debris boxes would flip the topology back and forth
+    if hit is not None and not (shown and hit.key[:-1] == shown[:-1] and hit.boxes < boxes):
+        cache.move_to_end(frame)
+        return hit
+    if hit is not None:
+        orun.aged_cache_bytes -= _frame_bytes(cache.pop(frame))
+    run = orun.run
+    aged = age_model(run.model, run.grid, state, run.pipeline.stage("aging"), frame=frame, seed=run.seed,
+                     plan=aging_plan(orun), shell=boxes)
+    orun.aged_stats = aged.stats
+    out = aged.shell
+    # kept as Blender takes them: float32 points, int32 grid points (half the memory, no conversion later)
+    out.mesh.points = np.ascontiguousarray(out.mesh.points, dtype=np.float32)
+    out.grid_index = out.grid_index.astype(np.int32)
+    size = _frame_bytes(out)
+    if size <= AGED_CACHE_BYTES:
+        cache[frame] = out
+        orun.aged_cache_bytes += size
+        while orun.aged_cache_bytes > AGED_CACHE_BYTES and len(cache) > 1:
+            _, old = cache.popitem(last=False)
+            orun.aged_cache_bytes -= _frame_bytes(old)
+    return out
+
+
+def aged_mesh(orun, state, frame: int):
+    """The aged mesh of ``orun``'s model at ``frame`` with its debris merged in (core.aging.age_model with
+    the run's plan)."""
+    from ...core.aging import age_model
+    from ...core.mesh import merge
+
+    run = orun.run
+    aged = age_model(run.model, run.grid, state, run.pipeline.stage("aging"), frame=frame, seed=run.seed,
+                     plan=aging_plan(orun))
+    return merge([aged.mesh, aged.debris]) if aged.debris.n_faces else aged.mesh

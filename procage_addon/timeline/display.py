@@ -1,0 +1,189 @@
+"""What the timeline writes into Blender: a frame's layers on the grid object and its aged mesh on the building.
+
+The grid object gets the four layers of a state as FLOAT point attributes, their :data:`WETNESS_ATTR` and the
+FLOAT_COLOR display colour of the chosen layer (:func:`write_grid_state`). The building gets the aged frame,
+either as a plain mesh (:func:`write_aged_mesh`) or as a shell (:func:`write_aged_shell`: a topology shared by
+the frames, with the faces a frame does not show flagged ``procage_hidden`` for the hide modifier), with
+``rain``, ``composite``, the wetness and the display colour carried over from each point's grid point. The
+building's mesh is rebuilt only when the topology changes; otherwise points and face flags are written.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...core.stacks import peeling_layers
+from ...core.state import LAYERS
+from .. import bridge
+from . import runtime
+
+
+def _write_colors(me, values: np.ndarray, hi: float) -> None:
+    bridge.write_layer_color(me, values, 0.0, hi)
+
+
+def _write_color_rows(me, rows: np.ndarray) -> None:
+    """Write (P, 4) float32 colours (``bridge.layer_colors`` of a layer) as the display colour attribute."""
+    bridge.write_attribute(me, bridge.COLOR_ATTR, rows, "FLOAT_COLOR", "POINT")
+    colors = me.color_attributes
+    if colors.active_color_name != bridge.COLOR_ATTR:
+        colors.active_color_name = bridge.COLOR_ATTR
+
+
+def _display_max(state, layer: str) -> float:
+    return max(float(state.rain.max(initial=0.0)), 1.0) if layer == "rain" else 1.0
+
+
+WETNESS_ATTR = "wetness"
+"""FLOAT point attribute the shipped material darkens with: :func:`wetness` of ``rain``."""
+
+
+def wetness(rain: np.ndarray, cell_size: float | None) -> np.ndarray:
+    """(N,) float32 wetness of (N,) ``rain``: ``rain`` is a water volume per grid point, growing with the
+    surface a point stands for (cell_size², core.simulation.rain_cast), so it is scaled back to the
+    reference cell — ``max(rain, 0) · (REFERENCE_CELL / cell_size)²`` — and looks the same at any cell
+    size. ``cell_size`` None or not positive: ``max(rain, 0)``."""
+    from ...core.simulation.step import REFERENCE_CELL
+
+    out = np.maximum(np.asarray(rain, np.float32), np.float32(0.0))
+    if cell_size is not None and cell_size > 0.0:
+        out *= np.float32((REFERENCE_CELL / float(cell_size)) ** 2)
+    return out
+
+
+def write_grid_state(grid_obj, state, layer: str = "composite", cell_size: float | None = None) -> np.ndarray:
+    """Write the four layers of ``state`` ((N,) float32 each), their :data:`WETNESS_ATTR` (for the grid's
+    ``cell_size``, see :func:`wetness`) and the colour of ``layer`` onto the grid object's mesh (N points);
+    returns the (N, 4) float32 colours (the aged mesh shows the same ones)."""
+    me = grid_obj.data
+    bridge.write_point_layers(me, {name: state.layer(name) for name in LAYERS})
+    bridge.write_point_float(me, WETNESS_ATTR, wetness(state.rain, cell_size))
+    rows = bridge.layer_colors(state.layer(layer), 0.0, _display_max(state, layer))
+    _write_color_rows(me, rows)
+    me.update()
+    return rows
+
+
+def _same_topology(orun, me, mesh, key) -> bool:
+    """True when ``me`` still holds what was last written for ``orun`` and ``mesh`` has the same faces and
+    corners: the same shell ``key``, or (``key`` None) the same corner array."""
+    last = orun.aged_topology
+    if last is None:
+        return False
+    pointer, last_key, n_points, n_faces, n_corners, face_points = last
+    if not (pointer == me.as_pointer() and last_key == key and n_points == mesh.n_points == len(me.vertices)
+            and n_faces == mesh.n_faces == len(me.polygons) and n_corners == len(mesh.face_points) == len(me.loops)):
+        return False
+    return key is not None or np.array_equal(face_points, mesh.face_points)
+
+
+_NOT_WRITTEN = ("uid", "record")  # working ids of the aging (int64, beyond Blender's 32-bit INT attributes)
+
+
+def material_index(mesh, layers: list[str]) -> np.ndarray:
+    """(F,) int32 material slot of every face of an aged ``mesh`` for the slots of
+    ``shading.assign_aged_materials`` (one per symbol, then one per peeling layer): a face whose ``layer``
+    attr is a layer shows that layer's material, the others their symbol's."""
+    idx = np.ascontiguousarray(mesh.symbol, dtype=np.int32).copy()
+    lay = mesh.attrs.get("layer")
+    if lay is not None and len(layers):
+        lay = np.asarray(lay)
+        peeled = (lay >= 0) & (lay < len(layers))
+        idx[peeled] = len(mesh.symbols) + lay[peeled].astype(np.int32)
+    return idx
+
+
+def _blender_mesh(mesh, layers: list[str], hidden: np.ndarray | None = None):
+    """``mesh`` as written to Blender: without the working ids, with ``material_index`` as a face attribute
+    (one attribute write instead of a per-polygon property loop) and the shell's ``hidden`` flags."""
+    from ...core.mesh import Mesh
+
+    attrs = {k: v for k, v in mesh.attrs.items() if k not in _NOT_WRITTEN}
+    attrs["material_index"] = material_index(mesh, layers)
+    if hidden is not None:
+        attrs[runtime.HIDDEN_ATTR] = np.asarray(hidden, bool)
+    return Mesh(mesh.points, mesh.face_offsets, mesh.face_points, mesh.symbol, mesh.symbols, mesh.facade, attrs)
+
+
+def _write_topology(orun, aged_obj, mesh, layers: list[str], key, hidden=None) -> None:
+    me = aged_obj.data
+    bridge.write_mesh(me, _blender_mesh(mesh, layers, hidden))
+    mkey = (me.as_pointer(), tuple(mesh.symbols), tuple(layers))
+    if orun.material_key != mkey or len(me.materials) != len(mesh.symbols) + len(layers):
+        from .. import shading
+
+        shading.assign_aged_materials(aged_obj, list(mesh.symbols), mesh.symbol, mesh.attrs.get("layer"), layers)
+        orun.material_key = mkey
+    orun.aged_topology = (me.as_pointer(), key, mesh.n_points, mesh.n_faces, len(mesh.face_points),
+                          None if key is not None else mesh.face_points)
+
+
+def _write_face_attrs(me, out) -> None:
+    """Rewrite the face attributes of ``out`` (a :func:`_blender_mesh`) on ``me`` (same faces)."""
+    bridge.write_attribute(me, bridge.SYMBOL_ATTR, out.symbol, "INT", "FACE")
+    bridge.write_attribute(me, bridge.FACADE_ATTR, out.facade, "INT", "FACE")
+    for k, v in out.attrs.items():
+        bridge.write_attribute(me, k, v, bridge.blender_type(np.asarray(v).dtype), "FACE")
+
+
+def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None,
+                  cell_size: float | None = None) -> None:
+    """``rain``, ``composite``, the wetness (for ``cell_size``) and the display colour of ``layer`` of each
+    point's grid point; ``colors``: the grid's (N, 4) colours of ``layer`` when already made (gathered
+    instead of made again)."""
+    idx = np.asarray(grid_index, np.intp)
+    rain = state.rain[idx]
+    bridge.write_point_layers(me, {"rain": rain, "composite": state.composite[idx],
+                                   WETNESS_ATTR: wetness(rain, cell_size)})
+    if colors is not None and len(colors) == state.n:
+        _write_color_rows(me, colors[idx])
+    else:
+        _write_colors(me, state.layer(layer)[idx], _display_max(state, layer))
+    me.update()
+
+
+def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite", grid_index: np.ndarray | None = None
+                    ) -> None:
+    """Replace the building's geometry by the aged ``mesh`` (positions only when the topology is
+    unchanged) and carry ``rain``, ``composite`` and the display colour of ``layer`` over from the grid.
+
+    grid_index : (P,) int grid point each mesh point shows (``AgedModel.grid_index``); the nearest grid
+    point of each mesh point when None."""
+    me = aged_obj.data
+    layers = peeling_layers(orun.run.pipeline)
+    if grid_index is None:
+        from ...core.aging import grid_hash, nearest_grid_points
+
+        if orun.lookup is None:
+            orun.lookup = grid_hash(orun.run.grid)
+        grid_index = nearest_grid_points(orun.lookup, mesh.points) if mesh.n_points else np.zeros(0, np.int64)
+    out = _blender_mesh(mesh, layers)
+    if not _same_topology(orun, me, mesh, None):
+        _write_topology(orun, aged_obj, mesh, layers, None)
+    else:  # same corners: move the points and rewrite the face attributes (other instances or layers)
+        bridge.write_points(me, mesh.points)
+        _write_face_attrs(me, out)
+    orun.aged_map = np.asarray(grid_index, np.int64)
+    _carry_layers(me, state, orun.aged_map, layer, cell_size=orun.run.grid.cell_size)
+
+
+def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", colors: np.ndarray | None = None) -> None:
+    """Show an aged frame given as a shell (``AgedModel.shell``): while the building holds the shell's
+    topology only the points, the ``hidden`` and ``layer`` face flags and the material slots are written;
+    the faces the frame does not show are removed by the :data:`runtime.HIDE_MODIFIER` Geometry Nodes modifier
+    (which the building must already have: :func:`runtime.hide_ready`).
+    ``rain``, ``composite`` and the display colour are carried over from the grid as for a mesh
+    (``colors``: the grid's colours of ``layer`` when :func:`write_grid_state` just made them)."""
+    me = aged_obj.data
+    mesh = shell.mesh
+    layers = peeling_layers(orun.run.pipeline)
+    if not _same_topology(orun, me, mesh, shell.key):
+        _write_topology(orun, aged_obj, mesh, layers, shell.key, shell.hidden)
+    else:
+        bridge.write_points(me, mesh.points)
+        bridge.write_attribute(me, runtime.HIDDEN_ATTR, shell.hidden, "BOOLEAN", "FACE")
+        bridge.write_attribute(me, "material_index", material_index(mesh, layers), "INT", "FACE")
+        if "layer" in mesh.attrs:
+            bridge.write_attribute(me, "layer", mesh.attrs["layer"], "INT", "FACE")
+    orun.aged_map = shell.grid_index
+    _carry_layers(me, state, orun.aged_map, layer, colors, orun.run.grid.cell_size)
