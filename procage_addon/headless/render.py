@@ -201,16 +201,6 @@ def configure_cycles(scene, width: int = 640, height: int = 480, samples: int = 
     settings.color_depth = "8"
 
 
-def setup_scene(scene, objects, width: int = 640, height: int = 480, samples: int = 32, ground: bool = True,
-                **camera) -> None:
-    """Cycles settings, sun and sky, an optional ground plane and the camera framed on ``objects``."""
-    configure_cycles(scene, width, height, samples)
-    setup_lighting(scene)
-    if ground:
-        add_ground(scene, objects)
-    frame_camera(scene, objects, **camera)
-
-
 def render_png(scene, path: str) -> str:
     """Render the scene's current frame to ``path`` (a .png; folders are created). Returns the absolute path.
 
@@ -227,15 +217,3 @@ def render_png(scene, path: str) -> str:
     if not os.path.isfile(path):
         raise RuntimeError(f"render of scene {scene.name!r} wrote no file at {path}")
     return path
-
-
-def read_png(path: str) -> np.ndarray:
-    """The pixels of a PNG as (H, W, 4) float32 in [0, 1], bottom row first (Blender's order)."""
-    img = bpy.data.images.load(path, check_existing=False)
-    try:
-        w, h = img.size
-        px = np.empty(w * h * 4, dtype=np.float32)
-        img.pixels.foreach_get(px)
-    finally:
-        bpy.data.images.remove(img)
-    return px.reshape(h, w, 4)

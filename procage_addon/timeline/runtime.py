@@ -295,11 +295,6 @@ def forget(name: str | None = None) -> None:
         _RUNS.pop(name, None)
 
 
-def is_outdated(obj) -> bool:
-    """True when ``obj``'s cache folder holds frames made with other parameters (or another grid)."""
-    return cache_status(obj)["state"] == "outdated"
-
-
 def _ranges(frames: list[int]) -> str:
     if not frames:
         return ""

@@ -99,11 +99,6 @@ def node_params(node: Any) -> Any:
     return getattr(node, node.type)
 
 
-def settings(obj: bpy.types.Object) -> Any:
-    """``obj.procage``."""
-    return obj.procage
-
-
 def add_node(obj: bpy.types.Object, node_type: str, params: Any = None, enabled: bool = True,
              index: int | None = None) -> Any:
     """Append (or insert at ``index``) a node of ``node_type`` to the stack of ``obj``; its parameters are
@@ -184,11 +179,6 @@ def has_grammar(obj: bpy.types.Object) -> bool:
     if st is None or st.source != "GRAMMAR":
         return False
     return any(n.enabled and stage_of(n.type) == "mass" for n in st.nodes)
-
-
-def is_procage(obj: bpy.types.Object | None) -> bool:
-    """True for objects ProcAge manages (a building or a grid)."""
-    return obj is not None and getattr(obj, "procage", None) is not None and obj.procage.role != "NONE"
 
 
 # ---------------------------------------------------------------------------------------- classes

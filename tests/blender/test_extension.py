@@ -12,7 +12,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 import addon_utils  # noqa: E402  (only importable once bpy is)
 
-# design.md §7, grouped by the module that provides them
+# docs/DEVELOPING.md, grouped by the module that provides them
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 OPERATORS = {
@@ -59,8 +59,34 @@ def test_installed_outside_the_repository_and_enabled(extension):
     assert extension.mod("core.schema").__name__ == f"{extension.package}.core.schema"
 
 
+class _Where:
+    """Where the installed extension lives: its module name, its read-only presets and its writable user folder
+    (Blender gives each extension one; nothing is written inside the extension folder)."""
+
+    def __init__(self, extension):
+        self.extension = extension
+
+    def addon_package(self) -> str:
+        """The extension's module name (what ``addon_utils`` keys on): the parent of ``procage_addon``."""
+        return self.extension.addon.__name__.rsplit(".", 1)[0]
+
+    def is_enabled(self) -> bool:
+        return self.addon_package() in bpy.context.preferences.addons
+
+    def presets_dir(self, kind: str = "") -> str:
+        base = self.extension.mod("core.presets").PRESETS_DIR
+        return os.path.join(base, kind) if kind else base
+
+    def building_presets(self) -> list[str]:
+        return self.extension.mod("core.presets").list_presets("buildings")
+
+    def user_dir(self, *parts: str, create: bool = True) -> str:
+        return bpy.utils.extension_path_user(self.addon_package(), path=os.path.join(*parts) if parts else "",
+                                             create=create)
+
+
 def test_addon_package_helper(extension):
-    ext = extension.mod("procage_addon.extension")
+    ext = _Where(extension)
     assert ext.addon_package() == extension.package
     assert ext.is_enabled()
     repo_presets = os.path.join(ROOT, "presets", "buildings")

@@ -5,6 +5,31 @@ from __future__ import annotations
 import numpy as np
 
 
+def _setup_scene(render, scene, objects, width: int = 640, height: int = 480, samples: int = 32,
+                 ground: bool = True, **camera) -> None:
+    """Cycles settings, sun and sky, an optional ground plane and the camera framed on ``objects``, through the
+    installed ``headless/render.py``."""
+    render.configure_cycles(scene, width, height, samples)
+    render.setup_lighting(scene)
+    if ground:
+        render.add_ground(scene, objects)
+    render.frame_camera(scene, objects, **camera)
+
+
+def _read_png(path: str) -> np.ndarray:
+    """The pixels of a PNG as (H, W, 4) float32 in [0, 1], bottom row first (Blender's order)."""
+    import bpy
+
+    img = bpy.data.images.load(path, check_existing=False)
+    try:
+        w, h = img.size
+        px = np.empty(w * h * 4, dtype=np.float32)
+        img.pixels.foreach_get(px)
+    finally:
+        bpy.data.images.remove(img)
+    return px.reshape(h, w, 4)
+
+
 def test_tiny_cycles_render_differs_between_frame_1_and_60(blender, tmp_path, building_with_grid):
     import bpy
 
@@ -12,21 +37,21 @@ def test_tiny_cycles_render_differs_between_frame_1_and_60(blender, tmp_path, bu
     obj = building_with_grid(frames=60)
     scene = bpy.context.scene
     scene.frame_set(1)
-    render.setup_scene(scene, [obj], width=64, height=48, samples=4)
+    _setup_scene(render, scene, [obj], width=64, height=48, samples=4)
     assert scene.render.engine == "CYCLES" and scene.cycles.device == "CPU"
     assert scene.camera is not None and bpy.data.objects.get(render.SUN) is not None
     grid = blender.mod("procage_addon.timeline.runtime").grid_object(obj)
     assert grid.hide_render and not obj.hide_render
-    a = render.read_png(render.render_png(scene, str(tmp_path / "f001.png")))
+    a = _read_png(render.render_png(scene, str(tmp_path / "f001.png")))
     scene.frame_set(60)
-    b = render.read_png(render.render_png(scene, str(tmp_path / "f060.png")))
+    b = _read_png(render.render_png(scene, str(tmp_path / "f060.png")))
     assert a.shape == b.shape == (48, 64, 4)
     # the building covers a good part of the frame, and aging changed a visible share of its pixels
     diff = np.abs(a[..., :3] - b[..., :3]).max(axis=2)
     assert (diff > 0.02).mean() > 0.02, f"only {(diff > 0.02).mean():.3%} of the pixels changed"
     # same frame twice renders the same picture (fixed seed): the difference above is the aging
     scene.frame_set(1)
-    c = render.read_png(render.render_png(scene, str(tmp_path / "f001b.png")))
+    c = _read_png(render.render_png(scene, str(tmp_path / "f001b.png")))
     np.testing.assert_allclose(c, a, atol=1.5 / 255)
 
 
