@@ -15,7 +15,7 @@ Conventions on a Blender mesh written from a core :class:`Mesh`:
   when float32-representable, as are the points).
 
 Blender meshes must not be in Edit Mode while read or written here (their data arrays are stale or
-empty then): call :func:`sync_from_editmode` first.
+empty then): call ``obj.update_from_editmode()`` first.
 """
 
 from __future__ import annotations
@@ -356,12 +356,3 @@ def set_face_selection(me: bpy.types.Mesh, mask: np.ndarray) -> None:
         me.edges.foreach_get("vertices", ev)
     _set_select(me, "EDGE", vsel[ev].reshape(-1, 2).all(axis=1))
     me.update()
-
-
-def sync_from_editmode(obj: bpy.types.Object) -> bool:
-    """Copy Edit Mode changes (geometry and selection) into ``obj.data``; True when the object was in
-    Edit Mode."""
-    if obj.mode == "EDIT":
-        obj.update_from_editmode()
-        return True
-    return False
