@@ -2,7 +2,7 @@
 
 Everything goes through ``foreach_set``/``foreach_get`` with contiguous arrays of the exact dtype
 Blender stores (float32 for positions and FLOAT attributes, int32 for indices and INT attributes):
-a float64 array costs ~100× more, a Python loop over mesh elements far more (design.md §8).
+a float64 array costs ~100× more, a Python loop over mesh elements far more (docs/DEVELOPING.md).
 
 Conventions on a Blender mesh written from a core :class:`Mesh`:
 

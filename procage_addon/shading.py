@@ -1,7 +1,7 @@
 """The shipped aging materials, built by node code.
 
 Every material reads the point attributes the frame handler writes (``wetness`` and ``composite``,
-design.md §7) through Attribute nodes, so a Cycles render of any frame shows that frame's aging:
+docs/DEVELOPING.md) through Attribute nodes, so a Cycles render of any frame shows that frame's aging:
 
 - wet darkening: the base colour darkens and the surface turns glossier with ``wetness`` (``rain``
   scaled to the reference cell of 0.1 m: ``rain`` is a water volume per grid point and grows with the

@@ -1,6 +1,6 @@
 """The timeline: a persistent frame-change handler that shows each ProcAge object's state at the frame.
 
-Rules it follows (design.md §8, each one a bug shipped before):
+Rules it follows (docs/DEVELOPING.md, each one a bug shipped before):
 
 - ``@persistent`` and exactly ``(scene, depsgraph)``; registered on ``frame_change_post`` after removing
   any handler with the same ``__name__`` (reloading the add-on never doubles it);

@@ -1,5 +1,5 @@
 """The timeline in real Blender: the frame handler, cache loading and stepping, outdated caches, save and
-reload, Edit Mode, subframes and unsaved files (design.md §7, §8)."""
+reload, Edit Mode, subframes and unsaved files (docs/DEVELOPING.md)."""
 
 from __future__ import annotations
 
