@@ -183,7 +183,7 @@ def has_grammar(obj: bpy.types.Object) -> bool:
 
 # ---------------------------------------------------------------------------------------- classes
 class PROCAGE_PG_symbol_map(bpy.types.PropertyGroup):
-    """One row of a mesh's material/attribute → symbol table (see ageable.py)."""
+    """One row of a mesh's material/attribute → symbol table (see ops/ageable.py)."""
 
     # ``name`` (built in) holds the material name or the attribute value
     symbol: bpy.props.StringProperty(name="Symbol", description="ProcAge symbol of these faces",
