@@ -25,6 +25,7 @@ from typing import Any
 import bpy
 
 from ...core.errors import GeometryError, ProblemList, ProcAgeError
+from ...core.grammar.build import GRAMMAR_STAGES
 from ...core.grammar.model import ProceduralModel
 from ...core.presets import list_presets, load_building, preset_path
 from ...core.schema import Pipeline, get_node_type
@@ -75,7 +76,7 @@ def _on_change(obj: bpy.types.Object, stage: str | None) -> None:
     st = obj.procage
     if st.role != "BUILDING" or not st.auto_update or not props.has_grammar(obj):
         return
-    if stage is None or stage in props.GRAMMAR_STAGES:
+    if stage is None or stage in GRAMMAR_STAGES:
         try_regenerate(obj)
 
 
@@ -267,7 +268,7 @@ class PROCAGE_OT_node_remove(_StackOp, bpy.types.Operator):
 
 def _group(stage: str | None) -> str | None:
     """Grammar nodes may be reordered freely among themselves; the later stages keep their order."""
-    return "grammar" if stage in props.GRAMMAR_STAGES else stage
+    return "grammar" if stage in GRAMMAR_STAGES else stage
 
 
 class PROCAGE_OT_node_move(_StackOp, bpy.types.Operator):

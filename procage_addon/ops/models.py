@@ -13,6 +13,7 @@ from typing import Any
 import bpy
 
 from ...core.grammar import build as grammar_build
+from ...core.grammar.build import GRAMMAR_STAGES
 from ...core.grammar.model import ProceduralModel
 from .. import bridge
 from ..ui import props
@@ -34,7 +35,7 @@ def model_of(obj: bpy.types.Object) -> ProceduralModel:
         model = ProceduralModel(bridge.read_mesh(me, ("material_index",)))
         _models[obj.name] = (key, model)
         return model
-    pipeline = props.pipeline_from_object(obj, props.GRAMMAR_STAGES)
+    pipeline = props.pipeline_from_object(obj, GRAMMAR_STAGES)
     hit = _models.get(obj.name)
     if hit is not None and hit[0] == pipeline:
         return hit[1]

@@ -18,6 +18,7 @@ import bpy
 import numpy as np
 
 from ...core.errors import ProcAgeError
+from ...core.grammar.build import GRAMMAR_STAGES
 from ...core.schema import get_node_type, node_types
 from .. import bridge
 from ..ops import ageable
@@ -117,7 +118,7 @@ def _menu_class(key: str, stages: tuple[str, ...]) -> type:
 
 
 MENUS = {key: _menu_class(key, stages) for key, stages in (
-    ("building", props.GRAMMAR_STAGES), ("grid", ("grid",)), ("semantics", ("semantics",)),
+    ("building", GRAMMAR_STAGES), ("grid", ("grid",)), ("semantics", ("semantics",)),
     ("simulation", ("simulation",)), ("aging", ("aging",)))}
 
 
@@ -172,7 +173,7 @@ class PROCAGE_PT_building(_Panel, bpy.types.Panel):
         if st.source == "MESH":
             ageable.draw_map(layout.box(), obj)
         else:
-            draw_stack(layout, obj, props.GRAMMAR_STAGES, MENUS["building"].bl_idname)
+            draw_stack(layout, obj, GRAMMAR_STAGES, MENUS["building"].bl_idname)
         hooks.call("building", layout, context, obj)
 
 

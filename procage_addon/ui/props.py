@@ -27,8 +27,6 @@ from ...core.schema import STAGES, FrozenDict, Node, Pipeline, get_node_type
 from ...core.state import LAYERS
 from . import listeners, schema_props
 
-GRAMMAR_STAGES = ("mass", "component", "facade", "insert")
-
 _change_hooks: list[Callable[[bpy.types.Object, str | None], None]] = []
 _classes: list[type] = []
 _NODE_RE = re.compile(r"nodes\[(\d+)\]")
