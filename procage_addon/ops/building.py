@@ -37,6 +37,7 @@ from . import models
 SCENARIO_PROP = "procage_scenario"
 """Custom property of a building: the scenario its aging stack came from ("" for none)."""
 
+
 # ---------------------------------------------------------------------------------------- regeneration
 def regenerate(obj: bpy.types.Object) -> ProceduralModel:
     """Rebuild the mesh of a grammar building from its stack, in place (the object and mesh datablock stay).
