@@ -1,7 +1,7 @@
 """The shipped aging materials, built by node code.
 
 Every material reads the point attributes the frame handler writes (``wetness`` and ``composite``,
-design.md §7) through Attribute nodes, so a Cycles render of any frame shows that frame's aging:
+docs/DEVELOPING.md) through Attribute nodes, so a Cycles render of any frame shows that frame's aging:
 
 - wet darkening: the base colour darkens and the surface turns glossier with ``wetness`` (``rain``
   scaled to the reference cell of 0.1 m: ``rain`` is a water volume per grid point and grows with the
@@ -25,7 +25,7 @@ from . import bridge
 
 PREFIX = "ProcAge "
 DISPLAY_ATTRIBUTE = "procage_color"  # bridge.COLOR_ATTR: the chosen layer as FLOAT_COLOR
-WETNESS_ATTRIBUTE = "wetness"  # handlers.WETNESS_ATTR: rain per reference cell, what wet darkening reads
+WETNESS_ATTRIBUTE = "wetness"  # timeline/display.WETNESS_ATTR: rain per reference cell, what wet darkening reads
 DISPLAY_MATERIAL = "ProcAge Layer View"
 
 # linear-ish RGB base colours and the inner layer that shows when the surface is eroded

@@ -62,16 +62,16 @@ def _cell_for(pkg, target: int) -> float:
 def _one(pkg, target: int, workdir: str) -> dict:
     import bpy
 
-    batch = importlib.import_module(f"{pkg}.procage_addon.batch")
-    handlers = importlib.import_module(f"{pkg}.procage_addon.handlers")
-    runtime = importlib.import_module(f"{pkg}.procage_addon.runtime")
+    batch = importlib.import_module(f"{pkg}.procage_addon.headless.batch")
+    handlers = importlib.import_module(f"{pkg}.procage_addon.timeline.handlers")
+    runtime = importlib.import_module(f"{pkg}.procage_addon.timeline.runtime")
     bpy.ops.wm.read_homefile(use_empty=True)
     bpy.ops.wm.save_as_mainfile(filepath=os.path.join(workdir, f"scrub_{target}.blend"))
     cell = _cell_for(pkg, target)
     ctx = bpy.context
     t0 = time.perf_counter()
     obj = batch.make_default_building(ctx, SCENARIO, cell_size=cell)
-    props = importlib.import_module(f"{pkg}.procage_addon.props")
+    props = importlib.import_module(f"{pkg}.procage_addon.ui.props")
     item = next(i for i in obj.procage.nodes if i.type == "subdivide_grid")
     props.node_params(item).max_points = max(int(props.node_params(item).max_points), target * 4)
     batch.ensure_grid(ctx, obj)
@@ -79,7 +79,8 @@ def _one(pkg, target: int, workdir: str) -> dict:
     build_s = time.perf_counter() - t0
     orun = runtime.get(bpy.data.objects[name])
     t0 = time.perf_counter()
-    importlib.import_module(f"{pkg}.procage_addon.bake").bake_frames(bpy.data.objects[name], 1, BAKED, say=None)
+    bake = importlib.import_module(f"{pkg}.procage_addon.timeline.bake")
+    bake.bake_frames(bpy.data.objects[name], 1, BAKED, say=None)
     bake_s = time.perf_counter() - t0
     scene = ctx.scene
     t0 = time.perf_counter()

@@ -113,7 +113,7 @@ def test_listeners_fire_on_changes_but_not_on_bulk_loads(kinds, m):
     def listener(struct, context):
         seen.append(struct)
 
-    m.schema_props.add_listener(listener)
+    m.listeners.add_listener(listener)
     try:
         m.schema_props.from_params(schema, schema.defaults(), pg)
         assert seen == []
@@ -121,7 +121,7 @@ def test_listeners_fire_on_changes_but_not_on_bulk_loads(kinds, m):
         pg.sections[0].symbol = "b"
         assert len(seen) == 2
     finally:
-        m.schema_props.remove_listener(listener)
+        m.listeners.remove_listener(listener)
 
 
 def test_every_node_type_has_a_generated_group(m):
@@ -170,18 +170,18 @@ def _nodes(pipeline, stages=None):
 
 def test_scenarios_written_for_each_building(m):
     path = m.presets.preset_path
-    found = {n: m.ops_building.scenarios_for(path("buildings", n)) for n in _building_presets(m)}
+    found = {n: m.stacks.scenarios_for(path("buildings", n)) for n in _building_presets(m)}
     assert found["mudbrick_house"] == ["general_degradation"]
     assert found["shed_house"] == ["humidity_unprotected", "humidity_wall"]
     assert found["roof_test"] == ["roof_beams", "roof_no_beams"]
     assert found["cga_example"] == []
-    assert m.ops_building.scenarios_for("") == []
+    assert m.stacks.scenarios_for("") == []
 
 
 def test_add_building_for_each_preset(m):
     names = _building_presets(m)
     assert "mudbrick_house" in names
-    ageable = m.ageable
+    stacks = m.stacks
     for name in names:
         bpy.ops.wm.read_homefile(use_empty=True)
         assert bpy.ops.procage.add_building(preset=name) == {"FINISHED"}
@@ -189,7 +189,7 @@ def test_add_building_for_each_preset(m):
         assert obj.name == name and obj.select_get() and obj.procage.role == "BUILDING"
         building = m.presets.load_building(m.presets.preset_path("buildings", name))
         got = m.props.pipeline_from_object(obj)
-        mine = m.ops_building.scenarios_for(m.presets.preset_path("buildings", name))
+        mine = m.stacks.scenarios_for(m.presets.preset_path("buildings", name))
         if mine:  # the building's own scenario, exactly: what `python -m core simulate` runs
             scenario = m.presets.load_scenario(m.presets.preset_path("scenarios", mine[0]))
             assert _nodes(got) == _nodes(scenario) and got.seed == scenario.seed
@@ -198,12 +198,12 @@ def test_add_building_for_each_preset(m):
         else:  # the default aging stack, gridding the symbols this building has
             assert _nodes(got, GRAMMAR) == _nodes(building) and got.seed == building.seed
             model = m.grammar.build(building, building.seed)
-            default = ageable.fit_grid_input(ageable.aging_pipeline(), model.mesh.symbol_counts())
+            default = stacks.fit_grid_input(stacks.aging_pipeline(), model.mesh.symbol_counts())
             assert _nodes(got, AGING) == _nodes(default, AGING)
             expect = model.realize()
         assert {n.schema.stage for n in got.nodes} >= set(AGING), name
         assert got.stage("simulation"), name
-        assert m.ops_building.model_of(obj).mesh.select(got.stage("grid")[-1].params.input).any(), name
+        assert m.models.model_of(obj).mesh.select(got.stage("grid")[-1].params.input).any(), name
         assert len(obj.data.polygons) == expect.n_faces > 0
         assert m.bridge.read_mesh(obj.data).symbol_counts() == expect.symbol_counts()
         assert obj.procage.last_error == ""
@@ -237,11 +237,11 @@ def test_add_building_scenario_option(m):
     assert _nodes(m.props.pipeline_from_object(obj)) == _nodes(wall)
     assert "protective_wall" in m.bridge.read_mesh(obj.data).symbol_counts()
     # a pipeline that already ages (a whole scenario, as the batch script passes) is kept as it is
-    assert m.ops_building.default_stack(wall, path("buildings", "shed_house")) == (wall, "", False)
+    assert m.stacks.default_stack(wall, path("buildings", "shed_house")) == (wall, "", False)
     with pytest.raises(TypeError):
         bpy.ops.procage.add_building(preset="mudbrick_house", scenario="no_such_scenario")
     with pytest.raises(m.errors.ParameterError, match="no_such_scenario"):
-        m.ops_building.default_stack(mudbrick, "", "no_such_scenario")
+        m.stacks.default_stack(mudbrick, "", "no_such_scenario")
 
 
 def test_unknown_preset_is_refused(m):
@@ -464,207 +464,6 @@ def test_tool_keeps_symbols_of_unselected_faces_and_materials(m):
     assert sorted(mats[~sel].tolist()) == sorted(np.delete(np.array([0, 1, 0, 1, 0, 1]), top).tolist())
 
 
-# ---------------------------------------------------------------------------------------- panels
-class _OpProps:
-    def __init__(self, rna):
-        object.__setattr__(self, "_rna", rna)
-
-    def __setattr__(self, name, value):
-        assert name in self._rna.properties.keys(), f"{self._rna.identifier} has no property {name!r}"
-
-
-class _Layout:
-    """Records a panel's drawing and checks every property, operator and menu it names exists."""
-
-    SETTABLE = {"active", "alert", "enabled", "use_property_split", "use_property_decorate", "scale_y",
-                "operator_context"}
-
-    def __init__(self, log):
-        object.__setattr__(self, "log", log)
-
-    def __setattr__(self, name, value):
-        assert name in self.SETTABLE, name
-
-    def _child(self, *args, **kwargs):
-        return _Layout(self.log)
-
-    row = column = box = split = grid_flow = column_flow = _child
-
-    def label(self, text="", **kwargs):
-        self.log.append(("label", text))
-
-    def separator(self, **kwargs):
-        pass
-
-    def prop(self, data, name, **kwargs):
-        assert name in data.bl_rna.properties.keys(), f"{data.bl_rna.identifier} has no property {name!r}"
-        self.log.append(("prop", name))
-
-    def prop_search(self, data, name, search_data, search_name, **kwargs):
-        self.prop(data, name)
-        assert search_name in search_data.bl_rna.properties.keys()
-
-    def operator(self, idname, **kwargs):
-        mod, name = idname.split(".")
-        assert name in dir(getattr(bpy.ops, mod)), idname
-        self.log.append(("operator", idname))
-        return _OpProps(getattr(getattr(bpy.ops, mod), name).get_rna_type())
-
-    def operator_menu_enum(self, idname, prop, **kwargs):
-        self.operator(idname)
-
-    def menu(self, menu_id, **kwargs):
-        assert hasattr(bpy.types, menu_id), menu_id
-        self.log.append(("menu", menu_id))
-
-    def template_list(self, list_id, _name, data, coll, active_data, active_prop, **kwargs):
-        assert hasattr(bpy.types, list_id)
-        assert coll in data.bl_rna.properties.keys() and active_prop in active_data.bl_rna.properties.keys()
-
-
-def _draw_all(m, blender, obj):
-    import types
-
-    panels = blender.mod("procage_addon.panels")
-    ctx = types.SimpleNamespace(active_object=obj, object=obj, mode="OBJECT", scene=bpy.context.scene)
-    log = []
-    names = ("building", "grid", "semantics", "simulation", "cache", "aging", "display")
-    saved = dict(panels.HOOKS)
-    for name in names:  # draw our panels only, recording which hooks they call
-        panels.HOOKS.setdefault(name, lambda layout, context, o, name=name: log.append(("hook", name)))
-    try:
-        for cls in (*panels.PANELS, *panels.MENUS.values()):
-            if getattr(cls, "poll", None) is None or cls.poll(ctx):
-                cls.draw(types.SimpleNamespace(layout=_Layout(log)), ctx)
-    finally:
-        panels.HOOKS.clear()
-        panels.HOOKS.update(saved)
-    return log
-
-
-def test_panels_draw_every_part_of_the_stack(m, blender):
-    bpy.ops.procage.add_building(preset="mudbrick_house", scenario="none")
-    obj = bpy.context.active_object
-    bpy.ops.procage.node_add(node_type="subdivide_grid")
-    log = _draw_all(m, blender, obj)
-    drawn = [x[1] for x in log if x[0] == "prop"]
-    assert drawn.count("expanded") == len(obj.procage.nodes)  # one box header per node
-    assert drawn.count("sections") == 0 and "symbol" in drawn  # sections drawn as rows, not as one field
-    assert ("operator", "procage.node_add") in log and ("operator", "procage.section_edit") in log
-    labels = " ".join(x[1] for x in log if x[0] == "label")
-    assert "points at 0.1 m" in labels and "MB per cached frame" in labels  # the grid estimate
-    panels = blender.mod("procage_addon.panels")
-    full = m.ops_building.model_of(obj).realize()
-    expect = blender.mod("core.grid").estimate_points(full, 0.1)
-    assert f"≈ {expect:,} points at 0.1 m" in labels
-    roof_only = blender.mod("core.grid").estimate_points(full.subset(full.select(["roof"])), 0.1)
-    assert panels.grid_estimate(obj, 0.1, ("roof",)) == roof_only < expect
-    # a plain mesh offers Make Ageable; nothing at all still draws the Building panel
-    bpy.ops.mesh.primitive_cube_add(size=2.0)
-    log = _draw_all(m, blender, bpy.context.active_object)
-    assert ("operator", "procage.make_ageable") in log
-    _draw_all(m, blender, None)
-
-
-def test_panel_hooks(m, blender):
-    panels = blender.mod("procage_addon.panels")
-    bpy.ops.procage.add_building(preset="mudbrick_house")
-    calls = []
-    panels.set_hook("cache", lambda layout, context, obj: calls.append(obj.name))
-    try:
-        log = _draw_all(m, blender, bpy.context.active_object)
-    finally:
-        panels.set_hook("cache", None)
-    assert calls == ["mudbrick_house"]
-    assert [x[1] for x in log if x[0] == "hook"] == ["building", "grid", "semantics", "simulation", "aging",
-                                                      "display"]
-    # without a registered hook, a module-level draw_<panel> of a submodule is found
-    for name in ("simulation", "cache"):
-        fn = panels.hook(name)
-        if fn is not None:
-            assert fn.__name__ == f"draw_{name}" and fn.__module__.startswith(blender.package)
-    panels.set_hook("display", lambda layout, context, obj: 1 / 0)  # a failing hook shows an error label
-    try:
-        log = _draw_all(m, blender, bpy.context.active_object)
-    finally:
-        panels.set_hook("display", None)
-    assert any(x[0] == "label" and "ZeroDivisionError" in x[1] for x in log)
-
-
-def _draw_panel(blender, name, obj):
-    import types
-
-    panels = blender.mod("procage_addon.panels")
-    cls = getattr(panels, f"PROCAGE_PT_{name}")
-    ctx = types.SimpleNamespace(active_object=obj, object=obj, mode="OBJECT", scene=bpy.context.scene)
-    log = []
-    cls.draw(types.SimpleNamespace(layout=_Layout(log)), ctx)
-    return log
-
-
-def _labels(log):
-    return [x[1] for x in log if x[0] == "label"]
-
-
-def test_simulation_panel_shows_seed_frame_range_and_live(m, blender):
-    bpy.ops.procage.add_building(preset="mudbrick_house")
-    obj = bpy.context.active_object
-    scene = bpy.context.scene
-    scene.frame_start, scene.frame_end = 3, 42
-    log = _draw_panel(blender, "simulation", obj)
-    drawn = [x[1] for x in log if x[0] == "prop"]
-    for name in ("seed", "frame_start", "frame_end", "live"):
-        assert name in drawn, name
-    assert drawn.count("expanded") == len(m.props.pipeline_from_object(obj).stage("simulation"))
-    assert "simulation frames 3–42 (scene range)" in _labels(log)
-    assert "aging stack from general_degradation" in _labels(log)
-    obj.procage.frame_offset = 2
-    assert "simulation frames 1–40 (scene range)" in _labels(_draw_panel(blender, "simulation", obj))
-    bake = blender.mod("procage_addon.bake")
-    assert bake.NO_SIMULATION not in _labels(log)
-    # without a simulation step the panel says nothing will change
-    while m.props.pipeline_from_object(obj).stage("simulation"):
-        i = next(i for i, n in enumerate(obj.procage.nodes) if m.props.stage_of(n.type) == "simulation")
-        assert bpy.ops.procage.node_remove(index=i) == {"FINISHED"}
-    assert bake.NO_SIMULATION in _labels(_draw_panel(blender, "simulation", obj))
-    assert bake.simulation_warning(obj) == f"{obj.name}: {bake.NO_SIMULATION}"
-
-
-def test_semantics_panel_shows_materials_and_adds_the_suggested_aging(m, blender):
-    bpy.ops.procage.add_building(preset="mudbrick_house")
-    obj = bpy.context.active_object
-    panels = blender.mod("procage_addon.panels")
-    rows = {r["symbol"]: r for r in panels.semantics_rows(obj)}
-    counts = m.ops_building.model_of(obj).mesh.symbol_counts()
-    assert {s: r["faces"] for s, r in rows.items()} == counts
-    presets = {"wall": "plaster", "tile": "roof_tile", "window": "window", "door": "door"}  # general_degradation
-    for sym, preset in presets.items():
-        r = rows[sym]
-        assert r["preset"] == preset and r["error"] == "", r
-        assert r["technique"] == m.semantics.load_material(preset).technique
-        assert r["present"], r  # the scenario's aging nodes cover every material's technique
-    assert rows["ground"]["preset"] == "" and rows["ground"]["technique"] == ""
-    log = _draw_panel(blender, "semantics", obj)
-    assert f"wall: {counts['wall']} faces → plaster → peeling" in _labels(log)
-    assert ("operator", "procage.technique_add") not in log
-    # without the peeling node the panel offers it, and the button adds it for the walls
-    i = next(i for i, n in enumerate(obj.procage.nodes) if n.type == "peeling")
-    bpy.ops.procage.node_remove(index=i)
-    assert not {r["symbol"]: r for r in panels.semantics_rows(obj)}["wall"]["present"]
-    assert ("operator", "procage.technique_add") in _draw_panel(blender, "semantics", obj)
-    assert bpy.ops.procage.technique_add(symbol="wall") == {"FINISHED"}
-    pipeline = m.props.pipeline_from_object(obj)
-    peel = [n for n in pipeline.stage("aging") if n.type == "peeling"]
-    assert len(peel) == 1 and peel[0].params == m.semantics.load_material("plaster").aging_node(("wall",)).params
-    assert [n.schema.stage for n in pipeline.nodes][-len(pipeline.stage("aging")):] == ["aging"] * len(
-        pipeline.stage("aging"))
-    assert {r["symbol"]: r for r in panels.semantics_rows(obj)}["wall"]["present"]
-    assert bpy.ops.procage.technique_add(symbol="wall") == {"CANCELLED"}  # present already: nothing doubled
-    assert len([n for n in obj.procage.nodes if n.type == "peeling"]) == 1
-    with pytest.raises(RuntimeError, match="no material node covers symbol 'ground'"):
-        bpy.ops.procage.technique_add(symbol="ground")
-
-
 def test_redo_panel_section_count_resizes_the_split(m):
     obj = _cube(m, [])
     top = _face_index(m, obj, (0, 0, 1))
@@ -692,6 +491,6 @@ def test_save_and_reopen_keeps_the_pipeline(m, tmp_path):
     obj = bpy.data.objects["mudbrick_house"]
     assert m.props.pipeline_from_object(obj) == pipeline
     assert len(obj.data.polygons) == faces and obj.procage.role == "BUILDING"
-    m.ops_building.forget()
+    m.models.forget()
     bpy.context.view_layer.objects.active = obj
     assert bpy.ops.procage.rebuild() == {"FINISHED"} and len(obj.data.polygons) == faces

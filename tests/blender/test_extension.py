@@ -12,15 +12,15 @@ import pytest
 bpy = pytest.importorskip("bpy")
 import addon_utils  # noqa: E402  (only importable once bpy is)
 
-# design.md §7, grouped by the module that provides them
+# docs/DEVELOPING.md, grouped by the module that provides them
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 OPERATORS = {
-    "ops_building": ["add_building"],
-    "ops_grammar": ["subdivide_scope", "subdivide_facade", "repeat", "insert"],
-    "ops_sim": ["subdivide_grid", "transfer_support", "ruin_shield", "rain_cast", "cascade", "corrode", "collapse",
+    "ops.building": ["add_building"],
+    "ops.grammar": ["subdivide_scope", "subdivide_facade", "repeat", "insert"],
+    "ops.sim": ["subdivide_grid", "transfer_support", "ruin_shield", "rain_cast", "cascade", "corrode", "collapse",
                 "deepening", "peeling", "no_insert"],
-    "bake": ["bake", "free_cache"],
+    "timeline.bake": ["bake", "free_cache"],
 }
 OWN_EXTRA = ["make_ageable", "symbol_map_refresh", "rebuild", "node_add", "node_remove", "node_move",
              "section_edit", "technique_add"]
@@ -40,7 +40,7 @@ def test_build_and_validate_succeed(extension):
 def test_zip_holds_the_extension_and_nothing_else(extension):
     names = _names(extension.zip_path)
     for required in ("blender_manifest.toml", "__init__.py", "core/schema.py", "core/mesh.py",
-                     "procage_addon/__init__.py", "procage_addon/bridge.py", "procage_addon/props.py"):
+                     "procage_addon/__init__.py", "procage_addon/bridge.py", "procage_addon/ui/props.py"):
         assert required in names, f"{required} missing from the zip"
     for name in names:
         parts = name.split("/")
@@ -59,8 +59,34 @@ def test_installed_outside_the_repository_and_enabled(extension):
     assert extension.mod("core.schema").__name__ == f"{extension.package}.core.schema"
 
 
+class _Where:
+    """Where the installed extension lives: its module name, its read-only presets and its writable user folder
+    (Blender gives each extension one; nothing is written inside the extension folder)."""
+
+    def __init__(self, extension):
+        self.extension = extension
+
+    def addon_package(self) -> str:
+        """The extension's module name (what ``addon_utils`` keys on): the parent of ``procage_addon``."""
+        return self.extension.addon.__name__.rsplit(".", 1)[0]
+
+    def is_enabled(self) -> bool:
+        return self.addon_package() in bpy.context.preferences.addons
+
+    def presets_dir(self, kind: str = "") -> str:
+        base = self.extension.mod("core.presets").PRESETS_DIR
+        return os.path.join(base, kind) if kind else base
+
+    def building_presets(self) -> list[str]:
+        return self.extension.mod("core.presets").list_presets("buildings")
+
+    def user_dir(self, *parts: str, create: bool = True) -> str:
+        return bpy.utils.extension_path_user(self.addon_package(), path=os.path.join(*parts) if parts else "",
+                                             create=create)
+
+
 def test_addon_package_helper(extension):
-    ext = extension.mod("procage_addon.extension")
+    ext = _Where(extension)
     assert ext.addon_package() == extension.package
     assert ext.is_enabled()
     repo_presets = os.path.join(ROOT, "presets", "buildings")

@@ -22,12 +22,10 @@ from typing import Any
 
 import bpy
 
-from ..core.errors import Problem, ProblemList
-from ..core.schema import STAGES, FrozenDict, Node, Pipeline, get_node_type
-from . import schema_props
-
-GRAMMAR_STAGES = ("mass", "component", "facade", "insert")
-LAYERS = ("rain", "shield", "support", "composite")
+from ...core.errors import Problem, ProblemList
+from ...core.schema import STAGES, FrozenDict, Node, Pipeline, get_node_type
+from ...core.state import LAYERS
+from . import listeners, schema_props
 
 _change_hooks: list[Callable[[bpy.types.Object, str | None], None]] = []
 _classes: list[type] = []
@@ -51,7 +49,7 @@ def remove_change_hook(fn: Callable[[bpy.types.Object, str | None], None]) -> No
 
 def notify(obj: bpy.types.Object, stage: str | None) -> None:
     """Call every change hook for ``obj`` (done automatically by property updates)."""
-    if schema_props.is_suspended():
+    if listeners.is_suspended():
         return
     for fn in list(_change_hooks):
         fn(obj, stage)
@@ -99,11 +97,6 @@ def node_params(node: Any) -> Any:
     return getattr(node, node.type)
 
 
-def settings(obj: bpy.types.Object) -> Any:
-    """``obj.procage``."""
-    return obj.procage
-
-
 def add_node(obj: bpy.types.Object, node_type: str, params: Any = None, enabled: bool = True,
              index: int | None = None) -> Any:
     """Append (or insert at ``index``) a node of ``node_type`` to the stack of ``obj``; its parameters are
@@ -116,7 +109,7 @@ def add_node(obj: bpy.types.Object, node_type: str, params: Any = None, enabled:
             raise ProblemList(problems)
         params = parsed
     nodes = obj.procage.nodes
-    with schema_props.suspended():
+    with listeners.suspended():
         item = nodes.add()
         item.type = node_type
         item.name = schema.label or node_type
@@ -144,7 +137,7 @@ def insert_index(obj: bpy.types.Object, node_type: str) -> int:
 def load_pipeline(obj: bpy.types.Object, pipeline: Pipeline, preset: str | None = None) -> None:
     """Replace the stack of ``obj`` by ``pipeline`` (its nodes, seed and name); no hook fires."""
     st = obj.procage
-    with schema_props.suspended():
+    with listeners.suspended():
         st.nodes.clear()
         for node in pipeline.nodes:
             add_node(obj, node.type, node.params, node.enabled)
@@ -186,14 +179,9 @@ def has_grammar(obj: bpy.types.Object) -> bool:
     return any(n.enabled and stage_of(n.type) == "mass" for n in st.nodes)
 
 
-def is_procage(obj: bpy.types.Object | None) -> bool:
-    """True for objects ProcAge manages (a building or a grid)."""
-    return obj is not None and getattr(obj, "procage", None) is not None and obj.procage.role != "NONE"
-
-
 # ---------------------------------------------------------------------------------------- classes
 class PROCAGE_PG_symbol_map(bpy.types.PropertyGroup):
-    """One row of a mesh's material/attribute → symbol table (see ageable.py)."""
+    """One row of a mesh's material/attribute → symbol table (see ops/ageable.py)."""
 
     # ``name`` (built in) holds the material name or the attribute value
     symbol: bpy.props.StringProperty(name="Symbol", description="ProcAge symbol of these faces",
@@ -263,7 +251,7 @@ def _object_class(node_cls: type) -> type:
 def register() -> None:
     """Register the generated parameter groups, the stack entry and ``Object.procage``."""
     schema_props.register()
-    schema_props.add_listener(_on_param_change)
+    listeners.add_listener(_on_param_change)
     node_cls = _node_class()
     obj_cls = _object_class(node_cls)
     _classes[:] = [PROCAGE_PG_symbol_map, node_cls, obj_cls]
@@ -279,5 +267,5 @@ def unregister() -> None:
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)
     _classes.clear()
-    schema_props.remove_listener(_on_param_change)
+    listeners.remove_listener(_on_param_change)
     schema_props.unregister()

@@ -20,10 +20,13 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from ..core.errors import ProcAgeError
-from ..core.schema import Node, get_node_type
-from ..core.simulation.state import LAYERS, State
-from . import bridge, props, runtime, schema_props
+from ...core.errors import ProcAgeError
+from ...core.schema import Node, get_node_type
+from ...core.state import LAYERS, State
+from .. import bridge
+from ..timeline import display, handlers, runtime
+from ..ui import hooks, props, schema_props
+from .generated import NodeOperator, register_operators, unregister_operators
 
 GRID_SUFFIX = " Grid"
 SIM_TOOLS = ("ruin_shield", "rain_cast", "cascade", "corrode", "collapse")
@@ -72,7 +75,7 @@ def ensure_grid_object(context, obj):
     grid_obj.matrix_basis.identity()
     grid_obj.hide_render = True
     runtime.ensure_hide_modifier(obj)  # the frame handler only uses it (it adds no data)
-    from . import shading
+    from .. import shading
 
     mat = shading.display_material()
     if list(grid_obj.data.materials) != [mat]:
@@ -101,8 +104,6 @@ def _set_grid_node(obj, params) -> None:
 def _current_state(orun, grid_obj, scene) -> tuple[State, int]:
     """The grid object's layers (or the pipeline's state at the current frame when they are missing) and
     the simulation frame they stand for."""
-    from . import handlers
-
     obj = bpy.data.objects.get(orun.name)
     frame = handlers.sim_frame(obj, scene.frame_current)
     state = read_state(grid_obj, orun.run.grid.n)
@@ -115,8 +116,6 @@ def _current_state(orun, grid_obj, scene) -> tuple[State, int]:
 def run_subdivide_grid(context, obj, params):
     """Set the grid node of ``obj`` to ``params``, build the grid and write it with the current frame's
     layers into the grid object. Returns the grid object."""
-    from . import handlers
-
     _set_grid_node(obj, params)
     runtime.forget(obj.name)
     orun = runtime.get(obj)
@@ -143,32 +142,29 @@ def run_tool(context, node_type: str, params) -> str:
     node = Node(node_type, params)
     stage = get_node_type(node_type).schema.stage
     if stage == "semantics":
-        from ..core.semantics import transfer_support
+        from ...core.semantics import transfer_support
 
         state = state.copy()
         transfer_support(run.grid, state, run.model.mesh, params)
     elif stage == "simulation":
-        from ..core.simulation import Simulator
+        from ...core.simulation import Simulator
 
         state = Simulator(run.grid, [node], run.seed, run.occluders).step(state, frame + 1)
     elif stage == "aging":
-        from ..core.aging import age_model
-        from . import handlers
+        from ...core.aging import age_model
 
         aged = age_model(run.model, run.grid, state, [node], frame=frame, seed=run.seed)
         mesh = aged.mesh
         if aged.debris is not None and aged.debris.n_faces:
-            from ..core.mesh import merge
+            from ...core.mesh import merge
 
             mesh = merge([aged.mesh, aged.debris])
-        handlers.write_aged_mesh(orun, obj, mesh, state, handlers.display_layer(obj))
+        display.write_aged_mesh(orun, obj, mesh, state, handlers.display_layer(obj))
         orun.shown.clear()
         return f"{node_type}: aged mesh with {aged.mesh.n_faces} faces"
     else:  # pragma: no cover - TOOLS lists the stages handled above
         raise ProcAgeError(f"{node_type}: not a grid tool")
-    from . import handlers
-
-    handlers.write_grid_state(grid_obj, state, handlers.display_layer(obj), run.grid.cell_size)
+    display.write_grid_state(grid_obj, state, handlers.display_layer(obj), run.grid.cell_size)
     orun.shown.clear()
     destroyed = float(np.mean(state.composite >= 1.0)) if state.n else 0.0
     return f"{node_type}: {state.n} points, {destroyed:.1%} destroyed, mean rain {float(state.rain.mean()):.3f}"
@@ -202,70 +198,54 @@ def _fill_unset_from_node(op, schema, obj) -> None:
         schema_props.from_params(schema, params, op)
 
 
-def _execute(self, context):
-    schema = get_node_type(self.node_type_name).schema
-    try:
-        _fill_unset_from_node(self, schema, building_of_context(context))
-        schema_props.sync_counts(schema, self)
-        params = schema_props.to_params(schema, self, schema.type)
-        if schema.type == "subdivide_grid":
-            obj = building_of_context(context)
-            if obj is None or obj.type != "MESH" or obj.procage.role != "BUILDING":
-                raise ProcAgeError("select a ProcAge building (Add › Mesh › ProcAge Building, or Make Ageable)")
-            if obj.mode == "EDIT":
-                raise ProcAgeError(f"{obj.name}: leave Edit Mode first")
-            grid_obj = run_subdivide_grid(context, obj, params)
-            self.report({"INFO"}, f"{grid_obj.name}: {len(grid_obj.data.vertices):,} grid points")
-        else:
-            self.report({"INFO"}, run_tool(context, schema.type, params))
-    except ProcAgeError as exc:
-        self.report({"ERROR"}, str(exc))
-        return {"CANCELLED"}
-    return {"FINISHED"}
+class GridTool(NodeOperator):
+    """What the grid, semantics, simulation and aging tool operators do (one is generated per tool:
+    :func:`generated.operator_class`); they act on the active building, or the building of the active grid."""
 
+    @classmethod
+    def poll(cls, context):
+        obj = building_of_context(context)
+        if obj is None:
+            return False
+        if cls.node_type == "subdivide_grid":
+            return obj.procage.role == "BUILDING"
+        return bool(obj.procage.grid)
 
-def _invoke(self, context, event):
-    """Start from the building's node parameters when it has a node of this type."""
-    obj = building_of_context(context)
-    item = _node_item(obj, self.node_type_name)
-    if item is not None:
-        schema = get_node_type(item.type).schema
+    def invoke(self, context, event):
+        """Start from the building's node parameters when it has a node of this type."""
+        obj = building_of_context(context)
+        item = _node_item(obj, self.node_type)
+        if item is not None:
+            schema = get_node_type(item.type).schema
+            try:
+                schema_props.from_params(schema, schema_props.to_params(schema, props.node_params(item)), self)
+            except ProcAgeError:
+                pass
+        return self.execute(context)
+
+    def execute(self, context):
+        schema = self.node_schema()
         try:
-            schema_props.from_params(schema, schema_props.to_params(schema, props.node_params(item)), self)
-        except ProcAgeError:
-            pass
-    return self.execute(context)
+            _fill_unset_from_node(self, schema, building_of_context(context))
+            schema_props.sync_counts(schema, self)
+            params = schema_props.to_params(schema, self, schema.type)
+            if schema.type == "subdivide_grid":
+                obj = building_of_context(context)
+                if obj is None or obj.type != "MESH" or obj.procage.role != "BUILDING":
+                    raise ProcAgeError("select a ProcAge building (Add › Mesh › ProcAge Building, or Make Ageable)")
+                if obj.mode == "EDIT":
+                    raise ProcAgeError(f"{obj.name}: leave Edit Mode first")
+                grid_obj = run_subdivide_grid(context, obj, params)
+                self.report({"INFO"}, f"{grid_obj.name}: {len(grid_obj.data.vertices):,} grid points")
+            else:
+                self.report({"INFO"}, run_tool(context, schema.type, params))
+        except ProcAgeError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        return {"FINISHED"}
 
-
-def _poll(cls, context):
-    obj = building_of_context(context)
-    if obj is None:
-        return False
-    if cls.node_type_name == "subdivide_grid":
-        return obj.procage.role == "BUILDING"
-    return bool(obj.procage.grid)
-
-
-def _draw(self, context):
-    schema_props.draw_params(self.layout, get_node_type(self.node_type_name).schema, self)
-
-
-def operator_class(node_type: str) -> type:
-    """The generated operator class ``procage.<node_type>`` (properties from the node's schema)."""
-    schema = get_node_type(node_type).schema
-    ann = schema_props.annotations(schema, operator=True)
-    return type(f"PROCAGE_OT_{node_type}", (bpy.types.Operator,), {
-        "__annotations__": ann,
-        "__doc__": (schema.description or schema.label or node_type).split("\n")[0].rstrip("."),
-        "bl_idname": f"procage.{node_type}",
-        "bl_label": schema.label or node_type.replace("_", " ").title(),
-        "bl_options": {"REGISTER", "UNDO"},
-        "node_type_name": node_type,
-        "execute": _execute,
-        "invoke": _invoke,
-        "poll": classmethod(_poll),
-        "draw": _draw,
-    })
+    def draw(self, context):
+        schema_props.draw_params(self.layout, self.node_schema(), self)
 
 
 # ---------------------------------------------------------------------------------------- panel hooks
@@ -304,21 +284,20 @@ def draw_aging(layout, context, obj) -> None:
     _tool_buttons(box, AGING_TOOLS)
 
 
+PANEL_HOOKS = (("grid", draw_grid), ("semantics", draw_semantics), ("simulation", draw_simulation),
+               ("aging", draw_aging))
+"""The panel hooks this module provides (ui/hooks.py)."""
+
+
 def register():
-    """Register one operator per tool whose node type exists."""
-    _classes.clear()
-    for name in TOOLS:
-        try:
-            get_node_type(name)
-        except KeyError:
-            continue
-        cls = operator_class(name)
-        bpy.utils.register_class(cls)
-        _classes.append(cls)
+    """Register one operator per tool whose node type exists, and the panel hooks."""
+    _classes[:] = register_operators(GridTool, TOOLS)
+    for panel, fn in PANEL_HOOKS:
+        hooks.provide(panel, fn)
 
 
 def unregister():
-    """Unregister the tool operators."""
-    for cls in reversed(_classes):
-        bpy.utils.unregister_class(cls)
-    _classes.clear()
+    """Unregister the tool operators and the panel hooks."""
+    for panel, fn in PANEL_HOOKS:
+        hooks.withdraw(panel, fn)
+    unregister_operators(_classes)
