@@ -44,3 +44,12 @@ def table_mask(ids: np.ndarray, wanted: np.ndarray) -> np.ndarray:
         return wanted[ids]
     out[valid] = wanted[ids[valid]]
     return out
+
+
+def encode_names(names: Sequence[str]) -> tuple[np.ndarray, list[str]]:
+    """``(ids (K,) int32, table)``: per-item names as ids into their sorted distinct ``table``."""
+    table = sorted(set(names))
+    if not table:
+        return np.zeros(0, np.int32), [""]
+    ids = np.searchsorted(np.array(table, dtype=object), np.asarray(names, dtype=object))
+    return ids.astype(np.int32), table
