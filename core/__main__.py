@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .errors import ProcAgeError
+from .errors import FrameError, ProcAgeError
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -24,6 +24,15 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--stats", default=None, help="write per-frame statistics JSON")
     s.add_argument("--plot", default=None, help="write destroyed/composite curves PNG (needs matplotlib)")
     s.add_argument("--quiet", action="store_true", help="no progress lines")
+    s.add_argument("--building", default=None, metavar="FILE[#ID]",
+                   help="age this building instead of the scenario's: a preset (.toml), CityJSON (.json; #ID "
+                        "one CityObject, the others occlude), OBJ or PLY file")
+    s.add_argument("--cell-size", type=float, default=None, help="override the grid's cell size (metres)")
+    s.add_argument("--occluders", default=None, metavar="FILE", help="a mesh file whose faces only block rain")
+    s.add_argument("--aged", default=None, metavar="PATTERN",
+                   help="write the aged building as PLY with per-face 'symbol'; {frame} is the frame number")
+    s.add_argument("--aged-frames", default=None, metavar="LIST",
+                   help="frames to write with --aged, e.g. 10,30-32 (default: the last)")
     return p
 
 
@@ -41,6 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     except ProcAgeError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except FrameError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2 if exc.user_error else 1
 
 
 if __name__ == "__main__":

@@ -53,3 +53,18 @@ class BudgetError(ProcAgeError):
 
 class CacheError(ProcAgeError):
     """A cache folder or file cannot be used."""
+
+
+class FrameError(Exception):
+    """Frame ``frame`` failed with ``cause``; a user error when the cause is a :class:`ProcAgeError`."""
+
+    def __init__(self, frame: int, cause: BaseException) -> None:
+        self.frame = int(frame)
+        self.cause = cause
+        kind = "" if isinstance(cause, ProcAgeError) else f"{type(cause).__name__}: "
+        super().__init__(f"frame {self.frame} failed: {kind}{cause}")
+
+    @property
+    def user_error(self) -> bool:
+        """True when the cause is the input's fault (exit code 2), False for an internal error (1)."""
+        return isinstance(self.cause, ProcAgeError)

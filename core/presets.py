@@ -23,6 +23,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from .errors import Problem, ProblemList, ProcAgeError
+from .importers.refs import is_mesh_file, split_reference
 from .schema import STAGES, VALIDATORS, FrozenDict, Node, Pipeline, get_node_type
 
 HEADERS = {
@@ -159,13 +160,18 @@ def load_scenario(path: str) -> Pipeline:
     head = _header(doc, "scenario", path, problems)
     building_nodes: list[Node] = []
     if "building" in head:
-        bpath = head["building"]
+        bpath, oid = split_reference(head["building"])
         if not os.path.isabs(bpath):
             bpath = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), bpath))
-        try:
-            building_nodes = list(load_building(bpath).nodes)
-        except ProblemList as exc:
-            problems.extend(exc.problems)
+        if is_mesh_file(bpath):  # a CityJSON, OBJ or PLY building: read when the scenario runs
+            if not os.path.isfile(bpath):
+                problems.append(Problem(path, "scenario.building", head["building"], "an existing building file"))
+            head["building"] = bpath + (f"#{oid}" if oid else "")
+        else:
+            try:
+                building_nodes = list(load_building(bpath).nodes)
+            except ProblemList as exc:
+                problems.extend(exc.problems)
     nodes, probs = parse_nodes(doc.get("nodes", []), path)
     problems.extend(probs)
     if problems:

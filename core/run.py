@@ -13,18 +13,15 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .atomic import write_json_atomic
-from .cli.plots import plot_stats
 from .errors import ProcAgeError
 from .grammar import build
 from .grammar.model import ProceduralModel
 from .grid import GridModel, subdivide_grid
 from .mesh import Mesh, merge
-from .presets import load_scenario
 from .schema import Pipeline
 from .semantics import initial_state
 from .simulation import Simulator
-from .state import LAYERS, State
+from .state import State
 
 FRAME0 = 0
 
@@ -39,10 +36,12 @@ class Run:
     cache_dir : frame cache folder, or None to keep frames in memory only
     occluders : extra meshes that block rain (neighbouring buildings, a protective wall)
     model : an already built procedural model (skips the grammar), e.g. a mesh made ageable in Blender
+    cache_extra : what else the cached frames depend on (JSON-able: a building file's digest …)
     """
 
     def __init__(self, pipeline: Pipeline, seed: int | None = None, cache_dir: str | None = None,
-                 occluders: Mesh | None = None, model: ProceduralModel | None = None) -> None:
+                 occluders: Mesh | None = None, model: ProceduralModel | None = None,
+                 cache_extra: object = None) -> None:
         self.pipeline = pipeline
         self.seed = int(pipeline.seed if seed is None else seed)
         self.model = model if model is not None else build(pipeline, self.seed)
@@ -65,10 +64,11 @@ class Run:
         self._memory: dict[int, State] = {}
         self.cache = None
         self.notice = ""
+        self.fitted: list[str] = []  # how a scenario was fitted to an imported building (core.scenario)
         if cache_dir is not None:
             from .cache import FrameCache, pipeline_hash
 
-            self.cache = FrameCache(cache_dir, pipeline_hash(pipeline, self.seed), self.grid.n)
+            self.cache = FrameCache(cache_dir, pipeline_hash(pipeline, self.seed, cache_extra), self.grid.n)
             if self.cache.outdated:
                 # frames of other parameters are never served: start anew in the same folder
                 self.notice = (f"cache {cache_dir} was made with other parameters "
@@ -149,34 +149,3 @@ def frame_stats(grid: GridModel, state: State) -> dict:
     all_ = {"points": int(grid.n), "destroyed": float(destroyed.sum() / n),
             **{m: float(v.sum() / n) for m, v in means.items()}}
     return {"groups": groups, "all": all_}
-
-
-def simulate(path: str, frames: int | None = None, seed: int | None = None, cache_dir: str | None = None,
-             progress: Callable[[str], None] | None = None) -> dict:
-    """Run a scenario file for ``frames`` frames and return the stats document (docs/DEVELOPING.md, "The
-    pipeline"): ``{"scenario", "seed", "cell_size", "points", "frames": [{"frame", "groups", "all"}]}``."""
-    pipeline = load_scenario(path)
-    settings = dict(pipeline.settings)
-    n_frames = int(frames if frames is not None else settings.get("frames", 30))
-    if n_frames < 1:
-        raise ProcAgeError(f"--frames {n_frames}: expected a whole number >= 1")
-    run = Run(pipeline, seed, cache_dir)
-    if run.notice and progress is not None:
-        progress(f"note: {run.notice}")
-    stats = {"scenario": pipeline.name, "seed": run.seed, "cell_size": run.grid.cell_size, "points": run.grid.n,
-             "frames": []}
-    for f in range(1, n_frames + 1):
-        t0 = time.perf_counter()
-        st = run.state(f)
-        dt = time.perf_counter() - t0
-        fs = frame_stats(run.grid, st)
-        stats["frames"].append({"frame": f, **fs})
-        if progress is not None:
-            a = fs["all"]
-            progress(f"frame {f}/{n_frames}: {dt * 1000:.0f} ms, destroyed {a['destroyed']:.3f}, "
-                     f"composite {a['composite']:.3f}, rain {a['rain']:.3f}")
-    return stats
-
-
-# plot_stats and write_json_atomic stay importable from here for the add-on's batch script (make demo)
-__all__ = ["Run", "frame_stats", "simulate", "plot_stats", "write_json_atomic", "LAYERS"]

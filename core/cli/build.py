@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 
 from ..errors import Problem, ProblemList
@@ -29,6 +30,13 @@ def build_main(args) -> int:
         raise ProblemList([Problem(args.building if p.where == pipeline.name else p.where, p.key, p.value,
                                    p.expected) for p in exc.problems]) from None
     mesh = model.realize()
+    for out in (args.output, args.summary):
+        if out:
+            try:
+                os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+            except OSError as exc:
+                raise ProblemList([Problem(out, "", out, f"a path whose folder can be made ({exc.strerror})")]) \
+                    from None
     write_ply(args.output, mesh)
     info = summary(mesh, model.inserts)
     if args.summary:

@@ -1,11 +1,12 @@
-"""``python -m core simulate SCENARIO.toml [--frames N] [--seed S] [--cache DIR] [--stats JSON] [--plot PNG]``."""
+"""``python -m core simulate SCENARIO.toml [--frames N] [--seed S] [--cache DIR] [--stats JSON] [--plot PNG]
+[--building FILE[#ID]] [--cell-size C] [--occluders FILE] [--aged PATTERN [--aged-frames LIST]]``."""
 
 from __future__ import annotations
 
 import sys
 
 from ..atomic import write_json_atomic
-from ..run import simulate
+from ..scenario import simulate
 from .plots import plot_stats
 
 
@@ -15,7 +16,9 @@ def simulate_main(args) -> int:
         if not args.quiet:
             print(line, flush=True)
 
-    stats = simulate(args.scenario, args.frames, args.seed, args.cache, progress=say)
+    stats = simulate(args.scenario, args.frames, args.seed, args.cache, progress=say, building=args.building,
+                     cell_size=args.cell_size, occluders=args.occluders, aged=args.aged,
+                     aged_frames=args.aged_frames)
     if args.stats:
         write_json_atomic(args.stats, stats)
     if args.plot:

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from core.presets import load_scenario, preset_path
-from core.run import Run, frame_stats, simulate
+from core.run import Run, frame_stats
+from core.scenario import simulate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 

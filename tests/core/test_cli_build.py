@@ -51,8 +51,11 @@ def test_errors_exit_2_naming_file_key_and_value(tmp_path, capsys):
     assert not (tmp_path / "x.ply").exists()
     code = main(["build", str(tmp_path / "missing.toml"), "-o", str(tmp_path / "x.ply")])
     assert code == 2 and "missing.toml" in capsys.readouterr().err
-    code = main(["build", preset_path("buildings", "shed_house"), "-o", str(tmp_path / "no" / "dir" / "x.ply")])
-    assert code == 2 and "writable" in capsys.readouterr().err
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file, not a folder")
+    code = main(["build", preset_path("buildings", "shed_house"), "-o", str(blocker / "dir" / "x.ply")])
+    err = capsys.readouterr().err
+    assert code == 2 and str(blocker / "dir" / "x.ply") in err and "folder" in err
 
 
 def test_python_dash_m_core_build(tmp_path):
