@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import GeometryError
+from .geom.triangulate import concave_faces, triangulate
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -191,55 +191,16 @@ class Mesh:
 
     # ------------------------------------------------------------------ topology
     def triangulate(self) -> tuple[np.ndarray, np.ndarray]:
-        """Triangles ``(tris (T, 3) int64 point indices, tri_face (T,) int64 source face)``.
+        """Triangles ``(tris (T, 3) int64 point indices, tri_face (T,) int64 source face)``, grouped by face.
 
-        Convex faces are fanned vectorized; concave faces (rare: footprint caps) use ear clipping.
+        ``n - 2`` per face of ``n`` corners, oriented like the face; never raises
+        (:func:`core.geom.triangulate.triangulate`: convex faces fanned vectorized, the others ear-clipped).
         """
-        sizes = self.face_sizes()
-        starts = self.face_offsets[:-1]
-        ntri = np.maximum(sizes - 2, 0)
-        tri_face = np.repeat(np.arange(self.n_faces, dtype=np.int64), ntri)
-        first = np.repeat(starts, ntri)
-        local = np.arange(int(ntri.sum()), dtype=np.int64) - np.repeat(np.cumsum(ntri) - ntri, ntri)
-        tris = np.stack([self.face_points[first], self.face_points[first + local + 1],
-                         self.face_points[first + local + 2]], axis=1)
-        concave = np.flatnonzero(self._concave_faces())
-        if len(concave):
-            keep = ~np.isin(tri_face, concave)
-            extra_t, extra_f = [], []
-            nrm = self.normals()
-            for f in concave:  # rare: only faces that are not convex
-                idx = self.face_points[starts[f]:starts[f] + sizes[f]]
-                for t in _ear_clip(self.points[idx], nrm[f]):
-                    extra_t.append(idx[list(t)])
-                    extra_f.append(f)
-            tris = np.concatenate([tris[keep], np.array(extra_t, dtype=np.int64).reshape(-1, 3)])
-            tri_face = np.concatenate([tri_face[keep], np.array(extra_f, dtype=np.int64)])
-            order = np.argsort(tri_face, kind="stable")
-            tris, tri_face = tris[order], tri_face[order]
-        return tris, tri_face
+        return triangulate(self.points, self.face_offsets, self.face_points)
 
     def _concave_faces(self) -> np.ndarray:
         """(F,) bool: faces with a reflex corner (turn against the face normal); triangles never are."""
-        out = np.zeros(self.n_faces, dtype=bool)
-        big = self.face_sizes() > 3
-        if not big.any():
-            return out
-        sub = self if big.all() else Mesh(self.points, np.r_[0, np.cumsum(self.face_sizes()[big])],
-                                          self.face_points[np.repeat(big, self.face_sizes())],
-                                          self.symbol[big], self.symbols, self.facade[big])
-        nxt = sub.next_corner()
-        fp = sub.face_points
-        a = sub.points[fp]
-        b = sub.points[fp[nxt]]
-        c = sub.points[fp[nxt[nxt]]]
-        va = sub.vector_areas()
-        sizes = sub.face_sizes()
-        turn = np.einsum("ij,ij->i", _cross(b - a, c - b), np.repeat(va, sizes, axis=0))
-        scale = np.repeat(np.einsum("ij,ij->i", va, va), sizes) + 1e-300
-        reflex = turn < -1e-9 * scale
-        out[big] = np.logical_or.reduceat(reflex, sub.face_offsets[:-1])
-        return out
+        return concave_faces(self.points, self.face_offsets, self.face_points)
 
     def edges(self) -> np.ndarray:
         """(E, 2) int64 unique undirected edges (sorted pairs) over all faces."""
@@ -364,46 +325,3 @@ def merge(meshes: Sequence[Mesh]) -> Mesh:
         base_c += len(m.face_points)
     return Mesh(np.concatenate(pts), np.concatenate(offs), np.concatenate(fp), np.concatenate(sym), symbols,
                 np.concatenate(fac), {k: np.concatenate(v) for k, v in attrs.items()})
-
-
-def _ear_clip(pts: np.ndarray, normal: np.ndarray) -> list[tuple[int, int, int]]:
-    """Triangulate one simple polygon (n, 3) with the given normal; returns local index triples."""
-    n = len(pts)
-    # project on the plane
-    ax = int(np.argmax(np.abs(normal)))
-    keep = [(ax + 1) % 3, (ax + 2) % 3]  # cyclic order: (keep[0], keep[1], ax) is right-handed
-    p2 = pts[:, keep]
-    if normal[ax] < 0:
-        p2 = p2[:, ::-1]
-    idx = list(range(n))
-    out = []
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    guard = 0
-    while len(idx) > 3 and guard < 10 * n * n:
-        guard += 1
-        m = len(idx)
-        for k in range(m):
-            i0, i1, i2 = idx[k - 1], idx[k], idx[(k + 1) % m]
-            a, b, c = p2[i0], p2[i1], p2[i2]
-            if cross(a, b, c) <= 1e-14:
-                continue
-            inside = False
-            for j in idx:
-                if j in (i0, i1, i2):
-                    continue
-                p = p2[j]
-                if cross(a, b, p) >= 0 and cross(b, c, p) >= 0 and cross(c, a, p) >= 0:
-                    inside = True
-                    break
-            if not inside:
-                out.append((i0, i1, i2))
-                idx.pop(k)
-                break
-        else:
-            raise GeometryError("cannot triangulate a self-intersecting face")
-    if len(idx) == 3:
-        out.append((idx[0], idx[1], idx[2]))
-    return out

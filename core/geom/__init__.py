@@ -1,0 +1,1 @@
+"""Geometry kernels shared by the stages: numpy and the standard library only."""
