@@ -56,7 +56,9 @@ def triangulate(points: np.ndarray, face_offsets: np.ndarray, face_points: np.nd
     tris, tri_face, first_tri = _fan(offsets, fp)
     if len(tris) == 0:
         return tris, tri_face
-    for f in np.flatnonzero(_bad_fans(points, tris, tri_face, first_tri)):  # the few faces a fan gets wrong
+    with np.errstate(invalid="ignore", over="ignore"):  # non-finite points keep their fan
+        bad = _bad_fans(points, tris, tri_face, first_tri)
+    for f in np.flatnonzero(bad):  # the few faces a fan gets wrong
         s, e = offsets[f], offsets[f + 1]
         idx = fp[s:e]
         tris[first_tri[f]:first_tri[f] + e - s - 2] = idx[triangulate_polygon(points[idx])]
