@@ -32,6 +32,9 @@ DIST_EPS = 1e-12
 _SMALL = 24
 """Polygons with at most this many live corners re-evaluate every ear each step (one vectorized call)."""
 
+_CHUNK = 1 << 15
+"""Corners per block of the fan check."""
+
 _BLOCK = 1 << 20
 """Largest candidates × corners block evaluated at once."""
 
@@ -43,7 +46,8 @@ def triangulate(points: np.ndarray, face_offsets: np.ndarray, face_points: np.nd
     Parameters
     ----------
     points : (P, 3) float64 positions
-    face_offsets : (F + 1,) int64 CSR row pointer into ``face_points``
+    face_offsets : (F + 1,) int64 CSR row pointer into ``face_points`` (face ``f`` has the corners
+        ``face_offsets[f]:face_offsets[f + 1]``)
     face_points : (C,) int64 corner → point index
 
     Returns ``(tris (T, 3) int64 point indices, tri_face (T,) int64 source face)``, grouped by face in face
@@ -53,12 +57,26 @@ def triangulate(points: np.ndarray, face_offsets: np.ndarray, face_points: np.nd
     points = np.asarray(points, dtype=np.float64)
     offsets = np.asarray(face_offsets, dtype=np.int64)
     fp = np.asarray(face_points, dtype=np.int64)
-    tris, tri_face, first_tri = _fan(offsets, fp)
+    if len(offsets) and (offsets[0] != 0 or len(fp) != offsets[-1]):  # a window of a larger CSR array
+        fp, offsets = fp[offsets[0]:offsets[-1]], offsets - offsets[0]
+    sizes = np.diff(offsets)
+    ntri = np.maximum(sizes - 2, 0)
+    first_tri = np.cumsum(ntri) - ntri
+    tri_face = np.repeat(np.arange(len(sizes), dtype=np.int64), ntri)
+    inner = np.ones(len(fp), dtype=bool)  # corners that are the middle one of a fan triangle
+    nonempty = sizes > 0
+    inner[offsets[:-1][nonempty]] = False
+    inner[offsets[1:][nonempty] - 1] = False
+    mid = np.flatnonzero(inner)
+    tris = np.empty((len(mid), 3), np.int64)
+    tris[:, 0] = fp.take(offsets.take(tri_face))
+    tris[:, 1] = fp.take(mid)
+    tris[:, 2] = fp.take(mid + 1)
     if len(tris) == 0:
         return tris, tri_face
     with np.errstate(invalid="ignore", over="ignore"):  # non-finite points keep their fan
-        bad = _bad_fans(points, tris, tri_face, first_tri)
-    for f in np.flatnonzero(bad):  # the few faces a fan gets wrong
+        bad = _bad_fans(points, offsets, fp)
+    for f in bad:  # the few faces a fan gets wrong
         s, e = offsets[f], offsets[f + 1]
         idx = fp[s:e]
         tris[first_tri[f]:first_tri[f] + e - s - 2] = idx[triangulate_polygon(points[idx])]
@@ -101,6 +119,8 @@ def concave_faces(points: np.ndarray, face_offsets: np.ndarray, face_points: np.
     int64, ``face_points`` (C,) int64 as in :func:`triangulate`."""
     offsets = np.asarray(face_offsets, dtype=np.int64)
     fp = np.asarray(face_points, dtype=np.int64)
+    if len(offsets) and (offsets[0] != 0 or len(fp) != offsets[-1]):  # a window of a larger CSR array
+        fp, offsets = fp[offsets[0]:offsets[-1]], offsets - offsets[0]
     sizes = np.diff(offsets)
     out = np.zeros(len(sizes), dtype=bool)
     big = np.flatnonzero(sizes > 3)
@@ -123,39 +143,72 @@ def concave_faces(points: np.ndarray, face_offsets: np.ndarray, face_points: np.
 
 
 # ---------------------------------------------------------------------------------------------- fast path
-def _fan(offsets: np.ndarray, fp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Fans from each face's first corner: ``(tris (T, 3) int64, tri_face (T,) int64, first_tri (F,) int64)``."""
+def _bad_fans(points: np.ndarray, offsets: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """(B,) int64 faces whose fan from the first corner has a triangle reversed against the face's Newell
+    normal by more than ``FAN_EPS`` of its area (non-finite faces compare false and keep their fan).
+
+    Triangles are always right; quads (grid cells, the bulk) are checked on an (F4, 4) corner block, larger
+    faces on their CSR corners. Blocks of about ``_CHUNK`` corners, one coordinate at a time, keep the
+    temporaries in cache."""
+    cols = [np.ascontiguousarray(points[:, axis]) for axis in range(3)]
     sizes = np.diff(offsets)
-    ntri = np.maximum(sizes - 2, 0)
-    first_tri = np.cumsum(ntri) - ntri
-    n_t = int(ntri.sum())
-    tri_face = np.repeat(np.arange(len(sizes), dtype=np.int64), ntri)
-    lead = np.repeat(offsets[:-1], ntri)
-    k = np.arange(n_t, dtype=np.int64) - np.repeat(first_tri, ntri)
-    tris = np.empty((n_t, 3), np.int64)
-    tris[:, 0] = fp[lead]
-    lead += k
-    tris[:, 1] = fp[lead + 1]
-    tris[:, 2] = fp[lead + 2]
-    return tris, tri_face, first_tri
+    bad = []
+    quads = np.flatnonzero(sizes == 4)
+    for q0 in range(0, len(quads), _CHUNK // 4):
+        sel = quads[q0:q0 + _CHUNK // 4]
+        corners = fp.take(offsets.take(sel) + np.arange(4)[:, None])  # (4, K): one row per corner
+        e = [[col.take(corners[k]) for col in cols] for k in range(4)]
+        for k in (3, 2, 1):
+            e[k] = [ek - e0 for ek, e0 in zip(e[k], e[0])]
+        t1 = _cross_soa(e[1], e[2])
+        t2 = _cross_soa(e[2], e[3])
+        a = t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2]
+        b = t2[0] * t2[0] + t2[1] * t2[1] + t2[2] * t2[2]
+        c = t1[0] * t2[0] + t1[1] * t2[1] + t1[2] * t2[2]
+        limit = -FAN_EPS * (a + b + 2.0 * c)  # t · (t1 + t2) >= -eps |t1 + t2|² for t = t1, t2
+        bad.append(sel[(a + c < limit) | (b + c < limit)])
+    big = np.flatnonzero(sizes > 4)
+    if len(big):
+        offs = np.zeros(len(big) + 1, np.int64)
+        np.cumsum(sizes[big], out=offs[1:])
+        corners = fp.take(np.repeat(offsets.take(big) - offs[:-1], sizes[big]) + np.arange(int(offs[-1])))
+        cuts = np.unique(np.r_[0, np.searchsorted(offs, np.arange(0, len(corners), _CHUNK), side="right") - 1,
+                               len(big)])
+        for f0, f1 in zip(cuts[:-1], cuts[1:]):
+            bad.append(big[f0 + _bad_polygon_fans(cols, offs[f0:f1 + 1] - offs[f0], corners[offs[f0]:offs[f1]])])
+    return np.sort(np.concatenate(bad)) if bad else np.zeros(0, np.int64)
 
 
-def _bad_fans(points: np.ndarray, tris: np.ndarray, tri_face: np.ndarray, first_tri: np.ndarray) -> np.ndarray:
-    """(F,) bool faces whose fan has a triangle reversed against the face's Newell normal.
+def _bad_polygon_fans(cols: list[np.ndarray], off: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """The faces (local indices) of the CSR block ``off`` (K + 1,) int64, ``corners`` (C,) int64 point
+    indices (every face with at least three corners) whose fan has a reversed triangle; ``cols`` are the
+    three (P,) float64 coordinate columns.
 
-    The Newell vector is the sum of the fan triangles' vector areas (exact for any closed polygon).
-    Non-finite faces compare false and keep their fan."""
-    p0 = points[tris[:, 0]]
-    t = _cross(points[tris[:, 1]] - p0, points[tris[:, 2]] - p0)
-    has = np.flatnonzero(np.diff(np.r_[first_tri, len(tris)]) > 0)
-    normal = np.zeros((len(first_tri), 3))
-    normal[has] = np.add.reduceat(t, first_tri[has], axis=0)
-    nf = normal[tri_face]
-    dot = np.einsum("ij,ij->i", t, nf)
-    reversed_ = dot < -FAN_EPS * np.einsum("ij,ij->i", nf, nf)
-    bad = np.zeros(len(first_tri), dtype=bool)
-    bad[tri_face[reversed_]] = True
-    return bad
+    With ``d`` each corner's offset from its face's first corner, ``d[c] × d[c + 1]`` is twice the vector
+    area of the fan triangle whose middle corner is ``c``, and zero at a face's first and last corners
+    (``d = 0`` at the first corner of this face and of the next): one pass over the corners gives every
+    fan triangle, and the Newell vectors are their per-face sums."""
+    sizes = np.diff(off)
+    corner_face = np.repeat(np.arange(len(sizes), dtype=np.int64), sizes)
+    lead = off.take(corner_face)
+    d = []
+    for col in cols:
+        p = col.take(corners)
+        d.append(p - p.take(lead))
+    dot = np.zeros(len(corners))
+    scale = np.zeros(len(sizes))
+    for i, j in ((1, 2), (2, 0), (0, 1)):
+        c = np.zeros(len(corners))
+        c[:-1] = d[i][:-1] * d[j][1:] - d[j][:-1] * d[i][1:]
+        n = np.add.reduceat(c, off[:-1])
+        dot += c * n.take(corner_face)
+        scale += n * n
+    return np.unique(corner_face[dot < -FAN_EPS * scale.take(corner_face)])
+
+
+def _cross_soa(a: list[np.ndarray], b: list[np.ndarray]) -> list[np.ndarray]:
+    """Cross products of vectors given as three (K,) float64 coordinate arrays each."""
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 
 
 # ---------------------------------------------------------------------------------------------- robust path

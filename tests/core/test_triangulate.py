@@ -308,3 +308,43 @@ def test_large_concave_polygon_without_a_strict_ear_cache():
     assert t.shape == (298, 3)
     assert (vec @ newell(pts) >= 0).all()
     assert 0.5 * np.linalg.norm(vec, axis=1).sum() == pytest.approx(shoelace(p2) * scale**2, rel=1e-9)
+
+
+def test_many_faces_across_blocks_match_the_per_face_triangulation():
+    # enough quads and hexagons for several blocks of the vectorized fan check; some of each are concave
+    rng = np.random.default_rng(5)
+    polys, areas = [], []
+    for k in range(12000):
+        if k % 2:
+            p2 = star(rng, 4, 0.9 if k % 7 == 0 else 0.0)
+        else:
+            p2 = star(rng, 6, 0.9 if k % 11 == 0 else 0.0)
+        pts, scale = embed(rng, p2)
+        polys.append(pts)
+        areas.append(shoelace(p2) * scale**2)
+    points = np.concatenate(polys)
+    sizes = np.array([len(p) for p in polys])
+    offsets = np.r_[0, np.cumsum(sizes)].astype(np.int64)
+    fp = np.arange(offsets[-1], dtype=np.int64)
+    tris, tri_face = triangulate(points, offsets, fp)
+    np.testing.assert_array_equal(tri_face, np.repeat(np.arange(len(sizes)), sizes - 2))
+    # indices stay in their face (here: the face's corner range)
+    assert (tris >= offsets[tri_face, None]).all() and (tris < offsets[tri_face + 1, None]).all()
+    p = points[tris]
+    vec = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    m = Mesh(points, offsets, fp, np.zeros(len(sizes), np.int32), [""], np.full(len(sizes), -1, np.int64))
+    nrm = m.vector_areas()
+    assert (np.einsum("ij,ij->i", vec, nrm[tri_face]) >= -1e-10 * np.einsum("ij,ij->i", nrm, nrm)[tri_face]).all()
+    got = np.bincount(tri_face, 0.5 * np.linalg.norm(vec, axis=1), minlength=len(sizes))
+    np.testing.assert_allclose(got, areas, rtol=1e-9)
+    concave = concave_faces(points, offsets, fp)
+    assert concave.sum() > 300
+    robust = 0
+    for f in np.flatnonzero(concave)[:50]:  # concave faces keep a right fan or get triangulate_polygon's
+        n = sizes[f]
+        fan = np.stack([np.zeros(n - 2, np.int64), np.arange(1, n - 1), np.arange(2, n)], 1) + offsets[f]
+        own = triangulate_polygon(points[offsets[f]:offsets[f + 1]]) + offsets[f]
+        mine = tris[tri_face == f]
+        assert np.array_equal(mine, fan) or np.array_equal(mine, own)
+        robust += not np.array_equal(mine, fan)
+    assert robust > 10
