@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import GeometryError
+from ..geom.triangulate import triangulate
 from ..grid import GridModel
 from ..mesh import Mesh
 from ..schema import NodeSchema, Param
@@ -70,48 +71,28 @@ def triangle_corners(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
 
 def mesh_triangles(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
     """``(tris (T, 3) int32 point indices, tri_face (T,) int32)``: the triangles of ``mesh``, face by face
-    (``tri_face`` is sorted).
+    (``tri_face`` is sorted), ``n - 2`` per face of ``n`` corners.
 
-    Triangles and quads (grid cells) are fanned from their first corner; larger faces, the only ones
-    a lattice cut can leave concave, go through :meth:`Mesh.triangulate` (which ear-clips concave ones).
+    :func:`core.geom.triangulate.triangulate` in chunks of faces (for memory): faces whose fan from the
+    first corner is right (grid cells) are fanned, the others ear-clipped.
     """
     if mesh.n_points >= 1 << 31 or mesh.n_faces >= 1 << 31:  # so that point × face keys fit 62 bits
         raise GeometryError(f"rain_cast: a mesh of {mesh.n_points} points and {mesh.n_faces} faces is more than "
                             f"the shadow map indexes (2^31 each)")
-    sizes = mesh.face_sizes()
-    starts = mesh.face_offsets[:-1]
-    fp = mesh.face_points
-    ntri = np.maximum(sizes - 2, 0)
-    big = np.flatnonzero(sizes >= 5)
-    t2 = f2 = None
-    if len(big):
-        offs = np.zeros(len(big) + 1, np.int64)
-        np.cumsum(sizes[big], out=offs[1:])
-        corner = np.repeat(starts[big] - offs[:-1], sizes[big]) + np.arange(int(offs[-1]))
-        sub = Mesh(mesh.points, offs, fp[corner], mesh.symbol[big], list(mesh.symbols), mesh.facade[big], {})
-        t2, f2 = sub.triangulate()  # grouped by face, in face order
-        ntri[big] = np.bincount(f2, minlength=len(big))
+    offsets = mesh.face_offsets
+    ntri = np.maximum(mesh.face_sizes() - 2, 0)
     first = np.cumsum(ntri) - ntri
     n_t = int(ntri.sum())
     tris = np.empty((n_t, 3), np.int32)
     tri_face = np.empty(n_t, np.int32)
-    last = max(len(fp) - 1, 0)
     step = 1 << 16
-    for f0 in range(0, mesh.n_faces, step):  # chunks of faces: fans from the first corner
+    for f0 in range(0, mesh.n_faces, step):  # chunks of faces
         f1 = min(mesh.n_faces, f0 + step)
-        nt = ntri[f0:f1]
-        t0 = int(first[f0]) if f1 > f0 else 0
-        t1 = t0 + int(nt.sum())
-        face = np.repeat(np.arange(f0, f1, dtype=np.int32), nt)
-        lead = starts[face]
-        k = np.arange(t1 - t0, dtype=np.int64) - np.repeat(first[f0:f1] - t0, nt)
-        tri_face[t0:t1] = face
-        tris[t0:t1, 0] = fp[lead]
-        tris[t0:t1, 1] = fp[np.minimum(lead + k + 1, last)]
-        tris[t0:t1, 2] = fp[np.minimum(lead + k + 2, last)]
-    if t2 is not None:  # the ear-clipped n-gons replace their fans
-        lead = np.cumsum(ntri[big]) - ntri[big]
-        tris[first[big][f2] + np.arange(len(f2)) - lead[f2]] = t2
+        rows = offsets[f0:f1 + 1]
+        t, tf = triangulate(mesh.points, rows - rows[0], mesh.face_points[rows[0]:rows[-1]])
+        t0 = int(first[f0])
+        tris[t0:t0 + len(t)] = t
+        tri_face[t0:t0 + len(t)] = tf + f0
     return tris, tri_face
 
 
