@@ -3,7 +3,8 @@
 On top of the slab clipper this handles three things the grammar needs:
 
 - concave faces (footprint caps) that a cut crosses are first cut into convex pieces
-  (triangulation, then the Hertel–Mehlhorn merge of triangles across non-essential diagonals);
+  (:func:`core.geom.triangulate.triangulate`, then the Hertel–Mehlhorn merge of triangles across
+  non-essential diagonals);
 - faces perpendicular to the cut direction (a box's top in a story split) are not clipped but put
   whole into the one slab that holds them, the lower one when they lie exactly on a cut plane, so
   no face is duplicated or lost;
@@ -15,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..clip import split_faces
+from ..geom.triangulate import concave_faces, triangulate
 from ..mesh import Mesh, merge
 from .common import corner_offsets, face_minmax
 
@@ -31,17 +33,22 @@ def convex_pieces(mesh: Mesh, faces: np.ndarray) -> tuple[Mesh, np.ndarray]:
     """
     faces = np.asarray(faces, np.int64)
     work = take_faces(mesh, faces)
-    concave = work._concave_faces()
+    concave = concave_faces(work.points, work.face_offsets, work.face_points)
     if not concave.any():
         return work, np.arange(len(faces), dtype=np.int64)
-    tris, tri_face = work.triangulate()
+    bent = np.flatnonzero(concave)
+    corners, offs = corner_offsets(work, bent)
+    tris, _ = triangulate(work.points, offs, work.face_points[corners])  # n - 2 per face, face by face
+    first = offs - 2 * np.arange(len(bent) + 1)  # face k's triangles: first[k]:first[k + 1]
     nrm = work.normals()
     polys: list[list[int]] = []
     src: list[int] = []
-    for f in np.flatnonzero(concave):  # concave faces only
-        merged = _merge_triangles(work.points, tris[tri_face == f].tolist(), nrm[f])
-        polys.extend(merged)
-        src.extend([int(f)] * len(merged))
+    for k, f in enumerate(bent):  # concave faces only
+        for poly in _merge_triangles(work.points, tris[first[k]:first[k + 1]].tolist(), nrm[f]):
+            poly = [v for i, v in enumerate(poly) if v != poly[i - 1]]  # a point visited twice in a row
+            if len(poly) >= 3:
+                polys.append(poly)
+                src.append(int(f))
     keep = np.flatnonzero(~concave)
     corners, _ = corner_offsets(work, keep)
     sizes = np.concatenate([work.face_sizes()[keep], [len(p) for p in polys]]).astype(np.int64)
