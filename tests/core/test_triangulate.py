@@ -313,18 +313,20 @@ def test_large_concave_polygon_without_a_strict_ear_cache():
 def test_many_faces_across_blocks_match_the_per_face_triangulation():
     # enough quads and hexagons for several blocks of the vectorized fan check; some of each are concave
     rng = np.random.default_rng(5)
-    polys, areas = [], []
-    for k in range(12000):
-        if k % 2:
-            p2 = star(rng, 4, 0.9 if k % 7 == 0 else 0.0)
-        else:
-            p2 = star(rng, 6, 0.9 if k % 11 == 0 else 0.0)
-        pts, scale = embed(rng, p2)
-        polys.append(pts)
-        areas.append(shoelace(p2) * scale**2)
-    points = np.concatenate(polys)
-    sizes = np.array([len(p) for p in polys])
+    sizes = rng.permutation(np.r_[np.full(9000, 4), np.full(3000, 6)])
     offsets = np.r_[0, np.cumsum(sizes)].astype(np.int64)
+    face = np.repeat(np.arange(len(sizes)), sizes)
+    k = np.arange(offsets[-1]) - offsets[face]
+    n = sizes[face]
+    ang = (k + rng.uniform(-0.3, 0.3, len(k))) * 2 * np.pi / n
+    bent = rng.random(len(sizes)) < 0.3
+    r = np.where(bent[face], rng.uniform(0.1, 1.0, len(k)), 1.0)
+    p2 = np.c_[r * np.cos(ang), r * np.sin(ang)]
+    x, y = p2[:, 0], p2[:, 1]
+    nxt = np.where(k + 1 < n, np.arange(len(k)) + 1, offsets[face])
+    areas = 0.5 * np.bincount(face, x * y[nxt] - x[nxt] * y)  # shoelace per face
+    rots = np.stack([rotation(rng) for _ in range(16)])
+    points = np.einsum("cij,cj->ci", rots[face % 16], np.c_[p2, np.zeros(len(p2))]) + rng.uniform(-9, 9, 3)
     fp = np.arange(offsets[-1], dtype=np.int64)
     tris, tri_face = triangulate(points, offsets, fp)
     np.testing.assert_array_equal(tri_face, np.repeat(np.arange(len(sizes)), sizes - 2))
@@ -338,13 +340,31 @@ def test_many_faces_across_blocks_match_the_per_face_triangulation():
     got = np.bincount(tri_face, 0.5 * np.linalg.norm(vec, axis=1), minlength=len(sizes))
     np.testing.assert_allclose(got, areas, rtol=1e-9)
     concave = concave_faces(points, offsets, fp)
-    assert concave.sum() > 300
+    assert concave.sum() > 500
     robust = 0
     for f in np.flatnonzero(concave)[:50]:  # concave faces keep a right fan or get triangulate_polygon's
-        n = sizes[f]
+        n = int(sizes[f])
         fan = np.stack([np.zeros(n - 2, np.int64), np.arange(1, n - 1), np.arange(2, n)], 1) + offsets[f]
         own = triangulate_polygon(points[offsets[f]:offsets[f + 1]]) + offsets[f]
         mine = tris[tri_face == f]
         assert np.array_equal(mine, fan) or np.array_equal(mine, own)
         robust += not np.array_equal(mine, fan)
     assert robust > 10
+
+
+@pytest.mark.parametrize("case", ["keyhole", "lobes"])
+def test_grammar_convex_pieces_of_self_touching_faces_cover_them(case):
+    from core.grammar.split import convex_pieces
+
+    if case == "keyhole":
+        pts, corners = keyhole()
+        area = 8.0
+    else:
+        pts = np.array([[0, 0, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1], [-1, -1, 1], [-0.5, -1, 1]], float)
+        corners, area = np.array([0, 1, 2, 0, 3, 4, 5]), 2.25
+    m = Mesh.from_faces(pts, [corners.tolist()])
+    work, origin = convex_pieces(m, np.array([0]))
+    assert (origin == 0).all() and not work._concave_faces().any()
+    assert work.areas().sum() == pytest.approx(area)
+    fp = work.face_points
+    assert (fp != fp[work.next_corner()]).all()  # no zero-length edge
