@@ -182,6 +182,31 @@ def test_one_polygon_gives_local_indices_and_the_polygons_area(n, seed, depth):
     assert 0.5 * np.linalg.norm(vec, axis=1).sum() == pytest.approx(shoelace(p2) * scale**2, rel=1e-9)
 
 
+@settings(deadline=None, max_examples=60)
+@given(n_out=st.integers(6, 30), n_in=st.integers(3, 12), seed=st.integers(0, 2**32 - 1), same_index=st.booleans())
+def test_random_keyholes_cover_the_ring_between_outer_and_hole(n_out, n_in, seed, same_index):
+    # a star-shaped outer boundary and a convex hole around the origin, bridged by a radial slit from an
+    # outer corner to a hole corner at the same angle: the slit ends are visited twice
+    rng = np.random.default_rng(seed)
+    outer = star(rng, n_out, 0.5)
+    i = int(rng.integers(n_out))
+    theta = np.arctan2(outer[i, 1], outer[i, 0])
+    ang = theta + (np.arange(n_in) + np.r_[0.0, rng.uniform(-0.3, 0.3, n_in - 1)]) * 2 * np.pi / n_in
+    hole = rng.uniform(0.05, 0.2) * np.c_[np.cos(ang), np.sin(ang)]  # counter-clockwise, hole[0] at theta
+    p2 = np.r_[outer, hole]
+    ring = [(i + k) % n_out for k in range(n_out)]
+    back = [i] if same_index else [len(p2)]
+    hole_cw = [n_out] + [n_out + k for k in range(n_in - 1, 0, -1)]
+    again = [n_out] if same_index else [len(p2) + 1]
+    if not same_index:
+        p2 = np.r_[p2, outer[i:i + 1], hole[:1]]
+    corners = np.array(ring + back + hole_cw + again, np.int64)
+    pts, scale = embed(rng, p2)
+    offsets, fp = csr([corners])
+    tris, tri_face = triangulate(pts, offsets, fp)
+    check_faces(pts, offsets, fp, tris, tri_face, [(shoelace(outer) - shoelace(hole)) * scale**2])
+
+
 # ---------------------------------------------------------------------------------------------- explicit cases
 
 
