@@ -229,6 +229,10 @@ def _ear_clip(xy: np.ndarray) -> np.ndarray:
     tol_c = max(DEGENERATE_EPS * abs(area2), 4.0 * np.finfo(float).eps * extent * extent)
     cross = _corner_cross(xy, prv, nxt, np.arange(n))
     twin = _twins(xy, tol_d)
+    # A clip only removes a corner and shrinks its neighbours' angles, so a strict ear stays strict, except
+    # where a corner is visited twice (the other visit's edges move): only then are cached ears rechecked
+    # (and all of them after a clip that turned a neighbour reflex, which only a spike's clip can do).
+    touching = bool(twin.any())
     ctx = (xy, prv, nxt, alive, cross, twin, tol_c, tol_d)
     viol = np.full(n, np.inf)  # cached violation of each corner's ear (-inf: a strict ear); stale ones are rechecked
     quality = np.zeros(n)
@@ -249,9 +253,9 @@ def _ear_clip(xy: np.ndarray) -> np.ndarray:
                 strict = np.flatnonzero(alive & (viol == -np.inf))
                 if len(strict):
                     b = int(strict[np.argmax(quality[strict])])
-                    if fresh:
+                    if fresh or not touching:
                         break
-                    v, qv = _evaluate(np.array([b]), ctx)  # the cache may be stale: check it again
+                    v, qv = _evaluate(np.array([b]), ctx)  # a twin's edges may have moved: check it again
                     viol[b], quality[b] = v[0], qv[0]
                     if v[0] == -np.inf:
                         break
@@ -268,7 +272,10 @@ def _ear_clip(xy: np.ndarray) -> np.ndarray:
         alive[b] = False
         nxt[a], prv[c] = c, a
         pair = np.array([a, c])
+        before = cross[pair]
         cross[pair] = _corner_cross(xy, prv, nxt, pair)
+        if ((before > tol_c) & (cross[pair] <= tol_c)).any():  # a neighbour turned reflex (after a spike): a
+            viol[:] = np.inf  # new blocker, so no cached ear is trusted
         for i in (a, c):
             if abs(cross[i]) <= tol_c:
                 degenerate.add(i)

@@ -42,7 +42,7 @@ def comb(rng, teeth):
 
 def zigzag(rng, k):
     """A zigzag: a base and a top whose corners alternate between low and high, x strictly decreasing."""
-    xs = np.linspace(4.0, 0.0, 2 * k + 1) + np.r_[0.0, rng.uniform(-0.05, 0.05, 2 * k - 1), 0.0]
+    xs = np.linspace(4.0, 0.0, 2 * k + 1) + np.r_[0.0, rng.uniform(-0.6, 0.6, 2 * k - 1), 0.0] / k
     ys = np.where(np.arange(2 * k + 1) % 2 == 0, rng.uniform(0.6, 1.5, 2 * k + 1), rng.uniform(0.05, 0.4, 2 * k + 1))
     return np.r_[[[0.0, 0.0], [4.0, 0.0]], np.c_[xs, ys]]
 
