@@ -1,7 +1,8 @@
 """The project's one polygon triangulator: CSR polygons in, triangles grouped by face out.
 
 Every face of ``n >= 3`` corners gives exactly ``n - 2`` triangles (faces of fewer corners give none),
-oriented like the face's Newell normal, and nothing here raises on any input.
+oriented like the face's Newell normal, and no polygon makes it raise (self-intersecting, degenerate or
+non-finite ones included).
 
 - **Fast path**, vectorized over all faces: each face is fanned from its first corner, and the fan is
   kept when none of its triangles turns against the face's Newell normal (beyond ``FAN_EPS`` of the
@@ -340,10 +341,9 @@ def _evaluate(cands: np.ndarray, ctx: tuple) -> tuple[np.ndarray, np.ndarray]:
     blockers = np.flatnonzero(alive & ((cross <= tol_c) | twin))
     v = np.full(len(ks), -np.inf)
     step = max(1, _BLOCK // max(len(blockers), 1))
+    px, py = xy[blockers, 0][None, :], xy[blockers, 1][None, :]
     for k0 in range(0, len(ks) if len(blockers) else 0, step):
         sl = slice(k0, k0 + step)
-        P = xy[blockers]
-        px, py = P[None, :, 0], P[None, :, 1]
 
         def dist(U, e, ln, sl=sl, px=px, py=py):
             return (e[sl, 0, None] * (py - U[sl, 1, None]) - e[sl, 1, None] * (px - U[sl, 0, None])) / ln[sl, None]

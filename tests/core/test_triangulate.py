@@ -393,3 +393,20 @@ def test_grammar_convex_pieces_of_self_touching_faces_cover_them(case):
     assert work.areas().sum() == pytest.approx(area)
     fp = work.face_points
     assert (fp != fp[work.next_corner()]).all()  # no zero-length edge
+
+
+def test_rain_cast_triangles_are_the_triangulators_in_int32():
+    from core.simulation.rain_cast import mesh_triangles
+
+    pts = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [1, 1, 0], [1, 2, 0], [0, 2, 0], [0.5, 0.5, 1],
+                    [1, 0.4, 0], [1, 2, 0]], float)
+    # a dart fanned from the tip beside its notch and the L-shape from a corner whose fan folds over
+    # (rain_cast used to fan quads unchecked), a triangle, a face of two corners
+    faces = [[1, 8, 0, 7], [1, 2, 3, 4, 5, 0], [0, 1, 6], [3, 4]]
+    m = Mesh.from_faces(pts, faces)
+    tris, tri_face = mesh_triangles(m)
+    want, want_face = m.triangulate()
+    assert tris.dtype == np.int32 and tri_face.dtype == np.int32
+    np.testing.assert_array_equal(tris, want)
+    np.testing.assert_array_equal(tri_face, want_face)
+    check_faces(m.points, m.face_offsets, m.face_points, want, want_face, [1.6, 3.0, 5**0.5 / 2, 0.0])
