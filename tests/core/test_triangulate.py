@@ -322,7 +322,7 @@ def test_empty_input():
     assert triangulate_polygon(np.zeros((2, 3))).shape == (0, 3)
 
 
-def test_large_concave_polygon_without_a_strict_ear_cache():
+def test_large_concave_polygon_through_the_cached_ears():
     # more corners than the small-polygon path handles: exercises the cached ears
     rng = np.random.default_rng(11)
     p2 = sorted_angles(rng, 300)
