@@ -1,2 +1,3 @@
 """Stage-neutral geometry and array helpers shared by every stage: CSR rows, polygons, welding, hashing,
-spatial hashes and symbol selection. Imports numpy, the standard library and ``core.geom`` only."""
+spatial hashes, symbol selection and triangulation. Imports numpy, the standard library and ``core.geom``
+only."""
