@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .csr import owners
+
 FAN_EPS = 1e-12
 """A fan triangle counts as reversed when its area against the face normal is below ``-FAN_EPS`` × the face's."""
 
@@ -63,7 +65,7 @@ def triangulate(points: np.ndarray, face_offsets: np.ndarray, face_points: np.nd
     sizes = np.diff(offsets)
     ntri = np.maximum(sizes - 2, 0)
     first_tri = np.cumsum(ntri) - ntri
-    tri_face = np.repeat(np.arange(len(sizes), dtype=np.int64), ntri)
+    tri_face = owners(ntri)
     inner = np.ones(len(fp), dtype=bool)  # corners that are the middle one of a fan triangle
     nonempty = sizes > 0
     inner[offsets[:-1][nonempty]] = False
@@ -190,7 +192,7 @@ def _bad_polygon_fans(cols: list[np.ndarray], off: np.ndarray, corners: np.ndarr
     (``d = 0`` at the first corner of this face and of the next): one pass over the corners gives every
     fan triangle, and the Newell vectors are their per-face sums."""
     sizes = np.diff(off)
-    corner_face = np.repeat(np.arange(len(sizes), dtype=np.int64), sizes)
+    corner_face = owners(sizes)
     lead = off.take(corner_face)
     d = []
     for col in cols:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..clip import split_faces
+from ..geom.csr import owners, ranges
 from ..geom.triangulate import concave_faces, triangulate
 from ..mesh import Mesh, merge
 from .common import corner_offsets, face_minmax
@@ -135,7 +136,7 @@ def split(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, cut_offsets: np.
         return Mesh.empty(), np.zeros(0, np.int64), np.zeros(0, np.int64)
     corners, offs = corner_offsets(mesh, faces)
     pts = mesh.points[mesh.face_points[corners]]
-    owner = np.repeat(np.arange(len(faces)), np.diff(offs))
+    owner = owners(np.diff(offs))
     t = np.einsum("ij,ij->i", pts, direction[owner])
     tmin, tmax = face_minmax(t, offs)
     diam = _diameters(pts, offs)
@@ -159,8 +160,8 @@ def split(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, cut_offsets: np.
         tm = 0.5 * (tmin + tmax)[whole]
         eps = FLAT_TOL * np.maximum(1.0, np.maximum(np.abs(tm), diam[whole]))
         n = ncut[whole]
-        owner_c = np.repeat(np.arange(len(whole)), n)
-        idx = np.repeat(cut_offsets[:-1][whole], n) + (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n))
+        owner_c = owners(n)
+        idx = ranges(cut_offsets[:-1][whole], n)
         below = cuts[idx] < (tm - eps)[owner_c]
         sec = np.bincount(owner_c, weights=below, minlength=len(whole)).astype(np.int64)
         parts.append((take_faces(mesh, faces[whole]), whole, sec))

@@ -123,11 +123,21 @@ def _surfaces(geom: Mapping):
             yield rings, sv[k] if isinstance(sv, list) and k < len(sv) else None
 
 
+def _newell(p: np.ndarray) -> np.ndarray:
+    """(3,) Newell vector (twice the vector area) of one ring's (n, 3) corners."""
+    return np.cross(p, np.roll(p, -1, axis=0)).sum(axis=0)
+
+
 def _bridge(rings: list, pts: np.ndarray) -> list[int]:
-    """One polygon's point indices from an outer ring and its holes: each hole is joined to the outer
-    loop at the closest pair of corners (a zero-width slit), the holes farthest along x first."""
+    """One polygon's point indices from an outer ring and its holes: each hole (wound against the outer
+    ring) is joined to the outer loop at the closest pair of corners by a zero-width slit, the holes
+    farthest along x first."""
     outer = list(rings[0])
-    holes = [list(h) for h in rings[1:] if len(h) >= 3]
+    normal = _newell(pts[outer])
+    holes = []
+    for h in rings[1:]:
+        if len(h) >= 3:  # a hole winds against its outer ring (reversed here when a file has it the same way)
+            holes.append(list(h)[::-1] if float(_newell(pts[list(h)]) @ normal) > 0 else list(h))
     holes.sort(key=lambda h: -pts[h, 0].max())
     for hole in holes:
         hp, op = pts[hole], pts[outer]

@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import GeometryError
+from ..geom.csr import owners
 from ..geom.triangulate import triangulate
 from ..grid import GridModel
 from ..mesh import Mesh
@@ -133,7 +134,7 @@ def _faces_of_points(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
     n_f = max(mesh.n_faces, 1)
     ptr = np.zeros(mesh.n_points + 1, np.int64)
     np.cumsum(np.bincount(fp, minlength=mesh.n_points), out=ptr[1:])
-    face = np.repeat(np.arange(mesh.n_faces, dtype=np.int32), mesh.face_sizes())
+    face = owners(mesh.face_sizes()).astype(np.int32)
     key = fp * np.int64(n_f)
     key += face
     del face
