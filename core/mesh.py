@@ -254,13 +254,6 @@ class Mesh:
         return out
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of two (K, 3) float64 arrays (faster than np.cross for tall arrays)."""
-    out = np.empty_like(a, dtype=np.float64)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
 
 
 def merge(meshes: Sequence[Mesh]) -> Mesh:

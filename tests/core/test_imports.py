@@ -115,3 +115,62 @@ def test_scanner_catches_a_banned_import(tmp_path):
     assert "bpy" in found and "bmesh" not in found  # guarded imports are optional extras
     # banned modules stay banned even when guarded
     assert "bmesh" in [m for _, m, _ in _imports(bad)]
+
+
+def _module_graph(package: pathlib.Path) -> dict[str, set[str]]:
+    """Module → the modules of ``package`` it imports, at the top or inside a function (a deferred import
+    hides a cycle, it does not end it). Names are dotted paths relative to the package."""
+    names = {}
+    for path in package.rglob("*.py"):
+        rel = path.relative_to(package).with_suffix("").parts
+        names[path] = ".".join(rel[:-1] if rel[-1] == "__init__" else rel)
+    known = set(names.values())
+    graph: dict[str, set[str]] = {}
+    for path, name in names.items():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        pkg = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+        deps = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                base = pkg[: len(pkg) - (node.level - 1)] if node.level > 1 else pkg
+                target = ".".join(p for p in base + ([node.module] if node.module else []) if p)
+                for alias in node.names:  # `from . import x` may name a submodule
+                    sub = f"{target}.{alias.name}" if target else alias.name
+                    deps.add(sub if sub in known else target)
+        graph[name] = {d for d in deps if d in known and d != name}
+    return graph
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str]:
+    """One import cycle of ``graph`` as a list of modules, or [] when there is none."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(n: str) -> list[str]:
+        state[n] = 1
+        stack.append(n)
+        for d in sorted(graph.get(n, ())):
+            if state.get(d) == 1:
+                return stack[stack.index(d):] + [d]
+            if d not in state and (found := visit(d)):
+                return found
+        stack.pop()
+        state[n] = 2
+        return []
+
+    for n in sorted(graph):
+        if n not in state and (found := visit(n)):
+            return found
+    return []
+
+
+@pytest.mark.parametrize("package", ["core", "procage_addon"])
+def test_no_import_cycles(package):
+    graph = _module_graph(CORE.parent / package)
+    assert len(graph) > 10
+    assert _cycle(graph) == [], f"import cycle in {package}: {' → '.join(_cycle(graph))}"
+
+
+def test_cycle_finder_finds_a_cycle():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b"}, "b": set()}) == []
