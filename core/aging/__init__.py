@@ -10,8 +10,5 @@ from .transfer import grid_hash, nearest_grid_points, transfer_to_points
 for _name in ("deepening", "peeling", "no_insert", "debris"):  # each registers its node type, in panel order
     importlib.import_module(f"{__name__}.{_name}")
 
-PointHash = NearestHash
-"""The nearest-point hash of the grid points under the name scripts and the add-on's tests use."""
-
-__all__ = ["AgedModel", "AgingPlan", "NearestHash", "PointHash", "age_model", "aging_nodes", "grid_hash",
+__all__ = ["AgedModel", "AgingPlan", "NearestHash", "age_model", "aging_nodes", "grid_hash",
            "nearest_grid_points", "realize_aged", "transfer_to_points"]

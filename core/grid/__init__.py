@@ -15,15 +15,13 @@ The package: :mod:`.model` (GridModel), :mod:`.weld`, :mod:`.estimate` (the poin
 
 from ..geom.spatial import BoxHash, hash_cell
 from ..geom.weld import weld_labels
+from .convex import split_convex
 from .estimate import VERTICAL_NZ, cut_families, estimate_points, fitting_cell_size
 from .lattice import CUT_EPS, cut_lattice_axis
 from .model import GridModel
 from .node import GRID_SCHEMA, subdivide_grid
 from .weld import WELD_REL, weld_mesh
 
-PointHash = BoxHash
-"""The box-query hash under its former name here (semantics' transfer imports it from ``core.grid``)."""
-
-__all__ = ["CUT_EPS", "GRID_SCHEMA", "VERTICAL_NZ", "WELD_REL", "BoxHash", "GridModel", "PointHash", "cut_families",
-           "cut_lattice_axis", "estimate_points", "fitting_cell_size", "hash_cell", "subdivide_grid", "weld_labels",
-           "weld_mesh"]
+__all__ = ["CUT_EPS", "GRID_SCHEMA", "VERTICAL_NZ", "WELD_REL", "BoxHash", "GridModel", "cut_families",
+           "cut_lattice_axis", "estimate_points", "fitting_cell_size", "hash_cell", "split_convex", "subdivide_grid",
+           "weld_labels", "weld_mesh"]

@@ -195,7 +195,7 @@ def _convex_split(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return offsets, remap[oid[gather]], of[good][order], new_points, failed
 
 
-def _convex_faces(mesh: Mesh) -> Mesh:
+def split_convex(mesh: Mesh) -> Mesh:
     """``mesh`` with each non-convex face replaced by convex pieces (split_faces cuts convex faces).
 
     The non-convex faces are split all at once (:func:`_convex_split`, a loop over split rounds and piece

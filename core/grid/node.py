@@ -8,7 +8,7 @@ import numpy as np
 from ..errors import BudgetError, GeometryError, ParameterError
 from ..mesh import Mesh
 from ..schema import NodeSchema, Param, register
-from .convex import _convex_faces
+from .convex import split_convex
 from .estimate import estimate_points, fitting_cell_size
 from .lattice import _lattice_cells, _repair_t_junctions
 from .model import GridModel, _grid_model
@@ -64,6 +64,6 @@ def subdivide_grid(mesh: Mesh, params) -> GridModel:
                           f"{int(params.max_points):,}; a cell_size of {fit:g} m or more would fit "
                           f"(about {estimate_points(src, fit):,} points)")
     tol = cell * WELD_REL
-    m = _lattice_cells(weld_mesh(_convex_faces(weld_mesh(src, tol)), tol), cell)
+    m = _lattice_cells(weld_mesh(split_convex(weld_mesh(src, tol)), tol), cell)
     m, edges = _repair_t_junctions(weld_mesh(m, tol), tol, cell)
     return _grid_model(GridModel, m, edges, cell)

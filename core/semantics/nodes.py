@@ -23,7 +23,8 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..geom.csr import owners
-from ..grid import GridModel, PointHash, hash_cell
+from ..geom.spatial import BoxHash, hash_cell
+from ..grid import GridModel
 from ..mesh import Mesh
 from ..schema import Node, NodeSchema, Param, enabled_nodes, register
 from ..state import State
@@ -83,7 +84,7 @@ def transfer_weights(grid: GridModel, mesh: Mesh, faces: np.ndarray, fraction: f
                + gy[:, sel[:, 1], None] * axes[:, None, 1] + gn * axes[:, None, 2])
     lo, hi = corners.min(axis=1) - tol, corners.max(axis=1) + tol
     best = np.full(grid.n, -1.0, dtype=np.float32)
-    ph = PointHash(grid.points, hash_cell(lo, hi, grid.n, c))
+    ph = BoxHash(grid.points, hash_cell(lo, hi, grid.n, c))
     for f, p in ph.pairs(lo, hi, _MAX_PAIRS):
         d = np.einsum("pkj,pj->pk", axes[f], grid.points[p] - origin[f])  # (u, v, w) in the face frame
         b = bounds[f]

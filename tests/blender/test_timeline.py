@@ -337,7 +337,7 @@ def test_scrubbing_moves_points_only_and_shows_exactly_the_aged_frame(blender, b
             mean = np.add.reduceat(want.points[want.face_points], want.face_offsets[:-1], axis=0) / sizes[:, None]
             got = _polygons(shown)
             for a, b in ((got, mean), (mean, got)):  # every face shown is an aged face and the other way round
-                assert aging.PointHash(b, 0.05).nearest(a)[1].max() < 1e-4, f"frame {f}"
+                assert aging.NearestHash(b, 0.05).nearest(a)[1].max() < 1e-4, f"frame {f}"
     finally:
         bridge.write_mesh = real
     assert writes == [], "scrubbing baked frames rewrote the building's topology"

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from core.aging.transfer import nearest_grid_points, transfer_to_points
 from core.errors import GeometryError
-from core.geom.spatial import NearestHash as PointHash
+from core.geom.spatial import NearestHash
 from core.grid import GridModel
 from core.mesh import Mesh
 
@@ -43,7 +43,7 @@ def test_nearest_matches_brute_force_on_random_points():
     near = g.points[rng.integers(0, g.n, 400)] + rng.normal(0.0, 0.04, (400, 3))  # around the surface
     far = rng.uniform(-3.0, 5.0, (100, 3))  # off the surface and outside the grid's box
     q = np.concatenate([near, far])
-    idx, dist = PointHash(g.points, g.cell_size).nearest(q)
+    idx, dist = NearestHash(g.points, g.cell_size).nearest(q)
     bi, bd = brute_nearest(g.points, q)
     np.testing.assert_allclose(dist, bd, rtol=0, atol=1e-12)
     # the index found is at the minimal distance (ties may pick another equidistant point)
@@ -60,7 +60,7 @@ def test_nearest_is_exact_for_any_cloud_and_cell_size(n, m, cell, seed):
     rng = np.random.default_rng(seed)
     pts = rng.normal(0.0, 1.0, (n, 3)) * rng.uniform(0.1, 3.0, 3)
     q = rng.normal(0.0, 2.0, (m, 3))
-    idx, dist = PointHash(pts, cell).nearest(q)
+    idx, dist = NearestHash(pts, cell).nearest(q)
     _, bd = brute_nearest(pts, q)
     np.testing.assert_allclose(dist, bd, rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(pts[idx] - q, axis=1), bd, rtol=0, atol=1e-12)
@@ -81,4 +81,4 @@ def test_user_errors_are_reported():
     with pytest.raises(GeometryError, match="finite"):
         transfer_to_points(g, np.zeros(g.n), np.array([[np.nan, 0.0, 0.0]]))
     with pytest.raises(GeometryError, match="empty grid"):
-        PointHash(np.zeros((0, 3)), 0.1)
+        NearestHash(np.zeros((0, 3)), 0.1)

@@ -77,7 +77,7 @@ def test_shared_edge_gets_identical_cut_points():
 
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**31), n=st.integers(3, 9), ncut=st.integers(0, 8))
-def test_slabs_tile_random_convex_faces_exactly(seed, n, ncut):
+def test_slabs_tile_randomsplit_convex_exactly(seed, n, ncut):
     rng = np.random.default_rng(seed)
     normal = rng.normal(size=3)
     poly = convex_polygon(rng, n, rng.uniform(-5, 5, 3), normal)

@@ -15,7 +15,7 @@ from core.grid import (
     fitting_cell_size,
     subdivide_grid,
 )
-from core.grid.convex import _convex_faces
+from core.grid.convex import split_convex
 from core.mesh import Mesh
 from core.schema import get_node_type
 
@@ -331,7 +331,7 @@ def many_concave_faces(k, seed=0):
 
 def test_many_concave_faces_split_as_one_by_one():
     m = many_concave_faces(2000)
-    out = _convex_faces(m)
+    out = split_convex(m)
     assert not out._concave_faces().any()
     ell = np.arange(2000) % 2 == 0
     # an L splits into 2 pieces with 1 new point, a U into 3 pieces with 2 new points
@@ -339,7 +339,7 @@ def test_many_concave_faces_split_as_one_by_one():
     assert out.n_points == m.n_points + ell.sum() + 2 * (~ell).sum()
     assert np.allclose(np.bincount(out.facade, out.areas(), minlength=2000), m.areas(), rtol=1e-12)
     for f in range(0, 2000, 97):  # each face split alone gives the same pieces
-        one = _convex_faces(m.subset(np.arange(2000) == f))
+        one = split_convex(m.subset(np.arange(2000) == f))
         mine = out.subset(out.facade == f)
         assert mine.n_faces == one.n_faces
         assert np.array_equal(np.sort(mine.points, axis=0), np.sort(one.points, axis=0))
@@ -436,7 +436,7 @@ def convex_polygon(rng, n):
     return rng.uniform(-2, 2, 3) + np.outer(r1 * np.cos(ang), a) + np.outer(r2 * np.sin(ang), b)
 
 
-def test_slice_lattice_matches_split_faces_on_random_convex_faces():
+def test_slice_lattice_matches_split_faces_on_randomsplit_convex():
     from core.clip import slice_lattice
 
     rng = np.random.default_rng(11)
