@@ -5,12 +5,15 @@ The selected surface is welded by position, so neighbouring faces move together.
 whose slot lies on the surface follow it: each slot corner's displacement is stored and the instance is
 deformed bilinearly between them when realized; an instance whose slot face fell is not placed.
 
+No point moves farther than ``depth`` from where it was (sinking and anti-aliasing together), so the aged
+surface stays within ``depth`` of the original one whatever the size of its faces.
+
 Anti-aliasing. The thesis moves each point "by the average of its alive neighbour vectors", the vectors
 being "the difference between the point in question and its neighbours that are not yet destroyed",
 so a point next to a hole moves by ``mean(p − a)`` over its alive neighbours ``a``: away from them,
 into the hole. Only points with at least one destroyed neighbour move (on a regular quad grid the
-others would not move anyway; this also keeps the open borders of a surface in place). Each iteration
-applies ``strength × mean(p − a)`` to the current positions (Jacobi).
+others would not move anyway), and never the points on the selection's open rim (they would slide off
+the building's edge). Each iteration applies ``strength × mean(p − a)`` to the current positions (Jacobi).
 """
 
 from __future__ import annotations
@@ -39,8 +42,9 @@ SCHEMA = NodeSchema(
         Param("antialias_strength", "float", 0.5, "Fraction of the mean vector from the alive neighbours that "
               "a point next to a hole moves by, per iteration", min=0.0, max=1.0),
         Param("antialias_iterations", "int", 1, "Anti-aliasing passes (0 = none)", min=0, max=100),
-        Param("resolution", "float", 0.0, "Cut the selected faces into cells of this size first, for detail on "
-              "large faces (0 = age the faces as they are)", min=0.0, max=100.0, unit="m"),
+        Param("resolution", "float", 0.0, "Cut the selected faces into cells of this size first, so large "
+              "faces age in detail (0 = automatic: faces longer than two grid cells are cut at that size)",
+              min=0.0, max=100.0, unit="m"),
     ),
 )
 
@@ -52,7 +56,7 @@ class _Surface:
     pts (U, 3) welded points, wid (C,) welded point of each corner, grid (U,) their grid points,
     normal (U, 3) area-weighted point normals, src/dst (2E,) the surface's edges in both directions,
     follow (K,) instances whose slot is among the faces, near (K, 4) the corner each of their unit
-    corners follows.
+    corners follows, border (U,) bool the points on the selection's open rim (they sink, never slide).
     """
 
     pts: np.ndarray
@@ -63,6 +67,7 @@ class _Surface:
     dst: np.ndarray
     follow: np.ndarray
     near: np.ndarray
+    border: np.ndarray
 
 
 def _surface(ctx: AgingContext, faces: np.ndarray, offsets: np.ndarray, pos: np.ndarray) -> _Surface:
@@ -77,14 +82,16 @@ def _surface(ctx: AgingContext, faces: np.ndarray, offsets: np.ndarray, pos: np.
     acc = acc.astype(np.float64, copy=False)
     ln = np.linalg.norm(acc, axis=1, keepdims=True)
     normal = np.divide(acc, ln, out=np.zeros_like(acc), where=ln > 0)
-    e = np.unique(np.sort(np.stack([wid, nxt], axis=1), axis=1), axis=0)
+    e, uses = np.unique(np.sort(np.stack([wid, nxt], axis=1), axis=1), axis=0, return_counts=True)
+    border = np.zeros(u, bool)  # points on an edge of one face only: the open rim of the selection
+    border[e[(uses == 1) & (e[:, 0] != e[:, 1])].reshape(-1)] = True
     e = e[e[:, 0] != e[:, 1]]
     src = np.concatenate([e[:, 0], e[:, 1]])
     dst = np.concatenate([e[:, 1], e[:, 0]])
     ins = ctx.model.inserts
     follow = np.flatnonzero(np.isin(ins.slot, faces)) if ins.n else np.zeros(0, np.int64)
     near = _slot_corners(ctx, follow, faces, offsets, pos)
-    return _Surface(pts, wid, grid, normal, src, dst, follow, near)
+    return _Surface(pts, wid, grid, normal, src, dst, follow, near, border)
 
 
 @register(SCHEMA)
@@ -121,7 +128,7 @@ def deepening(ctx: AgingContext, params) -> None:
         alive_edge = ~destroyed[dst] & near_hole[src]
         src, dst = src[alive_edge], dst[alive_edge]
         n_alive = np.bincount(src, minlength=u).astype(np.float64)
-        movers = n_alive > 0
+        movers = (n_alive > 0) & ~s.border
         for _ in range(params.antialias_iterations):  # a handful of Jacobi passes
             d = moved[src] - moved[dst]
             mean = np.stack([np.bincount(src, weights=d[:, k], minlength=u) for k in range(3)], axis=1)
@@ -129,6 +136,13 @@ def deepening(ctx: AgingContext, params) -> None:
             mean[movers] /= n_alive[movers, None]
             moved[movers] += params.antialias_strength * mean[movers]
     disp = moved - s.pts
+    # no point moves farther than the depth: on coarse faces the mean neighbour vector is long, and an
+    # unclamped pass would swing the surface out as a rigid sheet
+    step = np.linalg.norm(disp, axis=1)
+    over = step > params.depth
+    if over.any():
+        disp[over] *= (params.depth / step[over])[:, None]
+        moved = s.pts + disp
     # holes: faces whose points are all destroyed fall (recorded where they were) with their instances
     dead = np.logical_and.reduceat(destroyed[s.wid], offsets[:-1])
     if dead.any():

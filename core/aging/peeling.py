@@ -49,8 +49,9 @@ SCHEMA = NodeSchema(
               "(composite range in which the layer shows, and its depth behind the surface in metres)"),
         Param("thickness", "float", 0.3, "Depth the side walls of a hole reach (at least the innermost "
               "layer's depth)", min=0.0, max=100.0, unit="m"),
-        Param("resolution", "float", 0.0, "Cut the selected faces into cells of this size first, for detail on "
-              "large faces (0 = age the faces as they are)", min=0.0, max=100.0, unit="m"),
+        Param("resolution", "float", 0.0, "Cut the selected faces into cells of this size first, so large "
+              "faces age in detail (0 = automatic: faces longer than two grid cells are cut at that size)",
+              min=0.0, max=100.0, unit="m"),
     ),
 )
 

@@ -433,8 +433,11 @@ def test_resolution_cuts_large_faces_so_peeling_and_deepening_resolve_the_grid()
     fine = quad_grid(30, 10, (0, 0, 0), (0.1, 0, 0), (0, 0, 0.1), "wall")
     g = GridModel.from_mesh(fine, 0.1)
     s = state_from(g, lambda p: np.clip(p[:, 0] / 2.0, 0, 1))  # composite grows along x, 1 from x = 2
-    coarse = age_model(ProceduralModel(w), g, s, [node("peeling", input="wall")])
-    assert coarse.stats["nodes"][0]["faces"] == 1
+    # resolution 0 is automatic: a face longer than two cells is cut at two cells (0.2 m: 15 × 5 pieces)
+    auto = age_model(ProceduralModel(w), g, s, [node("peeling", input="wall")])
+    assert auto.stats["nodes"][0]["faces"] == 15 * 5
+    small = quad_grid(15, 5, (0, 0, 0), (0.2, 0, 0), (0, 0, 0.2), "wall")  # faces of two cells stay whole
+    assert age_model(ProceduralModel(small), g, s, [node("peeling", input="wall")]).stats["nodes"][0]["faces"] == 75
     out = age_model(ProceduralModel(w), g, s, [node("peeling", input="wall", resolution=0.5)])
     st = out.stats["nodes"][0]
     assert st["faces"] == 6 * 2  # 0.5 m cells

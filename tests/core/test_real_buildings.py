@@ -1,0 +1,125 @@
+"""Real buildings from open city models, aged 60 frames with the general scenario: no frame fails, nothing
+swings out (every aged vertex but debris stays within the stack's deepest aging depth of the original
+surface, inside the original bounding box), debris lands on the ground, and the aged shell stays
+proportional to the grid (at most SHELL_PER_POINT faces per grid point, plus six per debris box)."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from core.aging.apply import age_model
+from core.aging.plan import AgingPlan
+from core.presets import preset_path
+from core.scenario import open_scenario
+
+DATA = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "data", "cityjson")
+CELL = 0.2  # the benchmark ages them at 0.1 m; the checks do not depend on the cell size
+FRAMES = 60
+SHELL_PER_POINT = 8
+TOL = 1e-6
+
+
+def _references():
+    if not os.path.isdir(DATA):
+        return []
+    refs = []
+    for name in sorted(os.listdir(DATA)):
+        if not name.endswith(".json"):
+            continue
+        path = os.path.join(DATA, name)
+        with open(path, encoding="utf-8") as fh:
+            objects = json.load(fh)["CityObjects"]
+        ids = [k for k, v in objects.items() if v.get("type") == "Building"]
+        if len(ids) > 20:  # a district: three of its buildings, each with the others as occluders
+            refs += [f"{path}#{ids[i]}" for i in (0, len(ids) // 2, len(ids) - 1)]
+        else:
+            refs.append(path)
+    return refs
+
+
+REFS = _references()
+
+
+def _deepest(nodes) -> float:
+    """The deepest aging depth of a stack: deepening depths, peeling layer depths and hole thickness."""
+    out = 0.0
+    for n in nodes:
+        if n.type == "deepening":
+            out = max(out, n.params.depth)
+        elif n.type == "peeling":
+            out = max(out, n.params.thickness, *(t.get("depth", 0.0) for t in n.params.layers))
+    return out
+
+
+def _distance_to_surface(mesh, q: np.ndarray) -> np.ndarray:
+    """(Q,) float64 distance of the points ``q`` (Q, 3) to the triangulated surface of ``mesh`` (brute force)."""
+    tris, _ = mesh.triangulate()
+    a, b, c = (mesh.points[tris[:, k]] for k in range(3))
+    out = np.empty(len(q))
+    for s in range(0, len(q), 512):
+        p = q[s:s + 512, None, :]
+        ab, ac, ap = b - a, c - a, p - a
+        d1, d2 = (ab * ap).sum(-1), (ac * ap).sum(-1)
+        bp, cp = p - b, p - c
+        d3, d4, d5, d6 = (ab * bp).sum(-1), (ac * bp).sum(-1), (ab * cp).sum(-1), (ac * cp).sum(-1)
+        va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+        den = va + vb + vc
+        v = np.divide(vb, den, out=np.zeros_like(den), where=den != 0)
+        w = np.divide(vc, den, out=np.zeros_like(den), where=den != 0)
+        inside = (va >= 0) & (vb >= 0) & (vc >= 0) & (den > 0)
+        plane = np.linalg.norm(p - (a + v[..., None] * ab + w[..., None] * ac), axis=-1)
+        # outside a triangle the nearest point is on one of its edges
+        edge = np.full(plane.shape, np.inf)
+        for e0, e1 in ((a, b), (b, c), (c, a)):
+            d = e1 - e0
+            t = np.clip(((p - e0) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-300), 0, 1)
+            edge = np.minimum(edge, np.linalg.norm(p - (e0 + t[..., None] * d), axis=-1))
+        out[s:s + 512] = np.where(inside, plane, edge).min(axis=1)
+    return out
+
+
+@pytest.fixture(scope="module", params=REFS or [None], ids=lambda r: os.path.basename(str(r)))
+def aged(request):
+    if request.param is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"the shared CityJSON buildings are missing at {DATA}")
+        pytest.skip("shared CityJSON data not present")
+    run = open_scenario(preset_path("scenarios", "general_degradation"), building=request.param, cell_size=CELL)
+    state = run.state(FRAMES)
+    plan = AgingPlan(run.model, run.grid)
+    out = age_model(run.model, run.grid, state, list(run.pipeline.nodes), frame=FRAMES, seed=run.seed, plan=plan,
+                    shell=64)
+    return run, state, out
+
+
+def test_real_building_ages_and_nothing_swings_out(aged):
+    run, state, out = aged
+    assert (state.composite >= 1).any() and state.composite.mean() > 0.01  # it really aged
+    mesh = out.mesh
+    used = np.unique(mesh.face_points)
+    deepest = _deepest(run.pipeline.nodes)
+    assert 0 < deepest < 1
+    dist = _distance_to_surface(run.model.mesh, mesh.points[used])
+    assert dist.max() <= deepest + TOL, f"a vertex stands {dist.max():.3f} m off the surface (deepest {deepest})"
+    lo, hi = run.model.mesh.bounds()
+    assert (mesh.points[used] >= lo - TOL).all() and (mesh.points[used] <= hi + TOL).all()
+
+
+def test_debris_lands_on_the_ground_within_the_footprint(aged):
+    run, _, out = aged
+    debris = out.debris
+    assert debris.n_faces > 0
+    lo, hi = run.model.mesh.bounds()
+    boxes = debris.points.reshape(-1, 8, 3)
+    assert (boxes[:, :, 2].min(axis=1) >= lo[2] - TOL).all()
+    centre = boxes.mean(axis=1)
+    assert (centre[:, :2] >= lo[:2] - 0.5).all() and (centre[:, :2] <= hi[:2] + 0.5).all()
+
+
+def test_aged_shell_is_proportional_to_the_grid(aged):
+    run, _, out = aged
+    shell = out.shell
+    assert shell.mesh.n_faces <= SHELL_PER_POINT * run.grid.n + 6 * shell.boxes
+    assert shell.hidden.any() and not shell.hidden.all()  # frame 60 hides what fell, shows the rest
