@@ -103,10 +103,6 @@ class AgingContext:
             return plan.nearest(points)
         return plan.memo(("nearest",) + tuple(key), (np.asarray(points),), lambda: plan.nearest(points))
 
-    def composite_at(self, points: np.ndarray, key: tuple | None = None) -> np.ndarray:
-        """(M,) float64 composite in [0, 1] at ``points`` (M, 3) by nearest grid point (see :meth:`grid_index`)."""
-        return self.composite_of(self.grid_index(points, key))
-
     def composite_of(self, grid_points: np.ndarray) -> np.ndarray:
         """(M,) float64 composite in [0, 1] of grid points ``grid_points`` (M,) int."""
         return np.clip(self.composite[grid_points].astype(np.float64), 0.0, 1.0)
