@@ -123,3 +123,18 @@ def test_aged_shell_is_proportional_to_the_grid(aged):
     shell = out.shell
     assert shell.mesh.n_faces <= SHELL_PER_POINT * run.grid.n + 6 * shell.boxes
     assert shell.hidden.any() and not shell.hidden.all()  # frame 60 hides what fell, shows the rest
+
+
+SCENARIOS = ("general_degradation", "humidity_unprotected", "humidity_wall", "roof_beams", "roof_no_beams")
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_every_shipped_scenario_runs_on_every_shared_building(scenario):
+    if not REFS:
+        pytest.skip("shared CityJSON data not present")
+    for ref in REFS:
+        run = open_scenario(preset_path("scenarios", scenario), building=ref, cell_size=0.5)
+        state = run.state(3)
+        assert run.grid.n > 0 and np.isfinite(state.stack()).all(), ref
+        gridded = set(run.grid.symbols[i] for i in np.unique(run.grid.symbol))
+        assert "wall" in gridded and gridded & {"roof", "flat_roof"}, (ref, gridded)
