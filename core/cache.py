@@ -40,9 +40,10 @@ from typing import Any
 
 import numpy as np
 
+from . import __version__
 from .atomic import TMP_SUFFIX, write_atomic
 from .errors import CacheError
-from .schema import Pipeline
+from .schema import FILE_PARAMS, Pipeline
 from .state import LAYERS, State
 
 CACHE_VERSION = 1
@@ -82,12 +83,34 @@ def frame_name(frame: int) -> str:
     return f"frame_{frame:06d}{_SUFFIX}"
 
 
+def file_digest(path: str) -> str:
+    """sha256 hex of the bytes of the file ``path``."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _read_files(node) -> dict | None:
+    """``{"file", "sha256"}`` of the file a node reads (``core.schema.FILE_PARAMS``), or None."""
+    entry = FILE_PARAMS.get(node.type)
+    if entry is None:
+        return None
+    name, resolve = entry
+    path = resolve(getattr(node.params, name))
+    if path is None or not os.path.isfile(path):
+        return None
+    return {"file": os.path.abspath(path), "sha256": file_digest(path)}
+
+
 def pipeline_hash(pipeline: Pipeline, seed: int, extra: Any = None) -> str:
     """A stable hash (sha256 hex) of everything a cached state depends on.
 
     Covers the enabled nodes of every stage except "aging" (aging is recomputed from the cached state,
     so changing it keeps the cache valid) as their parameter tables (``NodeSchema.to_table``), in
-    order, plus ``seed``, the cache format version and ``extra`` (any JSON-able value: occluders, a
+    order, with the content of every file a node reads (a material preset, a detail model), plus
+    ``seed``, the cache format and core versions and ``extra`` (any JSON-able value: occluders, a
     source file's hash …). Canonical JSON: sorted keys, no whitespace.
     """
     nodes = []
@@ -97,8 +120,13 @@ def pipeline_hash(pipeline: Pipeline, seed: int, extra: Any = None) -> str:
         schema = node.schema
         if schema.stage == "aging":
             continue
-        nodes.append(schema.to_table(node.params))
-    doc = {"cache_version": CACHE_VERSION, "seed": int(seed), "nodes": nodes, "extra": extra}
+        table = schema.to_table(node.params)
+        read = _read_files(node)
+        if read is not None:
+            table["_reads"] = read
+        nodes.append(table)
+    doc = {"cache_version": CACHE_VERSION, "core_version": __version__, "seed": int(seed), "nodes": nodes,
+           "extra": extra}
     text = json.dumps(doc, sort_keys=True, separators=(",", ":"), ensure_ascii=True, default=repr)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 

@@ -17,6 +17,7 @@ A scenario preset has a ``[scenario]`` table instead; its ``building`` key names
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import tomllib
 from collections.abc import Mapping
@@ -24,7 +25,7 @@ from typing import Any
 
 from .errors import Problem, ProblemList, ProcAgeError
 from .importers.refs import is_mesh_file, split_reference
-from .schema import STAGES, VALIDATORS, FrozenDict, Node, Pipeline, get_node_type
+from .schema import FILE_PARAMS, STAGES, VALIDATORS, FrozenDict, Node, Pipeline, get_node_type, looks_like_path
 
 HEADERS = {
     "building": {"name": str, "seed": int, "description": str},
@@ -90,6 +91,8 @@ def parse_nodes(items: Any, where: str, key: str = "nodes") -> tuple[list[Node],
             continue
         params, probs = nt.schema.parse(item, where, k)
         problems.extend(probs)
+        if params is not None and t in FILE_PARAMS:
+            params = _beside(params, FILE_PARAMS[t][0], where)
         check = VALIDATORS.get(t)
         if params is not None and check is not None:
             try:
@@ -109,6 +112,17 @@ def parse_nodes(items: Any, where: str, key: str = "nodes") -> tuple[list[Node],
         if params is not None:
             nodes.append(Node(t, params, enabled))
     return nodes, problems
+
+
+def _beside(params: Any, name: str, where: str) -> Any:
+    """``params`` with the relative path in its parameter ``name`` resolved against the preset file
+    ``where`` that names it, when a file is there (otherwise the value is kept: a shipped preset name,
+    or a path inside the shipped presets)."""
+    value = getattr(params, name)
+    if not looks_like_path(value) or os.path.isabs(value) or not os.path.isfile(where):
+        return params
+    beside = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(where)), value))
+    return dataclasses.replace(params, **{name: beside}) if os.path.isfile(beside) else params
 
 
 def _header(doc: Mapping[str, Any], kind: str, where: str, problems: list[Problem]) -> dict[str, Any]:

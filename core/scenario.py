@@ -3,11 +3,11 @@ optional cell size override and extra occluders, all resolved into one :class:`~
 
 from __future__ import annotations
 
-import hashlib
 import os
 import time
 from collections.abc import Callable, Sequence
 
+from .cache import file_digest
 from .errors import FrameError, Problem, ProblemList, ProcAgeError
 from .fit import fit_to_symbols
 from .importers.building import load_mesh_building
@@ -16,15 +16,6 @@ from .mesh import Mesh, merge
 from .presets import load_building, load_scenario
 from .run import Run, frame_stats
 from .schema import Node, Pipeline
-
-
-def file_digest(path: str) -> str:
-    """sha256 hex of the bytes of ``path`` (what a cache of frames aged from that file depends on)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def with_cell_size(pipeline: Pipeline, cell_size: float) -> Pipeline:

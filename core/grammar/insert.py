@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ProcAgeError
-from ..schema import NodeSchema, Param, register
-from .assets import asset_name
+from ..schema import NodeSchema, Param, reads_file, register
+from .assets import PROCEDURAL, asset_name, resolve_path
 from .common import NodeInputError, add_inserts, input_param, select
 from .model import Inserts
 from .occlusion import occluded
@@ -35,6 +35,12 @@ INSERT = NodeSchema(
         Param("occluded_symbol", "str", "", "Symbol given to skipped slots ('' keeps theirs)"),
     ),
 )
+
+
+@reads_file(INSERT, "asset")
+def asset_file(value: str) -> str | None:
+    """The detail model file an insert reads, None for a procedural asset (window, door, tile, beam)."""
+    return None if value in PROCEDURAL else resolve_path(value)
 
 
 def slot_transforms(mesh, faces: np.ndarray, depth: float, offset=(0.0, 0.0, 0.0)) -> np.ndarray:

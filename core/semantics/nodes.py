@@ -17,6 +17,7 @@ the result does not depend on face order, and ``add`` adds once per point.
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
@@ -26,9 +27,9 @@ from ..geom.csr import owners
 from ..geom.spatial import BoxHash, hash_cell
 from ..grid import GridModel
 from ..mesh import Mesh
-from ..schema import Node, NodeSchema, Param, enabled_nodes, register
+from ..schema import Node, NodeSchema, Param, enabled_nodes, reads_file, register
 from ..state import State
-from .materials import LAYER_NAMES, load_material
+from .materials import LAYER_NAMES, load_material, material_path
 
 MODES = ("set", "max", "min", "add")
 SBOX_REL = 1e-3
@@ -164,6 +165,13 @@ MATERIAL_SCHEMA = NodeSchema(
             ("plaster", "mudbrick", "stone", "roof_tile", "timber_beam", "window", "door")) + ") or a .toml path"),
     ),
 )
+
+
+@reads_file(MATERIAL_SCHEMA, "preset")
+def preset_file(value: str) -> str | None:
+    """The material preset file a material node reads (None when there is no such file)."""
+    path = material_path(value)
+    return path if os.path.isfile(path) else None
 
 
 @register(MATERIAL_SCHEMA)
