@@ -6,6 +6,17 @@ import argparse
 import sys
 
 from .errors import FrameError, ProcAgeError
+from .presets import MAX_FRAMES
+
+
+def _frame_count(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number of frames") from None
+    if not 1 <= n <= MAX_FRAMES:
+        raise argparse.ArgumentTypeError(f"{text}: expected 1 to {MAX_FRAMES} frames")
+    return n
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -18,7 +29,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--seed", type=int, default=None, help="seed of the stochastic choices (default: preset's)")
     s = sub.add_parser("simulate", help="run an aging scenario headless")
     s.add_argument("scenario", help="scenario preset (.toml)")
-    s.add_argument("--frames", type=int, default=None, help="number of frames (default: scenario's)")
+    s.add_argument("--frames", type=_frame_count, default=None,
+                   help=f"number of frames, 1 to {MAX_FRAMES} (default: scenario's)")
     s.add_argument("--seed", type=int, default=None, help="simulation seed (default: scenario's)")
     s.add_argument("--cache", default=None, help="frame cache folder (resumes from it when valid)")
     s.add_argument("--stats", default=None, help="write per-frame statistics JSON")

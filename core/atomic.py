@@ -50,7 +50,10 @@ def write_json_atomic(path: str, doc: Any, *, indent: int | None = 1, fsync: boo
     """Write ``doc`` as UTF-8 JSON to ``path`` atomically (:func:`write_atomic`), creating its folder.
 
     Raises ``error`` naming the path when it cannot be written."""
-    data = json.dumps(doc, indent=indent).encode("utf-8")
+    try:
+        data = json.dumps(doc, indent=indent, allow_nan=False).encode("utf-8")
+    except ValueError as exc:  # NaN or infinity: not JSON, and never a result
+        raise error(f"cannot write {path}: a value is not finite ({exc})") from None
     try:
         os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     except OSError as exc:

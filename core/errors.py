@@ -9,6 +9,18 @@ class ProcAgeError(Exception):
     """Base class of every error ProcAge reports to a user."""
 
 
+VALUE_CHARS = 80
+"""At most this many characters of a value are shown in a message (a table of 10⁶ items stays one line)."""
+
+
+def brief(value: object, limit: int = VALUE_CHARS) -> str:
+    """``repr(value)``, cut to ``limit`` characters with an ellipsis and the full length when longer."""
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit - 1]}… ({len(text)} characters)"
+
+
 @dataclass
 class Problem:
     """One thing wrong with an input: where it is, what was found and what was expected."""
@@ -21,7 +33,7 @@ class Problem:
     def __str__(self) -> str:
         loc = f"{self.where}: " if self.where else ""
         key = f"{self.key}" if self.key else "(document)"
-        return f"{loc}{key} = {self.value!r}: expected {self.expected}"
+        return f"{loc}{key} = {brief(self.value)}: expected {self.expected}"
 
 
 @dataclass
@@ -49,6 +61,10 @@ class GeometryError(ProcAgeError):
 
 class BudgetError(ProcAgeError):
     """A requested resolution would exceed the configured point or memory budget."""
+
+
+class NonFiniteError(ProcAgeError):
+    """A step produced NaN or infinite values (parameters far outside what the physics can take)."""
 
 
 class CacheError(ProcAgeError):

@@ -48,6 +48,10 @@ def list_presets(kind: str) -> list[str]:
     return sorted(f[:-5] for f in os.listdir(folder) if f.endswith(".toml"))
 
 
+MAX_FRAMES = 100_000
+"""The most frames a scenario or one command runs (a typo of a few more digits would run for days)."""
+
+
 def read_toml(path: str) -> dict[str, Any]:
     """Parse a TOML file; raise ProblemList naming the file and the parser's message."""
     try:
@@ -61,6 +65,9 @@ def read_toml(path: str) -> dict[str, Any]:
         raise ProblemList([Problem(path, "", f"(byte {exc.start}: not UTF-8)", "a UTF-8 encoded TOML file")]) from None
     except OSError as exc:
         raise ProblemList([Problem(path, "", path, f"a readable file ({exc.strerror})")]) from None
+    except RecursionError:
+        raise ProblemList([Problem(path, "", "(nested too deep)", "TOML nested at most a few hundred levels "
+                                   "deep")]) from None
 
 
 def parse_nodes(items: Any, where: str, key: str = "nodes") -> tuple[list[Node], list[Problem]]:
@@ -141,8 +148,8 @@ def _header(doc: Mapping[str, Any], kind: str, where: str, problems: list[Proble
             out[k] = v
     if "seed" in out and out["seed"] < 0:
         problems.append(Problem(where, f"{kind}.seed", out["seed"], "a whole number >= 0"))
-    if "frames" in out and out["frames"] < 1:
-        problems.append(Problem(where, f"{kind}.frames", out["frames"], "a whole number >= 1"))
+    if "frames" in out and not 1 <= out["frames"] <= MAX_FRAMES:
+        problems.append(Problem(where, f"{kind}.frames", out["frames"], f"a whole number from 1 to {MAX_FRAMES}"))
     return out
 
 

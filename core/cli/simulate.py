@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 
 from ..atomic import write_json_atomic
@@ -12,9 +13,17 @@ from .plots import plot_stats
 
 def simulate_main(args) -> int:
     """``python -m core simulate`` (see core/__main__.py)."""
+    quiet = [bool(args.quiet)]
+
     def say(line: str) -> None:
-        if not args.quiet:
+        if quiet[0]:
+            return
+        try:
             print(line, flush=True)
+        except BrokenPipeError:  # the reader went away (… | head): run on quietly, the files still get written
+            quiet[0] = True
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
 
     stats = simulate(args.scenario, args.frames, args.seed, args.cache, progress=say, building=args.building,
                      cell_size=args.cell_size, occluders=args.occluders, aged=args.aged,

@@ -38,7 +38,7 @@ SCHEMA = NodeSchema(
     "Rain falls along a direction; points whose way to the sky is blocked stay dry.",
     (
         Param("direction", "vec3", (0.3, 0.0, -1.0), "Direction the rain falls in (normalized; z < 0)"),
-        Param("amount", "float", 0.2, "Water per frame on a surface facing the rain", min=0.0),
+        Param("amount", "float", 0.2, "Water per frame on a surface facing the rain", min=0.0, max=1000.0),
         Param("evaporation", "float", 0.3, "Fraction of the humidity lost each frame", min=0.0, max=1.0),
         Param("pixel_size", "float", 0.0, "Shadow map pixel (m); 0 = half the cell size", min=0.0, unit="m"),
     ),

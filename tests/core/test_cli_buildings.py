@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from core.__main__ import main
-from core.errors import GeometryError
+from core.errors import GeometryError, ProblemList
 from core.fit import fit_to_symbols
 from core.meshio import read_ply
 from core.presets import load_scenario, preset_path
@@ -171,3 +171,28 @@ def test_the_other_buildings_of_the_file_cast_rain_shadows(tmp_path):
     alone = Run(run.pipeline, model=run.model)  # the same building without its neighbour
     sheltered, open_ = run.state(1).rain[east_wall].mean(), alone.state(1).rain[east_wall].mean()
     assert open_ > 0 and sheltered < 0.5 * open_
+
+
+def test_a_step_that_makes_the_state_non_finite_is_named_with_its_frame(tmp_path, monkeypatch, capsys):
+    from core.schema import REGISTRY, NodeType
+
+    real = REGISTRY["corrode"]
+
+    def poisoned(ctx, grid, state, params):
+        real.run(ctx, grid, state, params)
+        if ctx.frame == 2:
+            state.composite[:3] = np.nan
+
+    monkeypatch.setitem(REGISTRY, "corrode", NodeType(real.schema, poisoned))
+    code = main(["simulate", preset_path("scenarios", "roof_beams"), "--frames", "3", "--quiet",
+                 "--stats", str(tmp_path / "s.json")])
+    err = capsys.readouterr().err
+    assert code == 2 and "frame 2" in err and "'corrode'" in err and "non-finite" in err
+    assert not (tmp_path / "s.json").exists()
+
+
+def test_rain_amount_is_bounded():
+    from core.simulation import make_node
+
+    with pytest.raises(ProblemList, match="amount"):
+        make_node("rain_cast", amount=1e39)
