@@ -164,6 +164,10 @@ def load_building(path: str) -> Pipeline:
     head = _header(doc, "building", path, problems)
     nodes, probs = parse_nodes(doc.get("nodes", []), path)
     problems.extend(probs)
+    for i, node in enumerate(nodes):
+        if node.schema.stage not in STAGES[:4]:  # grid, semantics, simulation and aging belong to scenarios
+            problems.append(Problem(path, f"nodes[{i}].type", node.type, f"a grammar node ({', '.join(STAGES[:4])}): "
+                                    f"a building preset builds; put {node.schema.stage} nodes in a scenario"))
     if problems:
         raise ProblemList(problems)
     name = head.get("name", os.path.splitext(os.path.basename(path))[0])

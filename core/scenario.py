@@ -8,8 +8,10 @@ import time
 from collections.abc import Callable, Sequence
 
 from .cache import file_digest
+from .checks import check_model, check_names
 from .errors import FrameError, Problem, ProblemList, ProcAgeError
 from .fit import fit_to_symbols
+from .grammar import build
 from .importers.building import load_mesh_building
 from .importers.refs import is_mesh_file, split_reference
 from .mesh import Mesh, merge
@@ -73,6 +75,10 @@ def open_scenario(path: str, seed: int | None = None, cache_dir: str | None = No
     if occluders is not None:
         occ.append(_occluder_mesh(occluders, shift))
         extra["occluders"] = file_digest(split_reference(occluders)[0])
+    if model is None:
+        model = build(pipeline, int(pipeline.seed if seed is None else seed))
+    notes = notes + check_model(model, path)
+    check_names(pipeline, model, path)
     run = Run(pipeline, seed, cache_dir, occluders=merge(occ) if occ else None, model=model,
               cache_extra=extra or None)
     run.fitted = notes

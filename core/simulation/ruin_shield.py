@@ -91,9 +91,19 @@ def random_spots(grid: GridModel, params, rng: np.random.Generator) -> np.ndarra
 
 @on_check(SCHEMA)
 def check(grid: GridModel, params) -> None:
-    """Validate the weak point tables (position, radius > 0, damage in [0, 1])."""
+    """Validate the weak point tables (position, radius > 0, damage in [0, 1]); an absolute spot farther than
+    its radius outside the grid's bounds (a typo, another building's coordinates) is an error."""
+    lo, hi = (grid.points.min(axis=0), grid.points.max(axis=0)) if grid is not None and grid.n else (None, None)
     for i, t in enumerate(params.weak_points):
-        _weak_table(i, t)
+        pos, relative, r, _ = _weak_table(i, t)
+        if relative or lo is None:
+            continue
+        gap = float(np.linalg.norm(np.maximum(0.0, np.maximum(lo - pos, pos - hi))))
+        if gap > r:
+            raise bad_param("ruin_shield", f"weak_points[{i}].position", list(t["position"]),
+                            f"a spot on the building: it lies {gap:.3g} m outside its bounds "
+                            f"{np.round(lo, 3).tolist()}–{np.round(hi, 3).tolist()} (use relative = [u, v, w] "
+                            "for spots that fit any building)")
 
 
 @step(SCHEMA)

@@ -57,3 +57,47 @@ def test_a_broken_pipe_ends_quietly_with_the_stats_written(tmp_path):
     assert out.returncode == 0, out.stderr
     assert out.stdout.count("\n") == 1 and "Traceback" not in out.stderr and "BrokenPipe" not in out.stderr
     assert stats.is_file() and '"frame": 4' in stats.read_text()
+
+
+SHED = preset_path("buildings", "shed_house")
+
+
+def _scenario(tmp_path, building: str, nodes: str) -> str:
+    path = tmp_path / "s.toml"
+    path.write_text(f'[scenario]\nname = "s"\nbuilding = "{building}"\n' + nodes)
+    return str(path)
+
+
+def test_a_symbol_the_building_lacks_is_an_error_naming_the_ones_it_has(tmp_path, capsys):
+    scen = _scenario(tmp_path, SHED, '[[nodes]]\ntype = "subdivide_grid"\ninput = ["wall", "wal"]\n'
+                     '[[nodes]]\ntype = "material"\ninput = "rooof"\npreset = "plaster"\n')
+    assert main(["simulate", scen, "--frames", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "subdivide_grid.input = 'wal'" in err and "material.input = 'rooof'" in err and "wall" in err
+
+
+def test_a_simulation_node_in_a_building_file_is_an_error(tmp_path):
+    from core.presets import load_building
+
+    bad = tmp_path / "b.toml"
+    bad.write_text(open(SHED, encoding="utf-8").read() + '\n[[nodes]]\ntype = "rain_cast"\n')
+    with pytest.raises(ProblemList, match="rain_cast.*put simulation nodes in a scenario"):
+        load_building(str(bad))
+
+
+def test_an_empty_building_is_an_error(tmp_path, capsys):
+    empty = tmp_path / "empty.obj"
+    empty.write_text("v 0 0 0\n")
+    scen = _scenario(tmp_path, SHED, '[[nodes]]\ntype = "subdivide_grid"\n')
+    assert main(["simulate", scen, "--building", str(empty), "--frames", "1"]) == 2
+    assert "faces = 0" in capsys.readouterr().err
+
+
+def test_inward_faces_are_reported_with_their_count(tmp_path, capsys):
+    box = tmp_path / "inside_out.obj"
+    box.write_text("v 0 0 0\nv 2 0 0\nv 2 2 0\nv 0 2 0\nv 0 0 2\nv 2 0 2\nv 2 2 2\nv 0 2 2\n"  # reversed faces
+                   "f 2 3 4 1\nf 8 7 6 5\nf 5 6 2 1\nf 6 7 3 2\nf 7 8 4 3\nf 8 5 1 4\n")
+    scen = _scenario(tmp_path, SHED, '[[nodes]]\ntype = "subdivide_grid"\ncell_size = 0.5\n')
+    assert main(["simulate", scen, "--building", str(box), "--frames", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "6 of 6 faces enclose a negative volume" in out

@@ -78,3 +78,9 @@ def test_density_does_not_depend_on_the_cell_size():
 def test_bad_spots_name_the_key(two_planes, table, key):
     with pytest.raises((ParameterError, ProblemList), match=key.replace("[", r"\[").replace("]", r"\]")):
         _init(two_planes, weak_points=(table,))
+
+
+def test_a_spot_far_outside_the_building_is_an_error(two_planes):
+    with pytest.raises(ParameterError, match=r"weak_points\[0\].position.*outside its bounds"):
+        _init(two_planes, weak_points=({"position": [1e6, 0, 0], "radius": 0.5},))
+    _init(two_planes, weak_points=({"position": [4.3, 0, 0], "radius": 0.5},))  # within its radius: fine
