@@ -15,6 +15,7 @@ import re
 import numpy as np
 
 from .errors import Problem, ProblemList
+from .geom.csr import local_index
 from .mesh import Mesh
 
 _PLY_TYPES = {
@@ -29,16 +30,38 @@ def _bad(path: str, what: str, value: object = "") -> ProblemList:
 
 
 # ---------------------------------------------------------------------------------------------- PLY write
+def escape_name(name: str) -> str:
+    r"""A symbol name fit for one header line: backslashes and every character that is not printable (line
+    breaks of any kind, control characters) escaped as ``\\``, ``\xNN``, ``\uNNNN`` or ``\UNNNNNNNN``;
+    :func:`unescape_name` reverses it."""
+    out = []
+    for ch in name:
+        code = ord(ch)
+        if ch == "\\":
+            out.append("\\\\")
+        elif ch == " " or ch.isprintable():
+            out.append(ch)
+        else:
+            out.append(f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}")
+    return "".join(out)
+
+
+def unescape_name(text: str) -> str:
+    """The symbol name written by :func:`escape_name`."""
+    return re.sub(r"\\(\\|x[0-9a-f]{2}|u[0-9a-f]{4}|U[0-9a-f]{8})",
+                  lambda m: "\\" if m.group(1) == "\\" else chr(int(m.group(1)[1:], 16)), text)
+
+
 def write_ply(path: str, mesh: Mesh) -> None:
     """Write ``mesh`` as binary little-endian PLY with per-face ``symbol`` and ``facade``.
 
-    Symbol names go into header comments (``comment symbol <id> <name>``), so :func:`read_ply` gives
-    the same symbol table back. Raises ProblemList when the file cannot be written.
+    Symbol names go into header comments (``comment symbol <id> <name>``, line breaks and backslashes
+    escaped), so :func:`read_ply` gives the same symbol table back. Raises ProblemList when the file cannot be written.
     """
     nf = mesh.n_faces
     sizes = mesh.face_sizes()
     header = ["ply", "format binary_little_endian 1.0", "comment ProcAge procedural model"]
-    header += [f"comment symbol {i} {name}" for i, name in enumerate(mesh.symbols)]
+    header += [f"comment symbol {i} {escape_name(name)}" for i, name in enumerate(mesh.symbols)]
     header += [f"element vertex {mesh.n_points}", "property double x", "property double y", "property double z",
                f"element face {nf}", "property list int int vertex_indices", "property int symbol",
                "property int facade", "end_header"]
@@ -48,8 +71,7 @@ def write_ply(path: str, mesh: Mesh) -> None:
     np.cumsum(rec, out=offs[1:])
     data = np.zeros(int(offs[-1]), np.int32)
     data[offs[:-1]] = sizes
-    corner_pos = np.repeat(offs[:-1] + 1, sizes) + (np.arange(len(mesh.face_points)) - np.repeat(
-        mesh.face_offsets[:-1], sizes))
+    corner_pos = np.repeat(offs[:-1] + 1, sizes) + local_index(sizes)
     data[corner_pos] = mesh.face_points
     data[offs[1:] - 2] = mesh.symbol
     data[offs[1:] - 1] = mesh.facade
@@ -82,7 +104,7 @@ def _parse_header(raw: bytes, path: str):
         elif parts[0] == "comment":
             m = re.match(r"\s*comment\s+symbol\s+(\d+)\s?(.*)$", line)
             if m:
-                symbols[int(m.group(1))] = m.group(2)
+                symbols[int(m.group(1))] = unescape_name(m.group(2))
         elif parts[0] == "element" and len(parts) == 3:
             elements.append({"name": parts[1], "count": int(parts[2]), "props": []})
         elif parts[0] == "property" and elements:

@@ -5,6 +5,8 @@ import subprocess
 import sys
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from core.__main__ import main
 from core.errors import Problem, ProblemList, brief
@@ -101,3 +103,22 @@ def test_inward_faces_are_reported_with_their_count(tmp_path, capsys):
     assert main(["simulate", scen, "--building", str(box), "--frames", "1"]) == 0
     out = capsys.readouterr().out
     assert "6 of 6 faces enclose a negative volume" in out
+
+
+@settings(deadline=None, max_examples=60)
+@given(st.lists(st.text(st.characters(exclude_categories=("Cs",)), max_size=12), min_size=1, max_size=4,
+                unique=True))
+def test_any_symbol_name_survives_a_ply_round_trip(tmp_path_factory, names):
+    import numpy as np
+
+    from core.mesh import Mesh
+    from core.meshio import read_ply, write_ply
+
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]])
+    mesh = Mesh.from_faces(pts, [[0, 1, 2]] * len(names))
+    mesh.symbols = list(names)
+    mesh.symbol = np.arange(len(names), dtype=np.int32)
+    path = str(tmp_path_factory.mktemp("ply") / "m.ply")
+    write_ply(path, mesh)
+    back = read_ply(path)
+    assert [back.symbols[i] for i in back.symbol] == list(names)
