@@ -18,6 +18,20 @@ TMP_SUFFIX = ".tmp"
 """Ending of the temporary files (``.<name>.<random>.tmp`` beside the target)."""
 
 
+def _fsync_folder(folder: str) -> None:
+    """Flush the folder's entry of a renamed file to disk (where the platform can open folders)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 def write_atomic(path: str, writer: Callable[[Any], None], *, fsync: bool = False,
                  error: type[ProcAgeError] = ProcAgeError) -> None:
     """Run ``writer(file)`` on a new binary temporary file beside ``path``, then rename it over ``path``.
@@ -35,6 +49,8 @@ def write_atomic(path: str, writer: Callable[[Any], None], *, fsync: bool = Fals
                 fh.flush()
                 os.fsync(fh.fileno())
         os.replace(tmp, path)
+        if fsync:
+            _fsync_folder(folder)
     except BaseException as exc:
         try:
             os.unlink(tmp)

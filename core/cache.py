@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
+from . import __version__, cachelock
 from .atomic import TMP_SUFFIX, write_atomic
 from .errors import CacheError
 from .schema import FILE_PARAMS, Pipeline
@@ -154,6 +154,8 @@ class FrameCache:
         self.fsync = bool(fsync)
         self._hash_bytes = param_hash.encode("ascii").ljust(64, b"\0")
         self._ensure_folder()
+        if cachelock.acquire(self.folder):
+            self._remove_leftovers()  # no other writer is alive: temporary files are a killed writer's
         self._reason: str | None = None
         self._frames: dict[int, int] = {}
         self._load_manifest()
@@ -166,6 +168,18 @@ class FrameCache:
             os.makedirs(self.folder, exist_ok=True)
         except OSError as exc:
             raise CacheError(f"cannot create the cache folder {self.folder}: {exc.strerror or exc}") from None
+
+    def _remove_leftovers(self) -> None:
+        for name in self._listdir():
+            if name.endswith(_TMP):
+                try:
+                    os.unlink(os.path.join(self.folder, name))
+                except OSError:
+                    pass
+
+    def close(self) -> None:
+        """Give the folder's lock back (it is also given back when the process exits)."""
+        cachelock.release(self.folder)
 
     @property
     def manifest_path(self) -> str:
@@ -260,6 +274,8 @@ class FrameCache:
         frame = self._check_frame(frame)
         if self.outdated:
             raise CacheError(f"cache {self.folder} is outdated ({self._reason}); reset it before writing")
+        self._ensure_folder()
+        cachelock.acquire(self.folder)  # again after a free; raises when another process took the folder
         layers = []
         for name in LAYERS:
             arr = np.ascontiguousarray(state.layer(name), dtype=np.float32)
@@ -318,7 +334,8 @@ class FrameCache:
         return len(drop)
 
     def free(self) -> None:
-        """Remove every frame file, leftover temporary file and the manifest (the folder stays)."""
+        """Remove every frame file, leftover temporary file and the manifest, and give the lock back (the
+        folder stays)."""
         for name in self._listdir():
             if (name.startswith("frame_") and name.endswith(_SUFFIX)) or name.endswith(_TMP) or name == MANIFEST:
                 try:
@@ -329,6 +346,7 @@ class FrameCache:
                     raise CacheError(f"cannot remove {os.path.join(self.folder, name)}: {exc.strerror}") from None
         self._frames = {}
         self._reason = None
+        cachelock.release(self.folder)  # an empty folder is nobody's: the next write takes it again
 
     def reset(self) -> None:
         """Clear the cache (outdated or not) and start a new one for the current parameters."""

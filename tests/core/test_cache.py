@@ -9,6 +9,7 @@ import pytest
 
 import core.cache as cache_mod
 from core.cache import HEADER_SIZE, MANIFEST, FrameCache, pipeline_hash, read_manifest
+from core.cachelock import LOCK
 from core.errors import CacheError
 from core.schema import Node, Pipeline, get_node_type
 from core.simulation.state import State
@@ -249,7 +250,7 @@ def test_read_only_folder_raises_cache_error(tmp_path, monkeypatch, call):
     # nothing lost: frame 0 is still served bit for bit, by this cache and by a new one; no temporary file left
     assert same_bits(c.read(0), kept) and c.read(1) is None
     assert same_bits(FrameCache(tmp_path / "ro", "h", 10).read(0), kept)
-    assert sorted(os.listdir(c.folder)) == ["frame_000000.state", "manifest.json"]
+    assert sorted(n for n in os.listdir(c.folder) if n != LOCK) == ["frame_000000.state", "manifest.json"]
 
 
 def _pipeline(cell=0.1, depth=0.1, seed=0, grid_enabled=True):
