@@ -46,9 +46,14 @@ def default_symbol(name: str) -> str:
 
 
 def aging_pipeline(scenario: str = DEFAULT_SCENARIO) -> Pipeline:
-    """The default aging pipeline: the non-grammar nodes of a scenario preset, or one default node of every
-    registered grid/semantics/simulation/aging type when the preset does not exist."""
-    if scenario and scenario in list_presets("scenarios"):
+    """The default aging pipeline: the non-grammar nodes of the scenario preset ``scenario``, or with
+    ``scenario`` empty one default node of every registered grid/semantics/simulation/aging type.
+
+    Raises ParameterError, listing the shipped scenarios, for a name no shipped scenario has."""
+    if scenario:
+        shipped = list_presets("scenarios")
+        if scenario not in shipped:
+            raise ParameterError(f"scenario {scenario!r}: expected one of {', '.join(shipped) or '(none shipped)'}")
         full = load_scenario(preset_path("scenarios", scenario))
         nodes = tuple(n for n in full.nodes if n.schema.stage in AGING_STAGES)
         return Pipeline(nodes, full.name, full.seed, full.settings)

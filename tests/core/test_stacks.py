@@ -56,13 +56,20 @@ def test_aging_pipeline_of_a_scenario_keeps_its_aging_nodes():
     assert (got.name, got.seed) == (full.name, full.seed)
 
 
-@pytest.mark.parametrize("name", ["", "no_such_scenario"])
-def test_aging_pipeline_without_a_scenario_has_one_default_node_per_type(name):
-    got = aging_pipeline(name)
+def test_aging_pipeline_without_a_scenario_has_one_default_node_per_type():
+    got = aging_pipeline("")
     want = [t.schema.type for stage in AGING_STAGES for t in node_types(stage)]
     assert [n.type for n in got.nodes] == want
     assert all(n.params == get_node_type(n.type).schema.defaults() for n in got.nodes)
     assert got.name == "aging"
+
+
+def test_aging_pipeline_of_an_unknown_scenario_lists_the_shipped_ones():
+    with pytest.raises(ParameterError) as err:
+        aging_pipeline("general_degradaton")
+    assert "general_degradaton" in str(err.value)
+    for name in list_presets("scenarios"):
+        assert name in str(err.value)
 
 
 def test_fit_grid_input_keeps_the_symbols_the_model_has():
