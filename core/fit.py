@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable
 
+from .importers.classify import DEFAULT_SEMANTICS, FLAT_ROOF, GROUND, ROOF, WALL
 from .schema import Node, Pipeline, get_node_type
 from .semantics import TECHNIQUES, list_materials, load_material
 from .stacks import AGING_STAGES, acts_on, symbol_presets
@@ -34,7 +35,6 @@ SYMBOL_PARAMS = ("input", "weak_symbols", "weak_input")
 """Parameters that hold symbol lists."""
 
 
-
 def _translate(names: Iterable[str], present: set[str]) -> tuple[str, ...]:
     out: list[str] = []
     for s in names:
@@ -44,10 +44,39 @@ def _translate(names: Iterable[str], present: set[str]) -> tuple[str, ...]:
     return tuple(out)
 
 
-def _material_for(symbol: str) -> str | None:
+def symbol_material(symbol: str) -> str | None:
+    """The material preset a fitted stack gives ``symbol`` when its scenario gives it none: the preset of
+    :data:`BUILDING_MATERIALS`, else the preset of the symbol's own name, else None."""
     known = set(list_materials())
     name = BUILDING_MATERIALS.get(symbol, symbol)
     return name if name in known else None
+
+
+def known_symbols() -> list[str]:
+    """The symbols a fitted stack knows what to do with, sorted: the parts of an imported building
+    (:data:`BUILDING_MATERIALS`, the CityJSON table's symbols, walls / roofs / flat roofs / ground) and the
+    name of every material preset: each gets a material preset from :func:`fit_to_symbols` whatever the
+    scenario (``ground`` is passive: it blocks rain and is not gridded)."""
+    names = set(BUILDING_MATERIALS) | set(list_materials())
+    names |= {s for s in DEFAULT_SEMANTICS.values() if s} | {ROOF, FLAT_ROOF, WALL, GROUND}
+    return sorted(names)
+
+
+def propose_symbol(name: str, known: Iterable[str] | None = None) -> str | None:
+    """The known symbol (:func:`known_symbols`, or ``known``) a material name or face attribute value stands
+    for, or None: its CityJSON surface type (``WallSurface`` → ``wall``, case and blanks ignored), or its name
+    in lower case with blanks and hyphens as underscores, with or without a trailing ``surface``."""
+    known = set(known_symbols() if known is None else known)
+    low = "_".join(str(name).strip().lower().replace("-", " ").split())
+    semantics = {k.lower(): v for k, v in DEFAULT_SEMANTICS.items()}
+    flat = low.replace("_", "")
+    if flat in semantics:
+        target = semantics[flat]
+        return target if target in known else None
+    for cand in (low, low.removesuffix("surface").rstrip("_")):
+        if cand and cand in known:
+            return cand
+    return None
 
 
 def _insert_at(nodes: list[Node], stage: str, before: str | None = None) -> int:
@@ -98,7 +127,7 @@ def fit_to_symbols(pipeline: Pipeline, symbols: Iterable[str]) -> tuple[Pipeline
     for sym in gridded:
         if sym in given:
             continue
-        preset = _material_for(sym)
+        preset = symbol_material(sym)
         if preset is None:
             notes.append(f"symbol {sym!r} has no material preset: it keeps the default layers")
             continue
