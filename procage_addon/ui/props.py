@@ -8,7 +8,8 @@
 - ``seed``, ``preset`` (the preset it was made from), ``role`` ("BUILDING", "GRID" or "NONE"),
   ``source`` ("GRAMMAR": the mesh is generated from the stack; "MESH": an existing mesh made ageable),
   ``grid``/``building`` (names of the linked grid object / building object), ``display_layer``;
-- ``symbol_map``: material (or attribute value) → symbol rows of a mesh made ageable.
+- ``symbol_map``: material (or attribute value) → symbol rows of a mesh made ageable, ``known_symbols`` (the
+  symbols its rows choose from) and ``flat_slope`` (how faces mapped by normal tell flat roofs from roofs).
 
 Any change of a parameter, an enable toggle, the seed or the order calls the change hooks
 (:func:`add_change_hook`) with the object and the stage that changed.
@@ -184,9 +185,14 @@ class PROCAGE_PG_symbol_map(bpy.types.PropertyGroup):
     """One row of a mesh's material/attribute → symbol table (see ops/ageable.py)."""
 
     # ``name`` (built in) holds the material name or the attribute value
-    symbol: bpy.props.StringProperty(name="Symbol", description="ProcAge symbol of these faces",
-                                     update=_on_setting_change)
+    symbol: bpy.props.StringProperty(name="Symbol", update=_on_setting_change,
+                                     description="ProcAge symbol of these faces (by_normal: walls, roofs, flat "
+                                                 "roofs and ground from the faces' normals)")
     faces: bpy.props.IntProperty(name="Faces", description="Number of faces with this material or value", min=0)
+
+
+class PROCAGE_PG_symbol_name(bpy.types.PropertyGroup):
+    """One symbol a symbol-map row may choose (``name``, built in)."""
 
 
 def _node_class() -> type:
@@ -231,6 +237,10 @@ def _object_class(node_cls: type) -> type:
             update=_on_setting_change),
         "symbol_map": bpy.props.CollectionProperty(type=PROCAGE_PG_symbol_map, name="Symbol Map"),
         "symbol_map_index": bpy.props.IntProperty(min=0),
+        "known_symbols": bpy.props.CollectionProperty(type=PROCAGE_PG_symbol_name, name="Known Symbols"),
+        "flat_slope": bpy.props.FloatProperty(
+            name="Flat Roof Slope", default=10.0, min=0.0, max=89.9, precision=1, update=_on_setting_change,
+            description="Faces mapped by normal that slope less than this many degrees are flat roofs"),
         "map_source": bpy.props.EnumProperty(name="Map From", items=[
             ("MATERIAL", "Material", "Symbols from the faces' materials"),
             ("ATTRIBUTE", "Attribute", "Symbols from an INT or STRING face attribute")], default="MATERIAL"),
@@ -254,7 +264,7 @@ def register() -> None:
     listeners.add_listener(_on_param_change)
     node_cls = _node_class()
     obj_cls = _object_class(node_cls)
-    _classes[:] = [PROCAGE_PG_symbol_map, node_cls, obj_cls]
+    _classes[:] = [PROCAGE_PG_symbol_map, PROCAGE_PG_symbol_name, node_cls, obj_cls]
     for cls in _classes:
         bpy.utils.register_class(cls)
     bpy.types.Object.procage = bpy.props.PointerProperty(type=obj_cls, name="ProcAge")
