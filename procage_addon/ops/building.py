@@ -28,7 +28,7 @@ from ...core.errors import GeometryError, ProblemList, ProcAgeError
 from ...core.grammar.build import GRAMMAR_STAGES
 from ...core.grammar.model import ProceduralModel
 from ...core.presets import list_presets, load_building, preset_path
-from ...core.schema import Pipeline, get_node_type
+from ...core.schema import Node, Pipeline, get_node_type
 from ...core.stacks import AUTO_SCENARIO, NO_SCENARIO, acts_on, default_stack, fit_grid_input, symbol_presets
 from .. import bridge
 from ..ui import props
@@ -345,32 +345,53 @@ def has_technique(obj: bpy.types.Object, technique: str, symbol: str) -> bool:
 
 
 class PROCAGE_OT_technique_add(_StackOp, bpy.types.Operator):
-    """Add the aging node the symbol's material suggests, acting on that symbol"""
+    """Add the aging node the symbol's material suggests (or the technique named), acting on that symbol"""
 
     bl_idname = "procage.technique_add"
     bl_label = "Add Suggested Aging"
     bl_options = {"REGISTER", "UNDO", "INTERNAL"}
 
     symbol: bpy.props.StringProperty(name="Symbol", description="Symbol whose material's technique to add")
+    technique: bpy.props.StringProperty(name="Technique", description="Aging technique to add instead of the "
+                                                                      "material's (deepening, peeling, no_insert)")
 
     def execute(self, context):
+        from ...core.semantics import TECHNIQUES
+
         obj = _target(self, context)
         if obj is None or obj.type != "MESH":
             self.report({"ERROR"}, "no mesh object to add an aging node to")
             return {"CANCELLED"}
-        preset = symbol_materials(obj, [self.symbol]).get(self.symbol)
-        if preset is None:
-            self.report({"ERROR"}, f"{obj.name}: no material node covers symbol {self.symbol!r}")
+        technique = self.technique.strip()
+        if technique and technique not in TECHNIQUES:
+            self.report({"ERROR"}, f"technique {technique!r}: expected one of {', '.join(TECHNIQUES)}")
             return {"CANCELLED"}
-        mat = material(preset)
+        try:
+            symbols = list(models.model_of(obj).mesh.symbol_counts())
+        except ProcAgeError:
+            symbols = []
+        if symbols and self.symbol not in symbols:
+            self.report({"ERROR"}, f"{obj.name}: no symbol {self.symbol!r}; its symbols are {', '.join(symbols)}")
+            return {"CANCELLED"}
+        preset = symbol_materials(obj, [self.symbol]).get(self.symbol)
+        mat = material(preset) if preset is not None else None
         if isinstance(mat, str):
             self.report({"ERROR"}, mat)
             return {"CANCELLED"}
-        if has_technique(obj, mat.technique, self.symbol):
-            self.report({"INFO"}, f"{obj.name}: {mat.technique} already acts on {self.symbol!r}")
+        if mat is None and not technique:
+            covered = ", ".join(symbol_materials(obj, symbols)) or "none"
+            self.report({"ERROR"}, f"{obj.name}: no material node covers symbol {self.symbol!r} (symbols with a "
+                                   f"material: {covered}); name a technique: {', '.join(TECHNIQUES)}")
+            return {"CANCELLED"}
+        technique = technique or mat.technique
+        if has_technique(obj, technique, self.symbol):
+            self.report({"INFO"}, f"{obj.name}: {technique} already acts on {self.symbol!r}")
             return {"CANCELLED"}
         try:
-            node = mat.aging_node((self.symbol,))
+            if mat is not None and mat.technique == technique:
+                node = mat.aging_node((self.symbol,))
+            else:
+                node = Node(technique, get_node_type(technique).schema.make(input=[self.symbol]))
         except ProblemList as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
@@ -378,7 +399,8 @@ class PROCAGE_OT_technique_add(_StackOp, bpy.types.Operator):
         props.add_node(obj, node.type, node.params, index=idx)
         obj.procage.active_node = idx
         props.notify(obj, "aging")
-        self.report({"INFO"}, f"{obj.name}: {node.type} added for {self.symbol!r} ({mat.name})")
+        self.report({"INFO"}, f"{obj.name}: {node.type} added for {self.symbol!r}"
+                              + (f" ({mat.name})" if mat is not None else ""))
         return {"FINISHED"}
 
 

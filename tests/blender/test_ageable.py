@@ -223,3 +223,25 @@ def test_a_misspelt_scenario_is_an_error_listing_the_shipped_ones(m):
     assert obj.procage.role == "NONE" and not obj.procage.nodes
     assert bpy.ops.procage.make_ageable(scenario="humidity_wall") == {"FINISHED"}
     assert obj.procage.preset == "humidity_wall"
+
+
+def test_a_misspelt_technique_or_symbol_is_an_error_listing_the_names(m):
+    obj = _l_shaped_box()
+    m.ageable.make_ageable(obj)
+    techniques = m.semantics.TECHNIQUES
+    with pytest.raises(RuntimeError) as err:
+        bpy.ops.procage.technique_add(symbol="wall", technique="peelling")
+    assert "peelling" in str(err.value) and all(t in str(err.value) for t in techniques)
+    with pytest.raises(RuntimeError) as err:
+        bpy.ops.procage.technique_add(symbol="wal")
+    assert "'wal'" in str(err.value) and all(s in str(err.value) for s in ("wall", "flat_roof", "ground"))
+    with pytest.raises(RuntimeError, match="no material node covers symbol 'ground'.*deepening"):
+        bpy.ops.procage.technique_add(symbol="ground")
+    before = len(obj.procage.nodes)
+    # a technique named explicitly needs no material: deepening on the ground (with its defaults)
+    assert bpy.ops.procage.technique_add(symbol="ground", technique="deepening") == {"FINISHED"}
+    aging = m.props.pipeline_from_object(obj).stage("aging")
+    assert len(obj.procage.nodes) == before + 1 and m.stacks.acts_on(aging, "deepening", "ground")
+    with pytest.raises(TypeError) as err:
+        bpy.ops.procage.add_building(preset="mudbrick_house", scenario="general_degradaton")
+    assert all(name in str(err.value) for name in m.presets.list_presets("scenarios"))
