@@ -36,6 +36,7 @@ SCENARIO = "general_degradation"  # the aging scenario of the default building
 LAYERS = ("rain", "shield", "support", "composite")  # the state layers on a grid object
 MODULES = {  # short name in the ``m`` fixture → module inside the extension
     "ageable": "procage_addon.ops.ageable", "bridge": "procage_addon.bridge", "fit": "core.fit",
+    "importer": "procage_addon.ops.importer",
     "listeners": "procage_addon.ui.listeners", "models": "procage_addon.ops.models",
     "ops_building": "procage_addon.ops.building", "props": "procage_addon.ui.props",
     "schema_props": "procage_addon.ui.schema_props",

@@ -17,6 +17,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 
 OPERATORS = {
     "ops.building": ["add_building"],
+    "ops.importer": ["import_cityjson"],
     "ops.grammar": ["subdivide_scope", "subdivide_facade", "repeat", "insert"],
     "ops.sim": ["subdivide_grid", "transfer_support", "ruin_shield", "rain_cast", "cascade", "corrode", "collapse",
                 "deepening", "peeling", "no_insert"],
