@@ -39,11 +39,16 @@ PALETTE: dict[str, tuple[tuple[float, float, float], tuple[float, float, float],
     "timber": ((0.20, 0.11, 0.05), (0.12, 0.08, 0.05), 0.75),
     "window": ((0.05, 0.07, 0.08), (0.20, 0.11, 0.05), 0.15),
     "door": ((0.23, 0.13, 0.06), (0.13, 0.08, 0.05), 0.7),
+    "flat_roof": ((0.12, 0.12, 0.12), (0.30, 0.29, 0.27), 0.9),  # bitumen over a concrete deck
+    "concrete": ((0.40, 0.40, 0.38), (0.27, 0.26, 0.24), 0.9),
+    "metal_roof": ((0.30, 0.32, 0.33), (0.28, 0.14, 0.07), 0.45),  # rust under the coating
 }
 
 # symbol keywords → palette entry (first match wins)
 KEYWORDS = (
-    ("window", "window"), ("glass", "window"), ("door", "door"), ("tile", "roof_tile"), ("roof", "roof_tile"),
+    ("window", "window"), ("glass", "window"), ("door", "door"), ("flat", "flat_roof"), ("metal", "metal_roof"),
+    ("tile", "roof_tile"), ("roof", "roof_tile"), ("concrete", "concrete"), ("floor", "concrete"),
+    ("ceiling", "concrete"),
     ("beam", "timber"), ("timber", "timber"), ("wood", "timber"), ("stone", "stone"), ("brick", "brick"),
     ("mud", "mudbrick"), ("plaster", "plaster"), ("wall", "plaster"), ("ground", "stone"),
 )

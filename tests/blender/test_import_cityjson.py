@@ -87,6 +87,9 @@ def test_merged_object_and_the_report(m, blender):
     assert list(ob[m.importer.IDS_PROP]) == city.ids and got.mesh.n_faces == city.mesh.n_faces
     assert m.bridge.read_mesh(ob.data).symbol_counts() == city.mesh.symbol_counts()
     assert ob.select_get() and bpy.context.view_layer.objects.active == ob
+    shading = blender.mod("procage_addon.shading")
+    assert [shading.palette_key(s) for s in ("flat_roof", "roof", "wall", "ground")] == [
+        "flat_roof", "roof_tile", "plaster", "stone"]  # flat roofs never look like terracotta tiles
     panels = blender.mod("procage_addon.ui.panels")
     from test_panels import _Layout
 
