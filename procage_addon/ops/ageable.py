@@ -274,12 +274,11 @@ class PROCAGE_UL_symbol_map(bpy.types.UIList):
     bl_idname = "PROCAGE_UL_symbol_map"
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
-        row = layout.row(align=True)
-        split = row.split(factor=0.45)
-        split.label(text=item.name, icon="MATERIAL" if data.map_source == "MATERIAL" else "DOT")
-        right = split.row(align=True)
-        right.prop_search(item, "symbol", data, "known_symbols", text="")
-        right.label(text=str(item.faces))
+        split = layout.split(factor=0.5, align=True)
+        # the add-on's own materials are "ProcAge <symbol>": the prefix only takes room in a narrow sidebar
+        key = item.name.removeprefix(shading.PREFIX) if data.map_source == "MATERIAL" else item.name
+        split.label(text=f"{key} ({item.faces})", icon="MATERIAL" if data.map_source == "MATERIAL" else "DOT")
+        split.prop_search(item, "symbol", data, "known_symbols", text="", icon="NONE")
 
 
 def draw_map(layout: Any, obj: bpy.types.Object) -> None:

@@ -162,7 +162,7 @@ class PROCAGE_OT_import_cityjson(bpy.types.Operator, ImportHelper):
     """Import the buildings of a CityJSON file as ageable ProcAge objects (symbols, materials, aging stack)"""
 
     bl_idname = "procage.import_cityjson"
-    bl_label = "Import CityJSON (ProcAge)"
+    bl_label = "Import CityJSON"
     bl_options = {"REGISTER", "UNDO"}
 
     filename_ext = ".json"
@@ -201,11 +201,10 @@ def draw_source(layout: Any, context: Any, obj: Any) -> None:
     if obj is None or not obj.get(FILE_PROP):
         return
     box = layout.box()
-    box.label(text=f"CityJSON: {os.path.basename(str(obj[FILE_PROP]))}, LoD {obj.get(LOD_PROP, '?')}",
-              icon="WORLD")
+    box.label(text=os.path.basename(str(obj[FILE_PROP])), icon="WORLD")
     ids = list(obj.get(IDS_PROP, ()))
-    if ids:
-        box.label(text=ids[0] if len(ids) == 1 else f"{len(ids)} buildings: {ids[0]}, …")
+    which = ids[0] if len(ids) == 1 else f"{len(ids)} buildings"
+    box.label(text=f"LoD {obj.get(LOD_PROP, '?')}: {which}")
     shift = obj.get(SHIFT_PROP)
     if shift is not None:
         box.label(text="shift " + ", ".join(f"{float(v):.2f}" for v in shift) + " m")

@@ -95,7 +95,7 @@ def test_merged_object_and_the_report(m, blender):
 
     log = []
     panels.hooks.call("building", _Layout(log), bpy.context, ob)
-    assert ("label", "CityJSON: DH_01_subs.city.json, LoD 2") in log
+    assert ("label", "DH_01_subs.city.json") in log and ("label", "LoD 2: 4 buildings") in log
 
 
 @needs_data
