@@ -299,8 +299,8 @@ def draw_map(layout: Any, obj: bpy.types.Object) -> None:
     for sym in missing_presets(obj):
         warn = col.row()
         warn.alert = True
-        why = "not a known symbol, " if known and sym not in known else ""
-        warn.label(text=f"{sym}: {why}no material preset (keeps the default layers)", icon="ERROR")
+        text = f"{sym}: unknown, no preset" if known and sym not in known else f"{sym}: no material preset"
+        warn.label(text=text, icon="ERROR")  # short: the sidebar is narrow
     col.operator("procage.make_ageable", icon="MOD_BUILD",
                  text="Update Symbols" if st.source == "MESH" and st.role == "BUILDING" else "Make Ageable")
 

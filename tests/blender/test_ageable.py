@@ -196,7 +196,7 @@ def test_rows_choose_from_the_known_symbols_and_warn_without_a_preset(m):
 
     log = []
     m.ageable.draw_map(_Layout(log), obj)
-    assert ("label", "gargoyle: not a known symbol, no material preset (keeps the default layers)") in log
+    assert ("label", "gargoyle: unknown, no preset") in log
     # made ageable, the stack is what counts: the fitted one gives stone its preset, the gargoyle none
     m.ageable.make_ageable(obj)
     assert m.ageable.missing_presets(obj) == ["gargoyle"]
@@ -204,6 +204,9 @@ def test_rows_choose_from_the_known_symbols_and_warn_without_a_preset(m):
         if r.name == "Gargoyle":
             r.symbol = "brick"
     assert m.ageable.missing_presets(obj) == ["brick"]  # the stack has no material for it yet
+    log = []
+    m.ageable.draw_map(_Layout(log), obj)
+    assert ("label", "brick: no material preset") in log
     assert bpy.ops.procage.make_ageable() == {"FINISHED"}  # Update Symbols refits the object's own stack
     assert m.ageable.missing_presets(obj) == []
     got = m.props.pipeline_from_object(obj)
