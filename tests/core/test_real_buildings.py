@@ -1,7 +1,7 @@
 """Real buildings from open city models, aged 60 frames with the general scenario: no frame fails, nothing
 swings out (every aged vertex but debris stays within the stack's deepest aging depth of the original
-surface, inside the original bounding box), debris lands on the ground, and the aged shell stays
-proportional to the grid (at most SHELL_PER_POINT faces per grid point, plus six per debris box)."""
+surface and of its bounding box), debris lands on the ground, and the aged shell stays proportional to the
+grid (at most SHELL_PER_POINT faces per grid point, plus six per debris box)."""
 
 import json
 import os
@@ -80,6 +80,14 @@ def _distance_to_surface(mesh, q: np.ndarray) -> np.ndarray:
     return out
 
 
+def _within_bounds(run, points: np.ndarray, deepest: float) -> None:
+    """The aged points stay in the original bounding box: exactly where the surface did not move, and within
+    the deepest aging depth where a sloped face's rim sank (along −normal, partly outward)."""
+    lo, hi = run.model.mesh.bounds()
+    out = np.maximum(lo - points, points - hi).max()
+    assert out <= deepest + TOL, f"the aged building grows {out:.3f} m past its bounding box"
+
+
 @pytest.fixture(scope="module", params=REFS or [None], ids=lambda r: os.path.basename(str(r)))
 def aged(request):
     if request.param is None:
@@ -103,8 +111,7 @@ def test_real_building_ages_and_nothing_swings_out(aged):
     assert 0 < deepest < 1
     dist = _distance_to_surface(run.model.mesh, mesh.points[used])
     assert dist.max() <= deepest + TOL, f"a vertex stands {dist.max():.3f} m off the surface (deepest {deepest})"
-    lo, hi = run.model.mesh.bounds()
-    assert (mesh.points[used] >= lo - TOL).all() and (mesh.points[used] <= hi + TOL).all()
+    _within_bounds(run, mesh.points[used], deepest)
 
 
 def test_debris_lands_on_the_ground_within_the_footprint(aged):
@@ -138,3 +145,35 @@ def test_every_shipped_scenario_runs_on_every_shared_building(scenario):
         assert run.grid.n > 0 and np.isfinite(state.stack()).all(), ref
         gridded = set(run.grid.symbols[i] for i in np.unique(run.grid.symbol))
         assert "wall" in gridded and gridded & {"roof", "flat_roof"}, (ref, gridded)
+
+
+HAND_MADE = """# an L-shaped house: concave flat roof, non-planar quad, sliver, duplicated vertex
+v 0 0 0\nv 6 0 0\nv 6 3 0\nv 3 3 0\nv 3 6 0\nv 0 6 0
+v 0 0 3\nv 6 0 3\nv 6 3 3.2\nv 3 3 3\nv 3 6 3\nv 0 6 3
+v 6 0 3
+f 1 6 5 4 3 2
+f 7 8 9 10 11 12
+f 1 2 8 7
+f 2 3 9 13
+f 3 4 10 9
+f 4 5 11 10
+f 5 6 12 11
+f 6 1 7 12
+f 8 13 9
+"""
+
+
+def test_a_hand_made_mesh_with_messy_faces_ages_without_a_failing_frame(tmp_path):
+    path = tmp_path / "messy.obj"
+    path.write_text(HAND_MADE)
+    run = open_scenario(preset_path("scenarios", "general_degradation"), building=str(path), cell_size=CELL)
+    assert {"wall", "flat_roof", "ground"} <= set(run.grid.symbols)
+    plan = AgingPlan(run.model, run.grid)
+    for frame in (1, 30, 60):
+        state = run.state(frame)
+        out = age_model(run.model, run.grid, state, list(run.pipeline.nodes), frame=frame, seed=run.seed,
+                        plan=plan, shell=64)
+        used = np.unique(out.mesh.face_points)
+        _within_bounds(run, out.mesh.points[used], _deepest(run.pipeline.nodes))
+        dist = _distance_to_surface(run.model.mesh, out.mesh.points[used])
+        assert dist.max() <= _deepest(run.pipeline.nodes) + TOL
