@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geom.csr import local_index, owners, ranges
 from ..mesh import Mesh, merge
 from ..schema import NodeSchema, Param, register
 from .common import NodeInputError, input_param, next_part, replace, select, solid
@@ -123,33 +124,67 @@ def footprint_polygon(values: tuple[float, ...], key: str = "footprint") -> np.n
     return p if area > 0 else p[::-1].copy()
 
 
+def _candidate_pairs(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(i, j)`` (K,) int64 pairs of non-adjacent edges ``a[k] → b[k]`` (each (n, 2)) whose bounding boxes meet a
+    common cell of a uniform grid (cells about an edge long): every intersecting pair is among them, and a
+    footprint gives O(n) of them, not n² / 2."""
+    n = len(a)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    span = float(np.max(hi.max(axis=0) - lo.min(axis=0))) or 1.0
+    cell = max(float(np.mean(np.linalg.norm(b - a, axis=1))), span / max(np.sqrt(n), 1.0), 1e-12)
+    origin = lo.min(axis=0)
+    c0 = np.floor((lo - origin) / cell).astype(np.int64)
+    c1 = np.floor((hi - origin) / cell).astype(np.int64)
+    nx = (c1[:, 0] - c0[:, 0] + 1)
+    ny = (c1[:, 1] - c0[:, 1] + 1)
+    count = nx * ny
+    edge = owners(count)
+    k = local_index(count)
+    cx = c0[edge, 0] + k % nx[edge]
+    cy = c0[edge, 1] + k // nx[edge]
+    key = cx * (int(c1[:, 1].max()) + 2) + cy
+    order = np.argsort(key, kind="stable")
+    key, edge = key[order], edge[order]
+    start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    end = np.r_[start[1:], len(key)]
+    group_end = np.repeat(end, end - start)
+    partners = group_end - np.arange(len(key)) - 1
+    i = np.repeat(edge, partners)
+    j = edge[ranges(np.arange(len(key)) + 1, partners)]
+    i, j = np.minimum(i, j), np.maximum(i, j)
+    keep = (j - i >= 2) & ~((i == 0) & (j == n - 1))
+    pair = np.unique(i[keep] * n + j[keep])
+    return pair // n, pair % n
+
+
 def _self_intersects(p: np.ndarray) -> bool:
-    """True when two non-adjacent edges of the closed polygon (n, 2) intersect (vectorized over pairs)."""
-    n = len(p)
+    """True when two non-adjacent edges of the closed polygon (n, 2) intersect or touch. Only the pairs of
+    :func:`_candidate_pairs` are tested, vectorized in blocks, so 10⁵ corners take well under a second."""
     a, b = p, np.roll(p, -1, axis=0)
-    i, j = np.triu_indices(n, k=2)
-    keep = ~((i == 0) & (j == n - 1))
-    i, j = i[keep], j[keep]
+    i_all, j_all = _candidate_pairs(a, b)
+    eps = 1e-12 * max(1.0, float(np.abs(p).max())) ** 2
 
     def orient(o, u, w):
         return (u[:, 0] - o[:, 0]) * (w[:, 1] - o[:, 1]) - (u[:, 1] - o[:, 1]) * (w[:, 0] - o[:, 0])
-
-    d1 = orient(a[i], b[i], a[j])
-    d2 = orient(a[i], b[i], b[j])
-    d3 = orient(a[j], b[j], a[i])
-    d4 = orient(a[j], b[j], b[i])
-    proper = (d1 * d2 < 0) & (d3 * d4 < 0)
-    # touching (a corner on a non-adjacent edge) also breaks simplicity
-    eps = 1e-12 * max(1.0, float(np.abs(p).max())) ** 2
 
     def on_seg(o, u, w, d):
         return (np.abs(d) <= eps) & (np.minimum(o[:, 0], u[:, 0]) - 1e-12 <= w[:, 0]) & (
             w[:, 0] <= np.maximum(o[:, 0], u[:, 0]) + 1e-12) & (np.minimum(o[:, 1], u[:, 1]) - 1e-12 <= w[:, 1]) & (
             w[:, 1] <= np.maximum(o[:, 1], u[:, 1]) + 1e-12)
 
-    touch = on_seg(a[i], b[i], a[j], d1) | on_seg(a[i], b[i], b[j], d2) | on_seg(a[j], b[j], a[i], d3) | on_seg(
-        a[j], b[j], b[i], d4)
-    return bool((proper | touch).any())
+    for s in range(0, len(i_all), 1 << 18):  # blocks keep the temporaries small
+        i, j = i_all[s:s + (1 << 18)], j_all[s:s + (1 << 18)]
+        d1 = orient(a[i], b[i], a[j])
+        d2 = orient(a[i], b[i], b[j])
+        d3 = orient(a[j], b[j], a[i])
+        d4 = orient(a[j], b[j], b[i])
+        proper = (d1 * d2 < 0) & (d3 * d4 < 0)
+        # touching (a corner on a non-adjacent edge) also breaks simplicity
+        touch = on_seg(a[i], b[i], a[j], d1) | on_seg(a[i], b[i], b[j], d2) | on_seg(a[j], b[j], a[i], d3) | \
+            on_seg(a[j], b[j], b[i], d4)
+        if (proper | touch).any():
+            return True
+    return False
 
 
 def prism_solid(poly: np.ndarray, z0: float, height: float, symbol: str, part: int) -> Mesh:

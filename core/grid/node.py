@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..budget import GRID_BYTES_PER_POINT, gib, memory_limit
 from ..errors import BudgetError, GeometryError, ParameterError
 from ..mesh import Mesh
 from ..schema import NodeSchema, Param, register
@@ -23,6 +24,8 @@ GRID_SCHEMA = NodeSchema(
         Param("cell_size", "float", 0.1, "Spacing of the world lattice that cuts the surface", min=0.001,
               unit="m"),
         Param("max_points", "int", 5_000_000, "Refuse grids estimated to have more points than this", min=1),
+        Param("max_memory", "float", 0.0, "Refuse grids whose build is estimated to need more memory than "
+              "this, in GiB (0 = half of this machine's memory)", min=0.0, max=1e6),
     ),
 )
 
@@ -39,7 +42,8 @@ def subdivide_grid(mesh: Mesh, params) -> GridModel:
     ``GridModel.mesh`` keeps the cells (per-face symbol, facade and attrs of their source face, plus
     ``attrs["source_face"]``, the index of the source face in ``mesh``).
 
-    Raises BudgetError when :func:`estimate_points` exceeds ``params.max_points`` (nothing is allocated),
+    Raises BudgetError when :func:`estimate_points` exceeds ``params.max_points`` or the build's estimated
+    bytes exceed ``params.max_memory`` (nothing is allocated),
     GeometryError when no face is selected, ParameterError for a non-positive cell size.
     """
     if hasattr(mesh, "mesh") and not isinstance(mesh, Mesh):  # a ProceduralModel: grid its facade mesh
@@ -63,6 +67,12 @@ def subdivide_grid(mesh: Mesh, params) -> GridModel:
         raise BudgetError(f"subdivide_grid: about {est:,} grid points at cell_size {cell:g} m exceed max_points "
                           f"{int(params.max_points):,}; a cell_size of {fit:g} m or more would fit "
                           f"(about {estimate_points(src, fit):,} points)")
+    limit = memory_limit(params.max_memory)
+    if est * GRID_BYTES_PER_POINT > limit:
+        fit = fitting_cell_size(src, max(1, limit // GRID_BYTES_PER_POINT))
+        raise BudgetError(f"subdivide_grid: about {est:,} grid points at cell_size {cell:g} m need about "
+                          f"{gib(est * GRID_BYTES_PER_POINT)} to build, over the memory budget of {gib(limit)} "
+                          f"(max_memory); a cell_size of {fit:g} m or more would fit")
     tol = cell * WELD_REL
     m = _lattice_cells(weld_mesh(split_convex(weld_mesh(src, tol)), tol), cell)
     m, edges = _repair_t_junctions(weld_mesh(m, tol), tol, cell)

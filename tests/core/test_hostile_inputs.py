@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+import tracemalloc
 
 import pytest
 from hypothesis import given, settings
@@ -122,3 +123,19 @@ def test_any_symbol_name_survives_a_ply_round_trip(tmp_path_factory, names):
     write_ply(path, mesh)
     back = read_ply(path)
     assert [back.symbols[i] for i in back.symbol] == list(names)
+
+
+def test_a_grid_over_the_memory_budget_is_refused_before_anything_is_allocated():
+    from core.errors import BudgetError
+    from core.grammar import build
+    from core.grid import GRID_SCHEMA, subdivide_grid
+
+    mesh = build(load_scenario(preset_path("scenarios", "general_degradation")), 1).mesh
+    tracemalloc.start()
+    with pytest.raises(BudgetError, match=r"over the memory budget of .*cell_size of ([0-9.]+) m or more"):
+        subdivide_grid(mesh, GRID_SCHEMA.make(cell_size=0.001, max_points=10**12))
+    assert tracemalloc.get_traced_memory()[1] < 100e6  # refused from the estimate, before allocating
+    tracemalloc.stop()
+    with pytest.raises(BudgetError, match="256 MiB"):
+        subdivide_grid(mesh, GRID_SCHEMA.make(cell_size=0.01, max_memory=0.25))
+    assert subdivide_grid(mesh, GRID_SCHEMA.make(cell_size=0.2, max_memory=0.25)).n > 0
