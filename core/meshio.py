@@ -86,7 +86,8 @@ def write_ply(path: str, mesh: Mesh) -> None:
 
 # ---------------------------------------------------------------------------------------------- PLY read
 def _parse_header(raw: bytes, path: str):
-    end = raw.find(b"end_header")
+    found = re.search(rb"(?m)^end_header[ \t]*\r?$", raw[:1 << 24])  # the line, not a comment naming it
+    end = found.start() if found else -1
     if not raw.startswith(b"ply") or end < 0:
         raise _bad(path, "a PLY file (starting with 'ply' and with an 'end_header' line)")
     nl = raw.find(b"\n", end)
