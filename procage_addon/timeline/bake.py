@@ -17,7 +17,7 @@ import time
 
 import bpy
 
-from ...core.errors import ProcAgeError
+from ...core.errors import FrameError, ProcAgeError
 from ..ui import hooks
 from . import handlers, runtime
 
@@ -103,7 +103,8 @@ def bake_frames(obj, first: int, last: int, say=print, should_stop=None) -> int:
     """Bake frames ``first``..``last`` of building ``obj`` into its cache, synchronously.
 
     ``say(line)`` gets one progress line per frame; ``should_stop()`` returning True ends the bake
-    early (frames done are kept). Returns the last frame baked."""
+    early (frames done are kept). Returns the last frame baked. A frame that fails raises
+    :class:`FrameError` naming it (the frames before it stay cached)."""
     orun = runtime.get(obj)
     run = orun.run
     done = first - 1
@@ -112,7 +113,13 @@ def bake_frames(obj, first: int, last: int, say=print, should_stop=None) -> int:
         if should_stop is not None and should_stop():
             break
         t0 = time.perf_counter()
-        run.state(f)
+        try:
+            run.state(f)
+        except Exception as exc:  # noqa: BLE001 - the frame is named, the frames before it stay cached
+            _PROGRESS.pop(obj.name, None)
+            if isinstance(exc, FrameError):
+                raise
+            raise FrameError(f, exc) from exc
         done = f
         _PROGRESS[obj.name] = (first, f, last)
         if say is not None:
@@ -163,8 +170,9 @@ class PROCAGE_OT_bake(_CacheOperator, bpy.types.Operator):
     def _finish(self, context, obj) -> None:
         try:
             handlers.show_frame(context.scene, obj, force=True)
-        except ProcAgeError as exc:
-            self.report({"WARNING"}, str(exc))
+        except Exception as exc:  # noqa: BLE001 - shown as a failed frame, never as the last good one
+            err = handlers.show_failure(context.scene, obj, exc)
+            self.report({"ERROR"}, f"{obj.name}: {err}")
         for area in getattr(context.screen, "areas", ()) or ():
             area.tag_redraw()
 
@@ -172,7 +180,7 @@ class PROCAGE_OT_bake(_CacheOperator, bpy.types.Operator):
         try:
             obj, first, last = self._prepare(context)
             done = bake_frames(obj, first, last, say=lambda line: print(line, flush=True))
-        except ProcAgeError as exc:
+        except (ProcAgeError, FrameError) as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         self._finish(context, obj)
@@ -228,11 +236,16 @@ class PROCAGE_OT_bake(_CacheOperator, bpy.types.Operator):
             t0 = time.perf_counter()
             while self._frames:  # at least one frame per tick, then as many as fit in the slice
                 f = self._frames.pop(0)
-                run.state(f)
+                try:
+                    run.state(f)
+                except Exception as exc:  # noqa: BLE001 - named with its frame
+                    if isinstance(exc, FrameError):
+                        raise
+                    raise FrameError(f, exc) from exc
                 _PROGRESS[self._name] = (self._first, f, self._last)
                 if time.perf_counter() - t0 >= SLICE_SECONDS:
                     break
-        except ProcAgeError as exc:
+        except (ProcAgeError, FrameError) as exc:
             self.report({"ERROR"}, str(exc))
             return self._stop(context, True)
         context.window_manager.progress_update(self._last - self._first + 1 - len(self._frames))
@@ -277,6 +290,32 @@ class PROCAGE_OT_free_cache(_CacheOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
+def failure_lines(obj, width: int = 48) -> list[str]:
+    """What the Cache panel says about the frame the handler could not show for ``obj`` (or the last error it
+    met): ``["Frame 23 failed (not shown)", <the cause, wrapped at width>…]``; [] when all is well."""
+    failure = handlers.last_failure(obj.name)
+    if failure is None:
+        err = handlers.last_error(obj.name)
+        return [err.splitlines()[0]] if err else []
+    cause = failure.cause
+    kind = "" if failure.user_error else f"{type(cause).__name__}: "
+    text = " ".join(f"{kind}{cause}".split()) or type(cause).__name__
+    lines = [f"Frame {failure.frame} failed (not shown)"]
+    lines += [text[i:i + width] for i in range(0, min(len(text), width * 6), width)]
+    return lines
+
+
+def draw_failure(layout, obj) -> None:
+    """An alert box with the failed frame and its cause (see :func:`failure_lines`), when there is one."""
+    lines = failure_lines(obj)
+    if not lines:
+        return
+    box = layout.box()
+    box.alert = True
+    for i, line in enumerate(lines):
+        box.label(text=line, icon="ERROR" if i == 0 else "BLANK1")
+
+
 def draw_cache(layout, context, obj) -> None:
     """The Cache panel: folder, status ("frames 1–37 cached" / "outdated"), bake and free buttons."""
     if obj is None:
@@ -302,9 +341,7 @@ def draw_cache(layout, context, obj) -> None:
         box = col.box()
         for i in range(0, len(note), 48):
             box.label(text=note[i:i + 48], icon="INFO" if i == 0 else "BLANK1")
-    err = handlers.last_error(obj.name)
-    if err:
-        col.label(text=err.splitlines()[0], icon="ERROR")
+    draw_failure(col, obj)
     prog = progress_of(obj.name)
     if prog is not None and hasattr(col, "progress"):
         first, reached, last = prog

@@ -64,6 +64,17 @@ def write_grid_state(grid_obj, state, layer: str = "composite", cell_size: float
     return rows
 
 
+def write_failed_grid(grid_obj, color: tuple[float, float, float, float]) -> None:
+    """Mark the grid object's frame as failed: its four layers and :data:`WETNESS_ATTR` NaN (no value for this
+    frame) and every point in the display ``color``."""
+    me = grid_obj.data
+    n = len(me.vertices)
+    nan = np.full(n, np.nan, np.float32)
+    bridge.write_point_layers(me, {**{name: nan for name in LAYERS}, WETNESS_ATTR: nan})
+    _write_color_rows(me, np.tile(np.asarray(color, np.float32), (n, 1)))
+    me.update()
+
+
 def _same_topology(orun, me, mesh, key) -> bool:
     """True when ``me`` still holds what was last written for ``orun`` and ``mesh`` has the same faces and
     corners: the same shell ``key``, or (``key`` None) the same corner array."""

@@ -12,7 +12,12 @@ Rules it follows (docs/DEVELOPING.md, each one a bug shipped before):
   run is set up (runtime.ensure_hide_modifier); a building without them shows the plain aged mesh;
 - a cached frame loads from disk; an uncached one is simulated from the last good frame (the gap after
   a jump ahead is simulated with progress) and saved — all through :class:`core.run.Run`, so the
-  frame is the one ``python -m core simulate`` gives.
+  frame is the one ``python -m core simulate`` gives;
+- a frame that fails (the simulation or the aging raising anything) is never shown as the last good
+  one: the building shows nothing (every face of its aged shell hidden, or an empty mesh without the
+  hide modifier), the grid object's layers are NaN and its colour the "failed" magenta, and the failure —
+  :class:`core.errors.FrameError`, naming the frame and the cause — is printed, kept for the Cache panel
+  (:func:`last_error`, :func:`last_failure`) and shown in the status bar. The next frame change tries again.
 
 Per source object the handler writes the grid object's ``rain``, ``shield``, ``support`` and
 ``composite`` FLOAT point attributes, their ``wetness`` (``rain`` per reference cell: the same look at
@@ -36,13 +41,19 @@ import bpy
 from bpy.app.handlers import persistent
 
 from ...core.cache import MANIFEST
-from ...core.errors import ProcAgeError
+from ...core.errors import FrameError
 from ...core.state import LAYERS
 from .. import bridge
 from . import aged, display, runtime
 
 _BUSY = [False]
 _ERRORS: dict[str, str] = {}
+_FAILURES: dict[str, FrameError] = {}
+FAILED_COLOR = (1.0, 0.0, 1.0, 1.0)
+"""Display colour of a grid object whose frame failed (Blender's own "missing" magenta)."""
+FAILED_PROP = "procage_failed_frame"
+"""Custom property of a building: the simulation frame that failed to show (absent when the frame shown is
+good), for scripts and the batch."""
 TIMINGS: dict[str, dict[str, float]] = {}
 """Per building: seconds spent by the last :func:`show_frame` in each part (state, grid write, aging, aged
 mesh write, total)."""
@@ -75,6 +86,12 @@ def last_error(name: str) -> str:
     return _ERRORS.get(name, "")
 
 
+def last_failure(name: str) -> FrameError | None:
+    """The :class:`FrameError` of the frame the handler could not show for object ``name`` (None once a
+    frame shows again): ``.frame``, ``.cause``, ``.user_error``."""
+    return _FAILURES.get(name)
+
+
 def _in_edit_mode(*objs) -> bool:
     return any(o is not None and o.mode == "EDIT" for o in objs)
 
@@ -87,9 +104,11 @@ class _Progress:
     def __init__(self, name: str, target: int) -> None:
         self.name, self.target = name, target
         self.first: int | None = None
+        self.last: int | None = None
         self.wm = None
 
     def __call__(self, frame: int, seconds: float) -> None:
+        self.last = frame
         if self.first is None:
             self.first = frame
             if not bpy.app.background:
@@ -122,7 +141,9 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False) 
     layers and the building's aged mesh.
 
     Returns True when something was written. Skips objects in Edit Mode, and frames that are not
-    cached while live simulation is off. Raises ProcAgeError for a pipeline that cannot run."""
+    cached while live simulation is off. Raises ProcAgeError for a pipeline that cannot run and
+    :class:`FrameError` (naming the frame) when the simulation or the aging of the frame fails; nothing of
+    that frame is written then (:func:`show_failure` shows the failure)."""
     grid_obj = runtime.grid_object(obj)
     if grid_obj is None or _in_edit_mode(obj, grid_obj):
         return False
@@ -138,25 +159,30 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False) 
     t0 = time.perf_counter()
     try:
         state = run.state(frame, progress)
+    except Exception as exc:  # noqa: BLE001 - any failure is reported with its frame, never swallowed
+        raise FrameError(_failed_frame(run, progress, frame), exc) from exc
     finally:
         progress.done()
     t1 = time.perf_counter()
     if len(grid_obj.data.vertices) != run.grid.n:
         bridge.write_mesh(grid_obj.data, run.grid.mesh)
-    colors = display.write_grid_state(grid_obj, state, layer, run.grid.cell_size)
+    try:
+        shell = aged.aged_frame(orun, state, frame) if runtime.hide_ready(obj) else None
+        mesh = aged.aged_mesh(orun, state, frame) if shell is None else None
+    except Exception as exc:  # noqa: BLE001 - the aging of this frame failed: nothing of it is shown
+        raise FrameError(frame, exc) from exc
     t2 = time.perf_counter()
-    if runtime.hide_ready(obj):
-        shell = aged.aged_frame(orun, state, frame)
-        t3 = time.perf_counter()
+    colors = display.write_grid_state(grid_obj, state, layer, run.grid.cell_size)
+    t3 = time.perf_counter()
+    if shell is not None:
         display.write_aged_shell(orun, obj, shell, state, layer, colors)
     else:  # no hide modifier (removed, or never set up): the plain aged mesh, and nothing is added
-        mesh = aged.aged_mesh(orun, state, frame)
-        t3 = time.perf_counter()
         display.write_aged_mesh(orun, obj, mesh, state, layer)
     t4 = time.perf_counter()
+    _clear_failure(obj)
     orun.shown["key"] = _key(frame, layer, grid_obj, obj)
     orun.shown["frame"] = frame
-    TIMINGS[obj.name] = {"state_s": t1 - t0, "grid_write_s": t2 - t1, "age_s": t3 - t2, "aged_write_s": t4 - t3,
+    TIMINGS[obj.name] = {"state_s": t1 - t0, "age_s": t2 - t1, "grid_write_s": t3 - t2, "aged_write_s": t4 - t3,
                          "total_s": t4 - t0}
     return True
 
@@ -176,12 +202,86 @@ def procage_frame_change(scene, depsgraph):
             try:
                 show_frame(scene, obj)
                 _ERRORS.pop(name, None)
-            except ProcAgeError as exc:
-                if _ERRORS.get(name) != str(exc):
-                    print(f"ProcAge {name}: {exc}", file=sys.stderr)
-                _ERRORS[name] = str(exc)
+            except Exception as exc:  # noqa: BLE001 - a failing frame is shown as failed, never as the last good one
+                show_failure(scene, obj, exc)
     finally:
         _BUSY[0] = False
+
+
+# ---------------------------------------------------------------------------------------- failed frames
+def _status(text: str | None) -> None:
+    """The status bar text of every window (None clears it); nothing in background mode."""
+    if bpy.app.background:
+        return
+    try:
+        for window in bpy.context.window_manager.windows:
+            window.workspace.status_text_set(text)
+    except (AttributeError, RuntimeError, ReferenceError):
+        pass
+
+
+def _clear_failure(obj) -> None:
+    if _FAILURES.pop(obj.name, None) is not None:
+        _status(None)
+    if FAILED_PROP in obj:
+        del obj[FAILED_PROP]
+
+
+def show_failure(scene, obj, exc: BaseException, frame: int | None = None) -> FrameError:
+    """Show that building ``obj`` could not be shown at the scene's frame (or simulation frame ``frame``):
+    its aged mesh shows nothing, its grid object NaN layers in the failed colour (:data:`FAILED_COLOR`); the
+    error (a :class:`FrameError`, made from ``exc`` when it is not one) is printed once, kept for the Cache
+    panel and the status bar, and returned. Adds no data-block (it runs inside the frame handler)."""
+    if frame is None:
+        frame = sim_frame(obj, scene.frame_current)
+    err = exc if isinstance(exc, FrameError) else FrameError(frame, exc)
+    text = f"ProcAge {obj.name}: {err}"
+    if _ERRORS.get(obj.name) != str(err):
+        print(text, file=sys.stderr, flush=True)
+    _ERRORS[obj.name] = str(err)
+    _FAILURES[obj.name] = err
+    obj[FAILED_PROP] = err.frame
+    _status(f"{text} (see the Cache panel)")
+    orun = runtime.peek(obj.name)
+    if orun is not None:
+        orun.shown.clear()  # the next frame change tries again
+    grid_obj = runtime.grid_object(obj)
+    if _in_edit_mode(obj, grid_obj):
+        return err
+    if grid_obj is not None and len(grid_obj.data.vertices):
+        display.write_failed_grid(grid_obj, FAILED_COLOR)
+    me = obj.data
+    if runtime.hide_ready(obj):
+        import numpy as np
+
+        bridge.write_attribute(me, runtime.HIDDEN_ATTR, np.ones(len(me.polygons), bool), "BOOLEAN", "FACE")
+        me.update()
+    elif len(me.polygons) and _shows_aged(obj, orun):
+        me.clear_geometry()  # no hide modifier: the mesh is emptied (the next good frame rewrites it)
+        orun.aged_topology = None
+    return err
+
+
+def _shows_aged(obj, orun) -> bool:
+    """True when ``obj``'s mesh is the handler's display (an aged frame was written to it) and not the only copy
+    of a user's mesh made ageable."""
+    if orun is None or orun.aged_topology is None or orun.aged_topology[0] != obj.data.as_pointer():
+        return False
+    st = obj.procage
+    return st.source != "MESH" or (bool(st.source_mesh) and st.source_mesh != obj.data.name
+                                   and bpy.data.meshes.get(st.source_mesh) is not None)
+
+
+def _failed_frame(run, progress, frame: int) -> int:
+    """The frame whose simulation failed on the way to ``frame``: the one after the last simulated (or after the
+    last cached frame before ``frame`` when none was simulated)."""
+    if progress.last is not None:
+        return progress.last + 1
+    try:
+        done = [f for f in run.cache.frames() if f < frame] if run.cache is not None else []
+    except Exception:  # noqa: BLE001 - only for the message
+        done = []
+    return min(max(done) + 1, frame) if done else frame
 
 
 @persistent
@@ -189,6 +289,7 @@ def procage_load_post(*_args):
     """load_post: drop the in-memory runs of the previous file (their objects are gone)."""
     runtime.forget()
     _ERRORS.clear()
+    _FAILURES.clear()
 
 
 def _on_change(obj, stage) -> None:
