@@ -3,6 +3,7 @@
 Inside Blender::
 
     blender -b scene.blend -P procage_addon/batch.py -- [--frames A-B] [--render DIR] [--export FILE]
+    blender -b --factory-startup -P procage_addon/batch.py -- --building city.json#ID --frames 1-60 --render DIR
 
 Through the ``bpy`` module::
 
@@ -14,6 +15,10 @@ the extension itself: the enabled ``bl_ext.<repo>.procage`` module when there is
 folder (the parent of ``procage_addon/``) loaded as the package ``procage``; it registers the add-on when
 that is not done yet and runs ``headless.batch.main`` of that package. It imports nothing relatively, so it
 runs the same way from Blender's ``-P`` and from a plain interpreter.
+
+Exit codes (docs/DEVELOPING.md, "Contracts"): 0 success; 2 a user error (a bad option or file, a frame that
+failed because of its input), 1 an internal error (a frame that failed otherwise); a failed frame is named on
+stderr with its cause.
 """
 
 from __future__ import annotations
@@ -66,8 +71,14 @@ def _script_main() -> int:
     errors = importlib.import_module(f"{root.__name__}.core.errors")
     try:
         return mod.main(_argv(None))
-    except (errors.ProcAgeError, RuntimeError, ValueError) as exc:  # report like a command-line tool
-        print(f"error: {exc}", file=sys.stderr)
+    except (errors.ProcAgeError, errors.FrameError, RuntimeError, ValueError) as exc:  # like a command-line tool
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        return mod.exit_code(exc)
+    except Exception as exc:  # noqa: BLE001 - an internal error: the traceback, then exit code 1
+        import traceback
+
+        traceback.print_exc()
+        print(f"error: internal error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
         return 1
 
 

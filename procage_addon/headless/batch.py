@@ -14,6 +14,14 @@ Through the ``bpy`` module::
   usual ``//procage_cache/<object>/`` folder (a temporary folder for an unsaved file, said so).
 - Without ``--blend`` (and with no ProcAge object in the open file) the default building is made:
   the mudbrick house with the ``general_degradation`` scenario (``--scenario`` picks another).
+  Without a file the batch starts from an empty scene (no startup cube) and adds a sun, a sky and a camera
+  framing the buildings.
+- ``--building FILE[#ID]`` ages that building instead: a TOML building preset, or a CityJSON (``#ID``: one
+  CityObject), OBJ or PLY file made ageable with the scenario fitted to its symbols (as
+  ``python -m core simulate --building`` does).
+- A frame that fails (its simulation or its aging) ends the batch with the frame and the cause on stderr and
+  exit code 2 when the cause is the input's (a ProcAgeError), 1 for an internal error; a failed frame is never
+  rendered or exported.
 - ``--render DIR`` renders every frame of the range with Cycles on the CPU to ``DIR/frame_NNNN.png``
   (a camera, sun and sky are added when the scene has none).
 - ``--export FILE`` writes the aged buildings and their grids at the last frame as glTF (``.glb``,
@@ -79,6 +87,78 @@ def make_default_building(context, scenario: str = DEFAULT_SCENARIO, name: str |
         if item is None:
             raise ValueError(f"scenario {scenario!r} has no subdivide_grid node to set the cell size of")
         props.node_params(item).cell_size = float(cell_size)
+    return obj
+
+
+def _set_cell_size(obj, cell_size: float | None, what: str) -> None:
+    if cell_size is None:
+        return
+    item = next((i for i in obj.procage.nodes if i.type == "subdivide_grid"), None)
+    if item is None:
+        raise ValueError(f"{what} has no subdivide_grid node to set the cell size of")
+    props.node_params(item).cell_size = float(cell_size)
+
+
+def _scenario_path(scenario: str) -> str:
+    from ...core.presets import preset_path
+
+    return scenario if scenario.lower().endswith(".toml") else preset_path("scenarios", scenario)
+
+
+def make_file_building(context, ref: str, scenario: str = DEFAULT_SCENARIO, cell_size: float | None = None):
+    """A building object for ``--building FILE[#ID]``: a TOML building preset gets the stack Add Building gives
+    it (``scenario``'s aging nodes); a CityJSON, OBJ or PLY building (``core.importers.building``) becomes a mesh
+    made ageable as Make Ageable does it — one symbol-table row per symbol the importer gave, the unaged copy kept
+    as the model — with the scenario fitted to its symbols by :func:`core.fit.fit_to_symbols`, the same nodes
+    ``python -m core simulate --building`` runs (the neighbours of a CityJSON building do not block rain here).
+    Returns the building, selected and active; raises ProcAgeError (exit 2) for a bad file."""
+    from ...core.errors import Problem, ProblemList
+    from ...core.fit import fit_to_symbols
+    from ...core.importers.building import load_mesh_building
+    from ...core.importers.refs import is_mesh_file, split_reference
+    from ...core.presets import load_building, load_scenario
+    from ...core.scenario import scenario_nodes
+    from ..ops import ageable
+    from ..ui import listeners
+
+    path, oid = split_reference(ref)
+    if not os.path.isfile(path):
+        raise ProblemList([Problem("--building", "", ref, "an existing building file (.toml, .json, .obj or .ply)")])
+    if not is_mesh_file(ref):
+        obj = ops_building.create_building(context, load_building(path), os.path.splitext(os.path.basename(path))[0],
+                                           scenario=scenario, building_path=os.path.abspath(path))
+        _set_cell_size(obj, cell_size, f"--building {ref}")
+        return obj
+    mesh = load_mesh_building(ref).model.mesh
+    name = oid or os.path.splitext(os.path.basename(path))[0]
+    me = bpy.data.meshes.new(name)
+    bridge.write_mesh(me, mesh)
+    obj = bpy.data.objects.new(name, me)
+    coll = context.collection if context.collection is not None else context.scene.collection
+    coll.objects.link(obj)
+    for other in context.view_layer.objects:
+        other.select_set(False)
+    obj.select_set(True)
+    context.view_layer.objects.active = obj
+    st = obj.procage
+    with listeners.suspended():  # the table maps the importer's symbol attribute, row by row
+        st.map_source = "ATTRIBUTE"
+        st.map_attribute = bridge.SYMBOL_ATTR
+    ageable.refresh_map(obj)
+    with listeners.suspended():
+        for row in st.symbol_map:
+            row.symbol = mesh.symbols[int(row.name)]
+    ageable.make_ageable(obj, scenario if not scenario.lower().endswith(".toml") else "")
+    full = load_scenario(_scenario_path(scenario))
+    from ...core.schema import Pipeline
+
+    own = Pipeline(scenario_nodes(full), full.name, full.seed, full.settings)
+    fitted, notes = fit_to_symbols(own, mesh.symbol_counts())
+    props.load_pipeline(obj, fitted, full.name)
+    _set_cell_size(obj, cell_size, f"scenario {scenario!r}")
+    props.notify(obj, None)
+    for line in notes:
+        print(f"note: {line}", flush=True)
     return obj
 
 
@@ -177,6 +257,36 @@ def age_all(context, frames: tuple[int, int] | None, say=print) -> tuple[list, t
     return objs, frames
 
 
+def stage_scene(context, objects) -> None:
+    """A light (sun and sky) and a camera framing ``objects``, for a batch that started from an empty scene."""
+    scene = context.scene
+    if not any(ob.type == "LIGHT" for ob in scene.objects):
+        render.setup_lighting(scene)
+    if scene.camera is None or scene.camera.name == render.CAMERA:
+        render.frame_camera(scene, objects)
+
+
+def show(scene, names: list[str], frame: int) -> None:
+    """Go to simulation ``frame`` of the buildings ``names`` (the frame handler shows it); raises the
+    :class:`FrameError` of a building whose frame failed, so a failed frame is never rendered or exported as
+    that frame."""
+    scene.frame_set(frame + handlers.frame_offset(bpy.data.objects[names[0]]))
+    for name in names:
+        failure = handlers.last_failure(name)
+        if failure is not None:
+            raise failure
+
+
+def exit_code(exc: BaseException) -> int:
+    """The batch's exit code for ``exc`` (docs/DEVELOPING.md, "Contracts"): 2 for a user error (a
+    ProcAgeError, or a frame that failed because of one), 1 for an internal error."""
+    from ...core.errors import FrameError, ProcAgeError
+
+    if isinstance(exc, FrameError):
+        return 2 if exc.user_error else 1
+    return 2 if isinstance(exc, ProcAgeError) else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     """The batch command line (see the module docstring)."""
     ap = argparse.ArgumentParser(prog="batch.py", description="Age ProcAge buildings headless.")
@@ -185,6 +295,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--render", metavar="DIR", help="render every frame to DIR/frame_NNNN.png with Cycles")
     ap.add_argument("--export", metavar="FILE", help="export the last frame to .glb/.gltf/.usd/.usda/.usdc")
     ap.add_argument("--save", metavar="FILE", help="save the .blend afterwards")
+    ap.add_argument("--building", metavar="FILE[#ID]",
+                    help="age this building: a TOML preset, a CityJSON (#ID: one of its objects), OBJ or PLY file")
     ap.add_argument("--scenario", default=DEFAULT_SCENARIO, help="scenario of the default building")
     ap.add_argument("--cell-size", type=float, help="grid cell size (metres) of the default building")
     ap.add_argument("--resolution", default="640x480", help="render size WxH")
@@ -201,8 +313,13 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.blend:
         bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.blend))
+    empty = not args.blend and not bpy.data.filepath
+    if empty:  # no file: an empty scene (no startup cube), a camera and a light are added for the building
+        bpy.ops.wm.read_homefile(use_empty=True)
     context = bpy.context
-    if not sources(context):
+    if args.building:
+        make_file_building(context, args.building, args.scenario, args.cell_size)
+    elif not sources(context):
         if args.blend or bpy.data.filepath:
             print(f"no ProcAge building with a grid in {bpy.data.filepath}: adding the default building")
         make_default_building(context, args.scenario, cell_size=args.cell_size)
@@ -210,14 +327,16 @@ def main(argv: list[str] | None = None) -> int:
     objs, (first, last) = age_all(context, frames, say=lambda line: print(line, flush=True))
     names = [o.name for o in objs]
     scene = context.scene
+    if empty:
+        stage_scene(context, [bpy.data.objects[n] for n in names])
     if args.render:
         setup_render(context, [bpy.data.objects[n] for n in names], width, height, args.samples)
         for f in range(first, last + 1):
-            scene.frame_set(f + handlers.frame_offset(bpy.data.objects[names[0]]))
+            show(scene, names, f)
             out = render.render_png(scene, os.path.join(args.render, f"frame_{f:04d}.png"))
             print(f"rendered frame {f}: {out}", flush=True)
     if args.export:
-        scene.frame_set(last + handlers.frame_offset(bpy.data.objects[names[0]]))
+        show(scene, names, last)
         out = export(context, [bpy.data.objects[n] for n in names], args.export)
         print(f"exported frame {last}: {out}", flush=True)
     if args.save:
