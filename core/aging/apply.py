@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import GeometryError
-from ..geom.csr import row_gather
+from ..geom.csr import row_gather, take_rows
 from ..geom.spatial import NearestHash
 from ..grammar.model import ProceduralModel
 from ..grid import GridModel
@@ -287,7 +287,7 @@ def _dropper(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: 
         n_base = int(np.argmax(is_inst)) if is_inst.any() else mesh.n_faces  # base faces come first
     base = np.arange(n_base) if visible is None else np.flatnonzero(visible[:n_base])
     corner, offsets = row_gather(mesh.face_offsets, base)
-    p = mesh.points[mesh.face_points[corner]]
+    p = take_rows(mesh.points, mesh.face_points[corner])
     zs = [p[:, 2]] + [w[ctx.kept[blk.inst], :, 2].reshape(-1) for blk, w in zip(ctx.plan.asset_blocks(), placed)]
     zs = np.concatenate(zs)
     lowest = float(zs.min()) if len(zs) else np.inf

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import Problem, ProblemList
-from ..geom.csr import next_in_row, owners, row_gather
+from ..geom.csr import next_in_row, owners, row_gather, take_rows
 from ..geom.polygon import normals as polygon_normals
 from ..schema import NodeSchema, Param, register, validator
 from .context import AgingContext, weld_positions
@@ -168,7 +168,7 @@ def peeling(ctx: AgingContext, params) -> None:
     if len(faces) == 0:
         return
     corner, offsets = row_gather(m.face_offsets, faces)
-    pos = m.points[m.face_points[corner]]
+    pos = take_rows(m.points, m.face_points[corner])
     s = ctx.plan.memo((ctx.node_index, "peeling"), (offsets, pos), lambda: _layers(ctx, offsets, pos))
     wid, owner, a, b, g = s.wid, s.owner, s.a, s.b, s.g
     comp = ctx.composite_of(s.grid)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geom.csr import row_gather
+from ..geom.csr import row_gather, take_rows
 from ..mesh import Mesh
 from .context import AgingContext
 from .debris import _BOX_FACES
@@ -128,7 +128,7 @@ def shell_frame(ctx: AgingContext, top: ShellFaces, placed: list[np.ndarray],
     — the base faces and the instances, debris not yet added."""
     m = ctx.mesh
     fp = m.face_points[top.base_corner]
-    points = [m.points[fp]] + [w.reshape(-1, 3) for w in placed]
+    points = [take_rows(m.points, fp)] + [w.reshape(-1, 3) for w in placed]
     grids = [ctx._point_grid(m.n_points)[fp], top.inst_grid]
     visible = [ctx.alive[top.base_faces]]
     layer = [m.attrs["layer"][top.base_faces] if "layer" in m.attrs else np.full(len(top.base_faces), -1)]

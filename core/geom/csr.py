@@ -76,3 +76,14 @@ def run_starts(sorted_values: np.ndarray) -> np.ndarray:
     run = np.ones(len(sorted_values), dtype=bool)
     run[1:] = sorted_values[1:] != sorted_values[:-1]
     return run
+
+
+def take_rows(table: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``table[idx]`` of a 2-D ``table`` (N, k), as a 1-D take of one opaque item per row: the same bytes,
+    2–3× faster than numpy's row gather for small rows (points, colours)."""
+    table = np.ascontiguousarray(table)
+    if table.ndim != 2 or table.shape[1] == 0:
+        return table[idx]
+    item = np.dtype((np.void, table.itemsize * table.shape[1]))
+    return table.view(item).reshape(-1).take(np.asarray(idx, np.intp)).view(table.dtype).reshape(-1,
+                                                                                             table.shape[1])

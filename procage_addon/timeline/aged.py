@@ -9,13 +9,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...core.stacks import peeling_layers
+from .display import material_index
+
 AGED_CACHE_BYTES = 256 * 2**20  # aged frames kept in memory per building, for scrubbing back and forth
 
 
 def _frame_bytes(shown) -> int:
     if hasattr(shown, "hidden"):  # a shell: its faces are shared by the frames, count what is its own
+        extra = getattr(shown, "material_index", None)
         return int(shown.mesh.points.nbytes + shown.hidden.nbytes + shown.grid_index.nbytes
-                   + shown.mesh.attrs["layer"].nbytes)
+                   + shown.mesh.attrs["layer"].nbytes + (extra.nbytes if extra is not None else 0))
     mesh, grid_index = shown
     return int(mesh.points.nbytes + mesh.face_points.nbytes + mesh.face_offsets.nbytes + mesh.symbol.nbytes
                + mesh.facade.nbytes + sum(a.nbytes for a in mesh.attrs.values()) + grid_index.nbytes)
@@ -55,9 +59,11 @@ def aged_frame(orun, state, frame: int):
                      plan=aging_plan(orun), shell=boxes)
     orun.aged_stats = aged.stats
     out = aged.shell
-    # kept as Blender takes them: float32 points, int32 grid points (half the memory, no conversion later)
+    # kept as Blender takes them: float32 points, the grid points as the index type numpy's take uses (an int32
+    # index is converted on every take), the material slot of every face (see display.material_index)
     out.mesh.points = np.ascontiguousarray(out.mesh.points, dtype=np.float32)
-    out.grid_index = out.grid_index.astype(np.int32)
+    out.grid_index = np.ascontiguousarray(out.grid_index, dtype=np.intp)
+    out.material_index = material_index(out.mesh, peeling_layers(run.pipeline))
     size = _frame_bytes(out)
     if size <= AGED_CACHE_BYTES:
         cache[frame] = out

@@ -137,17 +137,24 @@ def _write_face_attrs(me, out) -> None:
         bridge.write_attribute(me, k, v, bridge.blender_type(np.asarray(v).dtype), "FACE")
 
 
+def gather_rows(rows: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``rows[idx]`` of (N, 4) float32 ``rows`` as a 1-D take of 16-byte items (several times faster than a
+    row gather: docs/DEVELOPING.md, "Blender facts"); the same bytes."""
+    rows = np.ascontiguousarray(rows, np.float32)
+    return rows.view(np.complex128).reshape(-1).take(idx).view(np.float32).reshape(-1, 4)
+
+
 def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None,
                   cell_size: float | None = None) -> None:
     """``rain``, ``composite``, the wetness (for ``cell_size``) and the display colour of ``layer`` of each
     point's grid point; ``colors``: the grid's (N, 4) colours of ``layer`` when already made (gathered
     instead of made again)."""
     idx = np.asarray(grid_index, np.intp)
-    rain = state.rain[idx]
-    bridge.write_point_layers(me, {"rain": rain, "composite": state.composite[idx],
+    rain = state.rain.take(idx)
+    bridge.write_point_layers(me, {"rain": rain, "composite": state.composite.take(idx),
                                    WETNESS_ATTR: wetness(rain, cell_size)})
     if colors is not None and len(colors) == state.n:
-        _write_color_rows(me, colors[idx])
+        _write_color_rows(me, gather_rows(colors, idx))
     else:
         _write_colors(me, state.layer(layer)[idx], _display_max(state, layer))
     me.update()
@@ -193,7 +200,9 @@ def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", col
     else:
         bridge.write_points(me, mesh.points)
         bridge.write_attribute(me, runtime.HIDDEN_ATTR, shell.hidden, "BOOLEAN", "FACE")
-        bridge.write_attribute(me, "material_index", material_index(mesh, layers), "INT", "FACE")
+        slots = getattr(shell, "material_index", None)
+        bridge.write_attribute(me, "material_index", material_index(mesh, layers) if slots is None else slots,
+                               "INT", "FACE")
         if "layer" in mesh.attrs:
             bridge.write_attribute(me, "layer", mesh.attrs["layer"], "INT", "FACE")
     orun.aged_map = shell.grid_index
