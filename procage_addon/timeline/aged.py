@@ -12,7 +12,9 @@ import numpy as np
 from ...core.stacks import peeling_layers
 from .display import material_index
 
-AGED_CACHE_BYTES = 256 * 2**20  # aged frames kept in memory per building, for scrubbing back and forth
+AGED_CACHE_BYTES = 512 * 2**20
+"""Aged frames kept in memory per building, for scrubbing back and forth: about 14 MB a frame at 2.2×10⁵ grid points
+(a real LoD1 building at 0.1 m, 7.6×10⁵ shell points), so some 36 frames."""
 
 
 def _frame_bytes(shown) -> int:
@@ -59,10 +61,10 @@ def aged_frame(orun, state, frame: int):
                      plan=aging_plan(orun), shell=boxes)
     orun.aged_stats = aged.stats
     out = aged.shell
-    # kept as Blender takes them: float32 points, the grid points as the index type numpy's take uses (an int32
-    # index is converted on every take), the material slot of every face (see display.material_index)
+    # kept as Blender takes them: float32 points, int32 grid points (half the memory: more frames kept), the
+    # material slot of every face (display.material_index, not made again on every revisit)
     out.mesh.points = np.ascontiguousarray(out.mesh.points, dtype=np.float32)
-    out.grid_index = np.ascontiguousarray(out.grid_index, dtype=np.intp)
+    out.grid_index = out.grid_index.astype(np.int32)
     out.material_index = material_index(out.mesh, peeling_layers(run.pipeline))
     size = _frame_bytes(out)
     if size <= AGED_CACHE_BYTES:

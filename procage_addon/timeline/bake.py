@@ -25,6 +25,7 @@ TICK_SECONDS = 0.05  # modal timer interval
 SLICE_SECONDS = 0.2  # simulate at most about this long per tick, so the UI stays responsive
 
 _PROGRESS: dict[str, tuple[int, int, int]] = {}  # object name → (first, done up to, last)
+_STARTING: set[str] = set()  # objects whose far-jump bake is scheduled but not started yet
 
 
 def progress_of(name: str) -> tuple[int, int, int] | None:
@@ -131,6 +132,36 @@ def bake_frames(obj, first: int, last: int, say=print, should_stop=None) -> int:
     return done
 
 
+def bake_jump(scene, obj, first: int, last: int) -> None:
+    """The frame handler's far jump in the UI (handlers.set_jump_baker): the modal Bake of simulation frames
+    ``first``..``last`` of ``obj``, started from a timer (the handler must not run operators), or — while one
+    runs for ``obj`` — that bake extended to ``last``."""
+    name = obj.name
+    if progress_of(name) is not None or name in _STARTING:
+        return  # the running bake reads handlers.pending() and extends itself
+
+    def start():
+        _STARTING.discard(name)
+        wm = bpy.context.window_manager
+        win = wm.windows[0] if wm is not None and wm.windows else None
+        if bpy.data.objects.get(name) is None or win is None or progress_of(name) is not None:
+            handlers.end_pending(name)
+            return None
+        area = next((a for a in win.screen.areas if a.type == "VIEW_3D"), None)
+        try:
+            with bpy.context.temp_override(window=win, screen=win.screen, area=area):
+                got = bpy.ops.procage.bake("INVOKE_DEFAULT", object_name=name, frame_start=first, frame_end=last)
+        except RuntimeError as exc:
+            got = {"CANCELLED"}
+            print(f"ProcAge {name}: could not bake frames {first}–{last}: {exc}")
+        if "RUNNING_MODAL" not in got:
+            handlers.end_pending(name)
+        return None
+
+    _STARTING.add(name)  # a bake is on its way: no second one
+    bpy.app.timers.register(start, first_interval=0.0)
+
+
 class PROCAGE_OT_bake(_CacheOperator, bpy.types.Operator):
     """Simulate and cache the frame range (ESC cancels and keeps the frames done)"""
 
@@ -167,14 +198,16 @@ class PROCAGE_OT_bake(_CacheOperator, bpy.types.Operator):
             self.report({"WARNING"}, runtime.notice(obj))
         return obj, first, last
 
-    def _finish(self, context, obj) -> None:
+    def _finish(self, context, obj, simulate: bool = True) -> bool:
+        shown = True
         try:
-            handlers.show_frame(context.scene, obj, force=True)
+            shown = handlers.show_frame(context.scene, obj, force=True, simulate=simulate)
         except Exception as exc:  # noqa: BLE001 - shown as a failed frame, never as the last good one
             err = handlers.show_failure(context.scene, obj, exc)
             self.report({"ERROR"}, f"{obj.name}: {err}")
         for area in getattr(context.screen, "areas", ()) or ():
             area.tag_redraw()
+        return shown
 
     def execute(self, context):
         try:
@@ -215,9 +248,12 @@ class PROCAGE_OT_bake(_CacheOperator, bpy.types.Operator):
         prog = _PROGRESS.pop(self._name, None)
         obj = bpy.data.objects.get(self._name)
         reached = prog[1] if prog else self._first - 1
-        if obj is not None:
-            self._finish(context, obj)
+        handlers.end_pending(self._name)
+        # a stopped bake shows what it has: the frame is not simulated in the handler then
+        shown = self._finish(context, obj, simulate=not cancelled) if obj is not None else True
         if cancelled:
+            if not shown:
+                handlers.show_stopped(obj, handlers.sim_frame(obj, context.scene.frame_current), reached)
             self.report({"WARNING"}, f"bake of {self._name} cancelled: frames up to {reached} kept")
             return {"CANCELLED"}
         self.report({"INFO"}, f"{self._name}: frames {self._first}–{reached} cached")
@@ -248,6 +284,10 @@ class PROCAGE_OT_bake(_CacheOperator, bpy.types.Operator):
         except (ProcAgeError, FrameError) as exc:
             self.report({"ERROR"}, str(exc))
             return self._stop(context, True)
+        want = handlers.pending(self._name)
+        if want is not None and want[1] > self._last:  # the user jumped farther while baking
+            self._frames += list(range(self._last + 1, want[1] + 1))
+            self._last = want[1]
         context.window_manager.progress_update(self._last - self._first + 1 - len(self._frames))
         for area in context.screen.areas if context.screen else ():
             if area.type == "VIEW_3D":
@@ -305,6 +345,12 @@ def failure_lines(obj, width: int = 48) -> list[str]:
     return lines
 
 
+def pending_line(obj) -> str:
+    """What the Cache panel says while a far jump of ``obj`` is being baked, or ""."""
+    got = handlers.pending(obj.name)
+    return f"Simulating frames {got[0]}–{got[1]} (ESC stops)" if got else ""
+
+
 def draw_failure(layout, obj) -> None:
     """An alert box with the failed frame and its cause (see :func:`failure_lines`), when there is one."""
     lines = failure_lines(obj)
@@ -342,6 +388,8 @@ def draw_cache(layout, context, obj) -> None:
         for i in range(0, len(note), 48):
             box.label(text=note[i:i + 48], icon="INFO" if i == 0 else "BLANK1")
     draw_failure(col, obj)
+    if pending_line(obj):
+        col.label(text=pending_line(obj), icon="TIME")
     prog = progress_of(obj.name)
     if prog is not None and hasattr(col, "progress"):
         first, reached, last = prog
@@ -365,10 +413,12 @@ def register():
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     hooks.provide("cache", draw_cache)
+    handlers.set_jump_baker(bake_jump)
 
 
 def unregister():
     """Unregister them."""
+    handlers.set_jump_baker(None)
     hooks.withdraw("cache", draw_cache)
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

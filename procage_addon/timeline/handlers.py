@@ -47,6 +47,13 @@ from .. import bridge
 from . import aged, display, runtime
 
 _BUSY = [False]
+JUMP_FRAMES = 3
+"""In the UI, a frame change needing more simulated frames than this is baked by the modal Bake operator (progress
+bar, ESC) rather than inside the handler (which cannot read events: it would freeze the window until done)."""
+_JUMP: list = [None]  # fn(scene, obj, first, last) starting that bake (set by timeline/bake.py)
+PENDING_COLOR = (0.5, 0.5, 0.5, 1.0)
+"""Display colour of a grid object whose frame is being baked."""
+_PENDING: dict[str, tuple[int, int]] = {}
 _ERRORS: dict[str, str] = {}
 _FAILURES: dict[str, FrameError] = {}
 FAILED_COLOR = (1.0, 0.0, 1.0, 1.0)
@@ -136,9 +143,14 @@ def _key(frame: int, layer: str, *objs) -> tuple:
     return tuple(out)
 
 
-def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False) -> bool:
+def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False, simulate: bool = True) -> bool:
     """Show building ``obj`` at ``scene_frame`` (default: the scene's current frame): the grid object's
     layers and the building's aged mesh.
+
+    An uncached frame is simulated from the last good one (``simulate`` False: left as it is, False returned);
+    in the UI a jump of more than :data:`JUMP_FRAMES` frames is handed to the modal bake instead (its progress
+    bar, ESC stops it keeping the frames done) and the frame shows as pending (:func:`show_pending`) until the
+    bake has it.
 
     Returns True when something was written. Skips objects in Edit Mode, and frames that are not
     cached while live simulation is off. Raises ProcAgeError for a pipeline that cannot run and
@@ -153,8 +165,15 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False) 
     layer = display_layer(obj)
     if not force and orun.shown.get("key") == _key(frame, layer, grid_obj, obj):
         return False
-    if not is_live(obj) and frame not in run.cache.frames():
-        return False
+    cached = run.cache.frames() if run.cache is not None else []
+    if frame not in cached and frame not in run._memory:
+        if not is_live(obj) or not simulate:
+            return False
+        first = max([f for f in cached if f < frame] + [f for f in run._memory if f < frame], default=-1) + 1
+        if _JUMP[0] is not None and interactive() and frame - first + 1 > JUMP_FRAMES:
+            _JUMP[0](scene, obj, first, frame)  # a far jump: the UI bakes the gap (progress bar, ESC stops it)
+            show_pending(obj, frame, first)
+            return True
     progress = _Progress(obj.name, frame)
     t0 = time.perf_counter()
     try:
@@ -180,6 +199,8 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False) 
         display.write_aged_mesh(orun, obj, mesh, state, layer)
     t4 = time.perf_counter()
     _clear_failure(obj)
+    if _PENDING.get(obj.name, (0, -1))[1] == frame:
+        end_pending(obj.name)
     orun.shown["key"] = _key(frame, layer, grid_obj, obj)
     orun.shown["frame"] = frame
     TIMINGS[obj.name] = {"state_s": t1 - t0, "age_s": t2 - t1, "grid_write_s": t3 - t2, "aged_write_s": t4 - t3,
@@ -209,6 +230,67 @@ def procage_frame_change(scene, depsgraph):
 
 
 # ---------------------------------------------------------------------------------------- failed frames
+def interactive() -> bool:
+    """True in Blender's UI (timers fire, events reach modal operators), False in background mode."""
+    return not bpy.app.background
+
+
+def set_jump_baker(fn) -> None:
+    """``fn(scene, obj, first, last)`` starts the bake of simulation frames first..last of ``obj`` in the UI
+    (None: far jumps are simulated inside the handler, as in background mode)."""
+    _JUMP[0] = fn
+
+
+def pending(name: str) -> tuple[int, int] | None:
+    """(first, last) frames being baked for a far jump of object ``name``, or None."""
+    return _PENDING.get(name)
+
+
+def show_pending(obj, frame: int, first: int) -> None:
+    """Frame ``frame`` of ``obj`` is being baked (from ``first``): like a failed frame nothing of another frame
+    is shown — the building shows nothing, the grid NaN layers in :data:`PENDING_COLOR` — and the Cache panel
+    and the status bar say so."""
+    _PENDING[obj.name] = (first, frame)
+    _status(f"ProcAge {obj.name}: simulating frames {first}–{frame} (ESC stops)")
+    orun = runtime.peek(obj.name)
+    if orun is not None:
+        orun.shown.clear()
+    _show_nothing(obj, orun, PENDING_COLOR)
+
+
+def show_stopped(obj, frame: int, reached: int) -> None:
+    """The bake toward ``frame`` of ``obj`` was stopped after frame ``reached``: nothing of another frame is shown
+    (as for a pending frame) and the Cache panel says the frame is not simulated."""
+    _ERRORS[obj.name] = f"frame {frame} not simulated: the bake stopped after frame {reached}"
+    orun = runtime.peek(obj.name)
+    if orun is not None:
+        orun.shown.clear()
+    _show_nothing(obj, orun, PENDING_COLOR)
+
+
+def end_pending(name: str) -> None:
+    """The bake of a far jump of ``name`` ended (done or stopped)."""
+    if _PENDING.pop(name, None) is not None:
+        _status(None)
+
+
+def _show_nothing(obj, orun, color) -> None:
+    grid_obj = runtime.grid_object(obj)
+    if _in_edit_mode(obj, grid_obj):
+        return
+    if grid_obj is not None and len(grid_obj.data.vertices):
+        display.write_failed_grid(grid_obj, color)
+    me = obj.data
+    if runtime.hide_ready(obj):
+        import numpy as np
+
+        bridge.write_attribute(me, runtime.HIDDEN_ATTR, np.ones(len(me.polygons), bool), "BOOLEAN", "FACE")
+        me.update()
+    elif len(me.polygons) and _shows_aged(obj, orun):
+        me.clear_geometry()  # no hide modifier: the mesh is emptied (the next good frame rewrites it)
+        orun.aged_topology = None
+
+
 def _status(text: str | None) -> None:
     """The status bar text of every window (None clears it); nothing in background mode."""
     if bpy.app.background:
@@ -221,6 +303,7 @@ def _status(text: str | None) -> None:
 
 
 def _clear_failure(obj) -> None:
+    _ERRORS.pop(obj.name, None)
     if _FAILURES.pop(obj.name, None) is not None:
         _status(None)
     if FAILED_PROP in obj:
@@ -245,20 +328,7 @@ def show_failure(scene, obj, exc: BaseException, frame: int | None = None) -> Fr
     orun = runtime.peek(obj.name)
     if orun is not None:
         orun.shown.clear()  # the next frame change tries again
-    grid_obj = runtime.grid_object(obj)
-    if _in_edit_mode(obj, grid_obj):
-        return err
-    if grid_obj is not None and len(grid_obj.data.vertices):
-        display.write_failed_grid(grid_obj, FAILED_COLOR)
-    me = obj.data
-    if runtime.hide_ready(obj):
-        import numpy as np
-
-        bridge.write_attribute(me, runtime.HIDDEN_ATTR, np.ones(len(me.polygons), bool), "BOOLEAN", "FACE")
-        me.update()
-    elif len(me.polygons) and _shows_aged(obj, orun):
-        me.clear_geometry()  # no hide modifier: the mesh is emptied (the next good frame rewrites it)
-        orun.aged_topology = None
+    _show_nothing(obj, orun, FAILED_COLOR)
     return err
 
 
@@ -290,6 +360,7 @@ def procage_load_post(*_args):
     runtime.forget()
     _ERRORS.clear()
     _FAILURES.clear()
+    _PENDING.clear()
 
 
 def _on_change(obj, stage) -> None:
