@@ -165,12 +165,13 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False, 
     layer = display_layer(obj)
     if not force and orun.shown.get("key") == _key(frame, layer, grid_obj, obj):
         return False
-    cached = run.cache.frames() if run.cache is not None else []
-    if frame not in cached and frame not in run._memory:
+    jumps = _JUMP[0] is not None and interactive()
+    cached = run.cache.frames() if run.cache is not None and (jumps or not simulate or not is_live(obj)) else None
+    if cached is not None and frame not in cached and frame not in run._memory:
         if not is_live(obj) or not simulate:
             return False
         first = max([f for f in cached if f < frame] + [f for f in run._memory if f < frame], default=-1) + 1
-        if _JUMP[0] is not None and interactive() and frame - first + 1 > JUMP_FRAMES:
+        if jumps and frame - first + 1 > JUMP_FRAMES:
             _JUMP[0](scene, obj, first, frame)  # a far jump: the UI bakes the gap (progress bar, ESC stops it)
             show_pending(obj, frame, first)
             return True
