@@ -137,10 +137,17 @@ def shell_frame(ctx: AgingContext, top: ShellFaces, placed: list[np.ndarray],
         layer.append(f["attrs"]["layer"] if "layer" in f["attrs"] else np.full(len(f["symbol"]), -1))
     base = top.mesh
     attrs = dict(base.attrs)
-    attrs["layer"] = np.concatenate(layer).astype(base.attrs["layer"].dtype, copy=False)
-    mesh = Mesh(np.concatenate(points), base.face_offsets, base.face_points, base.symbol, base.symbols,
-                base.facade, attrs)
-    return mesh, np.concatenate(visible), np.concatenate(grids)
+    attrs["layer"] = _join(layer).astype(base.attrs["layer"].dtype, copy=False)
+    mesh = Mesh(_join(points), base.face_offsets, base.face_points, base.symbol, base.symbols, base.facade, attrs)
+    return mesh, _join(visible), _join(grids)
+
+
+def _join(parts: list[np.ndarray]) -> np.ndarray:
+    """``np.concatenate(parts)`` of freshly gathered arrays, without the copy when only the first one has rows (a
+    building without instances: the copy of its 10⁵–10⁶ points was a quarter of a frame's shell)."""
+    if parts and all(len(p) == 0 for p in parts[1:]) and all(p.dtype == parts[0].dtype for p in parts):
+        return parts[0]
+    return np.concatenate(parts)
 
 
 def with_debris(ctx: AgingContext, top: ShellFaces, mesh: Mesh, visible: np.ndarray, grid: np.ndarray,
