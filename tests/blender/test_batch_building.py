@@ -100,3 +100,18 @@ def test_batch_frame_failing_inside_exits_1_naming_the_frame_and_renders_nothing
     assert "frame 2 failed: ZeroDivisionError: injected aging failure" in r.stderr
     assert sorted(os.listdir(frames)) == ["frame_0001.png"]  # frame 2 is not rendered as "frame 2"
     assert "rendered frame 2" not in r.stdout
+
+
+def test_batch_ages_a_toml_preset_and_an_obj_building(tmp_path):
+    preset = os.path.join(ROOT, "presets", "buildings", "shed_house.toml")
+    r = _run(["--building", preset, "--frames", "1-2", "--cell-size", "0.3"], tmp_path)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert "frame 2/2" in r.stdout and "aged shed_house" in r.stdout
+    obj = tmp_path / "block.obj"  # a 4 x 3 x 3 m box without materials: walls, roof and ground by normals
+    corners = [(x, y, z) for z in (0, 3) for y in (0, 3) for x in (0, 4)]
+    faces = [(1, 3, 4, 2), (5, 6, 8, 7), (1, 2, 6, 5), (3, 7, 8, 4), (1, 5, 7, 3), (2, 4, 8, 6)]
+    obj.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in corners) +
+                   "".join("f " + " ".join(map(str, f)) + "\n" for f in faces))
+    r = _run(["--building", str(obj), "--frames", "1-2", "--cell-size", "0.25"], tmp_path)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert "frame 2/2" in r.stdout and "aged block" in r.stdout
