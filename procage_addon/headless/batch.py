@@ -391,7 +391,7 @@ def demo(outdir: str, frames: int = 60, width: int = 640, height: int = 480, sam
         print("note: the plot needs matplotlib (pip install matplotlib); curves.png not written")
     outs = []
     for f in sorted({0, frames // 2, frames}):
-        scene.frame_set(f)
+        show(scene, [name], f)
         outs.append(render.render_png(scene, os.path.join(outdir, f"aged_{f:03d}.png")))
         a = stats["frames"][f - 1]["all"] if f >= 1 else None
         extra = f" (destroyed {a['destroyed']:.3f}, composite {a['composite']:.3f})" if a else ""
