@@ -192,9 +192,10 @@ def peeling(ctx: AgingContext, params) -> None:
     wall_layer = np.where(has, np.minimum(layer[g0], n_layers - 1), 0)
     # new geometry: alive faces at their layer's depth, then the walls, welded together
     alive_c = np.flatnonzero(~hole[owner])
-    face_pos = pos[alive_c] - nf[alive_c] * lf[alive_c, None]
+    face_pos = take_rows(pos, alive_c) - take_rows(nf, alive_c) * lf[alive_c, None]
     w = np.flatnonzero(wall)
-    quad = np.stack([up_a[w], up_b[w], low_b[w], low_a[w]], axis=1).reshape(-1, 3)  # the side walls
+    quad = np.stack([take_rows(up_a, w), take_rows(up_b, w), take_rows(low_b, w), take_rows(low_a, w)],
+                    axis=1).reshape(-1, 3)  # the side walls
     all_pos = np.concatenate([face_pos, quad])
     # each new point shows the grid point of the surface point it was set back from; the new points are one
     # where they coincide (welded when the mesh is realized)
