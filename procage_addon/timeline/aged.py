@@ -9,13 +9,19 @@ from __future__ import annotations
 
 import numpy as np
 
-AGED_CACHE_BYTES = 256 * 2**20  # aged frames kept in memory per building, for scrubbing back and forth
+from ...core.stacks import peeling_layers
+from .display import material_index
+
+AGED_CACHE_BYTES = 512 * 2**20
+"""Aged frames kept in memory per building, for scrubbing back and forth: about 14 MB a frame at 2.2×10⁵ grid points
+(a real LoD1 building at 0.1 m, 7.6×10⁵ shell points), so some 36 frames."""
 
 
 def _frame_bytes(shown) -> int:
     if hasattr(shown, "hidden"):  # a shell: its faces are shared by the frames, count what is its own
+        extra = getattr(shown, "material_index", None)
         return int(shown.mesh.points.nbytes + shown.hidden.nbytes + shown.grid_index.nbytes
-                   + shown.mesh.attrs["layer"].nbytes)
+                   + shown.mesh.attrs["layer"].nbytes + (extra.nbytes if extra is not None else 0))
     mesh, grid_index = shown
     return int(mesh.points.nbytes + mesh.face_points.nbytes + mesh.face_offsets.nbytes + mesh.symbol.nbytes
                + mesh.facade.nbytes + sum(a.nbytes for a in mesh.attrs.values()) + grid_index.nbytes)
@@ -55,9 +61,11 @@ def aged_frame(orun, state, frame: int):
                      plan=aging_plan(orun), shell=boxes)
     orun.aged_stats = aged.stats
     out = aged.shell
-    # kept as Blender takes them: float32 points, int32 grid points (half the memory, no conversion later)
+    # kept as Blender takes them: float32 points, int32 grid points (half the memory: more frames kept), the
+    # material slot of every face (display.material_index, not made again on every revisit)
     out.mesh.points = np.ascontiguousarray(out.mesh.points, dtype=np.float32)
     out.grid_index = out.grid_index.astype(np.int32)
+    out.material_index = material_index(out.mesh, peeling_layers(run.pipeline))
     size = _frame_bytes(out)
     if size <= AGED_CACHE_BYTES:
         cache[frame] = out

@@ -17,7 +17,7 @@ import time
 
 import bpy
 
-from ...core.errors import ProcAgeError
+from ...core.errors import FrameError, ProcAgeError
 from ..ui import hooks
 from . import handlers, runtime
 
@@ -25,6 +25,7 @@ TICK_SECONDS = 0.05  # modal timer interval
 SLICE_SECONDS = 0.2  # simulate at most about this long per tick, so the UI stays responsive
 
 _PROGRESS: dict[str, tuple[int, int, int]] = {}  # object name → (first, done up to, last)
+_STARTING: set[str] = set()  # objects whose far-jump bake is scheduled but not started yet
 
 
 def progress_of(name: str) -> tuple[int, int, int] | None:
@@ -103,7 +104,8 @@ def bake_frames(obj, first: int, last: int, say=print, should_stop=None) -> int:
     """Bake frames ``first``..``last`` of building ``obj`` into its cache, synchronously.
 
     ``say(line)`` gets one progress line per frame; ``should_stop()`` returning True ends the bake
-    early (frames done are kept). Returns the last frame baked."""
+    early (frames done are kept). Returns the last frame baked. A frame that fails raises
+    :class:`FrameError` naming it (the frames before it stay cached)."""
     orun = runtime.get(obj)
     run = orun.run
     done = first - 1
@@ -112,7 +114,13 @@ def bake_frames(obj, first: int, last: int, say=print, should_stop=None) -> int:
         if should_stop is not None and should_stop():
             break
         t0 = time.perf_counter()
-        run.state(f)
+        try:
+            run.state(f)
+        except Exception as exc:  # noqa: BLE001 - the frame is named, the frames before it stay cached
+            _PROGRESS.pop(obj.name, None)
+            if isinstance(exc, FrameError):
+                raise
+            raise FrameError(f, exc) from exc
         done = f
         _PROGRESS[obj.name] = (first, f, last)
         if say is not None:
@@ -122,6 +130,36 @@ def bake_frames(obj, first: int, last: int, say=print, should_stop=None) -> int:
         say(f"ProcAge bake {obj.name}: frames {first}–{done} cached in {orun.cache_dir} "
             f"({time.perf_counter() - t_all:.1f} s)")
     return done
+
+
+def bake_jump(scene, obj, first: int, last: int) -> None:
+    """The frame handler's far jump in the UI (handlers.set_jump_baker): the modal Bake of simulation frames
+    ``first``..``last`` of ``obj``, started from a timer (the handler must not run operators), or — while one
+    runs for ``obj`` — that bake extended to ``last``."""
+    name = obj.name
+    if progress_of(name) is not None or name in _STARTING:
+        return  # the running bake reads handlers.pending() and extends itself
+
+    def start():
+        _STARTING.discard(name)
+        wm = bpy.context.window_manager
+        win = wm.windows[0] if wm is not None and wm.windows else None
+        if bpy.data.objects.get(name) is None or win is None or progress_of(name) is not None:
+            handlers.end_pending(name)
+            return None
+        area = next((a for a in win.screen.areas if a.type == "VIEW_3D"), None)
+        try:
+            with bpy.context.temp_override(window=win, screen=win.screen, area=area):
+                got = bpy.ops.procage.bake("INVOKE_DEFAULT", object_name=name, frame_start=first, frame_end=last)
+        except RuntimeError as exc:
+            got = {"CANCELLED"}
+            print(f"ProcAge {name}: could not bake frames {first}–{last}: {exc}")
+        if "RUNNING_MODAL" not in got:
+            handlers.end_pending(name)
+        return None
+
+    _STARTING.add(name)  # a bake is on its way: no second one
+    bpy.app.timers.register(start, first_interval=0.0)
 
 
 class PROCAGE_OT_bake(_CacheOperator, bpy.types.Operator):
@@ -160,19 +198,22 @@ class PROCAGE_OT_bake(_CacheOperator, bpy.types.Operator):
             self.report({"WARNING"}, runtime.notice(obj))
         return obj, first, last
 
-    def _finish(self, context, obj) -> None:
+    def _finish(self, context, obj, simulate: bool = True) -> bool:
+        shown = True
         try:
-            handlers.show_frame(context.scene, obj, force=True)
-        except ProcAgeError as exc:
-            self.report({"WARNING"}, str(exc))
+            shown = handlers.show_frame(context.scene, obj, force=True, simulate=simulate)
+        except Exception as exc:  # noqa: BLE001 - shown as a failed frame, never as the last good one
+            err = handlers.show_failure(context.scene, obj, exc)
+            self.report({"ERROR"}, f"{obj.name}: {err}")
         for area in getattr(context.screen, "areas", ()) or ():
             area.tag_redraw()
+        return shown
 
     def execute(self, context):
         try:
             obj, first, last = self._prepare(context)
             done = bake_frames(obj, first, last, say=lambda line: print(line, flush=True))
-        except ProcAgeError as exc:
+        except (ProcAgeError, FrameError) as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         self._finish(context, obj)
@@ -207,9 +248,12 @@ class PROCAGE_OT_bake(_CacheOperator, bpy.types.Operator):
         prog = _PROGRESS.pop(self._name, None)
         obj = bpy.data.objects.get(self._name)
         reached = prog[1] if prog else self._first - 1
-        if obj is not None:
-            self._finish(context, obj)
+        handlers.end_pending(self._name)
+        # a stopped bake shows what it has: the frame is not simulated in the handler then
+        shown = self._finish(context, obj, simulate=not cancelled) if obj is not None else True
         if cancelled:
+            if not shown:
+                handlers.show_stopped(obj, handlers.sim_frame(obj, context.scene.frame_current), reached)
             self.report({"WARNING"}, f"bake of {self._name} cancelled: frames up to {reached} kept")
             return {"CANCELLED"}
         self.report({"INFO"}, f"{self._name}: frames {self._first}–{reached} cached")
@@ -228,13 +272,22 @@ class PROCAGE_OT_bake(_CacheOperator, bpy.types.Operator):
             t0 = time.perf_counter()
             while self._frames:  # at least one frame per tick, then as many as fit in the slice
                 f = self._frames.pop(0)
-                run.state(f)
+                try:
+                    run.state(f)
+                except Exception as exc:  # noqa: BLE001 - named with its frame
+                    if isinstance(exc, FrameError):
+                        raise
+                    raise FrameError(f, exc) from exc
                 _PROGRESS[self._name] = (self._first, f, self._last)
                 if time.perf_counter() - t0 >= SLICE_SECONDS:
                     break
-        except ProcAgeError as exc:
+        except (ProcAgeError, FrameError) as exc:
             self.report({"ERROR"}, str(exc))
             return self._stop(context, True)
+        want = handlers.pending(self._name)
+        if want is not None and want[1] > self._last:  # the user jumped farther while baking
+            self._frames += list(range(self._last + 1, want[1] + 1))
+            self._last = want[1]
         context.window_manager.progress_update(self._last - self._first + 1 - len(self._frames))
         for area in context.screen.areas if context.screen else ():
             if area.type == "VIEW_3D":
@@ -277,6 +330,38 @@ class PROCAGE_OT_free_cache(_CacheOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
+def failure_lines(obj, width: int = 48) -> list[str]:
+    """What the Cache panel says about the frame the handler could not show for ``obj`` (or the last error it
+    met): ``["Frame 23 failed (not shown)", <the cause, wrapped at width>…]``; [] when all is well."""
+    failure = handlers.last_failure(obj.name)
+    if failure is None:
+        err = handlers.last_error(obj.name)
+        return [err.splitlines()[0]] if err else []
+    cause = failure.cause
+    kind = "" if failure.user_error else f"{type(cause).__name__}: "
+    text = " ".join(f"{kind}{cause}".split()) or type(cause).__name__
+    lines = [f"Frame {failure.frame} failed (not shown)"]
+    lines += [text[i:i + width] for i in range(0, min(len(text), width * 6), width)]
+    return lines
+
+
+def pending_line(obj) -> str:
+    """What the Cache panel says while a far jump of ``obj`` is being baked, or ""."""
+    got = handlers.pending(obj.name)
+    return f"Simulating frames {got[0]}–{got[1]} (ESC stops)" if got else ""
+
+
+def draw_failure(layout, obj) -> None:
+    """An alert box with the failed frame and its cause (see :func:`failure_lines`), when there is one."""
+    lines = failure_lines(obj)
+    if not lines:
+        return
+    box = layout.box()
+    box.alert = True
+    for i, line in enumerate(lines):
+        box.label(text=line, icon="ERROR" if i == 0 else "BLANK1")
+
+
 def draw_cache(layout, context, obj) -> None:
     """The Cache panel: folder, status ("frames 1–37 cached" / "outdated"), bake and free buttons."""
     if obj is None:
@@ -302,9 +387,9 @@ def draw_cache(layout, context, obj) -> None:
         box = col.box()
         for i in range(0, len(note), 48):
             box.label(text=note[i:i + 48], icon="INFO" if i == 0 else "BLANK1")
-    err = handlers.last_error(obj.name)
-    if err:
-        col.label(text=err.splitlines()[0], icon="ERROR")
+    draw_failure(col, obj)
+    if pending_line(obj):
+        col.label(text=pending_line(obj), icon="TIME")
     prog = progress_of(obj.name)
     if prog is not None and hasattr(col, "progress"):
         first, reached, last = prog
@@ -328,10 +413,12 @@ def register():
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     hooks.provide("cache", draw_cache)
+    handlers.set_jump_baker(bake_jump)
 
 
 def unregister():
     """Unregister them."""
+    handlers.set_jump_baker(None)
     hooks.withdraw("cache", draw_cache)
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)
