@@ -253,10 +253,27 @@ def read_cityjson(path: str, object_id: str | None = None, lod: str | None = Non
         shift = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
     shift = np.asarray(shift, np.float64).reshape(3)
     mesh.points = mesh.points - shift
-    others = [i for i in ids if i not in set(aged)]
-    occ = _Faces()
-    if others:
-        _collect(doc, others, None, pts, occ, {b: i for i, b in enumerate(others)}, path)
-    occluders = _mesh(pts, occ, ["occluder"] * len(occ.rings)) if occ.rings else Mesh.empty()
-    occluders.points = occluders.points - shift
+    occluders = _occluders(doc, pts, [i for i in ids if i not in set(aged)], shift, path)
     return CityBuildings(mesh, occluders, aged, shift, used_lod, int((~keep).sum()))
+
+
+def _occluders(doc: Mapping, pts: np.ndarray, ids: list[str], shift: np.ndarray, path: str) -> Mesh:
+    """Every surface of the buildings ``ids`` (highest LoD) as one mesh of symbol ``occluder``, moved by
+    ``shift``."""
+    occ = _Faces()
+    if ids:
+        _collect(doc, ids, None, pts, occ, {b: i for i, b in enumerate(ids)}, path)
+    if not occ.rings:
+        return Mesh.empty()
+    out = _mesh(pts, occ, ["occluder"] * len(occ.rings))
+    out.points = out.points - np.asarray(shift, np.float64).reshape(3)
+    return out
+
+
+def neighbours(path: str, exclude: list[str], shift) -> Mesh:
+    """The buildings of the CityJSON file ``path`` other than ``exclude`` (ids), moved by ``shift`` (3,) as the
+    aged ones were: the rain occluders of buildings imported from that file."""
+    doc = load_document(path)
+    pts = vertices(doc, path)
+    skip = set(exclude)
+    return _occluders(doc, pts, [i for i in building_ids(doc) if i not in skip], shift, path)

@@ -146,12 +146,49 @@ def _model_digest(model) -> str:
 
 
 _HASHES: dict = {}  # (pipeline, extra) -> parameter hash: the frame handler asks on every frame
+_DIGESTS: dict = {}  # (path, size, mtime) -> sha256 of a neighbours file
+
+
+def _neighbour_source(obj) -> tuple[str, list[str], list[float]] | None:
+    """``(file, ids, shift)`` of an object imported from a CityJSON file whose file is still there, else None."""
+    from ..ops.importer import FILE_PROP, IDS_PROP, SHIFT_PROP
+
+    path = obj.get(FILE_PROP)
+    if not isinstance(path, str) or not os.path.isfile(path):
+        return None
+    return path, [str(i) for i in obj.get(IDS_PROP, [])], [float(v) for v in obj.get(SHIFT_PROP, (0, 0, 0))]
+
+
+def _file_digest(path: str) -> str:
+    st = os.stat(path)
+    key = (path, st.st_size, st.st_mtime_ns)
+    hit = _DIGESTS.get(key)
+    if hit is None:
+        from ...core.cache import file_digest
+
+        hit = _DIGESTS[key] = file_digest(path)
+    return hit
+
+
+def occluders_of(obj):
+    """The rain occluders of ``obj``: for an object imported from a CityJSON file, the file's other buildings
+    where the import put them (as ``python -m core simulate --building FILE#ID`` has them); else None."""
+    src = _neighbour_source(obj)
+    if src is None:
+        return None
+    from ...core.importers.cityjson import neighbours
+
+    mesh = neighbours(src[0], src[1], np.asarray(src[2]))
+    return mesh if mesh.n_faces else None
 
 
 def param_hash(obj) -> str:
     """The parameter hash of ``obj``'s simulation (what the cache manifest records)."""
     pipeline = pipeline_of(obj)
     extra = {"model": _model_digest(source_model(obj))} if obj.procage.source == "MESH" else None
+    src = _neighbour_source(obj)
+    if src is not None:  # the file's other buildings shelter this one: their file is part of the key
+        extra = dict(extra or {}, neighbours=(_file_digest(src[0]), tuple(src[1])))
     try:
         key = (pipeline, None if extra is None else tuple(sorted(extra.items())))
         hit = _HASHES.get(key)
@@ -268,7 +305,7 @@ def get(obj, create: bool = True, prepare: bool = True) -> ObjectRun | None:
     from ...core.run import Run
 
     pipeline = pipeline_of(obj)
-    run = Run(pipeline, pipeline.seed, None, model=source_model(obj))
+    run = Run(pipeline, pipeline.seed, None, model=source_model(obj), occluders=occluders_of(obj))
     cache = FrameCache(folder, key, run.grid.n)
     if cache.outdated:
         # frames of other parameters are never served; they are cleared now that this run will write

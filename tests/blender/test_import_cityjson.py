@@ -181,3 +181,43 @@ def test_import_menu_entry(blender):
     rna = bpy.ops.procage.import_cityjson.get_rna_type()
     assert rna.properties["filter_glob"].default == "*.json"
     assert {"lod", "object_id", "mode", "flat_slope", "semantics", "scenario"} <= set(rna.properties.keys())
+
+
+def _pair(tmp_path) -> str:
+    """A CityJSON file with two 4 m cubes 1 m apart along x: "west" at x 0..4 and "east" at x 5..9."""
+    verts, objects = [], {}
+    for name, x0 in (("west", 0), ("east", 5)):
+        base = len(verts)
+        verts += [[x0 + x, y, z] for z in (0, 4) for (x, y) in ((0, 0), (4, 0), (4, 4), (0, 4))]
+        faces = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]]
+        objects[name] = {"type": "Building", "geometry": [
+            {"type": "Solid", "lod": "1", "boundaries": [[[[base + i for i in f]] for f in faces]]}]}
+    path = tmp_path / "pair.city.json"
+    path.write_text(json.dumps({"type": "CityJSON", "version": "2.0", "CityObjects": objects, "vertices": verts}))
+    return str(path)
+
+
+def test_the_other_buildings_of_the_file_shelter_an_imported_one_as_in_the_cli(m, blender, tmp_path):
+    """In Blender as in ``python -m core simulate --building FILE#ID``: the file's other buildings block rain
+    (the general scenario's rain falls toward +x: the west cube shelters the east one's west wall)."""
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "city.blend"))
+    path = _pair(tmp_path)
+    assert bpy.ops.procage.import_cityjson(filepath=path) == {"FINISHED"}
+    ob = bpy.data.objects["east"]
+    for o in bpy.context.view_layer.objects:
+        o.select_set(o is ob)
+    bpy.context.view_layer.objects.active = ob
+    assert bpy.ops.procage.subdivide_grid(cell_size=0.25) == {"FINISHED"}
+    run = blender.mod("procage_addon.timeline.runtime").get(ob).run
+    assert run.occluders is not None and run.occluders.n_faces == 6 + 1  # the west cube and its own ground
+    west_wall = run.grid.normals[:, 0] < -0.9
+    sheltered = run.state(1).rain[west_wall].mean()
+    alone = blender.mod("core.run").Run(run.pipeline, run.seed, None, model=run.model).state(1).rain[west_wall]
+    assert sheltered < 0.9 * alone.mean()
+    cli = blender.mod("core.scenario").open_scenario(
+        blender.mod("core.presets").preset_path("scenarios", "general_degradation"), building=f"{path}#east",
+        cell_size=0.25)
+    # the same neighbour in the same place relative to the building (each recentres its own way)
+    here = run.occluders.points.min(axis=0) - run.model.mesh.bounds()[0]
+    there = cli.occluders.points.min(axis=0) - cli.model.mesh.bounds()[0]
+    np.testing.assert_allclose(here, there, atol=1e-6)
