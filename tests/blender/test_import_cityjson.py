@@ -11,6 +11,8 @@ import os
 import numpy as np
 import pytest
 
+from tests.cityjson_files import cube_pair
+
 bpy = pytest.importorskip("bpy")
 
 DATA = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "data", "cityjson")
@@ -183,25 +185,11 @@ def test_import_menu_entry(blender):
     assert {"lod", "object_id", "mode", "flat_slope", "semantics", "scenario"} <= set(rna.properties.keys())
 
 
-def _pair(tmp_path) -> str:
-    """A CityJSON file with two 4 m cubes 1 m apart along x: "west" at x 0..4 and "east" at x 5..9."""
-    verts, objects = [], {}
-    for name, x0 in (("west", 0), ("east", 5)):
-        base = len(verts)
-        verts += [[x0 + x, y, z] for z in (0, 4) for (x, y) in ((0, 0), (4, 0), (4, 4), (0, 4))]
-        faces = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]]
-        objects[name] = {"type": "Building", "geometry": [
-            {"type": "Solid", "lod": "1", "boundaries": [[[[base + i for i in f]] for f in faces]]}]}
-    path = tmp_path / "pair.city.json"
-    path.write_text(json.dumps({"type": "CityJSON", "version": "2.0", "CityObjects": objects, "vertices": verts}))
-    return str(path)
-
-
 def test_the_other_buildings_of_the_file_shelter_an_imported_one_as_in_the_cli(m, blender, tmp_path):
     """In Blender as in ``python -m core simulate --building FILE#ID``: the file's other buildings block rain
     (the general scenario's rain falls toward +x: the west cube shelters the east one's west wall)."""
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "city.blend"))
-    path = _pair(tmp_path)
+    path = cube_pair(tmp_path)
     assert bpy.ops.procage.import_cityjson(filepath=path) == {"FINISHED"}
     ob = bpy.data.objects["east"]
     for o in bpy.context.view_layer.objects:

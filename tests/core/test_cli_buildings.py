@@ -15,6 +15,7 @@ from core.presets import load_scenario, preset_path
 from core.run import Run
 from core.scenario import open_scenario, parse_frames, simulate
 from core.simulation.simulator import Simulator
+from tests.cityjson_files import cube_pair
 
 DATA = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "data", "cityjson")
 BOX_OBJ = """v 0 0 0\nv 4 0 0\nv 4 4 0\nv 0 4 0\nv 0 0 3\nv 4 0 3\nv 4 4 3\nv 0 4 3\nv 2 0 5\nv 2 4 5
@@ -146,26 +147,12 @@ def test_cityjson_building_with_id_has_its_neighbours_as_occluders():
     np.testing.assert_array_less(-1e-9, run.grid.points[:, 2])
 
 
-def _two_boxes(tmp_path):
-    """A CityJSON file with two 4 m cubes 1 m apart along x: "west" at x 0..4 and "east" at x 5..9."""
-    verts, objects = [], {}
-    for name, x0 in (("west", 0), ("east", 5)):
-        base = len(verts)
-        verts += [[x0 + x, y, z] for z in (0, 4) for (x, y) in ((0, 0), (4, 0), (4, 4), (0, 4))]
-        faces = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]]
-        objects[name] = {"type": "Building", "geometry": [
-            {"type": "Solid", "lod": "1", "boundaries": [[[[base + i for i in f]] for f in faces]]}]}
-    path = tmp_path / "pair.json"
-    path.write_text(json.dumps({"type": "CityJSON", "version": "2.0", "CityObjects": objects, "vertices": verts}))
-    return str(path)
-
-
 def test_the_other_buildings_of_the_file_cast_rain_shadows(tmp_path):
     """Rain slanting from the east: the west cube's east wall is sheltered by its neighbour."""
     scen = tmp_path / "rain.toml"
     scen.write_text('[scenario]\nname = "rain"\n[[nodes]]\ntype = "subdivide_grid"\ninput = "*"\ncell_size = 0.25\n'
                     '[[nodes]]\ntype = "rain_cast"\ndirection = [-1.0, 0.0, -1.0]\n')
-    pair = _two_boxes(tmp_path)
+    pair = cube_pair(tmp_path)
     run = open_scenario(str(scen), building=f"{pair}#west")
     east_wall = run.grid.normals[:, 0] > 0.9
     alone = Run(run.pipeline, model=run.model)  # the same building without its neighbour
