@@ -287,12 +287,29 @@ def exit_code(exc: BaseException) -> int:
     return 2 if isinstance(exc, ProcAgeError) else 1
 
 
+def _check_render_folder(ap, folder: str, frames, overwrite: bool) -> None:
+    """Refuse (exit 2) a --render folder that is a file, or that holds frame images of the range unless
+    ``overwrite``: an earlier render is never replaced by surprise."""
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        ap.error(f"--render {folder}: a file, not a folder")
+    if overwrite or not os.path.isdir(folder):
+        return
+    taken = sorted(n for n in os.listdir(folder) if n.startswith("frame_") and n.endswith(".png"))
+    if frames is not None:
+        wanted = {f"frame_{f:04d}.png" for f in range(frames[0], frames[1] + 1)}
+        taken = [n for n in taken if n in wanted]
+    if taken:
+        ap.error(f"--render {folder}: {len(taken)} frame image(s) already there ({taken[0]} …): pass --overwrite "
+                 "to replace them, or render to another folder")
+
+
 def main(argv: list[str] | None = None) -> int:
     """The batch command line (see the module docstring)."""
     ap = argparse.ArgumentParser(prog="batch.py", description="Age ProcAge buildings headless.")
     ap.add_argument("--blend", help="the .blend to open (bpy module mode; blender -b opens it itself)")
     ap.add_argument("--frames", help="A-B or N (1-N); default: the scene's frame range")
     ap.add_argument("--render", metavar="DIR", help="render every frame to DIR/frame_NNNN.png with Cycles")
+    ap.add_argument("--overwrite", action="store_true", help="let --render replace frame images already in DIR")
     ap.add_argument("--export", metavar="FILE", help="export the last frame to .glb/.gltf/.usd/.usda/.usdc")
     ap.add_argument("--save", metavar="FILE", help="save the .blend afterwards")
     ap.add_argument("--building", metavar="FILE[#ID]",
@@ -308,6 +325,8 @@ def main(argv: list[str] | None = None) -> int:
         frames = parse_frames(args.frames)
     except ValueError as exc:
         ap.error(str(exc))
+    if args.render:
+        _check_render_folder(ap, args.render, frames, args.overwrite)
     if args.demo:
         return demo(args.demo, frames[1] if frames else 60, width, height, args.samples, args.scenario)
 

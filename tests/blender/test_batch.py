@@ -54,3 +54,19 @@ def test_batch_reports_bad_frames_without_a_traceback(tmp_path):
     r = _run(["--frames", "9-3"], tmp_path, timeout=300)
     assert r.returncode != 0
     assert "--frames" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_render_never_replaces_earlier_frames_by_surprise(tmp_path):
+    out = tmp_path / "frames"
+    out.mkdir()
+    (out / "frame_0001.png").write_bytes(b"an earlier render")
+    args = ["--frames", "1-1", "--render", str(out), "--resolution", "32x24", "--samples", "1", "--cell-size", "0.3"]
+    r = _run(args, tmp_path, timeout=300)
+    assert r.returncode == 2 and "--overwrite" in r.stderr and "frame_0001.png" in r.stderr
+    assert (out / "frame_0001.png").read_bytes() == b"an earlier render"
+    r = _run(args + ["--overwrite"], tmp_path, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert (out / "frame_0001.png").read_bytes()[:4] == b"\x89PNG"
+    (tmp_path / "a_file").write_text("x")
+    r = _run(["--frames", "1-1", "--render", str(tmp_path / "a_file")], tmp_path, timeout=300)
+    assert r.returncode == 2 and "a file, not a folder" in r.stderr and "Traceback" not in r.stderr
