@@ -21,7 +21,8 @@ LOCK = ".procage.lock"
 _HELD: set[str] = set()
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """True when a process with id ``pid`` runs on this machine."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -56,7 +57,7 @@ def acquire(folder: str) -> bool:
                 _HELD.add(path)
                 return True
             if owner is not None and owner.get("host") == me["host"] and isinstance(owner.get("pid"), int) \
-                    and _alive(owner["pid"]):
+                    and process_alive(owner["pid"]):
                 raise CacheError(f"cache folder {folder} is in use by process {owner['pid']} (lock {path}); "
                                  "use another folder or wait for it to finish") from None
             try:  # stale: its owner is gone (or the file is unreadable)

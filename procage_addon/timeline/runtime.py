@@ -12,10 +12,13 @@ this module keeps names and numpy data only.
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import os
 import re
+import shutil
 import tempfile
+import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
@@ -212,6 +215,45 @@ def cache_setting(obj) -> str:
     return setting(obj, "cache_dir", "") or CACHE_ROOT
 
 
+UNSAVED_MAX_AGE = 24 * 3600
+"""Seconds after which another process's unsaved-file cache is removed even if that process still runs."""
+_UNSAVED: list[str] = []
+
+
+def unsaved_base() -> str:
+    """This process's folder for the caches of an unsaved .blend (``<tmp>/procage_cache/unsaved-<pid>``). The
+    first call removes the folders of processes that are gone or older than :data:`UNSAVED_MAX_AGE`, and
+    arranges for this process's folder to go when it exits (an unsaved file's frames outlive nothing)."""
+    root = os.path.join(tempfile.gettempdir(), "procage_cache")
+    base = os.path.join(root, f"unsaved-{os.getpid()}")
+    if not _UNSAVED:
+        _UNSAVED.append(base)
+        _sweep_unsaved(root, base)
+        atexit.register(shutil.rmtree, base, True)
+    return base
+
+
+def _sweep_unsaved(root: str, mine: str) -> None:
+    from ...core.cachelock import process_alive
+
+    try:
+        names = os.listdir(root)
+    except OSError:
+        return
+    now = time.time()
+    for n in names:
+        path = os.path.join(root, n)
+        pid = n.removeprefix("unsaved-")
+        if path == mine or not n.startswith("unsaved-") or not pid.isdigit():
+            continue
+        try:
+            old = now - os.path.getmtime(path) > UNSAVED_MAX_AGE
+        except OSError:
+            continue
+        if old or not process_alive(int(pid)):
+            shutil.rmtree(path, ignore_errors=True)
+
+
 def cache_folder(obj) -> tuple[str, bool]:
     """(absolute folder, temporary) of ``obj``'s frame cache: ``<setting>/<object name>/``.
 
@@ -221,7 +263,7 @@ def cache_folder(obj) -> tuple[str, bool]:
     setting = cache_setting(obj)
     name = _clean(obj.name)
     if setting.startswith("//") and not bpy.data.filepath:
-        base = os.path.join(tempfile.gettempdir(), "procage_cache", f"unsaved-{os.getpid()}")
+        base = unsaved_base()
         folder = os.path.join(base, name)
         _NOTICES[obj.name] = (f"The .blend file is not saved: the frame cache of {obj.name!r} is kept in "
                               f"{folder} until you save")

@@ -396,3 +396,30 @@ def test_without_the_hide_modifier_the_handler_shows_the_plain_aged_mesh_and_add
     shown = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
     assert len(obj.data.polygons) >= len(shown.polygons)
     assert obj.data.attributes.get(runtime.HIDDEN_ATTR) is not None
+
+
+def test_caches_of_unsaved_files_of_gone_or_old_processes_are_removed(blender, tmp_path, monkeypatch):
+    import subprocess
+    import sys
+    import tempfile
+    import time
+
+    runtime = blender.mod("procage_addon.timeline.runtime")
+    root = tmp_path / "tmp"
+    monkeypatch.setattr(tempfile, "gettempdir", lambda: str(root))
+    monkeypatch.setattr(runtime, "_UNSAVED", [])
+    live = [subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"]) for _ in range(2)]
+    try:
+        cache = root / "procage_cache"  # a gone process's, a running one's, and a running one's a day old
+        gone, running, stale = (cache / f"unsaved-{p}" for p in (2**22 + 12345, live[0].pid, live[1].pid))
+        for folder in (gone, running, stale):
+            (folder / "house").mkdir(parents=True)
+        old = time.time() - runtime.UNSAVED_MAX_AGE - 60
+        os.utime(stale, (old, old))
+        base = runtime.unsaved_base()
+        assert base == str(cache / f"unsaved-{os.getpid()}")
+        assert not gone.exists() and running.exists() and not stale.exists()
+    finally:
+        for p in live:
+            p.kill()
+            p.wait(timeout=30)
