@@ -140,7 +140,7 @@ def _chain_starts(length: int, jump: np.ndarray, count: int) -> np.ndarray:
     return starts[:count]
 
 
-def _check_finite(points: np.ndarray, path: str) -> None:
+def check_finite(points: np.ndarray, path: str) -> None:
     """Raise ProblemList naming the file and the first vertex whose coordinates are not finite."""
     bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
     if len(bad):
@@ -187,7 +187,7 @@ def read_ply(path: str) -> Mesh:
     if verts is None or not all(k in verts for k in "xyz"):
         raise _bad(path, "a PLY file with a vertex element holding x, y, z")
     points = np.stack([verts["x"], verts["y"], verts["z"]], axis=1).astype(np.float64)
-    _check_finite(points, path)
+    check_finite(points, path)
     if faces_csr is None:
         offsets, fp = np.zeros(1, np.int64), np.zeros(0, np.int64)
     else:
@@ -338,7 +338,7 @@ def read_obj(path: str) -> Mesh:
             raise ProblemList([Problem(str(path), f"line {lineno}", line.strip(), f"a valid OBJ line ({exc})")]) \
                 from None
     points = np.array(verts, np.float64).reshape(-1, 3)
-    _check_finite(points, path)
+    check_finite(points, path)
     mesh = Mesh.from_faces(points, faces) if faces else Mesh(points, np.zeros(1, np.int64), np.zeros(0, np.int64),
                                                                np.zeros(0, np.int32), [""], np.zeros(0, np.int64), {})
     if len(mesh.face_points) and (mesh.face_points.min() < 0 or mesh.face_points.max() >= len(points)):

@@ -30,6 +30,9 @@ def build_main(args) -> int:
         raise ProblemList([Problem(args.building if p.where == pipeline.name else p.where, p.key, p.value,
                                    p.expected) for p in exc.problems]) from None
     mesh = model.realize()
+    if mesh.n_faces == 0:
+        raise ProblemList([Problem(args.building, "nodes", len(pipeline.nodes), "nodes that build at least one face "
+                                   "(this pipeline leaves an empty model)")])
     for out in (args.output, args.summary):
         if out:
             try:

@@ -43,6 +43,7 @@ import time
 
 import bpy
 
+from ...core.presets import MAX_FRAMES
 from ...core.state import LAYERS
 from .. import bridge
 from ..ops import building as ops_building
@@ -68,8 +69,8 @@ def parse_frames(text: str | None) -> tuple[int, int] | None:
             first, last = 1, int(t)
     except ValueError:
         raise ValueError(f"--frames {text!r}: expected A-B (e.g. 1-60) or N") from None
-    if first < 0 or last < first:
-        raise ValueError(f"--frames {text!r}: expected 0 <= A <= B")
+    if first < 0 or last < first or last > MAX_FRAMES:
+        raise ValueError(f"--frames {text!r}: expected 0 <= A <= B <= {MAX_FRAMES}")
     return first, last
 
 

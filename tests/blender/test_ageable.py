@@ -248,3 +248,12 @@ def test_a_misspelt_technique_or_symbol_is_an_error_listing_the_names(m):
     with pytest.raises(TypeError) as err:
         bpy.ops.procage.add_building(preset="mudbrick_house", scenario="general_degradaton")
     assert all(name in str(err.value) for name in m.presets.list_presets("scenarios"))
+
+
+def test_a_vertex_that_is_not_finite_is_named_and_the_mesh_kept(m):
+    bpy.ops.mesh.primitive_cube_add(size=2.0)
+    obj = bpy.context.active_object
+    obj.data.vertices[5].co = (float("nan"), 0.0, 1.0)
+    with pytest.raises(RuntimeError, match=r"vertex 6 = \[nan, 0.0, 1.0\]"):
+        bpy.ops.procage.make_ageable()
+    assert obj.procage.role == "NONE" and len(obj.data.polygons) == 6

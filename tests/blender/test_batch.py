@@ -70,3 +70,8 @@ def test_render_never_replaces_earlier_frames_by_surprise(tmp_path):
     (tmp_path / "a_file").write_text("x")
     r = _run(["--frames", "1-1", "--render", str(tmp_path / "a_file")], tmp_path, timeout=300)
     assert r.returncode == 2 and "a file, not a folder" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_batch_frames_are_bounded(tmp_path):
+    r = _run(["--frames", "1-99999999999999999999"], tmp_path, timeout=300)
+    assert r.returncode == 2 and "--frames" in r.stderr and "Traceback" not in r.stderr

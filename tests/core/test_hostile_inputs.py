@@ -139,3 +139,10 @@ def test_a_grid_over_the_memory_budget_is_refused_before_anything_is_allocated()
     with pytest.raises(BudgetError, match="256 MiB"):
         subdivide_grid(mesh, GRID_SCHEMA.make(cell_size=0.01, max_memory=0.25))
     assert subdivide_grid(mesh, GRID_SCHEMA.make(cell_size=0.2, max_memory=0.25)).n > 0
+
+
+def test_building_an_empty_model_is_an_error(tmp_path, capsys):
+    empty = tmp_path / "empty.toml"
+    empty.write_text('[building]\nname = "nothing"\n')
+    assert main(["build", str(empty), "-o", str(tmp_path / "x.ply")]) == 2
+    assert "empty model" in capsys.readouterr().err and not (tmp_path / "x.ply").exists()
