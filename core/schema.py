@@ -193,9 +193,21 @@ def _coerce_vec3(p: Param, value: Any) -> tuple[float, float, float]:
     return tuple(float(p._bounded(float(v))) for v in value)
 
 
+MAX_ITEMS = {"floats": 200_000, "strs": 1_000, "sections": 1_000, "tables": 10_000}
+"""The most items a list parameter takes (a footprint of 100 000 corners, 1 000 split sections …): past it a
+value is refused with its length before anything is built from it."""
+
+
+def _check_length(p: Param, value: Any) -> None:
+    limit = MAX_ITEMS.get(p.kind)
+    if limit is not None and isinstance(value, list | tuple) and len(value) > limit:
+        raise ValueError(f"{p.expected()}, at most {limit:,} items (got {len(value):,})")
+
+
 def _coerce_floats(p: Param, value: Any) -> tuple[float, ...]:
     if isinstance(value, int | float) and not isinstance(value, bool):
         value = [value]
+    _check_length(p, value)
     if not isinstance(value, list | tuple) or not all(_is_number(v) for v in value):
         raise ValueError(p.expected())
     return tuple(float(p._bounded(float(v))) for v in value)
@@ -204,6 +216,7 @@ def _coerce_floats(p: Param, value: Any) -> tuple[float, ...]:
 def _coerce_strs(p: Param, value: Any) -> tuple[str, ...]:
     if isinstance(value, str):
         value = [value]
+    _check_length(p, value)
     if not isinstance(value, list | tuple) or not all(isinstance(v, str) for v in value):
         raise ValueError(p.expected())
     return tuple(value)
@@ -219,6 +232,7 @@ def _coerce_size(p: Param, value: Any) -> Size:
 def _coerce_sections(p: Param, value: Any) -> tuple[Section, ...]:
     if not isinstance(value, list | tuple) or not value:
         raise ValueError(p.expected())
+    _check_length(p, value)
     out = []
     for i, item in enumerate(value):
         if isinstance(item, Mapping):
@@ -244,6 +258,7 @@ def _coerce_table(p: Param, value: Any) -> FrozenDict:
 
 
 def _coerce_tables(p: Param, value: Any) -> tuple[FrozenDict, ...]:
+    _check_length(p, value)
     if not isinstance(value, list | tuple) or not all(isinstance(v, Mapping) for v in value):
         raise ValueError(p.expected())
     return tuple(_freeze(v) for v in value)

@@ -146,3 +146,17 @@ def test_building_an_empty_model_is_an_error(tmp_path, capsys):
     empty.write_text('[building]\nname = "nothing"\n')
     assert main(["build", str(empty), "-o", str(tmp_path / "x.ply")]) == 2
     assert "empty model" in capsys.readouterr().err and not (tmp_path / "x.ply").exists()
+
+
+@pytest.mark.parametrize("node, key, value", [
+    ("extrude", "footprint", [0.0] * 200_002),
+    ("subdivide_grid", "input", ["wall"] * 1_001),
+    ("subdivide_facade", "sections", [{"size": "1r"}] * 1_001),
+    ("ruin_shield", "weak_points", [{"relative": [0.5, 0.5, 0.5], "radius": 1.0}] * 10_001),
+])
+def test_list_parameters_are_bounded_with_their_length_in_the_message(node, key, value):
+    from core.schema import get_node_type
+
+    with pytest.raises(ProblemList, match=r"at most [0-9,]+ items \(got [0-9,]+\)") as err:
+        get_node_type(node).schema.make(**{key: value})
+    assert len(str(err.value)) < 400
