@@ -32,6 +32,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 import struct
 import zlib
 from collections.abc import Callable
@@ -47,6 +48,10 @@ from .schema import FILE_PARAMS, Pipeline
 from .state import LAYERS, State
 
 CACHE_VERSION = 1
+GENERATIONS = ".generations"
+"""Subfolder of a cache folder keeping the frames of earlier parameters (see FrameCache.switch_generation)."""
+KEEP_GENERATIONS = 3
+"""How many earlier parameter sets keep their frames."""
 MAGIC = b"PAFRAME\x00"
 MANIFEST = "manifest.json"
 HEADER_SIZE = 128
@@ -334,8 +339,13 @@ class FrameCache:
         return len(drop)
 
     def free(self) -> None:
-        """Remove every frame file, leftover temporary file and the manifest, and give the lock back (the
-        folder stays)."""
+        """Remove every frame file, leftover temporary file, the manifest and the kept generations, and give
+        the lock back (the folder stays)."""
+        shutil.rmtree(os.path.join(self.folder, GENERATIONS), ignore_errors=True)
+        self._clear_frames()
+        cachelock.release(self.folder)  # an empty folder is nobody's: the next write takes it again
+
+    def _clear_frames(self) -> None:
         for name in self._listdir():
             if (name.startswith("frame_") and name.endswith(_SUFFIX)) or name.endswith(_TMP) or name == MANIFEST:
                 try:
@@ -346,12 +356,51 @@ class FrameCache:
                     raise CacheError(f"cannot remove {os.path.join(self.folder, name)}: {exc.strerror}") from None
         self._frames = {}
         self._reason = None
-        cachelock.release(self.folder)  # an empty folder is nobody's: the next write takes it again
 
     def reset(self) -> None:
         """Clear the cache (outdated or not) and start a new one for the current parameters."""
         self.free()
         self._save_manifest()
+
+    def switch_generation(self) -> str:
+        """Start the current parameters' generation without losing the old one: the frames of other parameters
+        move to ``.generations/<their hash>/`` beside them (at most :data:`KEEP_GENERATIONS`, the oldest go),
+        and frames kept there for the current parameters come back. Returns what happened, for the user."""
+        old = read_manifest(self.folder)
+        old_hash = str(old.get("param_hash", ""))[:64] if old else ""
+        said = []
+        store = os.path.join(self.folder, GENERATIONS)
+        if old_hash and old_hash.isascii() and old_hash.isalnum() and old_hash != self.param_hash:
+            keep = os.path.join(store, old_hash[:16])
+            shutil.rmtree(keep, ignore_errors=True)
+            os.makedirs(keep, exist_ok=True)
+            for name in self._listdir():
+                if (name.startswith("frame_") and name.endswith(_SUFFIX)) or name == MANIFEST:
+                    os.replace(os.path.join(self.folder, name), os.path.join(keep, name))
+            said.append(f"the frames of the previous parameters are kept in {keep}")
+            self._prune(store)
+        self._clear_frames()
+        mine = os.path.join(store, self.param_hash[:16])
+        if os.path.isfile(os.path.join(mine, MANIFEST)):
+            for name in os.listdir(mine):
+                os.replace(os.path.join(mine, name), os.path.join(self.folder, name))
+            shutil.rmtree(mine, ignore_errors=True)
+            self._load_manifest()
+            said.append(f"{len(self._frames)} frames of these parameters came back from {mine}")
+        if self._reason is not None or not os.path.isfile(self.manifest_path):
+            self._frames, self._reason = {}, None
+            self._save_manifest()
+        return "; ".join(said)
+
+    @staticmethod
+    def _prune(store: str) -> None:
+        """Keep the newest :data:`KEEP_GENERATIONS` folders of ``store``."""
+        try:
+            gens = sorted((os.path.join(store, n) for n in os.listdir(store)), key=os.path.getmtime)
+        except OSError:
+            return
+        for path in gens[:-KEEP_GENERATIONS]:
+            shutil.rmtree(path, ignore_errors=True)
 
     # ------------------------------------------------------------------ internals
     def _listdir(self) -> list[str]:

@@ -70,10 +70,12 @@ class Run:
 
             self.cache = FrameCache(cache_dir, pipeline_hash(pipeline, self.seed, cache_extra), self.grid.n)
             if self.cache.outdated:
-                # frames of other parameters are never served: start anew in the same folder
-                self.notice = (f"cache {cache_dir} was made with other parameters "
-                               f"({self.cache.status()['reason']}); starting anew")
-                self.cache.reset()
+                # frames of other parameters are never served: they move aside as a generation, and the
+                # current parameters' own earlier frames come back when they were kept
+                reason = self.cache.status()["reason"]
+                moved = self.cache.switch_generation()
+                self.notice = f"cache {cache_dir} was made with other parameters ({reason}); " + (
+                    moved or "starting anew")
 
     # ------------------------------------------------------------------ frames
     def initial(self) -> State:

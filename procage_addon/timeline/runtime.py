@@ -350,9 +350,11 @@ def get(obj, create: bool = True, prepare: bool = True) -> ObjectRun | None:
     run = Run(pipeline, pipeline.seed, None, model=source_model(obj), occluders=occluders_of(obj))
     cache = FrameCache(folder, key, run.grid.n)
     if cache.outdated:
-        # frames of other parameters are never served; they are cleared now that this run will write
-        print(f"ProcAge {obj.name}: cache in {folder} was outdated ({cache.status()['reason']}); starting anew")
-        cache.reset()
+        # frames of other parameters are never served: they move aside as a generation (and this parameter
+        # set's own earlier frames come back when they were kept)
+        reason = cache.status()["reason"]
+        moved = cache.switch_generation()
+        print(f"ProcAge {obj.name}: cache in {folder} was outdated ({reason}); {moved or 'starting anew'}")
     run.cache = cache
     cur = ObjectRun(obj.name, key, folder, temporary, run)
     _RUNS[obj.name] = cur

@@ -158,7 +158,7 @@ def test_a_changed_parameter_outdates_the_cache_and_the_run_starts_anew(tmp_path
     simulate(path, frames=4, seed=1, cache_dir=cache)
     lines = []
     other = simulate(path, frames=4, seed=2, cache_dir=cache, progress=lines.append)
-    assert any("starting anew" in line for line in lines)
+    assert any("other parameters" in line and "kept in" in line for line in lines)
     assert other == simulate(path, frames=4, seed=2)  # nothing of the seed-1 frames was served
     assert Run(load_scenario(path), seed=2, cache_dir=cache).cache.frames() == [0, 1, 2, 3, 4]
 
