@@ -181,21 +181,25 @@ def peeling(ctx: AgingContext, params) -> None:
     g0 = np.maximum(g, 0)
     lf = level[owner]
     lg = np.where(has, level[g0], 0.0)
-    nf, ng = s.nf, s.ng
-    up_a, up_b = s.pa - ng * lg[:, None], s.pb - ng * lg[:, None]
-    low_a, low_b = s.pa - nf * lf[:, None], s.pb - nf * lf[:, None]
-    da, db = up_a - low_a, up_b - low_b
-    apart = (np.einsum("ij,ij->i", da, da) > 1e-14) | (np.einsum("ij,ij->i", db, db) > 1e-14)  # |d| > 1e-7
     both_holes = hole[owner] & np.where(has, hole[g0], False)
     owns = (lf > lg + _EPS) | (has & (np.abs(lf - lg) <= _EPS) & (owner > g))
-    wall = apart & owns & ~both_holes
+    # only the half-edges that may own a wall are measured (the same values, on a fraction of the half-edges)
+    cand = np.flatnonzero(owns & ~both_holes)
+    nf, ng = take_rows(s.nf, cand), take_rows(s.ng, cand)
+    pa, pb = take_rows(s.pa, cand), take_rows(s.pb, cand)
+    lgc, lfc = lg[cand, None], lf[cand, None]
+    up_a, up_b = pa - ng * lgc, pb - ng * lgc
+    low_a, low_b = pa - nf * lfc, pb - nf * lfc
+    da, db = up_a - low_a, up_b - low_b
+    apart = (np.einsum("ij,ij->i", da, da) > 1e-14) | (np.einsum("ij,ij->i", db, db) > 1e-14)  # |d| > 1e-7
+    w = cand[apart]
+    wall = np.zeros(len(g), bool)
+    wall[w] = True
     wall_layer = np.where(has, np.minimum(layer[g0], n_layers - 1), 0)
     # new geometry: alive faces at their layer's depth, then the walls, welded together
     alive_c = np.flatnonzero(~hole[owner])
-    face_pos = take_rows(pos, alive_c) - take_rows(nf, alive_c) * lf[alive_c, None]
-    w = np.flatnonzero(wall)
-    quad = np.stack([take_rows(up_a, w), take_rows(up_b, w), take_rows(low_b, w), take_rows(low_a, w)],
-                    axis=1).reshape(-1, 3)  # the side walls
+    face_pos = take_rows(pos, alive_c) - take_rows(s.nf, alive_c) * lf[alive_c, None]
+    quad = np.stack([up_a[apart], up_b[apart], low_b[apart], low_a[apart]], axis=1).reshape(-1, 3)  # the side walls
     all_pos = np.concatenate([face_pos, quad])
     # each new point shows the grid point of the surface point it was set back from; the new points are one
     # where they coincide (welded when the mesh is realized)
