@@ -121,7 +121,7 @@ def age_model(model: ProceduralModel, grid: GridModel, state: State | np.ndarray
     faced = [_block_faces(ctx, bi, blk) for bi, blk in enumerate(plan.asset_blocks())]
     if shell is not None:
         top = shell_faces(ctx, faced)
-        surface, visible, surface_grid = shell_frame(ctx, top, placed, faced)
+        surface, visible, surface_grid = shell_frame(ctx, top, placed, faced, shell)
         compact = None
     else:
         compact = _realize(ctx, placed, faced)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geom.csr import row_gather, take_rows
+from ..geom.csr import row_gather
 from ..mesh import Mesh
 from .context import AgingContext
 from .debris import _BOX_FACES
@@ -123,13 +123,28 @@ def shell_faces(ctx: AgingContext, faced: list[dict]) -> ShellFaces:
 
 
 def shell_frame(ctx: AgingContext, top: ShellFaces, placed: list[np.ndarray],
-                faced: list[dict]) -> tuple[Mesh, np.ndarray, np.ndarray]:
+                faced: list[dict], boxes: int = 0) -> tuple[Mesh, np.ndarray, np.ndarray]:
     """This frame on ``top``: ``(mesh with points and layer set, visible (F,) bool, grid index (P,) int64)``
-    — the base faces and the instances, debris not yet added."""
+    — the base faces and the instances, debris not yet added. The points and grid index are views of
+    arrays with room for ``boxes`` debris boxes after them, which :func:`with_debris` fills in place (no copy
+    of the frame's 10⁵–10⁶ points) when the frame's chunks fit."""
     m = ctx.mesh
     fp = m.face_points[top.base_corner]
-    points = [take_rows(m.points, fp)] + [w.reshape(-1, 3) for w in placed]
-    grids = [ctx._point_grid(m.n_points)[fp], top.inst_grid]
+    n_inst = sum(len(w.reshape(-1, 3)) for w in placed)
+    n_surf = len(fp) + n_inst
+    room = n_surf + 8 * max(int(boxes), 0)
+    points = np.empty((room, 3), np.float64)
+    grid = np.empty(room, np.int64)
+    item = np.dtype((np.void, 24))
+    np.take(np.ascontiguousarray(m.points, np.float64).view(item).reshape(-1), fp,
+            out=points.view(item).reshape(-1)[:len(fp)])
+    np.take(ctx._point_grid(m.n_points), fp, out=grid[:len(fp)])
+    at = len(fp)
+    for w in placed:
+        w = w.reshape(-1, 3)
+        points[at:at + len(w)] = w
+        at += len(w)
+    grid[len(fp):n_surf] = top.inst_grid
     visible = [ctx.alive[top.base_faces]]
     layer = [m.attrs["layer"][top.base_faces] if "layer" in m.attrs else np.full(len(top.base_faces), -1)]
     for blk, f in zip(ctx.plan.asset_blocks(), faced):
@@ -138,8 +153,8 @@ def shell_frame(ctx: AgingContext, top: ShellFaces, placed: list[np.ndarray],
     base = top.mesh
     attrs = dict(base.attrs)
     attrs["layer"] = _join(layer).astype(base.attrs["layer"].dtype, copy=False)
-    mesh = Mesh(_join(points), base.face_offsets, base.face_points, base.symbol, base.symbols, base.facade, attrs)
-    return mesh, _join(visible), _join(grids)
+    mesh = Mesh(points[:n_surf], base.face_offsets, base.face_points, base.symbol, base.symbols, base.facade, attrs)
+    return mesh, _join(visible), grid[:n_surf]
 
 
 def _join(parts: list[np.ndarray]) -> np.ndarray:
@@ -160,8 +175,18 @@ def with_debris(ctx: AgingContext, top: ShellFaces, mesh: Mesh, visible: np.ndar
         boxes = max(MIN_BOXES, 1 << (t - 1).bit_length())
     full = _boxed(ctx, top, boxes)
     pad = 8 * (boxes - t)
-    points = np.concatenate([mesh.points, debris.points.reshape(-1, 3), np.zeros((pad, 3))])
-    grid_index = np.concatenate([grid, np.asarray(debris_grid, np.int64), np.zeros(pad, np.int64)])
+    n_surf = len(mesh.points)
+    room = mesh.points.base
+    if (room is not None and grid.base is not None and room.shape == (n_surf + 8 * boxes, 3)
+            and grid.base.shape == (n_surf + 8 * boxes,)):  # shell_frame left room for the boxes: fill it
+        points, grid_index = room, grid.base
+        points[n_surf:n_surf + 8 * t] = debris.points.reshape(-1, 3)
+        points[n_surf + 8 * t:] = 0.0
+        grid_index[n_surf:n_surf + 8 * t] = np.asarray(debris_grid, np.int64)
+        grid_index[n_surf + 8 * t:] = 0
+    else:
+        points = np.concatenate([mesh.points, debris.points.reshape(-1, 3), np.zeros((pad, 3))])
+        grid_index = np.concatenate([grid, np.asarray(debris_grid, np.int64), np.zeros(pad, np.int64)])
     hidden = ~np.concatenate([visible, np.repeat(np.arange(boxes) < t, 6)])
     attrs = dict(full.attrs)
     attrs["layer"] = np.concatenate([mesh.attrs["layer"], np.full(6 * boxes, -1, mesh.attrs["layer"].dtype)])
