@@ -137,8 +137,8 @@ def shell_frame(ctx: AgingContext, top: ShellFaces, placed: list[np.ndarray],
     grid = np.empty(room, np.int64)
     item = np.dtype((np.void, 24))
     np.take(np.ascontiguousarray(m.points, np.float64).view(item).reshape(-1), fp,
-            out=points.view(item).reshape(-1)[:len(fp)])
-    np.take(ctx._point_grid(m.n_points), fp, out=grid[:len(fp)])
+            out=points.view(item).reshape(-1)[:len(fp)], mode="clip")  # valid indices: clip = no buffered copy
+    np.take(ctx._point_grid(m.n_points), fp, out=grid[:len(fp)], mode="clip")
     at = len(fp)
     for w in placed:
         w = w.reshape(-1, 3)
