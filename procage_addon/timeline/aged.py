@@ -66,6 +66,7 @@ def aged_frame(orun, state, frame: int):
     out.mesh.points = np.ascontiguousarray(out.mesh.points, dtype=np.float32)
     out.grid_index = out.grid_index.astype(np.int32)
     out.material_index = material_index(out.mesh, peeling_layers(run.pipeline))
+    _share(out, next(reversed(cache.values()), None))
     size = _frame_bytes(out)
     if size <= AGED_CACHE_BYTES:
         cache[frame] = out
@@ -74,6 +75,26 @@ def aged_frame(orun, state, frame: int):
             _, old = cache.popitem(last=False)
             orun.aged_cache_bytes -= _frame_bytes(old)
     return out
+
+
+def _share(out, prev) -> None:
+    """Let shell ``out`` take the arrays of the frame kept last (``prev``) that hold the same values: neighbouring
+    frames mostly have the same grid points, hidden faces, layers and material slots, so the kept frames share them
+    (less memory) and the display sees the array it wrote last and skips the write."""
+    if prev is None or not hasattr(prev, "hidden") or prev.key != out.key:
+        return
+    if _same(out.grid_index, prev.grid_index):
+        out.grid_index = prev.grid_index
+    if _same(out.hidden, prev.hidden):
+        out.hidden = prev.hidden
+    if _same(out.mesh.attrs["layer"], prev.mesh.attrs["layer"]):
+        out.mesh.attrs["layer"] = prev.mesh.attrs["layer"]
+    if _same(out.material_index, prev.material_index):
+        out.material_index = prev.material_index
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return a is b or (a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b))
 
 
 def aged_mesh(orun, state, frame: int):

@@ -116,8 +116,37 @@ def _blender_mesh(mesh, layers: list[str], hidden: np.ndarray | None = None):
     return Mesh(mesh.points, mesh.face_offsets, mesh.face_points, mesh.symbol, mesh.symbols, mesh.facade, attrs)
 
 
+_WRITTEN: dict[int, tuple] = {}
+"""Per building mesh (pointer): ``(topology, {name: face array})`` — the shell's face flags last written on it while
+it held ``topology`` (the ``orun.aged_topology`` tuple, by identity), so an unchanged flag is not written again."""
+
+
+def forget_written(me) -> None:
+    """Forget the face flags written on ``me`` (call after writing any of them outside :func:`write_aged_shell`)."""
+    _WRITTEN.pop(me.as_pointer(), None)
+
+
+def _written(orun, me) -> dict:
+    entry = _WRITTEN.get(me.as_pointer())
+    if entry is None or entry[0] is not orun.aged_topology:
+        entry = (orun.aged_topology, {})
+        _WRITTEN[me.as_pointer()] = entry
+    return entry[1]
+
+
+def _write_face_flag(me, written: dict, name: str, values: np.ndarray, data_type: str) -> None:
+    """Write the FACE attribute ``name`` unless ``written`` says ``me`` holds these values already (the same array,
+    or equal values: the shell's flags of neighbouring frames are mostly the same)."""
+    last = written.get(name)
+    if last is not None and (last is values or (last.shape == values.shape and np.array_equal(last, values))):
+        return
+    bridge.write_attribute(me, name, values, data_type, "FACE")
+    written[name] = values
+
+
 def _write_topology(orun, aged_obj, mesh, layers: list[str], key, hidden=None) -> None:
     me = aged_obj.data
+    forget_written(me)
     bridge.write_mesh(me, _blender_mesh(mesh, layers, hidden))
     mkey = (me.as_pointer(), tuple(mesh.symbols), tuple(layers))
     if orun.material_key != mkey or len(me.materials) != len(mesh.symbols) + len(layers):
@@ -199,11 +228,11 @@ def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", col
         _write_topology(orun, aged_obj, mesh, layers, shell.key, shell.hidden)
     else:
         bridge.write_points(me, mesh.points)
-        bridge.write_attribute(me, runtime.HIDDEN_ATTR, shell.hidden, "BOOLEAN", "FACE")
+        written = _written(orun, me)
+        _write_face_flag(me, written, runtime.HIDDEN_ATTR, np.asarray(shell.hidden, bool), "BOOLEAN")
         slots = getattr(shell, "material_index", None)
-        bridge.write_attribute(me, "material_index", material_index(mesh, layers) if slots is None else slots,
-                               "INT", "FACE")
+        _write_face_flag(me, written, "material_index", material_index(mesh, layers) if slots is None else slots, "INT")
         if "layer" in mesh.attrs:
-            bridge.write_attribute(me, "layer", mesh.attrs["layer"], "INT", "FACE")
+            _write_face_flag(me, written, "layer", mesh.attrs["layer"], "INT")
     orun.aged_map = shell.grid_index
     _carry_layers(me, state, orun.aged_map, layer, colors, orun.run.grid.cell_size)

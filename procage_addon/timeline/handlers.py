@@ -286,6 +286,7 @@ def _show_nothing(obj, orun, color) -> None:
         import numpy as np
 
         bridge.write_attribute(me, runtime.HIDDEN_ATTR, np.ones(len(me.polygons), bool), "BOOLEAN", "FACE")
+        display.forget_written(me)
         me.update()
     elif len(me.polygons) and _shows_aged(obj, orun):
         me.clear_geometry()  # no hide modifier: the mesh is emptied (the next good frame rewrites it)
