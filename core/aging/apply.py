@@ -331,7 +331,7 @@ def _dropper(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: 
                     faces.append(np.flatnonzero(near[np.maximum(inst_face, 0)] & (inst_face >= 0)))
         faces = np.concatenate(faces)
         c, off = row_gather(mesh.face_offsets, faces)
-        part = Mesh(mesh.points[mesh.face_points[c]], off, np.arange(len(c), dtype=np.int64),
+        part = Mesh(take_rows(mesh.points, mesh.face_points[c]), off, np.arange(len(c), dtype=np.int64),
                     np.zeros(len(faces), np.int32), [""], np.full(len(faces), -1, np.int64))
         return drop_heights(part, starts, ground_z)
 

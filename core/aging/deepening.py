@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geom.csr import next_in_row, owners, row_gather
+from ..geom.csr import next_in_row, owners, row_gather, take_rows
 from ..geom.polygon import vector_areas
 from ..schema import NodeSchema, Param, register
 from .context import UNIT_CORNERS, AgingContext, weld_positions
@@ -114,7 +114,7 @@ def deepening(ctx: AgingContext, params) -> None:
     if len(faces) == 0:
         return
     corner, offsets = row_gather(m.face_offsets, faces)
-    pos = m.points[m.face_points[corner]]
+    pos = take_rows(m.points, m.face_points[corner])
     s = ctx.plan.memo((ctx.node_index, "deepening"), (faces, offsets, pos),
                       lambda: _surface(ctx, faces, offsets, pos))
     u = len(s.pts)
@@ -143,6 +143,7 @@ def deepening(ctx: AgingContext, params) -> None:
     if over.any():
         disp[over] *= (params.depth / step[over])[:, None]
         moved = s.pts + disp
+        step = np.linalg.norm(disp, axis=1)
     # holes: faces whose points are all destroyed fall (recorded where they were) with their instances
     dead = np.logical_and.reduceat(destroyed[s.wid], offsets[:-1])
     if dead.any():
@@ -155,7 +156,7 @@ def deepening(ctx: AgingContext, params) -> None:
     on = ctx.kept[s.follow]
     if on.any():
         ctx.corner_disp[s.follow[on]] += disp[s.wid[s.near[on]]]
-    stats["max_displacement"] = float(np.linalg.norm(disp, axis=1).max())
+    stats["max_displacement"] = float(step.max())
     stats["destroyed_points"] = int(destroyed.sum())
     ctx.stats["nodes"][-1].update(stats)
 
