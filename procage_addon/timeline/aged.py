@@ -65,8 +65,7 @@ def aged_frame(orun, state, frame: int):
     # material slot of every face (display.material_index, not made again on every revisit)
     out.mesh.points = np.ascontiguousarray(out.mesh.points, dtype=np.float32)
     out.grid_index = out.grid_index.astype(np.int32)
-    out.material_index = material_index(out.mesh, peeling_layers(run.pipeline))
-    _share(out, next(reversed(cache.values()), None))
+    _share(out, next(reversed(cache.values()), None), peeling_layers(run.pipeline))
     size = _frame_bytes(out)
     if size <= AGED_CACHE_BYTES:
         cache[frame] = out
@@ -77,11 +76,13 @@ def aged_frame(orun, state, frame: int):
     return out
 
 
-def _share(out, prev) -> None:
-    """Let shell ``out`` take the arrays of the frame kept last (``prev``) that hold the same values: neighbouring
-    frames mostly have the same grid points, hidden faces, layers and material slots, so the kept frames share them
-    (less memory) and the display sees the array it wrote last and skips the write."""
+def _share(out, prev, layers: list[str]) -> None:
+    """Set ``out.material_index`` (display.material_index for ``layers``) and let shell ``out`` take the arrays of
+    the frame kept last (``prev``) that hold the same values: neighbouring frames mostly have the same grid points,
+    hidden faces, layers and material slots, so the kept frames share them (less memory) and the display sees the
+    array it wrote last and skips the write."""
     if prev is None or not hasattr(prev, "hidden") or prev.key != out.key:
+        out.material_index = material_index(out.mesh, layers)
         return
     if _same(out.grid_index, prev.grid_index):
         out.grid_index = prev.grid_index
@@ -89,6 +90,10 @@ def _share(out, prev) -> None:
         out.hidden = prev.hidden
     if _same(out.mesh.attrs["layer"], prev.mesh.attrs["layer"]):
         out.mesh.attrs["layer"] = prev.mesh.attrs["layer"]
+        if out.mesh.symbol is prev.mesh.symbol:  # the same faces and layers: the same slots
+            out.material_index = prev.material_index
+            return
+    out.material_index = material_index(out.mesh, layers)
     if _same(out.material_index, prev.material_index):
         out.material_index = prev.material_index
 

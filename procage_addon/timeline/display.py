@@ -173,12 +173,24 @@ def gather_rows(rows: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return rows.view(np.complex128).reshape(-1).take(idx).view(np.float32).reshape(-1, 4)
 
 
+_INTP: list = [None, None]  # the grid index converted last and its np.intp copy (kept frames share grid indices)
+
+
+def _intp(grid_index: np.ndarray) -> np.ndarray:
+    """``grid_index`` as np.intp (the index type numpy's take converts to), converted once per array."""
+    if grid_index.dtype == np.intp:
+        return grid_index
+    if _INTP[0] is not grid_index:
+        _INTP[:] = [grid_index, grid_index.astype(np.intp)]
+    return _INTP[1]
+
+
 def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None,
                   cell_size: float | None = None) -> None:
     """``rain``, ``composite``, the wetness (for ``cell_size``) and the display colour of ``layer`` of each
     point's grid point; ``colors``: the grid's (N, 4) colours of ``layer`` when already made (gathered
     instead of made again)."""
-    idx = np.asarray(grid_index, np.intp)
+    idx = _intp(grid_index)
     rain = state.rain.take(idx)
     bridge.write_point_layers(me, {"rain": rain, "composite": state.composite.take(idx),
                                    WETNESS_ATTR: wetness(rain, cell_size)})
