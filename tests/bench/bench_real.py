@@ -7,7 +7,8 @@ Per file (the whole file: delft.json's 160 buildings fit in memory and take a fe
   and the mean of the next frames, each also as a ratio to a plain copy of the four layers of the frame measured
   in the same run (as ``bench_core`` does: ``*_vs_copy``);
 - Blender, through the add-on as ``batch.py --building`` makes the object: BAKED frames baked, then scrubbed
-  back and forth — the mean first-visit and revisit frame times (and frames/s) of the frame handler, against
+  back and forth — the mean first-visit and revisit frame times (and frames/s; also their medians: on a shared
+  machine a first visit sometimes stalls on fresh memory) of the frame handler, against
   loading one frame from the cache alone (same run); the aged shell's faces per grid point (and per face of the
   imported model).
 
@@ -151,6 +152,7 @@ def scrub_figures(pkg: str, path: str, workdir: str, baked: int = BAKED, passes:
     first_s, revisit_s = statistics.fmean(cold), statistics.fmean(again)
     n = int(orun.run.grid.n)
     out = {"blender_points": n, "first_visit_s": first_s, "revisit_s": revisit_s,
+           "first_visit_median_s": statistics.median(cold), "revisit_median_s": statistics.median(again),
            "first_visit_fps": 1.0 / first_s, "revisit_fps": 1.0 / revisit_s, "first_frame_shown_s": first_frame_s,
            "load_s": load_s, "first_visit_vs_load": first_s / load_s, "revisit_vs_load": revisit_s / load_s,
            "shell_faces": len(shell.polygons), "shell_faces_per_point": len(shell.polygons) / max(n, 1),
