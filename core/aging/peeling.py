@@ -198,7 +198,10 @@ def peeling(ctx: AgingContext, params) -> None:
     wall_layer = np.where(has, np.minimum(layer[g0], n_layers - 1), 0)
     # new geometry: alive faces at their layer's depth, then the walls, welded together
     alive_c = np.flatnonzero(~hole[owner])
-    face_pos = take_rows(pos, alive_c) - take_rows(s.nf, alive_c) * lf[alive_c, None]
+    if len(alive_c) == len(owner):  # no hole: every corner (the gathers would copy the arrays as they are)
+        face_pos = pos - s.nf * lf[:, None]
+    else:
+        face_pos = take_rows(pos, alive_c) - take_rows(s.nf, alive_c) * lf[alive_c, None]
     quad = np.stack([up_a[apart], up_b[apart], low_b[apart], low_a[apart]], axis=1).reshape(-1, 3)  # the side walls
     all_pos = np.concatenate([face_pos, quad])
     # each new point shows the grid point of the surface point it was set back from; the new points are one
@@ -217,10 +220,40 @@ def peeling(ctx: AgingContext, params) -> None:
     wall_fp = np.full((len(wall), 4), m.face_points[corner[0]], np.int64)
     wall_fp[w] = (base + new_idx[len(face_pos):]).reshape(-1, 4)
     n_before = m.n_faces
-    ctx.append_faces(np.zeros((0, 3)), np.full(len(wall), 4, np.int64), wall_fp.reshape(-1), faces[owner],
-                     wall_layer)
+    _append_walls(ctx, faces[owner], wall_fp.reshape(-1), wall_layer)
     ctx.alive[n_before + np.flatnonzero(~wall)] = False
     if hole.any():
         ctx.remove_faces(faces[hole])
     counts = np.bincount(layer[~hole], minlength=n_layers)
     stats.update(holes=int(hole.sum()), walls=n_wall, layers={n: int(c) for n, c in zip(names, counts)})
+
+
+def _append_walls(ctx: AgingContext, parent: np.ndarray, face_points: np.ndarray, layer: np.ndarray) -> None:
+    """``ctx.append_faces`` of one quad per half-edge (``parent`` (W,) the face each copies, ``face_points`` (4W,),
+    ``layer`` (W,)), with the arrays that do not depend on the state (offsets, symbol, facade, the attrs but
+    ``layer``) kept in the plan: the same arrays as append_faces makes."""
+    m = ctx.mesh
+    if len(parent) == 0:
+        return
+    keys = tuple(k for k in m.attrs if k != "layer")
+
+    def compute() -> dict:
+        out = {"offsets": np.concatenate([m.face_offsets,
+                                          m.face_offsets[-1] + np.cumsum(np.full(len(parent), 4, np.int64))]),
+               "symbol": np.concatenate([m.symbol, m.symbol[parent]]),
+               "facade": np.concatenate([m.facade, m.facade[parent]])}
+        for k in keys:
+            new = m.attrs[k][parent].copy()
+            if k == "slot":
+                new[:] = 0
+            out[k] = np.concatenate([m.attrs[k], new])
+        return out
+
+    inputs = (parent, m.face_offsets, m.symbol, m.facade, keys) + tuple(m.attrs[k] for k in keys)
+    kept = ctx.plan.memo((ctx.node_index, "peeling walls"), inputs, compute)
+    m.face_points = np.concatenate([m.face_points, np.asarray(face_points, np.int64)])
+    m.face_offsets, m.symbol, m.facade = kept["offsets"], kept["symbol"], kept["facade"]
+    for k in list(m.attrs):
+        m.attrs[k] = (np.concatenate([m.attrs[k], np.asarray(layer, m.attrs[k].dtype)]) if k == "layer"
+                      else kept[k])
+    ctx.alive = np.concatenate([ctx.alive, np.ones(len(parent), bool)])

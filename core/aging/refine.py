@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geom.csr import next_in_row, row_gather
+from ..geom.csr import next_in_row, row_gather, take_rows
 from ..grid import cut_families, cut_lattice_axis, split_convex
 from ..mesh import Mesh
 from .context import AgingContext
@@ -60,7 +60,7 @@ def refine(ctx: AgingContext, faces: np.ndarray, resolution: float, node_index: 
     if len(faces) == 0:
         return whole
     corner, offsets = row_gather(m.face_offsets, faces)
-    pos = m.points[m.face_points[corner]]
+    pos = take_rows(m.points, m.face_points[corner])
     uid = m.attrs["uid"][faces]
     cut = ctx.plan.memo((node_index, "refine"), (faces, offsets, pos, uid, float(resolution)),
                         lambda: _pieces(ctx, faces, resolution, node_index))
