@@ -132,15 +132,22 @@ def age_model(model: ProceduralModel, grid: GridModel, state: State | np.ndarray
         plan.instance_bins()
         plan.instance_rows()
     if ctx.debris_requests:
-        drop, z = _dropper(ctx, surface, visible, placed, None if shell is None else top)
-        lo = float(min(z, model.mesh.points[:, 2].min())) if model.mesh.n_points else z
-        lo = 0.0 if not np.isfinite(lo) else lo  # the ground: the model's lowest point
+        drop, lowest = _lazy_dropper(ctx, surface, visible, placed, None if shell is None else top)
+        ground: list[float] = []
+
+        def drop_on(starts: np.ndarray, _ground: float) -> np.ndarray:  # the ground made on the first chunk
+            if not ground:
+                z = lowest()
+                lo = float(min(z, model.mesh.points[:, 2].min())) if model.mesh.n_points else z
+                ground.append(0.0 if not np.isfinite(lo) else lo)  # the ground: the model's lowest point
+            return drop(starts, ground[0])
+
         for params, upto in ctx.debris_requests:
             fallen = ctx.collapsed_mesh(upto)
             area = fallen.areas() if fallen.n_faces else np.zeros(0)
             if upto == len(ctx.collapsed):
                 collapsed, collapsed_area = fallen, area
-            chunks, piece = debris_chunks(fallen, None, lo, params, seed, drop, area)
+            chunks, piece = debris_chunks(fallen, None, np.nan, params, seed, drop_on, area)
             pieces.append(chunks)
             origins.append(fallen.attrs["grid"][piece])
     debris = merge(pieces) if pieces else empty_debris()
@@ -265,9 +272,15 @@ def _under_any(lo: np.ndarray, hi: np.ndarray, starts: np.ndarray) -> np.ndarray
 
 
 def _dropper(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: list[np.ndarray], top=None):
+    """``(drop, lowest)``: :func:`_lazy_dropper`'s ``drop`` and the lowest z it gives."""
+    drop, lowest = _lazy_dropper(ctx, mesh, visible, placed, top)
+    return drop, lowest()
+
+
+def _lazy_dropper(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: list[np.ndarray], top=None):
     """``(drop, lowest)``: ``drop(starts, ground_z)`` onto the (``visible``) faces of ``mesh`` — the realized
-    aged mesh, or the shell ``top`` of this frame — and the lowest z of the realized aged mesh's points
-    (inf when it has none).
+    aged mesh, or the shell ``top`` of this frame — and ``lowest()``, the lowest z of the realized aged mesh's
+    points (inf when it has none). Both do their work on first use (a frame where nothing fell needs neither).
 
     ``drop`` casts only against the faces a start may land on, with the same answer as casting onto all of
     them (raycast.drop_heights, which meets each face through its own corners):
@@ -280,29 +293,38 @@ def _dropper(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: 
     """
     inst_face = mesh.attrs["instance"]
     n_inst = ctx.model.inserts.n
-    if top is not None:
-        n_base = len(top.base_faces)
-    else:
-        is_inst = inst_face >= 0
-        n_base = int(np.argmax(is_inst)) if is_inst.any() else mesh.n_faces  # base faces come first
-    base = np.arange(n_base) if visible is None else np.flatnonzero(visible[:n_base])
-    corner, offsets = row_gather(mesh.face_offsets, base)
-    p = take_rows(mesh.points, mesh.face_points[corner])
-    zs = [p[:, 2]] + [w[ctx.kept[blk.inst], :, 2].reshape(-1) for blk, w in zip(ctx.plan.asset_blocks(), placed)]
-    zs = np.concatenate(zs)
-    lowest = float(zs.min()) if len(zs) else np.inf
-    lo = hi = np.zeros((0, 3))
-    if len(base):
-        lo = np.minimum.reduceat(p, offsets[:-1], axis=0)
-        hi = np.maximum.reduceat(p, offsets[:-1], axis=0)
-        w = hi[:, :2] - lo[:, :2]
-        flat = w[:, 0] * w[:, 1] <= 0.49e-14
-        base, lo, hi = base[~flat], lo[~flat], hi[~flat]
+    made: dict = {}
+
+    def surface() -> dict:
+        if made:
+            return made
+        if top is not None:
+            n_base = len(top.base_faces)
+        else:
+            is_inst = inst_face >= 0
+            n_base = int(np.argmax(is_inst)) if is_inst.any() else mesh.n_faces  # base faces come first
+        base = np.arange(n_base) if visible is None else np.flatnonzero(visible[:n_base])
+        corner, offsets = row_gather(mesh.face_offsets, base)
+        p = take_rows(mesh.points, mesh.face_points[corner])
+        zs = [p[:, 2]] + [w[ctx.kept[blk.inst], :, 2].reshape(-1) for blk, w in zip(ctx.plan.asset_blocks(),
+                                                                                     placed)]
+        zs = np.concatenate(zs)
+        made["lowest"] = float(zs.min()) if len(zs) else np.inf
+        lo = hi = np.zeros((0, 3))
+        if len(base):
+            lo = np.minimum.reduceat(p, offsets[:-1], axis=0)
+            hi = np.maximum.reduceat(p, offsets[:-1], axis=0)
+            w = hi[:, :2] - lo[:, :2]
+            flat = w[:, 0] * w[:, 1] <= 0.49e-14
+            base, lo, hi = base[~flat], lo[~flat], hi[~flat]
+        made.update(base=base, lo=lo, hi=hi)
+        return made
 
     def drop(starts: np.ndarray, ground_z: float) -> np.ndarray:
         if len(starts) == 0:
             return np.full(0, float(ground_z))
-        faces = [base[_under_any(lo, hi, starts)]]
+        got = surface()
+        faces = [got["base"][_under_any(got["lo"], got["hi"], starts)]]
         if n_inst:
             cd = ctx.corner_disp
             shift = np.sqrt((cd ** 2).sum(axis=2).max(axis=1))  # (I,) bound of any point's shift
@@ -335,4 +357,4 @@ def _dropper(ctx: AgingContext, mesh: Mesh, visible: np.ndarray | None, placed: 
                     np.zeros(len(faces), np.int32), [""], np.full(len(faces), -1, np.int64))
         return drop_heights(part, starts, ground_z)
 
-    return drop, lowest
+    return drop, lambda: surface()["lowest"]
