@@ -44,7 +44,8 @@ import numpy as np
 from . import __version__, cachelock
 from .atomic import TMP_SUFFIX, write_atomic
 from .errors import CacheError
-from .schema import FILE_PARAMS, Pipeline
+from .node_files import FILE_PARAMS
+from .schema import Pipeline
 from .state import LAYERS, State
 
 CACHE_VERSION = 1

@@ -25,7 +25,8 @@ from typing import Any
 
 from .errors import Problem, ProblemList, ProcAgeError
 from .importers.refs import is_mesh_file, split_reference
-from .schema import FILE_PARAMS, STAGES, VALIDATORS, FrozenDict, Node, Pipeline, get_node_type, looks_like_path
+from .node_files import FILE_PARAMS, looks_like_path
+from .schema import STAGES, VALIDATORS, FrozenDict, Node, Pipeline, get_node_type
 
 HEADERS = {
     "building": {"name": str, "seed": int, "description": str},

@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ProcAgeError
-from ..schema import NodeSchema, Param, reads_file, register
+from ..node_files import reads_file
+from ..schema import NodeSchema, Param, register
 from .assets import PROCEDURAL, asset_name, resolve_path
 from .common import NodeInputError, add_inserts, input_param, select
 from .model import Inserts

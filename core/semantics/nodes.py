@@ -27,7 +27,8 @@ from ..geom.csr import owners
 from ..geom.spatial import BoxHash, hash_cell
 from ..grid import GridModel
 from ..mesh import Mesh
-from ..schema import Node, NodeSchema, Param, enabled_nodes, reads_file, register
+from ..node_files import reads_file
+from ..schema import Node, NodeSchema, Param, enabled_nodes, register
 from ..state import State
 from .materials import LAYER_NAMES, load_material, material_path
 
