@@ -71,6 +71,8 @@ def _script_main() -> int:
     errors = importlib.import_module(f"{root.__name__}.core.errors")
     try:
         return mod.main(_argv(None))
+    except SystemExit as exc:  # argparse's usage errors (2) and --help (0): through the same exit below
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     except (errors.ProcAgeError, errors.FrameError, RuntimeError, ValueError) as exc:  # like a command-line tool
         print(f"error: {exc}", file=sys.stderr, flush=True)
         return mod.exit_code(exc)
