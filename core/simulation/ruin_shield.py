@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from ..geom.spatial import BoxHash, hash_cell
 from ..grid import GridModel
 from ..schema import NodeSchema, Param
 from .state import State
@@ -119,30 +120,16 @@ def ruin_shield(ctx: StepContext, grid: GridModel, state: State, params) -> None
 
 
 def near_any(points: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
-    """(N,) bool: points (N, 3) within ``radius`` of any of ``centres`` (K, 3), by cells of ``radius``
-    (each point meets only the centres of its own and the 26 neighbouring cells)."""
+    """(N,) bool: points (N, 3) within ``radius`` of any of ``centres`` (K, 3): the box around each centre is
+    queried in the grid's box hash (:class:`core.geom.spatial.BoxHash`), then the distance is checked."""
     out = np.zeros(len(points), bool)
     if len(centres) == 0 or len(points) == 0:
         return out
-    origin = points.min(axis=0) - radius
-    pc = np.floor((points - origin) / radius).astype(np.int64)
-    cc = np.floor((centres - origin) / radius).astype(np.int64)
-    span = np.maximum(pc.max(axis=0), cc.max(axis=0)) + 3
-    key = ((cc[:, 0] + 1) * span[1] + cc[:, 1] + 1) * span[2] + cc[:, 2] + 1
-    order = np.argsort(key, kind="stable")
-    skey, sc = key[order], centres[order]
-    for dx in (-1, 0, 1):
-        for dy in (-1, 0, 1):
-            for dz in (-1, 0, 1):  # the 27 neighbouring cells, each one vectorized pass
-                q = ((pc[:, 0] + 1 + dx) * span[1] + pc[:, 1] + 1 + dy) * span[2] + pc[:, 2] + 1 + dz
-                lo_i, hi_i = np.searchsorted(skey, q, "left"), np.searchsorted(skey, q, "right")
-                has = np.flatnonzero((hi_i > lo_i) & ~out)
-                while len(has):  # cells hold few centres: loop over the rank within a cell
-                    d = points[has] - sc[lo_i[has]]
-                    hit = np.einsum("ij,ij->i", d, d) <= radius * radius
-                    out[has[hit]] = True
-                    lo_i[has] += 1
-                    has = has[~hit & (hi_i[has] > lo_i[has])]
+    lo, hi = centres - radius, centres + radius
+    boxes = BoxHash(points, hash_cell(lo, hi, len(points), radius))
+    for box, point in boxes.pairs(lo, hi):
+        d = points[point] - centres[box]
+        out[point[np.einsum("ij,ij->i", d, d) <= radius * radius]] = True
     return out
 
 
