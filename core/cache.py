@@ -4,12 +4,12 @@ be revisited without re-simulating, and a restart resumes from the last good fra
 A cache folder holds one file per frame plus ``manifest.json``::
 
     manifest.json        {"version", "param_hash", "n_points", "frames": {"<frame>": <crc32>}}
-    frame_000012.state   128-byte header + the four float32 layers (rain, shield, support, composite)
+    frame_000012.state   128-byte header + the float32 layers of core.state.LAYERS (rain … growth)
 
-Frame file header (little-endian): magic ``PAFRAME\\0``, format version (u32), layer count (u32), frame
-(i64), point count (i64), the CRC-32 of each layer (4 × u32), the parameter hash (64 ASCII bytes), zero
-padding, and a CRC-32 of the first 124 header bytes (u32). The payload is the raw (4, N) float32
-array. The frame's checksum in the manifest is the CRC-32 of the four layer CRCs. The layer CRCs are
+Frame file header (little-endian): magic ``PAFRAME\\0``, format version (u32), layer count L (u32), frame
+(i64), point count (i64), the CRC-32 of each layer (L × u32), the parameter hash (64 ASCII bytes), zero
+padding, and a CRC-32 of the first 124 header bytes (u32). The payload is the raw (L, N) float32
+array. The frame's checksum in the manifest is the CRC-32 of the L layer CRCs. The layer CRCs are
 computed on worker threads (zlib releases the GIL) while the file is written or after it is read, so
 writing and reading cost about what ``np.save``/``np.load`` do.
 
@@ -48,7 +48,7 @@ from .node_files import FILE_PARAMS
 from .schema import Pipeline
 from .state import LAYERS, State
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 GENERATIONS = ".generations"
 """Subfolder of a cache folder keeping the frames of earlier parameters (see FrameCache.switch_generation)."""
 KEEP_GENERATIONS = 3
@@ -56,8 +56,9 @@ KEEP_GENERATIONS = 3
 MAGIC = b"PAFRAME\x00"
 MANIFEST = "manifest.json"
 HEADER_SIZE = 128
-_FIELDS = struct.Struct("<8sIIqq4I64s")  # magic, version, layers, frame, points, 4 layer CRCs, param hash
+_FIELDS = struct.Struct(f"<8sIIqq{len(LAYERS)}I64s")  # magic, version, layers, frame, points, layer CRCs, hash
 _PAD = HEADER_SIZE - 4 - _FIELDS.size
+assert _PAD >= 0, "the layer CRCs no longer fit the 128-byte frame header"
 _SUFFIX = ".state"
 _TMP = TMP_SUFFIX
 _THREADED_BYTES = 1 << 20  # layers at least this big get their CRCs on worker threads
@@ -424,7 +425,7 @@ class FrameCache:
         return head + struct.pack("<I", zlib.crc32(head))
 
     def _load(self, frame: int) -> np.ndarray | None:
-        """(4, N) float32 payload of a frame file that verifies completely, else None."""
+        """(L, N) float32 payload of a frame file that verifies completely, else None."""
         path = self.path(frame)
         try:
             with open(path, "rb") as fh:

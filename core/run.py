@@ -21,7 +21,10 @@ from .mesh import Mesh, merge
 from .schema import Pipeline
 from .semantics import initial_state
 from .simulation import Simulator
-from .state import State
+from .state import LAYERS, State
+
+STATS_LAYERS = ("composite", "rain", "shield", "support") + LAYERS[4:]
+"""Layers whose per-group means the stats carry (design §6: the thesis' four first, new layers join them)."""
 
 FRAME0 = 0
 
@@ -133,13 +136,13 @@ class Run:
 
 def frame_stats(grid: GridModel, state: State) -> dict:
     """Per-group statistics of one frame (docs/DEVELOPING.md, "The pipeline"): for each grid symbol and "all":
-    points, destroyed (fraction with composite >= 1) and the means of composite, rain, shield, support."""
+    points, destroyed (fraction with composite >= 1) and the mean of every layer of :data:`STATS_LAYERS`."""
     sym = grid.symbol
     k = len(grid.symbols)
     counts = np.bincount(sym, minlength=k)
     destroyed = np.bincount(sym, weights=(state.composite >= 1.0).astype(np.float64), minlength=k)
     means = {name: np.bincount(sym, weights=getattr(state, name).astype(np.float64), minlength=k)
-             for name in ("composite", "rain", "shield", "support")}
+             for name in STATS_LAYERS}
     groups = {}
     for i, name in enumerate(grid.symbols):
         c = int(counts[i])

@@ -14,7 +14,7 @@ from ..schema import FrozenDict, Node, Param, _freeze, get_node_type
 from ..state import LAYERS
 
 LAYER_NAMES = LAYERS
-"""The four state layers, in the order of :data:`core.state.LAYERS`."""
+"""The state layers, in the order of :data:`core.state.LAYERS`."""
 
 TECHNIQUES = ("deepening", "peeling", "no_insert")
 

@@ -12,14 +12,14 @@ from core.cache import HEADER_SIZE, MANIFEST, FrameCache, pipeline_hash, read_ma
 from core.cachelock import LOCK
 from core.errors import CacheError
 from core.schema import Node, Pipeline, get_node_type
-from core.simulation.state import State
+from core.simulation.state import LAYERS, State
 
 N = 1000
 
 
 def make_state(seed, n=N):
     rng = np.random.default_rng(seed)
-    s = State(*(rng.random(n, dtype=np.float32) for _ in range(4)))
+    s = State(*(rng.random(n, dtype=np.float32) for _ in range(len(LAYERS))))
     s.rain[:4] = [np.inf, -0.0, np.float32(1e-45), np.nan]  # odd values survive bit for bit
     return s
 
@@ -47,7 +47,7 @@ def test_round_trip_is_bit_exact_and_survives_a_new_instance(tmp_path, cache):
     assert again.read(99) is None
     st = again.status()
     assert st["frames"] == 6 and st["first"] == 0 and st["last"] == 5 and not st["outdated"]
-    assert st["bytes"] == 6 * (HEADER_SIZE + 16 * N)
+    assert st["bytes"] == 6 * (HEADER_SIZE + 4 * len(LAYERS) * N)
     man = json.loads((tmp_path / "c" / "manifest.json").read_text())
     assert man["param_hash"] == "hash-a" and man["n_points"] == N and sorted(man["frames"], key=int) == \
         [str(f) for f in range(6)]
@@ -59,7 +59,7 @@ def test_big_frames_checksum_on_threads_and_still_catch_a_flipped_byte(tmp_path)
     c.write(7, make_state(1, n))
     assert same_bits(c.read(7), make_state(1, n))
     with open(c.path(7), "r+b") as fh:
-        fh.seek(HEADER_SIZE + 3 * 4 * n + 12345)  # in the last layer
+        fh.seek(HEADER_SIZE + (len(LAYERS) - 1) * 4 * n + 12345)  # in the last layer
         b = fh.read(1)
         fh.seek(-1, 1)
         fh.write(bytes([b[0] ^ 1]))

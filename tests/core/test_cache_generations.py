@@ -41,6 +41,6 @@ def test_generations_are_bounded_and_freed_with_the_cache(tmp_path):
 
 
 def _state(k):
-    from core.state import State
+    from core.state import LAYERS, State
 
-    return State(*(np.full(4, k, np.float32) for _ in range(4)))
+    return State(*(np.full(4, k, np.float32) for _ in range(len(LAYERS))))

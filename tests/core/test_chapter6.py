@@ -11,6 +11,7 @@ import pytest
 from core.presets import load_scenario, preset_path
 from core.run import Run, frame_stats
 from core.scenario import simulate
+from core.state import LAYERS
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -42,9 +43,11 @@ def test_stats_document_has_the_contract_shape(humidity):
         assert f["all"]["points"] == st["points"]
         assert sum(g["points"] for g in f["groups"].values()) == st["points"]
         for g in (*f["groups"].values(), f["all"]):
-            assert set(g) == {"points", "destroyed", "composite", "rain", "shield", "support"}
+            # design §6: the contract's keys, and every newer layer beside them
+            assert set(g) == {"points", "destroyed", "composite", "rain", "shield", "support", *LAYERS}
             assert 0.0 <= g["destroyed"] <= 1.0 and 0.0 <= g["composite"] <= 1.0
-            assert g["rain"] >= 0.0 and 0.0 <= g["shield"] <= 1.0
+            assert g["rain"] >= 0.0 and 0.0 <= g["shield"] <= 1.0 and g["runoff"] >= 0.0
+            assert 0.0 <= g["stain"] <= 1.0 and 0.0 <= g["growth"] <= 1.0
 
 
 def test_unprotected_roof_collapses_at_least_twice_as_fast_as_the_walled_one(humidity):
