@@ -43,7 +43,7 @@ SCHEMA = NodeSchema(
               "Fraction of the passing water an unshielded point keeps (per 0.1 m cell)", min=0.0, max=1.0),
     ),
     reads=("rain", "shield", "composite"),
-    writes=("rain",),
+    writes=("rain", "runoff"),
 )
 
 
@@ -250,8 +250,10 @@ def levels_for(cache: dict, grid: GridModel, destroyed: np.ndarray) -> tuple[Lev
 
 @step(SCHEMA)
 def cascade(ctx: StepContext, grid: GridModel, state: State, params) -> None:
-    """rain (N,) float32 ← the water each point holds after running down the surface (in place)."""
+    """rain (N,) float32 ← the water each point holds after running down the surface; runoff (N,) float32 ←
+    the water that ran over each point (its own and what flowed in; 0 on destroyed points), in place."""
     destroyed = state.composite >= 1.0
     lv, live = levels_for(ctx.cache, grid, destroyed)
     flow = cascade_flow(lv, live, state.rain, absorbed_fraction(grid, state.shield, params.absorption))
     state.rain[...] = flow.held
+    state.runoff[...] = flow.through
