@@ -32,14 +32,18 @@ class ReferenceFlow:
 
 
 def cascade_reference(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, alive: np.ndarray,
-                      water: np.ndarray, absorb: np.ndarray, eps: float) -> ReferenceFlow:
+                      water: np.ndarray, absorb: np.ndarray, eps: float, room: np.ndarray | None = None,
+                      absorb_own: float = 0.0) -> ReferenceFlow:
     """The thesis' highest-first loop in plain Python (one point at a time): same result as
-    :func:`cascade_flow` on :func:`build_levels`, up to float rounding. For tests and benchmarks only."""
+    :func:`cascade_flow` on :func:`build_levels`, up to float rounding. With ``room`` a point soaks up
+    ``min(absorb_own · own + absorb · inflow, room)``. For tests and benchmarks only."""
     n = len(z)
     w = [float(x) if a else 0.0 for x, a in zip(water.tolist(), alive.tolist())]
     zl = z.tolist()
     al = alive.tolist()
     fl = np.asarray(absorb, np.float64).tolist()
+    rl = None if room is None else np.asarray(room, np.float64).tolist()
+    own = list(w)
     ip = indptr.tolist()
     nb = indices.tolist()
     absorbed = [0.0] * n
@@ -52,7 +56,7 @@ def cascade_reference(z: np.ndarray, indptr: np.ndarray, indices: np.ndarray, al
             continue
         zi = zl[i]
         lower = [(j, zi - zl[j]) for j in nb[ip[i]:ip[i + 1]] if al[j] and zi - zl[j] > eps]
-        a = w[i] * fl[i]
+        a = w[i] * fl[i] if rl is None else min(own[i] * absorb_own + (w[i] - own[i]) * fl[i], rl[i])
         absorbed[i] = a
         r = w[i] - a
         if not lower:

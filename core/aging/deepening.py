@@ -1,5 +1,5 @@
 """Deepening (thesis 4.3, 5.3.2): points sink along −normal by composite × depth, destroyed quads open
-holes, and the points around a hole ease toward it so that the surface (and the tiles on it) leans in.
+holes, and the points left around a hole sink into it while they draw back from its edge.
 
 The selected surface is welded by position, so neighbouring faces move together. Inserted instances
 whose slot lies on the surface follow it: each slot corner's displacement is stored and the instance is
@@ -8,12 +8,11 @@ deformed bilinearly between them when realized; an instance whose slot face fell
 No point moves farther than ``depth`` from where it was (sinking and anti-aliasing together), so the aged
 surface stays within ``depth`` of the original one whatever the size of its faces.
 
-Anti-aliasing. The thesis moves each point "by the average of its alive neighbour vectors", the vectors
-being "the difference between the point in question and its neighbours that are not yet destroyed",
-so a point next to a hole moves by ``mean(p − a)`` over its alive neighbours ``a``: away from them,
-into the hole. Only points with at least one destroyed neighbour move (on a regular quad grid the
-others would not move anyway), and never the points on the selection's open rim (they would slide off
-the building's edge). Each iteration applies ``strength × mean(p − a)`` to the current positions (Jacobi).
+Anti-aliasing. Thesis 5.3.2: the points that are left "tend to move away from the hole", which rounds the
+lattice steps of a hole's outline. A live point next to a hole moves by ``mean(p − h)`` over its destroyed
+neighbours ``h``: away from them, back from the hole's edge. Only live points with at least one destroyed
+neighbour move, and never the points on the selection's open rim (they would slide off the building's
+edge). Each iteration applies ``strength × mean(p − h)`` to the current positions (Jacobi).
 """
 
 from __future__ import annotations
@@ -39,8 +38,8 @@ SCHEMA = NodeSchema(
         Param("depth", "float", 0.1, "How far a fully destroyed point sinks", min=0.0, max=100.0, unit="m"),
         Param("hole_threshold", "float", 1.0, "Composite at which a point counts as destroyed; a face whose "
               "points are all destroyed is removed", min=0.0, max=1.0),
-        Param("antialias_strength", "float", 0.5, "Fraction of the mean vector from the alive neighbours that "
-              "a point next to a hole moves by, per iteration", min=0.0, max=1.0),
+        Param("antialias_strength", "float", 0.5, "Fraction of the mean vector from the destroyed neighbours that "
+              "a point next to a hole moves by (away from the hole), per iteration", min=0.0, max=1.0),
         Param("antialias_iterations", "int", 1, "Anti-aliasing passes (0 = none)", min=0, max=100),
         Param("resolution", "float", 0.0, "Cut the selected faces into cells of this size first, so large "
               "faces age in detail (0 = automatic: faces longer than two grid cells are cut at that size)",
@@ -124,10 +123,9 @@ def deepening(ctx: AgingContext, params) -> None:
     # anti-aliasing over the surface's edges
     if params.antialias_iterations > 0 and params.antialias_strength > 0 and destroyed.any():
         src, dst = s.src, s.dst
-        near_hole = np.bincount(src, weights=destroyed[dst].astype(np.float64), minlength=u) > 0
-        alive_edge = ~destroyed[dst] & near_hole[src]
-        src, dst = src[alive_edge], dst[alive_edge]
-        n_alive = np.bincount(src, minlength=u).astype(np.float64)
+        to_hole = destroyed[dst] & ~destroyed[src]  # a live point and a destroyed neighbour
+        src, dst = src[to_hole], dst[to_hole]
+        n_alive = np.bincount(src, minlength=u).astype(np.float64)  # destroyed neighbours of each live point
         movers = (n_alive > 0) & ~s.border
         for _ in range(params.antialias_iterations):  # a handful of Jacobi passes
             d = moved[src] - moved[dst]

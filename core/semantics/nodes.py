@@ -36,6 +36,10 @@ MODES = ("set", "max", "min", "add")
 SBOX_REL = 1e-3
 """Tolerance of the sbox test, relative to cell_size (grid points lie on their faces up to rounding)."""
 
+RING_REACH = 0.1
+"""Least reach (m) of a face's ring (its box grown around it and off its plane): one cell on grids of 0.1 m
+and coarser, the same 0.1 m on finer grids, so what a face reaches does not depend on the cell size."""
+
 _MAX_PAIRS = 1 << 21  # face × point candidate pairs handled at once
 
 
@@ -74,8 +78,8 @@ def transfer_weights(grid: GridModel, mesh: Mesh, faces: np.ndarray, fraction: f
     faces = faces[mesh.areas()[faces] > 0]
     if len(faces) == 0 or grid.n == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.float32)
-    c = float(grid.cell_size)
-    tol = SBOX_REL * c
+    c = max(float(grid.cell_size), RING_REACH)  # the ring's reach: the same in metres on finer grids
+    tol = SBOX_REL * float(grid.cell_size)
     origin, axes, bounds = face_boxes(mesh, faces)
     # world AABB of each grown box: its 8 corners
     gx = bounds[:, 0] + np.array([-c, c])
@@ -177,16 +181,68 @@ def preset_file(value: str) -> str | None:
 
 @register(MATERIAL_SCHEMA)
 def material(grid: GridModel, state: Any, mesh: Mesh, params) -> None:
-    """Set every layer the material ``params.preset`` names, at the grid points covered by the faces of
-    ``mesh`` with symbols ``params.input`` (as transfer_support with mode "set" and the material's
-    fraction), in place. Raises ProblemList when the preset cannot be read."""
+    """Apply the material ``params.preset`` to the grid points of the faces of ``mesh`` with symbols
+    ``params.input`` (:func:`apply_materials`), in place. :func:`initial_state` applies consecutive material
+    nodes together, so their order does not matter. Raises ProblemList when the preset cannot be read."""
+    cover = material_cover(grid, mesh, params)
+    if cover is not None:
+        apply_materials(state, [cover])
+
+
+WEAKER = {"shield": np.minimum, "support": np.minimum}
+"""How the weaker of two layer values is taken: less shield or support; more of the other layers (rain,
+composite, stain, growth: more water, more damage)."""
+
+
+def _weaker(name: str):
+    return WEAKER.get(name, np.maximum)
+
+
+def material_cover(grid: GridModel, mesh: Mesh, params) -> tuple | None:
+    """``(sbox points (S,) int64, ring points (R,) int64, fraction, {layer: value})`` of a material node: the
+    points its faces cover fully and the ring around them; None when it covers no point."""
     mat = load_material(params.preset)
     faces = np.flatnonzero(mesh.select(params.input))
     pts, w = transfer_weights(grid, mesh, faces, mat.fraction)
     if len(pts) == 0:
+        return None
+    full = w >= 1.0
+    return pts[full], pts[~full], float(mat.fraction), dict(mat.layers)
+
+
+def apply_materials(state: Any, covers: list[tuple]) -> None:
+    """Apply material covers (:func:`material_cover`) to ``state`` in place, in an order-free way:
+
+    1. each material's values are set on its own faces' points; a point two materials claim takes the
+       weaker value of each layer (:data:`WEAKER`);
+    2. on a ring point each layer then moves toward the weaker of its value ``v`` (after step 1) and the
+       material's ``m`` by the material's fraction, ``v + fraction · (weaker(v, m) − v)``; where rings
+       overlap the weakest result holds.
+
+    A material's surroundings share its weakness, never a strength they lack: a strong window leaves the
+    plaster around it as it is, a soft patch softens the plaster next to it (thesis 5.3.1's ring)."""
+    if not covers:
         return
-    for name, value in mat.layers.items():
-        _apply(_layer(state, name), pts, w * np.float32(value), "set", name)
+    names = sorted({name for _, _, _, layers in covers for name in layers})
+    for name in names:
+        layer = _layer(state, name)
+        weaker = _weaker(name)
+        claimed = np.full(len(layer), np.nan, np.float32)
+        for sbox, _, _, layers in covers:
+            if name in layers:
+                v = np.float32(layers[name])
+                cur = claimed[sbox]
+                claimed[sbox] = np.where(np.isnan(cur), v, weaker(cur, v))
+        hit = ~np.isnan(claimed)
+        layer[hit] = claimed[hit]
+        out = layer.copy()
+        for _, ring, fraction, layers in covers:
+            if name in layers:
+                cur = layer[ring]
+                target = cur + np.float32(fraction) * (weaker(cur, np.float32(layers[name])) - cur)
+                out[ring] = weaker(out[ring], target)
+        hi = np.inf if name == "rain" else 1.0
+        layer[...] = np.clip(out, 0.0, hi).astype(np.float32)
 
 
 # ---------------------------------------------------------------------------------------------- state
@@ -194,9 +250,19 @@ def initial_state(grid: GridModel, model_mesh: Mesh, nodes: list[Node]) -> State
     """A fresh State over the grid (dry, fully shielded, unsupported, undamaged), then every enabled
     semantics node of ``nodes`` applied in order (nodes of other stages are skipped).
 
-    Returns State with four (N,) float32 layers.
+    Consecutive material nodes are applied together (:func:`apply_materials`), so their order does not
+    matter. Returns a State of (N,) float32 layers.
     """
     state = State.initial(grid.n)
+    covers: list[tuple] = []  # of the current run of material nodes, applied together when it ends
     for node, nt in enabled_nodes(nodes, "semantics"):
+        if node.type == "material":
+            cover = material_cover(grid, model_mesh, node.params)
+            if cover is not None:
+                covers.append(cover)
+            continue
+        apply_materials(state, covers)
+        covers = []
         nt.run(grid, state, model_mesh, node.params)
+    apply_materials(state, covers)
     return state

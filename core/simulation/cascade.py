@@ -1,17 +1,24 @@
-"""Rain Cascade (thesis 4.2, 5.3.1): water runs down the surface, highest points first.
+"""Rain Cascade (thesis 4.2, 5.3.1): the water that landed runs down the surface, highest points first,
+the material soaks up its share, and the rest leaves the building.
 
-The rain layer is the water held by each point. Each frame every live point's water ``W`` (what it
-held plus what flowed into it) is handled in height order, highest first:
+Each frame the running water ``W`` of every live point (what landed on it, :mod:`.rain_cast`'s ``runoff``,
+plus what flowed into it) is handled in height order, highest first:
 
-- it keeps (absorbs) ``f · W`` with ``f = (1 − shield) · (1 − (1 − absorption)^(cell_size / 0.1 m))``
-  — ``absorption`` is what an unshielded point of a 0.1 m grid keeps; the exponent keeps the water
-  absorbed per metre of path the same at any resolution;
+- the material soaks up ``min(absorption · own + f · inflow, room)`` into its moisture (the ``rain``
+  layer): of the rain that landed on it the fraction ``absorption``, of the water running in from above
+  ``f = 1 − (1 − absorption)^(cell_size / 0.1 m)`` — what a 0.1 m cell of path soaks up, the exponent keeps
+  it per metre of path at any resolution — and at most ``room = capacity · a − rain`` (``a`` the point's
+  surface per 0.1 m cell, :mod:`.surface`): a soaked material takes no more, the water runs on;
 - the rest flows to its strictly lower live neighbours, split in proportion to the height drop;
-- a point with no lower live neighbour (a bottom: eaves, wall foot, a pit) keeps the rest.
+- at a point with no lower live neighbour (a bottom) the rest leaves the building when the point is a
+  drip edge (an open edge of the surface: eaves, sills), on the ground, or on the rim of a hole; elsewhere
+  (a pit, a flat roof) it ponds up to ``pond · a`` more moisture and the overflow spills off the building.
 
-Destroyed points (holes, composite >= 1) interrupt the flow: they neither pass water on nor receive
-any, and keep what rain fell on them. Water is conserved exactly: for every point
-``inflow + own = outflow + absorbed + kept``, so the layer's total is unchanged by the step.
+Destroyed points (holes, composite >= 1) interrupt the flow: water that lands on them falls through (it
+leaves the building). Shield does not act here — it slows corrosion (:mod:`.corrode`), once. The budget
+holds exactly, per frame: ``landed = soaked + ponded + left`` (the step keeps the three sums, float64, in
+its cache as ``ledger``), so with :mod:`.rain_cast`'s evaporation, ``rain in = Δ held + evaporated + left``.
+``runoff`` becomes the water that ran over each point (``W``; on destroyed points what landed there).
 
 The flow is computed by *levels*: level 0 holds the points with no higher neighbour sending to them,
 level k+1 the points whose senders are all in levels <= k (Kahn's order of the downhill graph). All
@@ -34,15 +41,21 @@ from ..grid import GridModel
 from ..schema import NodeSchema, Param
 from .state import State
 from .step import REFERENCE_CELL, StepContext, step
+from .surface import REFERENCE_AREA, neighbour_any, surface_of
 
 SCHEMA = NodeSchema(
     "cascade", "simulation", "Cascade",
-    "Water runs from wet points to their lower neighbours; unshielded points absorb it; holes stop it.",
+    "Rain runs down to lower points; the material soaks up its share; the rest drips off edges and holes.",
     (
-        Param("absorption", "float", 0.5,
-              "Fraction of the passing water an unshielded point keeps (per 0.1 m cell)", min=0.0, max=1.0),
+        Param("absorption", "float", 0.3,
+              "Fraction of the rain landing on it, and of the water passing over 0.1 m of it, that the "
+              "material soaks up", min=0.0, max=1.0),
+        Param("capacity", "float", 4.0, "Moisture a soaked material holds (water per 0.1 m cell)",
+              min=0.0, max=1000.0),
+        Param("pond", "float", 1.0, "Water a pit or flat roof holds on top of that before it spills "
+              "(water per 0.1 m cell)", min=0.0, max=1000.0),
     ),
-    reads=("rain", "shield", "composite"),
+    reads=("rain", "runoff", "composite"),
     writes=("rain", "runoff"),
 )
 
@@ -174,59 +187,79 @@ def live_weights(levels: Levels, alive: np.ndarray, previous: Live | None = None
 @dataclass
 class Flow:
     """Result of one cascade. ``through`` (N,) float64: own water + inflow (0 at destroyed points); the
-    other per-point figures, each (N,) float64, follow from it: ``absorbed``, ``kept`` (bottoms keep their
-    rest; destroyed points keep their own water), ``outflow`` (what left toward the lower neighbours) and
-    ``held`` = absorbed + kept, the new rain layer."""
+    other per-point figures, each (N,) float64, follow from it: ``absorbed`` (what the material soaked up:
+    ``through · absorb``, or with a ``room`` ``min(own · absorb_own + inflow · absorb, room)``), ``kept`` (the
+    rest at bottoms, points with no live lower neighbour; destroyed points keep their own water),
+    ``outflow`` (what left toward the lower neighbours) and ``held`` = absorbed + kept."""
 
     through: np.ndarray
     water: np.ndarray
     absorb: np.ndarray
     live: Live
+    room: np.ndarray | None = None
+    absorb_own: float = 0.0
 
     @property
     def absorbed(self) -> np.ndarray:
         """(N,) float64."""
-        return np.where(self.live.alive, self.through * self.absorb, 0.0)
+        if self.room is None:
+            a = self.through * self.absorb
+        else:
+            own = np.where(self.live.alive, self.water, 0.0)
+            a = np.minimum(own * self.absorb_own + (self.through - own) * self.absorb, self.room)
+        return np.where(self.live.alive, a, 0.0)
 
     @property
     def outflow(self) -> np.ndarray:
         """(N,) float64."""
-        return np.where(self.live.has_out, self.through * (1.0 - self.absorb), 0.0)
+        return np.where(self.live.has_out, self.through - self.absorbed, 0.0)
 
     @property
     def kept(self) -> np.ndarray:
         """(N,) float64."""
-        rest = np.where(self.live.has_out, 0.0, self.through * (1.0 - self.absorb))
+        rest = np.where(self.live.has_out, 0.0, self.through - self.absorbed)
         return np.where(self.live.alive, rest, self.water)
 
     @property
     def held(self) -> np.ndarray:
         """(N,) float64 water each point holds after the cascade: absorbed + kept."""
-        out = self.through * np.where(self.live.has_out, self.absorb, 1.0)
-        dead = self.live.dead
-        out[dead] = self.water[dead]
-        return out
+        return self.absorbed + self.kept
 
 
-def cascade_flow(levels: Levels, live: Live, water: np.ndarray, absorb: np.ndarray) -> Flow:
-    """Propagate ``water`` (N,) down ``levels`` (holes in ``live``) with per-point absorbed fraction
-    ``absorb`` (N,) in [0, 1]."""
+def cascade_flow(levels: Levels, live: Live, water: np.ndarray, absorb: np.ndarray,
+                 room: np.ndarray | None = None, absorb_own: float = 0.0) -> Flow:
+    """Propagate ``water`` (N,) down ``levels`` (holes in ``live``); each live point soaks up the fraction
+    ``absorb`` (N,) in [0, 1] of the water passing it. With ``room`` (N,) >= 0, at most that, and of its
+    own ``water`` the fraction ``absorb_own`` instead."""
     w = np.asarray(water, np.float64).copy()
     w[live.dead] = 0.0
     f = np.asarray(absorb, np.float64)
-    coef = (1.0 - f[levels.src]) * live.frac
     ptr = levels.edge_ptr
-    for k in range(levels.n_levels):  # one pass per level, vectorized inside
+    if room is None:
+        coef = (1.0 - f[levels.src]) * live.frac
+        for k in range(levels.n_levels):  # one pass per level, vectorized inside
+            a, b = ptr[k], ptr[k + 1]
+            flow = w[levels.src[a:b]] * coef[a:b]
+            w[levels.targets[k]] += np.bincount(levels.inverse[k], weights=flow, minlength=len(levels.targets[k]))
+        return Flow(w, np.asarray(water, np.float64), f, live)
+    own = w.copy()
+    fs = f[levels.src]
+    rs = np.asarray(room, np.float64)[levels.src]
+    os_ = own[levels.src]
+    for k in range(levels.n_levels):
         a, b = ptr[k], ptr[k + 1]
-        flow = w[levels.src[a:b]] * coef[a:b]
+        ws = w[levels.src[a:b]]
+        o = os_[a:b]
+        soak = np.minimum(o * absorb_own + (ws - o) * fs[a:b], rs[a:b])
+        flow = (ws - soak) * live.frac[a:b]
         w[levels.targets[k]] += np.bincount(levels.inverse[k], weights=flow, minlength=len(levels.targets[k]))
-    return Flow(w, np.asarray(water, np.float64), f, live)
+    return Flow(w, np.asarray(water, np.float64), f, live, np.asarray(room, np.float64), float(absorb_own))
 
 
-def absorbed_fraction(grid: GridModel, shield: np.ndarray, absorption: float) -> np.ndarray:
-    """(N,) float64 ``f = (1 − shield) · (1 − (1 − absorption)^(cell_size / REFERENCE_CELL))``."""
+def absorbed_fraction(grid: GridModel, absorption: float) -> np.ndarray:
+    """(N,) float64 ``f = 1 − (1 − absorption)^(cell_size / REFERENCE_CELL)`` on every point."""
     per_cell = 1.0 - (1.0 - absorption) ** (grid.cell_size / REFERENCE_CELL)
-    return (1.0 - np.clip(shield.astype(np.float64), 0.0, 1.0)) * per_cell
+    return np.full(grid.n, per_cell)
 
 
 def height_eps(grid: GridModel) -> float:
@@ -248,12 +281,46 @@ def levels_for(cache: dict, grid: GridModel, destroyed: np.ndarray) -> tuple[Lev
     return lv, live
 
 
+def bottoms_leaving(cache: dict, grid: GridModel, live: Live) -> tuple[np.ndarray, np.ndarray]:
+    """``(bottoms (B,) int64, leaves (B,) bool)``: the live points with no live lower neighbour, and whether
+    water left there drips off the building (an open edge, the ground, a hole's rim) rather than ponds.
+    Kept in ``cache`` for the current holes."""
+    got = cache.get("bottoms")
+    if got is not None and got[0] is live:
+        return got[1], got[2]
+    surf = surface_of(grid)
+    bottoms = np.flatnonzero(live.alive & ~live.has_out)
+    leaves = surf.edge[bottoms] | surf.ground[bottoms]
+    if len(live.dead):
+        leaves |= neighbour_any(grid, ~live.alive, bottoms)
+    cache["bottoms"] = (live, bottoms, leaves)
+    return bottoms, leaves
+
+
 @step(SCHEMA)
 def cascade(ctx: StepContext, grid: GridModel, state: State, params) -> None:
-    """rain (N,) float32 ← the water each point holds after running down the surface; runoff (N,) float32 ←
-    the water that ran over each point (its own and what flowed in; 0 on destroyed points), in place."""
+    """rain (N,) float32 += what the material soaked up and what ponded; runoff (N,) float32 ← the water that
+    ran over each point (what landed on destroyed points); in place (module docstring)."""
     destroyed = state.composite >= 1.0
     lv, live = levels_for(ctx.cache, grid, destroyed)
-    flow = cascade_flow(lv, live, state.rain, absorbed_fraction(grid, state.shield, params.absorption))
-    state.rain[...] = flow.held
-    state.runoff[...] = flow.through
+    area = surface_of(grid).area / REFERENCE_AREA
+    held = state.rain.astype(np.float64)
+    room = np.maximum(params.capacity * area - held, 0.0)
+    landed = state.runoff.astype(np.float64)
+    flow = cascade_flow(lv, live, landed, absorbed_fraction(grid, params.absorption), room, params.absorption)
+    soaked = flow.absorbed
+    bottoms, leaves = bottoms_leaving(ctx.cache, grid, live)
+    rest = flow.through[bottoms] - soaked[bottoms]
+    ponds = bottoms[~leaves]
+    pond_room = np.maximum((params.capacity + params.pond) * area[ponds] - held[ponds] - soaked[ponds], 0.0)
+    ponded = np.minimum(rest[~leaves], pond_room)
+    gain = soaked.copy()
+    gain[ponds] += ponded
+    # what leaves: the rest at drip edges, ground and hole rims, the overflow of pits, the rain on holes
+    left = float(rest[leaves].sum()) + float((rest[~leaves] - ponded).sum()) + float(landed[live.dead].sum())
+    ctx.cache["ledger"] = {"landed": float(landed.sum()), "soaked": float(soaked.sum()),
+                           "ponded": float(ponded.sum()), "left": left}
+    state.rain[...] = (held + gain).astype(np.float32)
+    through = flow.through
+    through[live.dead] = landed[live.dead]
+    state.runoff[...] = through

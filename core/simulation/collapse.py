@@ -1,12 +1,22 @@
-"""Collapse (thesis 4.2, 5.3.1): destroyed points pull their surroundings down with them.
+"""Collapse (thesis 4.2, 5.3.1): destroyed points pull their surroundings down with them, under gravity.
 
 Per frame, for every live point ``i`` (composite < 1) of the ``input`` symbols::
 
-    pull_i  = strength · (1 − r_i / radius) · (1 − support_resistance · S_i)     a hole within ``radius``
+    pull_i  = strength · (1 − e_i / radius) · (1 − support_resistance · S_i)     a hole within ``radius``
     slide_i = min(1, slope_pull · REFERENCE_CELL / cell_size) · (gone upslope neighbours / upslope neighbours)
               · (1 − support_resistance · support_i)                               on slopes only
     composite_i = min(1, composite_i + pull_i + slide_i)
 
+Gravity decides who can be pulled: pieces fall, they do not climb. On steep surfaces (walls: normal
+``n_z <= slope_min_nz``) a point is pulled only by a hole at or above it (its BFS source lies no lower
+than half a cell below it): a wall loses material beside and below its holes and from its top down, and
+a soaked wall foot does not eat its way up the wall. Roofs and other spans (``n_z > slope_min_nz``) are
+pulled from every side, and lower tiles slide when the upper ones go. What rests on the ground (points
+of :mod:`.surface`'s ground band facing up) is held by it and never pulled.
+
+``e_i = max(0, r_i − cell_size / 2)`` is the distance to the hole's edge, which lies half a cell beyond its
+last destroyed point: measured so, a hole's rim moves at ``strength · radius / 2`` metres per frame at any
+cell size (measured from the points, it would move at ``strength · (radius − cell_size) / 2``).
 ``r_i`` comes from a *circular* BFS over the CSR graph, from all hole borders at once (numpy frontier
 expansion, one pass per hop, at most about ``1.5 · radius / cell_size`` hops): each reached point
 inherits the hole point that reached it and ``r_i`` is the straight distance to that point; points
@@ -32,6 +42,7 @@ from ..grid import GridModel
 from ..schema import NodeSchema, Param
 from .state import State
 from .step import REFERENCE_CELL, StepContext, bad_param, on_check, step
+from .surface import surface_of
 
 SCHEMA = NodeSchema(
     "collapse", "simulation", "Collapse",
@@ -133,8 +144,10 @@ def _static(cache: dict, grid: GridModel, params) -> dict:
         eps = 1e-6 * grid.cell_size
         up = slope[src] & (grid.points[dst, 2] > grid.points[src, 2] + eps)
         up_count = np.bincount(src[up], minlength=grid.n).astype(np.float64)
-        st = {"slope": slope, "up_count": up_count, "eps": eps,
-              "hops": max(1, math.ceil(1.5 * params.radius / grid.cell_size)) if params.radius > 0 else 0}
+        surf = surface_of(grid)
+        st = {"slope": slope, "up_count": up_count, "eps": eps, "steep": nz <= params.slope_min_nz,
+              "grounded": surf.ground & (nz > 0.5),
+              "hops": max(1, math.ceil(1.5 * params.radius / grid.cell_size) + 1) if params.radius > 0 else 0}
         cache["static"] = st
     return st
 
@@ -164,14 +177,19 @@ def collapse_pull(grid: GridModel, destroyed: np.ndarray, support: np.ndarray, p
     rb = params.support_resistance
     if st["hops"] > 0 and params.strength > 0:
         border = np.bincount(owner, weights=alive[nb], minlength=len(dead)) > 0
-        dist, _, held = circular_bfs(grid.points, grid.indptr, grid.indices, dead[border], alive, params.radius,
-                                     st["hops"], carry=np.where(alive, sup, 0.0))
-        reached = np.flatnonzero(alive & np.isfinite(dist))
-        pull[reached] = params.strength * (1.0 - dist[reached] / params.radius) * (1.0 - rb * held[reached])
+        dist, source, held = circular_bfs(grid.points, grid.indptr, grid.indices, dead[border], alive,
+                                          params.radius + 0.5 * grid.cell_size, st["hops"],
+                                          carry=np.where(alive, sup, 0.0))
+        reached = np.flatnonzero(alive & np.isfinite(dist) & ~st["grounded"])
+        z = grid.points[:, 2]
+        climbs = st["steep"][reached] & (z[source[reached]] < z[reached] - 0.5 * grid.cell_size)
+        reached = reached[~climbs]
+        edge = np.maximum(dist[reached] - 0.5 * grid.cell_size, 0.0)  # from the hole's edge, half a cell out
+        pull[reached] = params.strength * (1.0 - edge / params.radius) * (1.0 - rb * held[reached])
     if params.slope_pull > 0:
         # a live slope point below a destroyed neighbour: one of its upslope neighbours is gone
         below = alive[nb] & st["slope"][nb] & (grid.points[dead[owner], 2] > grid.points[nb, 2] + st["eps"])
-        hung = nb[below]
+        hung = nb[below & ~st["grounded"][nb]]
         if len(hung):
             gone = np.bincount(hung, minlength=n)
             pts = np.unique(hung)

@@ -2,14 +2,15 @@
 
 Per point and frame (float32, in place with preallocated ``out=`` buffers)::
 
-    h    = rain · G,            G = (REFERENCE_CELL / cell_size)²        (the grid-size factor)
+    h    = rain · G,            G = REFERENCE_AREA / a                   (the grid-size factor)
     wet  = h / (h + saturation)
     dc   = rate · wet · (1 − shield_resistance · shield) · (1 − support_resistance · support)
     composite = min(1, composite + dc)
 
-``rain`` is the water volume a point holds (:mod:`.rain_cast`: a point stands for ``cell_size²`` of
-surface); ``G`` turns it back into water per area, so the same weather corrodes the same surface at the
-same rate whatever the cell size (at the reference cell of 0.1 m, ``G = 1``). ``wet`` saturates: the
+``rain`` is the moisture a point holds, a water volume (:mod:`.cascade`; the point stands for the surface
+``a`` of :mod:`.surface`); ``G`` turns it back into water per area, so the same weather corrodes the same
+surface at the same rate whatever the cell size (at the reference cell of 0.1 m, ``G`` is about 1). This is
+the one place where the shield protects. ``wet`` saturates: the
 foot of a wall that collects a whole roof's water is soaked, not infinitely wet. Points of other symbols
 than ``input`` and destroyed points are left alone.
 """
@@ -21,7 +22,8 @@ import numpy as np
 from ..grid import GridModel
 from ..schema import NodeSchema, Param
 from .state import State
-from .step import REFERENCE_CELL, StepContext, step
+from .step import StepContext, step
+from .surface import REFERENCE_AREA, surface_of
 
 SCHEMA = NodeSchema(
     "corrode", "simulation", "Corrode",
@@ -41,15 +43,20 @@ SCHEMA = NodeSchema(
 )
 
 
-def grid_factor(cell_size: float) -> float:
-    """G = (REFERENCE_CELL / cell_size)²: water volume per point → water per 0.1 m cell of surface."""
-    return (REFERENCE_CELL / cell_size) ** 2
+def grid_factor(grid: GridModel) -> np.ndarray:
+    """(N,) float32 ``G = REFERENCE_AREA / a``: water volume per point → water per 0.1 m cell of surface
+    (computed once, kept on the grid object; do not modify)."""
+    got = grid.__dict__.get("_procage_grid_factor")
+    if got is None:
+        got = (REFERENCE_AREA / surface_of(grid).area).astype(np.float32)
+        grid.__dict__["_procage_grid_factor"] = got
+    return got
 
 
-def _buffers(cache: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _buffers(cache: dict, grid: GridModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     bufs = cache.get("buffers")
-    if bufs is None or len(bufs[0]) != n:
-        bufs = (np.empty(n, np.float32), np.empty(n, np.float32))
+    if bufs is None or len(bufs[0]) != grid.n:
+        bufs = (np.empty(grid.n, np.float32), np.empty(grid.n, np.float32), grid_factor(grid))
         cache["buffers"] = bufs
     return bufs
 
@@ -57,9 +64,9 @@ def _buffers(cache: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
 @step(SCHEMA)
 def corrode(ctx: StepContext, grid: GridModel, state: State, params) -> None:
     """composite (N,) float32 += rate · wet(rain) · (1 − rs · shield) · (1 − rb · support), clipped at 1."""
-    a, b = _buffers(ctx.cache, grid.n)
+    a, b, g = _buffers(ctx.cache, grid)
     f32 = np.float32
-    np.multiply(state.rain, f32(grid_factor(grid.cell_size)), out=a)  # h
+    np.multiply(state.rain, g, out=a)  # h
     np.add(a, f32(params.saturation), out=b)
     np.divide(a, b, out=a)  # wet
     np.multiply(state.shield, f32(-params.shield_resistance), out=b)

@@ -1,15 +1,19 @@
 """Rain Casting (thesis 4.2, 5.3.1): rain reaches the points that see the sky against the rain direction.
 
-Each frame ``rain = rain · (1 − evaporation) + new`` with, per point,
+Each frame the moisture the material holds evaporates, and new rain lands::
 
-    new = amount · A · max(0, −n·d) · lit,      A = (cell_size / REFERENCE_CELL)²
+    rain   = rain · (1 − evaporation)                         (moisture held: what corrode reads)
+    runoff = amount · (a / REFERENCE_AREA) · max(0, −n·d) · lit   (the water landing this frame)
 
-where ``d`` is the unit rain direction (pointing down), ``n`` the point normal, ``lit`` whether the ray
-from the point toward the sky (``−d``) hits nothing: not the building itself — its *destroyed* faces
-(all points composite >= 1) let rain through — and not the occluders (static extra meshes: a protective
-wall, neighbouring buildings). Faces turned away from the rain get none. ``rain`` is a water volume per
-point: ``A`` makes one point's share proportional to the surface it stands for, so totals do not depend
-on the resolution (at the reference cell of 0.1 m, ``A = 1``).
+where ``d`` is the unit rain direction (pointing down), ``n`` the point normal, ``a`` the surface the point
+stands for (:mod:`.surface`: the faces' areas shared by their corners, so a slope collects by its projected
+area whatever the grid's point density there), ``lit`` whether the ray from the point toward the sky
+(``−d``) hits nothing: not the building itself — its *destroyed* faces (all points composite >= 1) let
+rain through — and not the occluders (static extra meshes: a protective wall, neighbouring buildings).
+Faces turned away from the rain get none. Both layers are water volumes per point, in units of water per
+0.1 m cell (at the reference cell a point's ``a / REFERENCE_AREA`` is about 1), so totals do not depend on
+the resolution. The landed water is running water: :mod:`.cascade` runs it down the surface, lets the
+material soak up its share and lets the rest leave the building (the water budget).
 
 Occlusion comes from the rain shadow map of :mod:`.shadow` (pixel ``pixel_size``, default half the
 cell size), which decides only the points facing the rain (the others get none whatever the occlusion).
@@ -17,6 +21,9 @@ The occluder part is rasterized once per simulator. When points become destroyed
 around them are checked again, and the shadow map is updated around the triangles of the faces that
 changed; nothing is recomputed while the destroyed points stay the same. Every update gives exactly
 what a fresh computation gives, so a run resumed from the cache reproduces the frames bit for bit.
+
+The step keeps the frame's figures in its cache as ``ledger``: ``landed`` and ``evaporated`` (float64
+sums), for water-budget checks.
 """
 
 from __future__ import annotations
@@ -31,7 +38,8 @@ from ..mesh import Mesh
 from ..schema import NodeSchema, Param
 from .shadow import ShadowMap
 from .state import State
-from .step import REFERENCE_CELL, StepContext, bad_param, on_check, step
+from .step import StepContext, bad_param, on_check, step
+from .surface import REFERENCE_AREA, surface_of
 
 SCHEMA = NodeSchema(
     "rain_cast", "simulation", "Rain Cast",
@@ -43,7 +51,7 @@ SCHEMA = NodeSchema(
         Param("pixel_size", "float", 0.0, "Shadow map pixel (m); 0 = half the cell size", min=0.0, unit="m"),
     ),
     reads=("rain", "composite"),
-    writes=("rain",),
+    writes=("rain", "runoff"),
 )
 
 
@@ -122,7 +130,7 @@ def _setup(cache: dict, grid: GridModel, occluders: Mesh | None, params) -> None
     del tris
     cache["facing"] = wet
     cache["tri_face"] = tri_face
-    area = (grid.cell_size / REFERENCE_CELL) ** 2
+    area = surface_of(grid).area / REFERENCE_AREA
     cache["gain"] = (params.amount * area * facing).astype(np.float32)
 
 
@@ -207,7 +215,8 @@ def lit_points(cache: dict, grid: GridModel, destroyed: np.ndarray) -> np.ndarra
 
 @step(SCHEMA)
 def rain_cast(ctx: StepContext, grid: GridModel, state: State, params) -> None:
-    """rain (N,) float32 ← rain · (1 − evaporation) + amount · A · max(0, −n·d) · lit (in place)."""
+    """rain (N,) float32 ← rain · (1 − evaporation); runoff (N,) float32 ← amount · a · max(0, −n·d) · lit, the
+    water landing this frame (in place; module docstring)."""
     cache = ctx.cache
     if "map" not in cache:
         _setup(cache, grid, ctx.occluders, params)
@@ -219,5 +228,8 @@ def rain_cast(ctx: StepContext, grid: GridModel, state: State, params) -> None:
     elif len(changed):
         cache["new"][changed] = np.where(lit[changed], cache["gain"][changed], np.float32(0))
     rain = state.rain
+    before = float(rain.sum(dtype=np.float64))
     np.multiply(rain, np.float32(1.0 - params.evaporation), out=rain)
-    np.add(rain, cache["new"], out=rain)
+    state.runoff[...] = cache["new"]
+    cache["ledger"] = {"evaporated": before - float(rain.sum(dtype=np.float64)),
+                       "landed": float(cache["new"].sum(dtype=np.float64))}

@@ -1,7 +1,10 @@
 """Ruin Shield (thesis 4.2 "Stochastic Destruction Seed", 5.3.1): random loss of the protective layer.
 
-Every frame each selected point loses ``damage`` of its shield with probability ``p`` (shield stays in
-[0, 1]). Without it a shielded surface would never change.
+Every frame each patch of the surface loses ``damage`` of its shield with probability ``p`` (shield stays in
+[0, 1]). Without it a shielded surface would never change. A patch is a 0.1 m cell of surface whatever
+the grid: on a finer grid the points of one 0.1 m lattice box are struck together, on a coarser one a
+point standing for the surface ``a`` is struck with probability ``1 − (1 − p)^(a / 0.01 m²)`` (any of its
+patches). So strikes per square metre, and the holes they seed, do not depend on the cell size.
 
 Weak points (thesis 6.2) start damaged: at frame 0 the init hook sets shield 0 and composite to at least
 the given damage on every point within ``radius`` of a ``weak_points`` spot, on every point whose symbol
@@ -20,14 +23,16 @@ from ..geom.spatial import BoxHash, hash_cell
 from ..grid import GridModel
 from ..schema import NodeSchema, Param
 from .state import State
-from .step import StepContext, bad_param, on_check, on_init, step
+from .step import REFERENCE_CELL, StepContext, bad_param, on_check, on_init, step
+from .surface import REFERENCE_AREA, surface_of
 
 SCHEMA = NodeSchema(
     "ruin_shield", "simulation", "Ruin Shield",
     "Each frame, each point loses some shield at random; weak points start damaged.",
     (
         Param("input", "strs", ("*",), "Symbols of the points affected ('*' = all)"),
-        Param("p", "float", 0.01, "Probability that a point is struck in one frame", min=0.0, max=1.0),
+        Param("p", "float", 0.01, "Probability that a 0.1 m patch of surface is struck in one frame",
+              min=0.0, max=1.0),
         Param("damage", "float", 0.2, "Shield lost by a struck point", min=0.0, max=1.0),
         Param("weak_points", "tables", (),
               "Weak spots damaged at frame 0: tables {position = [x, y, z] or relative = [u, v, w] (fractions "
@@ -107,11 +112,39 @@ def check(grid: GridModel, params) -> None:
                             "for spots that fit any building)")
 
 
+def strike_patches(grid: GridModel) -> tuple[np.ndarray, int] | None:
+    """``(patch (N,) int64, count)``: the 0.1 m lattice box of each point, numbered 0..count-1 in the order of
+    the boxes' keys — or None when the cells are at least as big as a patch (each point is its own)."""
+    if grid.cell_size >= REFERENCE_CELL * (1.0 - 1e-9) or grid.n == 0:
+        return None
+    ijk = np.floor(grid.points / REFERENCE_CELL).astype(np.int64)
+    ijk -= ijk.min(axis=0)
+    dims = ijk.max(axis=0) + 1
+    key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    _, patch = np.unique(key, return_inverse=True)
+    patch = patch.reshape(-1)
+    return patch, int(patch.max()) + 1
+
+
+def strike_probability(grid: GridModel, p: float) -> np.ndarray:
+    """(N,) float64 chance that a point of a grid at least as coarse as a patch is struck in one frame."""
+    return -np.expm1(np.log1p(-min(p, 1.0 - 1e-12)) * surface_of(grid).area / REFERENCE_AREA) if p < 1 else \
+        np.ones(grid.n)
+
+
 @step(SCHEMA)
 def ruin_shield(ctx: StepContext, grid: GridModel, state: State, params) -> None:
-    """Strike each selected point with probability ``p``: shield (N,) float32 -= damage, clipped at 0."""
-    draw = ctx.rng.random(grid.n, dtype=np.float32)
-    hit = draw < np.float32(params.p)
+    """Strike each selected patch with probability ``p``: shield (N,) float32 -= damage, clipped at 0."""
+    if "patches" not in ctx.cache:
+        ctx.cache["patches"] = strike_patches(grid)
+        ctx.cache["chance"] = None if ctx.cache["patches"] is not None else \
+            strike_probability(grid, params.p).astype(np.float32)
+    patches = ctx.cache["patches"]
+    if patches is None:
+        hit = ctx.rng.random(grid.n, dtype=np.float32) < ctx.cache["chance"]
+    else:
+        patch, count = patches
+        hit = (ctx.rng.random(count, dtype=np.float32) < np.float32(params.p))[patch]
     if tuple(params.input) != ("*",):
         hit &= grid.select(params.input)
     shield = state.shield

@@ -164,7 +164,7 @@ def run_tool(context, node_type: str, params) -> str:
         return f"{node_type}: aged mesh with {aged.mesh.n_faces} faces"
     else:  # pragma: no cover - TOOLS lists the stages handled above
         raise ProcAgeError(f"{node_type}: not a grid tool")
-    display.write_grid_state(grid_obj, state, handlers.display_layer(obj), run.grid.cell_size)
+    display.write_grid_state(grid_obj, state, handlers.display_layer(obj), display.wetness_scale(run.grid))
     orun.shown.clear()
     destroyed = float(np.mean(state.composite >= 1.0)) if state.n else 0.0
     return f"{node_type}: {state.n} points, {destroyed:.1%} destroyed, mean rain {float(state.rain.mean()):.3f}"

@@ -38,26 +38,31 @@ WETNESS_ATTR = "wetness"
 """FLOAT point attribute the shipped material darkens with: :func:`wetness` of ``rain``."""
 
 
-def wetness(rain: np.ndarray, cell_size: float | None) -> np.ndarray:
+def wetness(rain: np.ndarray, scale: np.ndarray | float | None) -> np.ndarray:
     """(N,) float32 wetness of (N,) ``rain``: ``rain`` is a water volume per grid point, growing with the
-    surface a point stands for (cell_size², core.simulation.rain_cast), so it is scaled back to the
-    reference cell — ``max(rain, 0) · (REFERENCE_CELL / cell_size)²`` — and looks the same at any cell
-    size. ``cell_size`` None or not positive: ``max(rain, 0)``."""
-    from ...core.simulation.step import REFERENCE_CELL
-
+    surface a point stands for (core.simulation.surface), so it is scaled back to water per 0.1 m cell —
+    ``max(rain, 0) · scale`` with ``scale`` the grid's (N,) factor (core.simulation.corrode.grid_factor, what
+    corrosion uses) — and looks the same at any cell size. ``scale`` None: ``max(rain, 0)``."""
     out = np.maximum(np.asarray(rain, np.float32), np.float32(0.0))
-    if cell_size is not None and cell_size > 0.0:
-        out *= np.float32((REFERENCE_CELL / float(cell_size)) ** 2)
+    if scale is not None:
+        out *= np.asarray(scale, np.float32)
     return out
 
 
-def write_grid_state(grid_obj, state, layer: str = "composite", cell_size: float | None = None) -> np.ndarray:
-    """Write the four layers of ``state`` ((N,) float32 each), their :data:`WETNESS_ATTR` (for the grid's
-    ``cell_size``, see :func:`wetness`) and the colour of ``layer`` onto the grid object's mesh (N points);
+def wetness_scale(grid) -> np.ndarray:
+    """(N,) float32 the factor of :func:`wetness` for a core GridModel (kept on the grid by the core)."""
+    from ...core.simulation.corrode import grid_factor
+
+    return grid_factor(grid)
+
+
+def write_grid_state(grid_obj, state, layer: str = "composite", scale: np.ndarray | None = None) -> np.ndarray:
+    """Write the layers of ``state`` ((N,) float32 each), their :data:`WETNESS_ATTR` (with the grid's
+    ``scale``, see :func:`wetness`) and the colour of ``layer`` onto the grid object's mesh (N points);
     returns the (N, 4) float32 colours (the aged mesh shows the same ones)."""
     me = grid_obj.data
     bridge.write_point_layers(me, {name: state.layer(name) for name in LAYERS})
-    bridge.write_point_float(me, WETNESS_ATTR, wetness(state.rain, cell_size))
+    bridge.write_point_float(me, WETNESS_ATTR, wetness(state.rain, scale))
     rows = bridge.layer_colors(state.layer(layer), 0.0, _display_max(state, layer))
     _write_color_rows(me, rows)
     me.update()
@@ -186,14 +191,14 @@ def _intp(grid_index: np.ndarray) -> np.ndarray:
 
 
 def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None,
-                  cell_size: float | None = None) -> None:
-    """``rain``, ``composite``, the wetness (for ``cell_size``) and the display colour of ``layer`` of each
+                  scale: np.ndarray | None = None) -> None:
+    """``rain``, ``composite``, the wetness (with the grid's ``scale``) and the display colour of ``layer`` of each
     point's grid point; ``colors``: the grid's (N, 4) colours of ``layer`` when already made (gathered
     instead of made again)."""
     idx = _intp(grid_index)
     rain = state.rain.take(idx)
     bridge.write_point_layers(me, {"rain": rain, "composite": state.composite.take(idx),
-                                   WETNESS_ATTR: wetness(rain, cell_size)})
+                                   WETNESS_ATTR: wetness(rain, None if scale is None else scale.take(idx))})
     if colors is not None and len(colors) == state.n:
         _write_color_rows(me, gather_rows(colors, idx))
     else:
@@ -223,7 +228,7 @@ def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite", grid_
         bridge.write_points(me, mesh.points)
         _write_face_attrs(me, out)
     orun.aged_map = np.asarray(grid_index, np.int64)
-    _carry_layers(me, state, orun.aged_map, layer, cell_size=orun.run.grid.cell_size)
+    _carry_layers(me, state, orun.aged_map, layer, scale=wetness_scale(orun.run.grid))
 
 
 def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", colors: np.ndarray | None = None) -> None:
@@ -247,4 +252,4 @@ def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", col
         if "layer" in mesh.attrs:
             _write_face_flag(me, written, "layer", mesh.attrs["layer"], "INT")
     orun.aged_map = shell.grid_index
-    _carry_layers(me, state, orun.aged_map, layer, colors, orun.run.grid.cell_size)
+    _carry_layers(me, state, orun.aged_map, layer, colors, wetness_scale(orun.run.grid))

@@ -192,7 +192,7 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False, 
     except Exception as exc:  # noqa: BLE001 - the aging of this frame failed: nothing of it is shown
         raise FrameError(frame, exc) from exc
     t2 = time.perf_counter()
-    colors = display.write_grid_state(grid_obj, state, layer, run.grid.cell_size)
+    colors = display.write_grid_state(grid_obj, state, layer, display.wetness_scale(run.grid))
     t3 = time.perf_counter()
     if shell is not None:
         display.write_aged_shell(orun, obj, shell, state, layer, colors)

@@ -29,6 +29,7 @@ from core.simulation import Simulator
 from core.simulation.cascade import absorbed_fraction, build_levels, height_eps
 from core.simulation.rain_cast import rain_direction
 from core.simulation.simulator import default_nodes
+from core.simulation.surface import REFERENCE_AREA, surface_of
 from core.state import LAYERS, State
 from tests.oracles import cascade_reference
 
@@ -132,16 +133,20 @@ def run() -> dict:
     shield = np.where(rng.random(n) < 0.2, 0.0, 1.0).astype(np.float32)
     alive = rng.random(n) > 0.01
     z = grid.points[:, 2].astype(np.float64)
-    absorb = absorbed_fraction(grid, shield, 0.5)
     eps = height_eps(grid)
     casc_node = default_nodes()[2]
     assert casc_node.type == "cascade"
+    cp = casc_node.params
+    absorb = absorbed_fraction(grid, cp.absorption)
+    room = cp.capacity * surface_of(grid).area / REFERENCE_AREA  # a dry surface: the step's room
 
-    st = State(water.copy(), shield.copy(), np.zeros(n, np.float32), np.where(alive, 0.0, 1.0).astype(np.float32))
+    st = State(np.zeros(n, np.float32), shield.copy(), np.zeros(n, np.float32),
+               np.where(alive, 0.0, 1.0).astype(np.float32), water.copy())  # landed water in runoff
     sim = Simulator(grid, [casc_node], seed=0, check=False)
     cold_s, _ = timed(lambda: sim.step(st, 1))  # builds the height levels (once per topology)
     cascade_s, _ = timed(lambda: sim.step(st, 2), repeat=3)  # a frame's cost: levels cached
-    loop_s, _ = timed(lambda: cascade_reference(z, grid.indptr, grid.indices, alive, water, absorb, eps))
+    loop_s, _ = timed(lambda: cascade_reference(z, grid.indptr, grid.indices, alive, water, absorb, eps, room,
+                                                cp.absorption))
     levels = build_levels(z, grid.indptr, grid.indices, eps)
     out["cascade"] = {"points": int(n), "procage_s": cascade_s, "python_loop_s": loop_s,
                       "procage_cold_s": cold_s, "levels": int(levels.n_levels)}

@@ -84,9 +84,9 @@ def measure(grid: GridModel, frames: int = 6, seed: int = 0, sample: int = 200, 
     levels_s = time.perf_counter() - t
     live = live_weights(lv, ~dead)
     water = rng.random(n)
-    shield = (rng.random(n) > 0.2).astype(np.float32)
-    absorb = absorbed_fraction(grid, shield, 0.5)
-    flow_s = _median(lambda: cascade_flow(lv, live, water, absorb))
+    absorb = absorbed_fraction(grid, 0.3)
+    room = rng.random(n) * 0.5  # moisture the material can still take
+    flow_s = _median(lambda: cascade_flow(lv, live, water, absorb, room, 0.3))
     weights_s = _median(lambda: live_weights(lv, ~dead))
     m = min(loop_points, n)
     sub = np.arange(m)
@@ -97,7 +97,7 @@ def measure(grid: GridModel, frames: int = 6, seed: int = 0, sample: int = 200, 
     np.cumsum(np.bincount(src[keep], minlength=m), out=sub_ptr[1:])
     sub_idx = dst[keep]
     t = time.perf_counter()
-    cascade_reference(z[sub], sub_ptr, sub_idx, ~dead[sub], water[sub], absorb[sub], height_eps(grid))
+    cascade_reference(z[sub], sub_ptr, sub_idx, ~dead[sub], water[sub], absorb[sub], height_eps(grid), room[sub], 0.3)
     loop_s = (time.perf_counter() - t) * n / m
     out["cascade"] = {"points": n, "procage_s": flow_s, "levels_s": levels_s, "weights_s": weights_s,
                       "python_loop_s": loop_s, "python_loop_measured_points": m}

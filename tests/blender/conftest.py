@@ -33,7 +33,7 @@ USER_RESOURCES = tempfile.mkdtemp(prefix="procage-blender-user-")
 os.environ["BLENDER_USER_RESOURCES"] = USER_RESOURCES  # must precede the first `import bpy`
 REPO = "user_default"
 SCENARIO = "general_degradation"  # the aging scenario of the default building
-LAYERS = ("rain", "shield", "support", "composite")  # the state layers on a grid object
+LAYERS = ("rain", "shield", "support", "composite", "runoff", "stain", "growth")  # the layers on a grid object
 MODULES = {  # short name in the ``m`` fixture → module inside the extension
     "ageable": "procage_addon.ops.ageable", "bridge": "procage_addon.bridge", "fit": "core.fit",
     "importer": "procage_addon.ops.importer",

@@ -199,9 +199,13 @@ def test_the_other_buildings_of_the_file_shelter_an_imported_one_as_in_the_cli(m
     run = blender.mod("procage_addon.timeline.runtime").get(ob).run
     assert run.occluders is not None and run.occluders.n_faces == 6 + 1  # the west cube and its own ground
     west_wall = run.grid.normals[:, 0] < -0.9
-    sheltered = run.state(1).rain[west_wall].mean()
-    alone = blender.mod("core.run").Run(run.pipeline, run.seed, None, model=run.model).state(1).rain[west_wall]
-    assert sheltered < 0.9 * alone.mean()
+    def landed(r):  # the rain that fell on the wall in frame 1 (rain_cast's own figure, before it runs down)
+        r.state(1)
+        k = r.simulator.order.index("rain_cast")
+        return r.simulator.caches[k]["new"][west_wall].mean()
+
+    alone = blender.mod("core.run").Run(run.pipeline, run.seed, None, model=run.model)
+    assert landed(run) < 0.9 * landed(alone)
     cli = blender.mod("core.scenario").open_scenario(
         blender.mod("core.presets").preset_path("scenarios", "general_degradation"), building=f"{path}#east",
         cell_size=0.25)

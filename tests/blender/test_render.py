@@ -106,7 +106,8 @@ def _roof_means(blender, name: str) -> tuple[float, float]:
     me = runtime.grid_object(obj).data
     rain, wet = bridge.read_point_float(me, "rain"), bridge.read_point_float(me, "wetness")
     assert rain is not None and wet is not None and len(wet) == grid.n
-    np.testing.assert_allclose(wet, np.maximum(rain, 0.0) * (0.1 / grid.cell_size) ** 2, rtol=1e-6)
+    area = blender.mod("core.simulation.surface").surface_of(grid).area  # the surface each point stands for
+    np.testing.assert_allclose(wet, np.maximum(rain, 0.0) * (0.01 / area), rtol=1e-5)
     # the building's aged mesh carries the wetness of its points' grid points, as rain and composite
     aged = bridge.read_point_float(obj.data, "wetness")
     np.testing.assert_array_equal(aged, wet[runtime.peek(name).aged_map])
@@ -120,5 +121,7 @@ def test_wetness_does_not_depend_on_the_cell_size(blender, building_with_grid):
     fine = _roof_means(blender, building_with_grid(cell_size=0.1).name)
     coarse = _roof_means(blender, building_with_grid(cell_size=0.2, save=None).name)
     assert fine[1] > 0.05
-    assert 3.0 < coarse[0] / fine[0] < 5.0, (fine, coarse)  # rain: a water volume per point, ∝ cell_size²
+    # rain: a water volume per point, growing with the surface a point stands for (on a sloped roof a 0.2 m
+    # lattice point stands for less than 4 times a 0.1 m one: the lattice planes of all three axes cut it)
+    assert coarse[0] / fine[0] > 1.2, (fine, coarse)
     assert 1 / 1.5 < coarse[1] / fine[1] < 1.5, (fine, coarse)

@@ -264,8 +264,11 @@ def test_tools_run_one_step_on_the_grid_and_the_timeline_recomputes(blender, bui
         np.testing.assert_array_equal(after[k], before[k], err_msg=k)
     assert bpy.ops.procage.rain_cast() == {"FINISHED"}
     wet = grid_layers(obj)
-    assert wet["rain"].max() > after["rain"].max()
+    assert wet["runoff"].max() > after["runoff"].max()  # rain landed: running water
     np.testing.assert_array_equal(wet["shield"], after["shield"])
+    assert bpy.ops.procage.cascade() == {"FINISHED"}
+    soaked = grid_layers(obj)
+    assert soaked["rain"].max() > wet["rain"].max()  # the material soaked some of it up
     assert bpy.ops.procage.transfer_support(input="*", layer="support", value=0.75, mode="set") == {"FINISHED"}
     assert grid_layers(obj)["support"].max() == np.float32(0.75)
     # the next frame change shows the pipeline's own frame again, not the hand-made state

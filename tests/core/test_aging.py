@@ -131,7 +131,7 @@ def test_hole_threshold_below_one_counts_points_as_destroyed_earlier():
     assert keep.mesh.n_faces == 4 and gone.mesh.n_faces == 0 and gone.stats["faces_removed"] == 4
 
 
-def test_antialiasing_moves_points_toward_the_hole_only_next_to_a_destroyed_point():
+def test_antialiasing_moves_points_away_from_the_hole_only_next_to_a_destroyed_point():
     m = roof(6)
     g = GridModel.from_mesh(m, 1.0)
     hole = np.array([3.0, 3.0, 0.0])
@@ -147,9 +147,11 @@ def test_antialiasing_moves_points_toward_the_hole_only_next_to_a_destroyed_poin
     np.testing.assert_array_equal(move[others], 0.0)  # no destroyed neighbour: no move at all
     assert edge_nbr.sum() == 4 * 4  # the 4 edge neighbours of the hole, each a corner of 4 faces
     toward = np.einsum("ij,ij->i", move[edge_nbr], hole - orig[edge_nbr])
-    assert np.all(toward > 0)
-    # exact: three alive neighbours in the plane → strength × mean(p − a) = 0.5 × (hole − p) / 3
-    np.testing.assert_allclose(move[edge_nbr], 0.5 * (hole - orig[edge_nbr]) / 3.0, atol=1e-12)
+    assert np.all(toward < 0)  # thesis 5.3.2: the rest move away from the hole
+    # exact: one destroyed neighbour, sunk by the depth → strength × (p − h) = 0.5 × (p − hole + [0, 0, 0.2]),
+    # longer than the depth, so clamped to 0.2 along it
+    away = orig[edge_nbr] - hole + [0.0, 0.0, 0.2]
+    np.testing.assert_allclose(move[edge_nbr], 0.2 * away / np.linalg.norm(away, axis=1)[:, None], atol=1e-12)
     # the destroyed point has no destroyed neighbour: it only sinks
     sunk = b[at(orig, hole)]
     np.testing.assert_allclose(sunk, np.broadcast_to(hole - [0, 0, 0.2], sunk.shape), atol=1e-12)

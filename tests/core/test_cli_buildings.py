@@ -156,7 +156,7 @@ def test_the_other_buildings_of_the_file_cast_rain_shadows(tmp_path):
     run = open_scenario(str(scen), building=f"{pair}#west")
     east_wall = run.grid.normals[:, 0] > 0.9
     alone = Run(run.pipeline, model=run.model)  # the same building without its neighbour
-    sheltered, open_ = run.state(1).rain[east_wall].mean(), alone.state(1).rain[east_wall].mean()
+    sheltered, open_ = run.state(1).runoff[east_wall].mean(), alone.state(1).runoff[east_wall].mean()
     assert open_ > 0 and sheltered < 0.5 * open_
 
 

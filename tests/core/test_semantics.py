@@ -231,11 +231,21 @@ def test_material_presets_load_and_apply(tmp_path):
     st = initial_state(g, m, nodes)
     mud, win = load_material("mudbrick"), load_material("window")
     sbox, box = boxes_expected(g.points, 1.5, 2.5, 1.0, 2.0, c)
+    x, z = g.points[:, 0], g.points[:, 2]
+    edge = sbox & ((np.abs(x - 1.5) < 1e-9) | (np.abs(x - 2.5) < 1e-9) | (np.abs(z - 1.0) < 1e-9)
+                   | (np.abs(z - 2.0) < 1e-9))  # on the window's outline: the wall's faces claim it too
+    inner = sbox & (x > 1.6 + 1e-9) & (x < 2.4 - 1e-9) & (z > 1.1 + 1e-9) & (z < 1.9 - 1e-9)  # beyond the wall's ring
+    window_rim = sbox & ~edge & ~inner  # in the wall's ring
     for layer in ("shield", "support", "composite"):
         arr = getattr(st, layer)
-        assert np.all(arr[sbox] == np.float32(win.layers[layer]))
-        assert np.all(arr[box & ~sbox] == np.float32(win.layers[layer]) * np.float32(win.fraction))
-        assert np.all(arr[~box] == np.float32(mud.layers[layer]))
+        m, w = np.float32(mud.layers[layer]), np.float32(win.layers[layer])
+        weaker = min if layer in ("shield", "support") else max
+        assert inner.sum() > 20 and np.all(arr[inner] == w)
+        assert edge.sum() > 20 and np.all(arr[edge] == weaker(m, w))
+        np.testing.assert_allclose(arr[window_rim], w + np.float32(mud.fraction) * (weaker(m, w) - w), rtol=1e-6)
+        # the wall around the window blends toward the weaker of the two by the window's fraction
+        np.testing.assert_allclose(arr[box & ~sbox], m + np.float32(win.fraction) * (weaker(m, w) - m), rtol=1e-6)
+        assert np.all(arr[~box] == m)
     assert get_node_type("material").schema.stage == "semantics"
     assert get_node_type("transfer_support").run is transfer_support
     # a material file given by path
@@ -243,6 +253,30 @@ def test_material_presets_load_and_apply(tmp_path):
     path.write_text('[material]\nname = "lime"\n[layers]\nshield = 0.4\nsupport = 0.0\ncomposite = 0.1\n'
                     '[aging]\ntechnique = "deepening"\n[aging.params]\ndepth = 0.02\n')
     assert load_material(str(path)).layers["composite"] == 0.1
+
+
+def test_material_rings_blend_toward_the_weaker_value_whatever_the_node_order(tmp_path):
+    """A window (shield 1.0) in a plastered wall (0.9) leaves the wall around it at 0.9; a weak patch (0.3)
+    pulls its surroundings halfway toward it; swapping the nodes changes nothing."""
+    c = 0.1
+    m = panel_wall(1.5, 2.5, 1.0, 2.0)
+    g = grid_of(m, c)
+    sbox, box = boxes_expected(g.points, 1.5, 2.5, 1.0, 2.0, c)
+    ring = box & ~sbox
+    wall = Node("material", MATERIAL_SCHEMA.make(input="wall", preset="plaster"))
+    window = Node("material", MATERIAL_SCHEMA.make(input="window", preset="window"))
+    a = initial_state(g, m, [wall, window])
+    b = initial_state(g, m, [window, wall])
+    for layer in LAYER_NAMES:
+        np.testing.assert_array_equal(getattr(a, layer), getattr(b, layer))
+    assert ring.sum() > 10 and np.all(a.shield[ring] == np.float32(0.9))  # not weakened by a stronger window
+    assert np.all(a.support[ring] == 0.0)
+    path = tmp_path / "weak.toml"
+    path.write_text('[material]\nname = "weak"\nfraction = 0.5\n[layers]\nshield = 0.3\nsupport = 0.0\n'
+                    'composite = 0.0\n[aging]\ntechnique = "deepening"\n')
+    weak = Node("material", MATERIAL_SCHEMA.make(input="window", preset=str(path)))
+    c1 = initial_state(g, m, [wall, weak])
+    np.testing.assert_allclose(c1.shield[ring], 0.9 + 0.5 * (0.3 - 0.9), rtol=1e-6)
 
 
 def test_bad_material_reports_file_key_and_value(tmp_path):

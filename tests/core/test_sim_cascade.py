@@ -16,6 +16,7 @@ from core.simulation.cascade import (
     levels_for,
     live_weights,
 )
+from core.simulation.surface import REFERENCE_AREA, surface_of
 from tests.oracles import cascade_reference
 from tests.scenes import box_lattice, quad_lattice, shed_roof
 
@@ -52,11 +53,11 @@ def test_water_falling_on_top_of_an_object_flows_down_its_sides():
     np.testing.assert_allclose(flow.through[col], 1.0)
 
 
-def test_unshielded_walls_absorb_part_of_the_passing_water():
+def test_walls_absorb_part_of_the_passing_water():
     grid = GridModel.from_mesh(box_lattice([0, 0, 0], [0.6, 0.5, 0.4], CELL, "box"), CELL)
     p = grid.points
     top = np.abs(p[:, 2] - 0.4) < 1e-9
-    absorb = absorbed_fraction(grid, np.where(top, 1.0, 0.0).astype(np.float32), 0.3)
+    absorb = np.where(top, 0.0, absorbed_fraction(grid, 0.3))  # a top that soaks nothing up
     flow = _flow(grid, np.where(top, 1.0, 0.0), absorb)
     col = (np.abs(p[:, 0] - 0.3) < 1e-9) & (p[:, 1] < 1e-9) & ~top
     z = p[col, 2]
@@ -148,25 +149,37 @@ def test_absorption_per_metre_does_not_depend_on_the_cell_size():
         p = grid.points
         top = p[:, 2] > 1.0 - 1e-9
         foot = p[:, 2] < 1e-9
-        flow = _flow(grid, np.where(top, 1.0, 0.0), absorbed_fraction(grid, np.zeros(grid.n, np.float32), 0.4))
+        flow = _flow(grid, np.where(top, 1.0, 0.0), absorbed_fraction(grid, 0.4))
         out.append(flow.held[foot].sum() / top.sum())
     np.testing.assert_allclose(out[0], out[1], rtol=1e-9)
     np.testing.assert_allclose(out[0], 0.6 ** 10, rtol=1e-9)
 
 
-def test_cascade_step_moves_the_rain_layer_and_caches_its_levels():
+def test_cascade_step_soaks_the_landed_water_and_caches_its_levels():
     grid = GridModel.from_mesh(merge([shed_roof(1.2, 0.8, 0.8, 0.5, CELL),
                                       box_lattice([0.1, 0.1, 0.0], [0.9, 0.6, 0.7], CELL, "box")]), CELL)
-    sim = Simulator(grid, [make_node("cascade", absorption=0.5)], 0)
+    sim = Simulator(grid, [make_node("cascade", absorption=0.5, capacity=1.0, pond=0.5)], 0)
     rng = np.random.default_rng(0)
     s = State.initial(grid.n)
-    s.rain[:] = rng.random(grid.n).astype(np.float32)
-    s.shield[:] = (rng.random(grid.n) > 0.3).astype(np.float32)
+    s.runoff[:] = rng.random(grid.n).astype(np.float32)  # the water that landed
+    s.rain[:] = (rng.random(grid.n) * 0.8).astype(np.float32)  # moisture already held
     s.composite[rng.random(grid.n) < 0.05] = 1.0
     out = sim.step(s, 1)
-    flow = _flow(grid, s.rain.astype(np.float64), absorbed_fraction(grid, s.shield, 0.5), s.composite >= 1)
-    np.testing.assert_array_equal(out.rain, flow.held.astype(np.float32))
-    np.testing.assert_allclose(out.rain.sum(dtype=np.float64), s.rain.sum(dtype=np.float64), rtol=1e-6)
+    share = surface_of(grid).area / REFERENCE_AREA
+    room = np.maximum(1.0 * share - s.rain, 0.0)
+    dead = s.composite >= 1
+    flow = _flow_room(grid, s.runoff.astype(np.float64), absorbed_fraction(grid, 0.5), room, 0.5, dead)
+    gain = out.rain.astype(np.float64) - s.rain
+    soaked = flow.absorbed
+    # the material soaked what the flow says, never more than its room; ponds hold at most `pond` more
+    assert (gain >= soaked - 1e-6).all() and (soaked <= room + 1e-9).all()
+    assert (out.rain <= np.maximum(s.rain, (1.0 + 0.5) * share) + 1e-5).all()
+    ledger = sim.caches[0]["ledger"]
+    assert ledger["landed"] == pytest.approx(s.runoff.sum(dtype=np.float64), rel=1e-12)
+    assert ledger["landed"] == pytest.approx(ledger["soaked"] + ledger["ponded"] + ledger["left"], rel=1e-12)
+    assert gain.sum() == pytest.approx(ledger["soaked"] + ledger["ponded"], rel=1e-5)
+    np.testing.assert_array_equal(out.runoff[dead], s.runoff[dead])  # what landed on holes fell through
+    np.testing.assert_allclose(out.runoff[~dead], flow.through[~dead], rtol=1e-6)
     cache = sim.caches[0]
     lv, live = cache["levels"], cache["live"]
     sim.step(out, 2)
@@ -178,6 +191,24 @@ def test_cascade_step_moves_the_rain_layer_and_caches_its_levels():
     fresh = {}
     _, live2 = levels_for(fresh, grid, out.composite >= 1)
     np.testing.assert_array_equal(live2.frac, cache["live"].frac)
+
+
+def _flow_room(grid, water, absorb, room, absorb_own, destroyed):
+    lv = build_levels(grid.points[:, 2], grid.indptr, grid.indices, height_eps(grid))
+    return cascade_flow(lv, live_weights(lv, ~destroyed), water, absorb, room, absorb_own)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_capped_level_propagation_equals_the_reference_loop(seed):
+    grid, z, alive, water, absorb = _random_scene(seed)
+    rng = np.random.default_rng(seed + 10)
+    room = rng.random(grid.n) * 0.3
+    lv = build_levels(z, grid.indptr, grid.indices, height_eps(grid))
+    fast = cascade_flow(lv, live_weights(lv, alive), water, absorb, room, 0.4)
+    ref = cascade_reference(z, grid.indptr, grid.indices, alive, water, absorb, height_eps(grid), room, 0.4)
+    np.testing.assert_allclose(fast.through, ref.through, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(fast.absorbed, ref.absorbed, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(fast.kept, ref.kept, rtol=1e-9, atol=1e-12)
 
 
 def test_live_weights_updated_around_changes_equal_the_full_computation():

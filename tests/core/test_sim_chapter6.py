@@ -73,9 +73,10 @@ def test_a_lower_wall_lets_some_rain_through_and_the_roof_degrades_slower(roof):
 @pytest.mark.parametrize("seed", [1, 3])
 def test_beams_slow_the_growth_of_a_roof_hole(roof, seed):
     grid, stripped, beams = roof
-    bare, _ = _run(grid, stripped, seed)
-    held, _ = _run(grid, stripped, seed, support=beams)
-    assert bare[-1] > 0.3
+    # 50 frames: the stripped patch soaks up to its capacity first, and the hole opens at about frame 25
+    bare, _ = _run(grid, stripped, seed, frames=50)
+    held, _ = _run(grid, stripped, seed, support=beams, frames=50)
+    assert bare[-1] > 0.5
     assert held[-1] <= 0.6 * bare[-1]
     assert _first(held) is None or _first(held) > _first(bare)
 

@@ -51,8 +51,8 @@ def test_the_five_steps_are_registered_with_their_layers():
     steps = {t.schema.type: t.schema for t in node_types("simulation")}
     assert set(RECOMMENDED_ORDER) <= set(steps)
     expect = {"ruin_shield": ({"shield", "composite"}, {"shield", "composite"}),
-              "rain_cast": ({"rain", "composite"}, {"rain"}),
-              "cascade": ({"rain", "shield", "composite"}, {"rain"}),
+              "rain_cast": ({"rain", "composite"}, {"rain", "runoff"}),
+              "cascade": ({"rain", "runoff", "composite"}, {"rain", "runoff"}),
               "corrode": ({"rain", "shield", "support", "composite"}, {"composite"}),
               "collapse": ({"support", "composite"}, {"composite"})}
     for name, (reads, writes) in expect.items():

@@ -8,6 +8,7 @@ from core.mesh import Mesh, merge
 from core.simulation import Simulator, State, make_node
 from core.simulation.rain_cast import destroyed_faces, triangle_corners
 from core.simulation.shadow import ShadowMap
+from core.simulation.surface import REFERENCE_AREA, surface_of
 from tests.oracles import brute_force_shadowed
 from tests.scenes import box_lattice, quad_lattice, shed_roof
 
@@ -101,6 +102,11 @@ def test_shadows_fall_exactly_where_the_geometry_says(scene):
     assert not lit[ground & band & behind_wall].any()
 
 
+def _share(grid):
+    """(N,) float64 the surface each point stands for, in 0.1 m cells."""
+    return surface_of(grid).area / REFERENCE_AREA
+
+
 def _rain_sim(grid, occluders=None, **params):
     values = {"evaporation": 0.0, "amount": 1.0, **params}
     return Simulator(grid, [make_node("rain_cast", **values)], 0, occluders=occluders)
@@ -112,13 +118,14 @@ def test_faces_turned_away_get_no_rain_and_the_rest_follows_the_slope():
     st = _rain_sim(grid, direction=tuple(d)).step(State.initial(grid.n), 1)
     dn = d / np.linalg.norm(d)
     facing = grid.normals.astype(np.float64) @ dn
-    assert (st.rain[facing >= 0] == 0).all()  # bottom, leeward walls: none
+    assert (st.runoff[facing >= 0] == 0).all()  # bottom, leeward walls: none
     bottom = grid.normals[:, 2] < -0.99
-    assert bottom.sum() > 40 and (st.rain[bottom] == 0).all()
+    assert bottom.sum() > 40 and (st.runoff[bottom] == 0).all()
     top = grid.normals[:, 2] > 0.99
-    np.testing.assert_allclose(st.rain[top], -dn[2], rtol=1e-6)  # amount · (−n·d)
-    wet = st.rain > 0
-    np.testing.assert_allclose(st.rain[wet], -facing[wet], rtol=1e-6)
+    share = _share(grid)  # a point's surface per 0.1 m cell
+    np.testing.assert_allclose(st.runoff[top], -dn[2] * share[top], rtol=1e-6)  # amount · a · (−n·d)
+    wet = st.runoff > 0
+    np.testing.assert_allclose(st.runoff[wet], -facing[wet] * share[wet], rtol=1e-6)
 
 
 def test_a_hole_lets_rain_in_below_it():
@@ -130,18 +137,18 @@ def test_a_hole_lets_rain_in_below_it():
     st = State.initial(grid.n)
     intact = sim.step(st, 1)
     ground_pts = p[:, 2] < 0.5
-    assert (intact.rain[ground_pts] == 0).all()
+    assert (intact.runoff[ground_pts] == 0).all()
     hole = (p[:, 2] > 0.5) & (np.abs(p[:, 0] - 0.0) < 0.25) & (np.abs(p[:, 1] - 0.0) < 0.25)
     st.composite[hole] = 1.0
     holed = sim.step(st, 1)
     below = ground_pts & (np.abs(p[:, 0]) < 0.15) & (np.abs(p[:, 1]) < 0.15)
-    assert below.sum() >= 9 and (holed.rain[below] == 1.0).all()
+    assert below.sum() >= 9 and np.allclose(holed.runoff[below], _share(grid)[below], rtol=1e-6)
     far = ground_pts & ((np.abs(p[:, 0]) > 0.35) | (np.abs(p[:, 1]) > 0.35))
-    assert (holed.rain[far] == 0).all()
+    assert (holed.runoff[far] == 0).all()
     # a single destroyed point opens no face: nothing changes
     st2 = State.initial(grid.n)
     st2.composite[np.flatnonzero(hole)[0]] = 1.0
-    np.testing.assert_array_equal(sim.step(st2, 1).rain, intact.rain)
+    np.testing.assert_array_equal(sim.step(st2, 1).runoff, intact.runoff)
 
 
 def test_an_upwind_occluder_keeps_a_roof_dry():
@@ -150,12 +157,12 @@ def test_an_upwind_occluder_keeps_a_roof_dry():
     d = (-0.5, 0.0, -1.0)
     open_ = _rain_sim(grid, direction=d).step(State.initial(grid.n), 1)
     walled = _rain_sim(grid, wall, direction=d).step(State.initial(grid.n), 1)
-    assert (open_.rain > 0).all()
+    assert (open_.runoff > 0).all()
     # the wall top at 6 m shadows every roof point with 6 - z > (2.3 - x) / 0.5
     p = grid.points
     shadowed = (6.0 - p[:, 2]) * 0.5 > 2.3 - p[:, 0] + 1e-6
     assert shadowed.mean() > 0.5
-    assert (walled.rain[shadowed] == 0).all() and (walled.rain[~shadowed] > 0).all()
+    assert (walled.runoff[shadowed] == 0).all() and (walled.runoff[~shadowed] > 0).all()
 
 
 def test_evaporation_and_accumulation():
@@ -164,11 +171,16 @@ def test_evaporation_and_accumulation():
     st = State.initial(grid.n)
     st.rain[:] = 2.0
     out = sim.step(st, 1)
-    np.testing.assert_allclose(out.rain, 2.0 * 0.75 + 0.4, rtol=1e-6)
-    # the amount per point follows the cell area, so the total over a surface does not depend on the cell
-    coarse = GridModel.from_mesh(quad_lattice([0, 0, 0], [0.2, 0, 0], [0, 0.2, 0], 5, 5, "flat"), 0.2)
-    r2 = _rain_sim(coarse, direction=(0.0, 0.0, -1.0), amount=0.4).step(State.initial(coarse.n), 1).rain
-    np.testing.assert_allclose(r2, 0.4 * 4, rtol=1e-6)
+    np.testing.assert_allclose(out.rain, 2.0 * 0.75, rtol=1e-6)  # the held moisture evaporates
+    np.testing.assert_allclose(out.runoff, 0.4 * _share(grid), rtol=1e-6)  # new rain lands as running water
+    assert sim.caches[0]["ledger"]["evaporated"] == pytest.approx(0.5 * grid.n, rel=1e-6)
+    # the amount per point follows the surface it stands for: the total over a surface does not depend on
+    # the cell (a 0.6 m × 0.6 m plane: 36 cells of 0.1 m)
+    coarse = GridModel.from_mesh(quad_lattice([0, 0, 0], [0.2, 0, 0], [0, 0.2, 0], 3, 3, "flat"), 0.2)
+    r2 = _rain_sim(coarse, direction=(0.0, 0.0, -1.0), amount=0.4).step(State.initial(coarse.n), 1).runoff
+    fine = GridModel.from_mesh(quad_lattice([0, 0, 0], [CELL, 0, 0], [0, CELL, 0], 6, 6, "flat"), CELL)
+    r1 = _rain_sim(fine, direction=(0.0, 0.0, -1.0), amount=0.4).step(State.initial(fine.n), 1).runoff
+    assert r2.sum() == pytest.approx(0.4 * 36, rel=1e-6) and r1.sum() == pytest.approx(0.4 * 36, rel=1e-6)
 
 
 def test_the_shadow_map_is_cached_and_rebuilt_only_when_faces_die(scene, occluder):
@@ -179,7 +191,7 @@ def test_the_shadow_map_is_cached_and_rebuilt_only_when_faces_die(scene, occlude
     smap, lit0, answer = cache["map"], cache["lit"].copy(), cache["map"].state
     b = sim.step(a, 2)
     assert cache["map"] is smap and smap.state is answer and len(cache["lit_changed"]) == 0
-    np.testing.assert_array_equal(b.rain, a.rain + a.rain)  # evaporation 0: the same rain again
+    np.testing.assert_array_equal(b.runoff, a.runoff)  # the same rain again
     # one dead point kills no face: the occlusion is reused
     b.composite[np.argmax(scene.points[:, 2])] = 1.0
     sim.step(b, 3)
@@ -192,14 +204,14 @@ def test_the_shadow_map_is_cached_and_rebuilt_only_when_faces_die(scene, occlude
     assert cache["map"] is smap and smap.state is not answer and len(cache["lit_changed"]) > 0
     assert (cache["lit"] & ~lit0).any()
     fresh = _rain_sim(scene, occluder, direction=(0.3, 0.0, -1.0)).step(b, 4)
-    np.testing.assert_array_equal(c.rain, fresh.rain)
-    assert ((c.rain - b.rain) > 0).sum() > (a.rain > 0).sum()  # the ground below the hole is wet now
+    np.testing.assert_array_equal(c.runoff, fresh.runoff)
+    assert ((c.runoff - b.runoff) > 0).sum() > 0  # the ground below the hole is wet now
 
 
 def test_empty_occluder_mesh_and_tiny_scene():
     grid = GridModel.from_mesh(quad_lattice([0, 0, 0], [CELL, 0, 0], [0, CELL, 0], 1, 1, "flat"), CELL)
     out = _rain_sim(grid, Mesh.empty(), direction=(0.0, 0.0, -1.0)).step(State.initial(grid.n), 1)
-    np.testing.assert_allclose(out.rain, 1.0)
+    np.testing.assert_allclose(out.runoff, 0.25)  # each corner of one 0.1 m cell stands for a quarter of it
 
 
 def _fresh_plane(smap, alive):

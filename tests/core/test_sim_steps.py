@@ -7,6 +7,7 @@ from core.grid import GridModel
 from core.mesh import merge
 from core.simulation import Simulator, State, make_node
 from core.simulation.collapse import circular_bfs
+from core.simulation.surface import REFERENCE_AREA, surface_of
 from tests.scenes import quad_lattice, shed_roof
 
 CELL = 0.1
@@ -19,6 +20,13 @@ def _plane(n=21, cell=CELL, symbol="flat", z=0.0):
 @pytest.fixture(scope="module")
 def plane():
     return GridModel.from_mesh(_plane(), CELL)
+
+
+@pytest.fixture(scope="module")
+def roof_plane():
+    """The plane as a flat roof 3 m up, with a patch of ground far off (so the roof is not the ground)."""
+    ground = quad_lattice([10.0, 0, 0], [CELL, 0, 0], [0, CELL, 0], 2, 2, "ground")
+    return GridModel.from_mesh(merge([_plane(z=3.0), ground]), CELL)
 
 
 def _one(grid, node_type, state, frame=1, seed=0, **values):
@@ -85,6 +93,7 @@ def test_corrode_follows_its_formula(plane):
     v = {"rate": 0.2, "saturation": 1.5, "shield_resistance": 0.9, "support_resistance": 0.6}
     out = _one(plane, "corrode", s, **v)
     r, sh, su = (x.astype(np.float64) for x in (s.rain, s.shield, s.support))
+    r = r * REFERENCE_AREA / surface_of(plane).area  # moisture per 0.1 m cell of surface
     want = np.minimum(1.0, s.composite + 0.2 * r / (r + 1.5) * (1 - 0.9 * sh) * (1 - 0.6 * su))
     np.testing.assert_allclose(out.composite, want, rtol=1e-5)
     assert (out.composite[:5] == 1.0).all()
@@ -107,17 +116,20 @@ def test_shield_and_support_slow_corrosion(plane):
 
 
 def test_corrosion_rate_does_not_depend_on_the_cell_size():
-    """The same weather on the same surface: rain volume per point scales with the cell, the grid factor undoes it."""
+    """The same weather on the same surface: rain volume per point scales with its surface, the grid factor
+    undoes it. A flat plane holds the rain that falls inside it (it ponds); compare away from its edges."""
     out = []
     for cell in (0.1, 0.2, 0.05):
         grid = GridModel.from_mesh(quad_lattice([0, 0, 0], [cell, 0, 0], [0, cell, 0], round(1 / cell),
                                                 round(1 / cell), "flat"), cell)
-        nodes = [make_node("rain_cast", direction=(0.0, 0.0, -1.0), amount=0.3), make_node("corrode")]
+        nodes = [make_node("rain_cast", direction=(0.0, 0.0, -1.0), amount=0.3), make_node("cascade"),
+                 make_node("corrode")]
         st = State.initial(grid.n, shield=0.2)
         sim = Simulator(grid, nodes, 0)
         for f in range(1, 6):
             st = sim.step(st, f)
-        out.append(st.composite)
+        inner = ~surface_of(grid).edge
+        out.append(st.composite[inner])
     for c in out:
         np.testing.assert_allclose(c, out[0][0], rtol=1e-5)
     assert 0.05 < out[0][0] < 1
@@ -147,18 +159,19 @@ def test_circular_bfs_takes_the_nearest_of_several_seeds_and_respects_walls(plan
     assert not np.isfinite(dist[p[:, 0] > 0.75]).any()
 
 
-def test_collapse_pull_falls_with_distance_and_support_resists_it(plane):
-    p = plane.points
-    s = State.initial(plane.n)
-    centre = int(np.argmin(np.linalg.norm(p - [1.0, 1.0, 0.0], axis=1)))
+def test_collapse_pull_falls_with_distance_and_support_resists_it(roof_plane):
+    p = roof_plane.points
+    s = State.initial(roof_plane.n)
+    centre = int(np.argmin(np.linalg.norm(p - [1.0, 1.0, 3.0], axis=1)))
     s.composite[centre] = 1.0
     s.support[p[:, 0] > 1.05] = 1.0
-    out = _one(plane, "collapse", s, radius=0.35, strength=0.4, support_resistance=0.75)
+    out = _one(roof_plane, "collapse", s, radius=0.35, strength=0.4, support_resistance=0.75)
     r = np.linalg.norm(p - p[centre], axis=1)
-    want = np.where(r <= 0.35, 0.4 * (1 - r / 0.35), 0.0) * np.where(p[:, 0] > 1.05, 0.25, 1.0)
+    e = np.maximum(r - 0.5 * CELL, 0.0)  # from the hole's edge, half a cell beyond its point
+    want = np.where(e <= 0.35, 0.4 * (1 - e / 0.35), 0.0) * np.where(p[:, 0] > 1.05, 0.25, 1.0)
     want[centre] = 1.0
     np.testing.assert_allclose(out.composite, want, rtol=1e-6, atol=1e-7)
-    assert _one(plane, "collapse", State.initial(plane.n)).composite.max() == 0  # no hole, no pull
+    assert _one(roof_plane, "collapse", State.initial(roof_plane.n)).composite.max() == 0  # no hole, no pull
 
 
 def test_lower_roof_tiles_fall_when_the_upper_ones_go():
@@ -175,17 +188,18 @@ def test_lower_roof_tiles_fall_when_the_upper_ones_go():
         assert (out.composite[~(gone | below)] == 0).all()  # the row above keeps hanging on
 
 
-def test_a_beam_line_holds_the_points_behind_it(plane):
-    p = plane.points
-    s = State.initial(plane.n)
-    centre = int(np.argmin(np.linalg.norm(p - [1.0, 1.0, 0.0], axis=1)))
+def test_a_beam_line_holds_the_points_behind_it(roof_plane):
+    p = roof_plane.points
+    s = State.initial(roof_plane.n)
+    centre = int(np.argmin(np.linalg.norm(p - [1.0, 1.0, 3.0], axis=1)))
     s.composite[centre] = 1.0
     line = np.abs(p[:, 0] - 1.2) < 1e-9
     s.support[line] = 1.0
-    out = _one(plane, "collapse", s, radius=0.45, strength=0.4, support_resistance=0.75, slope_pull=0.0)
+    out = _one(roof_plane, "collapse", s, radius=0.45, strength=0.4, support_resistance=0.75, slope_pull=0.0)
     r = np.linalg.norm(p - p[centre], axis=1)
-    behind = (p[:, 0] > 1.25) & (r <= 0.45)
+    e = np.maximum(r - 0.5 * CELL, 0.0)
+    behind = (p[:, 0] > 1.25) & (e <= 0.45)
     assert behind.sum() >= 3
-    np.testing.assert_allclose(out.composite[behind], 0.25 * 0.4 * (1 - r[behind] / 0.45), rtol=1e-6)
-    front = (p[:, 0] < 1.15) & (r <= 0.45) & (r > 0)
-    np.testing.assert_allclose(out.composite[front], 0.4 * (1 - r[front] / 0.45), rtol=1e-6)
+    np.testing.assert_allclose(out.composite[behind], 0.25 * 0.4 * (1 - e[behind] / 0.45), rtol=1e-6)
+    front = (p[:, 0] < 1.15) & (e <= 0.45) & (r > 0)
+    np.testing.assert_allclose(out.composite[front], 0.4 * (1 - e[front] / 0.45), rtol=1e-6)
