@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import GeometryError
+from ..budget import max_memory_param
 from ..geom.csr import owners
 from ..mesh import Mesh
 from ..schema import NodeSchema, Param, register
+from .budget import check_repeat, check_sections
 from .common import (
     NodeInputError,
     ensure_attrs,
@@ -32,6 +33,7 @@ REMAINDER = Param("remainder", "str", "", "Symbol of the part of a scope no sect
                   "than the scope; '' keeps the predecessor's symbol)")
 SET_FLOOR = Param("set_floor", "bool", False, "Store the section index as the face attribute 'floor' (a story "
                   "split), for conditions of later nodes")
+MAX_MEMORY = max_memory_param("cuts whose pieces are")
 
 
 def _assign(pieces: Mesh, section: np.ndarray, names: list[str]) -> None:
@@ -71,17 +73,19 @@ def _replaced(model, faces: np.ndarray, pieces: Mesh):
 
 
 def split_sections(model, faces: np.ndarray, direction: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                   sections, remainder: str, set_floor: bool):
+                   sections, remainder: str, set_floor: bool, max_memory: float = 0.0):
     """Split each face between ``lo`` and ``hi`` along ``direction`` into the given sections.
 
     faces : (S,) int64; direction : (S, 3) float64 unit; lo, hi : (S,) float64 scope bounds per face.
-    Returns the new model. Raises NodeInputError (key ``sections``) when relative sections get no room.
+    Returns the new model. Raises NodeInputError (key ``sections``) when relative sections get no room or the
+    pieces would need more memory than ``max_memory`` (GiB, 0 = the default budget) allows.
     """
     mesh = model.mesh
     names = [s.symbol for s in sections] + [remainder]
     if len(faces) == 0:
         return _unchanged(model, names)
     extent = hi - lo
+    check_sections(extent, sections, max_memory)
     try:
         lengths, _ = section_lengths([s.size for s in sections], extent)
     except NoRoomError as exc:
@@ -112,6 +116,7 @@ SUBDIVIDE_SCOPE = NodeSchema(
         Param("sections", "sections", ({"size": "1r", "symbol": ""},), SECTIONS_DOC),
         REMAINDER,
         SET_FLOOR,
+        MAX_MEMORY,
     ),
 )
 
@@ -123,7 +128,8 @@ def subdivide_scope(model, params, ctx):
     mask = select(model.mesh, params.input)
     faces = np.flatnonzero(mask)
     d, lo, hi = part_scope(model.mesh, faces, params.axis)
-    return split_sections(model, faces, d, lo, hi, params.sections, params.remainder, params.set_floor)
+    return split_sections(model, faces, d, lo, hi, params.sections, params.remainder, params.set_floor,
+                          params.max_memory)
 
 
 SUBDIVIDE_FACADE = NodeSchema(
@@ -137,6 +143,7 @@ SUBDIVIDE_FACADE = NodeSchema(
         Param("sections", "sections", ({"size": "1r", "symbol": ""},), SECTIONS_DOC),
         REMAINDER,
         SET_FLOOR,
+        MAX_MEMORY,
     ),
 )
 
@@ -147,7 +154,8 @@ def subdivide_facade(model, params, ctx):
     mask = select(model.mesh, params.input)
     faces = np.flatnonzero(mask)
     d, lo, hi = facade_scope(model.mesh, faces, params.axis)
-    return split_sections(model, faces, d, lo, hi, params.sections, params.remainder, params.set_floor)
+    return split_sections(model, faces, d, lo, hi, params.sections, params.remainder, params.set_floor,
+                          params.max_memory)
 
 
 REPEAT = NodeSchema(
@@ -165,6 +173,7 @@ REPEAT = NodeSchema(
         Param("count", "int", 0, "Number of equal chunks (0: use size)", min=0, max=100000),
         symbol_param("", "every chunk"),
         SET_FLOOR,
+        MAX_MEMORY,
     ),
 )
 
@@ -183,10 +192,8 @@ def repeat(model, params, ctx):
     if len(faces) == 0:
         return _unchanged(model, [params.symbol])
     extent = hi - lo
-    try:
-        n, step = repeat_counts(extent, params.size, params.count)
-    except GeometryError as exc:  # the budget guard
-        raise NodeInputError("size", str(params.size), str(exc)) from None
+    n, step = repeat_counts(extent, params.size, params.count, max_pieces=None)
+    check_repeat(extent, n, params)
     offsets, cuts = repeat_cuts(extent, n, step)
     owner = owners(np.diff(offsets))
     pieces, section = _split_faces(mesh, faces, d, offsets, lo[owner] + cuts)

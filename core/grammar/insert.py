@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..budget import max_memory_param
 from ..errors import ProcAgeError
 from ..node_files import reads_file
 from ..schema import NodeSchema, Param, register
 from .assets import PROCEDURAL, asset_name, resolve_path
+from .budget import check_insert
 from .common import NodeInputError, add_inserts, input_param, select
 from .model import Inserts
 from .occlusion import occluded
@@ -34,6 +36,7 @@ INSERT = NodeSchema(
         Param("occlusion", "enum", "any", "Skip slots covered by another solid: when any sample point is covered, "
               "only when all are, or never check", choices=("any", "all", "off")),
         Param("occluded_symbol", "str", "", "Symbol given to skipped slots ('' keeps theirs)"),
+        max_memory_param("inserts whose realized model is"),
     ),
 )
 
@@ -79,6 +82,7 @@ def insert(model, params, ctx):
     if covered.any() and params.occluded_symbol:
         mesh.symbol[faces[covered]] = mesh.symbol_id(params.occluded_symbol)
     faces = faces[~covered]
+    check_insert(model, len(faces), asset, name, params)
     mesh.attrs["slot"][faces] = 1
     sym = np.full(len(faces), mesh.symbol_id(params.symbol), np.int32) if params.symbol else mesh.symbol[faces]
     new = Inserts(np.zeros(len(faces), np.int32), [name], slot_transforms(mesh, faces, params.depth, params.offset),

@@ -79,7 +79,8 @@ def section_lengths(sizes: Sequence[Size], extent: np.ndarray) -> tuple[np.ndarr
     return lengths, remainder
 
 
-def repeat_counts(extent: np.ndarray, size: Size | None = None, count: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def repeat_counts(extent: np.ndarray, size: Size | None = None, count: int = 0,
+                  max_pieces: int | None = MAX_CHUNKS) -> tuple[np.ndarray, np.ndarray]:
     """Chunks of a repeat on each scope.
 
     Parameters
@@ -89,13 +90,15 @@ def repeat_counts(extent: np.ndarray, size: Size | None = None, count: int = 0) 
         (thesis figure 2.5: 10 m by 3 m gives 3, 3, 3, 1); relative (``"~3"``/``"3r"``, floating) →
         the count whose equal chunks come closest to the size, stretched to fill the scope
     count : > 0 → that many equal chunks (``size`` ignored)
+    max_pieces : the most pieces allowed (None: no limit; the repeat node checks its memory budget instead,
+        :func:`core.grammar.budget.check_repeat`)
 
     Returns
     -------
     n : (S,) int64 number of chunks (≥ 1)
     step : (S,) float64 chunk length; chunk j spans ``[j·step, min((j+1)·step, extent)]``
 
-    Raises GeometryError when the repeat would create more than ``MAX_CHUNKS`` pieces.
+    Raises GeometryError when the repeat would create more than ``max_pieces`` pieces.
     """
     extent = np.asarray(extent, dtype=np.float64).reshape(-1)
     if count > 0:
@@ -120,8 +123,8 @@ def repeat_counts(extent: np.ndarray, size: Size | None = None, count: int = 0) 
         n = np.maximum(n, 1)
         step = np.full(len(extent), size.value)
     total = int(n.sum()) if len(n) else 0
-    if total > MAX_CHUNKS:
-        raise GeometryError(f"a repeat would cut {total} pieces (more than {MAX_CHUNKS}); is the size in metres?")
+    if max_pieces is not None and total > max_pieces:
+        raise GeometryError(f"a repeat would cut {total} pieces (more than {max_pieces}); is the size in metres?")
     return n, step
 
 
