@@ -156,6 +156,10 @@ def simulate(path: str, frames: int | None = None, seed: int | None = None, cach
     wanted = set(aged_frames or [n_frames]) if aged else set()
     if aged and len(wanted) > 1 and "{frame" not in aged:
         raise ProblemList([Problem("--aged", "", aged, "a path with {frame} when several frames are written")])
+    if aged:  # refused before the first frame is simulated, not after the last
+        from .aging.budget import check_aging_budget
+
+        check_aging_budget(run.model, run.grid, list(pipeline.nodes))
     if progress is not None:
         for line in run.fitted + ([run.notice] if run.notice else []):
             progress(f"note: {line}")

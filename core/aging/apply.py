@@ -19,6 +19,7 @@ from ..grid import GridModel
 from ..mesh import Mesh, merge
 from ..schema import REGISTRY, Node, enabled_nodes
 from ..simulation.state import State
+from .budget import check_aging_budget
 from .context import AgingContext
 from .plan import AgingPlan
 from .raycast import drop_heights
@@ -106,6 +107,7 @@ def age_model(model: ProceduralModel, grid: GridModel, state: State | np.ndarray
     if composite.shape != (grid.n,):
         raise GeometryError(f"the state has {composite.shape[0] if composite.ndim else 0} points but the grid "
                             f"has {grid.n}: age with the grid the state was simulated on")
+    check_aging_budget(model, grid, nodes, plan)  # the aged model's bytes, before anything is allocated
     if plan is None:
         plan = AgingPlan(model, grid, lookup)
     elif plan.model is not model or plan.grid is not grid:

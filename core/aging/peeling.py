@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..budget import max_memory_param
 from ..errors import Problem, ProblemList
 from ..geom.csr import next_in_row, owners, row_gather, take_rows
 from ..geom.polygon import normals as polygon_normals
@@ -52,6 +53,7 @@ SCHEMA = NodeSchema(
         Param("resolution", "float", 0.0, "Cut the selected faces into cells of this size first, so large "
               "faces age in detail (0 = automatic: faces longer than two grid cells are cut at that size)",
               min=0.0, max=100.0, unit="m"),
+        max_memory_param("resolutions whose aged model is"),
     ),
 )
 
