@@ -124,10 +124,18 @@ def footprint_polygon(values: tuple[float, ...], key: str = "footprint") -> np.n
     return p if area > 0 else p[::-1].copy()
 
 
-def _candidate_pairs(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(i, j)`` (K,) int64 pairs of non-adjacent edges ``a[k] → b[k]`` (each (n, 2)) whose bounding boxes meet a
-    common cell of a uniform grid (cells about an edge long): every intersecting pair is among them, and a
-    footprint gives O(n) of them, not n² / 2."""
+PAIR_BLOCK = 1 << 20
+"""Candidate edge pairs made and tested at a time by the footprint check (its memory stays bounded)."""
+
+
+def _candidate_pairs(a: np.ndarray, b: np.ndarray, pad: float = 1e-12):
+    """Blocks ``(i, j)`` (K,) int64 of pairs of non-adjacent edges ``a[k] → b[k]`` (each (n, 2)) whose bounding
+    boxes, grown by ``pad``, overlap: every pair of edges that may cross or touch is among them, once.
+
+    The boxes are put on a uniform grid (cells about an edge long); a pair is listed by the one cell both boxes
+    cover that holds the low corner of their overlap (clamped to the boxes), so no pair is listed twice, and
+    the pairs are made cell group by cell group in blocks of about :data:`PAIR_BLOCK`, so a footprint whose
+    boxes overlap a lot (a dense zigzag) takes time, never memory, in proportion to them."""
     n = len(a)
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     span = float(np.max(hi.max(axis=0) - lo.min(axis=0))) or 1.0
@@ -135,33 +143,42 @@ def _candidate_pairs(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarr
     origin = lo.min(axis=0)
     c0 = np.floor((lo - origin) / cell).astype(np.int64)
     c1 = np.floor((hi - origin) / cell).astype(np.int64)
+    rows = int(c1[:, 1].max()) + 2
     nx = (c1[:, 0] - c0[:, 0] + 1)
     ny = (c1[:, 1] - c0[:, 1] + 1)
     count = nx * ny
     edge = owners(count)
     k = local_index(count)
-    cx = c0[edge, 0] + k % nx[edge]
-    cy = c0[edge, 1] + k // nx[edge]
-    key = cx * (int(c1[:, 1].max()) + 2) + cy
+    key = (c0[edge, 0] + k % nx[edge]) * rows + c0[edge, 1] + k // nx[edge]
     order = np.argsort(key, kind="stable")
     key, edge = key[order], edge[order]
     start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
     end = np.r_[start[1:], len(key)]
-    group_end = np.repeat(end, end - start)
-    partners = group_end - np.arange(len(key)) - 1
-    i = np.repeat(edge, partners)
-    j = edge[ranges(np.arange(len(key)) + 1, partners)]
-    i, j = np.minimum(i, j), np.maximum(i, j)
-    keep = (j - i >= 2) & ~((i == 0) & (j == n - 1))
-    pair = np.unique(i[keep] * n + j[keep])
-    return pair // n, pair % n
+    partners = np.repeat(end, end - start) - np.arange(len(key)) - 1  # later entries of the same cell
+    done = np.r_[0, np.cumsum(partners)]
+    t0 = 0
+    while t0 < len(key):
+        t1 = max(int(np.searchsorted(done, done[t0] + PAIR_BLOCK, side="right")) - 1, t0 + 1)
+        m = partners[t0:t1]
+        i = np.repeat(edge[t0:t1], m)
+        j = edge[ranges(np.arange(t0, t1) + 1, m)]
+        here = np.repeat(key[t0:t1], m)
+        t0 = t1
+        i, j = np.minimum(i, j), np.maximum(i, j)
+        keep = (j - i >= 2) & ~((i == 0) & (j == n - 1))
+        keep &= np.all((lo[i] <= hi[j] + pad) & (lo[j] <= hi[i] + pad), axis=1)
+        i, j, here = i[keep], j[keep], here[keep]
+        ref = np.minimum(np.maximum(lo[i], lo[j]), np.minimum(hi[i], hi[j]))
+        rc = np.floor((ref - origin) / cell).astype(np.int64)
+        first = rc[:, 0] * rows + rc[:, 1] == here
+        if first.any():
+            yield i[first], j[first]
 
 
 def _self_intersects(p: np.ndarray) -> bool:
     """True when two non-adjacent edges of the closed polygon (n, 2) intersect or touch. Only the pairs of
-    :func:`_candidate_pairs` are tested, vectorized in blocks, so 10⁵ corners take well under a second."""
+    :func:`_candidate_pairs` are tested, block by block, so 10⁵ corners take well under a second."""
     a, b = p, np.roll(p, -1, axis=0)
-    i_all, j_all = _candidate_pairs(a, b)
     eps = 1e-12 * max(1.0, float(np.abs(p).max())) ** 2
 
     def orient(o, u, w):
@@ -172,8 +189,7 @@ def _self_intersects(p: np.ndarray) -> bool:
             w[:, 0] <= np.maximum(o[:, 0], u[:, 0]) + 1e-12) & (np.minimum(o[:, 1], u[:, 1]) - 1e-12 <= w[:, 1]) & (
             w[:, 1] <= np.maximum(o[:, 1], u[:, 1]) + 1e-12)
 
-    for s in range(0, len(i_all), 1 << 18):  # blocks keep the temporaries small
-        i, j = i_all[s:s + (1 << 18)], j_all[s:s + (1 << 18)]
+    for i, j in _candidate_pairs(a, b):
         d1 = orient(a[i], b[i], a[j])
         d2 = orient(a[i], b[i], b[j])
         d3 = orient(a[j], b[j], a[i])

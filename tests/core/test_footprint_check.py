@@ -66,3 +66,18 @@ def test_a_footprint_of_50000_corners_extrudes_with_little_memory():
     params = schema.make(footprint=p.reshape(-1).tolist(), height=3.0)
     model = get_node_type("extrude").run(ProceduralModel(Mesh.empty()), params, None)
     assert model.mesh.n_faces == n + 2
+
+
+def test_a_dense_zigzag_footprint_is_checked_in_blocks_of_bounded_memory():
+    n = 20_000  # spokes 0.5 m long, 6 mm apart: each edge's box overlaps some 160 others
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    r = 10 + 0.5 * (np.arange(n) % 2)
+    p = np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
+    tracemalloc.start()
+    assert not _self_intersects(p)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 150e6  # the candidate pairs at once were 1.4 GB at 50 000 corners
+    q = p.copy()
+    q[n // 2] = q[n // 2 + 2] * 1.001  # a spoke pulled across its neighbour
+    assert _self_intersects(q)
