@@ -160,3 +160,13 @@ def test_list_parameters_are_bounded_with_their_length_in_the_message(node, key,
     with pytest.raises(ProblemList, match=r"at most [0-9,]+ items \(got [0-9,]+\)") as err:
         get_node_type(node).schema.make(**{key: value})
     assert len(str(err.value)) < 400
+
+
+def test_the_core_version_is_part_of_the_cache_key(monkeypatch):
+    import core.cache
+    from core.cache import pipeline_hash
+
+    pipe = load_scenario(preset_path("scenarios", "roof_beams"))
+    before = pipeline_hash(pipe, 1)
+    monkeypatch.setattr(core.cache, "__version__", "9.9.9")
+    assert pipeline_hash(pipe, 1) != before
