@@ -100,8 +100,8 @@ def realized_faces(model: ProceduralModel) -> int:
     return faces
 
 
-def check_insert(model: ProceduralModel, slots: int, asset, name: str, params) -> None:
-    """Refuse an insert of ``asset`` (a Mesh named ``name``) into ``slots`` more faces of ``model`` (the model
+def check_insert(model: ProceduralModel, slots: int, asset, params) -> None:
+    """Refuse an insert of ``asset`` (its Mesh) into ``slots`` more faces of ``model`` (the model
     before it; its slot faces stop being realized) when the realized model would need more bytes than
     ``params.max_memory`` allows."""
     before = realized_faces(model)

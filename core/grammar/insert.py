@@ -82,7 +82,7 @@ def insert(model, params, ctx):
     if covered.any() and params.occluded_symbol:
         mesh.symbol[faces[covered]] = mesh.symbol_id(params.occluded_symbol)
     faces = faces[~covered]
-    check_insert(model, len(faces), asset, name, params)
+    check_insert(model, len(faces), asset, params)
     mesh.attrs["slot"][faces] = 1
     sym = np.full(len(faces), mesh.symbol_id(params.symbol), np.int32) if params.symbol else mesh.symbol[faces]
     new = Inserts(np.zeros(len(faces), np.int32), [name], slot_transforms(mesh, faces, params.depth, params.offset),
