@@ -92,7 +92,7 @@ def check_aging_budget(model: ProceduralModel, grid: GridModel, nodes: list[Node
         if per is None:
             continue
         pieces, sub, r = refined_pieces(model, grid, node.params)
-        limit = memory_limit(node.params.max_memory)
+        limit = memory_limit(getattr(node.params, "max_memory", 0.0))
         if total + pieces * per > limit:
             allowed = (limit - total) // per
             fit = fitting_cell_size(sub, int(allowed)) if allowed > 0 else float("inf")
