@@ -7,12 +7,13 @@ Per frame, for every live point ``i`` (composite < 1) of the ``input`` symbols::
               · (1 − support_resistance · support_i)                               on slopes only
     composite_i = min(1, composite_i + pull_i + slide_i)
 
-Gravity decides who can be pulled: pieces fall, they do not climb. On steep surfaces (walls: normal
-``n_z <= slope_min_nz``) a point is pulled only by a hole at or above it (its BFS source lies no lower
-than half a cell below it): a wall loses material beside and below its holes and from its top down, and
-a soaked wall foot does not eat its way up the wall. Roofs and other spans (``n_z > slope_min_nz``) are
-pulled from every side, and lower tiles slide when the upper ones go. What rests on the ground (points
-of :mod:`.surface`'s ground band facing up) is held by it and never pulled.
+Gravity decides who can be pulled: pieces fall, they do not climb. On steep surfaces (walls: ``n_z <=
+slope_min_nz``, with ``n_z`` the normal z of the point's largest face) a point is pulled only by a hole at or
+above it (its BFS source lies no lower than half a cell below it): a wall loses material beside and below its
+holes and from its top down, and a soaked wall foot does not eat its way up the wall; a wall point feels
+``wall_factor`` of the pull (masonry stands better than a span). Roofs and other spans (``n_z >
+slope_min_nz``) are pulled from every side, and lower tiles slide when the upper ones go. What rests on the
+ground (points of :mod:`.surface`'s ground band facing up) is held by it and never pulled.
 
 ``e_i = max(0, r_i − cell_size / 2)`` is the distance to the hole's edge, which lies half a cell beyond its
 last destroyed point: measured so, a hole's rim moves at ``strength · radius / 2`` metres per frame at any
@@ -25,8 +26,8 @@ to ``i`` (``i`` included): a beam holds the tiles behind it, not only its own. `
 so the pulled area, and the speed of a hole's rim (about ``strength · radius / 2`` metres per frame),
 do not depend on the cell size.
 
-The slope term is the thesis' "lower tiles fall when the upper ones go": on a slope (point normal
-with ``slope_min_nz < n_z < slope_max_nz``), a point whose upslope neighbours are gone hangs on
+The slope term is the thesis' "lower tiles fall when the upper ones go": on a slope (``slope_min_nz <
+n_z < slope_max_nz``, ``n_z`` of the point's largest face), a point whose upslope neighbours are gone hangs on
 nothing. It acts row by row, so it is scaled by ``REFERENCE_CELL / cell_size``: the slide then runs
 down a slope at the same speed in metres per frame at any resolution.
 """
@@ -54,6 +55,8 @@ SCHEMA = NodeSchema(
         Param("slope_pull", "float", 0.5,
               "Extra pull per frame on a slope point whose upslope neighbours are all gone (0.1 m cells)",
               min=0.0, max=1.0),
+        Param("wall_factor", "float", 0.5,
+              "Share of the pull a wall point feels (masonry stands better than a span)", min=0.0, max=1.0),
         Param("support_resistance", "float", 0.9, "How much full support resists the pull (0..1)",
               min=0.0, max=1.0),
         Param("slope_min_nz", "float", 0.2, "Slopes: normal z above this …", min=-1.0, max=1.0),
@@ -137,14 +140,14 @@ def circular_bfs(points: np.ndarray, indptr: np.ndarray, indices: np.ndarray, se
 def _static(cache: dict, grid: GridModel, params) -> dict:
     st = cache.get("static")
     if st is None:
-        nz = grid.normals[:, 2]
+        surf = surface_of(grid)
+        nz = surf.nz  # of each point's largest face: a wall top under the eaves is wall, at any cell size
         slope = (nz > params.slope_min_nz) & (nz < params.slope_max_nz)
         src = owners(grid.degree())
         dst = grid.indices.astype(np.int64)
         eps = 1e-6 * grid.cell_size
         up = slope[src] & (grid.points[dst, 2] > grid.points[src, 2] + eps)
         up_count = np.bincount(src[up], minlength=grid.n).astype(np.float64)
-        surf = surface_of(grid)
         st = {"slope": slope, "up_count": up_count, "eps": eps, "steep": nz <= params.slope_min_nz,
               "grounded": surf.ground & (nz > 0.5),
               "hops": max(1, math.ceil(1.5 * params.radius / grid.cell_size) + 1) if params.radius > 0 else 0}
@@ -186,6 +189,7 @@ def collapse_pull(grid: GridModel, destroyed: np.ndarray, support: np.ndarray, p
         reached = reached[~climbs]
         edge = np.maximum(dist[reached] - 0.5 * grid.cell_size, 0.0)  # from the hole's edge, half a cell out
         pull[reached] = params.strength * (1.0 - edge / params.radius) * (1.0 - rb * held[reached])
+        pull[reached[st["steep"][reached]]] *= params.wall_factor
     if params.slope_pull > 0:
         # a live slope point below a destroyed neighbour: one of its upslope neighbours is gone
         below = alive[nb] & st["slope"][nb] & (grid.points[dead[owner], 2] > grid.points[nb, 2] + st["eps"])

@@ -139,6 +139,10 @@ def ruin_shield(ctx: StepContext, grid: GridModel, state: State, params) -> None
         ctx.cache["patches"] = strike_patches(grid)
         ctx.cache["chance"] = None if ctx.cache["patches"] is not None else \
             strike_probability(grid, params.p).astype(np.float32)
+        if ctx.cache["chance"] is not None:  # a struck coarse point loses the share of its surface struck
+            q = ctx.cache["chance"].astype(np.float64)
+            ctx.cache["loss"] = (params.damage * np.divide(params.p, q, out=np.ones_like(q), where=q > 0)
+                                 ).astype(np.float32)
     patches = ctx.cache["patches"]
     if patches is None:
         hit = ctx.rng.random(grid.n, dtype=np.float32) < ctx.cache["chance"]
@@ -148,7 +152,10 @@ def ruin_shield(ctx: StepContext, grid: GridModel, state: State, params) -> None
     if tuple(params.input) != ("*",):
         hit &= grid.select(params.input)
     shield = state.shield
-    shield[hit] -= np.float32(params.damage)
+    if patches is None:
+        shield[hit] -= ctx.cache["loss"][hit]
+    else:
+        shield[hit] -= np.float32(params.damage)
     np.maximum(shield, 0.0, out=shield)
 
 

@@ -11,6 +11,9 @@ All figures are static (they depend on the grid only) and computed once per grid
   lower neighbour to go to drips off: it leaves the building there.
 - ``ground`` (N,) bool: points within ``ground_band`` of the lowest point: the building's foot. Water that
   arrives there soaks away into the ground, and what stands on the ground is held by it.
+- ``nz`` (N,) float64: the z of the normal of each point's largest adjacent face. Where a wall meets a
+  roof, a point's (averaged) normal is tilted; its largest face says whether it is wall or roof, at any cell
+  size (on a coarse grid the band of tilted normals is wide).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ class Surface:
     edge: np.ndarray
     ground: np.ndarray
     zmin: float
+    nz: np.ndarray
 
 
 def point_areas(grid: GridModel) -> np.ndarray:
@@ -69,6 +73,26 @@ def open_edge_points(grid: GridModel) -> np.ndarray:
     return out
 
 
+def dominant_nz(grid: GridModel) -> np.ndarray:
+    """(N,) float64 normal z of each point's adjacent face of largest area (the point normal's where no face
+    covers it; ties: the lower face index)."""
+    mesh = grid.mesh
+    out = grid.normals[:, 2].astype(np.float64)
+    if mesh is None or mesh.n_faces == 0:
+        return out
+    sizes = mesh.face_sizes()
+    face = owners(sizes)
+    area = mesh.areas()[face]
+    pts = mesh.face_points.astype(np.int64)
+    order = np.lexsort((face, -area, pts))  # by point, then largest area first, then lowest face
+    first = np.ones(len(order), bool)
+    first[1:] = pts[order][1:] != pts[order][:-1]
+    best = order[first]
+    fn = mesh.normals()[:, 2]
+    out[pts[best]] = fn[face[best]]
+    return out
+
+
 def ground_band(grid: GridModel) -> float:
     """Height above the lowest point (m) that counts as the ground: half a cell, at least 2 cm."""
     return max(0.5 * grid.cell_size, 0.02)
@@ -79,7 +103,8 @@ def surface_of(grid: GridModel) -> Surface:
     got = grid.__dict__.get("_procage_surface")
     if got is None:
         zmin = float(grid.points[:, 2].min()) if grid.n else 0.0
-        got = Surface(point_areas(grid), open_edge_points(grid), grid.points[:, 2] <= zmin + ground_band(grid), zmin)
+        got = Surface(point_areas(grid), open_edge_points(grid), grid.points[:, 2] <= zmin + ground_band(grid), zmin,
+                      dominant_nz(grid))
         grid.__dict__["_procage_surface"] = got
     return got
 

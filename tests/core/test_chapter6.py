@@ -72,6 +72,17 @@ def test_beams_slow_the_growth_of_a_roof_hole(roofs):
     assert all(b >= a for a, b in zip(d, d[1:])) and d[-1] > 3 * d[0]
 
 
+def test_collapse_takes_the_roof_but_not_the_walls(roofs):
+    """Collapse under gravity: in roof_no_beams at frame 40 the roof has fallen in (6.4) while the walls lose
+    at most a third of the 27.9 % they lost when holes pulled their neighbours up the walls."""
+    last = roofs["roof_no_beams"]["frames"][-1]["groups"]
+    assert last["tile"]["destroyed"] > 0.6
+    assert last["wall"]["destroyed"] <= 0.279 / 3
+    assert last["ground"]["destroyed"] == 0.0  # the ground holds
+    held = roofs["roof_beams"]["frames"][-1]["groups"]
+    assert held["wall"]["destroyed"] <= 0.279 / 3
+
+
 def test_damage_spreads_from_weak_points_to_their_neighbours():
     """6.2: the destroyed area starts at the weak points and grows outward from them."""
     pipeline = load_scenario(preset_path("scenarios", "general_degradation"))

@@ -1,0 +1,51 @@
+"""Every rate per area or per metre: each shipped scenario gives the same destroyed fraction and mean composite
+per group at its last frame on grids of 0.05, 0.1 and 0.2 m cells (within 15 % of the 0.1 m figure)."""
+
+import pytest
+
+from core.presets import load_scenario, preset_path
+from core.run import Run, frame_stats
+from core.scenario import with_cell_size
+
+SCENARIOS = ("general_degradation", "humidity_unprotected", "humidity_wall", "roof_no_beams", "roof_beams")
+REL = 0.15
+FLOOR = 0.15 * 0.05
+"""Absolute tolerance of small figures: 15 % of 5 % (a group with 1 % destroyed may read 0.5 % or 1.5 %)."""
+
+_CACHE: dict = {}
+
+
+def _last(name: str, cell: float) -> dict:
+    key = (name, cell)
+    if key not in _CACHE:
+        pipeline = with_cell_size(load_scenario(preset_path("scenarios", name)), cell)
+        run = Run(pipeline)
+        frames = int(dict(pipeline.settings).get("frames", 30))
+        _CACHE[key] = frame_stats(run.grid, run.state(frames))
+    return _CACHE[key]
+
+
+def _cases():
+    for name in SCENARIOS:
+        for cell in (0.05, 0.2):
+            marks = ()
+            if name == "roof_beams":
+                # the 0.12 m rafters on a lattice of 0.2 m (or 0.05 m) cells: their 0.6 m spacing is a whole
+                # number of cells, so every beam strip catches the same share of a row of points, and the
+                # support they give per metre follows the lattice's phase (see docs/physics.md)
+                marks = (pytest.mark.xfail(strict=True, reason="beam strips narrower than a cell alias"),)
+            yield pytest.param(name, cell, marks=marks, id=f"{name}-{cell}")
+
+
+@pytest.mark.parametrize("name, cell", list(_cases()))
+def test_last_frame_figures_agree_across_cell_sizes(name, cell):
+    ref, got = _last(name, 0.1), _last(name, cell)
+    bad = []
+    for group, g in ref["groups"].items():
+        if g["points"] < 0.01 * ref["all"]["points"] or group not in got["groups"]:
+            continue
+        for key in ("destroyed", "composite"):
+            a, b = g[key], got["groups"][group][key]
+            if abs(b - a) > max(REL * a, FLOOR):
+                bad.append(f"{group}.{key}: {b:.3f} at {cell} m vs {a:.3f} at 0.1 m")
+    assert not bad, bad
