@@ -108,7 +108,14 @@ class _Layers:
     (U, 3) with its grid points ``grid`` (U,), each corner's welded point ``wid`` (C,), face ``owner``
     (C,), corner counts ``sizes`` (S,), face normals ``normal`` (S, 3), and per half-edge (a -> b, one per
     corner) the face across it ``g`` (C,) (-1 at the selection's border); per half-edge the normals of its
-    face ``nf`` and of the face across ``ng`` (C, 3) (0 at the border) and its end points ``pa``, ``pb``."""
+    face ``nf`` and of the face across ``ng`` (C, 3) (0 at the border) and its end points ``pa``, ``pb``.
+
+    The new points of a frame are one per corner (the face's corner set back to its level, a hole's corners to the
+    hole's depth) and one per point of the selection's border (on the original surface), ``border`` (B, 3) with
+    ``origin`` (C + B,) the grid point each shows; ``wall`` (C, 4) are the corners of every half-edge's side wall
+    as indices into them: the shallower side's points at a and b (the corners of the face across, or the border's
+    points), then the deeper face's own corners at b and a. So a side wall shares its points with the faces it
+    joins, and which points the faces and walls use is the same in every frame."""
 
     pts: np.ndarray
     grid: np.ndarray
@@ -123,6 +130,9 @@ class _Layers:
     ng: np.ndarray
     pa: np.ndarray
     pb: np.ndarray
+    border: np.ndarray
+    origin: np.ndarray
+    wall: np.ndarray
 
 
 def _layers(ctx: AgingContext, offsets: np.ndarray, pos: np.ndarray) -> _Layers:
@@ -143,7 +153,20 @@ def _layers(ctx: AgingContext, offsets: np.ndarray, pos: np.ndarray) -> _Layers:
     twin = np.where(skey[at] == rkey, order[at], -1)
     g = np.where(twin >= 0, owner[np.maximum(twin, 0)], -1)
     ng = np.where((g >= 0)[:, None], normal[np.maximum(g, 0)], 0.0)
-    return _Layers(pts, grid, wid, owner, sizes, normal, a, b, g, normal[owner], ng, pts[a], pts[b])
+    # the side wall of half-edge h (a -> b): the twin (b -> a) starts at the other face's corner at b and ends at
+    # its corner at a; on the border, one point per surface point
+    c = len(wid)
+    edge = twin < 0
+    on_border = np.zeros(u, bool)
+    on_border[a[edge]] = True
+    on_border[b[edge]] = True
+    border_pt = np.flatnonzero(on_border)
+    at_border = np.cumsum(on_border) - 1 + c  # index among the new points of each border point
+    t = np.maximum(twin, 0)
+    wall = np.stack([np.where(edge, at_border[a], nxt[t]), np.where(edge, at_border[b], t), nxt,
+                     np.arange(c, dtype=np.int64)], axis=1)
+    return _Layers(pts, grid, wid, owner, sizes, normal, a, b, g, normal[owner], ng, pts[a], pts[b], pts[border_pt],
+                   np.concatenate([grid[wid], grid[border_pt]]), wall)
 
 
 @validator(SCHEMA)
@@ -170,7 +193,7 @@ def peeling(ctx: AgingContext, params) -> None:
     corner, offsets = row_gather(m.face_offsets, faces)
     pos = take_rows(m.points, m.face_points[corner])
     s = ctx.plan.memo((ctx.node_index, "peeling"), (offsets, pos), lambda: _layers(ctx, offsets, pos))
-    wid, owner, a, b, g = s.wid, s.owner, s.a, s.b, s.g
+    wid, owner, g = s.wid, s.owner, s.g
     comp = ctx.composite_of(s.grid)
     face_c = np.add.reduceat(comp[wid], offsets[:-1]) / s.sizes
     layer = np.searchsorted(hi, face_c, side="right")  # first layer whose max exceeds the composite
@@ -196,34 +219,22 @@ def peeling(ctx: AgingContext, params) -> None:
     wall = np.zeros(len(g), bool)
     wall[w] = True
     wall_layer = np.where(has, np.minimum(layer[g0], n_layers - 1), 0)
-    # new geometry: alive faces at their layer's depth, then the walls, welded together
-    alive_c = np.flatnonzero(~hole[owner])
-    if len(alive_c) == len(owner):  # no hole: every corner (the gathers would copy the arrays as they are)
-        face_pos = pos - s.nf * lf[:, None]
-    else:
-        face_pos = take_rows(pos, alive_c) - take_rows(s.nf, alive_c) * lf[alive_c, None]
-    quad = np.stack([up_a[apart], up_b[apart], low_b[apart], low_a[apart]], axis=1).reshape(-1, 3)  # the side walls
-    all_pos = np.concatenate([face_pos, quad])
-    # each new point shows the grid point of the surface point it was set back from; the new points are one
-    # where they coincide (welded when the mesh is realized)
-    ga, gb = s.grid[a[w]], s.grid[b[w]]
-    origin = np.concatenate([s.grid[wid[alive_c]], np.stack([ga, gb, gb, ga], axis=1).reshape(-1)])
-    base = ctx.append_points(all_pos, origin)
-    ctx.welds.append((base, len(all_pos)))
-    new_idx = np.arange(len(all_pos), dtype=np.int64)
-    m.face_points[corner[alive_c]] = base + new_idx[:len(face_pos)]
-    alive_faces = faces[~hole]
-    m.attrs["layer"][alive_faces] = layer[~hole]
-    # every half-edge gets its wall face, so the working mesh has the same faces every frame; the walls not
-    # needed are dead (and degenerate: all four corners on one point of the surface)
-    n_wall = len(w)
-    wall_fp = np.full((len(wall), 4), m.face_points[corner[0]], np.int64)
-    wall_fp[w] = (base + new_idx[len(face_pos):]).reshape(-1, 4)
-    n_before = m.n_faces
-    _append_walls(ctx, faces[owner], wall_fp.reshape(-1), wall_layer)
-    ctx.alive[n_before + np.flatnonzero(~wall)] = False
-    if hole.any():
+    if hole.any():  # recorded where they were, before their corners move
         ctx.remove_faces(faces[hole])
+    # new geometry: every face at its level (a hole's corners at the hole's depth: its walls end there), the
+    # selection's border on the surface; each new point shows the grid point of the surface point it was set back
+    # from, and the new points are one where they coincide (welded when the mesh is realized)
+    all_pos = np.concatenate([pos - s.nf * lf[:, None], s.border])
+    base = ctx.append_points(all_pos, s.origin)
+    ctx.welds.append((base, len(all_pos)))
+    m.face_points[corner] = base + np.arange(len(pos), dtype=np.int64)
+    m.attrs["layer"][faces[~hole]] = layer[~hole]
+    # every half-edge gets its wall face on the points of the faces it joins, so the working mesh has the same faces
+    # and corners every frame; the walls not needed are dead
+    n_before = m.n_faces
+    _append_walls(ctx, faces[owner], base + s.wall.reshape(-1), wall_layer)
+    ctx.alive[n_before + np.flatnonzero(~wall)] = False
+    n_wall = len(w)
     counts = np.bincount(layer[~hole], minlength=n_layers)
     stats.update(holes=int(hole.sum()), walls=n_wall, layers={n: int(c) for n, c in zip(names, counts)})
 

@@ -3,16 +3,21 @@
 Aging changes which faces a frame shows — faces fall, tiles are dropped, peeling's side walls come and
 go, debris piles up — so the aged mesh of every frame has a topology of its own, and a viewer that
 rewrites a mesh's topology per frame pays far more than one that moves points. A shell holds every
-face the pipeline can show, each working face with points of its own: the working mesh's faces (model
-faces, refined pieces, every potential side wall), every instance, and a number of debris boxes. A
-frame then sets the points, the per-face ``hidden`` flags and ``layer``; the faces not hidden are the
-aged mesh and its debris, face for face, in the same order, with the same corners (the shell does not
-merge coinciding points, so a corner may differ from the aged mesh's merged point by rounding, within
-``context.WELD_TOL``).
+face the pipeline can show: the working mesh's faces (model faces, refined pieces, every potential side
+wall) on one point per working point they use, every instance on points of its own, and a number of
+debris boxes. A frame then sets the points, the per-face ``hidden`` flags and ``layer``; the faces not
+hidden are the aged mesh and its debris, face for face, in the same order, with the same corners (the
+shell does not merge coinciding points of different working points, so a corner may differ from the aged
+mesh's merged point by rounding, within ``context.WELD_TOL``).
 
-The topology is kept in the plan and identified by :attr:`AgedShell.key`: while the pipeline's faces do
-not depend on the state (the usual case), every frame has the same key. Debris boxes are a capacity:
-a frame with more chunks than the requested number of boxes gets the next power of two.
+Faces share a shell point where they use the same working point: the aging nodes put the faces they age
+on points that stay the same from frame to frame (deepening's welded surface; peeling's faces with their
+side walls on the corners of the faces they join), so a real building's shell has about one point per
+corner of its peeled faces, not four per face of every potential side wall.
+
+The topology is kept in the plan and identified by :attr:`AgedShell.key`: while the pipeline's faces and the
+working points they use do not depend on the state (the usual case), every frame has the same key. Debris
+boxes are a capacity: a frame with more chunks than the requested number of boxes gets the next power of two.
 """
 
 from __future__ import annotations
@@ -56,15 +61,15 @@ class ShellFaces:
     """The state-independent part of a shell without its debris boxes (kept in the plan).
 
     serial : int, unique per topology; base_faces (S,) working faces shown (the non-slot ones),
-    base_corner (C,) index into the working mesh's ``face_points`` of each of their corners, face by face;
+    base_points (U,) int64 the working points their corners use (increasing), one shell point each;
     mesh : points unset (empty), faces, symbol, facade and attrs of the base faces then every instance
-    (block order); inst_grid (Q,) int64 grid point of every instance point; n_base_points = C;
+    (block order); inst_grid (Q,) int64 grid point of every instance point; n_base_points = U;
     inst_first, inst_faces (I,) int64 first face and face count of every instance (-1, 0 when not placed).
     """
 
     serial: int
     base_faces: np.ndarray
-    base_corner: np.ndarray
+    base_points: np.ndarray
     mesh: Mesh
     inst_grid: np.ndarray
     n_base_points: int
@@ -78,21 +83,26 @@ def shell_faces(ctx: AgingContext, faced: list[dict]) -> ShellFaces:
     m = ctx.mesh
     keys = [k for k in m.attrs if k not in ("uid", "layer")]
     # the blocks' per-face arrays are functions of these too (the working mesh's values at the slots)
-    inputs = (m.face_offsets, m.symbol, m.facade, tuple(m.symbols), tuple(keys), "layer" in m.attrs,
+    inputs = (m.face_offsets, m.face_points, m.symbol, m.facade, tuple(m.symbols), tuple(keys), "layer" in m.attrs,
               *[m.attrs[k] for k in keys])
 
     def compute() -> ShellFaces:
         slot = m.attrs["slot"].astype(bool) if "slot" in m.attrs else np.zeros(m.n_faces, bool)
         bf = np.flatnonzero(~slot)
         corner, offsets = row_gather(m.face_offsets, bf)
+        used = np.zeros(m.n_points, bool)
+        fp = m.face_points[corner]
+        used[fp] = True
+        base_points = np.flatnonzero(used)
         c = len(corner)
-        offs, fps = [offsets], [np.arange(c, dtype=np.int64)]
+        offs, fps = [offsets], [(np.cumsum(used) - 1)[fp]]
+        n_pts = len(base_points)
         sym, fac = [m.symbol[bf]], [m.facade[bf]]
         names = keys + ["layer", "instance"]
         attrs = {k: [m.attrs[k][bf]] for k in keys}
         attrs["layer"] = [m.attrs["layer"][bf] if "layer" in m.attrs else np.full(len(bf), -1, np.int64)]
         attrs["instance"] = [np.full(len(bf), -1, np.int64)]
-        n_pts, n_corners, n_faces = c, c, len(bf)
+        n_corners, n_faces = c, len(bf)
         grids = []
         n_inst = ctx.model.inserts.n
         inst_first, inst_faces = np.full(n_inst, -1, np.int64), np.zeros(n_inst, np.int64)
@@ -116,8 +126,8 @@ def shell_faces(ctx: AgingContext, faced: list[dict]) -> ShellFaces:
         mesh = Mesh(np.zeros((0, 3)), np.concatenate(offs), np.concatenate(fps), np.concatenate(sym),
                     list(m.symbols), np.concatenate(fac), {k: np.concatenate(v) for k, v in attrs.items()})
         inst_grid = np.concatenate(grids) if grids else np.zeros(0, np.int64)
-        return ShellFaces(ctx.plan.next_serial(), bf, corner, mesh, inst_grid.astype(np.int64), c, inst_first,
-                          inst_faces)
+        return ShellFaces(ctx.plan.next_serial(), bf, base_points, mesh, inst_grid.astype(np.int64),
+                          len(base_points), inst_first, inst_faces)
 
     return ctx.plan.memo(("shell",), inputs, compute)
 
@@ -129,7 +139,7 @@ def shell_frame(ctx: AgingContext, top: ShellFaces, placed: list[np.ndarray],
     arrays with room for ``boxes`` debris boxes after them, which :func:`with_debris` fills in place (no copy
     of the frame's 10⁵–10⁶ points) when the frame's chunks fit."""
     m = ctx.mesh
-    fp = m.face_points[top.base_corner]
+    fp = top.base_points
     n_inst = sum(len(w.reshape(-1, 3)) for w in placed)
     n_surf = len(fp) + n_inst
     room = n_surf + 8 * max(int(boxes), 0)

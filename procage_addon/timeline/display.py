@@ -104,15 +104,22 @@ def material_index(mesh, layers: list[str]) -> np.ndarray:
     return idx
 
 
+SHARP_ATTR = "sharp_face"
+"""Blender's BOOLEAN face attribute for flat shading: set on every face of a shell, whose faces share points where
+they use the same aged point (a wall and the side walls it joins; smooth shading would bend the normals there)."""
+
+
 def _blender_mesh(mesh, layers: list[str], hidden: np.ndarray | None = None):
     """``mesh`` as written to Blender: without the working ids, with ``material_index`` as a face attribute
-    (one attribute write instead of a per-polygon property loop) and the shell's ``hidden`` flags."""
+    (one attribute write instead of a per-polygon property loop) and, for a shell, its ``hidden`` flags and
+    every face flat (:data:`SHARP_ATTR`)."""
     from ...core.mesh import Mesh
 
     attrs = {k: v for k, v in mesh.attrs.items() if k not in _NOT_WRITTEN}
     attrs["material_index"] = material_index(mesh, layers)
     if hidden is not None:
         attrs[runtime.HIDDEN_ATTR] = np.asarray(hidden, bool)
+        attrs[SHARP_ATTR] = np.ones(mesh.n_faces, bool)
     return Mesh(mesh.points, mesh.face_offsets, mesh.face_points, mesh.symbol, mesh.symbols, mesh.facade, attrs)
 
 

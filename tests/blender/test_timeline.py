@@ -46,6 +46,12 @@ def test_bake_then_scrub_is_identical_and_equals_core(blender, tmp_path, buildin
     bridge = blender.mod("procage_addon.bridge")
     comp = bridge.read_point_float(obj.data, "composite")
     assert comp is not None and len(comp) == len(obj.data.vertices)
+    # the shell's faces share points (side walls stand on the corners of the faces they join) and are drawn flat
+    assert len(obj.data.vertices) < len(obj.data.loops) / 2
+    shown = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    smooth = np.ones(len(shown.polygons), bool)
+    shown.polygons.foreach_get("use_smooth", smooth)
+    assert len(smooth) and not smooth.any()
     assert obj.data.color_attributes.get(bridge.COLOR_ATTR) is not None
 
 
@@ -345,6 +351,12 @@ def test_scrubbing_moves_points_only_and_shows_exactly_the_aged_frame(blender, b
     assert len(obj.data.polygons) > len(obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.polygons)
     comp = bridge.read_point_float(obj.data, "composite")
     assert comp is not None and len(comp) == len(obj.data.vertices)
+    # the shell's faces share points (side walls stand on the corners of the faces they join) and are drawn flat
+    assert len(obj.data.vertices) < len(obj.data.loops) / 2
+    shown = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    smooth = np.ones(len(shown.polygons), bool)
+    shown.polygons.foreach_get("use_smooth", smooth)
+    assert len(smooth) and not smooth.any()
 
 
 def _counts(obj) -> tuple:

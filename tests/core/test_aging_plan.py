@@ -166,6 +166,31 @@ def test_the_shell_keeps_its_topology_while_faces_fall(scene):
     assert (~shells[-1].hidden).sum() != (~shells[0].hidden).sum()  # other faces shown, none added
 
 
+def test_the_shell_puts_side_walls_on_the_points_of_the_faces_they_join():
+    """A peeled wall of 6 x 2 quads: every potential side wall stands on the corners of the two faces it joins (or on
+    the selection's border, on the surface), so the shell has one point per corner and per border point, whatever the
+    frame; its faces shown are still the aged mesh's, corner for corner."""
+    w = quad_grid(6, 2, (0, 0, 0), (1, 0, 0), (0, 0, 1), "wall")
+    g = GridModel.from_mesh(w, 1.0)
+    model = ProceduralModel(w)
+    nodes = [node("peeling", input="wall")]
+    plan = AgingPlan(model, g)
+    keys = set()
+    for c in ([0.0] * 7, [0.1, 0.1, 0.5, 0.5, 0.8, 1.0, 1.0], [1.0] * 7):
+        s = state_from(g, lambda p, c=c: np.asarray(c)[np.round(p[:, 0]).astype(int)])
+        aged = age_model(model, g, s, nodes, plan=plan, shell=0)
+        m, shown = aged.shell.mesh, ~aged.shell.hidden
+        assert m.n_faces == 12 + 48  # the faces and a wall per half-edge
+        assert m.n_points == 48 + 16  # a point per corner and per point of the border (7 x 3 lattice: 16)
+        assert len(np.unique(m.face_points)) == m.n_points
+        want = aged.mesh
+        np.testing.assert_array_equal(m.face_sizes()[shown], want.face_sizes())
+        corners = np.repeat(shown, m.face_sizes())
+        np.testing.assert_allclose(m.points[m.face_points[corners]], want.points[want.face_points], rtol=0, atol=1e-12)
+        keys.add(aged.shell.key)
+    assert len(keys) == 1
+
+
 def test_the_mesh_is_built_when_asked_and_equals_the_eager_one(scene):
     model, grid, states = scene
     lazy = age_model(model, grid, states[4], all_nodes(), plan=AgingPlan(model, grid), shell=0)

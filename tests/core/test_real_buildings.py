@@ -1,7 +1,8 @@
 """Real buildings from open city models, aged 60 frames with the general scenario: no frame fails, nothing
 swings out (every aged vertex but debris stays within the stack's deepest aging depth of the original
 surface and of its bounding box), debris lands on the ground, and the aged shell stays proportional to the
-grid (at most SHELL_PER_POINT faces per grid point, plus six per debris box)."""
+grid (at most SHELL_PER_POINT faces per grid point, plus six per debris box) with its faces on shared points (at
+most SHELL_POINTS_PER_CORNER points per corner, debris boxes aside)."""
 
 import json
 import os
@@ -18,6 +19,7 @@ DATA = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "data
 CELL = 0.2  # the benchmark ages them at 0.1 m; the checks do not depend on the cell size
 FRAMES = 60
 SHELL_PER_POINT = 8
+SHELL_POINTS_PER_CORNER = 0.3  # 0.21 on every shared building: side walls stand on the faces' points
 TOL = 1e-6
 
 
@@ -129,6 +131,8 @@ def test_aged_shell_is_proportional_to_the_grid(aged):
     run, _, out = aged
     shell = out.shell
     assert shell.mesh.n_faces <= SHELL_PER_POINT * run.grid.n + 6 * shell.boxes
+    points, corners = shell.mesh.n_points - 8 * shell.boxes, len(shell.mesh.face_points) - 24 * shell.boxes
+    assert points <= SHELL_POINTS_PER_CORNER * corners
     assert shell.hidden.any() and not shell.hidden.all()  # frame 60 hides what fell, shows the rest
 
 
