@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -115,7 +115,8 @@ class _Layers:
     ``origin`` (C + B,) the grid point each shows; ``wall`` (C, 4) are the corners of every half-edge's side wall
     as indices into them: the shallower side's points at a and b (the corners of the face across, or the border's
     points), then the deeper face's own corners at b and a. So a side wall shares its points with the faces it
-    joins, and which points the faces and walls use is the same in every frame."""
+    joins, and which points the faces and walls use is the same in every frame. ``ties``: per list of levels, which
+    side walls have an area when both their sides lie at one of them (:func:`_tie_apart`)."""
 
     pts: np.ndarray
     grid: np.ndarray
@@ -133,6 +134,7 @@ class _Layers:
     border: np.ndarray
     origin: np.ndarray
     wall: np.ndarray
+    ties: dict = field(default_factory=dict)
 
 
 def _layers(ctx: AgingContext, offsets: np.ndarray, pos: np.ndarray) -> _Layers:
@@ -206,16 +208,16 @@ def peeling(ctx: AgingContext, params) -> None:
     lg = np.where(has, level[g0], 0.0)
     both_holes = hole[owner] & np.where(has, hole[g0], False)
     owns = (lf > lg + _EPS) | (has & (np.abs(lf - lg) <= _EPS) & (owner > g))
-    # only the half-edges that may own a wall are measured (the same values, on a fraction of the half-edges)
-    cand = np.flatnonzero(owns & ~both_holes)
-    nf, ng = take_rows(s.nf, cand), take_rows(s.ng, cand)
-    pa, pb = take_rows(s.pa, cand), take_rows(s.pb, cand)
-    lgc, lfc = lg[cand, None], lf[cand, None]
-    up_a, up_b = pa - ng * lgc, pb - ng * lgc
-    low_a, low_b = pa - nf * lfc, pb - nf * lfc
-    da, db = up_a - low_a, up_b - low_b
-    apart = (np.einsum("ij,ij->i", da, da) > 1e-14) | (np.einsum("ij,ij->i", db, db) > 1e-14)  # |d| > 1e-7
-    w = cand[apart]
+    # only the half-edges that may own a wall are measured (the same values, on a fraction of the half-edges); where
+    # both sides lie at the same level (most of them) the answer is the plan's, measured once per level
+    may = owns & ~both_holes
+    tie = may & (lf == lg)
+    cand = np.flatnonzero(may & ~tie)
+    at_tie = np.flatnonzero(tie)
+    levels = np.append(ldepth, hole_level)
+    index = np.where(hole, n_layers, np.minimum(layer, n_layers - 1))  # each face's entry of levels
+    w = np.concatenate([at_tie[_tie_apart(s, levels)[at_tie, index[owner[at_tie]]]],
+                        cand[_apart(s, cand, lg[cand, None], lf[cand, None])]])
     wall = np.zeros(len(g), bool)
     wall[w] = True
     wall_layer = np.where(has, np.minimum(layer[g0], n_layers - 1), 0)
@@ -237,6 +239,28 @@ def peeling(ctx: AgingContext, params) -> None:
     n_wall = len(w)
     counts = np.bincount(layer[~hole], minlength=n_layers)
     stats.update(holes=int(hole.sum()), walls=n_wall, layers={n: int(c) for n, c in zip(names, counts)})
+
+
+def _apart(s: _Layers, h: np.ndarray, lg: np.ndarray, lf: np.ndarray) -> np.ndarray:
+    """(H,) bool: the side wall of half-edges ``h`` has an area (one of its ends longer than 1e-7 m), the face
+    across (or the border) at level ``lg`` and the half-edge's face at ``lf`` ((H, 1) or scalars)."""
+    nf, ng = take_rows(s.nf, h), take_rows(s.ng, h)
+    pa, pb = take_rows(s.pa, h), take_rows(s.pb, h)
+    da, db = (pa - ng * lg) - (pa - nf * lf), (pb - ng * lg) - (pb - nf * lf)
+    return (np.einsum("ij,ij->i", da, da) > 1e-14) | (np.einsum("ij,ij->i", db, db) > 1e-14)
+
+
+def _tie_apart(s: _Layers, levels: np.ndarray) -> np.ndarray:
+    """(C, len(levels)) bool :func:`_apart` of every half-edge with both sides at each of ``levels`` (the same
+    arithmetic, so the same answers), kept with the layers per list of levels."""
+    key = tuple(float(v) for v in levels)
+    got = s.ties.get(key)
+    if got is None:
+        every = np.arange(len(s.wid), dtype=np.int64)
+        got = np.stack([_apart(s, every, v, v) for v in levels], axis=1)
+        got.flags.writeable = False
+        s.ties[key] = got
+    return got
 
 
 def _append_walls(ctx: AgingContext, parent: np.ndarray, face_points: np.ndarray, layer: np.ndarray) -> None:
