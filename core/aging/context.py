@@ -70,6 +70,7 @@ class AgingContext:
     plan: AgingPlan | None = None
     point_grid: np.ndarray | None = None
     welds: list[tuple[int, int]] = field(default_factory=list)
+    _room: tuple | None = field(default=None, repr=False)
 
     @classmethod
     def start(cls, model: ProceduralModel, grid: GridModel, composite: np.ndarray,
@@ -115,8 +116,22 @@ class AgingContext:
         points = np.asarray(points, np.float64).reshape(-1, 3)
         if grid_points is None:
             grid_points = self.grid_index(points)
-        m.points = np.concatenate([m.points, points])
-        self.point_grid = np.concatenate([self._point_grid(base), np.asarray(grid_points, np.int64)])
+        grid = self._point_grid(base)
+        end = base + len(points)
+        room = self._room
+        if room is None or m.points.base is not room[0] or grid.base is not room[1] or len(room[1]) < end:
+            # the points and their grid points live in arrays with room for the points the plan's last frame appended,
+            # so appending copies nothing but the new points
+            plan = self.plan
+            cap = max(end, getattr(plan, "point_room", 0), 2 * base)
+            room = (np.empty((cap, 3), np.float64), np.empty(cap, np.int64))
+            room[0][:base], room[1][:base] = m.points, grid
+            self._room = room
+        room[0][base:end] = points
+        room[1][base:end] = grid_points
+        m.points, self.point_grid = room[0][:end], room[1][:end]
+        if self.plan is not None:
+            self.plan.point_room = max(getattr(self.plan, "point_room", 0), end)
         return base
 
     def welded(self) -> tuple[Mesh, np.ndarray]:

@@ -165,6 +165,7 @@ class AgingPlan:
         self._rows: tuple | None = None
         self.hits = 0
         self.misses = 0
+        self.point_room = 0  # points of the largest working mesh aged so far (AgingContext.append_points)
 
     # ------------------------------------------------------------------ lookups
     @property
