@@ -70,7 +70,7 @@ class AgingContext:
     plan: AgingPlan | None = None
     point_grid: np.ndarray | None = None
     welds: list[tuple[int, int]] = field(default_factory=list)
-    _room: tuple | None = field(default=None, repr=False)
+    _rooms: dict = field(default_factory=dict, repr=False)
 
     @classmethod
     def start(cls, model: ProceduralModel, grid: GridModel, composite: np.ndarray,
@@ -117,22 +117,28 @@ class AgingContext:
         if grid_points is None:
             grid_points = self.grid_index(points)
         grid = self._point_grid(base)
-        end = base + len(points)
-        room = self._room
-        if room is None or m.points.base is not room[0] or grid.base is not room[1] or len(room[1]) < end:
-            # the points and their grid points live in arrays with room for the points the plan's last frame appended,
-            # so appending copies nothing but the new points
-            plan = self.plan
-            cap = max(end, getattr(plan, "point_room", 0), 2 * base)
-            room = (np.empty((cap, 3), np.float64), np.empty(cap, np.int64))
-            room[0][:base], room[1][:base] = m.points, grid
-            self._room = room
-        room[0][base:end] = points
-        room[1][base:end] = grid_points
-        m.points, self.point_grid = room[0][:end], room[1][:end]
-        if self.plan is not None:
-            self.plan.point_room = max(getattr(self.plan, "point_room", 0), end)
+        m.points = self.extend("points", m.points, points)
+        self.point_grid = self.extend("point_grid", grid, np.asarray(grid_points, np.int64))
         return base
+
+    def extend(self, name: str, current: np.ndarray, new: np.ndarray) -> np.ndarray:
+        """``np.concatenate([current, new])`` (``current``'s dtype), written into an array with room for as many
+        rows as the plan's frames had under ``name``, so that while ``current`` is the front of that array the
+        rows before are not copied again (a frame appends to the working mesh several times)."""
+        n, k = len(current), len(new)
+        room = self._rooms.get(name)
+        plan = self.plan
+        if (room is None or current.base is not room or len(room) < n + k or current.dtype != room.dtype
+                or current.shape[1:] != room.shape[1:]
+                or current.__array_interface__["data"][0] != room.__array_interface__["data"][0]):
+            cap = max(n + k, plan.rooms.get(name, 0) if plan is not None else 0)
+            room = np.empty((cap,) + current.shape[1:], current.dtype)
+            room[:n] = current
+            self._rooms[name] = room
+        room[n:n + k] = new
+        if plan is not None:
+            plan.rooms[name] = max(plan.rooms.get(name, 0), n + k)
+        return room[:n + k]
 
     def welded(self) -> tuple[Mesh, np.ndarray]:
         """The working mesh with each range of :attr:`welds` merged by position
@@ -223,7 +229,8 @@ class AgingContext:
         return len(inst)
 
     def append_faces(self, points: np.ndarray, sizes: np.ndarray, face_points: np.ndarray, parent: np.ndarray,
-                     layer: np.ndarray, grid_points: np.ndarray | None = None) -> None:
+                     layer: np.ndarray, grid_points: np.ndarray | None = None, key: tuple | None = None,
+                     attrs: dict | None = None) -> None:
         """Append faces to the working mesh.
 
         points : (P', 3) float64 new points (appended to the mesh's points first)
@@ -232,24 +239,45 @@ class AgingContext:
         parent : (F',) int64 existing face each new face copies symbol, facade and attrs from
         layer : (F',) int64 the new faces' ``layer`` attr
         grid_points : (P',) int64 grid point each new point shows (nearest grid point when None)
+        key : when given, the arrays that do not depend on the state (offsets, symbol, facade and the attrs but
+            ``layer``) are kept in the plan under this key and reused while their inputs are the same
+        attrs : {name: (F',) values} the new faces take instead of their parent's (e.g. ``uid``)
         """
         m = self.mesh
         if len(sizes) == 0:
             return
         if len(points):
             self.append_points(points, grid_points)
-        m.face_points = np.concatenate([m.face_points, np.asarray(face_points, np.int64)])
-        m.face_offsets = np.concatenate([m.face_offsets, m.face_offsets[-1] + np.cumsum(sizes)])
-        m.symbol = np.concatenate([m.symbol, m.symbol[parent]])
-        m.facade = np.concatenate([m.facade, m.facade[parent]])
-        for k, v in list(m.attrs.items()):
-            new = v[parent].copy()
-            if k == "slot":
-                new[:] = 0
-            elif k == "layer":
-                new = np.asarray(layer, v.dtype)
-            m.attrs[k] = np.concatenate([v, new])
-        self.alive = np.concatenate([self.alive, np.ones(len(sizes), bool)])
+        keys = tuple(k for k in m.attrs if k != "layer")
+        given = dict(attrs or {})
+
+        def compute() -> dict:
+            out = {"offsets": np.concatenate([m.face_offsets, m.face_offsets[-1] + np.cumsum(sizes)]),
+                   "symbol": np.concatenate([m.symbol, m.symbol[parent]]),
+                   "facade": np.concatenate([m.facade, m.facade[parent]])}
+            for k in keys:
+                v = m.attrs[k]
+                if k in given:
+                    new = np.asarray(given[k], v.dtype)
+                else:
+                    new = v[parent].copy()
+                    if k == "slot":
+                        new[:] = 0
+                out[k] = np.concatenate([v, new])
+            return out
+
+        if key is None or self.plan is None:
+            kept = compute()
+        else:
+            names = tuple(sorted(given))
+            inputs = ((parent, np.asarray(sizes), m.face_offsets, m.symbol, m.facade, keys, names)
+                      + tuple(m.attrs[k] for k in keys) + tuple(np.asarray(given[k]) for k in names))
+            kept = self.plan.memo(key, inputs, compute)
+        m.face_points = self.extend("face_points", m.face_points, np.asarray(face_points, np.int64))
+        m.face_offsets, m.symbol, m.facade = kept["offsets"], kept["symbol"], kept["facade"]
+        for k in list(m.attrs):
+            m.attrs[k] = self.extend("layer", m.attrs[k], np.asarray(layer)) if k == "layer" else kept[k]
+        self.alive = self.extend("alive", self.alive, np.ones(len(sizes), bool))
 
     def collapsed_mesh(self, upto: int | None = None) -> Mesh:
         """The collapsed pieces recorded so far (the first ``upto``), merged; ``attrs["record"]`` per face."""

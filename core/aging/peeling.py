@@ -265,30 +265,6 @@ def _tie_apart(s: _Layers, levels: np.ndarray) -> np.ndarray:
 
 def _append_walls(ctx: AgingContext, parent: np.ndarray, face_points: np.ndarray, layer: np.ndarray) -> None:
     """``ctx.append_faces`` of one quad per half-edge (``parent`` (W,) the face each copies, ``face_points`` (4W,),
-    ``layer`` (W,)), with the arrays that do not depend on the state (offsets, symbol, facade, the attrs but
-    ``layer``) kept in the plan: the same arrays as append_faces makes."""
-    m = ctx.mesh
-    if len(parent) == 0:
-        return
-    keys = tuple(k for k in m.attrs if k != "layer")
-
-    def compute() -> dict:
-        out = {"offsets": np.concatenate([m.face_offsets,
-                                          m.face_offsets[-1] + np.cumsum(np.full(len(parent), 4, np.int64))]),
-               "symbol": np.concatenate([m.symbol, m.symbol[parent]]),
-               "facade": np.concatenate([m.facade, m.facade[parent]])}
-        for k in keys:
-            new = m.attrs[k][parent].copy()
-            if k == "slot":
-                new[:] = 0
-            out[k] = np.concatenate([m.attrs[k], new])
-        return out
-
-    inputs = (parent, m.face_offsets, m.symbol, m.facade, keys) + tuple(m.attrs[k] for k in keys)
-    kept = ctx.plan.memo((ctx.node_index, "peeling walls"), inputs, compute)
-    m.face_points = np.concatenate([m.face_points, np.asarray(face_points, np.int64)])
-    m.face_offsets, m.symbol, m.facade = kept["offsets"], kept["symbol"], kept["facade"]
-    for k in list(m.attrs):
-        m.attrs[k] = (np.concatenate([m.attrs[k], np.asarray(layer, m.attrs[k].dtype)]) if k == "layer"
-                      else kept[k])
-    ctx.alive = np.concatenate([ctx.alive, np.ones(len(parent), bool)])
+    ``layer`` (W,)), with the arrays that do not depend on the state kept in the plan."""
+    ctx.append_faces(np.zeros((0, 3)), np.full(len(parent), 4, np.int64), face_points, parent, layer,
+                     key=(ctx.node_index, "peeling walls"))

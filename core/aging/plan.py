@@ -29,7 +29,14 @@ from .transfer import grid_hash
 _SERIAL = itertools.count(1)
 
 
+def _frozen(x) -> bool:
+    """True for an array that is read-only and owns its data (a result kept by a memo): its values cannot change."""
+    return isinstance(x, np.ndarray) and not x.flags.writeable and x.base is None
+
+
 def _same(a, b) -> bool:
+    if a is b and _frozen(a):  # a kept result passed on by the next node: the same values without comparing them
+        return True
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         return (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape
                 and a.dtype == b.dtype and np.array_equal(a, b))
@@ -37,7 +44,10 @@ def _same(a, b) -> bool:
 
 
 def _keep(x):
-    """A frozen copy of a memo input or result (arrays copied and made read-only, tuples recursed)."""
+    """A frozen copy of a memo input or result (arrays copied and made read-only, tuples recursed; an array that is
+    frozen already is kept as it is)."""
+    if _frozen(x):
+        return x
     if isinstance(x, np.ndarray):
         y = x.copy()
         y.flags.writeable = False
@@ -165,7 +175,7 @@ class AgingPlan:
         self._rows: tuple | None = None
         self.hits = 0
         self.misses = 0
-        self.point_room = 0  # points of the largest working mesh aged so far (AgingContext.append_points)
+        self.rooms: dict[str, int] = {}  # rows of the largest working arrays aged so far (AgingContext.extend)
 
     # ------------------------------------------------------------------ lookups
     @property

@@ -69,8 +69,8 @@ def refine(ctx: AgingContext, faces: np.ndarray, resolution: float, node_index: 
     cut_faces, points, sizes, face_points, parent, piece_uid, grid = cut
     base = m.n_points
     n_before = m.n_faces
-    ctx.append_faces(points, sizes, face_points + base, parent, m.attrs["layer"][parent], grid)
-    m.attrs["uid"][n_before:] = piece_uid
+    ctx.append_faces(points, sizes, face_points + base, parent, m.attrs["layer"][parent], grid,
+                     key=(node_index, "refine faces"), attrs={"uid": piece_uid})
     ctx.alive[cut_faces] = False
     return np.concatenate([whole, np.arange(n_before, m.n_faces, dtype=np.int64)])
 
