@@ -14,7 +14,8 @@ Side walls join each face to its neighbours across every edge where their surfac
 from the shallower side's edge down to the deeper side's edge (a hole's edge lies at ``thickness``, or
 at the innermost layer's depth when that is deeper). The selection's border counts as depth 0. Every
 output face carries ``attrs["layer"]``: the visible layer's index; a side wall gets the layer of its
-shallower side (0 at the selection border), so each layer can have its own material.
+shallower side (0 at the selection border), so each layer can have its own material, and the symbol, facade
+and other attrs of the face on one side of its edge (the same side in every frame).
 """
 
 from __future__ import annotations
@@ -112,11 +113,14 @@ class _Layers:
 
     The new points of a frame are one per corner (the face's corner set back to its level, a hole's corners to the
     hole's depth) and one per point of the selection's border (on the original surface), ``border`` (B, 3) with
-    ``origin`` (C + B,) the grid point each shows; ``wall`` (C, 4) are the corners of every half-edge's side wall
-    as indices into them: the shallower side's points at a and b (the corners of the face across, or the border's
-    points), then the deeper face's own corners at b and a. So a side wall shares its points with the faces it
+    ``origin`` (C + B,) the grid point each shows. An edge has one side wall face, whichever side is deeper: ``edge``
+    (E,) the half-edge it is made for (each border half-edge, one of each pair of twins), ``other`` (E,) its twin (-1
+    on the border, or where the edge has more than two faces: the twin's wall is one of its own then); ``wall``
+    (E, 4) its corners as indices into the new points: the face across's corners (or the border's points) at a and
+    b, then the half-edge's own face's corners at b and a — the same polygon as the twin's wall would be (its
+    corners two on), so it faces the deeper side either way. So a side wall shares its points with the faces it
     joins, and which points the faces and walls use is the same in every frame. ``ties``: per list of levels, which
-    side walls have an area when both their sides lie at one of them (:func:`_tie_apart`)."""
+    half-edges' walls have an area when both their sides lie at one of them (:func:`_tie_apart`)."""
 
     pts: np.ndarray
     grid: np.ndarray
@@ -133,6 +137,8 @@ class _Layers:
     pb: np.ndarray
     border: np.ndarray
     origin: np.ndarray
+    edge: np.ndarray
+    other: np.ndarray
     wall: np.ndarray
     ties: dict = field(default_factory=dict)
 
@@ -165,10 +171,13 @@ def _layers(ctx: AgingContext, offsets: np.ndarray, pos: np.ndarray) -> _Layers:
     border_pt = np.flatnonzero(on_border)
     at_border = np.cumsum(on_border) - 1 + c  # index among the new points of each border point
     t = np.maximum(twin, 0)
-    wall = np.stack([np.where(edge, at_border[a], nxt[t]), np.where(edge, at_border[b], t), nxt,
-                     np.arange(c, dtype=np.int64)], axis=1)
+    every = np.arange(c, dtype=np.int64)
+    wall = np.stack([np.where(edge, at_border[a], nxt[t]), np.where(edge, at_border[b], t), nxt, every], axis=1)
+    mutual = ~edge & (twin[t] == every)  # twins of each other: one wall for the two
+    made = edge | ~mutual | (every < twin)
+    other = np.where(mutual, twin, -1)[made]
     return _Layers(pts, grid, wid, owner, sizes, normal, a, b, g, normal[owner], ng, pts[a], pts[b], pts[border_pt],
-                   np.concatenate([grid[wid], grid[border_pt]]), wall)
+                   np.concatenate([grid[wid], grid[border_pt]]), np.flatnonzero(made), other, wall[made])
 
 
 @validator(SCHEMA)
@@ -218,9 +227,14 @@ def peeling(ctx: AgingContext, params) -> None:
     index = np.where(hole, n_layers, np.minimum(layer, n_layers - 1))  # each face's entry of levels
     w = np.concatenate([at_tie[_tie_apart(s, levels)[at_tie, index[owner[at_tie]]]],
                         cand[_apart(s, cand, lg[cand, None], lf[cand, None])]])
-    wall = np.zeros(len(g), bool)
-    wall[w] = True
-    wall_layer = np.where(has, np.minimum(layer[g0], n_layers - 1), 0)
+    half = np.zeros(len(g), bool)  # the half-edges whose face is the deeper side of a wall
+    half[w] = True
+    half_layer = np.where(has, np.minimum(layer[g0], n_layers - 1), 0)  # a wall takes its shallower side's layer
+    twin_owns = np.zeros(len(s.edge), bool)
+    paired = np.flatnonzero(s.other >= 0)
+    twin_owns[paired] = half[s.other[paired]]
+    wall = half[s.edge] | twin_owns
+    wall_layer = np.where(twin_owns, half_layer[np.maximum(s.other, 0)], half_layer[s.edge])
     if hole.any():  # recorded where they were, before their corners move
         ctx.remove_faces(faces[hole])
     # new geometry: every face at its level (a hole's corners at the hole's depth: its walls end there), the
@@ -231,10 +245,10 @@ def peeling(ctx: AgingContext, params) -> None:
     ctx.welds.append((base, len(all_pos)))
     m.face_points[corner] = base + np.arange(len(pos), dtype=np.int64)
     m.attrs["layer"][faces[~hole]] = layer[~hole]
-    # every half-edge gets its wall face on the points of the faces it joins, so the working mesh has the same faces
-    # and corners every frame; the walls not needed are dead
+    # every edge gets its wall face on the points of the faces it joins, so the working mesh has the same faces and
+    # corners every frame; the walls not needed are dead
     n_before = m.n_faces
-    _append_walls(ctx, faces[owner], base + s.wall.reshape(-1), wall_layer)
+    _append_walls(ctx, faces[owner[s.edge]], base + s.wall.reshape(-1), wall_layer)
     ctx.alive[n_before + np.flatnonzero(~wall)] = False
     n_wall = len(w)
     counts = np.bincount(layer[~hole], minlength=n_layers)
@@ -264,7 +278,7 @@ def _tie_apart(s: _Layers, levels: np.ndarray) -> np.ndarray:
 
 
 def _append_walls(ctx: AgingContext, parent: np.ndarray, face_points: np.ndarray, layer: np.ndarray) -> None:
-    """``ctx.append_faces`` of one quad per half-edge (``parent`` (W,) the face each copies, ``face_points`` (4W,),
+    """``ctx.append_faces`` of one quad per edge (``parent`` (W,) the face each copies, ``face_points`` (4W,),
     ``layer`` (W,)), with the arrays that do not depend on the state kept in the plan."""
     ctx.append_faces(np.zeros((0, 3)), np.full(len(parent), 4, np.int64), face_points, parent, layer,
                      key=(ctx.node_index, "peeling walls"))

@@ -167,9 +167,9 @@ def test_the_shell_keeps_its_topology_while_faces_fall(scene):
 
 
 def test_the_shell_puts_side_walls_on_the_points_of_the_faces_they_join():
-    """A peeled wall of 6 x 2 quads: every potential side wall stands on the corners of the two faces it joins (or on
-    the selection's border, on the surface), so the shell has one point per corner and per border point, whatever the
-    frame; its faces shown are still the aged mesh's, corner for corner."""
+    """A peeled wall of 6 x 2 quads: one potential side wall per edge, standing on the corners of the two faces it
+    joins (or on the selection's border, on the surface), so the shell has one point per corner and per border point,
+    whatever the frame; its faces shown are still the aged mesh's, corner for corner."""
     w = quad_grid(6, 2, (0, 0, 0), (1, 0, 0), (0, 0, 1), "wall")
     g = GridModel.from_mesh(w, 1.0)
     model = ProceduralModel(w)
@@ -180,7 +180,7 @@ def test_the_shell_puts_side_walls_on_the_points_of_the_faces_they_join():
         s = state_from(g, lambda p, c=c: np.asarray(c)[np.round(p[:, 0]).astype(int)])
         aged = age_model(model, g, s, nodes, plan=plan, shell=0)
         m, shown = aged.shell.mesh, ~aged.shell.hidden
-        assert m.n_faces == 12 + 48  # the faces and a wall per half-edge
+        assert m.n_faces == 12 + 16 + 16  # the faces, a wall per inner edge (6 + 5 x 2) and per border edge (16)
         assert m.n_points == 48 + 16  # a point per corner and per point of the border (7 x 3 lattice: 16)
         assert len(np.unique(m.face_points)) == m.n_points
         want = aged.mesh
@@ -189,6 +189,17 @@ def test_the_shell_puts_side_walls_on_the_points_of_the_faces_they_join():
         np.testing.assert_allclose(m.points[m.face_points[corners]], want.points[want.face_points], rtol=0, atol=1e-12)
         keys.add(aged.shell.key)
     assert len(keys) == 1
+    # the wall of an edge is one face whichever side is deeper: it turns to face the deeper side
+    step = {}
+    for c in ([0.1, 0.1, 0.3, 0.5, 0.5, 0.5, 0.5], [0.5, 0.5, 0.3, 0.1, 0.1, 0.1, 0.1]):  # a step at x = 2
+        s = state_from(g, lambda p, c=c: np.asarray(c)[np.round(p[:, 0]).astype(int)])
+        shell = age_model(model, g, s, nodes, plan=plan, shell=0).shell
+        m = shell.mesh
+        x = m.normals()[:, 0]
+        at = np.flatnonzero(~shell.hidden & np.isclose(m.centroids()[:, 0], 2.0) & np.isclose(np.abs(x), 1))
+        step[c[0]] = (at, x[at])
+    np.testing.assert_array_equal(step[0.1][0], step[0.5][0])
+    assert len(step[0.1][0]) == 2 and np.allclose(step[0.1][1], 1.0) and np.allclose(step[0.5][1], -1.0)
 
 
 def test_the_mesh_is_built_when_asked_and_equals_the_eager_one(scene):

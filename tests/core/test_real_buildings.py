@@ -19,7 +19,7 @@ DATA = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "data
 CELL = 0.2  # the benchmark ages them at 0.1 m; the checks do not depend on the cell size
 FRAMES = 60
 SHELL_PER_POINT = 8
-SHELL_POINTS_PER_CORNER = 0.3  # 0.21 on every shared building: side walls stand on the faces' points
+SHELL_POINTS_PER_CORNER = 0.4  # 0.32-0.34 on the shared buildings (1 when every face had points of its own)
 TOL = 1e-6
 
 
