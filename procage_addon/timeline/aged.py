@@ -2,7 +2,8 @@
 
 A frame's aged model is a function of its cached state and the parameters only, so the frames shown last are
 kept in memory (up to :data:`AGED_CACHE_BYTES` per building) for scrubbing back and forth, as shells (see
-``core.aging.shell``) in the types Blender takes them.
+``core.aging.shell``) in the types Blender takes them, with the state they were aged from and the arrays the display
+made of it (a revisit writes them again and computes nothing).
 """
 
 from __future__ import annotations
@@ -10,18 +11,25 @@ from __future__ import annotations
 import numpy as np
 
 from ...core.stacks import peeling_layers
+from ...core.state import LAYERS
 from .display import material_index
 
 AGED_CACHE_BYTES = 512 * 2**20
-"""Aged frames kept in memory per building, for scrubbing back and forth: about 14 MB a frame at 2.2×10⁵ grid points
-(a real LoD1 building at 0.1 m, 7.6×10⁵ shell points), so some 36 frames."""
+"""Aged frames kept in memory per building, for scrubbing back and forth, with their states and display arrays: about
+15 MB a frame at 2.2×10⁵ grid points (a real LoD1 building at 0.1 m, 1.6×10⁵ shell points), so some 34 frames."""
+DISPLAY_BYTES = 32
+"""Bytes per grid and per shell point of the display arrays kept with a frame (colour, wetness, rain, composite)."""
 
 
 def _frame_bytes(shown) -> int:
     if hasattr(shown, "hidden"):  # a shell: its faces are shared by the frames, count what is its own
         extra = getattr(shown, "material_index", None)
+        state = getattr(shown, "state", None)
+        kept = 0
+        if state is not None:  # the state, and what the display makes of it for the grid and the shell
+            kept = sum(state.layer(k).nbytes for k in LAYERS) + DISPLAY_BYTES * (state.n + len(shown.grid_index))
         return int(shown.mesh.points.nbytes + shown.hidden.nbytes + shown.grid_index.nbytes
-                   + shown.mesh.attrs["layer"].nbytes + (extra.nbytes if extra is not None else 0))
+                   + shown.mesh.attrs["layer"].nbytes + (extra.nbytes if extra is not None else 0) + kept)
     mesh, grid_index = shown
     return int(mesh.points.nbytes + mesh.face_points.nbytes + mesh.face_offsets.nbytes + mesh.symbol.nbytes
                + mesh.facade.nbytes + sum(a.nbytes for a in mesh.attrs.values()) + grid_index.nbytes)
@@ -38,6 +46,17 @@ def aging_plan(orun):
             orun.lookup = grid_hash(run.grid)
         orun.plan = AgingPlan(run.model, run.grid, orun.lookup)
     return orun.plan
+
+
+def kept_state(orun, frame: int):
+    """The state of ``frame`` kept with its aged frame (None when it is not kept): a revisit needs no cache read."""
+    hit = orun.aged_cache.get(frame)
+    return getattr(hit, "state", None)
+
+
+def display_memo(shell) -> dict | None:
+    """The dict a kept frame keeps its display arrays in (display.write_grid_state), None for a frame not kept."""
+    return getattr(shell, "display", None)
 
 
 def aged_frame(orun, state, frame: int):
@@ -66,6 +85,7 @@ def aged_frame(orun, state, frame: int):
     out.mesh.points = np.ascontiguousarray(out.mesh.points, dtype=np.float32)
     out.grid_index = out.grid_index.astype(np.int32)
     _share(out, next(reversed(cache.values()), None), peeling_layers(run.pipeline))
+    out.state, out.display = state, {}  # a revisit reads nothing and makes nothing again
     size = _frame_bytes(out)
     if size <= AGED_CACHE_BYTES:
         cache[frame] = out
@@ -73,6 +93,8 @@ def aged_frame(orun, state, frame: int):
         while orun.aged_cache_bytes > AGED_CACHE_BYTES and len(cache) > 1:
             _, old = cache.popitem(last=False)
             orun.aged_cache_bytes -= _frame_bytes(old)
+    else:
+        out.state = out.display = None
     return out
 
 

@@ -51,14 +51,27 @@ def wetness(rain: np.ndarray, cell_size: float | None) -> np.ndarray:
     return out
 
 
-def write_grid_state(grid_obj, state, layer: str = "composite", cell_size: float | None = None) -> np.ndarray:
-    """Write the four layers of ``state`` ((N,) float32 each), their :data:`WETNESS_ATTR` (for the grid's
+def _made(memo: dict | None, key: tuple, make):
+    """``make()``, kept in ``memo`` under ``key`` (a frame's display arrays, kept with the frame for revisits)."""
+    if memo is None:
+        return make()
+    got = memo.get(key)
+    if got is None:
+        got = memo[key] = make()
+    return got
+
+
+def write_grid_state(grid_obj, state, layer: str = "composite", cell_size: float | None = None,
+                     memo: dict | None = None) -> np.ndarray:
+    """Write the layers of ``state`` ((N,) float32 each), their :data:`WETNESS_ATTR` (for the grid's
     ``cell_size``, see :func:`wetness`) and the colour of ``layer`` onto the grid object's mesh (N points);
-    returns the (N, 4) float32 colours (the aged mesh shows the same ones)."""
+    returns the (N, 4) float32 colours (the aged mesh shows the same ones). ``memo``: a dict kept with the frame
+    (``aged.display_memo``) that keeps the wetness and colours made for it."""
     me = grid_obj.data
     bridge.write_point_layers(me, {name: state.layer(name) for name in LAYERS})
-    bridge.write_point_float(me, WETNESS_ATTR, wetness(state.rain, cell_size))
-    rows = bridge.layer_colors(state.layer(layer), 0.0, _display_max(state, layer))
+    wet, rows = _made(memo, ("grid", layer, cell_size), lambda: (
+        wetness(state.rain, cell_size), bridge.layer_colors(state.layer(layer), 0.0, _display_max(state, layer))))
+    bridge.write_point_float(me, WETNESS_ATTR, wet)
     _write_color_rows(me, rows)
     me.update()
     return rows
@@ -193,18 +206,26 @@ def _intp(grid_index: np.ndarray) -> np.ndarray:
 
 
 def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None,
-                  cell_size: float | None = None) -> None:
+                  cell_size: float | None = None, memo: dict | None = None) -> None:
     """``rain``, ``composite``, the wetness (for ``cell_size``) and the display colour of ``layer`` of each
     point's grid point; ``colors``: the grid's (N, 4) colours of ``layer`` when already made (gathered
-    instead of made again)."""
-    idx = _intp(grid_index)
-    rain = state.rain.take(idx)
-    bridge.write_point_layers(me, {"rain": rain, "composite": state.composite.take(idx),
-                                   WETNESS_ATTR: wetness(rain, cell_size)})
-    if colors is not None and len(colors) == state.n:
-        _write_color_rows(me, gather_rows(colors, idx))
+    instead of made again); ``memo``: as for :func:`write_grid_state` (only with ``colors``)."""
+    if memo is None or colors is None or len(colors) != state.n:
+        memo = None
+
+    def carried():
+        idx = _intp(grid_index)
+        rain = state.rain.take(idx)
+        out = {"rain": rain, "composite": state.composite.take(idx), WETNESS_ATTR: wetness(rain, cell_size)}
+        rows = gather_rows(colors, idx) if colors is not None and len(colors) == state.n else None
+        return out, rows
+
+    layers, rows = _made(memo, ("shell", layer, cell_size, grid_index.shape), carried)
+    bridge.write_point_layers(me, layers)
+    if rows is not None:
+        _write_color_rows(me, rows)
     else:
-        _write_colors(me, state.layer(layer)[idx], _display_max(state, layer))
+        _write_colors(me, state.layer(layer)[grid_index], _display_max(state, layer))
     me.update()
 
 
@@ -233,13 +254,15 @@ def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite", grid_
     _carry_layers(me, state, orun.aged_map, layer, cell_size=orun.run.grid.cell_size)
 
 
-def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", colors: np.ndarray | None = None) -> None:
+def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", colors: np.ndarray | None = None,
+                     memo: dict | None = None) -> None:
     """Show an aged frame given as a shell (``AgedModel.shell``): while the building holds the shell's
     topology only the points, the ``hidden`` and ``layer`` face flags and the material slots are written;
     the faces the frame does not show are removed by the :data:`runtime.HIDE_MODIFIER` Geometry Nodes modifier
     (which the building must already have: :func:`runtime.hide_ready`).
     ``rain``, ``composite`` and the display colour are carried over from the grid as for a mesh
-    (``colors``: the grid's colours of ``layer`` when :func:`write_grid_state` just made them)."""
+    (``colors``: the grid's colours of ``layer`` when :func:`write_grid_state` just made them; ``memo``: as for
+    :func:`write_grid_state`)."""
     me = aged_obj.data
     mesh = shell.mesh
     layers = peeling_layers(orun.run.pipeline)
@@ -254,4 +277,4 @@ def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", col
         if "layer" in mesh.attrs:
             _write_face_flag(me, written, "layer", mesh.attrs["layer"], "INT")
     orun.aged_map = shell.grid_index
-    _carry_layers(me, state, orun.aged_map, layer, colors, orun.run.grid.cell_size)
+    _carry_layers(me, state, orun.aged_map, layer, colors, orun.run.grid.cell_size, memo)

@@ -177,8 +177,9 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False, 
             return True
     progress = _Progress(obj.name, frame)
     t0 = time.perf_counter()
+    state = aged.kept_state(orun, frame) if runtime.hide_ready(obj) else None
     try:
-        state = run.state(frame, progress)
+        state = run.state(frame, progress) if state is None else state
     except Exception as exc:  # noqa: BLE001 - any failure is reported with its frame, never swallowed
         raise FrameError(_failed_frame(run, progress, frame), exc) from exc
     finally:
@@ -192,10 +193,11 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False, 
     except Exception as exc:  # noqa: BLE001 - the aging of this frame failed: nothing of it is shown
         raise FrameError(frame, exc) from exc
     t2 = time.perf_counter()
-    colors = display.write_grid_state(grid_obj, state, layer, run.grid.cell_size)
+    memo = aged.display_memo(shell)
+    colors = display.write_grid_state(grid_obj, state, layer, run.grid.cell_size, memo)
     t3 = time.perf_counter()
     if shell is not None:
-        display.write_aged_shell(orun, obj, shell, state, layer, colors)
+        display.write_aged_shell(orun, obj, shell, state, layer, colors, memo)
     else:  # no hide modifier (removed, or never set up): the plain aged mesh, and nothing is added
         display.write_aged_mesh(orun, obj, mesh, state, layer)
     t4 = time.perf_counter()
