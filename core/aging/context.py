@@ -104,16 +104,27 @@ class AgingContext:
             return plan.nearest(points)
         return plan.memo(("nearest",) + tuple(key), (np.asarray(points),), lambda: plan.nearest(points))
 
+    def corners(self, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``row_gather(mesh.face_offsets, faces)``: the corners of ``faces`` (indices into ``mesh.face_points``) and
+        their offsets, kept in the plan for the node running (``node_index``) while faces and offsets are the same."""
+        m = self.mesh
+        if self.plan is None:
+            return row_gather(m.face_offsets, faces)
+        return self.plan.memo((self.node_index, "corners"), (np.asarray(faces), m.face_offsets),
+                              lambda: row_gather(m.face_offsets, faces))
+
     def composite_of(self, grid_points: np.ndarray) -> np.ndarray:
         """(M,) float64 composite in [0, 1] of grid points ``grid_points`` (M,) int."""
         return np.clip(self.composite[grid_points].astype(np.float64), 0.0, 1.0)
 
-    def append_points(self, points: np.ndarray, grid_points: np.ndarray | None = None) -> int:
+    def append_points(self, points: np.ndarray | int, grid_points: np.ndarray | None = None) -> int:
         """Append ``points`` (P', 3) float64 to the working mesh (with the grid point each shows, nearest when
-        None); returns the index of the first one."""
+        None); returns the index of the first one. ``points`` an int: that many points, which the caller sets
+        (``mesh.points[base:base + P']``; ``grid_points`` must be given then)."""
         m = self.mesh
         base = m.n_points
-        points = np.asarray(points, np.float64).reshape(-1, 3)
+        if not isinstance(points, int):
+            points = np.asarray(points, np.float64).reshape(-1, 3)
         if grid_points is None:
             grid_points = self.grid_index(points)
         grid = self._point_grid(base)
@@ -121,11 +132,12 @@ class AgingContext:
         self.point_grid = self.extend("point_grid", grid, np.asarray(grid_points, np.int64))
         return base
 
-    def extend(self, name: str, current: np.ndarray, new: np.ndarray) -> np.ndarray:
+    def extend(self, name: str, current: np.ndarray, new: np.ndarray | int) -> np.ndarray:
         """``np.concatenate([current, new])`` (``current``'s dtype), written into an array with room for as many
         rows as the plan's frames had under ``name``, so that while ``current`` is the front of that array the
-        rows before are not copied again (a frame appends to the working mesh several times)."""
-        n, k = len(current), len(new)
+        rows before are not copied again (a frame appends to the working mesh several times). ``new`` an int:
+        that many rows left for the caller to fill."""
+        n, k = len(current), (new if isinstance(new, int) else len(new))
         room = self._rooms.get(name)
         plan = self.plan
         if (room is None or current.base is not room or len(room) < n + k or current.dtype != room.dtype
@@ -135,7 +147,8 @@ class AgingContext:
             room = np.empty((cap,) + current.shape[1:], current.dtype)
             room[:n] = current
             self._rooms[name] = room
-        room[n:n + k] = new
+        if not isinstance(new, int):
+            room[n:n + k] = new
         if plan is not None:
             plan.rooms[name] = max(plan.rooms.get(name, 0), n + k)
         return room[:n + k]

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geom.csr import next_in_row, owners, row_gather, take_rows
+from ..geom.csr import next_in_row, owners, take_rows
 from ..geom.polygon import vector_areas
 from ..schema import NodeSchema, Param, register
 from .context import UNIT_CORNERS, AgingContext, weld_positions
@@ -113,7 +113,7 @@ def deepening(ctx: AgingContext, params) -> None:
     ctx.stats.setdefault("nodes", []).append({"type": "deepening", **stats})
     if len(faces) == 0:
         return
-    corner, offsets = row_gather(m.face_offsets, faces)
+    corner, offsets = ctx.corners(faces)
     pos = take_rows(m.points, m.face_points[corner])
     s = ctx.plan.memo((ctx.node_index, "deepening"), (faces, offsets, pos),
                       lambda: _surface(ctx, faces, offsets, pos))

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import Problem, ProblemList
-from ..geom.csr import next_in_row, owners, row_gather, take_rows
+from ..geom.csr import next_in_row, owners, take_rows
 from ..geom.polygon import normals as polygon_normals
 from ..schema import NodeSchema, Param, register, validator
 from .context import AgingContext, weld_positions
@@ -201,7 +201,7 @@ def peeling(ctx: AgingContext, params) -> None:
     ctx.stats.setdefault("nodes", []).append(stats)
     if len(faces) == 0:
         return
-    corner, offsets = row_gather(m.face_offsets, faces)
+    corner, offsets = ctx.corners(faces)
     pos = take_rows(m.points, m.face_points[corner])
     s = ctx.plan.memo((ctx.node_index, "peeling"), (offsets, pos), lambda: _layers(ctx, offsets, pos))
     wid, owner, g = s.wid, s.owner, s.g
@@ -240,10 +240,14 @@ def peeling(ctx: AgingContext, params) -> None:
     # new geometry: every face at its level (a hole's corners at the hole's depth: its walls end there), the
     # selection's border on the surface; each new point shows the grid point of the surface point it was set back
     # from, and the new points are one where they coincide (welded when the mesh is realized)
-    all_pos = np.concatenate([pos - s.nf * lf[:, None], s.border])
-    base = ctx.append_points(all_pos, s.origin)
-    ctx.welds.append((base, len(all_pos)))
-    m.face_points[corner] = base + np.arange(len(pos), dtype=np.int64)
+    c = len(pos)
+    base = ctx.append_points(c + len(s.border), s.origin)
+    new = m.points[base:]
+    np.multiply(s.nf, lf[:, None], out=new[:c])
+    np.subtract(pos, new[:c], out=new[:c])
+    new[c:] = s.border
+    ctx.welds.append((base, len(new)))
+    m.face_points[corner] = base + np.arange(c, dtype=np.int64)
     m.attrs["layer"][faces[~hole]] = layer[~hole]
     # every edge gets its wall face on the points of the faces it joins, so the working mesh has the same faces and
     # corners every frame; the walls not needed are dead
