@@ -493,3 +493,35 @@ def test_a_revisit_after_jumps_shows_exactly_what_a_fresh_write_shows(blender, b
         seen[f] = fresh
         # and the next visit goes on from an object whose cache was emptied: refill it with a frame next door
         scene.frame_set(f % 8 + 1)
+
+
+def test_a_revisit_reads_no_cache_file_and_writes_what_the_first_visit_wrote(blender, building_with_grid):
+    """A kept aged frame keeps its state and the display arrays made of it: a revisit reads nothing from the cache
+    and computes nothing, and writes exactly what the first visit wrote, on the grid and on the building."""
+    import bpy
+
+    obj = building_with_grid(frames=4)
+    name = obj.name
+    runtime = blender.mod("procage_addon.timeline.runtime")
+    scene = bpy.context.scene
+    first = {}
+    for f in (1, 2, 3, 4):
+        scene.frame_set(f)
+        obj = bpy.data.objects[name]
+        first[f] = (_attributes(obj.data), _attributes(runtime.grid_object(obj).data))
+    cache = runtime.peek(name).run.cache
+    reads = []
+    real = cache.read
+    cache.read = lambda frame, *a, **k: reads.append(frame) or real(frame, *a, **k)
+    try:
+        for f in (2, 4, 1, 3):
+            scene.frame_set(f)
+            obj = bpy.data.objects[name]
+            again = (_attributes(obj.data), _attributes(runtime.grid_object(obj).data))
+            for want, got in zip(first[f], again):
+                assert sorted(want) == sorted(got)
+                for k in want:
+                    assert np.array_equal(want[k], got[k]), f"frame {f}: {k}"
+    finally:
+        cache.read = real
+    assert reads == []
