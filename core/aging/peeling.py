@@ -120,7 +120,8 @@ class _Layers:
     b, then the half-edge's own face's corners at b and a — the same polygon as the twin's wall would be (its
     corners two on), so it faces the deeper side either way. So a side wall shares its points with the faces it
     joins, and which points the faces and walls use is the same in every frame. ``ties``: per list of levels, which
-    half-edges' walls have an area when both their sides lie at one of them (:func:`_tie_apart`)."""
+    half-edges' walls have an area when both their sides lie at one of them (:func:`_tie_apart`); ``last``: the
+    last frame's answer of :func:`_frame_walls`."""
 
     pts: np.ndarray
     grid: np.ndarray
@@ -141,6 +142,7 @@ class _Layers:
     other: np.ndarray
     wall: np.ndarray
     ties: dict = field(default_factory=dict)
+    last: dict = field(default_factory=dict)
 
 
 def _layers(ctx: AgingContext, offsets: np.ndarray, pos: np.ndarray) -> _Layers:
@@ -204,12 +206,46 @@ def peeling(ctx: AgingContext, params) -> None:
     corner, offsets = ctx.corners(faces)
     pos = take_rows(m.points, m.face_points[corner])
     s = ctx.plan.memo((ctx.node_index, "peeling"), (offsets, pos), lambda: _layers(ctx, offsets, pos))
-    wid, owner, g = s.wid, s.owner, s.g
     comp = ctx.composite_of(s.grid)
-    face_c = np.add.reduceat(comp[wid], offsets[:-1]) / s.sizes
+    face_c = np.add.reduceat(comp[s.wid], offsets[:-1]) / s.sizes
     layer = np.searchsorted(hi, face_c, side="right")  # first layer whose max exceeds the composite
     hole = layer >= n_layers
     hole_level = max(float(params.thickness), float(ldepth[-1]))
+    moved, wall, wall_layer, n_wall = _frame_walls(s, pos, layer, hole, ldepth, hole_level)
+    if hole.any():  # recorded where they were, before their corners move
+        ctx.remove_faces(faces[hole])
+    # new geometry: every face at its level (a hole's corners at the hole's depth: its walls end there), the
+    # selection's border on the surface; each new point shows the grid point of the surface point it was set back
+    # from, and the new points are one where they coincide (welded when the mesh is realized)
+    c = len(pos)
+    base = ctx.append_points(c + len(s.border), s.origin)
+    new = m.points[base:]
+    new[:c] = moved
+    new[c:] = s.border
+    ctx.welds.append((base, len(new)))
+    m.face_points[corner] = base + np.arange(c, dtype=np.int64)
+    m.attrs["layer"][faces[~hole]] = layer[~hole]
+    # every edge gets its wall face on the points of the faces it joins, so the working mesh has the same faces and
+    # corners every frame; the walls not needed are dead
+    n_before = m.n_faces
+    _append_walls(ctx, faces[s.owner[s.edge]], base + s.wall.reshape(-1), wall_layer)
+    ctx.alive[n_before + np.flatnonzero(~wall)] = False
+    counts = np.bincount(layer[~hole], minlength=n_layers)
+    stats.update(holes=int(hole.sum()), walls=n_wall, layers={n: int(c) for n, c in zip(names, counts)})
+
+
+def _frame_walls(s: _Layers, pos: np.ndarray, layer: np.ndarray, hole: np.ndarray, ldepth: np.ndarray,
+                 hole_level: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """``(moved (C, 3) the corners set back to their faces' levels, wall (E,) bool the edges with a side wall, their
+    layers (E,), the number of walls)`` of the faces' ``layer`` (S,) (``hole`` where all are gone), for ``pos``
+    the corners of the faces ``s`` was made of. A function of the layers only: the last answer is kept with ``s``
+    (neighbouring frames mostly show the same layers)."""
+    key = (tuple(float(v) for v in ldepth), float(hole_level))
+    last = s.last.get("walls")
+    if last is not None and last[0] == key and np.array_equal(last[1], layer) and np.array_equal(last[2], hole):
+        return last[3]
+    n_layers = len(ldepth)
+    owner, g = s.owner, s.g
     level = np.where(hole, hole_level, ldepth[np.minimum(layer, n_layers - 1)])
     has = g >= 0
     g0 = np.maximum(g, 0)
@@ -235,28 +271,12 @@ def peeling(ctx: AgingContext, params) -> None:
     twin_owns[paired] = half[s.other[paired]]
     wall = half[s.edge] | twin_owns
     wall_layer = np.where(twin_owns, half_layer[np.maximum(s.other, 0)], half_layer[s.edge])
-    if hole.any():  # recorded where they were, before their corners move
-        ctx.remove_faces(faces[hole])
-    # new geometry: every face at its level (a hole's corners at the hole's depth: its walls end there), the
-    # selection's border on the surface; each new point shows the grid point of the surface point it was set back
-    # from, and the new points are one where they coincide (welded when the mesh is realized)
-    c = len(pos)
-    base = ctx.append_points(c + len(s.border), s.origin)
-    new = m.points[base:]
-    np.multiply(s.nf, lf[:, None], out=new[:c])
-    np.subtract(pos, new[:c], out=new[:c])
-    new[c:] = s.border
-    ctx.welds.append((base, len(new)))
-    m.face_points[corner] = base + np.arange(c, dtype=np.int64)
-    m.attrs["layer"][faces[~hole]] = layer[~hole]
-    # every edge gets its wall face on the points of the faces it joins, so the working mesh has the same faces and
-    # corners every frame; the walls not needed are dead
-    n_before = m.n_faces
-    _append_walls(ctx, faces[owner[s.edge]], base + s.wall.reshape(-1), wall_layer)
-    ctx.alive[n_before + np.flatnonzero(~wall)] = False
-    n_wall = len(w)
-    counts = np.bincount(layer[~hole], minlength=n_layers)
-    stats.update(holes=int(hole.sum()), walls=n_wall, layers={n: int(c) for n, c in zip(names, counts)})
+    moved = pos - s.nf * lf[:, None]
+    out = (moved, wall, wall_layer, len(w))
+    for a in out[:3]:
+        a.flags.writeable = False
+    s.last["walls"] = (key, layer.copy(), hole.copy(), out)
+    return out
 
 
 def _apart(s: _Layers, h: np.ndarray, lg: np.ndarray, lf: np.ndarray) -> np.ndarray:
