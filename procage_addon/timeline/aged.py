@@ -16,7 +16,7 @@ from .display import material_index
 
 AGED_CACHE_BYTES = 512 * 2**20
 """Aged frames kept in memory per building, for scrubbing back and forth, with their states and display arrays: about
-15 MB a frame at 2.2×10⁵ grid points (a real LoD1 building at 0.1 m, 1.6×10⁵ shell points), so some 34 frames."""
+20 MB a frame at 2.2×10⁵ grid points (a real LoD1 building at 0.1 m, 1.6×10⁵ shell points), so some 25 frames."""
 DISPLAY_BYTES = 32
 """Bytes per grid and per shell point of the display arrays kept with a frame (colour, wetness, rain, composite)."""
 
