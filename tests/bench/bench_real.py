@@ -9,8 +9,9 @@ Per file (the whole file: delft.json's 160 buildings fit in memory and take a fe
 - Blender, through the add-on as ``batch.py --building`` makes the object: BAKED frames baked, then scrubbed
   back and forth — the mean first-visit and revisit frame times (and frames/s; also their medians: on a shared
   machine a first visit sometimes stalls on fresh memory) of the frame handler, against
-  loading one frame from the cache alone (same run); the aged shell's faces per grid point (and per face of the
-  imported model).
+  loading one frame from the cache alone (same run); the median CPU time of the process per first visit and per
+  revisit (``*_cpu_median_s``: what the frame costs, whatever else the shared machine runs); the aged shell's faces
+  per grid point (and per face of the imported model).
 
 ``run()`` returns ``{"real": {"<file stem>_<figure>": value, ...}}`` for ``out/bench.json``.
 """
@@ -120,6 +121,7 @@ def scrub_figures(pkg: str, path: str, workdir: str, baked: int = BAKED, passes:
         order += frames[1:] + frames[::-1][1:]
     cold: list[float] = []
     again: list[float] = []
+    cpu: dict[str, list[float]] = {"first": [], "again": []}
     parts: dict[str, dict[str, list[float]]] = {"first": {}, "again": {}}
     seen = {1}
     prof = None
@@ -131,9 +133,10 @@ def scrub_figures(pkg: str, path: str, workdir: str, baked: int = BAKED, passes:
         kind = "again" if f in seen else "first"
         if prof is not None and kind == "first":
             prof.enable()
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         scene.frame_set(f)
         dt = time.perf_counter() - t
+        cpu[kind].append(time.process_time() - c)
         if prof is not None and kind == "first":
             prof.disable()
         (again if kind == "again" else cold).append(dt)
@@ -154,6 +157,8 @@ def scrub_figures(pkg: str, path: str, workdir: str, baked: int = BAKED, passes:
     out = {"blender_points": n, "first_visit_s": first_s, "revisit_s": revisit_s,
            "first_visit_median_s": statistics.median(cold), "revisit_median_s": statistics.median(again),
            "first_visit_fps": 1.0 / first_s, "revisit_fps": 1.0 / revisit_s, "first_frame_shown_s": first_frame_s,
+           "first_visit_cpu_median_s": statistics.median(cpu["first"]),
+           "revisit_cpu_median_s": statistics.median(cpu["again"]),
            "load_s": load_s, "first_visit_vs_load": first_s / load_s, "revisit_vs_load": revisit_s / load_s,
            "shell_faces": len(shell.polygons), "shell_faces_per_point": len(shell.polygons) / max(n, 1),
            "shell_faces_per_model_face": len(shell.polygons) / max(orun.run.model.mesh.n_faces, 1)}
@@ -191,7 +196,8 @@ def run(only: list[str] | None = None) -> dict:
                   f"{res['frame_s'] * 1e3:.1f} ms ({res['frame_vs_copy']:.0f}x the copy, first "
                   f"{res['first_frame_s']:.2f} s); scrub first visit {res['first_visit_fps']:.1f} frames/s "
                   f"({res['first_visit_vs_load']:.1f}x the cache load), revisit {res['revisit_fps']:.1f} "
-                  f"({res['revisit_vs_load']:.1f}x); shell {res['shell_faces_per_point']:.2f} faces/point",
+                  f"({res['revisit_vs_load']:.1f}x); CPU per frame {res['first_visit_cpu_median_s'] * 1e3:.1f} / "
+                  f"{res['revisit_cpu_median_s'] * 1e3:.1f} ms; shell {res['shell_faces_per_point']:.2f} faces/point",
                   flush=True)
             ms = {k: v * 1e3 for k, v in res.items() if isinstance(v, float) and k.endswith("_s")}
             for kind in ("first", "revisit"):
