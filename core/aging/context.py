@@ -104,13 +104,14 @@ class AgingContext:
             return plan.nearest(points)
         return plan.memo(("nearest",) + tuple(key), (np.asarray(points),), lambda: plan.nearest(points))
 
-    def corners(self, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def corners(self, faces: np.ndarray, tag: str = "corners") -> tuple[np.ndarray, np.ndarray]:
         """``row_gather(mesh.face_offsets, faces)``: the corners of ``faces`` (indices into ``mesh.face_points``) and
-        their offsets, kept in the plan for the node running (``node_index``) while faces and offsets are the same."""
+        their offsets, kept in the plan for the node running (``node_index``, and ``tag`` for each face set it asks
+        about) while faces and offsets are the same."""
         m = self.mesh
         if self.plan is None:
             return row_gather(m.face_offsets, faces)
-        return self.plan.memo((self.node_index, "corners"), (np.asarray(faces), m.face_offsets),
+        return self.plan.memo((self.node_index, tag), (np.asarray(faces), m.face_offsets),
                               lambda: row_gather(m.face_offsets, faces))
 
     def composite_of(self, grid_points: np.ndarray) -> np.ndarray:

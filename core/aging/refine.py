@@ -59,7 +59,7 @@ def refine(ctx: AgingContext, faces: np.ndarray, resolution: float, node_index: 
     faces = np.setdiff1d(faces, whole, assume_unique=True) if len(whole) else faces
     if len(faces) == 0:
         return whole
-    corner, offsets = row_gather(m.face_offsets, faces)
+    corner, offsets = ctx.corners(faces, "refine corners")
     pos = take_rows(m.points, m.face_points[corner])
     uid = m.attrs["uid"][faces]
     cut = ctx.plan.memo((node_index, "refine"), (faces, offsets, pos, uid, float(resolution)),
