@@ -70,6 +70,7 @@ class AgingContext:
     plan: AgingPlan | None = None
     point_grid: np.ndarray | None = None
     welds: list[tuple[int, int]] = field(default_factory=list)
+    _rooms: dict = field(default_factory=dict, repr=False)
 
     @classmethod
     def start(cls, model: ProceduralModel, grid: GridModel, composite: np.ndarray,
@@ -103,21 +104,55 @@ class AgingContext:
             return plan.nearest(points)
         return plan.memo(("nearest",) + tuple(key), (np.asarray(points),), lambda: plan.nearest(points))
 
+    def corners(self, faces: np.ndarray, tag: str = "corners") -> tuple[np.ndarray, np.ndarray]:
+        """``row_gather(mesh.face_offsets, faces)``: the corners of ``faces`` (indices into ``mesh.face_points``) and
+        their offsets, kept in the plan for the node running (``node_index``, and ``tag`` for each face set it asks
+        about) while faces and offsets are the same."""
+        m = self.mesh
+        if self.plan is None:
+            return row_gather(m.face_offsets, faces)
+        return self.plan.memo((self.node_index, tag), (np.asarray(faces), m.face_offsets),
+                              lambda: row_gather(m.face_offsets, faces))
+
     def composite_of(self, grid_points: np.ndarray) -> np.ndarray:
         """(M,) float64 composite in [0, 1] of grid points ``grid_points`` (M,) int."""
         return np.clip(self.composite[grid_points].astype(np.float64), 0.0, 1.0)
 
-    def append_points(self, points: np.ndarray, grid_points: np.ndarray | None = None) -> int:
+    def append_points(self, points: np.ndarray | int, grid_points: np.ndarray | None = None) -> int:
         """Append ``points`` (P', 3) float64 to the working mesh (with the grid point each shows, nearest when
-        None); returns the index of the first one."""
+        None); returns the index of the first one. ``points`` an int: that many points, which the caller sets
+        (``mesh.points[base:base + P']``; ``grid_points`` must be given then)."""
         m = self.mesh
         base = m.n_points
-        points = np.asarray(points, np.float64).reshape(-1, 3)
+        if not isinstance(points, int):
+            points = np.asarray(points, np.float64).reshape(-1, 3)
         if grid_points is None:
             grid_points = self.grid_index(points)
-        m.points = np.concatenate([m.points, points])
-        self.point_grid = np.concatenate([self._point_grid(base), np.asarray(grid_points, np.int64)])
+        grid = self._point_grid(base)
+        m.points = self.extend("points", m.points, points)
+        self.point_grid = self.extend("point_grid", grid, np.asarray(grid_points, np.int64))
         return base
+
+    def extend(self, name: str, current: np.ndarray, new: np.ndarray | int) -> np.ndarray:
+        """``np.concatenate([current, new])`` (``current``'s dtype), written into an array with room for as many
+        rows as the plan's frames had under ``name``, so that while ``current`` is the front of that array the
+        rows before are not copied again (a frame appends to the working mesh several times). ``new`` an int:
+        that many rows left for the caller to fill."""
+        n, k = len(current), (new if isinstance(new, int) else len(new))
+        room = self._rooms.get(name)
+        plan = self.plan
+        if (room is None or current.base is not room or len(room) < n + k or current.dtype != room.dtype
+                or current.shape[1:] != room.shape[1:]
+                or current.__array_interface__["data"][0] != room.__array_interface__["data"][0]):
+            cap = max(n + k, plan.rooms.get(name, 0) if plan is not None else 0)
+            room = np.empty((cap,) + current.shape[1:], current.dtype)
+            room[:n] = current
+            self._rooms[name] = room
+        if not isinstance(new, int):
+            room[n:n + k] = new
+        if plan is not None:
+            plan.rooms[name] = max(plan.rooms.get(name, 0), n + k)
+        return room[:n + k]
 
     def welded(self) -> tuple[Mesh, np.ndarray]:
         """The working mesh with each range of :attr:`welds` merged by position
@@ -208,7 +243,8 @@ class AgingContext:
         return len(inst)
 
     def append_faces(self, points: np.ndarray, sizes: np.ndarray, face_points: np.ndarray, parent: np.ndarray,
-                     layer: np.ndarray, grid_points: np.ndarray | None = None) -> None:
+                     layer: np.ndarray, grid_points: np.ndarray | None = None, key: tuple | None = None,
+                     attrs: dict | None = None) -> None:
         """Append faces to the working mesh.
 
         points : (P', 3) float64 new points (appended to the mesh's points first)
@@ -217,24 +253,45 @@ class AgingContext:
         parent : (F',) int64 existing face each new face copies symbol, facade and attrs from
         layer : (F',) int64 the new faces' ``layer`` attr
         grid_points : (P',) int64 grid point each new point shows (nearest grid point when None)
+        key : when given, the arrays that do not depend on the state (offsets, symbol, facade and the attrs but
+            ``layer``) are kept in the plan under this key and reused while their inputs are the same
+        attrs : {name: (F',) values} the new faces take instead of their parent's (e.g. ``uid``)
         """
         m = self.mesh
         if len(sizes) == 0:
             return
         if len(points):
             self.append_points(points, grid_points)
-        m.face_points = np.concatenate([m.face_points, np.asarray(face_points, np.int64)])
-        m.face_offsets = np.concatenate([m.face_offsets, m.face_offsets[-1] + np.cumsum(sizes)])
-        m.symbol = np.concatenate([m.symbol, m.symbol[parent]])
-        m.facade = np.concatenate([m.facade, m.facade[parent]])
-        for k, v in list(m.attrs.items()):
-            new = v[parent].copy()
-            if k == "slot":
-                new[:] = 0
-            elif k == "layer":
-                new = np.asarray(layer, v.dtype)
-            m.attrs[k] = np.concatenate([v, new])
-        self.alive = np.concatenate([self.alive, np.ones(len(sizes), bool)])
+        keys = tuple(k for k in m.attrs if k != "layer")
+        given = dict(attrs or {})
+
+        def compute() -> dict:
+            out = {"offsets": np.concatenate([m.face_offsets, m.face_offsets[-1] + np.cumsum(sizes)]),
+                   "symbol": np.concatenate([m.symbol, m.symbol[parent]]),
+                   "facade": np.concatenate([m.facade, m.facade[parent]])}
+            for k in keys:
+                v = m.attrs[k]
+                if k in given:
+                    new = np.asarray(given[k], v.dtype)
+                else:
+                    new = v[parent].copy()
+                    if k == "slot":
+                        new[:] = 0
+                out[k] = np.concatenate([v, new])
+            return out
+
+        if key is None or self.plan is None:
+            kept = compute()
+        else:
+            names = tuple(sorted(given))
+            inputs = ((parent, np.asarray(sizes), m.face_offsets, m.symbol, m.facade, keys, names)
+                      + tuple(m.attrs[k] for k in keys) + tuple(np.asarray(given[k]) for k in names))
+            kept = self.plan.memo(key, inputs, compute)
+        m.face_points = self.extend("face_points", m.face_points, np.asarray(face_points, np.int64))
+        m.face_offsets, m.symbol, m.facade = kept["offsets"], kept["symbol"], kept["facade"]
+        for k in list(m.attrs):
+            m.attrs[k] = self.extend("layer", m.attrs[k], np.asarray(layer)) if k == "layer" else kept[k]
+        self.alive = self.extend("alive", self.alive, np.ones(len(sizes), bool))
 
     def collapsed_mesh(self, upto: int | None = None) -> Mesh:
         """The collapsed pieces recorded so far (the first ``upto``), merged; ``attrs["record"]`` per face."""

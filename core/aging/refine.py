@@ -59,7 +59,7 @@ def refine(ctx: AgingContext, faces: np.ndarray, resolution: float, node_index: 
     faces = np.setdiff1d(faces, whole, assume_unique=True) if len(whole) else faces
     if len(faces) == 0:
         return whole
-    corner, offsets = row_gather(m.face_offsets, faces)
+    corner, offsets = ctx.corners(faces, "refine corners")
     pos = take_rows(m.points, m.face_points[corner])
     uid = m.attrs["uid"][faces]
     cut = ctx.plan.memo((node_index, "refine"), (faces, offsets, pos, uid, float(resolution)),
@@ -69,8 +69,8 @@ def refine(ctx: AgingContext, faces: np.ndarray, resolution: float, node_index: 
     cut_faces, points, sizes, face_points, parent, piece_uid, grid = cut
     base = m.n_points
     n_before = m.n_faces
-    ctx.append_faces(points, sizes, face_points + base, parent, m.attrs["layer"][parent], grid)
-    m.attrs["uid"][n_before:] = piece_uid
+    ctx.append_faces(points, sizes, face_points + base, parent, m.attrs["layer"][parent], grid,
+                     key=(node_index, "refine faces"), attrs={"uid": piece_uid})
     ctx.alive[cut_faces] = False
     return np.concatenate([whole, np.arange(n_before, m.n_faces, dtype=np.int64)])
 

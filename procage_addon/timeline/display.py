@@ -56,14 +56,27 @@ def wetness_scale(grid) -> np.ndarray:
     return grid_factor(grid)
 
 
-def write_grid_state(grid_obj, state, layer: str = "composite", scale: np.ndarray | None = None) -> np.ndarray:
+def _made(memo: dict | None, key: tuple, make):
+    """``make()``, kept in ``memo`` under ``key`` (a frame's display arrays, kept with the frame for revisits)."""
+    if memo is None:
+        return make()
+    got = memo.get(key)
+    if got is None:
+        got = memo[key] = make()
+    return got
+
+
+def write_grid_state(grid_obj, state, layer: str = "composite", scale: np.ndarray | None = None,
+                     memo: dict | None = None) -> np.ndarray:
     """Write the layers of ``state`` ((N,) float32 each), their :data:`WETNESS_ATTR` (with the grid's
     ``scale``, see :func:`wetness`) and the colour of ``layer`` onto the grid object's mesh (N points);
-    returns the (N, 4) float32 colours (the aged mesh shows the same ones)."""
+    returns the (N, 4) float32 colours (the aged mesh shows the same ones). ``memo``: a dict kept with the frame
+    (``aged.display_memo``) that keeps the wetness and colours made for it."""
     me = grid_obj.data
     bridge.write_point_layers(me, {name: state.layer(name) for name in LAYERS})
-    bridge.write_point_float(me, WETNESS_ATTR, wetness(state.rain, scale))
-    rows = bridge.layer_colors(state.layer(layer), 0.0, _display_max(state, layer))
+    wet, rows = _made(memo, ("grid", layer), lambda: (
+        wetness(state.rain, scale), bridge.layer_colors(state.layer(layer), 0.0, _display_max(state, layer))))
+    bridge.write_point_float(me, WETNESS_ATTR, wet)
     _write_color_rows(me, rows)
     me.update()
     return rows
@@ -109,15 +122,22 @@ def material_index(mesh, layers: list[str]) -> np.ndarray:
     return idx
 
 
+SHARP_ATTR = "sharp_face"
+"""Blender's BOOLEAN face attribute for flat shading: set on every face of a shell, whose faces share points where
+they use the same aged point (a wall and the side walls it joins; smooth shading would bend the normals there)."""
+
+
 def _blender_mesh(mesh, layers: list[str], hidden: np.ndarray | None = None):
     """``mesh`` as written to Blender: without the working ids, with ``material_index`` as a face attribute
-    (one attribute write instead of a per-polygon property loop) and the shell's ``hidden`` flags."""
+    (one attribute write instead of a per-polygon property loop) and, for a shell, its ``hidden`` flags and
+    every face flat (:data:`SHARP_ATTR`)."""
     from ...core.mesh import Mesh
 
     attrs = {k: v for k, v in mesh.attrs.items() if k not in _NOT_WRITTEN}
     attrs["material_index"] = material_index(mesh, layers)
     if hidden is not None:
         attrs[runtime.HIDDEN_ATTR] = np.asarray(hidden, bool)
+        attrs[SHARP_ATTR] = np.ones(mesh.n_faces, bool)
     return Mesh(mesh.points, mesh.face_offsets, mesh.face_points, mesh.symbol, mesh.symbols, mesh.facade, attrs)
 
 
@@ -191,18 +211,27 @@ def _intp(grid_index: np.ndarray) -> np.ndarray:
 
 
 def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None,
-                  scale: np.ndarray | None = None) -> None:
-    """``rain``, ``composite``, the wetness (with the grid's ``scale``) and the display colour of ``layer`` of each
-    point's grid point; ``colors``: the grid's (N, 4) colours of ``layer`` when already made (gathered
-    instead of made again)."""
-    idx = _intp(grid_index)
-    rain = state.rain.take(idx)
-    bridge.write_point_layers(me, {"rain": rain, "composite": state.composite.take(idx),
-                                   WETNESS_ATTR: wetness(rain, None if scale is None else scale.take(idx))})
-    if colors is not None and len(colors) == state.n:
-        _write_color_rows(me, gather_rows(colors, idx))
+                  scale: np.ndarray | None = None, memo: dict | None = None) -> None:
+    """``rain``, ``composite``, the wetness (with the grid's ``scale``) and the display colour of ``layer`` of
+    each point's grid point; ``colors``: the grid's (N, 4) colours of ``layer`` when already made (gathered
+    instead of made again); ``memo``: as for :func:`write_grid_state` (only with ``colors``)."""
+    if memo is None or colors is None or len(colors) != state.n:
+        memo = None
+
+    def carried():
+        idx = _intp(grid_index)
+        rain = state.rain.take(idx)
+        wet = wetness(rain, None if scale is None else scale.take(idx))
+        out = {"rain": rain, "composite": state.composite.take(idx), WETNESS_ATTR: wet}
+        rows = gather_rows(colors, idx) if colors is not None and len(colors) == state.n else None
+        return out, rows
+
+    layers, rows = _made(memo, ("shell", layer, grid_index.shape), carried)
+    bridge.write_point_layers(me, layers)
+    if rows is not None:
+        _write_color_rows(me, rows)
     else:
-        _write_colors(me, state.layer(layer)[idx], _display_max(state, layer))
+        _write_colors(me, state.layer(layer)[grid_index], _display_max(state, layer))
     me.update()
 
 
@@ -231,13 +260,15 @@ def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite", grid_
     _carry_layers(me, state, orun.aged_map, layer, scale=wetness_scale(orun.run.grid))
 
 
-def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", colors: np.ndarray | None = None) -> None:
+def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", colors: np.ndarray | None = None,
+                     memo: dict | None = None) -> None:
     """Show an aged frame given as a shell (``AgedModel.shell``): while the building holds the shell's
     topology only the points, the ``hidden`` and ``layer`` face flags and the material slots are written;
     the faces the frame does not show are removed by the :data:`runtime.HIDE_MODIFIER` Geometry Nodes modifier
     (which the building must already have: :func:`runtime.hide_ready`).
     ``rain``, ``composite`` and the display colour are carried over from the grid as for a mesh
-    (``colors``: the grid's colours of ``layer`` when :func:`write_grid_state` just made them)."""
+    (``colors``: the grid's colours of ``layer`` when :func:`write_grid_state` just made them; ``memo``: as for
+    :func:`write_grid_state`)."""
     me = aged_obj.data
     mesh = shell.mesh
     layers = peeling_layers(orun.run.pipeline)
@@ -252,4 +283,4 @@ def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", col
         if "layer" in mesh.attrs:
             _write_face_flag(me, written, "layer", mesh.attrs["layer"], "INT")
     orun.aged_map = shell.grid_index
-    _carry_layers(me, state, orun.aged_map, layer, colors, wetness_scale(orun.run.grid))
+    _carry_layers(me, state, orun.aged_map, layer, colors, wetness_scale(orun.run.grid), memo)

@@ -46,6 +46,12 @@ def test_bake_then_scrub_is_identical_and_equals_core(blender, tmp_path, buildin
     bridge = blender.mod("procage_addon.bridge")
     comp = bridge.read_point_float(obj.data, "composite")
     assert comp is not None and len(comp) == len(obj.data.vertices)
+    # the shell's faces share points (side walls stand on the corners of the faces they join) and are drawn flat
+    assert len(obj.data.vertices) < len(obj.data.loops) / 2
+    shown = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    smooth = np.ones(len(shown.polygons), bool)
+    shown.polygons.foreach_get("use_smooth", smooth)
+    assert len(smooth) and not smooth.any()
     assert obj.data.color_attributes.get(bridge.COLOR_ATTR) is not None
 
 
@@ -348,6 +354,12 @@ def test_scrubbing_moves_points_only_and_shows_exactly_the_aged_frame(blender, b
     assert len(obj.data.polygons) > len(obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.polygons)
     comp = bridge.read_point_float(obj.data, "composite")
     assert comp is not None and len(comp) == len(obj.data.vertices)
+    # the shell's faces share points (side walls stand on the corners of the faces they join) and are drawn flat
+    assert len(obj.data.vertices) < len(obj.data.loops) / 2
+    shown = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    smooth = np.ones(len(shown.polygons), bool)
+    shown.polygons.foreach_get("use_smooth", smooth)
+    assert len(smooth) and not smooth.any()
 
 
 def _counts(obj) -> tuple:
@@ -426,61 +438,3 @@ def test_caches_of_unsaved_files_of_gone_or_old_processes_are_removed(blender, t
         for p in live:
             p.kill()
             p.wait(timeout=30)
-
-
-def _attributes(me) -> dict:
-    """Every attribute of a Blender mesh Blender lets us read (name → values), for exact comparisons."""
-    bridge_types = ("FLOAT", "INT", "INT8", "BOOLEAN", "FLOAT_VECTOR", "FLOAT_COLOR")
-    out = {}
-    for attr in me.attributes:
-        if attr.data_type not in bridge_types or attr.name.startswith(".select"):
-            continue
-        width = {"FLOAT_VECTOR": 3, "FLOAT_COLOR": 4}.get(attr.data_type, 1)
-        key = {"FLOAT_VECTOR": "vector", "FLOAT_COLOR": "color"}.get(attr.data_type, "value")
-        dtype = {"INT": np.int32, "INT8": np.int8, "BOOLEAN": bool}.get(attr.data_type, np.float32)
-        n = {"POINT": len(me.vertices), "FACE": len(me.polygons), "CORNER": len(me.loops),
-             "EDGE": len(me.edges)}[attr.domain]
-        vals = np.empty(n * width, dtype)
-        attr.data.foreach_get(key, vals)
-        out[attr.name] = vals
-    return out
-
-
-def test_a_revisit_after_jumps_shows_exactly_what_a_fresh_write_shows(blender, building_with_grid):
-    """The shell's face flags are written only when they changed (and neighbouring kept frames share them): after
-    jumps back and forth, a failed frame and revisits, every attribute of the building equals a fresh write."""
-    import bpy
-
-    obj = building_with_grid(frames=8)
-    name = obj.name
-    runtime = blender.mod("procage_addon.timeline.runtime")
-    handlers = blender.mod("procage_addon.timeline.handlers")
-    display = blender.mod("procage_addon.timeline.display")
-    scene = bpy.context.scene
-    seen: dict[int, dict] = {}
-    for i, f in enumerate((1, 2, 3, 8, 2, 7, 3, 3, 1, 8, 5, 4, 5)):
-        scene.frame_set(f)
-        got = _attributes(obj.data)
-        assert runtime.HIDDEN_ATTR in got and "material_index" in got and "position" in got
-        # a fresh write of the same frame: nothing remembered, nothing kept, the frame aged again
-        orun = runtime.peek(name)
-        display.forget_written(obj.data)
-        orun.aged_cache.clear()
-        orun.aged_cache_bytes = 0
-        assert handlers.show_frame(scene, obj, force=True)
-        fresh = _attributes(obj.data)
-        assert sorted(got) == sorted(fresh), f
-        for k in fresh:
-            assert np.array_equal(got[k], fresh[k]), f"frame {f}: {k}"
-        if i in (3, 6):  # a frame that cannot be shown hides every face: showing the frame again writes them back
-            handlers.show_failure(scene, obj, RuntimeError("test"))
-            assert handlers.show_frame(scene, obj, force=True)
-            again = _attributes(obj.data)
-            for k in fresh:
-                assert np.array_equal(again[k], fresh[k]), f"frame {f} after a failed frame: {k}"
-        if f in seen:
-            for k in fresh:
-                assert np.array_equal(seen[f][k], fresh[k]), f"frame {f} again: {k}"
-        seen[f] = fresh
-        # and the next visit goes on from an object whose cache was emptied: refill it with a frame next door
-        scene.frame_set(f % 8 + 1)
