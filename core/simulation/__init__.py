@@ -4,7 +4,7 @@ Each step is one module with its schema (declared reads/writes of the four state
 as a node of stage "simulation"; :class:`Simulator` runs a list of them frame after frame.
 """
 
-from . import cascade, collapse, corrode, rain_cast, ruin_shield  # noqa: F401  (node registration)
+from . import cascade, collapse, corrode, growth, rain_cast, ruin_shield, stain  # noqa: F401  (node registration)
 from .simulator import RECOMMENDED_ORDER, GuardedState, Simulator, default_nodes, make_node
 from .state import LAYERS, State
 from .step import REFERENCE_CELL, StepContext, StepDeclarationError, on_check, on_init, step
