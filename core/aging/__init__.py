@@ -7,7 +7,7 @@ from .apply import AgedModel, age_model, aging_nodes, realize_aged
 from .plan import AgingPlan
 from .transfer import grid_hash, nearest_grid_points, transfer_to_points
 
-for _name in ("deepening", "peeling", "no_insert", "debris"):  # each registers its node type, in panel order
+for _name in ("rough_edges", "deepening", "peeling", "no_insert", "debris"):  # each registers its node, panel order
     importlib.import_module(f"{__name__}.{_name}")
 
 __all__ = ["AgedModel", "AgingPlan", "NearestHash", "age_model", "aging_nodes", "grid_hash",

@@ -10,6 +10,7 @@ of where it was before aging moved it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -50,6 +51,8 @@ class AgingContext:
     welds : (start, count) ranges of working points that are one point where they coincide (within
         WELD_TOL): merged by :meth:`welded` when the mesh is realized, not while nodes run (every node
         reads positions, so a frame shown as a shell never pays for the merge)
+    rough : None, or ``fn(composite (M,), points (M, 3), key) -> (M,)`` set by a rough_edges node: the composite
+        the following nodes read at their surface points (:meth:`composite_of` with ``points``)
     """
 
     model: ProceduralModel
@@ -70,6 +73,7 @@ class AgingContext:
     plan: AgingPlan | None = None
     point_grid: np.ndarray | None = None
     welds: list[tuple[int, int]] = field(default_factory=list)
+    rough: Any = None
 
     @classmethod
     def start(cls, model: ProceduralModel, grid: GridModel, composite: np.ndarray,
@@ -103,9 +107,13 @@ class AgingContext:
             return plan.nearest(points)
         return plan.memo(("nearest",) + tuple(key), (np.asarray(points),), lambda: plan.nearest(points))
 
-    def composite_of(self, grid_points: np.ndarray) -> np.ndarray:
-        """(M,) float64 composite in [0, 1] of grid points ``grid_points`` (M,) int."""
-        return np.clip(self.composite[grid_points].astype(np.float64), 0.0, 1.0)
+    def composite_of(self, grid_points: np.ndarray, points: np.ndarray | None = None) -> np.ndarray:
+        """(M,) float64 composite in [0, 1] of grid points ``grid_points`` (M,) int; with ``points`` (M, 3), the
+        aged-surface points that show them, as a rough_edges node before this one made it (:attr:`rough`)."""
+        comp = np.clip(self.composite[grid_points].astype(np.float64), 0.0, 1.0)
+        if points is None or self.rough is None:
+            return comp
+        return self.rough(comp, points, (self.node_index,))
 
     def append_points(self, points: np.ndarray, grid_points: np.ndarray | None = None) -> int:
         """Append ``points`` (P', 3) float64 to the working mesh (with the grid point each shows, nearest when

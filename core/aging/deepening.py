@@ -118,7 +118,7 @@ def deepening(ctx: AgingContext, params) -> None:
     s = ctx.plan.memo((ctx.node_index, "deepening"), (faces, offsets, pos),
                       lambda: _surface(ctx, faces, offsets, pos))
     u = len(s.pts)
-    comp = ctx.composite_of(s.grid)
+    comp = ctx.composite_of(s.grid, s.pts)
     moved = s.pts - s.normal * (comp * params.depth)[:, None]
     destroyed = comp >= params.hole_threshold
     # anti-aliasing over the surface's edges

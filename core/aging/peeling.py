@@ -171,7 +171,7 @@ def peeling(ctx: AgingContext, params) -> None:
     pos = take_rows(m.points, m.face_points[corner])
     s = ctx.plan.memo((ctx.node_index, "peeling"), (offsets, pos), lambda: _layers(ctx, offsets, pos))
     wid, owner, a, b, g = s.wid, s.owner, s.a, s.b, s.g
-    comp = ctx.composite_of(s.grid)
+    comp = ctx.composite_of(s.grid, s.pts)
     face_c = np.add.reduceat(comp[wid], offsets[:-1]) / s.sizes
     layer = np.searchsorted(hi, face_c, side="right")  # first layer whose max exceeds the composite
     hole = layer >= n_layers
