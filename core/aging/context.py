@@ -169,8 +169,8 @@ class AgingContext:
         m = self.mesh
         grid = self._point_grid(m.n_points)[m.face_points[corner[offsets[:-1]]]]
         piece = Mesh(m.points[m.face_points[corner]], offsets, np.arange(len(corner), dtype=np.int64),
-                     m.symbol[faces], list(m.symbols), m.facade[faces], {"record": m.attrs["uid"][faces],
-                                                                          "grid": grid})
+                     m.symbol[faces], list(m.symbols), m.facade[faces],
+                     {"record": m.attrs["uid"][faces], "grid": grid, "layer": m.attrs["layer"][faces]})
         self.collapsed.append(piece)
         self.faces_fallen += len(faces)
         ins = self.model.inserts

@@ -6,6 +6,9 @@ instances no longer placed) drops chunks: their number is proportional to the pi
 set just behind it (inside the building for roofs, on either side for walls), and each falls straight
 down onto the aged mesh or the ground plane (the model's lowest point), where a small random box is put.
 
+Rubble takes the material of the part it fell from: each chunk carries the symbol of its piece (so the aged
+mesh gives it that symbol's material: roof tile, plaster, timber …) and its peeling ``layer`` (-1 for none).
+
 Randomness is counter-based: every number is a hash of (seed, seed_offset, piece id, chunk, channel),
 so a piece that fell at frame 10 drops the very same chunks at frame 11 — debris does not flicker
 between frames — and the result depends on nothing but the inputs.
@@ -70,8 +73,9 @@ def make_debris(collapsed: Mesh, surface: Mesh | None, ground_z: float, params, 
     drop : optional ``drop(starts (T, 3), ground_z) -> (T,) heights`` used instead of
         ``raycast.drop_heights(surface, ...)`` (the same answer from a prepared part of the surface)
 
-    Returns a Mesh of boxes (6 quads each): symbol ``"debris"``, ``attrs["record"]`` the piece each came
-    from, ``attrs["instance"]`` and ``attrs["layer"]`` -1.
+    Returns a Mesh of boxes (6 quads each) with the symbol of the piece each came from (``collapsed``'s symbol
+    table), ``attrs["record"]`` that piece, ``attrs["layer"]`` its layer (-1 when it has none) and
+    ``attrs["instance"]`` -1.
     """
     return debris_chunks(collapsed, surface, ground_z, params, seed, drop)[0]
 
@@ -130,10 +134,31 @@ def debris_chunks(collapsed: Mesh, surface: Mesh | None, ground_z: float, params
     fp = (_BOX_FACES.reshape(1, -1) + 8 * np.arange(total)[:, None]).reshape(-1)
     offsets = np.arange(6 * total + 1, dtype=np.int64) * 4
     nf = 6 * total
-    mesh = Mesh(world.reshape(-1, 3), offsets, fp.astype(np.int64), np.zeros(nf, np.int32), ["debris"],
+    symbol, symbols, layer = source_material(collapsed, face)
+    mesh = Mesh(world.reshape(-1, 3), offsets, fp.astype(np.int64), np.repeat(symbol, 6), symbols,
                 np.full(nf, -1, np.int64), {"record": np.repeat(rid, 6), "instance": np.full(nf, -1, np.int64),
-                                            "layer": np.full(nf, -1, np.int64)})
+                                            "layer": np.repeat(layer, 6)})
     return mesh, face
+
+
+def source_material(collapsed: Mesh, face: np.ndarray) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """``(symbol (T,) int32, symbols, layer (T,) int64)`` of the collapsed faces ``face`` (T,) the chunks fell
+    from: their symbol ("debris" where a piece has none) and peeling layer (-1 where none is recorded)."""
+    symbols = list(collapsed.symbols) if collapsed.symbols else []
+    if len(collapsed.symbol) == collapsed.n_faces and symbols:
+        symbol = collapsed.symbol[face].astype(np.int32)
+        unnamed = np.array([not s for s in symbols])[symbol]
+    else:
+        symbol = np.zeros(len(face), np.int32)
+        unnamed = np.ones(len(face), bool)
+    if unnamed.any():
+        if "debris" not in symbols:
+            symbols.append("debris")
+        symbol[unnamed] = symbols.index("debris")
+    lay = collapsed.attrs.get("layer")
+    layer = lay[face].astype(np.int64) if lay is not None and len(lay) == collapsed.n_faces else \
+        np.full(len(face), -1, np.int64)
+    return symbol, symbols, layer
 
 
 def empty_debris() -> Mesh:

@@ -190,7 +190,16 @@ def with_debris(ctx: AgingContext, top: ShellFaces, mesh: Mesh, visible: np.ndar
     hidden = ~np.concatenate([visible, np.repeat(np.arange(boxes) < t, 6)])
     attrs = dict(full.attrs)
     attrs["layer"] = np.concatenate([mesh.attrs["layer"], np.full(6 * boxes, -1, mesh.attrs["layer"].dtype)])
-    out = Mesh(points, full.face_offsets, full.face_points, full.symbol, full.symbols, full.facade, attrs)
+    symbol = full.symbol
+    if t:  # the chunks show the material of the part they fell from (their symbol and layer)
+        first = len(full.symbol) - 6 * boxes
+        table = {name: i for i, name in enumerate(full.symbols)}
+        remap = np.array([table.get(name, table["debris"]) for name in debris.symbols], np.int32)
+        symbol = full.symbol.copy()
+        symbol[first:first + 6 * t] = remap[debris.symbol]
+        if "layer" in debris.attrs:
+            attrs["layer"][first:first + 6 * t] = debris.attrs["layer"]
+    out = Mesh(points, full.face_offsets, full.face_points, symbol, full.symbols, full.facade, attrs)
     return AgedShell(out, hidden, grid_index, ("shell", id(ctx.plan), top.serial, boxes), boxes)
 
 
