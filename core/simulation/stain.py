@@ -49,7 +49,7 @@ SCHEMA = NodeSchema(
               "them runs off with the water"),
         Param("shed", "float", 20.0, "How much more dirt a smooth surface releases into the flow", min=0.0,
               max=1e6),
-        Param("filter", "float", 0.5, "How fast the dirt is caught where the flow slows down and in the pores "
+        Param("filter", "float", 0.3, "How fast the dirt is caught where the flow slows down and in the pores "
               "of the surface (1 = in proportion to the water lost)", min=0.0, max=1000.0),
         Param("deposition", "float", 0.1, "Stain gained per frame where much dirt is dropped", min=0.0, max=1.0,
               unit="1/frame"),
