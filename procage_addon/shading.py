@@ -1,6 +1,7 @@
 """The shipped aging materials, built by node code.
 
-Every material reads the point attributes the frame handler writes (``wetness`` and ``composite``,
+Every material reads the point attributes the frame handler writes (``wetness``, ``composite``, ``stain`` and
+``growth``,
 docs/DEVELOPING.md) through Attribute nodes, so a Cycles render of any frame shows that frame's aging:
 
 - wet darkening: the base colour darkens and the surface turns glossier with ``wetness`` (``rain``
@@ -8,7 +9,10 @@ docs/DEVELOPING.md) through Attribute nodes, so a Cycles render of any frame sho
   cell size, the wetness does not);
 - grime: a dirty, darker tint grows with ``composite`` from its first traces;
 - exposed inner layer: past a composite threshold the inner layer (brick under plaster, mudbrick
-  under its render, wood under paint) shows through, with a noise-broken edge.
+  under its render, wood under paint) shows through, with a noise-broken edge;
+- dirt streaks: the colour darkens toward :data:`STAIN` with ``stain`` (core/simulation/stain.py);
+- moss and lichen: a green, rough cover with a noise-broken edge grows with ``growth``
+  (core/simulation/growth.py).
 
 Materials are named ``ProcAge <name>`` and rebuilt in place when asked again, so users may keep
 them on their own objects. Mesh objects without the attributes render with the plain base colour.
@@ -54,6 +58,8 @@ KEYWORDS = (
 )
 
 GRIME = (0.13, 0.115, 0.095)
+STAIN = (0.035, 0.03, 0.025)  # the dark dirt running water leaves behind
+MOSS = (0.07, 0.13, 0.025)  # moss and lichen
 
 
 def palette_key(name: str) -> str:
@@ -89,6 +95,15 @@ def _attr(nt, name: str, x: float, y: float):
     node.attribute_type = "GEOMETRY"
     node.attribute_name = name
     node.location = (x, y)
+    return node
+
+
+def _noise(nt, vector, scale: float, x: float, y: float, detail: float = 6.0):
+    node = nt.nodes.new("ShaderNodeTexNoise")
+    node.location = (x, y)
+    node.inputs["Scale"].default_value = scale
+    node.inputs["Detail"].default_value = detail
+    nt.links.new(vector, node.inputs["Vector"])
     return node
 
 
@@ -138,8 +153,8 @@ def _mix(nt, a, b, fac, x: float, y: float, blend: str = "MIX"):
 def build_aging_material(mat, base, exposed, roughness: float = 0.85, wet_full: float = 1.0,
                          grime_range: tuple[float, float] = (0.03, 0.45),
                          exposed_range: tuple[float, float] = (0.4, 0.7)):
-    """(Re)build ``mat``'s node tree: Principled BSDF whose colour and roughness follow ``wetness`` and
-    ``composite``.
+    """(Re)build ``mat``'s node tree: Principled BSDF whose colour and roughness follow ``wetness``,
+    ``composite``, ``stain`` and ``growth``.
 
     base, exposed : RGB triples (linear) of the surface and of the inner layer
     wet_full : wetness at which the surface is fully wet (rain at the 0.1 m reference cell)
@@ -173,11 +188,33 @@ def build_aging_material(mat, base, exposed, roughness: float = 0.85, wet_full: 
     _, c1 = _mix(nt, tuple(base), GRIME, grime.outputs["Result"], -100, 0)
     _, c2 = _mix(nt, c1, tuple(exposed), expo.outputs["Result"], 100, 0)
     # wet: darken toward half brightness
+    # weathering marks: dirt streaks darken (a noise stretched along z draws the streaks down the wall), moss
+    # covers (its edge broken by a finer noise)
+    stain = _attr(nt, "stain", -900, -600)
+    moss = _attr(nt, "growth", -900, -800)
+    stretch = nt.nodes.new("ShaderNodeMapping")
+    stretch.location = (-900, -1000)
+    stretch.inputs["Scale"].default_value = (1.0, 1.0, 0.08)
+    nt.links.new(coord.outputs["Object"], stretch.inputs["Vector"])
+    streaks = _noise(nt, stretch.outputs["Vector"], 14.0, -700, -1000)
+    streaky = _math(nt, "MULTIPLY_ADD", streaks.outputs["Fac"], 1.2, -500, -950)
+    streaky.inputs[2].default_value = -0.1
+    dirty = _math(nt, "MULTIPLY", stain.outputs["Fac"], streaky.outputs[0], -400, -600)
+    dirt = _map_range(nt, dirty.outputs[0], 0.03, 0.45, 0.0, 0.95, -300, -500)
+    _, c2 = _mix(nt, c2, STAIN, dirt.outputs["Result"], 100, -450, "MULTIPLY")
+    fine = _noise(nt, coord.outputs["Object"], 9.0, -700, -1200)
+    moss_jitter = _math(nt, "MULTIPLY_ADD", fine.outputs["Fac"], 0.4, -500, -1150)
+    moss_jitter.inputs[2].default_value = -0.2
+    patchy = _math(nt, "ADD", moss.outputs["Fac"], moss_jitter.outputs[0], -500, -750)
+    cover = _map_range(nt, patchy.outputs[0], 0.25, 0.55, 0.0, 1.0, -300, -750)
+    _, c2 = _mix(nt, c2, MOSS, cover.outputs["Result"], 100, -650)
     wet_fac = _math(nt, "MULTIPLY", wet.outputs["Result"], 0.5, 100, 250)
     _, c3 = _mix(nt, c2, (0.0, 0.0, 0.0), wet_fac.outputs[0], 300, 100)
     nt.links.new(c3, bsdf.inputs["Base Color"])
     rough = _map_range(nt, wet.outputs["Result"], 0.0, 1.0, roughness, min(roughness, 0.6), 300, -200)
-    nt.links.new(rough.outputs["Result"], bsdf.inputs["Roughness"])
+    mossy = _map_range(nt, cover.outputs["Result"], 0.0, 1.0, 0.0, 1.0, 300, -400)
+    rough_total = _math(nt, "MAXIMUM", rough.outputs["Result"], mossy.outputs["Result"], 450, -300)
+    nt.links.new(rough_total.outputs[0], bsdf.inputs["Roughness"])
     spec = bsdf.inputs.get("Specular IOR Level") or bsdf.inputs.get("Specular")
     if spec is not None:
         spec.default_value = 0.5 if roughness < 0.3 else 0.25  # masonry: a faint sheen, even when wet

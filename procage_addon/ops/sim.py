@@ -7,7 +7,7 @@ active grid object):
 - ``procage.subdivide_grid`` sets (or adds) the building's grid node and creates or refreshes the grid
   object ``<building> Grid`` carrying the four layers as FLOAT point attributes;
 - ``procage.transfer_support`` and the simulation tools (``ruin_shield``, ``rain_cast``, ``cascade``,
-  ``corrode``, ``collapse``) run one step on the grid's current layers and write them back;
+  ``corrode``, ``collapse``, ``stain``, ``growth``) run one step on the grid's current layers and write them back;
 - the aging tools (``deepening``, ``peeling``, ``no_insert``) apply one technique for the grid's
   current layers and write the aged mesh into the building.
 
@@ -29,7 +29,7 @@ from ..ui import hooks, props, schema_props
 from .generated import NodeOperator, register_operators, unregister_operators
 
 GRID_SUFFIX = " Grid"
-SIM_TOOLS = ("ruin_shield", "rain_cast", "cascade", "corrode", "collapse")
+SIM_TOOLS = ("ruin_shield", "rain_cast", "cascade", "corrode", "collapse", "stain", "growth")
 AGING_TOOLS = ("deepening", "peeling", "no_insert")
 TOOLS = ("subdivide_grid", "transfer_support", *SIM_TOOLS, *AGING_TOOLS)
 

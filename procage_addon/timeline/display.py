@@ -4,7 +4,8 @@ The grid object gets the four layers of a state as FLOAT point attributes, their
 FLOAT_COLOR display colour of the chosen layer (:func:`write_grid_state`). The building gets the aged frame,
 either as a plain mesh (:func:`write_aged_mesh`) or as a shell (:func:`write_aged_shell`: a topology shared by
 the frames, with the faces a frame does not show flagged ``procage_hidden`` for the hide modifier), with
-``rain``, ``composite``, the wetness and the display colour carried over from each point's grid point. The
+``rain``, ``composite``, the weathering marks (``stain``, ``growth``), the wetness and the display colour carried
+over from each point's grid point. The
 building's mesh is rebuilt only when the topology changes; otherwise points and face flags are written.
 """
 
@@ -33,6 +34,10 @@ def _write_color_rows(me, rows: np.ndarray) -> None:
 def _display_max(state, layer: str) -> float:
     return max(float(state.rain.max(initial=0.0)), 1.0) if layer == "rain" else 1.0
 
+
+MARK_LAYERS = ("stain", "growth")
+"""State layers carried to the aged mesh as FLOAT point attributes besides rain and composite: the shipped
+material shows them (dirt streaks, moss)."""
 
 WETNESS_ATTR = "wetness"
 """FLOAT point attribute the shipped material darkens with: :func:`wetness` of ``rain``."""
@@ -185,15 +190,20 @@ def _intp(grid_index: np.ndarray) -> np.ndarray:
     return _INTP[1]
 
 
+def _marks(state, idx: np.ndarray) -> dict:
+    """The weathering marks the shipped material shows (``stain``, ``growth``) at the grid points ``idx``."""
+    return {name: getattr(state, name).take(idx) for name in MARK_LAYERS if getattr(state, name, None) is not None}
+
+
 def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None,
                   cell_size: float | None = None) -> None:
-    """``rain``, ``composite``, the wetness (for ``cell_size``) and the display colour of ``layer`` of each
-    point's grid point; ``colors``: the grid's (N, 4) colours of ``layer`` when already made (gathered
-    instead of made again)."""
+    """``rain``, ``composite``, the weathering marks (``stain``, ``growth``), the wetness (for ``cell_size``) and the
+    display colour of ``layer`` of each point's grid point; ``colors``: the grid's (N, 4) colours of ``layer`` when
+    already made (gathered instead of made again)."""
     idx = _intp(grid_index)
     rain = state.rain.take(idx)
     bridge.write_point_layers(me, {"rain": rain, "composite": state.composite.take(idx),
-                                   WETNESS_ATTR: wetness(rain, cell_size)})
+                                   WETNESS_ATTR: wetness(rain, cell_size), **_marks(state, idx)})
     if colors is not None and len(colors) == state.n:
         _write_color_rows(me, gather_rows(colors, idx))
     else:
