@@ -52,6 +52,7 @@ test-blender: venv
 demo: venv
 	$(VPY) -m pip install --quiet matplotlib
 	$(VPY) procage_addon/batch.py --demo out
+	$(VPY) procage_addon/batch.py --demo out/weathering_marks --scenario weathering_marks
 
 bench: venv
 	$(VPY) -m pip install --quiet embreex matplotlib

@@ -29,8 +29,9 @@ Through the ``bpy`` module::
   attributes as primvars).
 - ``--save FILE`` saves the .blend afterwards (pipeline, parameters and cache link are kept).
 - ``--demo OUTDIR`` (``make demo``): builds the mudbrick house and renders it, ages it over 60 frames
-  with ``general_degradation``, bakes the cache, renders frames 0, 30 and 60 and writes
-  ``stats.json`` and the plot ``curves.png`` (when matplotlib is installed).
+  with ``general_degradation`` (or ``--scenario``: ``make demo`` also runs ``weathering_marks``), bakes the
+  cache, renders frames 0, 30 and 60 and writes ``stats.json`` and the plot ``curves.png`` (when matplotlib
+  is installed).
 
 ``procage_addon/batch.py`` is the entry that runs this as a script; this module is its implementation.
 """
@@ -53,6 +54,16 @@ from ..ui import props
 from . import render
 
 DEFAULT_SCENARIO = "general_degradation"
+
+DEMO_VIEWS = {"weathering_marks": (
+    ("", {"azimuth_deg": -140.0, "elevation_deg": 16.0, "lens_mm": 50.0, "margin": 0.9}),
+    ("_sw", {"azimuth_deg": -48.0, "elevation_deg": 12.0, "lens_mm": 55.0, "margin": 0.85}))}
+"""Cameras of the demo renders per scenario: (file name suffix, render.frame_camera's arguments) per view; one
+default view otherwise. The weathering marks are seen from the north-west (the moss of the shaded north wall,
+the streaks under the west window) and from the south-west (the streaks under the windows and the holes)."""
+DEMO_LIGHT = {"weathering_marks": {"sun_strength": 2.2, "sky_strength": 0.12}}
+"""Sun and sky of the demo renders per scenario (render.setup_lighting's arguments): the walls in the sun's
+shadow are lit by the sky, the sunlit plaster is not washed out, so the marks show on both."""
 
 
 # ---------------------------------------------------------------------------------------- helpers
@@ -390,6 +401,12 @@ def demo(outdir: str, frames: int = 60, width: int = 640, height: int = 480, sam
     bpy.ops.wm.save_as_mainfile(filepath=blend)
     obj = bpy.data.objects[name]
     setup_render(context, [obj], width, height, samples)
+    key = os.path.splitext(os.path.basename(scenario))[0]
+    views = DEMO_VIEWS.get(key, (("", None),))
+    if views[0][1]:
+        render.frame_camera(scene, [obj], **views[0][1])
+    if key in DEMO_LIGHT:
+        render.setup_lighting(scene, **DEMO_LIGHT[key])
     house = render.render_png(scene, os.path.join(outdir, "house.png"))
     print(f"rendered the generated house: {house}", flush=True)
 
@@ -412,10 +429,13 @@ def demo(outdir: str, frames: int = 60, width: int = 640, height: int = 480, sam
     outs = []
     for f in sorted({0, frames // 2, frames}):
         show(scene, [name], f)
-        outs.append(render.render_png(scene, os.path.join(outdir, f"aged_{f:03d}.png")))
-        a = stats["frames"][f - 1]["all"] if f >= 1 else None
-        extra = f" (destroyed {a['destroyed']:.3f}, composite {a['composite']:.3f})" if a else ""
-        print(f"rendered frame {f}: {outs[-1]}{extra}", flush=True)
+        for suffix, view in views:
+            if view:
+                render.frame_camera(scene, [bpy.data.objects[name]], **view)
+            outs.append(render.render_png(scene, os.path.join(outdir, f"aged_{f:03d}{suffix}.png")))
+            a = stats["frames"][f - 1]["all"] if f >= 1 else None
+            extra = f" (destroyed {a['destroyed']:.3f}, composite {a['composite']:.3f})" if a else ""
+            print(f"rendered frame {f}: {outs[-1]}{extra}", flush=True)
     bpy.ops.wm.save_mainfile()
     print(f"demo done in {time.perf_counter() - t_all:.0f} s: {', '.join(os.path.basename(p) for p in outs)}, "
           f"stats.json in {outdir}", flush=True)

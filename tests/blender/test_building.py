@@ -171,7 +171,7 @@ def _nodes(pipeline, stages=None):
 def test_scenarios_written_for_each_building(m):
     path = m.presets.preset_path
     found = {n: m.stacks.scenarios_for(path("buildings", n)) for n in _building_presets(m)}
-    assert found["mudbrick_house"] == ["general_degradation"]
+    assert found["mudbrick_house"] == ["general_degradation", "weathering_marks"]
     assert found["shed_house"] == ["humidity_unprotected", "humidity_wall"]
     assert found["roof_test"] == ["roof_beams", "roof_no_beams"]
     assert found["cga_example"] == []
