@@ -10,6 +10,7 @@ of where it was before aging moved it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -50,6 +51,8 @@ class AgingContext:
     welds : (start, count) ranges of working points that are one point where they coincide (within
         WELD_TOL): merged by :meth:`welded` when the mesh is realized, not while nodes run (every node
         reads positions, so a frame shown as a shell never pays for the merge)
+    rough : None, or ``fn(composite (M,), points (M, 3), key) -> (M,)`` set by a rough_edges node: the composite
+        the following nodes read at their surface points (:meth:`composite_of` with ``points``)
     """
 
     model: ProceduralModel
@@ -71,6 +74,7 @@ class AgingContext:
     point_grid: np.ndarray | None = None
     welds: list[tuple[int, int]] = field(default_factory=list)
     _rooms: dict = field(default_factory=dict, repr=False)
+    rough: Any = None
 
     @classmethod
     def start(cls, model: ProceduralModel, grid: GridModel, composite: np.ndarray,
@@ -114,9 +118,13 @@ class AgingContext:
         return self.plan.memo((self.node_index, tag), (np.asarray(faces), m.face_offsets),
                               lambda: row_gather(m.face_offsets, faces))
 
-    def composite_of(self, grid_points: np.ndarray) -> np.ndarray:
-        """(M,) float64 composite in [0, 1] of grid points ``grid_points`` (M,) int."""
-        return np.clip(self.composite[grid_points].astype(np.float64), 0.0, 1.0)
+    def composite_of(self, grid_points: np.ndarray, points: np.ndarray | None = None) -> np.ndarray:
+        """(M,) float64 composite in [0, 1] of grid points ``grid_points`` (M,) int; with ``points`` (M, 3), the
+        aged-surface points that show them, as a rough_edges node before this one made it (:attr:`rough`)."""
+        comp = np.clip(self.composite[grid_points].astype(np.float64), 0.0, 1.0)
+        if points is None or self.rough is None:
+            return comp
+        return self.rough(comp, points, (self.node_index,))
 
     def append_points(self, points: np.ndarray | int, grid_points: np.ndarray | None = None) -> int:
         """Append ``points`` (P', 3) float64 to the working mesh (with the grid point each shows, nearest when
@@ -196,8 +204,8 @@ class AgingContext:
         m = self.mesh
         grid = self._point_grid(m.n_points)[m.face_points[corner[offsets[:-1]]]]
         piece = Mesh(m.points[m.face_points[corner]], offsets, np.arange(len(corner), dtype=np.int64),
-                     m.symbol[faces], list(m.symbols), m.facade[faces], {"record": m.attrs["uid"][faces],
-                                                                          "grid": grid})
+                     m.symbol[faces], list(m.symbols), m.facade[faces],
+                     {"record": m.attrs["uid"][faces], "grid": grid, "layer": m.attrs["layer"][faces]})
         self.collapsed.append(piece)
         self.faces_fallen += len(faces)
         ins = self.model.inserts

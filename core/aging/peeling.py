@@ -208,7 +208,7 @@ def peeling(ctx: AgingContext, params) -> None:
     corner, offsets = ctx.corners(faces)
     pos = take_rows(m.points, m.face_points[corner])
     s = ctx.plan.memo((ctx.node_index, "peeling"), (offsets, pos), lambda: _layers(ctx, offsets, pos))
-    comp = ctx.composite_of(s.grid)
+    comp = ctx.composite_of(s.grid, s.pts)
     face_c = np.add.reduceat(comp[s.wid], offsets[:-1]) / s.sizes
     layer = np.searchsorted(hi, face_c, side="right")  # first layer whose max exceeds the composite
     hole = layer >= n_layers
