@@ -192,7 +192,7 @@ def grid_estimate(obj: bpy.types.Object, cell_size: float, symbols: tuple[str, .
         try:
             from ...core.grid import estimate_points
 
-            mesh = model.realize()
+            mesh = model.mesh  # the grid cuts the facade faces; inserts are instances on them, never gridded
             if "*" not in symbols:
                 mesh = mesh.subset(mesh.select(symbols))
             hit = int(estimate_points(mesh, float(cell_size)))
