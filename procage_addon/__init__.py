@@ -15,6 +15,7 @@ Each submodule named in ``MODULES`` (dotted, relative to this package) may defin
 import importlib
 
 MODULES = (
+    "prefs",
     "ui.props",
     "shading",
     "ops.grammar",

@@ -200,6 +200,9 @@ def export(context, objects, path: str) -> str:
         g = runtime.grid_object(ob)
         if g is not None:
             chosen.append(g)
+    hidden = [ob for ob in chosen if ob.hide_viewport]  # grids hide for the aged look; the export takes them
+    for ob in hidden:
+        ob.hide_viewport = False
     for ob in context.view_layer.objects:
         ob.select_set(ob in chosen)
     added: list[tuple] = []
@@ -229,6 +232,8 @@ def export(context, objects, path: str) -> str:
         else:
             raise ValueError(f"--export {path!r}: expected a .glb, .gltf, .usd, .usda or .usdc file")
     finally:
+        for ob in hidden:
+            ob.hide_viewport = True
         for me_name, attr in added:
             me = bpy.data.meshes.get(me_name)
             if me is not None and me.attributes.get(attr) is not None:

@@ -32,7 +32,7 @@ from ...core.presets import list_presets
 from ...core.schema import Pipeline
 from ...core.stacks import AGING_STAGES, DEFAULT_SCENARIO, NO_MATERIAL, aging_pipeline, symbol_presets
 from .. import bridge, shading
-from ..ui import listeners, props
+from ..ui import listeners, poll, props
 from . import models
 
 BY_NORMAL = "by_normal"
@@ -316,7 +316,7 @@ class PROCAGE_OT_symbol_map_refresh(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return context.active_object is not None and context.active_object.type == "MESH"
+        return poll.mesh_object(cls, context)
 
     def execute(self, context):
         obj = context.active_object
@@ -355,8 +355,7 @@ class PROCAGE_OT_make_ageable(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        obj = context.active_object
-        return obj is not None and obj.type == "MESH"
+        return poll.mesh_object(cls, context, "a mesh to age")
 
     def execute(self, context):
         obj = context.active_object

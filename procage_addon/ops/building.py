@@ -30,8 +30,8 @@ from ...core.grammar.model import ProceduralModel
 from ...core.presets import list_presets, load_building, preset_path
 from ...core.schema import Node, Pipeline, get_node_type
 from ...core.stacks import AUTO_SCENARIO, NO_SCENARIO, acts_on, default_stack, fit_grid_input, symbol_presets
-from .. import bridge
-from ..ui import props
+from .. import bridge, prefs
+from ..ui import poll, props
 from . import models
 
 SCENARIO_PROP = "procage_scenario"
@@ -166,7 +166,7 @@ class PROCAGE_OT_add_building(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return context.mode == "OBJECT"
+        return context.mode == "OBJECT" or poll.refuse(cls, "Leave Edit Mode first: buildings are added in Object Mode")
 
     def execute(self, context):
         path = bpy.path.abspath(self.filepath) if self.filepath else preset_path("buildings", self.preset)
@@ -191,7 +191,9 @@ class PROCAGE_OT_rebuild(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         obj = context.active_object
-        return obj is not None and props.has_grammar(obj)
+        if obj is None:
+            return poll.refuse(cls, "Select a ProcAge building")
+        return props.has_grammar(obj) or poll.refuse(cls, f"{obj.name} has no grammar nodes to rebuild from")
 
     def execute(self, context):
         obj = context.active_object
@@ -216,7 +218,7 @@ class _StackOp:
 
     @classmethod
     def poll(cls, context):
-        return context.active_object is not None and context.active_object.type == "MESH"
+        return poll.mesh_object(cls, context)
 
 
 class PROCAGE_OT_node_add(_StackOp, bpy.types.Operator):
@@ -241,7 +243,10 @@ class PROCAGE_OT_node_add(_StackOp, bpy.types.Operator):
         if obj.procage.role == "NONE":
             obj.procage.role = "BUILDING"
         idx = props.insert_index(obj, self.node_type)
-        props.add_node(obj, self.node_type, index=idx)
+        params = None
+        if self.node_type == "subdivide_grid":  # a new grid starts at the preferred cell size
+            params = get_node_type("subdivide_grid").schema.make(cell_size=prefs.default_cell_size())
+        props.add_node(obj, self.node_type, params, index=idx)
         obj.procage.active_node = idx
         props.notify(obj, stage)
         return {"FINISHED"}
@@ -280,7 +285,8 @@ class PROCAGE_OT_node_move(_StackOp, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO", "INTERNAL"}
 
     index: bpy.props.IntProperty(min=0)
-    direction: bpy.props.EnumProperty(items=[("UP", "Up", ""), ("DOWN", "Down", "")])
+    direction: bpy.props.EnumProperty(items=[("UP", "Up", "Move the node one place up the stack"),
+                                             ("DOWN", "Down", "Move the node one place down the stack")])
 
     def execute(self, context):
         obj = _target(self, context)

@@ -27,7 +27,7 @@ from ...core.grammar.model import ProceduralModel
 from ...core.mesh import Mesh
 from ...core.schema import get_node_type
 from .. import bridge
-from ..ui import schema_props
+from ..ui import poll, schema_props
 from .generated import NodeOperator, register_operators, unregister_operators
 
 TOOLS = ("subdivide_scope", "subdivide_facade", "repeat", "insert")
@@ -116,8 +116,9 @@ class GrammarTool(NodeOperator):
 
     @classmethod
     def poll(cls, context):
-        obj = context.active_object
-        return obj is not None and obj.type == "MESH" and context.mode in ("OBJECT", "EDIT_MESH")
+        if context.mode not in ("OBJECT", "EDIT_MESH"):
+            return poll.refuse(cls, "Works in Object Mode or mesh Edit Mode")
+        return poll.mesh_object(cls, context)
 
     def invoke(self, context, event):
         schema = self.node_schema()
@@ -156,11 +157,17 @@ class GrammarTool(NodeOperator):
 
 
 def menu_func(self, context):
-    """The tools in the Face menu (Edit Mode) and the Object menu."""
+    """The tools in the Face menu (Edit Mode); the Object menu shows them in its ProcAge submenu
+    (``ui/panels.py``: ``PROCAGE_MT_object``)."""
     layout = self.layout
     layout.separator()
     for cls in _classes:
         layout.operator(cls.bl_idname, text=f"ProcAge {cls.bl_label}")
+
+
+def tool_operators() -> list[str]:
+    """The ``bl_idname`` of every registered grammar tool operator, in tool order."""
+    return [cls.bl_idname for cls in _classes]
 
 
 def register() -> None:

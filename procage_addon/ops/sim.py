@@ -23,9 +23,9 @@ import numpy as np
 from ...core.errors import ProcAgeError
 from ...core.schema import Node, get_node_type
 from ...core.state import LAYERS, State
-from .. import bridge
+from .. import bridge, prefs
 from ..timeline import display, handlers, runtime
-from ..ui import hooks, props, schema_props
+from ..ui import hooks, poll, props, schema_props
 from .generated import NodeOperator, register_operators, unregister_operators
 
 GRID_SUFFIX = " Grid"
@@ -56,8 +56,9 @@ def read_state(grid_obj, n: int) -> State | None:
 
 def ensure_grid_object(context, obj):
     """The grid object of building ``obj``, created (named ``<building> Grid``, parented to the building,
-    hidden in renders) when missing, and the building's hide modifier (runtime.ensure_hide_modifier). Call
-    from operators only, never from a frame handler."""
+    hidden in renders) when missing, shown in the viewport for the building's ``display_mode``
+    (props.apply_display_mode: hidden for the aged look), and the building's hide modifier
+    (runtime.ensure_hide_modifier). Call from operators only, never from a frame handler."""
     grid_obj = runtime.grid_object(obj)
     if grid_obj is None:
         name = obj.name + GRID_SUFFIX
@@ -74,6 +75,7 @@ def ensure_grid_object(context, obj):
     grid_obj.matrix_parent_inverse.identity()
     grid_obj.matrix_basis.identity()
     grid_obj.hide_render = True
+    props.apply_display_mode(obj)  # hidden for the aged look: it lies on the building and would z-fight
     runtime.ensure_hide_modifier(obj)  # the frame handler only uses it (it adds no data)
     from .. import shading
 
@@ -181,6 +183,8 @@ def _fill_unset_from_node(op, schema, obj) -> None:
     so ``bpy.ops.procage.subdivide_grid()`` in a script uses the pipeline's own cell size."""
     item = _node_item(obj, schema.type)
     if item is None:
+        if schema.type == "subdivide_grid" and not op.properties.is_property_set("cell_size"):
+            op.cell_size = prefs.default_cell_size()  # a building's first grid starts at the preferred size
         return
     unset = [p for p in schema.params if not op.properties.is_property_set(p.name)]
     if not unset:
@@ -206,10 +210,10 @@ class GridTool(NodeOperator):
     def poll(cls, context):
         obj = building_of_context(context)
         if obj is None:
-            return False
+            return poll.refuse(cls, "Select a ProcAge building or its grid object")
         if cls.node_type == "subdivide_grid":
-            return obj.procage.role == "BUILDING"
-        return bool(obj.procage.grid)
+            return obj.procage.role == "BUILDING" or poll.refuse(cls, f"{obj.name} is not a ProcAge building")
+        return bool(obj.procage.grid) or poll.refuse(cls, f"{obj.name} has no grid yet: Subdivide Grid first")
 
     def invoke(self, context, event):
         """Start from the building's node parameters when it has a node of this type."""

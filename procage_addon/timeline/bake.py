@@ -18,7 +18,7 @@ import time
 import bpy
 
 from ...core.errors import FrameError, ProcAgeError
-from ..ui import hooks
+from ..ui import hooks, poll
 from . import handlers, runtime
 
 TICK_SECONDS = 0.05  # modal timer interval
@@ -55,7 +55,8 @@ class _CacheOperator:
 
     @classmethod
     def poll(cls, context):
-        return runtime.source_of(context.active_object) is not None
+        return runtime.source_of(context.active_object) is not None or poll.refuse(
+            cls, "Select a ProcAge building with a grid node (or its grid object)")
 
 
 NO_SIMULATION = "no simulation step in the pipeline: nothing will change"

@@ -1,8 +1,10 @@
-"""The 3D Viewport sidebar tab "ProcAge": Building, Grid, Semantics, Simulation, Cache, Aging, Display.
+"""The 3D Viewport sidebar tab "ProcAge": Building, Grid, Semantics, Simulation (with the Cache sub-panel) and
+Aging (with the Display sub-panel).
 
-Each stage panel draws the object's pipeline stack entries of its stages like a modifier stack: one box
-per node with a header (collapse arrow, enable toggle, name, move up/down, remove) and its parameters
-through :func:`schema_props.draw_params`, then an "Add Node" menu grouped by stage.
+Each stage panel draws the object's pipeline stack entries of its stages like a modifier stack: one collapsible
+panel per node (``layout.panel_prop`` where Blender has it) with a header (enable toggle, name, move up/down,
+remove), a short description whose tooltip is the whole one, and its parameters through
+:func:`schema_props.draw_params`, then an "Add Node" menu grouped by stage.
 
 After its own content every panel calls its hook (``ui/hooks.py``: the function another module provides for
 that panel, e.g. ``bake.draw_cache`` for the Cache panel). The Cache panel shows only its hook; without one it
@@ -43,16 +45,68 @@ def building_of(obj: bpy.types.Object | None) -> bpy.types.Object | None:
 
 
 # ---------------------------------------------------------------------------------------- the stack
-def draw_node(layout: Any, obj: bpy.types.Object, index: int, node: Any) -> None:
-    """One pipeline entry as a collapsible box."""
+SHORT_LABEL = 48
+"""Characters of a node description shown in its box; the whole description is the label's tooltip."""
+
+
+def short_label(text: str, limit: int = SHORT_LABEL) -> str:
+    """The first clause of ``text`` (up to its first ". ", ": ", "; " or " (") when it fits in ``limit``
+    characters, else its first words that do, with "…": never cut inside a word."""
+    text = " ".join(text.split())
+    for sep in (". ", ": ", "; ", " ("):
+        head = text.split(sep, 1)[0]
+        if len(head) <= limit and head != text:
+            text = head
+            break
+    text = text.rstrip(".")
+    if len(text) <= limit:
+        return text
+    words = text[:limit].rsplit(" ", 1)[0] if " " in text[:limit] else text[:limit - 1]
+    return words.rstrip(",;:( ") + "…"
+
+
+class PROCAGE_OT_node_info(bpy.types.Operator):
+    """What a node type does"""
+
+    bl_idname = "procage.node_info"
+    bl_label = "Node Description"
+    bl_options = {"INTERNAL"}
+
+    node_type: bpy.props.StringProperty(name="Node Type", options={"HIDDEN"})
+
+    @classmethod
+    def description(cls, context, properties):
+        try:
+            return get_node_type(properties.node_type).schema.description
+        except KeyError:
+            return f"unknown node type {properties.node_type!r}"
+
+    def execute(self, context):
+        self.report({"INFO"}, self.description(context, self))
+        return {"FINISHED"}
+
+
+def _node_panel(layout: Any, node: Any) -> tuple[Any, Any]:
+    """(header row, body or None when collapsed) of a node: ``layout.panel_prop`` on its ``expanded`` flag where
+    Blender has it (4.1+), else a box with a collapse arrow."""
+    if hasattr(layout, "panel_prop"):
+        return layout.panel_prop(node, "expanded")
     box = layout.box()
     row = box.row(align=True)
     row.prop(node, "expanded", text="", icon="TRIA_DOWN" if node.expanded else "TRIA_RIGHT", emboss=False)
+    return row, (box.column() if node.expanded else None)
+
+
+def draw_node(layout: Any, obj: bpy.types.Object, index: int, node: Any) -> None:
+    """One pipeline entry as a collapsible panel: header (enable toggle, name, move up/down, remove), then a
+    short description (the full one as its tooltip) and the parameters."""
     try:
         schema = get_node_type(node.type).schema
     except KeyError:
         schema = None
     stage = schema.stage if schema is not None else ""
+    head, body = _node_panel(layout, node)
+    row = head.row(align=True)
     row.prop(node, "enabled", text="")
     row.label(text=node.name or node.type, icon=STAGE_ICON.get(stage, "QUESTION"))
     sub = row.row(align=True)
@@ -61,14 +115,17 @@ def draw_node(layout: Any, obj: bpy.types.Object, index: int, node: Any) -> None
         op.index, op.direction, op.object_name = index, direction, obj.name
     op = sub.operator("procage.node_remove", text="", icon="X")
     op.index, op.object_name = index, obj.name
+    if body is None:
+        return
     if schema is None:
-        box.label(text=f"unknown node type {node.type!r}", icon="ERROR")
-    elif node.expanded:
-        body = box.column()
-        body.active = node.enabled
-        if schema.description:
-            body.label(text=schema.description.split("\n")[0][:90])
-        schema_props.draw_params(body, schema, props.node_params(node))
+        body.label(text=f"unknown node type {node.type!r}", icon="ERROR")
+        return
+    body = body.column()
+    body.active = node.enabled
+    if schema.description:
+        op = body.operator("procage.node_info", text=short_label(schema.description), icon="INFO", emboss=False)
+        op.node_type = node.type
+    schema_props.draw_params(body, schema, props.node_params(node))
 
 
 def draw_stack(layout: Any, obj: bpy.types.Object, stages: tuple[str, ...], menu: str) -> None:
@@ -120,6 +177,41 @@ def _menu_class(key: str, stages: tuple[str, ...]) -> type:
 MENUS = {key: _menu_class(key, stages) for key, stages in (
     ("building", GRAMMAR_STAGES), ("grid", ("grid",)), ("semantics", ("semantics",)),
     ("simulation", ("simulation",)), ("aging", ("aging",)))}
+
+
+class PROCAGE_MT_object(bpy.types.Menu):
+    """ProcAge in the 3D Viewport's Object menu: the grammar tools, Make Ageable and the grid and cache tools"""
+
+    bl_idname = "PROCAGE_MT_object"
+    bl_label = "ProcAge"
+
+    def draw(self, context):
+        from ..ops import grammar
+
+        layout = self.layout
+        layout.operator("procage.make_ageable", icon="MOD_BUILD")
+        layout.operator("procage.subdivide_grid", icon="MESH_GRID")
+        for idname in OBJECT_MENU_EXTRA:
+            mod, name = idname.split(".")
+            if name in dir(getattr(bpy.ops, mod)):
+                layout.operator(idname)
+        layout.separator()
+        layout.operator("procage.bake", icon="RENDER_ANIMATION")
+        layout.operator("procage.free_cache", icon="TRASH")
+        layout.separator()
+        layout.label(text="On the selected faces:")
+        for idname in grammar.tool_operators():
+            layout.operator(idname)
+
+
+OBJECT_MENU_EXTRA = ("procage.weak_point_add", "procage.apply_aging")
+"""Operators of the Object menu drawn when registered (weak points, Apply Aging at Frame)."""
+
+
+def object_menu(self, context):
+    """The ProcAge submenu at the end of the Object menu."""
+    self.layout.separator()
+    self.layout.menu(PROCAGE_MT_object.bl_idname, icon="HOME")
 
 
 # ---------------------------------------------------------------------------------------- panels
@@ -370,6 +462,7 @@ class PROCAGE_PT_cache(_Panel, bpy.types.Panel):
     """The frame cache: folder, status, bake and free"""
 
     bl_label = "Cache"
+    bl_parent_id = "PROCAGE_PT_simulation"
     bl_order = 4
 
     def draw(self, context):
@@ -389,17 +482,27 @@ class PROCAGE_PT_aging(_Panel, bpy.types.Panel):
 
 
 class PROCAGE_PT_display(_Panel, bpy.types.Panel):
-    """Which layer the grid shows as colour"""
+    """What the viewport shows: the aged look (grid object hidden) or a layer view (the grid drawn over the
+    building in the colour of a layer)"""
 
     bl_label = "Display"
+    bl_parent_id = "PROCAGE_PT_aging"
     bl_order = 6
 
     def draw(self, context):
-        draw_stage(self.layout, context, "display", _draw_display_layer, stack=None)
+        draw_stage(self.layout, context, "display", _draw_display, stack=None)
 
 
-def _draw_display_layer(layout: Any, context: Any, obj: bpy.types.Object) -> None:
-    layout.prop(obj.procage, "display_layer", expand=True)
+def _draw_display(layout: Any, context: Any, obj: bpy.types.Object) -> None:
+    """The aged look / layer view switch, and the layer shown as colour."""
+    st = obj.procage
+    layout.row().prop(st, "display_mode", expand=True)
+    col = layout.column()
+    col.active = st.display_mode == "LAYER"
+    col.label(text="Layer shown as colour:")
+    col.row().prop(st, "display_layer", expand=True)
+    if not st.grid:
+        layout.label(text="no grid object yet: Subdivide Grid in the Grid panel", icon="INFO")
 
 
 PANELS = (PROCAGE_PT_building, PROCAGE_PT_grid, PROCAGE_PT_semantics, PROCAGE_PT_simulation, PROCAGE_PT_cache,
@@ -407,13 +510,15 @@ PANELS = (PROCAGE_PT_building, PROCAGE_PT_grid, PROCAGE_PT_semantics, PROCAGE_PT
 
 
 def register() -> None:
-    """Register the Add Node menus and the panels."""
-    for cls in (*MENUS.values(), *PANELS):
+    """Register the node description operator, the Add Node menus and the panels (parents before sub-panels)."""
+    for cls in (PROCAGE_OT_node_info, PROCAGE_MT_object, *MENUS.values(), *PANELS):
         bpy.utils.register_class(cls)
+    bpy.types.VIEW3D_MT_object.append(object_menu)
 
 
 def unregister() -> None:
-    """Unregister the panels and menus."""
-    for cls in reversed((*MENUS.values(), *PANELS)):
+    """Unregister the panels, menus and the node description operator."""
+    bpy.types.VIEW3D_MT_object.remove(object_menu)
+    for cls in reversed((PROCAGE_OT_node_info, PROCAGE_MT_object, *MENUS.values(), *PANELS)):
         bpy.utils.unregister_class(cls)
     _estimates.clear()

@@ -79,6 +79,32 @@ def _on_setting_change(self: Any, context: Any) -> None:
         notify(self.id_data, None)
 
 
+DISPLAY_MODES = (
+    ("AGED", "Aged Look", "The aged building with its materials; the grid object is hidden in the viewport"),
+    ("LAYER", "Layer View", "The grid object drawn over the building (in front, no z-fighting) in the colour of "
+                            "the chosen layer"),
+)
+
+
+def apply_display_mode(obj: bpy.types.Object) -> None:
+    """Show or hide building ``obj``'s grid object in the viewport for its ``display_mode``: hidden for the aged
+    look (it lies exactly on the building and would z-fight with it), drawn in front for the layer view."""
+    st = getattr(obj, "procage", None)
+    grid = bpy.data.objects.get(st.grid) if st is not None and st.grid else None
+    if grid is None:
+        return
+    layer = st.display_mode == "LAYER"
+    if grid.hide_viewport == layer:
+        grid.hide_viewport = not layer
+    if grid.show_in_front != layer:
+        grid.show_in_front = layer
+
+
+def _on_display_mode(self: Any, context: Any) -> None:
+    if isinstance(self.id_data, bpy.types.Object):
+        apply_display_mode(self.id_data)
+
+
 def _on_node_toggle(self: Any, context: Any) -> None:
     if isinstance(self.id_data, bpy.types.Object):
         notify(self.id_data, stage_of(self.type))
@@ -235,6 +261,9 @@ def _object_class(node_cls: type) -> type:
         "display_layer": bpy.props.EnumProperty(name="Display", items=[
             (k.upper(), k.capitalize(), f"Show the {k} layer as colour") for k in LAYERS], default="COMPOSITE",
             update=_on_setting_change),
+        "display_mode": bpy.props.EnumProperty(name="Show", items=DISPLAY_MODES, default="AGED",
+                                               update=_on_display_mode,
+                                               description="What the viewport shows of the building"),
         "symbol_map": bpy.props.CollectionProperty(type=PROCAGE_PG_symbol_map, name="Symbol Map"),
         "symbol_map_index": bpy.props.IntProperty(min=0),
         "known_symbols": bpy.props.CollectionProperty(type=PROCAGE_PG_symbol_name, name="Known Symbols"),
@@ -247,7 +276,8 @@ def _object_class(node_cls: type) -> type:
         "map_attribute": bpy.props.StringProperty(name="Attribute", description="Face attribute to map"),
         "cache_dir": bpy.props.StringProperty(
             name="Cache Folder", subtype="DIR_PATH", default="",
-            description="Frame cache root; each object caches in <root>/<object name>/ (empty: //procage_cache/)"),
+            description="Frame cache root; each object caches in <root>/<object name>/ (empty: the preferences' "
+                        "cache root, by default //procage_cache/)"),
         "live": bpy.props.BoolProperty(name="Live", default=True,
                                        description="Follow the timeline: load or simulate the current frame"),
         "frame_offset": bpy.props.IntProperty(

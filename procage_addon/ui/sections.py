@@ -80,8 +80,9 @@ class PROCAGE_OT_section_edit(bpy.types.Operator):
     id_type: bpy.props.StringProperty(options={"HIDDEN"})
     id_name: bpy.props.StringProperty(options={"HIDDEN"})
     data_path: bpy.props.StringProperty(options={"HIDDEN"})
-    action: bpy.props.EnumProperty(items=[("ADD", "Add", ""), ("REMOVE", "Remove", ""), ("UP", "Up", ""),
-                                          ("DOWN", "Down", "")])
+    action: bpy.props.EnumProperty(items=[("ADD", "Add", "Add a section"), ("REMOVE", "Remove", "Remove the section"),
+                                          ("UP", "Up", "Move the section one place up"),
+                                          ("DOWN", "Down", "Move the section one place down")])
     index: bpy.props.IntProperty(min=0)
 
     def execute(self, context):

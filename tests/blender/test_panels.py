@@ -60,6 +60,10 @@ class _Layout:
         assert hasattr(bpy.types, menu_id), menu_id
         self.log.append(("menu", menu_id))
 
+    def panel_prop(self, data, name, **kwargs):
+        self.prop(data, name)
+        return _Layout(self.log), (_Layout(self.log) if getattr(data, name) else None)
+
     def template_list(self, list_id, _name, data, coll, active_data, active_prop, **kwargs):
         assert hasattr(bpy.types, list_id)
         assert coll in data.bl_rna.properties.keys() and active_prop in active_data.bl_rna.properties.keys()
@@ -77,7 +81,7 @@ def _draw_all(m, blender, obj):
     for name in names:  # draw our panels only, recording which hooks they call
         hooks.HOOKS.setdefault(name, lambda layout, context, o, name=name: log.append(("hook", name)))
     try:
-        for cls in (*panels.PANELS, *panels.MENUS.values()):
+        for cls in (*panels.PANELS, *panels.MENUS.values(), panels.PROCAGE_MT_object):
             if getattr(cls, "poll", None) is None or cls.poll(ctx):
                 cls.draw(types.SimpleNamespace(layout=_Layout(log)), ctx)
     finally:
