@@ -17,6 +17,7 @@ import importlib
 MODULES = (
     "prefs",
     "ui.props",
+    "ui.pickers",
     "shading",
     "ops.grammar",
     "ops.ageable",

@@ -11,7 +11,9 @@ floats     StringProperty "1, 2.5, 3"; strs StringProperty "wall, roof" (comma s
 size       FloatProperty ``<name>`` plus BoolProperty ``<name>_relative``
 sections   CollectionProperty of :class:`PROCAGE_PG_section` (value, relative, symbol); operators also get
            ``<name>_count`` (the number of rows, for their redo panel)
-table(s)   StringProperty holding JSON or a TOML inline value, validated through the schema
+table      StringProperty holding JSON or a TOML inline value, validated through the schema
+tables     CollectionProperty of :class:`tables.PROCAGE_PG_table_row` (one TOML inline table per row, drawn as a
+           UIList with add/remove/move) plus ``<name>_index``, the active row
 =========  ====================================================================================
 
 Each kind is one row of :data:`PROP_KINDS`: its property factory, read, write and draw (core/schema.py's
@@ -39,7 +41,7 @@ import numpy as np
 
 from ...core.errors import ProblemList
 from ...core.schema import KINDS, NodeSchema, Size, get_node_type, node_types
-from . import sections
+from . import sections, tables
 from .listeners import changed, suspended
 
 _INT_MIN, _INT_MAX = -(2**31), 2**31 - 1
@@ -128,6 +130,22 @@ def _define_sections(p: Any, kw: dict[str, Any], operator: bool) -> dict[str, An
         out[f"{p.name}_count"] = bpy.props.IntProperty(name="Sections", description="Number of sections",
                                                        default=0, min=0, max=256, options={"SKIP_SAVE"})
     return out
+
+
+def _define_tables(p: Any, kw: dict[str, Any], operator: bool) -> dict[str, Any]:
+    return {p.name: bpy.props.CollectionProperty(type=tables.PROCAGE_PG_table_row, name=p.title,
+                                                description=p.description),
+            f"{p.name}_index": bpy.props.IntProperty(name="Active Row", min=0, default=0,
+                                                     description=f"The row of {p.title} being edited")}
+
+
+def _read_tables(p: Any, props: Any) -> Any:
+    return [_parse_text_table(row.text) for row in getattr(props, p.name)]
+
+
+def _write_tables(p: Any, props: Any, value: Any, plain: Any) -> None:
+    tables.set_rows(getattr(props, p.name), plain)
+    setattr(props, f"{p.name}_index", 0)
 
 
 def _read_float(p: Any, props: Any) -> float:
@@ -232,7 +250,7 @@ PROP_KINDS: dict[str, PropKind] = {
                                            for s in getattr(props, p.name)],
                          _write_sections, sections.draw_sections),
     "table": _JSON,
-    "tables": _JSON,
+    "tables": PropKind(_define_tables, _read_tables, _write_tables, tables.draw_tables),
 }
 """Per parameter kind: the Blender property factory, read, write and draw (see :class:`PropKind`)."""
 
@@ -321,11 +339,14 @@ def _size_value(value: float, relative: bool) -> Any:
 
 
 def fill_defaults(schema: NodeSchema, props: Any, only_empty: bool = True) -> None:
-    """Give empty section collections their schema default (collections have no default of their own)."""
+    """Give empty section and table collections their schema default (collections have no default of their
+    own)."""
     with suspended():
         for p in schema.params:
             if p.kind == "sections" and (not only_empty or len(getattr(props, p.name)) == 0):
                 sections.set_sections(getattr(props, p.name), p.coerce(p.default) if p.default else ())
+            elif p.kind == "tables" and (not only_empty or len(getattr(props, p.name)) == 0):
+                tables.set_rows(getattr(props, p.name), [dict(t) for t in p.default])
 
 
 def sync_counts(schema: NodeSchema, props: Any) -> None:
@@ -399,7 +420,7 @@ def draw_params(layout: Any, schema: NodeSchema, props: Any, skip: tuple[str, ..
 # ---------------------------------------------------------------------------------------- registration
 def register() -> None:
     """Register the section row, the editing operator and one PropertyGroup per registered node type."""
-    for cls in sections.CLASSES:
+    for cls in (*sections.CLASSES, *tables.CLASSES):
         bpy.utils.register_class(cls)
     for schema in all_schemas():
         bpy.utils.register_class(group_class(schema))
@@ -411,5 +432,5 @@ def unregister() -> None:
         if getattr(cls, "is_registered", False):
             bpy.utils.unregister_class(cls)
     _GROUPS.clear()
-    for cls in reversed(sections.CLASSES):
+    for cls in reversed((*sections.CLASSES, *tables.CLASSES)):
         bpy.utils.unregister_class(cls)

@@ -1,0 +1,82 @@
+"""What the artist edits instead of text: list parameters as rows (UIList data, add/remove/move) and symbol pickers
+offering the building's own symbols."""
+
+from __future__ import annotations
+
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+
+def _node(obj, node_type):
+    return next(n for n in obj.procage.nodes if n.type == node_type)
+
+
+def test_list_parameters_are_rows_with_add_remove_and_move(m, blender):
+    bpy.ops.procage.add_building(preset="mudbrick_house")
+    obj = bpy.context.active_object
+    node = _node(obj, "peeling")
+    group = m.props.node_params(node)
+    schema = m.schema.get_node_type("peeling").schema
+    rows = group.layers
+    assert group.bl_rna.properties["layers"].type == "COLLECTION" and len(rows) >= 2
+    before = m.schema_props.to_params(schema, group).layers
+    assert [dict(t)["name"] for t in before] == [r.text.split('"')[1] for r in rows]  # one TOML table per row
+    path = group.path_from_id("layers")
+    edit = bpy.ops.procage.table_edit
+    args = {"id_type": "Object", "id_name": obj.name, "data_path": path}
+    assert edit(action="DOWN", index=0, **args) == {"FINISHED"}
+    moved = m.schema_props.to_params(schema, group).layers
+    assert moved[0] == before[1] and moved[1] == before[0] and group.layers_index == 1
+    assert edit(action="ADD", index=1, **args) == {"FINISHED"}
+    assert len(group.layers) == len(before) + 1 and group.layers[2].text == group.layers[1].text
+    assert edit(action="REMOVE", index=2, **args) == {"FINISHED"}
+    assert m.schema_props.to_params(schema, group).layers == moved
+    assert edit(action="UP", index=1, **args) == {"FINISHED"}
+    assert m.schema_props.to_params(schema, group).layers == before
+    # a bad row is the core's error naming the parameter
+    group.layers[0].text = "not a table"
+    with pytest.raises(m.errors.ProblemList, match="layers"):
+        m.schema_props.to_params(schema, group)
+
+
+def test_weak_point_tables_round_trip_through_rows(m, blender):
+    bpy.ops.procage.add_building(preset="mudbrick_house")
+    obj = bpy.context.active_object
+    group = m.props.node_params(_node(obj, "ruin_shield"))
+    schema = m.schema.get_node_type("ruin_shield").schema
+    params = m.schema_props.to_params(schema, group)
+    spots = [{"relative": [0.5, 0.25, 1.0], "radius": 0.4, "damage": 0.9}, {"position": [1.0, -2.5, 0.5],
+                                                                            "radius": 1e-05}]
+    table = schema.to_table(params)
+    table["weak_points"] = spots
+    m.schema_props.from_params(schema, table, group)
+    assert len(group.weak_points) == 2 and group.weak_points[0].text.startswith("{relative = [0.5, 0.25, 1.0]")
+    back = m.schema_props.to_params(schema, group).weak_points
+    assert back == schema.make(weak_points=spots).weak_points
+
+
+def test_symbol_pickers_offer_the_buildings_symbols_several_at_once(m, blender):
+    pickers = blender.mod("procage_addon.ui.pickers")
+    bpy.ops.procage.add_building(preset="mudbrick_house")
+    obj = bpy.context.active_object
+    offered = pickers.building_symbols(obj)
+    faces = set(m.models.model_of(obj).mesh.symbol_counts())
+    assert faces - {""} <= set(offered) and "tile" in offered and "*" not in offered
+    items = pickers.symbol_items(None, bpy.context)
+    assert items[0][0] == "*" and [i[0] for i in items[1:]] == offered[:31]
+    assert all(i[2] for i in items)
+    grid = _node(obj, "subdivide_grid")
+    path = m.props.node_params(grid).path_from_id("input")
+    assert pickers.is_symbol_param(next(p for p in m.schema.get_node_type("subdivide_grid").schema.params
+                                        if p.name == "input"))
+    assert not pickers.is_symbol_param(next(p for p in m.schema.get_node_type("choose").schema.params
+                                            if p.name == "symbols"))
+    assert bpy.ops.procage.symbols_pick(object_name=obj.name, data_path=path, symbols={"wall", "tile"}) == {
+        "FINISHED"}
+    order = [s for s in offered if s in ("wall", "tile")]
+    assert m.props.node_params(grid).input == ", ".join(order)
+    assert m.props.pipeline_from_object(obj).stage("grid")[0].params.input == tuple(order)
+    assert bpy.ops.procage.symbols_pick(object_name=obj.name, data_path=path, symbols={"*", "wall"}) == {
+        "FINISHED"}
+    assert m.props.node_params(grid).input == "*"
