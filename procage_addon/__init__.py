@@ -24,6 +24,7 @@ MODULES = (
     "ops.building",
     "ops.importer",
     "ops.sim",
+    "ops.weak_points",
     "timeline.bake",
     "timeline.handlers",
     "ui.panels",

@@ -35,11 +35,11 @@ _estimates: dict[tuple, int | str] = {}
 
 
 def building_of(obj: bpy.types.Object | None) -> bpy.types.Object | None:
-    """The building an object stands for: itself, or the building of a grid object."""
+    """The building an object stands for: itself, or the building of a grid object or a weak point."""
     if obj is None or getattr(obj, "procage", None) is None:
         return None
     st = obj.procage
-    if st.role == "GRID":
+    if st.role in ("GRID", "WEAK_POINT"):
         return bpy.data.objects.get(st.building)
     return obj if st.role == "BUILDING" else None
 
@@ -456,6 +456,9 @@ def _draw_simulation_settings(layout: Any, context: Any, obj: bpy.types.Object) 
         box = layout.box()
         box.alert = True
         box.label(text=bake.NO_SIMULATION, icon="ERROR")
+    from ..ops import weak_points
+
+    weak_points.draw_weak_points(layout, context, obj)
 
 
 class PROCAGE_PT_cache(_Panel, bpy.types.Panel):

@@ -105,6 +105,14 @@ def _on_display_mode(self: Any, context: Any) -> None:
         apply_display_mode(self.id_data)
 
 
+def _on_weak_point(self: Any, context: Any) -> None:
+    obj = self.id_data
+    if isinstance(obj, bpy.types.Object) and self.role == "WEAK_POINT":
+        building = bpy.data.objects.get(self.building)
+        if building is not None:
+            notify(building, "simulation")
+
+
 def _on_node_toggle(self: Any, context: Any) -> None:
     if isinstance(self.id_data, bpy.types.Object):
         notify(self.id_data, stage_of(self.type))
@@ -192,10 +200,49 @@ def pipeline_from_object(obj: bpy.types.Object, stages: tuple[str, ...] | None =
         except ProblemList as exc:
             problems.extend(exc.problems)
             continue
+        if item.type == WEAK_POINT_NODE and item.enabled:
+            placed = viewport_weak_points(obj)
+            if placed:  # the weak points placed in the viewport join the node's own, read as a preset's are
+                table = schema.to_table(params)
+                table["weak_points"] = [*table["weak_points"], *placed]
+                params, more = schema.parse(table, obj.name, f"nodes[{i}]")
+                if more:
+                    problems.extend(more)
+                    continue
         nodes.append(Node(item.type, params, bool(item.enabled)))
     if problems:
         raise ProblemList(problems)
     return Pipeline(tuple(nodes), st.preset or obj.name, int(st.seed), FrozenDict({"name": st.preset or obj.name}))
+
+
+WEAK_POINT_NODE = "ruin_shield"
+"""The node whose ``weak_points`` the weak points placed in the viewport join."""
+
+
+def weak_point_objects(obj: bpy.types.Object) -> list[bpy.types.Object]:
+    """The weak point empties of building ``obj`` (role WEAK_POINT, ``building`` its name), by name."""
+    return sorted((o for o in bpy.data.objects if o.type == "EMPTY" and getattr(o, "procage", None) is not None
+                   and o.procage.role == "WEAK_POINT" and o.procage.building == obj.name), key=lambda o: o.name)
+
+
+def viewport_weak_points(obj: bpy.types.Object) -> list[dict]:
+    """The weak points placed in the viewport for building ``obj`` as ``ruin_shield`` weak point tables
+    ``{position, radius, damage}`` in the building's own coordinates (the grid's): each empty's world position
+    taken into the building's frame, its display size (times its world scale, over the building's) as radius."""
+    out = []
+    inv = obj.matrix_world.inverted_safe()
+    own = sum(obj.matrix_world.to_scale()) / 3.0 or 1.0
+    for e in weak_point_objects(obj):
+        if e.hide_viewport and e.hide_render:
+            continue
+        pos = inv @ e.matrix_world.translation
+        scale = sum(abs(v) for v in e.matrix_world.to_scale()) / 3.0
+        radius = float(e.empty_display_size) * scale / abs(own)
+        if radius <= 0.0:
+            continue
+        out.append({"position": [round(float(v), 6) for v in pos], "radius": round(radius, 6),
+                    "damage": round(float(e.procage.damage), 6)})
+    return out
 
 
 def has_grammar(obj: bpy.types.Object) -> bool:
@@ -243,7 +290,12 @@ def _object_class(node_cls: type) -> type:
         "role": bpy.props.EnumProperty(name="Role", items=[
             ("NONE", "None", "Not a ProcAge object"),
             ("BUILDING", "Building", "A building: its pipeline makes (or ages) this mesh"),
-            ("GRID", "Grid", "The grid surface of a building, carrying the simulation layers")], default="NONE"),
+            ("GRID", "Grid", "The grid surface of a building, carrying the simulation layers"),
+            ("WEAK_POINT", "Weak Point", "An empty marking a weak spot of a building: its display size is the radius, "
+                                         "its damage the composite the spot starts with")], default="NONE"),
+        "damage": bpy.props.FloatProperty(name="Damage", default=0.8, min=0.0, max=1.0, update=_on_weak_point,
+                                          description="Composite a weak point's grid points start with (1: "
+                                                      "destroyed)"),
         "source": bpy.props.EnumProperty(name="Source", items=[
             ("GRAMMAR", "Grammar", "The mesh is generated from the pipeline's grammar nodes"),
             ("MESH", "Mesh", "An existing mesh, its faces mapped to symbols")], default="GRAMMAR"),

@@ -1,11 +1,13 @@
-"""What the artist edits instead of text: list parameters as rows (UIList data, add/remove/move) and symbol pickers
-offering the building's own symbols."""
+"""What the artist edits instead of text: list parameters as rows (UIList data, add/remove/move), symbol pickers
+offering the building's own symbols, and weak points placed in the viewport read by the simulation."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy")
+mathutils = pytest.importorskip("mathutils")
 
 
 def _node(obj, node_type):
@@ -80,3 +82,45 @@ def test_symbol_pickers_offer_the_buildings_symbols_several_at_once(m, blender):
     assert bpy.ops.procage.symbols_pick(object_name=obj.name, data_path=path, symbols={"*", "wall"}) == {
         "FINISHED"}
     assert m.props.node_params(grid).input == "*"
+
+
+def test_weak_points_placed_in_the_viewport_start_damaged(m, blender, building_with_grid):
+    obj = building_with_grid(0)
+    grid = bpy.data.objects[obj.procage.grid]
+    co = np.empty(len(grid.data.vertices) * 3)
+    grid.data.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    spot = co[len(co) // 2]
+    obj.location = (3.0, -1.0, 0.0)  # the empty's world position is taken into the building's frame
+    bpy.context.view_layer.update()
+    bpy.context.scene.cursor.location = obj.matrix_world @ mathutils.Vector(spot)
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.procage.weak_point_add(radius=0.3, damage=0.7) == {"FINISHED"}
+    empty = next(o for o in bpy.data.objects if o.procage.role == "WEAK_POINT")
+    assert empty.empty_display_size == pytest.approx(0.3) and empty.parent is obj
+    placed = m.props.viewport_weak_points(obj)
+    assert len(placed) == 1 and np.allclose(placed[0]["position"], spot, atol=1e-5)
+    assert placed[0]["radius"] == pytest.approx(0.3) and placed[0]["damage"] == pytest.approx(0.7)
+    ruin = m.props.pipeline_from_object(obj).stage("simulation")
+    ruin = next(n for n in ruin if n.type == "ruin_shield")
+    assert ruin.params.weak_points[-1] == m.schema.get_node_type("ruin_shield").schema.make(
+        weak_points=placed).weak_points[0]
+    runtime = blender.mod("procage_addon.timeline.runtime")
+    key = runtime.param_hash(obj)
+    assert bpy.ops.procage.bake(frame_start=1, frame_end=1) == {"FINISHED"}
+    bpy.context.scene.frame_set(1)
+    comp = m.bridge.read_point_float(grid.data, "composite")
+    near = np.linalg.norm(co - spot, axis=1) <= 0.29
+    assert near.sum() >= 3 and (comp[near] >= 0.7 - 1e-6).all()
+    empty.location.x += 1.0  # moving it changes the parameters: the cache is outdated
+    bpy.context.view_layer.update()
+    assert runtime.param_hash(obj) != key
+    # the Simulation panel lists it
+    log = []
+    wp = blender.mod("procage_addon.ops.weak_points")
+
+    class L:
+        def __getattr__(self, name):
+            return lambda *a, **k: (log.append((name, a, k)), L())[1]
+    wp.draw_weak_points(L(), bpy.context, obj)
+    assert any(x[0] == "prop" and x[1][1] == "damage" for x in log)
