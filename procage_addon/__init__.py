@@ -26,6 +26,7 @@ MODULES = (
     "ops.sim",
     "ops.weak_points",
     "timeline.bake",
+    "ops.export",
     "timeline.handlers",
     "ui.panels",
 )

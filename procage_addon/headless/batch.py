@@ -24,9 +24,12 @@ Through the ``bpy`` module::
   rendered or exported.
 - ``--render DIR`` renders every frame of the range with Cycles on the CPU to ``DIR/frame_NNNN.png``
   (a camera, sun and sky are added when the scene has none).
-- ``--export FILE`` writes the aged buildings and their grids at the last frame as glTF (``.glb``,
-  ``.gltf``; attributes as ``_RAIN``, ``_COMPOSITE`` …) or USD (``.usd``, ``.usda``, ``.usdc``;
-  attributes as primvars).
+- ``--export FILE`` writes the aged buildings and their grids: USD (``.usd``, ``.usda``, ``.usdc``) over the
+  whole frame range as time samples (the layers as primvars; one frame when the range is one frame), glTF
+  (``.glb``, ``.gltf``; attributes as ``_RAIN``, ``_COMPOSITE`` …) at the last frame; ``--export DIR/`` (a
+  folder) writes the aged mesh of every frame as PLY (``<building>_NNNN.ply``, per-face ``symbol``), for a
+  Blender without the USD exporter. A Blender without the exporter a file needs exits 2 saying so
+  (``headless/export.py``).
 - ``--save FILE`` saves the .blend afterwards (pipeline, parameters and cache link are kept).
 - ``--demo OUTDIR`` (``make demo``): builds the mudbrick house and renders it, ages it over 60 frames
   with ``general_degradation``, bakes the cache, renders frames 0, 30 and 60 and writes
@@ -44,13 +47,12 @@ import time
 import bpy
 
 from ...core.presets import MAX_FRAMES
-from ...core.state import LAYERS
 from .. import bridge
 from ..ops import building as ops_building
 from ..ops import sim as ops_sim
 from ..timeline import bake, handlers, runtime
 from ..ui import props
-from . import render
+from . import export, render
 
 DEFAULT_SCENARIO = "general_degradation"
 
@@ -189,60 +191,6 @@ def setup_render(context, objects, width: int, height: int, samples: int, ground
         render.frame_camera(scene, objects)
 
 
-def export(context, objects, path: str) -> str:
-    """Export ``objects`` (and their grids) at the current frame to glTF or USD, with the attributes."""
-    path = os.path.abspath(path)
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    ext = os.path.splitext(path)[1].lower()
-    chosen = []
-    for ob in objects:
-        chosen.append(ob)
-        g = runtime.grid_object(ob)
-        if g is not None:
-            chosen.append(g)
-    hidden = [ob for ob in chosen if ob.hide_viewport]  # grids hide for the aged look; the export takes them
-    for ob in hidden:
-        ob.hide_viewport = False
-    for ob in context.view_layer.objects:
-        ob.select_set(ob in chosen)
-    added: list[tuple] = []
-    try:
-        if ext in (".glb", ".gltf"):
-            # glTF keeps only application attributes whose names start with "_"
-            for ob in chosen:
-                me = ob.data
-                for name in LAYERS:
-                    a = me.attributes.get(name)
-                    if a is None or a.domain != "POINT":
-                        continue
-                    import numpy as np
-
-                    vals = np.empty(len(me.vertices), np.float32)
-                    a.data.foreach_get("value", vals)
-                    tmp = me.attributes.get("_" + name) or me.attributes.new("_" + name, "FLOAT", "POINT")
-                    tmp.data.foreach_set("value", vals)
-                    added.append((me.name, "_" + name))
-            bpy.ops.export_scene.gltf(filepath=path, export_format="GLB" if ext == ".glb" else "GLTF_SEPARATE",
-                                      use_selection=True, export_attributes=True, export_apply=True)
-        elif ext in (".usd", ".usda", ".usdc", ".usdz"):
-            known = {p.identifier for p in bpy.ops.wm.usd_export.get_rna_type().properties}
-            kw = {"selected_objects_only": True, "export_materials": True,
-                  "evaluation_mode": "VIEWPORT"}  # grids are hidden in renders; RENDER mode would drop them
-            bpy.ops.wm.usd_export(filepath=path, **{k: v for k, v in kw.items() if k in known})
-        else:
-            raise ValueError(f"--export {path!r}: expected a .glb, .gltf, .usd, .usda or .usdc file")
-    finally:
-        for ob in hidden:
-            ob.hide_viewport = True
-        for me_name, attr in added:
-            me = bpy.data.meshes.get(me_name)
-            if me is not None and me.attributes.get(attr) is not None:
-                me.attributes.remove(me.attributes[attr])
-    if not os.path.isfile(path):
-        raise RuntimeError(f"export wrote no file at {path}")
-    return path
-
-
 # ---------------------------------------------------------------------------------------- the batch
 def age_all(context, frames: tuple[int, int] | None, say=print) -> tuple[list, tuple[int, int]]:
     """Bake every source building of the scene over ``frames`` (default: the scene's range)."""
@@ -361,9 +309,18 @@ def main(argv: list[str] | None = None) -> int:
             out = render.render_png(scene, os.path.join(args.render, f"frame_{f:04d}.png"))
             print(f"rendered frame {f}: {out}", flush=True)
     if args.export:
-        show(scene, names, last)
-        out = export(context, [bpy.data.objects[n] for n in names], args.export)
-        print(f"exported frame {last}: {out}", flush=True)
+        objs = [bpy.data.objects[n] for n in names]
+        if export.is_sequence(args.export):
+            outs = export.export_sequence(objs, (first, last), args.export)
+            print(f"exported frames {first}–{last}: {len(outs)} PLY files in {os.path.abspath(args.export)}",
+                  flush=True)
+        elif export.is_usd(args.export) and last > first:
+            out = export.export_animation(context, objs, (first, last), args.export)
+            print(f"exported frames {first}–{last} as USD time samples: {out}", flush=True)
+        else:
+            show(scene, names, last)
+            out = export.export_frame(context, objs, args.export)
+            print(f"exported frame {last}: {out}", flush=True)
     if args.save:
         bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(args.save))
         print(f"saved {os.path.abspath(args.save)}")
