@@ -281,6 +281,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(str(exc))
     if args.render:
         _check_render_folder(ap, args.render, frames, args.overwrite)
+    if args.export:
+        export.check_target(args.export)  # a format this Blender cannot write is refused before any work
     if args.demo:
         return demo(args.demo, frames[1] if frames else 60, width, height, args.samples, args.scenario)
 

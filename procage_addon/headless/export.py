@@ -58,6 +58,17 @@ def _need(kind: str, path: str) -> None:
                            + (" or glTF (.glb, one frame)" if kind == "usd" and has_exporter("gltf") else ""))
 
 
+def check_target(path: str) -> None:
+    """Refuse (ProcAgeError) an export target this Blender cannot write, before anything is aged: a suffix no
+    exporter takes, or a missing exporter."""
+    if is_sequence(path):
+        return
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in GLTF_SUFFIXES + USD_SUFFIXES:
+        raise ProcAgeError(f"--export {path}: expected a .glb, .gltf, .usd, .usda or .usdc file, or a folder/")
+    _need("usd" if ext in USD_SUFFIXES else "gltf", path)
+
+
 def _with_grids(objects) -> list:
     chosen = []
     for ob in objects:
@@ -121,9 +132,7 @@ def export_frame(context, objects, path: str) -> str:
     """Export ``objects`` (and their grids) at the current frame to glTF or USD, with the attributes."""
     path = os.path.abspath(path)
     ext = os.path.splitext(path)[1].lower()
-    if ext not in GLTF_SUFFIXES + USD_SUFFIXES:
-        raise ProcAgeError(f"--export {path}: expected a .glb, .gltf, .usd, .usda or .usdc file, or a folder/")
-    _need("usd" if ext in USD_SUFFIXES else "gltf", path)
+    check_target(path)
     os.makedirs(os.path.dirname(path), exist_ok=True)
     chosen = _with_grids(objects)
     with _Selected(context, chosen):

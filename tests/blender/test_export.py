@@ -69,6 +69,11 @@ def test_a_missing_exporter_is_a_clear_error(m, blender, building_with_grid, tmp
         export.export_animation(bpy.context, [obj], (1, 1), str(tmp_path / "a.usdc"))
     with pytest.raises(m.errors.ProcAgeError, match="no glTF exporter"):
         export.export_frame(bpy.context, [obj], str(tmp_path / "a.glb"))
+    with pytest.raises(m.errors.ProcAgeError, match="no USD exporter"):  # the batch asks before it ages
+        export.check_target(str(tmp_path / "a.usdc"))
+    export.check_target(str(tmp_path / "seq") + "/")  # a folder needs no exporter
+    with pytest.raises(m.errors.ProcAgeError, match="expected a .glb"):
+        export.check_target(str(tmp_path / "a.abc"))
 
 
 def test_batch_exports_an_animation_and_a_sequence(tmp_path):
