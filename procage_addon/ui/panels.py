@@ -45,8 +45,9 @@ def building_of(obj: bpy.types.Object | None) -> bpy.types.Object | None:
 
 
 # ---------------------------------------------------------------------------------------- the stack
-SHORT_LABEL = 48
-"""Characters of a node description shown in its box; the whole description is the label's tooltip."""
+SHORT_LABEL = 30
+"""Characters of a node description shown in its box (what the sidebar's default width holds); the whole
+description is the label's tooltip."""
 
 
 def short_label(text: str, limit: int = SHORT_LABEL) -> str:

@@ -51,6 +51,28 @@ def row_text(table: Any) -> str:
         return json.dumps(table)
 
 
+def _short(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, list | tuple):
+        return " ".join(_short(x) for x in v)
+    return str(v)
+
+
+def row_summary(text: str) -> str:
+    """A row's values in a few characters for the list (``relative 0.5 0.25 1 · radius 0.4 · damage 0.9``); the text
+    itself when it is not a table."""
+    import tomllib
+
+    try:
+        table = json.loads(text) if text.strip().startswith('{"') else tomllib.loads("v = " + text)["v"]
+    except (ValueError, tomllib.TOMLDecodeError):
+        return text
+    if not isinstance(table, dict):
+        return text
+    return " · ".join(f"{k} {_short(v)}" for k, v in table.items()) or "(empty)"
+
+
 class PROCAGE_PG_table_row(bpy.types.PropertyGroup):
     """One table of a list parameter, as TOML inline text."""
 
@@ -71,7 +93,7 @@ class PROCAGE_UL_table_rows(bpy.types.UIList):
     bl_idname = "PROCAGE_UL_table_rows"
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
-        layout.prop(item, "text", text="", emboss=False, icon="DOT")
+        layout.label(text=row_summary(item.text), icon="DOT")  # the active row's text is edited below the list
 
 
 def _owner_id(props: Any) -> Any:

@@ -124,3 +124,11 @@ def test_weak_points_placed_in_the_viewport_start_damaged(m, blender, building_w
             return lambda *a, **k: (log.append((name, a, k)), L())[1]
     wp.draw_weak_points(L(), bpy.context, obj)
     assert any(x[0] == "prop" and x[1][1] == "damage" for x in log)
+
+
+def test_list_rows_are_summarised_for_the_list(m, blender):
+    tables = blender.mod("procage_addon.ui.tables")
+    text = tables.row_text({"relative": [0.5, 0.25, 1.0], "radius": 0.4, "damage": 0.9})
+    assert text == "{relative = [0.5, 0.25, 1.0], radius = 0.4, damage = 0.9}"
+    assert tables.row_summary(text) == "relative 0.5 0.25 1 · radius 0.4 · damage 0.9"
+    assert tables.row_summary("not a table") == "not a table"
