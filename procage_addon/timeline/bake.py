@@ -13,6 +13,7 @@ WARNING report, printed in background mode) and so does the Cache panel (:func:`
 
 from __future__ import annotations
 
+import textwrap
 import time
 
 import bpy
@@ -386,8 +387,8 @@ def draw_cache(layout, context, obj) -> None:
     note = runtime.notice(obj)
     if note:
         box = col.box()
-        for i in range(0, len(note), 48):
-            box.label(text=note[i:i + 48], icon="INFO" if i == 0 else "BLANK1")
+        for i, line in enumerate(textwrap.wrap(note, 34)):  # whole words: the sidebar holds some 34 characters
+            box.label(text=line, icon="INFO" if i == 0 else "BLANK1")
     draw_failure(col, obj)
     if pending_line(obj):
         col.label(text=pending_line(obj), icon="TIME")
