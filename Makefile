@@ -11,7 +11,7 @@ BPY_LTS ?= 4.2.23
 STAMP_42 := $(VENV_42)/.procage-deps
 PYTEST_FLAGS ?= -q
 
-.PHONY: test test-core test-blender test-blender-42 demo bench lint venv venv-np2 venv-42 dist clean
+.PHONY: test test-core test-blender test-blender-42 test-real demo bench lint venv venv-np2 venv-42 dist clean
 
 venv: $(STAMP)
 $(STAMP):
@@ -48,6 +48,12 @@ test-core: venv
 
 test-blender: venv
 	$(VPY) -m pytest $(PYTEST_FLAGS) tests/blender
+
+# A real Blender binary (../shared/tools/real-blender's Debian root, or blender on PATH): extension commands, the
+# README's blender -b commands verbatim, the UI drawn and screenshotted (IMAGES=1 copies them into docs/images).
+# Not part of `make test`; skipped where no real Blender is found.
+test-real:
+	bash tests/real/run.sh
 
 demo: venv
 	$(VPY) -m pip install --quiet matplotlib
