@@ -100,6 +100,16 @@ def apply_display_mode(obj: bpy.types.Object) -> None:
         grid.show_in_front = layer
 
 
+@bpy.app.handlers.persistent
+def apply_display_modes(*_args: Any) -> None:
+    """After a file loads: every building's grid object shown or hidden for its ``display_mode`` (files saved
+    before the switch existed, or with a grid unhidden by hand, open with the aged look unobstructed)."""
+    for obj in bpy.data.objects:
+        st = getattr(obj, "procage", None)
+        if st is not None and st.role == "BUILDING" and st.grid:
+            apply_display_mode(obj)
+
+
 def _on_display_mode(self: Any, context: Any) -> None:
     if isinstance(self.id_data, bpy.types.Object):
         apply_display_mode(self.id_data)
@@ -350,10 +360,19 @@ def register() -> None:
     for cls in _classes:
         bpy.utils.register_class(cls)
     bpy.types.Object.procage = bpy.props.PointerProperty(type=obj_cls, name="ProcAge")
+    _remove_load_handler()
+    bpy.app.handlers.load_post.append(apply_display_modes)
+
+
+def _remove_load_handler() -> None:
+    for h in list(bpy.app.handlers.load_post):  # by name: a reloaded module's handler is another function
+        if getattr(h, "__name__", "") == apply_display_modes.__name__ and "procage" in getattr(h, "__module__", ""):
+            bpy.app.handlers.load_post.remove(h)
 
 
 def unregister() -> None:
     """Unregister everything :func:`register` registered."""
+    _remove_load_handler()
     if hasattr(bpy.types.Object, "procage"):
         del bpy.types.Object.procage
     for cls in reversed(_classes):

@@ -25,6 +25,15 @@ def test_the_grid_object_is_hidden_for_the_aged_look_and_drawn_in_front_for_the_
     bpy.context.view_layer.objects.active = obj
     assert bpy.ops.procage.subdivide_grid() == {"FINISHED"}
     assert not bpy.data.objects[obj.procage.grid].hide_viewport
+    # a file whose grid was left visible opens with the aged look unobstructed
+    obj.procage.display_mode = "AGED"
+    grid = bpy.data.objects[obj.procage.grid]
+    grid.hide_viewport = False
+    name = obj.name
+    bpy.ops.wm.save_mainfile()
+    bpy.ops.wm.open_mainfile(filepath=bpy.data.filepath)
+    obj = bpy.data.objects[name]
+    assert bpy.data.objects[obj.procage.grid].hide_viewport
     items = obj.procage.bl_rna.properties["display_mode"].enum_items
     assert {i.identifier for i in items} == {"AGED", "LAYER"} and all(i.description for i in items)
 
