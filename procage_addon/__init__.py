@@ -15,14 +15,18 @@ Each submodule named in ``MODULES`` (dotted, relative to this package) may defin
 import importlib
 
 MODULES = (
+    "prefs",
     "ui.props",
+    "ui.pickers",
     "shading",
     "ops.grammar",
     "ops.ageable",
     "ops.building",
     "ops.importer",
     "ops.sim",
+    "ops.weak_points",
     "timeline.bake",
+    "ops.export",
     "timeline.handlers",
     "ui.panels",
 )

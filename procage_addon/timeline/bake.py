@@ -13,12 +13,13 @@ WARNING report, printed in background mode) and so does the Cache panel (:func:`
 
 from __future__ import annotations
 
+import textwrap
 import time
 
 import bpy
 
 from ...core.errors import FrameError, ProcAgeError
-from ..ui import hooks
+from ..ui import hooks, poll
 from . import handlers, runtime
 
 TICK_SECONDS = 0.05  # modal timer interval
@@ -55,7 +56,8 @@ class _CacheOperator:
 
     @classmethod
     def poll(cls, context):
-        return runtime.source_of(context.active_object) is not None
+        return runtime.source_of(context.active_object) is not None or poll.refuse(
+            cls, "Select a ProcAge building with a grid node (or its grid object)")
 
 
 NO_SIMULATION = "no simulation step in the pipeline: nothing will change"
@@ -385,8 +387,8 @@ def draw_cache(layout, context, obj) -> None:
     note = runtime.notice(obj)
     if note:
         box = col.box()
-        for i in range(0, len(note), 48):
-            box.label(text=note[i:i + 48], icon="INFO" if i == 0 else "BLANK1")
+        for i, line in enumerate(textwrap.wrap(note, 34)):  # whole words: the sidebar holds some 34 characters
+            box.label(text=line, icon="INFO" if i == 0 else "BLANK1")
     draw_failure(col, obj)
     if pending_line(obj):
         col.label(text=pending_line(obj), icon="TIME")

@@ -79,6 +79,50 @@ def _on_setting_change(self: Any, context: Any) -> None:
         notify(self.id_data, None)
 
 
+DISPLAY_MODES = (
+    ("AGED", "Aged Look", "The aged building with its materials; the grid object is hidden in the viewport"),
+    ("LAYER", "Layer View", "The grid object drawn over the building (in front, no z-fighting) in the colour of "
+                            "the chosen layer"),
+)
+
+
+def apply_display_mode(obj: bpy.types.Object) -> None:
+    """Show or hide building ``obj``'s grid object in the viewport for its ``display_mode``: hidden for the aged
+    look (it lies exactly on the building and would z-fight with it), drawn in front for the layer view."""
+    st = getattr(obj, "procage", None)
+    grid = bpy.data.objects.get(st.grid) if st is not None and st.grid else None
+    if grid is None:
+        return
+    layer = st.display_mode == "LAYER"
+    if grid.hide_viewport == layer:
+        grid.hide_viewport = not layer
+    if grid.show_in_front != layer:
+        grid.show_in_front = layer
+
+
+@bpy.app.handlers.persistent
+def apply_display_modes(*_args: Any) -> None:
+    """After a file loads: every building's grid object shown or hidden for its ``display_mode`` (files saved
+    before the switch existed, or with a grid unhidden by hand, open with the aged look unobstructed)."""
+    for obj in bpy.data.objects:
+        st = getattr(obj, "procage", None)
+        if st is not None and st.role == "BUILDING" and st.grid:
+            apply_display_mode(obj)
+
+
+def _on_display_mode(self: Any, context: Any) -> None:
+    if isinstance(self.id_data, bpy.types.Object):
+        apply_display_mode(self.id_data)
+
+
+def _on_weak_point(self: Any, context: Any) -> None:
+    obj = self.id_data
+    if isinstance(obj, bpy.types.Object) and self.role == "WEAK_POINT":
+        building = bpy.data.objects.get(self.building)
+        if building is not None:
+            notify(building, "simulation")
+
+
 def _on_node_toggle(self: Any, context: Any) -> None:
     if isinstance(self.id_data, bpy.types.Object):
         notify(self.id_data, stage_of(self.type))
@@ -166,10 +210,49 @@ def pipeline_from_object(obj: bpy.types.Object, stages: tuple[str, ...] | None =
         except ProblemList as exc:
             problems.extend(exc.problems)
             continue
+        if item.type == WEAK_POINT_NODE and item.enabled:
+            placed = viewport_weak_points(obj)
+            if placed:  # the weak points placed in the viewport join the node's own, read as a preset's are
+                table = schema.to_table(params)
+                table["weak_points"] = [*table["weak_points"], *placed]
+                params, more = schema.parse(table, obj.name, f"nodes[{i}]")
+                if more:
+                    problems.extend(more)
+                    continue
         nodes.append(Node(item.type, params, bool(item.enabled)))
     if problems:
         raise ProblemList(problems)
     return Pipeline(tuple(nodes), st.preset or obj.name, int(st.seed), FrozenDict({"name": st.preset or obj.name}))
+
+
+WEAK_POINT_NODE = "ruin_shield"
+"""The node whose ``weak_points`` the weak points placed in the viewport join."""
+
+
+def weak_point_objects(obj: bpy.types.Object) -> list[bpy.types.Object]:
+    """The weak point empties of building ``obj`` (role WEAK_POINT, ``building`` its name), by name."""
+    return sorted((o for o in bpy.data.objects if o.type == "EMPTY" and getattr(o, "procage", None) is not None
+                   and o.procage.role == "WEAK_POINT" and o.procage.building == obj.name), key=lambda o: o.name)
+
+
+def viewport_weak_points(obj: bpy.types.Object) -> list[dict]:
+    """The weak points placed in the viewport for building ``obj`` as ``ruin_shield`` weak point tables
+    ``{position, radius, damage}`` in the building's own coordinates (the grid's): each empty's world position
+    taken into the building's frame, its display size (times its world scale, over the building's) as radius."""
+    out = []
+    inv = obj.matrix_world.inverted_safe()
+    own = sum(obj.matrix_world.to_scale()) / 3.0 or 1.0
+    for e in weak_point_objects(obj):
+        if e.hide_viewport and e.hide_render:
+            continue
+        pos = inv @ e.matrix_world.translation
+        scale = sum(abs(v) for v in e.matrix_world.to_scale()) / 3.0
+        radius = float(e.empty_display_size) * scale / abs(own)
+        if radius <= 0.0:
+            continue
+        out.append({"position": [round(float(v), 6) for v in pos], "radius": round(radius, 6),
+                    "damage": round(float(e.procage.damage), 6)})
+    return out
 
 
 def has_grammar(obj: bpy.types.Object) -> bool:
@@ -217,7 +300,12 @@ def _object_class(node_cls: type) -> type:
         "role": bpy.props.EnumProperty(name="Role", items=[
             ("NONE", "None", "Not a ProcAge object"),
             ("BUILDING", "Building", "A building: its pipeline makes (or ages) this mesh"),
-            ("GRID", "Grid", "The grid surface of a building, carrying the simulation layers")], default="NONE"),
+            ("GRID", "Grid", "The grid surface of a building, carrying the simulation layers"),
+            ("WEAK_POINT", "Weak Point", "An empty marking a weak spot of a building: its display size is the radius, "
+                                         "its damage the composite the spot starts with")], default="NONE"),
+        "damage": bpy.props.FloatProperty(name="Damage", default=0.8, min=0.0, max=1.0, update=_on_weak_point,
+                                          description="Composite a weak point's grid points start with (1: "
+                                                      "destroyed)"),
         "source": bpy.props.EnumProperty(name="Source", items=[
             ("GRAMMAR", "Grammar", "The mesh is generated from the pipeline's grammar nodes"),
             ("MESH", "Mesh", "An existing mesh, its faces mapped to symbols")], default="GRAMMAR"),
@@ -235,6 +323,9 @@ def _object_class(node_cls: type) -> type:
         "display_layer": bpy.props.EnumProperty(name="Display", items=[
             (k.upper(), k.capitalize(), f"Show the {k} layer as colour") for k in LAYERS], default="COMPOSITE",
             update=_on_setting_change),
+        "display_mode": bpy.props.EnumProperty(name="Show", items=DISPLAY_MODES, default="AGED",
+                                               update=_on_display_mode,
+                                               description="What the viewport shows of the building"),
         "symbol_map": bpy.props.CollectionProperty(type=PROCAGE_PG_symbol_map, name="Symbol Map"),
         "symbol_map_index": bpy.props.IntProperty(min=0),
         "known_symbols": bpy.props.CollectionProperty(type=PROCAGE_PG_symbol_name, name="Known Symbols"),
@@ -247,7 +338,8 @@ def _object_class(node_cls: type) -> type:
         "map_attribute": bpy.props.StringProperty(name="Attribute", description="Face attribute to map"),
         "cache_dir": bpy.props.StringProperty(
             name="Cache Folder", subtype="DIR_PATH", default="",
-            description="Frame cache root; each object caches in <root>/<object name>/ (empty: //procage_cache/)"),
+            description="Frame cache root; each object caches in <root>/<object name>/ (empty: the preferences' "
+                        "cache root, by default //procage_cache/)"),
         "live": bpy.props.BoolProperty(name="Live", default=True,
                                        description="Follow the timeline: load or simulate the current frame"),
         "frame_offset": bpy.props.IntProperty(
@@ -268,10 +360,19 @@ def register() -> None:
     for cls in _classes:
         bpy.utils.register_class(cls)
     bpy.types.Object.procage = bpy.props.PointerProperty(type=obj_cls, name="ProcAge")
+    _remove_load_handler()
+    bpy.app.handlers.load_post.append(apply_display_modes)
+
+
+def _remove_load_handler() -> None:
+    for h in list(bpy.app.handlers.load_post):  # by name: a reloaded module's handler is another function
+        if getattr(h, "__name__", "") == apply_display_modes.__name__ and "procage" in getattr(h, "__module__", ""):
+            bpy.app.handlers.load_post.remove(h)
 
 
 def unregister() -> None:
     """Unregister everything :func:`register` registered."""
+    _remove_load_handler()
     if hasattr(bpy.types.Object, "procage"):
         del bpy.types.Object.procage
     for cls in reversed(_classes):
