@@ -22,13 +22,14 @@ import numpy as np
 from ...core.errors import ProcAgeError
 from ...core.grammar.build import GRAMMAR_STAGES
 from ...core.schema import get_node_type, node_types
+from ...core.state import LAYERS
 from .. import bridge
 from ..ops import ageable
 from . import hooks, props, schema_props
 
 STAGE_ICON = {"mass": "MESH_CUBE", "component": "SNAP_FACE", "facade": "MOD_TRIANGULATE", "insert": "MOD_INSTANCE",
               "grid": "MESH_GRID", "semantics": "GROUP_VERTEX", "simulation": "PHYSICS", "aging": "MOD_DECIM"}
-STATE_BYTES_PER_POINT = 16  # four float32 layers per cached frame
+STATE_BYTES_PER_POINT = 4 * len(LAYERS)  # every float32 layer of a cached frame
 GRID_BYTES_PER_POINT = 120  # position + normal (float64), symbol, facade, CSR adjacency (~6 neighbours)
 
 _estimates: dict[tuple, int | str] = {}

@@ -7,7 +7,8 @@ from core.presets import load_scenario, preset_path
 from core.run import Run, frame_stats
 from core.scenario import with_cell_size
 
-SCENARIOS = ("general_degradation", "humidity_unprotected", "humidity_wall", "roof_no_beams", "roof_beams")
+SCENARIOS = ("general_degradation", "humidity_unprotected", "humidity_wall", "roof_no_beams", "roof_beams",
+             "weathering_marks")
 REL = 0.15
 FLOOR = 0.15 * 0.05
 """Absolute tolerance of small figures: 15 % of 5 % (a group with 1 % destroyed may read 0.5 % or 1.5 %)."""
@@ -34,6 +35,10 @@ def _cases():
                 # number of cells, so every beam strip catches the same share of a row of points, and the
                 # support they give per metre follows the lattice's phase (see docs/physics.md)
                 marks = (pytest.mark.xfail(strict=True, reason="beam strips narrower than a cell alias"),)
+            if name == "weathering_marks" and cell == 0.2:
+                # its roof hole grows from one weak spot of 0.3 m: on 0.2 m cells the points within 0.3 m stand
+                # for more surface than the disc (tile destroyed 0.110 against 0.087; see docs/physics.md)
+                marks = (pytest.mark.xfail(strict=True, reason="a weak spot of 1.5 cells is coarser than its disc"),)
             yield pytest.param(name, cell, marks=marks, id=f"{name}-{cell}")
 
 
