@@ -201,13 +201,20 @@ class Flow:
 
     @property
     def absorbed(self) -> np.ndarray:
-        """(N,) float64."""
+        """(N,) float64 (computed once; do not modify)."""
+        got = self.__dict__.get("_absorbed")
+        if got is not None:
+            return got
         if self.room is None:
             a = self.through * self.absorb
-        else:
-            own = np.where(self.live.alive, self.water, 0.0)
-            a = np.minimum(own * self.absorb_own + (self.through - own) * self.absorb, self.room)
-        return np.where(self.live.alive, a, 0.0)
+        else:  # min(own · absorb_own + inflow · absorb, room), with few temporaries
+            a = self.through - self.water
+            a *= self.absorb
+            a += self.water * self.absorb_own
+            np.minimum(a, self.room, out=a)
+        a[self.live.dead] = 0.0
+        self.__dict__["_absorbed"] = a
+        return a
 
     @property
     def outflow(self) -> np.ndarray:
@@ -229,8 +236,8 @@ class Flow:
 def cascade_flow(levels: Levels, live: Live, water: np.ndarray, absorb: np.ndarray,
                  room: np.ndarray | None = None, absorb_own: float = 0.0) -> Flow:
     """Propagate ``water`` (N,) down ``levels`` (holes in ``live``); each live point soaks up the fraction
-    ``absorb`` (N,) in [0, 1] of the water passing it. With ``room`` (N,) >= 0, at most that, and of its
-    own ``water`` the fraction ``absorb_own`` instead."""
+    ``absorb`` (N,) in [0, 1] (or one number for all) of the water passing it. With ``room`` (N,) >= 0, at
+    most that, and of its own ``water`` the fraction ``absorb_own`` instead."""
     w = np.asarray(water, np.float64).copy()
     w[live.dead] = 0.0
     f = np.asarray(absorb, np.float64)
@@ -243,14 +250,14 @@ def cascade_flow(levels: Levels, live: Live, water: np.ndarray, absorb: np.ndarr
             w[levels.targets[k]] += np.bincount(levels.inverse[k], weights=flow, minlength=len(levels.targets[k]))
         return Flow(w, np.asarray(water, np.float64), f, live)
     own = w.copy()
-    fs = f[levels.src]
+    fs = f[levels.src] if f.ndim else f
     rs = np.asarray(room, np.float64)[levels.src]
     os_ = own[levels.src]
     for k in range(levels.n_levels):
         a, b = ptr[k], ptr[k + 1]
         ws = w[levels.src[a:b]]
         o = os_[a:b]
-        soak = np.minimum(o * absorb_own + (ws - o) * fs[a:b], rs[a:b])
+        soak = np.minimum(o * absorb_own + (ws - o) * (fs[a:b] if f.ndim else fs), rs[a:b])
         flow = (ws - soak) * live.frac[a:b]
         w[levels.targets[k]] += np.bincount(levels.inverse[k], weights=flow, minlength=len(levels.targets[k]))
     return Flow(w, np.asarray(water, np.float64), f, live, np.asarray(room, np.float64), float(absorb_own))
@@ -258,8 +265,12 @@ def cascade_flow(levels: Levels, live: Live, water: np.ndarray, absorb: np.ndarr
 
 def absorbed_fraction(grid: GridModel, absorption: float) -> np.ndarray:
     """(N,) float64 ``f = 1 − (1 − absorption)^(cell_size / REFERENCE_CELL)`` on every point."""
-    per_cell = 1.0 - (1.0 - absorption) ** (grid.cell_size / REFERENCE_CELL)
-    return np.full(grid.n, per_cell)
+    return np.full(grid.n, path_fraction(grid, absorption))
+
+
+def path_fraction(grid: GridModel, absorption: float) -> float:
+    """``1 − (1 − absorption)^(cell_size / REFERENCE_CELL)``: what a cell of path soaks up of the water passing."""
+    return 1.0 - (1.0 - absorption) ** (grid.cell_size / REFERENCE_CELL)
 
 
 def height_eps(grid: GridModel) -> float:
@@ -303,11 +314,16 @@ def cascade(ctx: StepContext, grid: GridModel, state: State, params) -> None:
     ran over each point (what landed on destroyed points); in place (module docstring)."""
     destroyed = state.composite >= 1.0
     lv, live = levels_for(ctx.cache, grid, destroyed)
-    area = surface_of(grid).area / REFERENCE_AREA
+    area = ctx.cache.get("share")
+    if area is None:
+        area = ctx.cache["share"] = surface_of(grid).area / REFERENCE_AREA
     held = state.rain.astype(np.float64)
-    room = np.maximum(params.capacity * area - held, 0.0)
+    room = params.capacity * area
+    room -= held
+    np.maximum(room, 0.0, out=room)
     landed = state.runoff.astype(np.float64)
-    flow = cascade_flow(lv, live, landed, absorbed_fraction(grid, params.absorption), room, params.absorption)
+    flow = cascade_flow(lv, live, landed, np.float64(path_fraction(grid, params.absorption)), room,
+                        params.absorption)
     soaked = flow.absorbed
     bottoms, leaves = bottoms_leaving(ctx.cache, grid, live)
     rest = flow.through[bottoms] - soaked[bottoms]

@@ -115,7 +115,7 @@ def run() -> dict:
     def procage_rain():
         sim = Simulator(grid, [rain_node], seed=0, check=False)  # a cold shadow map every call
         s = sim.step(State.initial(n), 1)
-        return s.rain > 0
+        return s.runoff > 0  # the rain that landed
 
     procage_s, lit_p = timed(procage_rain)
     try:
