@@ -32,7 +32,7 @@ from .flow import flux, per_area
 from .rain_cast import mesh_triangles
 from .shadow import ShadowMap
 from .state import State
-from .step import StepContext, bad_param, on_check, step
+from .step import StepContext, on_check, step, unit_direction
 
 SCHEMA = NodeSchema(
     "growth", "simulation", "Moss and Lichen",
@@ -66,12 +66,7 @@ SCHEMA = NodeSchema(
 
 def sun_vector(params) -> np.ndarray:
     """The unit direction toward the sun (3,) float64; raises ParameterError unless it points up."""
-    s = np.asarray(params.sun_direction, np.float64)
-    norm = float(np.linalg.norm(s))
-    if not norm > 0 or s[2] <= 1e-9 * norm:
-        raise bad_param("growth", "sun_direction", tuple(params.sun_direction),
-                        "a direction toward the sky (a vector with z > 0)")
-    return s / norm
+    return unit_direction("growth", "sun_direction", params.sun_direction, up=True)
 
 
 @on_check(SCHEMA)

@@ -38,7 +38,7 @@ from ..mesh import Mesh
 from ..schema import NodeSchema, Param
 from .shadow import ShadowMap
 from .state import State
-from .step import StepContext, bad_param, on_check, step
+from .step import StepContext, on_check, step, unit_direction
 from .surface import REFERENCE_AREA, surface_of
 
 SCHEMA = NodeSchema(
@@ -57,12 +57,7 @@ SCHEMA = NodeSchema(
 
 def rain_direction(params) -> np.ndarray:
     """The unit rain direction (3,) float64 of ``params``; raises ParameterError unless it points down."""
-    d = np.asarray(params.direction, dtype=np.float64)
-    norm = float(np.linalg.norm(d))
-    if not norm > 0 or d[2] >= -1e-9 * norm:
-        raise bad_param("rain_cast", "direction", tuple(params.direction),
-                        "a direction pointing down (a vector with z < 0)")
-    return d / norm
+    return unit_direction("rain_cast", "direction", params.direction, up=False)
 
 
 @on_check(SCHEMA)

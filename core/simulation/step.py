@@ -122,6 +122,18 @@ def on_check(schema: NodeSchema) -> Callable[[Callable[..., None]], Callable[...
     return deco
 
 
+def unit_direction(node_type: str, name: str, value: Any, up: bool) -> np.ndarray:
+    """``value`` (3 numbers) as a unit vector (3,) float64; raises ParameterError naming ``node_type.name``
+    unless it points up (``up``: z > 0, toward the sky) or down (z < 0, as rain falls)."""
+    d = np.asarray(value, dtype=np.float64)
+    norm = float(np.linalg.norm(d))
+    z = d[2] if up else -d[2]
+    if not norm > 0 or z <= 1e-9 * norm:
+        raise bad_param(node_type, name, tuple(value), "a direction toward the sky (a vector with z > 0)" if up
+                        else "a direction pointing down (a vector with z < 0)")
+    return d / norm
+
+
 def bad_param(node_type: str, name: str, value: Any, expected: str) -> ParameterError:
     """The error for parameter ``name`` of ``node_type`` holding ``value``: names both and what was expected."""
     return ParameterError(f"{node_type}.{name} = {value!r}: expected {expected}")

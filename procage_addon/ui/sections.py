@@ -13,6 +13,7 @@ import bpy
 
 from ...core.schema import Section, parse_size
 from .listeners import changed, suspended
+from .rows import owner_id, resolve_rows
 
 
 class PROCAGE_PG_section(bpy.types.PropertyGroup):
@@ -38,18 +39,13 @@ def set_sections(coll: Any, sections: Any) -> None:
         item.symbol = s.symbol
 
 
-def _owner_id(props: Any) -> Any:
-    idd = getattr(props, "id_data", None)
-    return idd if isinstance(idd, bpy.types.Object | bpy.types.Scene) else None
-
-
 def draw_sections(layout: Any, p: Any, props: Any) -> None:
     """The rows of the ``sections`` parameter ``p`` of ``props``, with their editing buttons."""
     box = layout.box()
     coll = getattr(props, p.name)
     head = box.row()
     head.label(text=f"{p.title} ({len(coll)})")
-    owner = _owner_id(props)
+    owner = owner_id(props)
     path = props.path_from_id(p.name) if owner is not None else ""
     if owner is None and hasattr(props, f"{p.name}_count"):
         head.prop(props, f"{p.name}_count", text="")
@@ -86,16 +82,10 @@ class PROCAGE_OT_section_edit(bpy.types.Operator):
     index: bpy.props.IntProperty(min=0)
 
     def execute(self, context):
-        coll_of = {"Object": bpy.data.objects, "Scene": bpy.data.scenes}.get(self.id_type)
-        owner = coll_of.get(self.id_name) if coll_of is not None else None
-        if owner is None:
-            self.report({"ERROR"}, f"{self.id_type} {self.id_name!r} not found")
+        got = resolve_rows(self)
+        if got is None:
             return {"CANCELLED"}
-        try:
-            coll = owner.path_resolve(self.data_path)
-        except ValueError:
-            self.report({"ERROR"}, f"{self.data_path!r} not found on {self.id_name!r}")
-            return {"CANCELLED"}
+        owner, coll = got
         n, i = len(coll), self.index
         with suspended():
             if self.action == "ADD":

@@ -17,6 +17,7 @@ from typing import Any
 import bpy
 
 from .listeners import changed, suspended
+from .rows import owner_id, resolve_rows
 
 _BARE = re.compile(r"^[A-Za-z0-9_-]+$")
 
@@ -96,18 +97,13 @@ class PROCAGE_UL_table_rows(bpy.types.UIList):
         layout.label(text=row_summary(item.text), icon="DOT")  # the active row's text is edited below the list
 
 
-def _owner_id(props: Any) -> Any:
-    idd = getattr(props, "id_data", None)
-    return idd if isinstance(idd, bpy.types.Object | bpy.types.Scene) else None
-
-
 def draw_tables(layout: Any, p: Any, props: Any) -> None:
     """A ``tables`` parameter: a UIList of its rows with add/remove/move buttons and the active row in full (an
     operator's redo panel, which has no owner to edit, gets the rows as text fields)."""
     coll = getattr(props, p.name)
     box = layout.box()
     box.label(text=f"{p.title} ({len(coll)})")
-    owner = _owner_id(props)
+    owner = owner_id(props)
     if owner is None:
         for item in coll:
             box.prop(item, "text", text="")
@@ -148,16 +144,10 @@ class PROCAGE_OT_table_edit(bpy.types.Operator):
                 "UP": "Move the active row up", "DOWN": "Move the active row down"}.get(properties.action, "")
 
     def execute(self, context):
-        coll_of = {"Object": bpy.data.objects, "Scene": bpy.data.scenes}.get(self.id_type)
-        owner = coll_of.get(self.id_name) if coll_of is not None else None
-        if owner is None:
-            self.report({"ERROR"}, f"{self.id_type} {self.id_name!r} not found")
+        got = resolve_rows(self)
+        if got is None:
             return {"CANCELLED"}
-        try:
-            coll = owner.path_resolve(self.data_path)
-        except ValueError:
-            self.report({"ERROR"}, f"{self.data_path!r} not found on {self.id_name!r}")
-            return {"CANCELLED"}
+        owner, coll = got
         parent_path, _, name = self.data_path.rpartition(".")
         parent = owner.path_resolve(parent_path) if parent_path else owner
         n, i = len(coll), self.index
