@@ -12,7 +12,7 @@ from .checks import check_model, check_names
 from .errors import FrameError, Problem, ProblemList, ProcAgeError
 from .fit import fit_to_symbols
 from .grammar import build
-from .importers.building import load_mesh_building
+from .importers.building import ImportedBuilding, load_mesh_building
 from .importers.refs import is_mesh_file, split_reference
 from .mesh import Mesh, merge
 from .presets import load_building, load_scenario
@@ -43,14 +43,16 @@ def scenario_nodes(pipeline: Pipeline) -> tuple[Node, ...]:
 
 
 def open_scenario(path: str, seed: int | None = None, cache_dir: str | None = None, building: str | None = None,
-                  cell_size: float | None = None, occluders: str | None = None) -> Run:
+                  cell_size: float | None = None, occluders: str | None = None,
+                  imported: ImportedBuilding | None = None, cache_extra: dict | None = None) -> Run:
     """The :class:`Run` of the scenario file ``path``.
 
     ``building`` (``FILE`` or ``FILE#ID``: a TOML preset, CityJSON, OBJ or PLY file) replaces the
     scenario's building; ``cell_size`` the grid's cell size; ``occluders`` names a mesh file whose faces
     only block rain (a CityJSON one is moved as the aged CityJSON building was, so neighbours stay
     neighbours). A CityJSON building's other buildings block rain too. The cache hash covers the
-    building and occluder files' contents.
+    building and occluder files' contents. ``imported`` is ``building`` already read (the district reads
+    each building with only its near neighbours as occluders); ``cache_extra`` joins the cache hash.
     """
     pipeline = load_scenario(path)
     if cell_size is not None:
@@ -58,7 +60,7 @@ def open_scenario(path: str, seed: int | None = None, cache_dir: str | None = No
     ref = building if building is not None else pipeline.settings.get("building")
     model, occ, extra, shift, notes = None, [], {}, None, []
     if ref is not None and is_mesh_file(ref):
-        imported = load_mesh_building(ref)
+        imported = load_mesh_building(ref) if imported is None else imported
         model, shift = imported.model, imported.shift
         if imported.occluders is not None:
             occ.append(imported.occluders)
@@ -75,6 +77,7 @@ def open_scenario(path: str, seed: int | None = None, cache_dir: str | None = No
     if occluders is not None:
         occ.append(_occluder_mesh(occluders, shift))
         extra["occluders"] = file_digest(split_reference(occluders)[0])
+    extra.update(cache_extra or {})
     if model is None:
         model = build(pipeline, int(pipeline.seed if seed is None else seed))
     notes = notes + check_model(model, path)

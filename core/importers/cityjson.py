@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -213,7 +213,8 @@ def building_ids(doc: Mapping) -> list[str]:
 
 def read_cityjson(path: str, object_id: str | None = None, lod: str | None = None,
                   semantics: Mapping[str, str | None] | None = None, flat_slope: float = 10.0,
-                  wall_tilt: float = 80.0, shift: np.ndarray | None = None) -> CityBuildings:
+                  wall_tilt: float = 80.0, shift: np.ndarray | None = None, others: Sequence[str] | None = None,
+                  doc: Mapping | None = None) -> CityBuildings:
     """Read the buildings of a CityJSON file.
 
     Parameters
@@ -226,10 +227,12 @@ def read_cityjson(path: str, object_id: str | None = None, lod: str | None = Non
         are ``wall``; the others ``roof``/``flat_roof`` (facing up) or ``ground`` (facing down)
     shift : (3,) metres subtracted from the file's coordinates; by default the one that recentres the
         aged buildings (pass another file's shift to place this one beside it)
+    others : the ids of the other buildings that become occluders (in file order); all of them when None
+    doc : the file's parsed document when the caller has it already (:func:`load_document`)
     """
     if not (0.0 <= flat_slope < 90.0) or not math.isfinite(flat_slope):
         raise _bad(path, "flat_slope", flat_slope, "an angle in degrees in [0, 90)")
-    doc = load_document(path)
+    doc = load_document(path) if doc is None else doc
     pts = vertices(doc, path)
     ids = building_ids(doc)
     if not ids:
@@ -253,7 +256,11 @@ def read_cityjson(path: str, object_id: str | None = None, lod: str | None = Non
         shift = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
     shift = np.asarray(shift, np.float64).reshape(3)
     mesh.points = mesh.points - shift
-    occluders = _occluders(doc, pts, [i for i in ids if i not in set(aged)], shift, path)
+    rest = [i for i in ids if i not in set(aged)]
+    if others is not None:
+        wanted = set(others)
+        rest = [i for i in rest if i in wanted]
+    occluders = _occluders(doc, pts, rest, shift, path)
     return CityBuildings(mesh, occluders, aged, shift, used_lod, int((~keep).sum()))
 
 
