@@ -17,7 +17,7 @@ venv: $(STAMP)
 $(STAMP):
 	$(PY) -m venv $(VENV)
 	$(VPY) -m pip install --quiet --upgrade pip
-	$(VPY) -m pip install --quiet "bpy==$(BPY_VERSION)" pytest hypothesis ruff
+	$(VPY) -m pip install --quiet "bpy==$(BPY_VERSION)" pytest hypothesis ruff "dask[distributed]" "bokeh>=3.1"
 	touch $(STAMP)
 
 venv-np2: $(STAMP_NP2)

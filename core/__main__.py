@@ -1,4 +1,4 @@
-"""Headless command line: ``python -m core build …`` and ``python -m core simulate …`` (see README)."""
+"""Headless command line: ``python -m core build …``, ``simulate …`` and ``district …`` (see README)."""
 
 from __future__ import annotations
 
@@ -45,6 +45,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="write the aged building as PLY with per-face 'symbol'; {frame} is the frame number")
     s.add_argument("--aged-frames", default=None, metavar="LIST",
                    help="frames to write with --aged, e.g. 10,30-32 (default: the last)")
+    from .cli.district import add_parser  # Dask is imported only when the district command runs
+
+    add_parser(sub, _frame_count)
     return p
 
 
@@ -56,6 +59,10 @@ def main(argv: list[str] | None = None) -> int:
             from .cli.build import build_main
 
             return build_main(args)
+        if args.command == "district":
+            from .cli.district import district_main
+
+            return district_main(args)
         from .cli.simulate import simulate_main
 
         return simulate_main(args)

@@ -10,6 +10,9 @@ CORE = pathlib.Path(__file__).resolve().parents[2] / "core"
 BANNED = {"bpy", "bmesh", "mathutils", "gpu", "gpu_extras", "bl_math", "bl_ui", "bpy_extras", "aud", "blf",
           "idprop", "imbuf", "freestyle", "addon_utils", "bgl", "procage_addon"}
 THIRD_PARTY_OK = {"numpy"}
+# optional extras a module may import without a try/except ImportError: the district's Dask runner, which only
+# the district command imports (test_core_and_its_commands_work_without_dask)
+EXTRAS_OK = {("district", "cluster.py"): {"dask", "distributed"}}
 # data flows one way: grammar -> grid -> semantics -> simulation -> aging
 STAGE_ORDER = ["grammar", "grid", "semantics", "simulation", "aging"]
 # stage-neutral modules and packages: any stage may import them, and they import no stage
@@ -72,11 +75,51 @@ def test_core_never_imports_blender(path):
 @pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(CORE)))
 def test_core_imports_only_numpy_and_stdlib(path):
     stdlib = set(sys.stdlib_module_names)
+    extras = EXTRAS_OK.get(path.relative_to(CORE).parts, set())
     for level, module, line in _imports(path, include_optional=False):
         if level:
             continue
         top = module.split(".")[0]
-        assert top in stdlib or top in THIRD_PARTY_OK or top == "core", f"{path.name}:{line} imports {module}"
+        assert top in stdlib or top in THIRD_PARTY_OK or top in extras or top == "core", \
+            f"{path.name}:{line} imports {module}"
+
+
+def test_only_the_district_runner_imports_dask():
+    for path in _modules():
+        for level, module, line in _imports(path):
+            if not level and module.split(".")[0] in {"dask", "distributed"}:
+                assert path.relative_to(CORE).parts in EXTRAS_OK, f"{path.name}:{line} imports {module}"
+
+
+NO_DASK = """
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("dask", "distributed"):
+            raise ImportError("blocked: " + name)
+sys.meta_path.insert(0, Block())
+import core, core.__main__, core.scenario, core.run, core.cli.district, core.district.runner, core.district.job
+from core.__main__ import main
+assert main(["build", "presets/buildings/cga_example.toml", "-o", sys.argv[1]]) == 0
+code = main(["district", "x.json", "--scenario", "s.toml", "--frames", "2", "--out", sys.argv[2], "--workers", "0"])
+assert code == 2, code
+assert not any(m.split(".")[0] in ("dask", "distributed") for m in sys.modules), "dask was imported"
+try:
+    import core.district.cluster as c
+    c.run_jobs([{"key": "k", "id": "a"}])
+except Exception as exc:
+    assert "pip install" in str(exc), exc
+    print("ok")
+"""
+
+
+def test_core_and_its_commands_work_without_dask(tmp_path):
+    import subprocess
+
+    root = CORE.parent
+    got = subprocess.run([sys.executable, "-c", NO_DASK, str(tmp_path / "m.ply"), str(tmp_path / "d")], cwd=root,
+                         capture_output=True, text=True, timeout=120)
+    assert got.returncode == 0 and got.stdout.strip().endswith("ok"), got.stdout + got.stderr
 
 
 @pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(CORE)))
