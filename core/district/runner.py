@@ -18,6 +18,7 @@ file's metres minus ``shift`` in ``district.json``), and ``DIR/aged_<frame>.ply`
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -41,12 +42,12 @@ class Progress:
     cluster's start does not slow it down)."""
 
     def __init__(self, weights: dict[str, float], frames: int, skipped: int, write: Callable[[str], None] | None,
-                 tty: bool = False, every: float = 1.0):
+                 tty: bool = False, every: float = 1.0, failed: int = 0):
         self.weights, self.frames, self.write, self.tty, self.every = weights, frames, write, tty, every
         self.done_frames: dict[str, int] = {}
-        self.finished = skipped
-        self.failed = 0
-        self.total = len(weights) + skipped
+        self.finished = skipped + failed
+        self.failed = failed
+        self.total = len(weights) + skipped + failed
         self.start = time.perf_counter()
         self.t0: float | None = None  # the first frame's time
         self._last = -1e9
@@ -147,7 +148,8 @@ def run_district(city: str, scenario: str, frames: int, out: str, workers: int |
                          plan.shift, weight=max(b.area, 1e-6)))
     if say is not None and skipped:
         say(f"{skipped} of {len(plan.buildings)} buildings are complete in {out}: skipped")
-    prog = Progress({j["id"]: j["weight"] for j in jobs}, frames, skipped, write, tty)
+    unreadable = sum(1 for e in report.values() if e["status"] == "failed")
+    prog = Progress({j["id"]: j["weight"] for j in jobs}, frames, skipped, write, tty, failed=unreadable)
 
     def event(ev: dict) -> None:
         prog.event(ev)
@@ -184,7 +186,8 @@ def run_district(city: str, scenario: str, frames: int, out: str, workers: int |
         report[j["id"]].update(folder=os.path.relpath(j["out"], os.path.abspath(out)), neighbours=len(j["neighbours"]))
     good = [e for e in report.values() if e["status"] != "failed"]
     doc = {"city": os.path.abspath(city), "scenario": pipeline.name, "seed": s_seed,
-           "cell_size": cell_size, "frames": frames, "radius": plan.radius, "shift": [float(v) for v in plan.shift],
+           "cell_size": cell_size, "frames": frames,
+           "radius": plan.radius if math.isfinite(plan.radius) else None, "shift": [float(v) for v in plan.shift],
            "points": sum(e["points"] for e in good), "seconds": time.perf_counter() - t0,
            "buildings": {b.id: report[b.id] for b in plan.buildings},
            "totals": totals(good, frames),
