@@ -23,7 +23,7 @@ from ..importers.cityjson import _collect, _Faces, building_ids, load_document, 
 
 DEFAULT_RADIUS = 50.0
 """Metres between footprints (bounding boxes in x and y) within which a neighbour blocks a building's rain."""
-_CHUNK = 512  # buildings per block of the neighbour search (a block × all distance matrix)
+_CHUNK = 4096  # buildings whose candidate neighbours are expanded at once
 
 
 @dataclass
@@ -106,16 +106,35 @@ def _ring_figures(pts: np.ndarray, rings: list, owner: np.ndarray, n: int):
 
 def box_neighbours(lo: np.ndarray, hi: np.ndarray, radius: float) -> list[np.ndarray]:
     """For each of the B boxes (``lo``/``hi`` (B, 2)), the indices (ascending) of the other boxes at most
-    ``radius`` away (the gap between the boxes in x and y; overlapping boxes are 0 apart)."""
+    ``radius`` away (the gap between the boxes in x and y; overlapping boxes are 0 apart).
+
+    A sweep along x: the boxes sorted by ``lo[:, 0]``, each box's candidates are the sorted run whose lower x
+    edge lies within ``radius`` (and the widest box's width) of its own x range, then the exact gap decides;
+    candidate pairs are expanded for :data:`_CHUNK` boxes at a time."""
     b = len(lo)
-    out = []
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    order = np.argsort(lo[:, 0], kind="stable")
+    lx = lo[order, 0]
+    widest = float((hi[:, 0] - lo[:, 0]).max(initial=0.0))
+    first = np.searchsorted(lx, lo[:, 0] - radius - widest, side="left")
+    last = np.searchsorted(lx, hi[:, 0] + radius, side="right")
+    found_i, found_j = [], []
     for s in range(0, b, _CHUNK):
-        gap = np.maximum(0.0, np.maximum(lo[None, :, :] - hi[s:s + _CHUNK, None, :],
-                                         lo[s:s + _CHUNK, None, :] - hi[None, :, :]))
-        near = np.hypot(gap[..., 0], gap[..., 1]) <= radius
-        near[np.arange(near.shape[0]), np.arange(s, s + near.shape[0])] = False
-        out.extend(np.flatnonzero(row) for row in near)
-    return out
+        rows = np.arange(s, min(s + _CHUNK, b))
+        n = last[rows] - first[rows]
+        i = np.repeat(rows, n)
+        offs = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+        j = order[np.repeat(first[rows], n) + offs]
+        gap = np.maximum(0.0, np.maximum(lo[j] - hi[i], lo[i] - hi[j]))
+        keep = (np.hypot(gap[:, 0], gap[:, 1]) <= radius) & (i != j)
+        found_i.append(i[keep])
+        found_j.append(j[keep])
+    i = np.concatenate(found_i) if found_i else np.zeros(0, np.int64)
+    j = np.concatenate(found_j) if found_j else np.zeros(0, np.int64)
+    o = np.lexsort((j, i))
+    i, j = i[o], j[o]
+    cuts = np.searchsorted(i, np.arange(b + 1))
+    return [j[cuts[k]:cuts[k + 1]] for k in range(b)]
 
 
 def plan_district(path: str, radius: float = DEFAULT_RADIUS, only: Sequence[str] | None = None) -> DistrictPlan:

@@ -8,6 +8,7 @@ retry, a broken building is reported by id while the others are aged, and neighb
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import signal
@@ -31,6 +32,8 @@ CELL = 0.5
 FRAMES = 4
 DELFT = os.path.join(os.environ.get("PROCAGE_CITYJSON", "/work/shared/data/cityjson"), "delft.json")
 KW = {"cell_size": CELL, "dashboard": None}
+needs_dask = pytest.mark.skipif(importlib.util.find_spec("distributed") is None,
+                                reason="dask.distributed is not installed here (make venv installs it into .venv)")
 
 
 def _frames(out: str, doc: dict, bid: str, frames: int = FRAMES) -> np.ndarray:
@@ -72,6 +75,7 @@ def test_plan_finds_neighbours_within_the_radius(city):
     assert plan["tall"].area == pytest.approx(2 * 16 + 4 * 4 * 12)
 
 
+@needs_dask
 def test_district_frames_equal_single_building_runs_in_process_and_on_dask(city, tmp_path):
     loop = run_district(city, SCENARIO, FRAMES, str(tmp_path / "loop"), workers=0, radius=float("inf"), **KW)
     two = run_district(city, SCENARIO, FRAMES, str(tmp_path / "two"), workers=2, radius=float("inf"), **KW)
@@ -113,6 +117,7 @@ def test_neighbours_shadows_change_a_buildings_rain(city, tmp_path):
     assert far[0] == far[1]  # nothing within 50 m of the far house
 
 
+@needs_dask
 def test_a_second_run_skips_complete_buildings_and_resumes_an_interrupted_one(city, tmp_path):
     out = str(tmp_path / "d")
     seen = []
@@ -140,6 +145,7 @@ def test_a_second_run_skips_complete_buildings_and_resumes_an_interrupted_one(ci
     assert other["buildings"]["low"]["status"] == "aged" and other["buildings"]["low"]["simulated"] == FRAMES
 
 
+@needs_dask
 def test_a_killed_worker_costs_a_retry_not_a_frame(city, tmp_path):
     frames = 8
     killed = []
@@ -162,6 +168,7 @@ def test_a_killed_worker_costs_a_retry_not_a_frame(city, tmp_path):
         assert doc["buildings"][bid]["frames"] == ref["buildings"][bid]["frames"]
 
 
+@needs_dask
 def test_a_broken_building_is_reported_by_id_and_the_others_are_aged(tmp_path, capsys):
     city = small_district(tmp_path, broken=True)
     out = tmp_path / "d"
@@ -191,6 +198,7 @@ def test_bad_options_are_user_errors(city, tmp_path, capsys):
     assert main(base[:2] + ["--scenario", "missing.toml"] + base[4:]) == 2
 
 
+@needs_dask
 def test_delft_buildings_in_the_district_equal_their_single_runs(tmp_path):
     ids = _delft_ids(3)
     doc = run_district(DELFT, SCENARIO, 2, str(tmp_path / "d"), workers=2, only=ids, **KW)
