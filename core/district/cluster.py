@@ -20,6 +20,9 @@ from ..errors import ProcAgeError
 from .job import age_building
 
 TOPIC = "procage-district"
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+"""The local cluster's workers do not sample their stacks every 10 ms for the dashboard's profile: that costs a
+job 1.5-2x its time in this process (the sampling thread takes the GIL from numpy's Python glue)."""
 NEEDS = "the district command needs Dask: pip install 'dask[distributed]' (bokeh too for the dashboard)"
 
 
@@ -54,8 +57,11 @@ def _client(distributed, workers: int, scheduler: str | None, dashboard: str | N
             return distributed.Client(scheduler, timeout=30), None
         except (OSError, TimeoutError, ValueError) as exc:
             raise ProcAgeError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({exc})") from None
-    cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=dashboard, silence_logs=logging.CRITICAL)
+    import dask
+
+    with dask.config.set(WORKER_CONFIG):  # the nannies hand this configuration to their workers
+        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                           dashboard_address=dashboard, silence_logs=logging.CRITICAL)
     return distributed.Client(cluster), cluster
 
 

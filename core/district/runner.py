@@ -141,6 +141,7 @@ def run_district(city: str, scenario: str, frames: int, out: str, workers: int |
         got = complete_stats(folder, key, frames, aged)
         if got is not None:
             report[b.id] = {**entry, "status": "complete", "points": got["points"], "simulated": 0,
+                            "cell_size": got["cell_size"],
                             "frames": got["frames"]}
             skipped += 1
             continue
@@ -177,7 +178,8 @@ def run_district(city: str, scenario: str, frames: int, out: str, workers: int |
     for res in results:
         entry = report.setdefault(res["id"], {})
         if res.get("ok"):
-            entry.update(status="aged", points=res["points"], simulated=res["simulated"], seconds=res["seconds"],
+            entry.update(status="aged", points=res["points"], cell_size=res["stats"]["cell_size"],
+                         simulated=res["simulated"], seconds=res["seconds"],
                          peak_rss=res.get("peak_rss"), pid=res.get("pid"), frames=res["stats"]["frames"])
         else:
             entry.update(status="failed", error=res["error"], user_error=res.get("user_error", False),
@@ -185,8 +187,9 @@ def run_district(city: str, scenario: str, frames: int, out: str, workers: int |
     for j in jobs:
         report[j["id"]].update(folder=os.path.relpath(j["out"], os.path.abspath(out)), neighbours=len(j["neighbours"]))
     good = [e for e in report.values() if e["status"] != "failed"]
+    cells = [e["cell_size"] for e in report.values() if e.get("cell_size") is not None]
     doc = {"city": os.path.abspath(city), "scenario": pipeline.name, "seed": s_seed,
-           "cell_size": cell_size, "frames": frames,
+           "cell_size": cell_size if cell_size is not None else (cells[0] if cells else None), "frames": frames,
            "radius": plan.radius if math.isfinite(plan.radius) else None, "shift": [float(v) for v in plan.shift],
            "points": sum(e["points"] for e in good), "seconds": time.perf_counter() - t0,
            "buildings": {b.id: report[b.id] for b in plan.buildings},

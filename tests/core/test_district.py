@@ -210,3 +210,15 @@ def test_delft_buildings_in_the_district_equal_their_single_runs(tmp_path):
         run, _ = open_building(job)
         alone = np.stack([np.stack([run.state(f).layer(k) for k in LAYERS]) for f in (1, 2)])
         assert np.array_equal(_frames(str(tmp_path / "d"), doc, bid, 2), alone), bid
+
+
+@needs_dask
+def test_an_existing_cluster_by_its_scheduler_address(city, tmp_path):
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
+        seen = []
+        doc = run_district(city, SCENARIO, 2, str(tmp_path / "d"), scheduler=cluster.scheduler_address,
+                           only=["low", "mid"], on_event=seen.append, **KW)
+    assert not doc["failed"] and {e["status"] for e in doc["buildings"].values()} == {"aged"}
+    assert sorted((e["id"], e["frame"]) for e in seen) == [("low", 1), ("low", 2), ("mid", 1), ("mid", 2)]
