@@ -2,8 +2,9 @@
 
 Each ``bench_*.py`` module beside this file defines ``run() -> dict`` returning ``{key: figures}``
 (``bench_core``: the city block; ``bench_scrub``: ``"scrub"``; ``bench_real``: ``"real"``, the shared CityJSON
-buildings; ``bench_district``: ``"district"``, delft.json on Dask); the figures of every module are merged into one JSON document and printed as a table (other modules
-beside it, such as ``sim_figures.py``, are helpers and are not run). Benchmarks
+buildings; ``bench_district``: ``"district"``, delft.json on Dask); the figures of every module are merged
+into one JSON document and printed as a table (other modules beside it, such as ``sim_figures.py``, are helpers
+and are not run). Benchmarks
 compare against a reference measured in the same run (ratios), since the machines are shared.
 """
 
