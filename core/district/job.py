@@ -107,10 +107,11 @@ def age_building(job: dict, progress: Callable[[dict], None] | None = None) -> d
     """Age ``job``'s building for ``job["frames"]`` frames into ``job["out"]``; never raises.
 
     ``progress(event)`` gets ``{"id", "frame", "frames", "simulated", "pid"}`` after each frame. Returns
-    ``{"id", "ok", "points", "simulated", "loaded", "seconds", "peak_rss", "pid", "stats"}`` on success (``stats``
+    ``{"id", "ok", "points", "simulated", "loaded", "seconds", "cpu_seconds" (this thread's), "peak_rss", "pid",
+    "stats"}`` on success (``stats``
     the building's stats document), ``{"id", "ok": False, "error", "user_error", "pid", …}`` on failure.
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     base = {"id": job["id"], "pid": os.getpid()}
     run = None
     try:
@@ -142,7 +143,8 @@ def age_building(job: dict, progress: Callable[[dict], None] | None = None) -> d
                  "shift": [float(v) for v in shift], "aged_frames": job["aged_frames"], "frames": frames}
         write_json_atomic(os.path.join(job["out"], STATS), stats)
         return {**base, "ok": True, "points": run.grid.n, "simulated": simulated[0], "loaded": n - simulated[0],
-                "seconds": time.perf_counter() - t0, "peak_rss": peak_rss_bytes(), "stats": stats,
+                "seconds": time.perf_counter() - t0, "cpu_seconds": time.thread_time() - c0,
+                "peak_rss": peak_rss_bytes(), "stats": stats,
                 "notes": run.fitted + ([run.notice] if run.notice else [])}
     except FrameError as exc:
         return {**base, "ok": False, "error": str(exc), "user_error": exc.user_error,

@@ -179,7 +179,7 @@ def run_district(city: str, scenario: str, frames: int, out: str, workers: int |
         entry = report.setdefault(res["id"], {})
         if res.get("ok"):
             entry.update(status="aged", points=res["points"], cell_size=res["stats"]["cell_size"],
-                         simulated=res["simulated"], seconds=res["seconds"],
+                         simulated=res["simulated"], seconds=res["seconds"], cpu_seconds=res.get("cpu_seconds"),
                          peak_rss=res.get("peak_rss"), pid=res.get("pid"), frames=res["stats"]["frames"])
         else:
             entry.update(status="failed", error=res["error"], user_error=res.get("user_error", False),

@@ -8,8 +8,12 @@ Figures (``"district"`` in ``out/bench.json``), every run from empty output fold
   the report (the cluster's start included; ``start_s`` is its share, measured alone), ``speedup_2w`` =
   ``w1_s / w2_s`` (target ≥ 1.7 on 2 cores) and ``overhead_1w`` = ``w1_s / loop_s - 1`` (target ≤ 10 %);
 - ``peak_rss_worker_mb``: the largest peak resident memory of a worker process (two workers);
+- ``*_cpu_s``: the jobs' own CPU time summed (each job's thread), ``cpu_overhead_1w`` / ``cpu_overhead_2w`` against
+  the loop's: what a job costs more in a worker whatever else the shared machine runs (``*_load``: the load
+  average after each run);
 - ``building_frame_ms``: the loop's time per building-frame; ``projected_10k_buildings_h_2w``: 10,000 buildings
-  of delft's mix on two workers at the two-worker rate, in hours, and ``cache_gb_per_10k``: their frame caches.
+  of delft's mix on two workers at the two-worker rate, in hours (``…_cpu``: from the jobs' CPU time on two free
+  cores), and ``cache_gb_per_10k``: their frame caches.
 
 ``PROCAGE_DISTRICT_BUILDINGS`` / ``PROCAGE_DISTRICT_FRAMES`` shrink the run (the figures say what was run).
 """
@@ -71,7 +75,10 @@ def run() -> dict:
             docs[name] = run_district(CITY, SCENARIO, FRAMES, out, workers=workers, cell_size=CELL, only=only,
                                       dashboard=None)
             times[name] = time.perf_counter() - t0
-            print(f"   {name}: {times[name]:.1f} s, {len(docs[name]['failed'])} failed", flush=True)
+            fig[f"{name}_cpu_s"] = sum(e.get("cpu_seconds") or 0.0 for e in docs[name]["buildings"].values())
+            fig[f"{name}_load"] = os.getloadavg()[0]
+            print(f"   {name}: {times[name]:.1f} s, jobs' CPU {fig[name + '_cpu_s']:.1f} s, load "
+                  f"{fig[name + '_load']:.1f}, {len(docs[name]['failed'])} failed", flush=True)
             if name == "w2":
                 fig["cache_bytes"] = _cache_bytes(out)
             shutil.rmtree(out, ignore_errors=True) if name != "w2" else None
@@ -86,6 +93,9 @@ def run() -> dict:
                     "speedup_2w_vs_loop": times["loop"] / times["w2"], "overhead_1w": times["w1"] / times["loop"] - 1,
                     "peak_rss_worker_mb": max(rss.values(), default=0) / 2**20,
                     "building_frame_ms": 1000 * times["loop"] / (n * FRAMES),
+                    "cpu_overhead_1w": fig["w1_cpu_s"] / fig["loop_cpu_s"] - 1,
+                    "cpu_overhead_2w": fig["w2_cpu_s"] / fig["loop_cpu_s"] - 1,
+                    "projected_10k_buildings_h_2w_cpu": fig["w2_cpu_s"] / 2 * 10_000 / n / 3600,
                     "projected_10k_buildings_h_2w": times["w2"] * 10_000 / n / 3600,
                     "cache_gb_per_10k": fig["cache_bytes"] * 10_000 / n / 1e9})
     finally:
