@@ -93,12 +93,14 @@ def run_jobs(jobs: list[dict], workers: int = 1, scheduler: str | None = None, d
         results: list[dict | None] = [None] * len(jobs)
         done = distributed.as_completed([f for _, f in futures.values()])
 
-        def drain() -> None:
+        def drain(wait: float = 0.0) -> None:
+            """Hand the events received on to ``on_event``; wait up to ``wait`` seconds for the first one."""
             while True:
                 try:
-                    ev = events.get_nowait()
+                    ev = events.get(timeout=wait) if wait > 0 else events.get_nowait()
                 except queue.Empty:
                     return
+                wait = 0.0
                 if on_event is not None and isinstance(ev, dict):
                     on_event(ev)
 
@@ -120,9 +122,8 @@ def run_jobs(jobs: list[dict], workers: int = 1, scheduler: str | None = None, d
                 if on_result is not None:
                     on_result(res)
             if not batch:
-                time.sleep(poll)
-        time.sleep(poll)
-        drain()
+                drain(poll)  # events are handed on as they come, not at the next poll
+        drain(poll)
         return [r for r in results if r is not None]
     finally:
         client.close()

@@ -147,7 +147,8 @@ def test_a_second_run_skips_complete_buildings_and_resumes_an_interrupted_one(ci
 
 @needs_dask
 def test_a_killed_worker_costs_a_retry_not_a_frame(city, tmp_path):
-    frames = 8
+    frames = 20
+    kw = {**KW, "cell_size": 0.25}  # ~10 ms a frame for "tall": the kill lands while it runs
     killed = []
 
     def kill(ev):
@@ -156,12 +157,12 @@ def test_a_killed_worker_costs_a_retry_not_a_frame(city, tmp_path):
             os.kill(ev["pid"], signal.SIGKILL)
 
     doc = run_district(city, SCENARIO, frames, str(tmp_path / "d"), workers=2, only=["tall", "low"],
-                       on_event=kill, **KW)
+                       on_event=kill, **kw)
     assert killed and not doc["failed"], doc["failed"]
     tall = doc["buildings"]["tall"]
     assert tall["status"] == "aged" and tall["pid"] != killed[0]
     assert tall["simulated"] <= frames - 2  # the retry resumed from the frames the killed worker had cached
-    ref = run_district(city, SCENARIO, frames, str(tmp_path / "ref"), workers=0, only=["tall", "low"], **KW)
+    ref = run_district(city, SCENARIO, frames, str(tmp_path / "ref"), workers=0, only=["tall", "low"], **kw)
     for bid in ("tall", "low"):
         assert np.array_equal(_frames(str(tmp_path / "d"), doc, bid, frames),
                               _frames(str(tmp_path / "ref"), ref, bid, frames))
