@@ -68,7 +68,7 @@ class Progress:
             self.done_frames[res["id"]] = self.frames
         else:
             self.failed += 1
-        self.show(force=True)
+        self.show(force=self.tty or self.finished == self.total)
 
     def line(self) -> str:
         """The progress line."""
