@@ -106,6 +106,10 @@ def test_a_building_with_a_radius_equals_it_alone_with_the_same_neighbours(city,
     run, _ = open_building(job)
     alone = np.stack([np.stack([run.state(f).layer(k) for k in LAYERS]) for f in range(1, FRAMES + 1)])
     assert np.array_equal(_frames(str(tmp_path / "d"), doc, "low"), alone)
+    # a building beyond the shadows' reach (200 m away) changes no byte: the radius only saves time
+    run, _ = open_building({**job, "neighbours": ["tall", "mid", "far"]})
+    assert np.array_equal(np.stack([np.stack([run.state(f).layer(k) for k in LAYERS])
+                                    for f in range(1, FRAMES + 1)]), alone)
 
 
 def test_neighbours_shadows_change_a_buildings_rain(city, tmp_path):
