@@ -9,8 +9,10 @@ Parameter kinds
 ---------------
 ``float``, ``int``, ``bool``, ``str``, ``enum`` (one of ``choices``), ``vec3`` (three floats),
 ``floats`` (list of floats), ``strs`` (list of strings; a TOML string is accepted as one item),
-``size`` (a split size: a positive number of metres, or a string ``"<w>r"``/``"~<w>"`` for a relative
-weight), ``sections`` (a list of ``{size, symbol}`` tables, the successors of a split), ``table``
+``size`` (a split size: a positive number of metres, a string ``"~<w>"`` (or the thesis' ``"<w>r"``) for a
+floating weight, or ``"'<f>"`` for a fraction of the scope), ``sections`` (a list of ``{size, symbol}`` tables,
+the successors of a split; sizes of zero or less are allowed there and never generated, and an item
+``{repeat = [...]}`` is CGA's repeat group ``{…}*``), ``table``
 (a free TOML table, for node-specific structured data such as peeling layers).
 """
 
@@ -28,55 +30,71 @@ from .errors import Problem, ProblemList
 STAGES = ("mass", "component", "facade", "insert", "grid", "semantics", "simulation", "aging")
 """Pipeline stages in data-flow order; a pipeline's nodes must not go back to an earlier stage."""
 
-_NUM = r"([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)"
-_REL_RE = re.compile(rf"^\s*(?:~\s*{_NUM}?|{_NUM}\s*r)\s*$")
+_SNUM = r"([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)"
+_REL_RE = re.compile(rf"^\s*(?:~\s*{_SNUM}?|{_SNUM}\s*r)\s*$")
+_FRAC_RE = re.compile(rf"^\s*'\s*{_SNUM}\s*$")
+_SIZE_TEXT = "a size is a number of metres, a floating weight such as '~1' (or '1r') or a fraction such as \"'0.5\""
 
 
 @dataclass(frozen=True)
 class Size:
-    """A split size: ``value`` metres when absolute, a weight when ``relative``."""
+    """A split size (CGA): ``value`` metres when absolute, a floating weight when ``relative`` (``~x``, the
+    thesis' ``xr``), a fraction of the scope's length when ``fraction`` (``'x``)."""
 
     value: float
     relative: bool = False
+    fraction: bool = False
 
     def __str__(self) -> str:
+        if self.fraction:
+            return f"'{self.value:g}"
         return f"{self.value:g}r" if self.relative else f"{self.value:g}"
 
 
-def parse_size(value: Any) -> Size:
-    """Read a size from a number (metres) or a string such as ``"1r"``, ``"2.5r"``, ``"~1"`` or ``"0.8"``.
+def parse_size(value: Any, positive: bool = True) -> Size:
+    """Read a size from a number (metres) or a string such as ``"~1"``, ``"2.5r"``, ``"'0.5"`` or ``"0.8"``.
 
-    Raises ValueError with a short reason when the value is not a positive finite size.
+    ``positive`` False also accepts sizes of zero or less (split sections: CGA does not generate them).
+    Raises ValueError with a short reason when the value is not a finite size (or not positive).
     """
     if isinstance(value, Size):
         size = value
     elif isinstance(value, bool):
-        raise ValueError("a size is a number of metres or a relative weight such as '1r'")
+        raise ValueError(_SIZE_TEXT)
     elif isinstance(value, int | float):
         size = Size(float(value))
     elif isinstance(value, str):
         m = _REL_RE.match(value)
+        f = _FRAC_RE.match(value)
         if m:
             w = m.group(1) if m.group(1) is not None else m.group(2)
             size = Size(float(w) if w is not None else 1.0, True)
+        elif f:
+            size = Size(float(f.group(1)), fraction=True)
         else:
             try:
                 size = Size(float(value))
             except ValueError:
-                raise ValueError("a size is a number of metres or a relative weight such as '1r'") from None
+                raise ValueError(_SIZE_TEXT) from None
     else:
-        raise ValueError("a size is a number of metres or a relative weight such as '1r'")
-    if not math.isfinite(size.value) or size.value <= 0.0:
+        raise ValueError(_SIZE_TEXT)
+    if not math.isfinite(size.value):
+        raise ValueError("sizes must be finite")
+    if positive and size.value <= 0.0:
         raise ValueError("sizes must be positive and finite")
     return size
 
 
 @dataclass(frozen=True)
 class Section:
-    """One successor of a split: its size and the symbol it gets ("" keeps the predecessor's)."""
+    """One successor of a split: its size and the symbol it gets ("" keeps the predecessor's).
+
+    ``repeat`` non-empty makes the item CGA's repeat group ``{…}*`` of those sections (``size`` and
+    ``symbol`` are then unused): it is repeated along the room the other sections leave."""
 
     size: Size
     symbol: str = ""
+    repeat: tuple[Section, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -229,12 +247,25 @@ def _coerce_size(p: Param, value: Any) -> Size:
         raise ValueError(f"{p.expected()} ({exc})") from None
 
 
-def _coerce_sections(p: Param, value: Any) -> tuple[Section, ...]:
+def _coerce_sections(p: Param, value: Any, nested: bool = False) -> tuple[Section, ...]:
     if not isinstance(value, list | tuple) or not value:
         raise ValueError(p.expected())
     _check_length(p, value)
     out = []
     for i, item in enumerate(value):
+        if isinstance(item, Section):
+            out.append(item)
+            continue
+        if isinstance(item, Mapping) and "repeat" in item:
+            if nested or set(item) != {"repeat"}:
+                raise ValueError(f"{p.expected()} (item {i}: a repeat group is {{repeat = [...]}} alone, "
+                                 "not inside another repeat group)")
+            try:
+                group = _coerce_sections(p, item["repeat"], nested=True)
+            except ValueError as exc:
+                raise ValueError(f"{exc} (in the repeat group of item {i})") from None
+            out.append(Section(Size(1.0, True), "", group))
+            continue
         if isinstance(item, Mapping):
             unknown = set(item) - {"size", "symbol"}
             if unknown or "size" not in item:
@@ -245,9 +276,11 @@ def _coerce_sections(p: Param, value: Any) -> tuple[Section, ...]:
         if not isinstance(symbol, str):
             raise ValueError(f"{p.expected()} (item {i}: symbol must be a string)")
         try:
-            out.append(Section(parse_size(size), symbol))
+            out.append(Section(parse_size(size, positive=False), symbol))
         except ValueError as exc:
             raise ValueError(f"{p.expected()} (item {i}: {exc})") from None
+    if sum(1 for s in out if s.repeat) > 1:
+        raise ValueError(f"{p.expected()} (one repeat group per split)")
     return tuple(out)
 
 
@@ -277,9 +310,10 @@ KIND_TABLE: dict[str, Kind] = {
     "vec3": Kind(_coerce_vec3, lambda p, rng: f"a list of three numbers{rng}"),
     "floats": Kind(_coerce_floats, lambda p, rng: f"a list of numbers{rng}"),
     "strs": Kind(_coerce_strs, _says("a string or a list of strings")),
-    "size": Kind(_coerce_size, _says("a positive size in metres or a relative weight such as '1r'")),
+    "size": Kind(_coerce_size, _says("a positive size in metres or a floating weight such as '~1' (or '1r')")),
     "sections": Kind(_coerce_sections,
-                     _says("a non-empty list of {size = <metres or 'Nr'>, symbol = '<name>'} tables")),
+                     _says("a non-empty list of {size = <metres, '~N' (or 'Nr') or \"'F\">, symbol = '<name>'} "
+                           "tables (or {repeat = [...]} for a repeat group)")),
     "table": Kind(_coerce_table, _says("a table")),
     "tables": Kind(_coerce_tables, _says("a list of tables")),
 }
@@ -382,8 +416,10 @@ class NodeSchema:
 
 def _plain(v: Any) -> Any:
     if isinstance(v, Size):
-        return str(v) if v.relative else v.value
+        return str(v) if v.relative or v.fraction else v.value
     if isinstance(v, Section):
+        if v.repeat:
+            return {"repeat": [_plain(x) for x in v.repeat]}
         return {"size": _plain(v.size), "symbol": v.symbol}
     if isinstance(v, Mapping):
         return {k: _plain(x) for k, x in v.items()}

@@ -14,7 +14,7 @@ from ..budget import REALIZED_BYTES_PER_FACE, SPLIT_BYTES_PER_PIECE, gib, memory
 from ..schema import Size
 from .common import NodeInputError
 from .model import ProceduralModel
-from .sizes import MAX_CHUNKS, repeat_counts
+from .sizes import MAX_CHUNKS, layout_pieces, repeat_counts
 
 
 def _over(pieces: int, per: int, limit: int, what: str = "pieces") -> str:
@@ -62,23 +62,31 @@ def check_repeat(extent: np.ndarray, n: np.ndarray, params) -> None:
 
 
 def section_pieces(extent: np.ndarray, sizes: list[Size]) -> int:
-    """Pieces a split into ``sizes`` makes of the scopes ``extent`` (S,) float64, counted without the (S, k)
-    table of lengths: every section when one is relative (they share the scope), else the absolute sections
-    that start inside each scope plus its remainder."""
+    """Pieces a split into ``sizes`` makes of the scopes ``extent`` (S,) float64 at most, counted without the (S, k)
+    table of lengths: every section that starts inside each scope plus its remainder (a floating section takes
+    room only when there is some; sizes of zero or less make nothing)."""
     extent = np.asarray(extent, np.float64)
-    if any(sz.relative for sz in sizes):
-        return len(extent) * len(sizes)
-    ends = np.cumsum([float(sz.value) for sz in sizes])
+    fixed = np.array([0.0 if sz.relative or sz.value <= 0 else float(sz.value) for sz in sizes])
+    frac = np.array([sz.fraction for sz in sizes], bool)
+    live = np.array([sz.value > 0 for sz in sizes], bool)
+    rel = np.array([sz.relative for sz in sizes], bool)
+    if (live & rel).any():
+        return len(extent) * int(live.sum())
+    if (live & frac).any():
+        return len(extent) * (int(live.sum()) + 1)
+    ends = np.cumsum(fixed)
     starts = np.concatenate([[0.0], ends[:-1]])
+    starts = starts[live]
     inside = np.searchsorted(starts, extent, side="left")
-    return int(inside.sum() + (ends[-1] < extent).sum())
+    return int(inside.sum() + (ends[-1] < extent).sum()) if len(ends) else len(extent)
 
 
 def check_sections(extent: np.ndarray, sections, max_memory: float) -> None:
     """Refuse a split of the scopes ``extent`` (S,) float64 into ``sections`` whose pieces need more bytes than
     ``max_memory`` (GiB, 0 = the default budget) allows."""
-    sizes = [s.size for s in sections]
-    pieces = section_pieces(extent, sizes)
+    sizes = [s.size for s in sections if not s.repeat]
+    pieces = (layout_pieces(sections, extent) if any(s.repeat for s in sections)
+              else section_pieces(extent, sizes))
     limit = memory_limit(max_memory)
     if pieces * SPLIT_BYTES_PER_PIECE <= limit:
         return

@@ -24,13 +24,17 @@ from .common import (
     with_mesh,
 )
 from .scope import facade_scope, part_scope
-from .sizes import NoRoomError, repeat_counts, repeat_cuts, section_lengths
+from .sizes import flat_sections, layout, repeat_counts, repeat_cuts
 from .split import split
 
-SECTIONS_DOC = ("Successors: a list of {size, symbol}; size in metres or relative ('1r' shares what the absolute "
-                "sizes leave, by weight); symbol '' keeps the predecessor's")
-REMAINDER = Param("remainder", "str", "", "Symbol of the part of a scope no section covers (absolute sizes shorter "
+SECTIONS_DOC = ("Successors (CGA split): a list of {size, symbol}; size in metres, \"'0.5\" a fraction of the scope, "
+                "'~1' (or '1r') floating: shares what the others leave, by weight; sizes of zero or less are skipped; "
+                "{repeat = [...]} repeats its sections along the room left ({...}*); symbol '' keeps the "
+                "predecessor's")
+REMAINDER = Param("remainder", "str", "", "Symbol of the part of a scope no section covers (sizes shorter "
                   "than the scope; '' keeps the predecessor's symbol)")
+UNDERFLOW = Param("underflow", "enum", "keep", "The part of a scope no section covers: 'keep' it (with the "
+                  "remainder symbol: no hole opens) or leave a 'gap' as CityEngine does", choices=("keep", "gap"))
 SET_FLOOR = Param("set_floor", "bool", False, "Store the section index as the face attribute 'floor' (a story "
                   "split), for conditions of later nodes")
 MAX_MEMORY = max_memory_param("cuts whose pieces are")
@@ -73,35 +77,34 @@ def _replaced(model, faces: np.ndarray, pieces: Mesh):
 
 
 def split_sections(model, faces: np.ndarray, direction: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                   sections, remainder: str, set_floor: bool, max_memory: float = 0.0):
-    """Split each face between ``lo`` and ``hi`` along ``direction`` into the given sections.
+                   sections, remainder: str, set_floor: bool, max_memory: float = 0.0, underflow: str = "keep"):
+    """Split each face between ``lo`` and ``hi`` along ``direction`` into the given sections (CGA semantics:
+    :func:`core.grammar.sizes.layout`; pieces of length 0 are not created).
 
     faces : (S,) int64; direction : (S, 3) float64 unit; lo, hi : (S,) float64 scope bounds per face.
-    Returns the new model. Raises NodeInputError (key ``sections``) when relative sections get no room or the
-    pieces would need more memory than ``max_memory`` (GiB, 0 = the default budget) allows.
+    ``underflow`` "gap" drops the uncovered remainder instead of giving it the ``remainder`` symbol.
+    Returns the new model. Raises NodeInputError (key ``sections``) when the pieces would need more memory
+    than ``max_memory`` (GiB, 0 = the default budget) allows.
     """
     mesh = model.mesh
-    names = [s.symbol for s in sections] + [remainder]
+    flat = flat_sections(sections)
+    names = [s.symbol for s in flat] + [remainder]
     if len(faces) == 0:
         return _unchanged(model, names)
     extent = hi - lo
     check_sections(extent, sections, max_memory)
-    try:
-        lengths, _ = section_lengths([s.size for s in sections], extent)
-    except NoRoomError as exc:
-        f = int(faces[exc.scopes[0]])
-        raise NodeInputError("sections", [str(s.size) for s in sections],
-                             f"sizes that fit: the {mesh.symbols[mesh.symbol[f]]!r} scope of face {f} is "
-                             f"{float(exc.lengths[0]):.4g} m long and the absolute sizes take {exc.absolute:.4g} m, "
-                             f"leaving no room for the relative ones ({len(exc.scopes)} scope(s) affected)") from None
-    k = lengths.shape[1]
-    ends = lo[:, None] + np.cumsum(lengths, axis=1)
-    offsets = np.arange(len(faces) + 1, dtype=np.int64) * k
-    pieces, section = _split_faces(mesh, faces, direction, offsets, ends.reshape(-1))
-    _assign(pieces, section, names)
+    offsets, cuts, labels = layout(sections, extent)
+    owner = owners(np.diff(offsets))
+    pieces, parent, section = split(mesh, faces, direction, offsets, lo[owner] + cuts)
+    ensure_attrs(pieces)
+    label = labels[offsets[parent] + parent + section]
+    rest = label == len(flat)
+    if underflow == "gap" and rest.any():
+        pieces = pieces.subset(~rest)
+        label, section, rest = label[~rest], section[~rest], rest[~rest]
+    _assign(pieces, label, names)
     if set_floor:
-        inside = section < k
-        pieces.attrs["floor"] = np.where(inside, section, pieces.attrs["floor"]).astype(np.int64)
+        pieces.attrs["floor"] = np.where(~rest, section, pieces.attrs["floor"]).astype(np.int64)
     return _replaced(model, faces, pieces)
 
 
@@ -115,6 +118,7 @@ SUBDIVIDE_SCOPE = NodeSchema(
         Param("axis", "enum", "Z", "World axis of the split (Z up)", choices=("X", "Y", "Z")),
         Param("sections", "sections", ({"size": "1r", "symbol": ""},), SECTIONS_DOC),
         REMAINDER,
+        UNDERFLOW,
         SET_FLOOR,
         MAX_MEMORY,
     ),
@@ -129,7 +133,7 @@ def subdivide_scope(model, params, ctx):
     faces = np.flatnonzero(mask)
     d, lo, hi = part_scope(model.mesh, faces, params.axis)
     return split_sections(model, faces, d, lo, hi, params.sections, params.remainder, params.set_floor,
-                          params.max_memory)
+                          params.max_memory, params.underflow)
 
 
 SUBDIVIDE_FACADE = NodeSchema(
@@ -142,6 +146,7 @@ SUBDIVIDE_FACADE = NodeSchema(
               choices=("X", "Y")),
         Param("sections", "sections", ({"size": "1r", "symbol": ""},), SECTIONS_DOC),
         REMAINDER,
+        UNDERFLOW,
         SET_FLOOR,
         MAX_MEMORY,
     ),
@@ -155,7 +160,7 @@ def subdivide_facade(model, params, ctx):
     faces = np.flatnonzero(mask)
     d, lo, hi = facade_scope(model.mesh, faces, params.axis)
     return split_sections(model, faces, d, lo, hi, params.sections, params.remainder, params.set_floor,
-                          params.max_memory)
+                          params.max_memory, params.underflow)
 
 
 REPEAT = NodeSchema(

@@ -6,8 +6,6 @@ from grammar_util import run
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.errors import ProblemList
-
 
 def face_polygon(mesh, f):
     return mesh.points[mesh.face_points[mesh.face_offsets[f]:mesh.face_offsets[f + 1]]]
@@ -184,11 +182,47 @@ def test_overflowing_sections_are_clipped():
     assert np.ptp(face_polygon(m, b)[:, 0]) == pytest.approx(2.0)
 
 
-def test_relative_size_without_room_names_the_node():
-    with pytest.raises(ProblemList) as exc:
-        run(BOX, {"type": "subdivide_facade", "input": "house", "axis": "X", "sections": [3, "1r", 3]})
-    text = str(exc.value)
-    assert "nodes[1].sections" in text and "'3', '1r', '3'" in text and "no room" in text
+def test_floating_sections_without_room_are_not_created():
+    # one rule {~1 | 2: win | ~1} on a 10 m and a 1.5 m wall: 4 / 2 / 4 on the first, one cut piece on the second
+    m = run({"type": "box", "size": [10, 1.5, 3], "symbol": "house"}, IDS,
+            {"type": "group_normal", "input": "house", "direction": [0, -1, 0], "symbol": "long"},
+            {"type": "group_normal", "input": "house", "direction": [1, 0, 0], "symbol": "short"},
+            {"type": "subdivide_facade", "input": ["long", "short"], "axis": "X",
+             "sections": [{"size": "~1", "symbol": "wall"}, {"size": 2, "symbol": "win"},
+                          {"size": "~1", "symbol": "wall"}]}).mesh
+    widths = {(m.symbols[m.symbol[f]], round(float(np.ptp(face_polygon(m, f)[:, 0 if m.normals()[f, 1] else 1])), 9))
+              for f in np.flatnonzero(m.select(["wall", "win"]))}
+    assert widths == {("wall", 4.0), ("win", 2.0), ("win", 1.5)}
+    assert int(m.select("win").sum()) == 2 and int(m.select("wall").sum()) == 2
+
+
+def test_fraction_sizes_and_the_cga_gap():
+    nodes = [{"type": "box", "size": [10, 4, 3], "symbol": "house"}, IDS,
+             {"type": "group_normal", "input": "house", "direction": [0, -1, 0], "symbol": "front"}]
+    secs = [{"size": "'0.5", "symbol": "a"}, {"size": "'0.1", "symbol": "b"}, {"size": "'0.2", "symbol": "c"}]
+    keep = run(*nodes, {"type": "subdivide_facade", "input": "front", "axis": "X", "sections": secs,
+                        "remainder": "rest"}).mesh
+    gap = run(*nodes, {"type": "subdivide_facade", "input": "front", "axis": "X", "sections": secs,
+                       "underflow": "gap"}).mesh
+    area = {n: float(keep.areas()[keep.select(n)].sum()) for n in "abc"}
+    assert area == pytest.approx({"a": 15.0, "b": 3.0, "c": 6.0})
+    assert float(keep.areas()[keep.select("rest")].sum()) == pytest.approx(6.0)  # the documented choice: no hole
+    assert "rest" not in gap.symbol_counts() and gap.n_faces == keep.n_faces - 1  # CGA: 2 m left uncovered
+    assert float(gap.areas()[gap.select("front")].sum()) == 0.0
+
+
+def test_interleaved_repeat_in_a_facade_split():
+    m = run({"type": "box", "size": [10, 4, 3], "symbol": "house"}, IDS,
+            {"type": "group_normal", "input": "house", "direction": [0, -1, 0], "symbol": "front"},
+            {"type": "subdivide_facade", "input": "front", "axis": "X",
+             "sections": [{"size": 1, "symbol": "edge"},
+                          {"repeat": [{"size": "~1", "symbol": "wall"}, {"size": 0.2, "symbol": "pillar"},
+                                      {"size": "~1", "symbol": "wall"}]},
+                          {"size": 1, "symbol": "edge"}]}).mesh
+    c = m.symbol_counts()
+    assert (c["edge"], c["wall"], c["pillar"]) == (2, 8, 4)
+    w = {round(float(np.ptp(face_polygon(m, f)[:, 0])), 9) for f in np.flatnonzero(m.select("wall"))}
+    assert w == {0.9}
 
 
 @settings(max_examples=40, deadline=None)
@@ -198,11 +232,7 @@ def test_random_splits_tile_a_gable_house(sizes, axis, pitch):
     rng = np.random.default_rng(0)
     nodes = [BOX, {"type": "roof", "input": "house", "kind": "gable", "pitch": pitch}, IDS]
     before = run(*nodes).mesh
-    try:
-        after = run(*nodes, {"type": "subdivide_facade", "input": "*", "axis": axis, "sections": sizes}).mesh
-    except ProblemList as exc:
-        assert "no room" in str(exc)
-        return
+    after = run(*nodes, {"type": "subdivide_facade", "input": "*", "axis": axis, "sections": sizes}).mesh
     assert_tiles(before, after, rng, samples=60)
 
 

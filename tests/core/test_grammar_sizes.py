@@ -1,17 +1,79 @@
-"""Split arithmetic: relative sizes, clipping of absolute sizes, repeat remainders, floating repeats."""
+"""Split arithmetic with CityEngine's CGA semantics (issue 12): absolute, fraction ('x) and floating (~x) sizes,
+overflow cut at the scope end, no room for floating sections, sizes of zero or less skipped, repeat patterns."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.errors import GeometryError, ProcAgeError
-from core.grammar.sizes import NoRoomError, repeat_counts, repeat_cuts, section_lengths
-from core.schema import Size, parse_size
+from core.errors import GeometryError
+from core.grammar.sizes import layout, pattern_counts, repeat_counts, repeat_cuts, section_lengths
+from core.schema import Section, Size, parse_size
 
 
 def sizes(*values):
-    return [parse_size(v) for v in values]
+    return [parse_size(v, positive=False) for v in values]
+
+
+def test_cga_floating_shares_what_the_absolute_sizes_leave():
+    for secs, want in (((2, "~1", 2), [2, 6, 2]), (("~0.5", "~0.1", "~0.2"), [6.25, 1.25, 2.5]),
+                       ((3.3, "~3", 5), [3.3, 1.7, 5])):
+        lengths, rest = section_lengths(sizes(*secs), np.array([10.0]))
+        np.testing.assert_allclose(lengths[0], want, rtol=1e-12)
+        assert rest[0] == 0.0
+
+
+def test_cga_fractions_of_the_scope_leave_the_rest_uncovered():
+    lengths, rest = section_lengths(sizes("'0.5", "'0.1", "'0.2"), np.array([10.0]))
+    np.testing.assert_allclose(lengths[0], [5, 1, 2])
+    np.testing.assert_allclose(rest, [2.0])
+
+
+def test_nr_is_an_alias_of_tilde():
+    assert parse_size("2r") == parse_size("~2") == Size(2.0, True)
+    a, _ = section_lengths(sizes("1r", 2, "1r"), np.array([10.0]))
+    b, _ = section_lengths(sizes("~1", 2, "~1"), np.array([10.0]))
+    assert a.tolist() == b.tolist()
+
+
+def test_floating_without_room_is_not_created():
+    # one facade rule on a 10 m and a 1.5 m wall: 4/2/4, and one cut piece
+    lengths, rest = section_lengths(sizes("~1", 2, "~1"), np.array([10.0, 1.5]))
+    assert lengths.tolist() == [[4.0, 2.0, 4.0], [0.0, 1.5, 0.0]] and rest.tolist() == [0.0, 0.0]
+
+
+def test_zero_and_negative_sizes_are_not_generated():
+    # CGA reference: {1.5 | -2 | 1.5 | 1.5 | 0 | 1.5} on 5: the yellows are not made, the last green stops at 5
+    lengths, rest = section_lengths(sizes(1.5, -2, 1.5, 1.5, 0, 1.5), np.array([5.0]))
+    assert lengths.tolist() == [[1.5, 0.0, 1.5, 1.5, 0.0, 0.5]] and rest.tolist() == [0.0]
+
+
+def test_absolute_repeat_cuts_the_last_chunk():
+    n, lengths = pattern_counts(sizes(3), np.array([10.0]), np.array([10.0]))
+    offsets, cuts, labels = layout([Section(Size(1.0, True), "", (Section(Size(3.0), "x"),))], np.array([10.0]))
+    assert n.tolist() == [4] and cuts.tolist() == [3.0, 6.0, 9.0, 10.0]
+
+
+def test_floating_repeat_best_count_least_stretching():
+    n, lengths = pattern_counts(sizes("~2"), np.array([10.0, 9.0]), np.array([10.0, 9.0]))
+    assert n.tolist() == [5, 5]
+    np.testing.assert_allclose(lengths[:, 0], [2.0, 1.8])
+    n, lengths = pattern_counts(sizes("~2", "~1"), np.array([10.0]), np.array([10.0]))
+    assert n.tolist() == [3]
+    np.testing.assert_allclose(lengths[0], [20 / 9, 10 / 9])  # 2.222, 1.111: the 2:1 ratio kept
+
+
+def test_interleaved_repeat_inside_a_split():
+    group = Section(Size(1.0, True), "", (Section(Size(1.0, True), "w"), Section(Size(0.2), "p"),
+                                          Section(Size(1.0, True), "w")))
+    offsets, cuts, labels = layout([Section(Size(1.0), "a"), group, Section(Size(1.0), "a")], np.array([10.0, 3.0]))
+    # 10 m: 1 | 4 × (0.9, 0.2, 0.9) | 1
+    c0 = cuts[offsets[0]:offsets[1]]
+    np.testing.assert_allclose(np.diff(np.r_[0, c0]), [1] + [0.9, 0.2, 0.9] * 4 + [1])
+    assert labels[0:offsets[1] + 1].tolist() == [0] + [1, 2, 3] * 4 + [4, 5]
+    # 3 m: 1 | (0.4, 0.2, 0.4) | 1
+    c1 = cuts[offsets[1]:offsets[2]]
+    np.testing.assert_allclose(np.diff(np.r_[0, c1]), [1, 0.4, 0.2, 0.4, 1])
 
 
 def test_cga_example_2_1r_1r_2_on_10m():
@@ -34,13 +96,6 @@ def test_overflowing_absolute_sizes_are_clipped_at_the_scope_end():
     lengths, rest = section_lengths(sizes(2, 3, 4), np.array([6.0, 4.0, 20.0]))
     assert lengths.tolist() == [[2.0, 3.0, 1.0], [2.0, 2.0, 0.0], [2.0, 3.0, 4.0]]
     assert rest.tolist() == [0.0, 0.0, 11.0]
-
-
-def test_relative_size_without_room_is_an_error():
-    with pytest.raises(NoRoomError) as exc:
-        section_lengths(sizes(2, "1r", 3), np.array([10.0, 5.0, 4.0]))
-    assert exc.value.scopes.tolist() == [1, 2] and exc.value.absolute == 5.0
-    assert isinstance(exc.value, ProcAgeError)
 
 
 def test_repeat_last_chunk_takes_the_remainder():
@@ -73,33 +128,39 @@ def test_repeat_budget_guard():
         repeat_counts(np.array([1000.0]), Size(1e-6))
 
 
-size_st = st.one_of(st.floats(0.01, 20.0).map(Size), st.floats(0.1, 5.0).map(lambda w: Size(w, True)))
+size_st = st.one_of(st.floats(0.01, 20.0).map(Size), st.floats(0.1, 5.0).map(lambda w: Size(w, True)),
+                    st.floats(-2.0, 0.0).map(Size), st.floats(0.01, 1.0).map(lambda f: Size(f, fraction=True)))
 
 
 @settings(max_examples=300, deadline=None)
-@given(secs=st.lists(size_st, min_size=1, max_size=8), extent=st.lists(st.floats(0.0, 100.0), min_size=1, max_size=5))
+@given(secs=st.lists(size_st, min_size=1, max_size=8),
+       extent=st.lists(st.one_of(st.just(0.0), st.floats(1e-6, 100.0)), min_size=1, max_size=5))
 def test_split_arithmetic_properties(secs, extent):
     extent = np.array(extent)
-    absolute = sum(s.value for s in secs if not s.relative)
-    rel = [s for s in secs if s.relative]
-    try:
-        lengths, rest = section_lengths(secs, extent)
-    except NoRoomError as exc:
-        assert rel and (extent[exc.scopes] - absolute <= 1e-9 * np.maximum(extent[exc.scopes], 1e-300)).all()
-        return
-    assert (lengths >= 0).all()
+    lengths, rest = section_lengths(secs, extent)
+    assert (lengths >= 0).all() and (rest >= 0).all()
     # the sections and the remainder tile the scope exactly
     np.testing.assert_allclose(lengths.sum(axis=1) + rest, extent, rtol=1e-12, atol=1e-12)
     for i, s in enumerate(secs):
-        if rel:
-            if s.relative:
-                wsum = sum(r.value for r in rel)
-                np.testing.assert_allclose(lengths[:, i], (extent - absolute) * s.value / wsum, rtol=1e-12)
-            else:
-                assert (lengths[:, i] == s.value).all()
+        if s.value <= 0:
+            assert (lengths[:, i] == 0).all()
+    nominal = np.array([[0.0 if s.relative or s.value <= 0 else s.value * (e if s.fraction else 1.0)
+                         for s in secs] for e in extent])
+    room = extent - nominal.sum(axis=1)
+    floating = [i for i, s in enumerate(secs) if s.relative and s.value > 0]
+    wsum = sum(secs[i].value for i in floating)
+    for k in range(len(extent)):
+        if floating and room[k] > 1e-9 * max(extent[k], 1e-300):
+            # floating sections share the room by weight; nothing is left uncovered
+            for i in floating:
+                assert lengths[k, i] == pytest.approx(room[k] * secs[i].value / wsum, rel=1e-9, abs=1e-12)
+            assert rest[k] == 0.0
         else:
-            before = sum(x.value for x in secs[:i])
-            np.testing.assert_allclose(lengths[:, i], np.clip(extent - before, 0, s.value), atol=1e-12)
+            # no room: floating pieces are not created; the others are cut at the scope end
+            for i in floating:
+                assert lengths[k, i] == 0.0
+            before = np.cumsum(np.r_[0.0, nominal[k]])[:-1]
+            np.testing.assert_allclose(lengths[k], np.clip(extent[k] - before, 0, nominal[k]), atol=1e-9)
 
 
 @settings(max_examples=300, deadline=None)

@@ -66,7 +66,7 @@ type = "no_such_node"
 
 [[nodes]]
 type = "subdivide_facade"
-sections = [{size = -2, symbol = "a"}]
+sections = [{size = "~x", symbol = "a"}]
 axis = "Q"
 
 [extra]
@@ -82,7 +82,7 @@ x = 1
     text = str(exc.value)
     assert "nodes[1].type = 'no_such_node'" in text and "box" in text
     assert "nodes[0].size = [0, 1, 1]" in text
-    assert "positive" in next(p.expected for p in problems if p.key == "nodes[2].sections")
+    assert "floating weight" in next(p.expected for p in problems if p.key == "nodes[2].sections")
 
 
 @pytest.mark.parametrize("text", ["[building\nname = 1", "nodes = [1, 2", "a = = 1", "[[nodes]]\ntype = box"])

@@ -37,7 +37,7 @@ def test_parse_size_rejects(bad):
 
 
 def test_size_str_round_trips():
-    for s in (Size(2.0), Size(0.26), Size(2.0, True), Size(0.5, True)):
+    for s in (Size(2.0), Size(0.26), Size(2.0, True), Size(0.5, True), Size(0.25, fraction=True)):
         assert parse_size(str(s)) == s
 
 
@@ -60,7 +60,13 @@ def test_param_kinds_coerce_and_reject():
     assert Param("f", "floats", (), "").coerce(2) == (2.0,)
     sections = Param("sec", "sections", (), "").coerce([{"size": "1r", "symbol": "a"}, 0.8])
     assert sections == (Section(Size(1.0, True), "a"), Section(Size(0.8), ""))
-    for bad in ([], [{"size": 0}], [{"symbol": "a"}], [{"size": 1, "symbol": 2}], [{"size": 1, "extra": 1}], "x"):
+    # CGA: sizes of zero or less are accepted in a split (and never generated); a repeat group nests once
+    assert Param("sec", "sections", (), "").coerce([0, -1.5])[1].size == Size(-1.5)
+    group = Param("sec", "sections", (), "").coerce([1, {"repeat": ["~2", {"size": 0.2, "symbol": "p"}]}])
+    assert group[1].repeat == (Section(Size(2.0, True)), Section(Size(0.2), "p"))
+    assert Param("sec", "sections", (), "").coerce(["'0.5"])[0].size == Size(0.5, fraction=True)
+    for bad in ([], [{"size": "x"}], [{"repeat": [{"repeat": [1]}]}], [{"repeat": [1]}, {"repeat": [1]}],
+                [{"symbol": "a"}], [{"size": 1, "symbol": 2}], [{"size": 1, "extra": 1}], "x"):
         with pytest.raises(ValueError):
             Param("sec", "sections", (), "").coerce(bad)
     t = Param("t", "table", {}, "").coerce({"a": [1, 2]})
