@@ -16,8 +16,13 @@ from ..mesh import Mesh, merge
 from ..schema import Param
 from .model import Inserts, ProceduralModel
 
-FACE_ATTRS = {"part": np.int64, "floor": np.int64, "slot": np.int8}
-"""Per-face attributes every grammar mesh carries, with their dtypes (-1 = unknown for part/floor)."""
+FACE_ATTRS = {"part": np.int64, "floor": np.int64, "slot": np.int8, "heading": np.float64}
+"""Per-face attributes every grammar mesh carries, with their dtypes (-1 = unknown for part/floor). ``heading``
+(degrees) is the turn about Z of the scope frame of the shape a face belongs to (CGA's scope: x along the lot's
+first edge; a rotated solid turns it), which the component split labels in."""
+
+FILL = {"slot": 0, "heading": 0.0}
+"""The value a missing attribute starts with (-1 for the others)."""
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -71,7 +76,7 @@ def ensure_attrs(mesh: Mesh) -> Mesh:
     """Add the standard per-face attributes (``FACE_ATTRS``) when missing (in place); returns ``mesh``."""
     for k, dt in FACE_ATTRS.items():
         if k not in mesh.attrs:
-            mesh.attrs[k] = np.full(mesh.n_faces, 0 if k == "slot" else -1, dtype=dt)
+            mesh.attrs[k] = np.full(mesh.n_faces, FILL.get(k, -1), dtype=dt)
         elif mesh.attrs[k].dtype != dt:
             mesh.attrs[k] = mesh.attrs[k].astype(dt)
     return mesh

@@ -1,10 +1,15 @@
 """Component split (thesis 2.2.2, 5.2.5): name faces by orientation and give each one a facade id.
 
-``component_split`` is CGA's ``comp(f)``: every selected face is labelled top, bottom, front, back,
-left or right in a frame turned by ``heading`` about Z (heading 0: front faces −Y as in Blender's
-front view, right faces +X), and renamed by the label's symbol (``side`` stands for the four vertical
-labels when their own symbol is empty). With heading 0 the vertical labels are also the compass
-walls: back = north (+Y), right = east (+X), front = south (−Y), left = west (−X).
+``component_split`` is CGA's ``comp(f)``. Every selected face is labelled in its shape's own scope frame
+(the per-face ``heading`` attribute: a box has the world frame, an extruded lot x along its first edge, a
+rotated solid its turned frame; the node's ``heading`` turns it further): top, bottom, front, back, left or
+right by the largest component of its normal in that frame (front faces −y, right faces +x), and by slope:
+``horizontal`` within 11.25° of up or down, ``vertical`` within 11.25° of the horizontal plane, ``aslant``
+(sloped up) and ``nutant`` (sloped down) between; ``side`` is every face that is not horizontal (sloped
+roof planes included), ``all`` every face, and ``indexed`` names the i-th selected face of each shape. A face
+takes the first non-empty symbol of: its index, its direction label, its slope class, side, all. In the
+world frame the vertical labels are also the compass walls: back = north (+Y), right = east (+X), front =
+south (−Y), left = west (−X).
 
 ``group_normal`` is Houdini's Group node by normal (the thesis' tool): faces whose normal is within
 ``angle`` of ``direction`` get a symbol.
@@ -16,27 +21,34 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geom.csr import local_index
 from ..mesh import Mesh
 from ..schema import NodeSchema, Param, register
 from .common import NodeInputError, input_param, next_facade, select, with_mesh
 
 LABELS = ("top", "bottom", "front", "back", "left", "right")
+SLOPES = ("horizontal", "vertical", "aslant", "nutant")
+CGA_SLOPE_DEG = 11.25
+"""CGA's tolerance of the horizontal and vertical classes (degrees)."""
 
 
-def orientation_labels(normals: np.ndarray, heading_deg: float = 0.0, roof_angle_deg: float = 60.0) -> np.ndarray:
-    """(S,) int64 index into ``LABELS`` of each normal (S, 3).
+def orientation_labels(normals: np.ndarray, heading_deg: float | np.ndarray = 0.0) -> np.ndarray:
+    """(S,) int64 index into ``LABELS`` of each normal (S, 3): the largest component of the normal in the frame
+    turned by ``heading_deg`` (a number or (S,) degrees) about Z (CGA's rule: a 50° roof plane is a side)."""
+    h = np.radians(np.broadcast_to(np.asarray(heading_deg, np.float64), (len(normals),)))
+    a = normals[:, 0] * np.cos(h) + normals[:, 1] * np.sin(h)  # along the frame's x (right)
+    b = -normals[:, 0] * np.sin(h) + normals[:, 1] * np.cos(h)  # along its y (back)
+    c = normals[:, 2]
+    horiz = np.where(np.abs(a) >= np.abs(b), np.where(a > 0, 5, 4), np.where(b > 0, 3, 2))
+    up = np.abs(c) >= np.maximum(np.abs(a), np.abs(b))
+    return np.where(up, np.where(c > 0, 0, 1), horiz).astype(np.int64)
 
-    Top: within ``roof_angle`` of +Z (sloped roofs included); bottom: within it of −Z; the others by
-    the largest horizontal component in the frame turned by ``heading`` about Z.
-    """
-    c = np.cos(np.radians(roof_angle_deg))
-    h = np.radians(heading_deg)
-    right = np.array([np.cos(h), np.sin(h), 0.0])
-    back = np.array([-np.sin(h), np.cos(h), 0.0])
-    a = normals @ right
-    b = normals @ back
-    vertical = np.where(np.abs(a) >= np.abs(b), np.where(a > 0, 5, 4), np.where(b > 0, 3, 2))
-    return np.where(normals[:, 2] >= c, 0, np.where(normals[:, 2] <= -c, 1, vertical)).astype(np.int64)
+
+def slope_classes(normals: np.ndarray) -> np.ndarray:
+    """(S,) int64 index into ``SLOPES`` of each normal (S, 3) by its angle to up (CGA's 11.25° classes)."""
+    ang = np.degrees(np.arccos(np.clip(normals[:, 2], -1.0, 1.0)))
+    t = CGA_SLOPE_DEG
+    return np.select([(ang < t) | (ang > 180 - t), np.abs(ang - 90) <= t, ang < 90], [0, 1, 2], 3).astype(np.int64)
 
 
 def _new_facades(mesh: Mesh, mask: np.ndarray) -> None:
@@ -47,23 +59,38 @@ def _new_facades(mesh: Mesh, mask: np.ndarray) -> None:
 
 COMPONENT_SPLIT = NodeSchema(
     "component_split", "component", "Component Split",
-    "Name the faces of the input symbols by orientation (CGA comp(f)): front/back/left/right/top/bottom, "
-    "'side' for vertical faces without a symbol of their own; every face gets a unique facade id.",
+    "Name the faces of the input symbols by orientation in their shape's scope frame (CGA comp(f)): "
+    "front/back/left/right/top/bottom by the largest normal component, horizontal/vertical/aslant/nutant by "
+    "slope (11.25°), 'side' for every face that is not horizontal, 'all', or by index; every face gets a "
+    "unique facade id.",
     (
         input_param("building", "solids"),
-        Param("heading", "float", 0.0, "Turn of the frame about Z (0: front faces −Y, right faces +X)",
-              min=-360.0, max=360.0, unit="deg"),
-        Param("roof_angle", "float", 60.0, "Faces within this angle of up are 'top' (roof planes), of down "
-              "'bottom'", min=0.0, max=89.9, unit="deg"),
-        Param("top", "str", "", "Symbol of top faces ('' keeps the symbol)"),
+        Param("heading", "float", 0.0, "Extra turn of each shape's scope frame about Z (0: the shape's own frame; "
+              "in the world frame front faces −Y, right faces +X)", min=-360.0, max=360.0, unit="deg"),
+        Param("top", "str", "", "Symbol of top faces (normal mostly up; '' keeps the symbol)"),
         Param("bottom", "str", "", "Symbol of bottom faces"),
-        Param("front", "str", "", "Symbol of front faces (−Y at heading 0: south)"),
-        Param("back", "str", "", "Symbol of back faces (+Y at heading 0: north)"),
-        Param("left", "str", "", "Symbol of left faces (−X at heading 0: west)"),
-        Param("right", "str", "", "Symbol of right faces (+X at heading 0: east)"),
-        Param("side", "str", "", "Symbol of vertical faces whose own label has no symbol"),
+        Param("front", "str", "", "Symbol of front faces (−y of the scope; −Y, south, in the world frame)"),
+        Param("back", "str", "", "Symbol of back faces (+y of the scope; +Y, north)"),
+        Param("left", "str", "", "Symbol of left faces (−x of the scope; −X, west)"),
+        Param("right", "str", "", "Symbol of right faces (+x of the scope; +X, east)"),
+        Param("horizontal", "str", "", "Symbol of faces within 11.25° of up or down"),
+        Param("vertical", "str", "", "Symbol of faces within 11.25° of vertical (walls, gable ends)"),
+        Param("aslant", "str", "", "Symbol of faces sloped upward between those (roof planes)"),
+        Param("nutant", "str", "", "Symbol of faces sloped downward between those"),
+        Param("side", "str", "", "Symbol of every face that is not horizontal and has no symbol above"),
+        Param("all", "str", "", "Symbol of every face with no symbol above"),
+        Param("indexed", "strs", (), "Symbols of the 1st, 2nd … selected face of each shape (CGA's index "
+              "selector; first in precedence; '' skips)"),
     ),
 )
+
+
+def _pick(*columns: np.ndarray) -> np.ndarray:
+    """(S,) int64: per face the first of the (S,) symbol-id columns that is ≥ 0 (−1 when none is)."""
+    out = np.full(len(columns[0]), -1, np.int64)
+    for col in columns:  # a handful of selector columns
+        out = np.where(out >= 0, out, col)
+    return out
 
 
 @register(COMPONENT_SPLIT)
@@ -72,13 +99,27 @@ def component_split(model, params, ctx):
     mesh = model.mesh.copy()
     mask = select(mesh, params.input)
     faces = np.flatnonzero(mask)
-    labels = orientation_labels(mesh.normals()[faces], params.heading, params.roof_angle)
-    names = [getattr(params, name) for name in LABELS]
-    names = [n if n or i < 2 else params.side for i, n in enumerate(names)]
-    ids = np.array([mesh.symbol_id(n) if n else -1 for n in names], np.int64)
-    if params.side:
-        mesh.symbol_id(params.side)
-    new = ids[labels]
+    normals = mesh.normals()[faces]
+
+    def ids(names) -> np.ndarray:
+        return np.array([mesh.symbol_id(n) if n else -1 for n in names] + [-1], np.int64)
+
+    labels = orientation_labels(normals, mesh.attrs["heading"][faces] + params.heading)
+    slopes = slope_classes(normals)
+    by_label = ids([getattr(params, n) for n in LABELS])[labels]
+    by_slope = ids([getattr(params, n) for n in SLOPES])[slopes]
+    side = np.where(slopes != 0, ids([params.side])[0], -1)
+    every = np.full(len(faces), ids([params.all])[0])
+    by_index = np.full(len(faces), -1, np.int64)
+    if params.indexed:
+        part = mesh.attrs["part"][faces]
+        order = np.argsort(part, kind="stable")
+        _, counts = np.unique(part[order], return_counts=True)
+        index = np.empty(len(faces), np.int64)
+        index[order] = local_index(counts)
+        table = ids(list(params.indexed))
+        by_index = table[np.minimum(index, len(params.indexed))]
+    new = _pick(by_index, by_label, by_slope, side, every)
     mesh.symbol[faces] = np.where(new >= 0, new, mesh.symbol[faces]).astype(np.int32)
     _new_facades(mesh, mask)
     return with_mesh(model, mesh)

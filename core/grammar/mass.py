@@ -121,7 +121,8 @@ def footprint_polygon(values: tuple[float, ...], key: str = "footprint") -> np.n
     area = 0.5 * float(np.sum(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]))
     if abs(area) <= 1e-12 * scale * scale:
         raise NodeInputError(key, list(values), "a polygon with a non-zero area")
-    return p if area > 0 else p[::-1].copy()
+    # clockwise input is reversed, starting at its second corner so the first edge stays the same edge
+    return p if area > 0 else np.roll(p[::-1], -(len(p) - 2), axis=0)
 
 
 PAIR_BLOCK = 1 << 20
@@ -218,7 +219,10 @@ def prism_solid(poly: np.ndarray, z0: float, height: float, symbol: str, part: i
 def extrude(model, params, ctx):
     """Append the extruded footprint as a closed prism with a new part id."""
     poly = footprint_polygon(params.footprint)
-    return _append(model, prism_solid(poly, params.elevation, params.height, params.symbol, next_part(model.mesh)))
+    prism = prism_solid(poly, params.elevation, params.height, params.symbol, next_part(model.mesh))
+    e = poly[1] - poly[0]  # CGA: the scope's x axis runs along the lot's first edge
+    prism.attrs["heading"][:] = np.degrees(np.arctan2(e[1], e[0]))
+    return _append(model, prism)
 
 
 # ---------------------------------------------------------------------------------------------- primitive in scope

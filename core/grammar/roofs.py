@@ -40,14 +40,16 @@ def _corners(mesh: Mesh, faces: np.ndarray, n: int) -> np.ndarray:
 
 
 def _build(points: np.ndarray, faces_per_roof: list[list[int]], nper: int, parts: np.ndarray,
-           symbol: str) -> Mesh:
-    """A Mesh of S roofs sharing one face layout: points (S, nper, 3), faces as local point indices."""
+           symbol: str, heading: np.ndarray | None = None) -> Mesh:
+    """A Mesh of S roofs sharing one face layout: points (S, nper, 3), faces as local point indices; parts and
+    heading (S,) the part id and scope heading (degrees) of each roof's base face."""
     s = len(points)
     sizes = np.array([len(f) for f in faces_per_roof], np.int64)
     local = np.array([i for f in faces_per_roof for i in f], np.int64)
     corners = (local[None, :] + (np.arange(s) * nper)[:, None]).reshape(-1)
     m = face_arrays(points.reshape(-1, 3), np.tile(sizes, s), corners, symbol,
                     np.repeat(parts, len(faces_per_roof)))
+    m.attrs["heading"] = np.repeat(np.zeros(s) if heading is None else heading, len(faces_per_roof)).astype(np.float64)
     # coinciding points of one roof (collapsed edges, a hip ridge of length 0) become one point, so
     # repeated corners and collapsed faces disappear; points of different roofs are never merged
     owner = owners(np.full(s, nper))
@@ -189,7 +191,8 @@ def _rect_roofs(mesh: Mesh, faces: np.ndarray, params) -> Mesh:
         k = pts.shape[1]
         pts = np.concatenate([pts, np.stack([a, b, cc, d], axis=1)], axis=1)
         layout = layout + [[k + 0, k + 1, 1, 0], [k + 1, k + 2, 2, 1], [k + 2, k + 3, 3, 2], [k + 3, k + 0, 0, 3]]
-    return ensure_attrs(_build(pts, layout, pts.shape[1], mesh.attrs["part"][faces], params.symbol))
+    return ensure_attrs(_build(pts, layout, pts.shape[1], mesh.attrs["part"][faces], params.symbol,
+                                   mesh.attrs["heading"][faces]))
 
 
 def _pyramids(mesh: Mesh, faces: np.ndarray, params) -> Mesh:
@@ -211,7 +214,8 @@ def _pyramids(mesh: Mesh, faces: np.ndarray, params) -> Mesh:
         apex = ctr + h[:, None] * np.array([0.0, 0.0, 1.0])
         pts = np.concatenate([c, apex[:, None, :]], axis=1)
         layout = [[i, (i + 1) % int(n), int(n)] for i in range(int(n))]
-        out.append(_build(pts, layout, int(n) + 1, mesh.attrs["part"][faces[sel]], params.symbol))
+        out.append(_build(pts, layout, int(n) + 1, mesh.attrs["part"][faces[sel]], params.symbol,
+                          mesh.attrs["heading"][faces[sel]]))
     return ensure_attrs(merge(out) if len(out) > 1 else out[0])
 
 
@@ -291,4 +295,5 @@ def _extrude_collapse(mesh: Mesh, faces: np.ndarray, n: int, normals: np.ndarray
     layout = [[i, (i + 1) % n, n + (i + 1) % n, n + i] for i in range(n)]
     if params.collapse == "none":
         layout.append(list(top))
-    return ensure_attrs(_build(pts, layout, 2 * n, mesh.attrs["part"][faces], params.symbol))
+    return ensure_attrs(_build(pts, layout, 2 * n, mesh.attrs["part"][faces], params.symbol,
+                                   mesh.attrs["heading"][faces]))

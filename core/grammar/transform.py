@@ -36,6 +36,11 @@ def _transform(model, params, matrix: np.ndarray, offset: np.ndarray, pivot: str
     piv = lo if pivot == "origin" else 0.5 * (lo + hi)
     rel = sub.points - piv[pgroup]
     sub.points = piv[pgroup] + rel @ matrix.T + offset
+    # the scope frame turns with the solid: its x axis goes where the matrix takes it (seen from above)
+    h = np.radians(sub.attrs["heading"])
+    x = np.stack([np.cos(h), np.sin(h), np.zeros_like(h)], axis=1) @ matrix.T
+    turned = np.hypot(x[:, 0], x[:, 1]) > 1e-9
+    sub.attrs["heading"] = np.where(turned, np.degrees(np.arctan2(x[:, 1], x[:, 0])), sub.attrs["heading"])
     if np.linalg.det(matrix) < 0:
         sub = sub.flipped()
     if params.symbol:

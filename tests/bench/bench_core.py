@@ -43,7 +43,7 @@ def house_pipeline(size, position, pitch) -> Pipeline:
         {"type": "box", "size": list(size), "position": list(position), "symbol": "house"},
         {"type": "roof", "input": "house", "kind": "gable", "pitch": pitch},
         {"type": "component_split", "input": "house", "side": "wall", "bottom": "ground"},
-        {"type": "component_split", "input": "roof", "side": "wall"},
+        {"type": "component_split", "input": "roof", "vertical": "wall"},
         {"type": "repeat", "input": "roof", "axis": "X", "size": 0.25},
         {"type": "repeat", "input": "roof", "axis": "Y", "size": 0.3, "symbol": "tile"},
     ], "bench")

@@ -242,3 +242,60 @@ def test_roof_on_a_cylinder_is_a_cone_and_gable_needs_rectangles():
     assert_outward(m)
     with pytest.raises(ProblemList, match=r"nodes\[1\].input.*rectangular"):
         run({"type": "cylinder"}, {"type": "roof", "input": "building", "kind": "gable"})
+
+
+COMP_ALL = {"type": "component_split", "input": "house", "top": "t", "bottom": "b", "front": "f", "back": "k",
+            "left": "l", "right": "r"}
+
+
+def test_component_split_labels_in_the_rotated_scope():
+    # a box rotated 50° keeps its labels: front→front, back→back, left→left, right→right (issue 12)
+    plain = run(BOX, COMP_ALL).mesh
+    turned = run(BOX, {"type": "rotate", "input": "house", "angles": [0, 0, 50]}, COMP_ALL).mesh
+    c, s = np.cos(np.radians(50)), np.sin(np.radians(50))
+    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    for name in "tbfklr":
+        want = rot @ plain.normals()[plain.select(name)][0]
+        np.testing.assert_allclose(turned.normals()[turned.select(name)][0], want, atol=1e-12)
+    # the node's own heading turns the frame further
+    again = run(BOX, {"type": "rotate", "input": "house", "angles": [0, 0, 50]}, dict(COMP_ALL, heading=-50)).mesh
+    np.testing.assert_allclose(again.normals()[again.select("f")][0], [-c, -s, 0.0], atol=1e-12)
+
+
+def test_component_split_of_an_extruded_lot_follows_its_first_edge():
+    # a lot whose first edge runs north-east: that edge's wall is the front
+    fp = [0, 0, 4, 4, 1, 7, -3, 3]
+    m = run({"type": "extrude", "footprint": fp, "height": 3, "symbol": "house"}, COMP_ALL).mesh
+    np.testing.assert_allclose(m.normals()[m.select("f")][0], np.array([1, -1, 0]) / np.sqrt(2), atol=1e-12)
+    # the same lot given clockwise from the same corner: its first edge is the west one, whose wall is the front
+    cw = run({"type": "extrude", "footprint": [0, 0, -3, 3, 1, 7, 4, 4], "height": 3, "symbol": "house"},
+             COMP_ALL).mesh
+    np.testing.assert_allclose(cw.normals()[cw.select("f")][0], np.array([-1, -1, 0]) / np.sqrt(2), atol=1e-12)
+
+
+def test_component_split_side_is_all_but_horizontal():
+    # a 30° and a 50° gable: side takes the sloped planes and the gable ends, never the bottom
+    for pitch, top in ((30, 2), (50, 0)):
+        m = run(BOX, {"type": "roof", "input": "house", "kind": "gable", "pitch": pitch},
+                {"type": "component_split", "input": ["house", "roof"], "side": "s", "top": "t"}).mesh
+        assert m.symbol_counts() == {"house": 1, "s": 8 - top, **({"t": top} if top else {})}
+    # a 50° roof plane is not top (CGA: the largest normal component decides)
+    m = run(BOX, {"type": "roof", "input": "house", "kind": "gable", "pitch": 50})
+    assert comp_labels(m.mesh) == {"front": 1, "back": 1, "left": 1, "right": 1}
+
+
+def test_component_split_slope_classes_and_all():
+    m = run(BOX, {"type": "roof", "input": "house", "kind": "gable", "pitch": 30, "overhang": 0.3},
+            {"type": "component_split", "input": "roof", "vertical": "gable", "aslant": "plane", "nutant": "under",
+             "horizontal": "eaves"}).mesh
+    assert m.symbol_counts() == {"house": 5, "gable": 2, "plane": 2, "eaves": 4}
+    # 11.25°: a 10° pitch is horizontal, a 12° one aslant
+    for pitch, cls in ((10, "h"), (12, "a")):
+        m = run(BOX, {"type": "roof", "input": "house", "kind": "shed", "pitch": pitch},
+                {"type": "component_split", "input": "roof", "horizontal": "h", "aslant": "a", "all": "rest"}).mesh
+        assert m.symbol_counts()[cls] == 1 and m.symbol_counts()["rest"] == 3
+
+
+def test_component_split_by_index():
+    m = run(BOX, {"type": "component_split", "input": "house", "indexed": ["first", "", "third"], "all": "x"}).mesh
+    assert m.symbol_counts() == {"first": 1, "third": 1, "x": 4}
