@@ -13,11 +13,13 @@ from ..geom.csr import owners
 from ..mesh import Mesh
 from ..schema import NodeSchema, Param, register
 from .budget import check_repeat, check_sections
+from .caps import close_split
 from .common import (
     NodeInputError,
     ensure_attrs,
     input_param,
     next_facade,
+    next_part,
     replace,
     select,
     symbol_param,
@@ -35,6 +37,8 @@ REMAINDER = Param("remainder", "str", "", "Symbol of the part of a scope no sect
                   "than the scope; '' keeps the predecessor's symbol)")
 UNDERFLOW = Param("underflow", "enum", "keep", "The part of a scope no section covers: 'keep' it (with the "
                   "remainder symbol: no hole opens) or leave a 'gap' as CityEngine does", choices=("keep", "gap"))
+CLOSE = Param("close", "bool", True, "Close every piece of a solid with the faces of its cuts, each piece a "
+              "solid of its own (CGA); off keeps only the outer faces (facade bands, no floor slabs)")
 SET_FLOOR = Param("set_floor", "bool", False, "Store the section index as the face attribute 'floor' (a story "
                   "split), for conditions of later nodes")
 MAX_MEMORY = max_memory_param("cuts whose pieces are")
@@ -60,15 +64,6 @@ def _unchanged(model, names: list[str]):
     return with_mesh(model, out)
 
 
-def _split_faces(mesh: Mesh, faces: np.ndarray, direction: np.ndarray, offsets: np.ndarray,
-                 cuts: np.ndarray) -> tuple[Mesh, np.ndarray]:
-    """The pieces of ``faces`` (S,) int64 cut by ``split`` (the planes ``cuts`` (K,) float64 along ``direction``,
-    CSR ``offsets`` (S + 1,) int64), with the grammar attrs, and the (Q,) int64 section of each piece."""
-    pieces, _, section = split(mesh, faces, direction, offsets, cuts)
-    ensure_attrs(pieces)
-    return pieces, section
-
-
 def _replaced(model, faces: np.ndarray, pieces: Mesh):
     """The model with ``faces`` (S,) int64 replaced by ``pieces``."""
     remove = np.zeros(model.mesh.n_faces, bool)
@@ -77,12 +72,15 @@ def _replaced(model, faces: np.ndarray, pieces: Mesh):
 
 
 def split_sections(model, faces: np.ndarray, direction: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                   sections, remainder: str, set_floor: bool, max_memory: float = 0.0, underflow: str = "keep"):
+                   sections, remainder: str, set_floor: bool, max_memory: float = 0.0, underflow: str = "keep",
+                   close: bool = False):
     """Split each face between ``lo`` and ``hi`` along ``direction`` into the given sections (CGA semantics:
     :func:`core.grammar.sizes.layout`; pieces of length 0 are not created).
 
     faces : (S,) int64; direction : (S, 3) float64 unit; lo, hi : (S,) float64 scope bounds per face.
-    ``underflow`` "gap" drops the uncovered remainder instead of giving it the ``remainder`` symbol.
+    ``underflow`` "gap" drops the uncovered remainder instead of giving it the ``remainder`` symbol; ``close``
+    (3D splits) closes every piece with the faces of its cuts and makes it a part of its own
+    (:func:`core.grammar.caps.close_split`).
     Returns the new model. Raises NodeInputError (key ``sections``) when the pieces would need more memory
     than ``max_memory`` (GiB, 0 = the default budget) allows.
     """
@@ -101,10 +99,13 @@ def split_sections(model, faces: np.ndarray, direction: np.ndarray, lo: np.ndarr
     rest = label == len(flat)
     if underflow == "gap" and rest.any():
         pieces = pieces.subset(~rest)
-        label, section, rest = label[~rest], section[~rest], rest[~rest]
+        label, section, parent, rest = label[~rest], section[~rest], parent[~rest], rest[~rest]
     _assign(pieces, label, names)
     if set_floor:
         pieces.attrs["floor"] = np.where(~rest, section, pieces.attrs["floor"]).astype(np.int64)
+    if close:
+        pieces = close_split(pieces, parent, section, mesh.attrs["part"][faces], direction, offsets,
+                             lo[owner] + cuts, lo, hi, next_part(mesh))
     return _replaced(model, faces, pieces)
 
 
@@ -119,6 +120,7 @@ SUBDIVIDE_SCOPE = NodeSchema(
         Param("sections", "sections", ({"size": "1r", "symbol": ""},), SECTIONS_DOC),
         REMAINDER,
         UNDERFLOW,
+        CLOSE,
         SET_FLOOR,
         MAX_MEMORY,
     ),
@@ -133,7 +135,7 @@ def subdivide_scope(model, params, ctx):
     faces = np.flatnonzero(mask)
     d, lo, hi = part_scope(model.mesh, faces, params.axis)
     return split_sections(model, faces, d, lo, hi, params.sections, params.remainder, params.set_floor,
-                          params.max_memory, params.underflow)
+                          params.max_memory, params.underflow, params.close)
 
 
 SUBDIVIDE_FACADE = NodeSchema(
@@ -177,6 +179,8 @@ REPEAT = NodeSchema(
         Param("size", "size", 1.0, "Chunk size in metres; '~2' (or '2r') is a floating size that stretches", unit="m"),
         Param("count", "int", 0, "Number of equal chunks (0: use size)", min=0, max=100000),
         symbol_param("", "every chunk"),
+        Param("close", "bool", True, "With space 'world': close every chunk of a solid with the faces of its cuts, "
+              "each a solid of its own (CGA)"),
         SET_FLOOR,
         MAX_MEMORY,
     ),
@@ -201,11 +205,15 @@ def repeat(model, params, ctx):
     check_repeat(extent, n, params)
     offsets, cuts = repeat_cuts(extent, n, step)
     owner = owners(np.diff(offsets))
-    pieces, section = _split_faces(mesh, faces, d, offsets, lo[owner] + cuts)
+    pieces, parent, section = split(mesh, faces, d, offsets, lo[owner] + cuts)
+    ensure_attrs(pieces)
     if params.symbol:
         pieces.symbol[:] = pieces.symbol_id(params.symbol)
     if params.set_floor:
         pieces.attrs["floor"] = section.astype(np.int64)
+    if params.space == "world" and params.close:
+        pieces = close_split(pieces, parent, section, mesh.attrs["part"][faces], d, offsets, lo[owner] + cuts,
+                             lo, hi, next_part(mesh))
     return _replaced(model, faces, pieces)
 
 

@@ -118,7 +118,7 @@ def test_concave_caps_split_exactly_and_stay_whole_in_a_story_split():
                 {"type": "repeat", "input": "*", "axis": "Y", "size": 0.45}).mesh
     assert_tiles(before, after, rng)
     stories = run(*base, {"type": "subdivide_scope", "input": "b", "axis": "Z", "sections": ["1r", "1r"],
-                          "set_floor": True}).mesh
+                          "set_floor": True, "close": False}).mesh
     caps = np.abs(stories.normals()[:, 2]) > 0.5
     assert caps.sum() == 2 and stories.face_sizes()[caps].tolist() == [6, 6]
     assert sorted(stories.attrs["floor"][caps].tolist()) == [0, 1]
@@ -146,8 +146,8 @@ def test_repeat_chunks_and_remainder_on_a_wall():
 
 def test_subdivide_scope_makes_stories_with_floor_index():
     m = run({"type": "box", "size": [6, 4, 9], "symbol": "b"},
-            {"type": "subdivide_scope", "input": "b", "axis": "Z", "sections": ["1r", "1r", "1r"], "set_floor": True}
-            ).mesh
+            {"type": "subdivide_scope", "input": "b", "axis": "Z", "sections": ["1r", "1r", "1r"], "set_floor": True,
+             "close": False}).mesh
     walls = np.abs(m.normals()[:, 2]) < 0.5
     assert walls.sum() == 12 and m.n_faces == 14
     z = np.array([face_polygon(m, f)[:, 2].mean() for f in range(m.n_faces)])
@@ -163,12 +163,14 @@ def test_subdivide_scope_makes_stories_with_floor_index():
 def test_subdivide_scope_per_part_and_world_repeat():
     m = run({"type": "box", "size": [2, 2, 6], "symbol": "b"}, {"type": "box", "size": [2, 2, 3], "position": [5, 0, 0],
                                                                 "symbol": "b"},
-            {"type": "subdivide_scope", "input": "b", "axis": "Z", "sections": ["1r", "1r"], "set_floor": True}).mesh
+            {"type": "subdivide_scope", "input": "b", "axis": "Z", "sections": ["1r", "1r"], "set_floor": True,
+             "close": False}).mesh
     for part, h in ((0, 3.0), (1, 1.5)):
         walls = (m.attrs["part"] == part) & (np.abs(m.normals()[:, 2]) < 0.5) & (m.attrs["floor"] == 0)
         assert {round(np.ptp(face_polygon(m, f)[:, 2]), 9) for f in np.flatnonzero(walls)} == {h}
     rep = run({"type": "box", "size": [2, 2, 10], "symbol": "b"},
-              {"type": "repeat", "input": "b", "space": "world", "axis": "Z", "size": 3, "set_floor": True}).mesh
+              {"type": "repeat", "input": "b", "space": "world", "axis": "Z", "size": 3, "set_floor": True,
+               "close": False}).mesh
     assert sorted(set(rep.attrs["floor"].tolist())) == [0, 1, 2, 3]
 
 
@@ -268,3 +270,68 @@ def test_copy_flipped_faces_belong_to_no_solid():
     np.testing.assert_allclose(m.normals()[under], -m.normals()[roof], atol=1e-12)
     assert (m.attrs["part"][under] == -1).all()
     assert len(set(m.facade[under].tolist())) == 4
+
+
+def closed_shells(mesh):
+    """{part: (faces, signed volume)} after checking every edge of every part is used once each way."""
+    from grammar_util import signed_volume
+
+    out = {}
+    for p in np.unique(mesh.attrs["part"]):
+        sub = mesh.subset(mesh.attrs["part"] == p).weld(1e-7)
+        a = sub.face_points
+        b = a[sub.next_corner()]
+        fwd = {(int(x), int(y)) for x, y in zip(a, b)}
+        assert len(fwd) == len(a), "an edge used twice the same way"
+        assert all((y, x) in fwd for x, y in fwd), "an open edge"
+        out[int(p)] = (sub.n_faces, signed_volume(sub))
+    return out
+
+
+def test_story_split_closes_every_floor():
+    # three floors of a 6 x 4 x 9 box: 18 faces, three closed shells of 72 m³ each
+    m = run({"type": "box", "size": [6, 4, 9], "symbol": "b"},
+            {"type": "subdivide_scope", "input": "b", "axis": "Z", "sections": ["~1", "~1", "~1"], "set_floor": True}
+            ).mesh
+    assert m.n_faces == 18
+    shells = closed_shells(m)
+    assert len(shells) == 3 and all(n == 6 and v == pytest.approx(72.0) for n, v in shells.values())
+    # per-floor component split: every floor has its own top and bottom
+    comp = run({"type": "box", "size": [6, 4, 9], "symbol": "b"},
+               {"type": "subdivide_scope", "input": "b", "axis": "Z", "sections": ["~1", "~1", "~1"]},
+               {"type": "component_split", "input": "b", "top": "ceiling", "bottom": "floor", "side": "wall"}).mesh
+    assert comp.symbol_counts() == {"ceiling": 3, "floor": 3, "wall": 12}
+
+
+def test_closed_split_of_a_concave_lot_and_a_world_repeat():
+    m = run({"type": "extrude", "footprint": L_FOOTPRINT, "height": 6, "symbol": "b"},
+            {"type": "subdivide_scope", "input": "b", "axis": "Y", "sections": [1.0, "~1", 0.5]}).mesh
+    shells = closed_shells(m)
+    vol = run({"type": "extrude", "footprint": L_FOOTPRINT, "height": 6, "symbol": "b"}).mesh
+    from grammar_util import signed_volume
+
+    assert len(shells) == 3 and sum(v for _, v in shells.values()) == pytest.approx(signed_volume(vol))
+    rep = run({"type": "box", "size": [2, 2, 10], "symbol": "b"},
+              {"type": "repeat", "input": "b", "space": "world", "axis": "Z", "size": 3}).mesh
+    shells = closed_shells(rep)
+    assert sorted(round(v, 9) for _, v in shells.values()) == [4.0, 12.0, 12.0, 12.0]
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(3, 12), seed=st.integers(0, 10_000), cuts=st.lists(st.floats(0.05, 3.0), min_size=1, max_size=4),
+       axis=st.sampled_from(["X", "Y", "Z"]))
+def test_random_star_lots_split_into_closed_pieces(n, seed, cuts, axis):
+    rng = np.random.default_rng(seed)
+    ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+    if np.diff(np.r_[ang, ang[0] + 2 * np.pi]).min() < 0.05:
+        return
+    r = rng.uniform(2.0, 6.0, n)
+    fp = np.c_[r * np.cos(ang), r * np.sin(ang)].reshape(-1).tolist()
+    base = {"type": "extrude", "footprint": fp, "height": 5, "symbol": "b"}
+    from grammar_util import signed_volume
+
+    whole = signed_volume(run(base).mesh)
+    m = run(base, {"type": "subdivide_scope", "input": "b", "axis": axis, "sections": cuts + ["~1"]}).mesh
+    shells = closed_shells(m)
+    assert all(v > 0 for _, v in shells.values())
+    assert sum(v for _, v in shells.values()) == pytest.approx(whole, rel=1e-9)
