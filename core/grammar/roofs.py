@@ -1,4 +1,5 @@
-"""Roofs (thesis 2.2.2, 5.2.5): gable, hip, shed and pyramid roofs on rectangular top faces, and the
+"""Roofs (thesis 2.2.2, 5.2.5): gable, hip and shed roofs on rectangular top faces (collinear corners
+dropped), pyramids on any convex top face, overhangs measured in the roof planes (CGA), and the
 thesis' roof made by extruding the top face with an inset and collapsing edges (the "pointy roof").
 
 A roof replaces the top face it stands on, so box and roof together stay one closed solid (same
@@ -22,6 +23,7 @@ from .common import (
     select,
     with_mesh,
 )
+from .roof_polygons import clean_corners, insert_corners, pyramid_roofs
 
 TOP_COS = np.cos(np.radians(0.5))
 """A face is a top face when its normal is within 0.5° of +Z."""
@@ -93,21 +95,24 @@ def _require_quads(faces: np.ndarray, sizes: np.ndarray, key: str, value, expect
 
 @register(ROOF)
 def roof(model, params, ctx):
-    """Build one roof per rectangular top face, vectorized over faces."""
+    """Build one roof per top face, vectorized over faces (of one corner count for pyramids). Collinear corners
+    are dropped first, so a rectangle with a redundant corner is a rectangle."""
     mesh = model.mesh
     faces = top_faces(mesh, params.input)
     if len(faces) == 0:
         return _noop(model, params)
-    sizes = mesh.face_sizes()[faces]
+    pts, offs, (extra_offs, extra) = clean_corners(mesh, faces)
+    sizes = np.diff(offs)
     if params.kind != "pyramid":
-        _require_quads(faces, sizes, "input", list(params.input), f"rectangular top faces for a {params.kind} roof")
-    rect = sizes == 4
-    pieces = []
-    if rect.any():
-        pieces.append(_rect_roofs(mesh, faces[rect], params))
-    if (~rect).any():
-        pieces.append(_pyramids(mesh, faces[~rect], params))
-    new = merge(pieces) if len(pieces) > 1 else pieces[0]
+        _require_quads(faces, sizes, "input", list(params.input), f"rectangular top faces for a {params.kind} roof "
+                       "(after dropping collinear corners)")
+        new = _rect_roofs(mesh, faces, pts.reshape(-1, 4, 3), params)
+    else:
+        new = _pyramids(mesh, faces, pts, offs, params)
+    # the dropped corners go back into the roof edges on the wall tops (no T-junction with the walls)
+    nxt = np.arange(len(pts)) + 1
+    nxt[offs[1:] - 1] = offs[:-1]
+    new = insert_corners(new, pts, pts[nxt], extra_offs, extra)
     new.attrs["floor"][:] = -1
     remove = np.zeros(mesh.n_faces, bool)
     if not params.keep_base:
@@ -122,8 +127,8 @@ def _noop(model, params):
     return with_mesh(model, out)
 
 
-def _rect_roofs(mesh: Mesh, faces: np.ndarray, params) -> Mesh:
-    c = _corners(mesh, faces, 4)  # (S, 4, 3), counter-clockwise from above
+def _rect_roofs(mesh: Mesh, faces: np.ndarray, c: np.ndarray, params) -> Mesh:
+    """Gable, hip or shed roofs on the rectangles ``c`` (S, 4, 3) (counter-clockwise from above) of ``faces``."""
     e0 = c[:, 1] - c[:, 0]
     e1 = c[:, 2] - c[:, 1]
     l0 = np.linalg.norm(e0, axis=1)
@@ -151,70 +156,69 @@ def _rect_roofs(mesh: Mesh, faces: np.ndarray, params) -> Mesh:
     lv = np.linalg.norm(cc - b, axis=1)
     u = (b - a) / lu[:, None]
     v = (cc - b) / lv[:, None]
-    o = params.overhang
-    a2, b2 = a - o * u - o * v, b + o * u - o * v
-    c2, d2 = cc + o * u + o * v, d - o * u + o * v
-    lu2, lv2 = lu + 2 * o, lv + 2 * o
     tan = np.tan(np.radians(params.pitch))
     up = np.array([0.0, 0.0, 1.0])
     kind = params.kind
-    if kind == "shed":
-        h = np.full(len(faces), params.height) if params.height > 0 else lv2 * tan
-    elif kind == "pyramid":
-        h = np.full(len(faces), params.height) if params.height > 0 else 0.5 * np.minimum(lu2, lv2) * tan
-    else:
-        h = np.full(len(faces), params.height) if params.height > 0 else 0.5 * lv2 * tan
+    half = lv if kind == "shed" else 0.5 * lv  # the run of a plane from its eave to the ridge (or high edge)
+    h = np.full(len(faces), params.height) if params.height > 0 else half * tan
+    # the overhang runs in the roof plane (CGA): o·cos out from the wall, o·sin down; along the ridge
+    # (gable ends, shed sides) it is horizontal
+    theta = np.arctan2(h, half)
+    o = params.overhang
+    oc, os_ = (o * np.cos(theta))[:, None], (o * np.sin(theta))[:, None]
     hz = h[:, None] * up
+    dz = os_ * up
+    if kind == "hip":
+        a2, b2 = a - oc * u - oc * v - dz, b + oc * u - oc * v - dz
+        c2, d2 = cc + oc * u + oc * v - dz, d - oc * u + oc * v - dz
+    elif kind == "gable":
+        a2, b2 = a - o * u - oc * v - dz, b + o * u - oc * v - dz
+        c2, d2 = cc + o * u + oc * v - dz, d - o * u + oc * v - dz
+    else:  # shed: the high edge (a b) runs up the plane, the low one (c d) down it
+        a2, b2 = a - o * u - oc * v, b + o * u - oc * v
+        c2, d2 = cc + o * u + oc * v - dz, d - o * u + oc * v - dz
     base = [a2, b2, c2, d2]
     if kind == "gable":
-        r0 = 0.5 * (a2 + d2) + hz
-        r1 = 0.5 * (b2 + c2) + hz
+        r0 = 0.5 * (a + d) - o * u + hz
+        r1 = 0.5 * (b + cc) + o * u + hz
         pts = np.stack(base + [r0, r1], axis=1)
         layout = [[0, 1, 5, 4], [2, 3, 4, 5], [1, 2, 5], [3, 0, 4]]
     elif kind == "hip":
-        inset = np.minimum(0.5 * lv2, 0.5 * lu2)[:, None] * u
-        r0 = 0.5 * (a2 + d2) + inset + hz
-        r1 = 0.5 * (b2 + c2) - inset + hz
-        point_ridge = (lu2 - lv2) <= 1e-9 * lu2  # square: the ridge is a point
+        inset = np.minimum(0.5 * lv, 0.5 * lu)[:, None] * u
+        r0 = 0.5 * (a + d) + inset + hz
+        r1 = 0.5 * (b + cc) - inset + hz
+        point_ridge = (lu - lv) <= 1e-9 * lu  # square: the ridge is a point
         r1 = np.where(point_ridge[:, None], r0, r1)
         pts = np.stack(base + [r0, r1], axis=1)
         layout = [[0, 1, 5, 4], [2, 3, 4, 5], [1, 2, 5], [3, 0, 4]]
-    elif kind == "shed":
-        pts = np.stack(base + [a2 + hz, b2 + hz], axis=1)
-        layout = [[4, 5, 2, 3], [0, 1, 5, 4], [3, 0, 4], [1, 2, 5]]
     else:
-        apex = 0.25 * (a2 + b2 + c2 + d2) + hz
-        pts = np.stack(base + [apex], axis=1)
-        layout = [[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]]
+        pts = np.stack(base + [a2 + hz + dz, b2 + hz + dz], axis=1)
+        layout = [[4, 5, 2, 3], [0, 1, 5, 4], [3, 0, 4], [1, 2, 5]]
     if o > 0:
-        # eaves underside: four quads between the wall top (a b c d) and the eaves (a2 b2 c2 d2), facing down
+        # eaves underside between the wall top (a b c d) and the eaves (a2 b2 c2 d2), facing down; on a shed
+        # the sides are not planar quads (the eave drops along them): two triangles each
         k = pts.shape[1]
         pts = np.concatenate([pts, np.stack([a, b, cc, d], axis=1)], axis=1)
-        layout = layout + [[k + 0, k + 1, 1, 0], [k + 1, k + 2, 2, 1], [k + 2, k + 3, 3, 2], [k + 3, k + 0, 0, 3]]
+        if kind == "shed":
+            layout = layout + [[k + 0, k + 1, 1, 0], [k + 1, k + 2, 2], [k + 1, 2, 1], [k + 2, k + 3, 3, 2],
+                               [k + 3, k + 0, 0], [k + 3, 0, 3]]
+        else:
+            layout = layout + [[k + 0, k + 1, 1, 0], [k + 1, k + 2, 2, 1], [k + 2, k + 3, 3, 2],
+                               [k + 3, k + 0, 0, 3]]
     return ensure_attrs(_build(pts, layout, pts.shape[1], mesh.attrs["part"][faces], params.symbol,
-                                   mesh.attrs["heading"][faces]))
+                               mesh.attrs["heading"][faces]))
 
 
-def _pyramids(mesh: Mesh, faces: np.ndarray, params) -> Mesh:
-    """Pyramid roofs (cones) on convex top faces of any corner count, apex above the centroid."""
+def _pyramids(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, params) -> Mesh:
+    """Pyramid roofs on convex top faces of any corner count (corners ``pts`` (C, 3), CSR ``offs`` (S + 1,)),
+    apex above the corners' mean (:func:`core.grammar.roof_polygons.pyramid_roofs`)."""
     out = []
-    sizes = mesh.face_sizes()[faces]
-    cent = mesh.centroids()[faces]
-    tan = np.tan(np.radians(params.pitch))
+    sizes = np.diff(offs)
     for n in np.unique(sizes):  # loop over distinct corner counts
         sel = np.flatnonzero(sizes == n)
-        c = _corners(mesh, faces[sel], int(n))
-        ctr = cent[sel]
-        # inradius estimate: smallest distance from the centroid to an edge line
-        e = np.roll(c, -1, axis=1) - c
-        w = ctr[:, None, :] - c
-        cr = np.cross(e, w)
-        dist = np.linalg.norm(cr, axis=2) / np.linalg.norm(e, axis=2)
-        h = np.full(len(sel), params.height) if params.height > 0 else dist.min(axis=1) * tan
-        apex = ctr + h[:, None] * np.array([0.0, 0.0, 1.0])
-        pts = np.concatenate([c, apex[:, None, :]], axis=1)
-        layout = [[i, (i + 1) % int(n), int(n)] for i in range(int(n))]
-        out.append(_build(pts, layout, int(n) + 1, mesh.attrs["part"][faces[sel]], params.symbol,
+        c = pts[(offs[sel][:, None] + np.arange(int(n))[None, :]).reshape(-1)].reshape(len(sel), int(n), 3)
+        p, layout = pyramid_roofs(c, params.pitch, params.height, params.overhang)
+        out.append(_build(p, layout, p.shape[1], mesh.attrs["part"][faces[sel]], params.symbol,
                           mesh.attrs["heading"][faces[sel]]))
     return ensure_attrs(merge(out) if len(out) > 1 else out[0])
 

@@ -151,10 +151,35 @@ def test_roofs_close_the_box_with_outward_normals(kind):
 def test_roof_overhang_adds_the_eaves_underside(kind):
     m = run(BOX, {"type": "roof", "input": "house", "kind": kind, "pitch": 45, "overhang": 0.5}).mesh
     assert_outward(m)
-    down = m.subset(m.select("roof") & (m.normals()[:, 2] < -0.99))
-    assert down.areas().sum() == pytest.approx(7 * 5 - 6 * 4)
-    lo, hi = m.bounds()
-    assert lo[:2].tolist() == [-0.5, -0.5] and hi[:2].tolist() == [6.5, 4.5]
+    # the overhang runs in the roof plane: 0.5 cos 45 out, 0.5 sin 45 down (on the shed's high side it rises)
+    oc = 0.5 * np.cos(np.radians(45))
+    lo, hi = m.subset(m.select("roof")).bounds()
+    assert lo[2] == pytest.approx(3 - oc)
+    plain = run(BOX, {"type": "roof", "input": "house", "kind": kind, "pitch": 45}).mesh
+    if kind in ("hip", "pyramid"):  # eaves all round: a sheet in the roof planes, no volume added
+        assert signed_volume(m) == pytest.approx(signed_volume(plain))
+    else:  # the gable ends (shed sides) reach out horizontally: a wedge under the rake
+        assert signed_volume(m) > signed_volume(plain)
+    if kind == "hip":
+        np.testing.assert_allclose([lo[0], lo[1], hi[0], hi[1]], [-oc, -oc, 6 + oc, 4 + oc])
+        assert hi[2] == pytest.approx(5.0)  # the ridge stays at half the width × tan 45 above the wall
+
+
+def test_roof_overhang_in_the_roof_plane_cga_numbers():
+    # a 6 m wide house at 30° with a 0.5 m overhang: the ridge 1.73 m above the 3 m wall top, the eaves at 2.75
+    m = run({"type": "box", "size": [10, 6, 3], "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "gable", "pitch": 30, "overhang": 0.5}).mesh
+    assert_outward(m)
+    lo, hi = m.subset(m.select("roof")).bounds()
+    assert hi[2] - 3 == pytest.approx(3 * np.tan(np.radians(30)))  # 1.732
+    assert lo[2] == pytest.approx(2.75)
+    np.testing.assert_allclose([lo[1], hi[1]], [-0.5 * np.cos(np.radians(30)), 6 + 0.5 * np.cos(np.radians(30))])
+    np.testing.assert_allclose([lo[0], hi[0]], [-0.5, 10.5])  # along the ridge the gable ends reach out 0.5
+    # every roof plane keeps the pitch
+    roof = m.subset(m.select("roof"))
+    up = roof.normals()[:, 2]
+    slopes = np.degrees(np.arccos(up[up > 0.1]))
+    np.testing.assert_allclose(slopes, 30.0, atol=1e-9)
 
 
 def comp_labels(mesh, symbol="roof"):
@@ -288,7 +313,8 @@ def test_component_split_slope_classes_and_all():
     m = run(BOX, {"type": "roof", "input": "house", "kind": "gable", "pitch": 30, "overhang": 0.3},
             {"type": "component_split", "input": "roof", "vertical": "gable", "aslant": "plane", "nutant": "under",
              "horizontal": "eaves"}).mesh
-    assert m.symbol_counts() == {"house": 5, "gable": 2, "plane": 2, "eaves": 4}
+    # the eaves' underside runs parallel to the roof planes (the overhang is in the plane): sloped down
+    assert m.symbol_counts() == {"house": 5, "gable": 2, "plane": 2, "under": 4}
     # 11.25°: a 10° pitch is horizontal, a 12° one aslant
     for pitch, cls in ((10, "h"), (12, "a")):
         m = run(BOX, {"type": "roof", "input": "house", "kind": "shed", "pitch": pitch},
@@ -299,3 +325,36 @@ def test_component_split_slope_classes_and_all():
 def test_component_split_by_index():
     m = run(BOX, {"type": "component_split", "input": "house", "indexed": ["first", "", "third"], "all": "x"}).mesh
     assert m.symbol_counts() == {"first": 1, "third": 1, "x": 4}
+
+
+@pytest.mark.parametrize("kind", ["gable", "hip", "shed", "pyramid"])
+def test_roofs_tolerate_a_redundant_collinear_corner(kind):
+    # a 10 × 6 lot with an extra corner halfway along its first side (common in GIS lots)
+    lot = {"type": "extrude", "footprint": [0, 0, 5, 0, 10, 0, 10, 6, 0, 6], "height": 3, "symbol": "house"}
+    rect = {"type": "extrude", "footprint": [0, 0, 10, 0, 10, 6, 0, 6], "height": 3, "symbol": "house"}
+    roof = {"type": "roof", "input": "house", "kind": kind, "pitch": 30, "overhang": 0.4}
+    m, r = run(lot, roof).mesh, run(rect, roof).mesh
+    assert_outward(m)
+    assert signed_volume(m) == pytest.approx(signed_volume(r))
+    assert m.subset(m.select("roof")).areas().sum() == pytest.approx(r.subset(r.select("roof")).areas().sum())
+
+
+@pytest.mark.parametrize("footprint", [
+    [0, 0, 8, 0, 6, 5, 1, 5],  # a trapezoid
+    [0, 0, 6, 1, 7, 5, 2, 6],  # a general convex quadrilateral
+    [3, 0, 6, 2, 5, 5, 1, 5, 0, 2],  # a pentagon
+])
+def test_pyramid_on_any_convex_polygon(footprint):
+    m = run({"type": "extrude", "footprint": footprint, "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "pyramid", "pitch": 35, "overhang": 0.3}).mesh
+    assert_outward(m)
+    roof = m.subset(m.select("roof"))
+    fp = np.array(footprint, float).reshape(-1, 2)
+    apex = roof.points[np.argmax(roof.points[:, 2])]
+    np.testing.assert_allclose(apex[:2], fp.mean(axis=0), atol=1e-9)  # above the corners' mean
+    # the plane over the nearest edge has the pitch; all eaves at one height, below the wall top
+    up = roof.normals()[:, 2]
+    slopes = np.degrees(np.arccos(up[up > 0.2]))
+    assert slopes.max() == pytest.approx(35.0)
+    lo = roof.bounds()[0]
+    assert lo[2] == pytest.approx(3 - 0.3 * np.sin(np.radians(35)))

@@ -1,0 +1,137 @@
+"""Roof footprints of any corner count: the top faces' corners without redundant (collinear) corners, the
+eaves ring of an overhang measured in the roof planes, and pyramid roofs on any convex polygon.
+
+Vectorized over the faces of one corner count (a loop over the few distinct counts only).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geom.csr import offsets_of, owners
+from ..mesh import Mesh
+
+COLLINEAR_TOL = 1e-9
+"""A corner whose two edges turn by less than this (sine of the angle) is redundant."""
+
+
+def clean_corners(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """The corners of the faces ``faces`` (S,) int64 without collinear corners (a 10 × 6 rectangle with an extra
+    corner on one side is a rectangle) and without repeated ones.
+
+    Returns ``(points (C, 3) float64, offsets (S + 1,) int64, dropped)``: the kept corners, CSR in each face's
+    order, and ``dropped = (offsets (C + 1,) int64, points (D, 3) float64)``, the collinear corners that follow
+    each kept corner on its edge (for :func:`insert_corners`, which puts them back into the roof's faces so the
+    roof meets the walls without T-junctions).
+    """
+    faces = np.asarray(faces, np.int64)
+    start = mesh.face_offsets[faces]
+    size = mesh.face_sizes()[faces]
+    own = owners(size)
+    corner = np.repeat(start, size) + (np.arange(int(size.sum())) - np.repeat(offsets_of(size)[:-1], size))
+    p = mesh.points[mesh.face_points[corner]]
+    local = corner - np.repeat(start, size)
+    prev = np.repeat(start, size) + (local - 1) % np.repeat(size, size)
+    nxt = np.repeat(start, size) + (local + 1) % np.repeat(size, size)
+    ein = p - mesh.points[mesh.face_points[prev]]
+    eout = mesh.points[mesh.face_points[nxt]] - p
+    lin, lout = np.linalg.norm(ein, axis=1), np.linalg.norm(eout, axis=1)
+    scale = max(1.0, float(np.abs(p).max())) if len(p) else 1.0
+    sine = np.linalg.norm(np.cross(ein, eout), axis=1) / np.maximum(lin * lout, 1e-300)
+    straight = (sine <= COLLINEAR_TOL) & (np.einsum("ij,ij->i", ein, eout) > 0)
+    keep = ~straight & (lin > 1e-12 * scale)
+    counts = np.bincount(own[keep], minlength=len(faces))
+    offs = offsets_of(counts)
+    # the kept corner each dropped one follows (cyclically: corners before a face's first kept one follow its last)
+    rank = np.cumsum(keep) - 1 - np.repeat(offs[:-1], size)  # kept corners at or before, minus one
+    target = np.where(rank >= 0, rank, np.repeat(counts, size) - 1) + np.repeat(offs[:-1], size)
+    cyclic = np.where(rank >= 0, local, local + np.repeat(size, size))
+    drop = np.flatnonzero(~keep & (counts[own] > 0))
+    order = drop[np.lexsort((cyclic[drop], target[drop]))]
+    extra_counts = np.bincount(target[order], minlength=int(offs[-1]))
+    return p[keep], offs, (offsets_of(extra_counts), p[order])
+
+
+def eaves_ring(c: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """The corners (S, n, 3) of convex counter-clockwise polygons ``c`` (S, n, 3) whose edges are moved outward
+    (horizontally) by ``dist`` (S, n) float64 each (edge i runs from corner i to corner i + 1)."""
+    e = np.roll(c, -1, axis=1) - c
+    e[..., 2] = 0.0
+    e /= np.linalg.norm(e, axis=2, keepdims=True)
+    nrm = np.stack([e[..., 1], -e[..., 0]], axis=-1)  # outward (right of a counter-clockwise edge), (S, n, 2)
+    n_in = np.roll(nrm, 1, axis=1)  # the edge arriving at each corner
+    d_in = np.roll(dist, 1, axis=1)
+    # corner + x with x·n_in = d_in and x·n_out = d_out
+    m = np.stack([n_in, nrm], axis=-2)  # (S, n, 2, 2)
+    rhs = np.stack([d_in, dist], axis=-1)[..., None]
+    x = np.linalg.solve(m, rhs)[..., 0]
+    out = c.copy()
+    out[..., :2] += x
+    return out
+
+
+def pyramid_roofs(c: np.ndarray, pitch_deg: float, height: float, overhang: float) -> tuple[np.ndarray, list]:
+    """Pyramid roofs on convex counter-clockwise polygons ``c`` (S, n, 3): the apex above the corners' mean at
+    ``height`` (0: the pitch over the nearest edge), a plane per edge; an overhang in the planes (the nearest
+    plane's eaves ``overhang`` out along its slope, every eave at the same height) adds the eaves' underside.
+
+    Returns ``(points (S, k, 3), layout)``: the faces as local point indices, one layout for all S roofs.
+    """
+    s, n, _ = c.shape
+    ctr = c.mean(axis=1)
+    e = np.roll(c, -1, axis=1) - c
+    w = ctr[:, None, :] - c
+    dist = np.linalg.norm(np.cross(e, w)[..., 2:], axis=2) / np.linalg.norm(e[..., :2], axis=2)
+    tan = np.tan(np.radians(pitch_deg))
+    h = np.full(s, height) if height > 0 else dist.min(axis=1) * tan
+    apex = ctr + h[:, None] * np.array([0.0, 0.0, 1.0])
+    layout = [[i, (i + 1) % n, n] for i in range(n)]
+    if overhang <= 0:
+        return np.concatenate([c, apex[:, None, :]], axis=1), layout
+    theta = np.arctan2(h, dist.min(axis=1))
+    drop = overhang * np.sin(theta)  # (S,)
+    ring = eaves_ring(c, drop[:, None] * dist / h[:, None])
+    ring[..., 2] -= drop[:, None]
+    pts = np.concatenate([ring, apex[:, None, :], c], axis=1)
+    k = n + 1
+    layout = layout + [[k + i, k + (i + 1) % n, (i + 1) % n, i] for i in range(n)]
+    return pts, layout
+
+
+def _row_keys(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(E,) void keys of the point pairs ``a``, ``b`` (E, 3) float64 compared exactly (−0.0 folded into 0.0)."""
+    rows = np.ascontiguousarray(np.concatenate([a, b], axis=1) + 0.0)
+    return rows.view(np.dtype((np.void, 48))).reshape(-1)
+
+
+def insert_corners(roof: Mesh, start: np.ndarray, end: np.ndarray, extra_offsets: np.ndarray,
+                   extra: np.ndarray) -> Mesh:
+    """``roof`` with the points ``extra[extra_offsets[e]:extra_offsets[e + 1]]`` inserted into every face edge
+    running exactly from ``start[e]`` to ``end[e]`` (E, 3), in order. Returns a new Mesh (or ``roof``)."""
+    n_extra = np.diff(extra_offsets)
+    has = n_extra > 0
+    if not has.any() or roof.n_faces == 0:
+        return roof
+    keys = _row_keys(start[has], end[has])
+    which = np.flatnonzero(has)
+    order = np.argsort(keys)
+    keys, which = keys[order], which[order]
+    a = roof.face_points
+    b = a[roof.next_corner()]
+    ck = _row_keys(roof.points[a], roof.points[b])
+    pos = np.minimum(np.searchsorted(keys, ck), len(keys) - 1)
+    hit = keys[pos] == ck
+    edge = np.where(hit, which[pos], -1)
+    add = np.where(hit, n_extra[np.maximum(edge, 0)], 0)
+    # the new corners: each corner followed by its edge's inserted points (new points appended)
+    first_new = roof.n_points
+    cnt = 1 + add
+    own = owners(cnt)
+    k = np.arange(int(cnt.sum())) - np.repeat(offsets_of(cnt)[:-1], cnt)
+    src = np.where(k == 0, -1, extra_offsets[np.maximum(edge, 0)][own] + k - 1)
+    new_pts = np.flatnonzero(src >= 0)
+    fp = np.where(src >= 0, 0, a[own])
+    fp[new_pts] = first_new + np.arange(len(new_pts))
+    points = np.concatenate([roof.points, extra[src[new_pts]]])
+    sizes = np.bincount(roof.corner_face()[own], minlength=roof.n_faces)
+    return Mesh(points, offsets_of(sizes), fp, roof.symbol, list(roof.symbols), roof.facade, dict(roof.attrs))
