@@ -22,6 +22,10 @@ from .mass import BOX_FACES
 
 PROCEDURAL = ("window", "door", "tile", "beam")
 
+NATIVE_SIZE = {"window": (1.2, 1.4, 0.25), "door": (1.0, 2.2, 0.2), "tile": (0.3, 0.4, 0.06), "beam": (0.12, 1.0, 0.15)}
+"""The size (across, up, depth; metres) each procedural asset stands for: its proportions, which an insert of
+depth 0 keeps (CGA ``i()`` with a zero scope depth)."""
+
 
 def _box(lo, hi, symbol: str) -> Mesh:
     lo = np.asarray(lo, np.float64)
@@ -143,3 +147,24 @@ def load_asset(name_or_path: str) -> Mesh:
     if mesh.n_faces == 0:
         raise ParameterError(f"asset file {path!r} has no faces")
     return normalize_unit_box(mesh)
+
+
+@functools.cache
+def _file_extent(path: str) -> tuple[float, float, float]:
+    from ..meshio import read_obj, read_ply
+
+    mesh = read_obj(path) if path.lower().endswith(".obj") else read_ply(path)
+    lo, hi = mesh.bounds()
+    return tuple(float(v) for v in hi - lo)
+
+
+def native_size(name_or_path: str) -> np.ndarray:
+    """(3,) float64 the asset's own size (across, up, depth): a procedural asset's :data:`NATIVE_SIZE`, a file's
+    bounding box before it is fitted into the unit box. Raises ParameterError like :func:`load_asset`."""
+    if name_or_path in PROCEDURAL:
+        return np.array(NATIVE_SIZE[name_or_path], np.float64)
+    path = resolve_path(name_or_path)
+    if path is None:
+        raise ParameterError(f"asset file {name_or_path!r} not found (looked in the working directory and "
+                             "the presets folder)")
+    return np.array(_file_extent(path), np.float64)

@@ -15,12 +15,12 @@ from ..budget import max_memory_param
 from ..errors import ProcAgeError
 from ..node_files import reads_file
 from ..schema import NodeSchema, Param, register
-from .assets import PROCEDURAL, asset_name, resolve_path
+from .assets import PROCEDURAL, asset_name, native_size, resolve_path
 from .budget import check_insert
 from .common import NodeInputError, add_inserts, input_param, select
 from .model import Inserts
 from .occlusion import occluded
-from .scope import extent_along, facade_frames
+from .scope import extent_along, facade_frames, facade_size
 
 INSERT = NodeSchema(
     "insert", "insert", "Insert",
@@ -29,7 +29,9 @@ INSERT = NodeSchema(
     (
         input_param("window", "slot faces"),
         Param("asset", "str", "window", "Detail model: window, door, tile, beam, or the path of an .obj/.ply file"),
-        Param("depth", "float", 0.2, "Size of the model along the face normal", min=0.0001, max=1000.0, unit="m"),
+        Param("depth", "float", 0.2, "Size of the model along the face normal (0: the asset's own proportions, "
+              "its depth scaled like its width and height, as CGA's i() with a zero scope depth)", min=0.0,
+              max=1000.0, unit="m"),
         Param("offset", "vec3", (0.0, 0.0, 0.0), "Offset in the slot's frame: along the facade, up it, along "
               "the normal (negative: into the wall)", min=-1000.0, max=1000.0, unit="m"),
         Param("symbol", "str", "", "Symbol of the instance's faces ('' keeps the slot's symbol)"),
@@ -47,8 +49,9 @@ def asset_file(value: str) -> str | None:
     return None if value in PROCEDURAL else resolve_path(value)
 
 
-def slot_transforms(mesh, faces: np.ndarray, depth: float, offset=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """(S, 4, 4) float64 transforms from the asset unit box into each face's scope (vectorized)."""
+def slot_transforms(mesh, faces: np.ndarray, depth: float | np.ndarray, offset=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """(S, 4, 4) float64 transforms from the asset unit box into each face's scope (vectorized); ``depth`` a
+    number or (S,) float64 metres."""
     x, y, n = facade_frames(mesh, faces)
     xl, xh = extent_along(mesh, faces, x)
     yl, yh = extent_along(mesh, faces, y)
@@ -58,7 +61,7 @@ def slot_transforms(mesh, faces: np.ndarray, depth: float, offset=(0.0, 0.0, 0.0
     t = np.zeros((len(faces), 4, 4))
     t[:, :3, 0] = x * (xh - xl)[:, None]
     t[:, :3, 1] = y * (yh - yl)[:, None]
-    t[:, :3, 2] = n * depth
+    t[:, :3, 2] = n * np.broadcast_to(np.asarray(depth, np.float64), (len(faces),))[:, None]
     t[:, :3, 3] = origin
     t[:, 3, 3] = 1.0
     return t
@@ -78,14 +81,26 @@ def insert(model, params, ctx):
         mesh.symbol_id(params.symbol)
     if params.occluded_symbol:
         mesh.symbol_id(params.occluded_symbol)
-    covered = occluded(ctx.volume(model), mesh, faces, params.occlusion, params.offset[2] + params.depth)
+    depth = params.depth
+    if depth <= 0:
+        # the asset's proportions: its depth scaled by the mean of the slot's width and height scales
+        try:
+            size = native_size(params.asset)
+        except ProcAgeError as exc:
+            raise NodeInputError("asset", params.asset, str(exc)) from None
+        w, h = facade_size(mesh, faces)
+        scale = 0.5 * (w / max(size[0], 1e-12) + h / max(size[1], 1e-12))
+        depth = scale * size[2]
+    reach = params.offset[2] + float(np.max(depth, initial=0.0))
+    covered = occluded(ctx.volume(model), mesh, faces, params.occlusion, reach)
+    depth = depth[~covered] if np.ndim(depth) else depth
     if covered.any() and params.occluded_symbol:
         mesh.symbol[faces[covered]] = mesh.symbol_id(params.occluded_symbol)
     faces = faces[~covered]
     check_insert(model, len(faces), asset, params)
     mesh.attrs["slot"][faces] = 1
     sym = np.full(len(faces), mesh.symbol_id(params.symbol), np.int32) if params.symbol else mesh.symbol[faces]
-    new = Inserts(np.zeros(len(faces), np.int32), [name], slot_transforms(mesh, faces, params.depth, params.offset),
+    new = Inserts(np.zeros(len(faces), np.int32), [name], slot_transforms(mesh, faces, depth, params.offset),
                   faces.astype(np.int64), sym.astype(np.int32))
     out = add_inserts(model, mesh, new)
     out.assets[name] = asset

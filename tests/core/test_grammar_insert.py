@@ -167,3 +167,30 @@ def test_winding_numbers_count_enclosing_solids():
     box = load_asset("beam")
     pts = np.array([[0.5, 0.5, 0.5], [2, 0.5, 0.5], [0.5, 0.5, 1.0001]])
     np.testing.assert_allclose(winding_numbers(box, pts), [1, 0, 0], atol=1e-9)
+
+
+def test_insert_depth_zero_keeps_the_asset_proportions():
+    # CGA i() with a zero scope depth: the depth is scaled like the width and height
+    from core.grammar.assets import NATIVE_SIZE
+
+    m = run(*HOUSE, {"type": "insert", "input": "window", "asset": "window", "depth": 0})
+    t = m.inserts.transform
+    w, h, d = (np.linalg.norm(t[:, :3, k], axis=1) for k in range(3))
+    sx, sy, sz = NATIVE_SIZE["window"]
+    np.testing.assert_allclose(d, sz * 0.5 * (w / sx + h / sy))
+    # a window slot of the asset's own size gets its own depth
+    box = run({"type": "box", "size": [sx, 1, sy], "symbol": "b"},
+              {"type": "group_normal", "input": "b", "direction": [0, -1, 0], "symbol": "slot"},
+              {"type": "insert", "input": "slot", "asset": "window", "depth": 0, "occlusion": "off"})
+    assert np.linalg.norm(box.inserts.transform[0, :3, 2]) == pytest.approx(sz)
+
+
+def test_insert_depth_zero_of_a_file_asset_uses_its_bounding_box(tmp_path):
+    path = tmp_path / "slab.obj"
+    path.write_text("v 0 0 0\nv 2 0 0\nv 2 1 0\nv 0 1 0\nv 0 0 0.5\nv 2 0 0.5\nv 2 1 0.5\nv 0 1 0.5\n"
+                    "f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n")
+    box = run({"type": "box", "size": [4, 1, 2], "symbol": "b"},
+              {"type": "group_normal", "input": "b", "direction": [0, -1, 0], "symbol": "slot"},
+              {"type": "insert", "input": "slot", "asset": str(path), "depth": 0, "occlusion": "off"})
+    # a 2 × 1 × 0.5 model into a 4 × 2 slot: scaled by 2 both ways, so 1 m deep
+    assert np.linalg.norm(box.inserts.transform[0, :3, 2]) == pytest.approx(1.0)
