@@ -150,6 +150,8 @@ def close_split(pieces: Mesh, parent: np.ndarray, section: np.ndarray, faces_par
     group = group.reshape(-1).astype(np.int64)
     ncut = np.diff(offsets)
     j = section
+    if len(cuts) == 0:  # nothing was cut: every piece is its part, whole
+        cuts = np.zeros(1)
     tol = 1e-9 * np.maximum(1.0, np.abs(hi - lo))
     lower = np.where(j > 0, cuts[np.minimum(offsets[parent] + j - 1, len(cuts) - 1)], -np.inf)
     upper = np.where(j < ncut[parent], cuts[np.minimum(offsets[parent] + j, len(cuts) - 1)], np.inf)

@@ -52,6 +52,14 @@ def clean_corners(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return p[keep], offs, (offsets_of(extra_counts), p[order])
 
 
+def concave_polygon(c: np.ndarray) -> bool:
+    """True when the counter-clockwise polygon ``c`` (n, 3), seen from above, turns right at some corner."""
+    e = np.roll(c[:, :2], -1, axis=0) - c[:, :2]
+    f = np.roll(e, -1, axis=0)
+    turn = e[:, 0] * f[:, 1] - e[:, 1] * f[:, 0]
+    return bool((turn < -1e-12 * max(1.0, float(np.abs(c).max())) ** 2).any())
+
+
 def eaves_ring(c: np.ndarray, dist: np.ndarray) -> np.ndarray:
     """The corners (S, n, 3) of convex counter-clockwise polygons ``c`` (S, n, 3) whose edges are moved outward
     (horizontally) by ``dist`` (S, n) float64 each (edge i runs from corner i to corner i + 1)."""
@@ -135,3 +143,75 @@ def insert_corners(roof: Mesh, start: np.ndarray, end: np.ndarray, extra_offsets
     points = np.concatenate([roof.points, extra[src[new_pts]]])
     sizes = np.bincount(roof.corner_face()[own], minlength=roof.n_faces)
     return Mesh(points, offsets_of(sizes), fp, roof.symbol, list(roof.symbols), roof.facade, dict(roof.attrs))
+
+
+def _clip(poly: np.ndarray, a: np.ndarray, b: float) -> np.ndarray:
+    """The convex polygon ``poly`` (m, 2) cut to the half-plane ``a·x <= b`` (Sutherland–Hodgman, one plane)."""
+    if len(poly) == 0:
+        return poly
+    s = poly @ a - b
+    tol = 1e-12 * max(1.0, float(np.abs(poly).max()))
+    inside = s <= tol
+    if inside.all():
+        return poly
+    nxt = np.roll(poly, -1, axis=0)
+    sn = np.roll(s, -1)
+    cross = (s > tol) != (sn > tol)
+    t = np.where(cross, s / np.where(cross, s - sn, 1.0), 0.0)
+    hit = poly + t[:, None] * (nxt - poly)
+    out = np.empty((2 * len(poly), 2))
+    keep = np.zeros(2 * len(poly), bool)
+    out[0::2], keep[0::2] = poly, inside
+    out[1::2], keep[1::2] = hit, cross & ~((np.abs(s) <= tol) | (np.abs(sn) <= tol))
+    return out[keep]
+
+
+def hip_roof_convex(c: np.ndarray, pitch_deg: float, height: float, overhang: float) -> tuple[np.ndarray, list]:
+    """A hip roof on the convex counter-clockwise polygon ``c`` (n, 3) (its corners at one height): every edge
+    carries a plane at the pitch, and the roof is their lower envelope, which on a convex polygon is the roof
+    of its straight skeleton. Each edge's face is the polygon cut by the half-planes where its plane is lowest
+    (n − 1 cuts). ``height`` > 0 scales the planes so the highest point stands that far above the eaves; an
+    overhang extends every plane ``overhang`` down its slope and adds the eaves' underside.
+
+    Returns ``(points (k, 3), faces)`` with the faces as lists of point indices (counter-clockwise from outside).
+    """
+    n = len(c)
+    z0 = float(c[0, 2])
+    p2 = c[:, :2]
+    e = np.roll(p2, -1, axis=0) - p2
+    e /= np.linalg.norm(e, axis=1, keepdims=True)
+    inward = np.stack([-e[:, 1], e[:, 0]], axis=1)  # left of a counter-clockwise edge
+    off = np.einsum("ij,ij->i", inward, p2)  # d_i(x) = inward_i · x − off_i
+    # the deepest point: the largest inscribed distance (at a skeleton node), for a given height
+    tan = np.tan(np.radians(pitch_deg))
+    faces2d = []
+    for i in range(n):  # n faces, each cut by n − 1 half-planes (a handful of edges per roof)
+        poly = p2.copy()
+        for j in range(n):
+            if j != i:  # d_i(x) <= d_j(x)
+                poly = _clip(poly, inward[i] - inward[j], off[i] - off[j])
+        faces2d.append(poly)
+    dmax = max(float((f @ inward[i] - off[i]).max(initial=0.0)) for i, f in enumerate(faces2d))
+    if height > 0 and dmax > 0:
+        tan = height / dmax
+    theta = np.arctan(tan)
+    oc, drop = overhang * np.cos(theta), overhang * np.sin(theta)
+    ring = eaves_ring(c[None], np.full((1, n), oc))[0] if overhang > 0 else c
+    pts, faces = [], []
+    for i, f in enumerate(faces2d):
+        d = f @ inward[i] - off[i]
+        zf = z0 + d * tan
+        poly = np.c_[f, zf]
+        if overhang > 0:  # the wall-top corners of the edge move out to the eaves
+            at_i = np.linalg.norm(f - p2[i], axis=1) <= 1e-9 * max(1.0, float(np.abs(p2).max()))
+            at_j = np.linalg.norm(f - p2[(i + 1) % n], axis=1) <= 1e-9 * max(1.0, float(np.abs(p2).max()))
+            poly[at_i] = ring[i] - [0.0, 0.0, drop]
+            poly[at_j] = ring[(i + 1) % n] - [0.0, 0.0, drop]
+        faces.append(list(range(sum(len(q) for q in pts), sum(len(q) for q in pts) + len(poly))))
+        pts.append(poly)
+    if overhang > 0:
+        base = sum(len(q) for q in pts)
+        low = ring - [0.0, 0.0, drop]
+        pts += [low, c]
+        faces += [[base + n + i, base + n + (i + 1) % n, base + (i + 1) % n, base + i] for i in range(n)]
+    return np.concatenate(pts), faces

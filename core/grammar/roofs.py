@@ -23,7 +23,7 @@ from .common import (
     select,
     with_mesh,
 )
-from .roof_polygons import clean_corners, insert_corners, pyramid_roofs
+from .roof_polygons import clean_corners, concave_polygon, hip_roof_convex, insert_corners, pyramid_roofs
 
 TOP_COS = np.cos(np.radians(0.5))
 """A face is a top face when its normal is within 0.5° of +Z."""
@@ -103,7 +103,9 @@ def roof(model, params, ctx):
         return _noop(model, params)
     pts, offs, (extra_offs, extra) = clean_corners(mesh, faces)
     sizes = np.diff(offs)
-    if params.kind != "pyramid":
+    if params.kind == "hip":
+        new = _hips(mesh, faces, pts, offs, params)
+    elif params.kind != "pyramid":
         _require_quads(faces, sizes, "input", list(params.input), f"rectangular top faces for a {params.kind} roof "
                        "(after dropping collinear corners)")
         new = _rect_roofs(mesh, faces, pts.reshape(-1, 4, 3), params)
@@ -207,6 +209,43 @@ def _rect_roofs(mesh: Mesh, faces: np.ndarray, c: np.ndarray, params) -> Mesh:
                                [k + 3, k + 0, 0, 3]]
     return ensure_attrs(_build(pts, layout, pts.shape[1], mesh.attrs["part"][faces], params.symbol,
                                mesh.attrs["heading"][faces]))
+
+
+def _rectangles(c: np.ndarray) -> np.ndarray:
+    """(S,) bool: which quadrilaterals ``c`` (S, 4, 3) are rectangles."""
+    e0 = c[:, 1] - c[:, 0]
+    e1 = c[:, 2] - c[:, 1]
+    l0 = np.linalg.norm(e0, axis=1)
+    l1 = np.linalg.norm(e1, axis=1)
+    ortho = np.abs(np.einsum("ij,ij->i", e0, e1)) <= 1e-6 * l0 * l1
+    return ortho & (np.linalg.norm(c[:, 2] - c[:, 3] - e0, axis=1) <= 1e-6 * l0)
+
+
+def _hips(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, params) -> Mesh:
+    """Hip roofs: rectangles vectorized (:func:`_rect_roofs`), other convex top faces by the lower envelope of
+    their edge planes (:func:`core.grammar.roof_polygons.hip_roof_convex`, a loop over those faces)."""
+    sizes = np.diff(offs)
+    quad = np.flatnonzero(sizes == 4)
+    rect = np.zeros(len(faces), bool)
+    if len(quad):
+        c4 = pts[(offs[quad][:, None] + np.arange(4)[None, :]).reshape(-1)].reshape(-1, 4, 3)
+        rect[quad] = _rectangles(c4)
+    out = []
+    if rect.any():
+        r = np.flatnonzero(rect)
+        out.append(_rect_roofs(mesh, faces[r], pts[(offs[r][:, None] + np.arange(4)[None, :]).reshape(-1)]
+                               .reshape(-1, 4, 3), params))
+    part, heading = mesh.attrs["part"][faces], mesh.attrs["heading"][faces]
+    for k in np.flatnonzero(~rect):  # the top faces that are not rectangles (a few lots)
+        c = pts[offs[k]:offs[k + 1]]
+        if concave_polygon(c):
+            raise NodeInputError("input", list(params.input), f"convex top faces for a hip roof (face {int(faces[k])} "
+                                 "is concave; roofs on concave lots are not supported yet)")
+        p, layout = hip_roof_convex(c, params.pitch, params.height, params.overhang)
+        m = face_arrays(p, [len(f) for f in layout], np.concatenate(layout), params.symbol, int(part[k]))
+        m.attrs["heading"][:] = heading[k]
+        out.append(m.weld(1e-9 * max(1.0, float(np.abs(p).max()))))
+    return ensure_attrs(merge(out) if len(out) > 1 else out[0])
 
 
 def _pyramids(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, params) -> Mesh:

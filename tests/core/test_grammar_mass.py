@@ -358,3 +358,36 @@ def test_pyramid_on_any_convex_polygon(footprint):
     assert slopes.max() == pytest.approx(35.0)
     lo = roof.bounds()[0]
     assert lo[2] == pytest.approx(3 - 0.3 * np.sin(np.radians(35)))
+
+
+@pytest.mark.parametrize("footprint", [
+    [0, 0, 10, 0, 8, 6, 2, 6],  # a trapezoid
+    [0, 0, 9, 1, 8, 6, 1, 5],  # a general convex quadrilateral
+    [3, 0, 7, 1, 8, 5, 4, 8, 0, 5],  # a pentagon
+])
+@pytest.mark.parametrize("overhang", [0.0, 0.4])
+def test_hip_roof_on_convex_lots(footprint, overhang):
+    m = run({"type": "extrude", "footprint": footprint, "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "hip", "pitch": 30, "overhang": overhang}).mesh
+    assert_outward(m)
+    roof = m.subset(m.select("roof"))
+    up = roof.normals()[:, 2]
+    # every roof plane has the pitch; the eaves lie 'overhang' down the slope
+    np.testing.assert_allclose(np.degrees(np.arccos(up[up > 0])), 30.0, atol=1e-7)
+    assert roof.bounds()[0][2] == pytest.approx(3 - overhang * np.sin(np.radians(30)))
+    # the top is the inscribed circle's centre for a triangle-free skeleton: never above it
+    fp = np.array(footprint, float).reshape(-1, 2)
+    assert roof.bounds()[1][2] <= 3 + np.tan(np.radians(30)) * 0.5 * np.ptp(fp, axis=0).min() + 1e-9
+
+
+def test_hip_roof_on_a_trapezoid_by_height():
+    m = run({"type": "extrude", "footprint": [0, 0, 10, 0, 8, 6, 2, 6], "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "hip", "height": 2.0}).mesh
+    assert_outward(m)
+    assert m.subset(m.select("roof")).bounds()[1][2] == pytest.approx(5.0)
+
+
+def test_hip_roof_on_a_concave_lot_is_refused_with_the_face():
+    with pytest.raises(ProblemList, match="convex top faces for a hip roof"):
+        run({"type": "extrude", "footprint": [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3], "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "hip"})
