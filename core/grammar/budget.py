@@ -33,9 +33,9 @@ def fitting_repeat_size(extent: np.ndarray, size: Size, allowed: int) -> Size | 
     v = float(size.value) * max(total / max(allowed - len(extent) + 1, 1), 1.0)
     step = 10.0 ** (np.floor(np.log10(v)) - 2)
     v = float(np.ceil(v / step) * step)
-    while int(repeat_counts(extent, Size(v, size.relative), max_pieces=None)[0].sum()) > allowed:
+    while int(repeat_counts(extent, Size(v, size.relative, size.fraction), max_pieces=None)[0].sum()) > allowed:
         v = float(np.ceil(v * 1.01 / step) * step)
-    return Size(v, size.relative)
+    return Size(v, size.relative, size.fraction)
 
 
 def check_repeat(extent: np.ndarray, n: np.ndarray, params) -> None:

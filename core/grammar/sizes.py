@@ -229,7 +229,8 @@ def repeat_counts(extent: np.ndarray, size: Size | None = None, count: int = 0,
     extent : (S,) float64 scope lengths
     size : chunk size; absolute → chunks of exactly that size, the last one takes the remainder
         (thesis figure 2.5: 10 m by 3 m gives 3, 3, 3, 1); relative (``"~3"``/``"3r"``, floating) →
-        the count whose equal chunks come closest to the size, stretched to fill the scope
+        the count whose equal chunks come closest to the size, stretched to fill the scope; a fraction
+        (``"'0.3"``) → chunks of that share of each scope, the last one cut at the scope's end
     count : > 0 → that many equal chunks (``size`` ignored)
     max_pieces : the most pieces allowed (None: no limit; the repeat node checks its memory budget instead,
         :func:`core.grammar.budget.check_repeat`)
@@ -247,6 +248,10 @@ def repeat_counts(extent: np.ndarray, size: Size | None = None, count: int = 0,
         step = extent / count
     elif size is None:
         raise GeometryError("a repeat needs a size or a count")
+    elif size.fraction:
+        full = np.floor(1.0 / size.value + REL_TOL)
+        n = np.full(len(extent), int(full) + (1.0 / size.value - full > REL_TOL), np.int64)
+        step = extent * size.value
     elif size.relative:
         ratio = extent / size.value
         lo = np.maximum(np.floor(ratio), 1.0)

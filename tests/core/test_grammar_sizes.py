@@ -185,3 +185,10 @@ def test_repeat_properties(extent, size, floating):
         else:
             np.testing.assert_allclose(chunks[:-1], size)
             assert chunks[-1] <= size * (1 + 1e-9)
+
+
+def test_repeat_of_a_fraction_of_the_scope():
+    n, step = repeat_counts(np.array([10.0, 4.0]), Size(0.3, fraction=True))
+    assert n.tolist() == [4, 4] and step.tolist() == pytest.approx([3.0, 1.2])
+    n, _ = repeat_counts(np.array([10.0]), Size(0.25, fraction=True))
+    assert n.tolist() == [4]
