@@ -215,3 +215,34 @@ def hip_roof_convex(c: np.ndarray, pitch_deg: float, height: float, overhang: fl
         pts += [low, c]
         faces += [[base + n + i, base + n + (i + 1) % n, base + (i + 1) % n, base + i] for i in range(n)]
     return np.concatenate(pts), faces
+
+
+def hip_roof_skeleton(c: np.ndarray, pitch_deg: float, height: float, overhang: float) -> tuple[np.ndarray, list]:
+    """A hip roof on any simple counter-clockwise polygon ``c`` (n, 3) (corners at one height; concave lots: L, T,
+    U …) from its straight skeleton (:func:`core.grammar.skeleton.straight_skeleton`): every edge's face rises at
+    the pitch. ``height`` > 0 sets the highest point above the eaves instead; an overhang moves the eaves
+    ``overhang`` down the planes and adds their underside. Returns ``(points (k, 3), faces)`` like
+    :func:`hip_roof_convex`. Raises ValueError for a polygon whose skeleton does not resolve."""
+    from .skeleton import straight_skeleton
+
+    n = len(c)
+    z0 = float(c[0, 2])
+    tan = np.tan(np.radians(pitch_deg))
+    base = c
+    if overhang > 0:
+        nodes0, _ = straight_skeleton(c[:, :2])
+        if height > 0 and nodes0[:, 2].max() > 0:
+            tan = height / float(nodes0[:, 2].max())
+        theta = np.arctan(tan)
+        oc, drop = overhang * np.cos(theta), overhang * np.sin(theta)
+        base = eaves_ring(c[None], np.full((1, n), oc))[0]
+        base[:, 2] = z0 - drop
+    nodes, faces = straight_skeleton(base[:, :2])
+    if height > 0 and overhang <= 0 and nodes[:, 2].max() > 0:
+        tan = height / float(nodes[:, 2].max())
+    pts = np.c_[nodes[:, :2], float(base[0, 2]) + nodes[:, 2] * tan]
+    if overhang > 0:
+        k = len(pts)
+        pts = np.concatenate([pts, c])
+        faces = faces + [[k + i, k + (i + 1) % n, (i + 1) % n, i] for i in range(n)]
+    return pts, faces

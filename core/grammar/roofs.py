@@ -23,7 +23,14 @@ from .common import (
     select,
     with_mesh,
 )
-from .roof_polygons import clean_corners, concave_polygon, hip_roof_convex, insert_corners, pyramid_roofs
+from .roof_polygons import (
+    clean_corners,
+    concave_polygon,
+    hip_roof_convex,
+    hip_roof_skeleton,
+    insert_corners,
+    pyramid_roofs,
+)
 
 TOP_COS = np.cos(np.radians(0.5))
 """A face is a top face when its normal is within 0.5° of +Z."""
@@ -239,9 +246,13 @@ def _hips(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, para
     for k in np.flatnonzero(~rect):  # the top faces that are not rectangles (a few lots)
         c = pts[offs[k]:offs[k + 1]]
         if concave_polygon(c):
-            raise NodeInputError("input", list(params.input), f"convex top faces for a hip roof (face {int(faces[k])} "
-                                 "is concave; roofs on concave lots are not supported yet)")
-        p, layout = hip_roof_convex(c, params.pitch, params.height, params.overhang)
+            try:
+                p, layout = hip_roof_skeleton(c, params.pitch, params.height, params.overhang)
+            except ValueError as exc:
+                raise NodeInputError("input", list(params.input), f"top faces whose straight skeleton resolves "
+                                     f"for a hip roof (face {int(faces[k])}: {exc})") from None
+        else:
+            p, layout = hip_roof_convex(c, params.pitch, params.height, params.overhang)
         m = face_arrays(p, [len(f) for f in layout], np.concatenate(layout), params.symbol, int(part[k]))
         m.attrs["heading"][:] = heading[k]
         out.append(m.weld(1e-9 * max(1.0, float(np.abs(p).max()))))

@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 from grammar_util import run, signed_volume
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from core.errors import ProblemList
 from core.grammar.component import orientation_labels
@@ -387,7 +389,45 @@ def test_hip_roof_on_a_trapezoid_by_height():
     assert m.subset(m.select("roof")).bounds()[1][2] == pytest.approx(5.0)
 
 
-def test_hip_roof_on_a_concave_lot_is_refused_with_the_face():
-    with pytest.raises(ProblemList, match="convex top faces for a hip roof"):
+@pytest.mark.parametrize("footprint", [
+    [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3],  # L
+    [0, 0, 9, 0, 9, 3, 6, 3, 6, 6, 3, 6, 3, 3, 0, 3],  # T
+    [0, 0, 9, 0, 9, 6, 6, 6, 6, 2, 3, 2, 3, 6, 0, 6],  # U
+])
+@pytest.mark.parametrize("overhang", [0.0, 0.3])
+def test_hip_roof_on_concave_lots_by_the_straight_skeleton(footprint, overhang):
+    m = run({"type": "extrude", "footprint": footprint, "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "hip", "pitch": 30, "overhang": overhang}).mesh
+    assert_outward(m)
+    roof = m.subset(m.select("roof"))
+    up = roof.normals()[:, 2]
+    np.testing.assert_allclose(np.degrees(np.arccos(up[up > 0])), 30.0, atol=1e-7)
+    # the ridge stands half the narrowest arm above the wall top (arms 1 m wide for the L, 3 m for T and U)
+    arm = 1.0 if len(footprint) == 12 else 3.0
+    assert roof.bounds()[1][2] == pytest.approx(3 + 0.5 * arm * np.tan(np.radians(30)))
+    assert len(roof.face_sizes()) >= len(footprint) // 2
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(3, 30), seed=st.integers(0, 100_000))
+def test_hip_roofs_on_random_simple_lots_are_closed_and_keep_the_pitch(n, seed):
+    rng = np.random.default_rng(seed)
+    ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+    gaps = np.diff(np.r_[ang, ang[0] + 2 * np.pi])
+    if gaps.min() < 0.02 or gaps.max() > np.pi * 0.9:
+        return
+    r = rng.uniform(2.0, 8.0, n)
+    fp = np.c_[r * np.cos(ang), r * np.sin(ang)].reshape(-1).tolist()
+    m = run({"type": "extrude", "footprint": fp, "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "hip", "pitch": 35}).mesh
+    assert_outward(m)
+    roof = m.subset(m.select("roof"))
+    up = roof.normals()[:, 2]
+    big = roof.areas() > 1e-6
+    np.testing.assert_allclose(np.degrees(np.arccos(up[big])), 35.0, atol=1e-5)
+
+
+def test_gable_roof_on_a_concave_lot_is_refused_with_the_face():
+    with pytest.raises(ProblemList, match="rectangular top faces for a gable roof"):
         run({"type": "extrude", "footprint": [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3], "height": 3, "symbol": "house"},
-            {"type": "roof", "input": "house", "kind": "hip"})
+            {"type": "roof", "input": "house", "kind": "gable"})
