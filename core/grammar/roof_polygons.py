@@ -246,3 +246,39 @@ def hip_roof_skeleton(c: np.ndarray, pitch_deg: float, height: float, overhang: 
         pts = np.concatenate([pts, c])
         faces = faces + [[k + i, k + (i + 1) % n, (i + 1) % n, i] for i in range(n)]
     return pts, faces
+
+
+def shed_roof(c: np.ndarray, edge: int, pitch_deg: float, height: float, overhang: float) -> tuple[np.ndarray, list]:
+    """A shed roof on any simple counter-clockwise polygon ``c`` (n, 3) (CGA ``roofShed(angle, index)``): one plane
+    rising at the pitch from the edge ``edge`` (corner ``edge`` → ``edge + 1``), vertical walls on the other edges
+    up to it. ``height`` > 0 sets the highest point above the eaves instead; an overhang moves the low eave
+    ``overhang`` down the plane and the other edges out by ``overhang``, with the eaves' underside.
+
+    Returns ``(points (k, 3), faces)``. Raises ValueError when a corner lies outside the low edge's line (the plane
+    would run below the wall tops)."""
+    n = len(c)
+    z0 = float(c[0, 2])
+    p2 = c[:, :2]
+    e = p2[(edge + 1) % n] - p2[edge]
+    e = e / np.linalg.norm(e)
+    inward = np.array([-e[1], e[0]])
+    dist = (p2 - p2[edge]) @ inward
+    scale = max(1.0, float(np.abs(p2).max()))
+    if dist.min() < -1e-9 * scale:
+        raise ValueError(f"corner {int(np.argmin(dist))} lies outside the line of edge {edge}")
+    dist = np.maximum(dist, 0.0)
+    tan = np.tan(np.radians(pitch_deg))
+    if height > 0 and dist.max() > 0:
+        tan = height / float(dist.max())
+    top = np.c_[p2, z0 + dist * tan]  # the wall tops on the plane
+    walls = [[i, (i + 1) % n, n + (i + 1) % n, n + i] for i in range(n) if i != edge]
+    if overhang <= 0:
+        return np.concatenate([c, top]), walls + [list(range(n, 2 * n))]
+    theta = np.arctan(tan)
+    off = np.full(n, float(overhang))
+    off[edge] = overhang * np.cos(theta)
+    ring = eaves_ring(c[None], off[None])[0]
+    ring[:, 2] = z0 + ((ring[:, :2] - p2[edge]) @ inward) * tan
+    k = 2 * n
+    under = [[n + i, n + (i + 1) % n, k + (i + 1) % n, k + i] for i in range(n)]  # wall top → eave, facing down
+    return np.concatenate([c, top, ring]), walls + under + [list(range(k, k + n))]

@@ -30,6 +30,7 @@ from .roof_polygons import (
     hip_roof_skeleton,
     insert_corners,
     pyramid_roofs,
+    shed_roof,
 )
 
 TOP_COS = np.cos(np.radians(0.5))
@@ -86,6 +87,9 @@ ROOF = NodeSchema(
               choices=("long", "short")),
         Param("flip", "bool", False, "Shed roof: the slope descends toward +X or +Y (the main axis across the "
               "high edge); flip makes it descend toward −X or −Y"),
+        Param("edge", "int", -1, "Shed roof: the index of the top face's edge the plane rises from (CGA's "
+              "roofShed index; collinear corners not counted); -1: by ridge and flip on rectangles, edge 0 otherwise",
+              min=-1, max=100000),
         Param("symbol", "str", "roof", "Symbol of the roof's faces"),
         Param("keep_base", "bool", False, "Keep the top face under the roof (a ceiling) instead of removing it"),
     ),
@@ -112,6 +116,8 @@ def roof(model, params, ctx):
     sizes = np.diff(offs)
     if params.kind == "hip":
         new = _hips(mesh, faces, pts, offs, params)
+    elif params.kind == "shed":
+        new = _sheds(mesh, faces, pts, offs, params)
     elif params.kind != "pyramid":
         _require_quads(faces, sizes, "input", list(params.input), f"rectangular top faces for a {params.kind} roof "
                        "(after dropping collinear corners)")
@@ -226,6 +232,38 @@ def _rectangles(c: np.ndarray) -> np.ndarray:
     l1 = np.linalg.norm(e1, axis=1)
     ortho = np.abs(np.einsum("ij,ij->i", e0, e1)) <= 1e-6 * l0 * l1
     return ortho & (np.linalg.norm(c[:, 2] - c[:, 3] - e0, axis=1) <= 1e-6 * l0)
+
+
+def _sheds(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, params) -> Mesh:
+    """Shed roofs: rectangles by ridge and flip (vectorized, :func:`_rect_roofs`) unless an ``edge`` is given, other
+    top faces from their edge ``edge`` (0 by default; :func:`core.grammar.roof_polygons.shed_roof`, a loop over
+    those faces)."""
+    sizes = np.diff(offs)
+    rect = np.zeros(len(faces), bool)
+    quad = np.flatnonzero(sizes == 4)
+    if len(quad) and params.edge < 0:
+        rect[quad] = _rectangles(pts[(offs[quad][:, None] + np.arange(4)[None, :]).reshape(-1)].reshape(-1, 4, 3))
+    out = []
+    if rect.any():
+        r = np.flatnonzero(rect)
+        out.append(_rect_roofs(mesh, faces[r], pts[(offs[r][:, None] + np.arange(4)[None, :]).reshape(-1)]
+                               .reshape(-1, 4, 3), params))
+    part, heading = mesh.attrs["part"][faces], mesh.attrs["heading"][faces]
+    for k in np.flatnonzero(~rect):  # the top faces that are not rectangles (a few lots)
+        c = pts[offs[k]:offs[k + 1]]
+        edge = max(params.edge, 0)
+        if edge >= len(c):
+            raise NodeInputError("edge", params.edge, f"an edge index below {len(c)} (face {int(faces[k])} has "
+                                 f"{len(c)} edges)")
+        try:
+            p, layout = shed_roof(c, edge, params.pitch, params.height, params.overhang)
+        except ValueError as exc:
+            raise NodeInputError("edge", params.edge, f"an edge whose line has the whole top face on its inner "
+                                 f"side (face {int(faces[k])}: {exc})") from None
+        m = face_arrays(p, [len(f) for f in layout], np.concatenate(layout), params.symbol, int(part[k]))
+        m.attrs["heading"][:] = heading[k]
+        out.append(m.weld(1e-9 * max(1.0, float(np.abs(p).max()))))
+    return ensure_attrs(merge(out) if len(out) > 1 else out[0])
 
 
 def _hips(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, params) -> Mesh:

@@ -431,3 +431,33 @@ def test_gable_roof_on_a_concave_lot_is_refused_with_the_face():
     with pytest.raises(ProblemList, match="rectangular top faces for a gable roof"):
         run({"type": "extrude", "footprint": [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3], "height": 3, "symbol": "house"},
             {"type": "roof", "input": "house", "kind": "gable"})
+
+
+@pytest.mark.parametrize("footprint, edge", [
+    ([0, 0, 10, 0, 8, 6, 2, 6], 0),  # a trapezoid from its long side
+    ([0, 0, 10, 0, 8, 6, 2, 6], 2),  # … from its short side
+    ([0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3], 0),  # an L from its first edge
+    ([0, 0, 10, 0, 10, 6, 0, 6], 1),  # a rectangle from a given edge
+])
+@pytest.mark.parametrize("overhang", [0.0, 0.3])
+def test_shed_roof_from_an_edge_of_any_lot(footprint, edge, overhang):
+    m = run({"type": "extrude", "footprint": footprint, "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "shed", "pitch": 20, "edge": edge, "overhang": overhang}).mesh
+    assert_outward(m)
+    roof = m.subset(m.select("roof"))
+    up = roof.normals()[:, 2]
+    np.testing.assert_allclose(np.degrees(np.arccos(up[up > 0.1])), 20.0, atol=1e-9)
+    # the plane rises away from the chosen edge; the low eave lies 'overhang' down the plane
+    fp = np.array(footprint, float).reshape(-1, 2)
+    e = fp[(edge + 1) % len(fp)] - fp[edge]
+    inward = np.array([-e[1], e[0]]) / np.linalg.norm(e)
+    far = ((fp - fp[edge]) @ inward).max()
+    lo, hi = roof.bounds()
+    assert hi[2] == pytest.approx(3 + (far + (overhang if overhang else 0)) * np.tan(np.radians(20)))
+    assert lo[2] == pytest.approx(3 - overhang * np.sin(np.radians(20)))
+
+
+def test_shed_edge_outside_the_lot_is_refused():
+    with pytest.raises(ProblemList, match="nodes\\[1\\].edge"):
+        run({"type": "extrude", "footprint": [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3], "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "shed", "edge": 2})
