@@ -3,7 +3,7 @@
 Importing this package registers every grammar node type with :func:`core.schema.register`.
 """
 
-from . import choice, component, facade, insert, mass, roofs, transform  # noqa: F401  (node registration)
+from . import choice, component, facade, insert, mass, offset, roofs, transform  # noqa: F401  (node registration)
 from .assets import load_asset
 from .build import GrammarContext, build
 from .model import Inserts, ProceduralModel
