@@ -3,7 +3,17 @@
 Importing this package registers every grammar node type with :func:`core.schema.register`.
 """
 
-from . import choice, component, facade, insert, mass, offset, roofs, transform  # noqa: F401  (node registration)
+from . import (  # noqa: F401  (node registration)
+    choice,
+    component,
+    facade,
+    insert,
+    mass,
+    offset,
+    roofs,
+    setback,
+    transform,
+)
 from .assets import load_asset
 from .build import GrammarContext, build
 from .model import Inserts, ProceduralModel

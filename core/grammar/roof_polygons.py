@@ -145,7 +145,7 @@ def insert_corners(roof: Mesh, start: np.ndarray, end: np.ndarray, extra_offsets
     return Mesh(points, offsets_of(sizes), fp, roof.symbol, list(roof.symbols), roof.facade, dict(roof.attrs))
 
 
-def _clip(poly: np.ndarray, a: np.ndarray, b: float) -> np.ndarray:
+def clip_halfplane(poly: np.ndarray, a: np.ndarray, b: float) -> np.ndarray:
     """The convex polygon ``poly`` (m, 2) cut to the half-plane ``a·x <= b`` (Sutherland–Hodgman, one plane)."""
     if len(poly) == 0:
         return poly
@@ -189,7 +189,7 @@ def hip_roof_convex(c: np.ndarray, pitch_deg: float, height: float, overhang: fl
         poly = p2.copy()
         for j in range(n):
             if j != i:  # d_i(x) <= d_j(x)
-                poly = _clip(poly, inward[i] - inward[j], off[i] - off[j])
+                poly = clip_halfplane(poly, inward[i] - inward[j], off[i] - off[j])
         faces2d.append(poly)
     dmax = max(float((f @ inward[i] - off[i]).max(initial=0.0)) for i, f in enumerate(faces2d))
     if height > 0 and dmax > 0:
