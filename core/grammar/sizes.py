@@ -213,10 +213,9 @@ def layout_pieces(sections: Sequence[Section], extent: np.ndarray) -> int:
         return base
     pattern = [sec.size for sec in sections[gi].repeat]
     fixed, weight = _fixed_and_weights(pattern, extent)
-    a = fixed.sum(axis=1)
-    per = a + weight.sum()
+    per = fixed.sum(axis=1) + weight.sum()  # the count of least stretching is about the region / the nominal
     with np.errstate(divide="ignore", invalid="ignore"):
-        reps = np.where(per > 0, np.ceil(extent / np.where(a > 0, a, per)) + 1, 0)
+        reps = np.where(per > 0, np.ceil(extent / per) + 1, 0)
     return base + int(min(reps.sum(), 1e18)) * len(pattern)
 
 

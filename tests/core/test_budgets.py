@@ -202,3 +202,16 @@ def test_the_shipped_buildings_build_within_a_small_budget(name):
     nodes = [dataclasses.replace(n, params=dataclasses.replace(n.params, max_memory=0.25))
              if hasattr(n.params, "max_memory") else n for n in pipeline.nodes]
     assert build(dataclasses.replace(pipeline, nodes=tuple(nodes)), 1).mesh.n_faces > 0
+
+
+def test_a_repeat_group_of_tiny_pieces_is_refused_before_it_is_laid_out(tmp_path):
+    pipeline = _building(tmp_path, '[[nodes]]\ntype = "subdivide_facade"\ninput = "wall"\n'
+                         'sections = [{size = 1.0}, {repeat = [{size = 1e-7}, {size = 1e-7}]}, {size = 1.0}]\n'
+                         f'max_memory = {SMALL}\n')
+    text, peak = _refused(pipeline, r"nodes\[1\]\.sections")
+    assert "memory budget" in text and peak < 64 * 2**20
+    # a tiny absolute element beside a floating one repeats about region / (its size + the weight) times: fits
+    ok = _building(tmp_path, '[[nodes]]\ntype = "subdivide_facade"\ninput = "wall"\n'
+                   'sections = [{repeat = [{size = 1e-7, symbol = "a"}, {size = "~1", symbol = "b"}]}]\n'
+                   f'max_memory = {SMALL}\n')
+    assert build(ok, 1).mesh.symbol_counts()["b"] == 40 + 40 + 30 + 30 + 40 + 40
