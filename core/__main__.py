@@ -23,7 +23,9 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m core", description="ProcAge: procedural buildings and their aging")
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("build", help="build a procedural model from a building preset")
-    b.add_argument("building", help="building preset (.toml)")
+    b.add_argument("building", help="building preset (.toml) or CGA rule file (.cga)")
+    b.add_argument("--attr", action="append", default=[], metavar="NAME=VALUE",
+                   help="override an attr of a rule file (repeatable)")
     b.add_argument("-o", "--output", required=True, help="output PLY file (per-face 'symbol')")
     b.add_argument("--json", dest="summary", help="write a summary JSON (faces, symbols, inserts)")
     b.add_argument("--seed", type=int, default=None, help="seed of the stochastic choices (default: preset's)")

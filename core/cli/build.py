@@ -1,4 +1,4 @@
-"""``python -m core build BUILDING.toml -o model.ply [--json summary.json] [--seed S]``."""
+"""``python -m core build BUILDING.toml|RULES.cga -o model.ply [--json summary.json] [--seed S] [--attr n=v]``."""
 
 from __future__ import annotations
 
@@ -18,11 +18,32 @@ def summary(mesh, inserts) -> dict:
     return {"faces": int(mesh.n_faces), "symbols": mesh.symbol_counts(), "inserts": inserts.counts()}
 
 
+def _attrs(items: list[str]) -> dict[str, float]:
+    """``--attr name=value`` options as ``{name: value}``; a malformed one is a ProblemList naming it."""
+    out, problems = {}, []
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name.strip():
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            problems.append(Problem("--attr", name.strip() or item, item, "name=number"))
+    if problems:
+        raise ProblemList(problems)
+    return out
+
+
 def build_main(args) -> int:
     """Build the preset ``args.building``, write the realized model as PLY to ``args.output`` and the
     summary JSON to ``args.summary`` (when given). Returns 0; user errors raise ProcAgeError (exit 2)."""
     t0 = time.perf_counter()
-    pipeline = load_building(args.building)
+    if args.building.lower().endswith(".cga"):
+        from ..grammar.cga_file import load_rules
+
+        pipeline = load_rules(args.building, _attrs(getattr(args, "attr", None) or []))
+    else:
+        pipeline = load_building(args.building)
     try:
         model = build(pipeline, args.seed)
     except ProblemList as exc:

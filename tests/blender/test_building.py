@@ -91,10 +91,9 @@ def test_from_params_then_to_params_is_identity(kinds, m):
 def test_bad_values_are_the_cores_errors_naming_key_and_value(kinds, m):
     schema, pg = kinds
     m.schema_props.fill_defaults(schema, pg)
+    # CGA: a section of size 0 is valid and never generated (issue 12)
     pg.sections[0].value = 0.0
-    with pytest.raises(m.errors.ProblemList, match=r"sections") as err:
-        m.schema_props.to_params(schema, pg, "Cube", "nodes[3]")
-    assert "Cube: nodes[3].sections" in str(err.value) and "0.0" in str(err.value)
+    assert m.schema_props.to_params(schema, pg, "Cube", "nodes[3]").sections[0].size.value == 0.0
     pg.sections[0].value = 1.0
     pg.weights = "1, x"
     pg.layers = "not a table"
@@ -282,15 +281,18 @@ def test_bad_parameter_keeps_the_mesh_and_reports(m):
     obj = bpy.context.active_object
     before = m.bridge.read_mesh(obj.data)
     i, node = _first(obj, "subdivide_facade")
-    m.props.node_params(node).sections[1].value = 0.0
+    # a section of size 0 is valid CGA (never generated); a symbol no node made is the bad value here
+    params = m.props.node_params(node)
+    old_input = params.input
+    params.input = "no_such_wall"
     err = obj.procage.last_error
-    assert f"nodes[{i}].sections" in err and "0.0" in err
+    assert f"nodes[{i}].input" in err and "no_such_wall" in err
     after = m.bridge.read_mesh(obj.data)
     assert after.n_faces == before.n_faces
     np.testing.assert_array_equal(after.points, before.points)
-    with pytest.raises(RuntimeError, match=rf"nodes\[{i}\]\.sections"):
+    with pytest.raises(RuntimeError, match=rf"nodes\[{i}\]\.input"):
         bpy.ops.procage.rebuild()
-    m.props.node_params(node).sections[1].value = 0.8
+    params.input = old_input
     assert obj.procage.last_error == "" and len(obj.data.polygons) == before.n_faces
 
 
