@@ -388,7 +388,7 @@ def test_subdivide_scope_splits_the_solid(m):
     sections = m.schema_props.section_args([0.5, "1r"])
     bpy.ops.procage.subdivide_scope(axis="Z", sections=sections)
     mesh = m.bridge.read_mesh(obj.data)
-    assert mesh.n_faces == 10  # four sides in two, top and bottom whole
+    assert mesh.n_faces == 12  # four sides in two, top and bottom whole, the cut closed on both pieces (CGA)
     z = mesh.centroids()[:, 2]
     side = np.abs(mesh.normals()[:, 2]) < 0.5
     np.testing.assert_allclose(np.sort(mesh.areas()[side]), [1.0] * 4 + [3.0] * 4, rtol=1e-6)
@@ -436,9 +436,10 @@ def test_grammar_tool_in_edit_mode(m):
 def test_bad_input_cancels_and_keeps_the_mesh(m):
     obj = _cube(m, [0, 1])
     before = m.bridge.read_mesh(obj.data)
-    with pytest.raises(RuntimeError, match=r"sections.*0\.0"):
-        bpy.ops.procage.subdivide_facade(axis="X", sections=m.schema_props.section_args(["1r"])[:0] + [
-            {"name": "", "value": 0.0, "relative": False, "symbol": ""}])
+    # a section of size 0 is valid CGA (never generated); more sections than a split takes is the bad value here
+    with pytest.raises(RuntimeError, match=r"sections.*1,000 items"):
+        bpy.ops.procage.subdivide_facade(axis="X", sections=[
+            {"name": "", "value": 1.0, "relative": False, "symbol": ""}] * 1001)
     with pytest.raises(RuntimeError, match="repeat.axis"):
         bpy.ops.procage.repeat(axis="Z", space="facade", size=0.5)
     m.bridge.set_face_selection(obj.data, np.zeros(6, bool))
