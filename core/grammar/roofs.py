@@ -1,4 +1,5 @@
-"""Roofs (thesis 2.2.2, 5.2.5): gable, hip, shed and pyramid roofs on rectangular top faces, and the
+"""Roofs (thesis 2.2.2, 5.2.5): gable, hip and shed roofs on rectangular top faces (collinear corners
+dropped), pyramids on any convex top face, overhangs measured in the roof planes (CGA), and the
 thesis' roof made by extruding the top face with an inset and collapsing edges (the "pointy roof").
 
 A roof replaces the top face it stands on, so box and roof together stay one closed solid (same
@@ -22,6 +23,15 @@ from .common import (
     select,
     with_mesh,
 )
+from .roof_polygons import (
+    clean_corners,
+    concave_polygon,
+    hip_roof_convex,
+    hip_roof_skeleton,
+    insert_corners,
+    pyramid_roofs,
+    shed_roof,
+)
 
 TOP_COS = np.cos(np.radians(0.5))
 """A face is a top face when its normal is within 0.5° of +Z."""
@@ -40,14 +50,16 @@ def _corners(mesh: Mesh, faces: np.ndarray, n: int) -> np.ndarray:
 
 
 def _build(points: np.ndarray, faces_per_roof: list[list[int]], nper: int, parts: np.ndarray,
-           symbol: str) -> Mesh:
-    """A Mesh of S roofs sharing one face layout: points (S, nper, 3), faces as local point indices."""
+           symbol: str, heading: np.ndarray | None = None) -> Mesh:
+    """A Mesh of S roofs sharing one face layout: points (S, nper, 3), faces as local point indices; parts and
+    heading (S,) the part id and scope heading (degrees) of each roof's base face."""
     s = len(points)
     sizes = np.array([len(f) for f in faces_per_roof], np.int64)
     local = np.array([i for f in faces_per_roof for i in f], np.int64)
     corners = (local[None, :] + (np.arange(s) * nper)[:, None]).reshape(-1)
     m = face_arrays(points.reshape(-1, 3), np.tile(sizes, s), corners, symbol,
                     np.repeat(parts, len(faces_per_roof)))
+    m.attrs["heading"] = np.repeat(np.zeros(s) if heading is None else heading, len(faces_per_roof)).astype(np.float64)
     # coinciding points of one roof (collapsed edges, a hip ridge of length 0) become one point, so
     # repeated corners and collapsed faces disappear; points of different roofs are never merged
     owner = owners(np.full(s, nper))
@@ -75,6 +87,9 @@ ROOF = NodeSchema(
               choices=("long", "short")),
         Param("flip", "bool", False, "Shed roof: the slope descends toward +X or +Y (the main axis across the "
               "high edge); flip makes it descend toward −X or −Y"),
+        Param("edge", "int", -1, "Shed roof: the index of the top face's edge the plane rises from (CGA's "
+              "roofShed index; collinear corners not counted); -1: by ridge and flip on rectangles, edge 0 otherwise",
+              min=-1, max=100000),
         Param("symbol", "str", "roof", "Symbol of the roof's faces"),
         Param("keep_base", "bool", False, "Keep the top face under the roof (a ceiling) instead of removing it"),
     ),
@@ -91,21 +106,28 @@ def _require_quads(faces: np.ndarray, sizes: np.ndarray, key: str, value, expect
 
 @register(ROOF)
 def roof(model, params, ctx):
-    """Build one roof per rectangular top face, vectorized over faces."""
+    """Build one roof per top face, vectorized over faces (of one corner count for pyramids). Collinear corners
+    are dropped first, so a rectangle with a redundant corner is a rectangle."""
     mesh = model.mesh
     faces = top_faces(mesh, params.input)
     if len(faces) == 0:
         return _noop(model, params)
-    sizes = mesh.face_sizes()[faces]
-    if params.kind != "pyramid":
-        _require_quads(faces, sizes, "input", list(params.input), f"rectangular top faces for a {params.kind} roof")
-    rect = sizes == 4
-    pieces = []
-    if rect.any():
-        pieces.append(_rect_roofs(mesh, faces[rect], params))
-    if (~rect).any():
-        pieces.append(_pyramids(mesh, faces[~rect], params))
-    new = merge(pieces) if len(pieces) > 1 else pieces[0]
+    pts, offs, (extra_offs, extra) = clean_corners(mesh, faces)
+    sizes = np.diff(offs)
+    if params.kind == "hip":
+        new = _hips(mesh, faces, pts, offs, params)
+    elif params.kind == "shed":
+        new = _sheds(mesh, faces, pts, offs, params)
+    elif params.kind != "pyramid":
+        _require_quads(faces, sizes, "input", list(params.input), f"rectangular top faces for a {params.kind} roof "
+                       "(after dropping collinear corners)")
+        new = _rect_roofs(mesh, faces, pts.reshape(-1, 4, 3), params)
+    else:
+        new = _pyramids(mesh, faces, pts, offs, params)
+    # the dropped corners go back into the roof edges on the wall tops (no T-junction with the walls)
+    nxt = np.arange(len(pts)) + 1
+    nxt[offs[1:] - 1] = offs[:-1]
+    new = insert_corners(new, pts, pts[nxt], extra_offs, extra)
     new.attrs["floor"][:] = -1
     remove = np.zeros(mesh.n_faces, bool)
     if not params.keep_base:
@@ -120,8 +142,8 @@ def _noop(model, params):
     return with_mesh(model, out)
 
 
-def _rect_roofs(mesh: Mesh, faces: np.ndarray, params) -> Mesh:
-    c = _corners(mesh, faces, 4)  # (S, 4, 3), counter-clockwise from above
+def _rect_roofs(mesh: Mesh, faces: np.ndarray, c: np.ndarray, params) -> Mesh:
+    """Gable, hip or shed roofs on the rectangles ``c`` (S, 4, 3) (counter-clockwise from above) of ``faces``."""
     e0 = c[:, 1] - c[:, 0]
     e1 = c[:, 2] - c[:, 1]
     l0 = np.linalg.norm(e0, axis=1)
@@ -149,69 +171,143 @@ def _rect_roofs(mesh: Mesh, faces: np.ndarray, params) -> Mesh:
     lv = np.linalg.norm(cc - b, axis=1)
     u = (b - a) / lu[:, None]
     v = (cc - b) / lv[:, None]
-    o = params.overhang
-    a2, b2 = a - o * u - o * v, b + o * u - o * v
-    c2, d2 = cc + o * u + o * v, d - o * u + o * v
-    lu2, lv2 = lu + 2 * o, lv + 2 * o
     tan = np.tan(np.radians(params.pitch))
     up = np.array([0.0, 0.0, 1.0])
     kind = params.kind
-    if kind == "shed":
-        h = np.full(len(faces), params.height) if params.height > 0 else lv2 * tan
-    elif kind == "pyramid":
-        h = np.full(len(faces), params.height) if params.height > 0 else 0.5 * np.minimum(lu2, lv2) * tan
-    else:
-        h = np.full(len(faces), params.height) if params.height > 0 else 0.5 * lv2 * tan
+    half = lv if kind == "shed" else 0.5 * lv  # the run of a plane from its eave to the ridge (or high edge)
+    h = np.full(len(faces), params.height) if params.height > 0 else half * tan
+    # the overhang runs in the roof plane (CGA): o·cos out from the wall, o·sin down; along the ridge
+    # (gable ends, shed sides) it is horizontal
+    theta = np.arctan2(h, half)
+    o = params.overhang
+    oc, os_ = (o * np.cos(theta))[:, None], (o * np.sin(theta))[:, None]
     hz = h[:, None] * up
+    dz = os_ * up
+    if kind == "hip":
+        a2, b2 = a - oc * u - oc * v - dz, b + oc * u - oc * v - dz
+        c2, d2 = cc + oc * u + oc * v - dz, d - oc * u + oc * v - dz
+    elif kind == "gable":
+        a2, b2 = a - o * u - oc * v - dz, b + o * u - oc * v - dz
+        c2, d2 = cc + o * u + oc * v - dz, d - o * u + oc * v - dz
+    else:  # shed: the high edge (a b) runs up the plane, the low one (c d) down it
+        a2, b2 = a - o * u - oc * v, b + o * u - oc * v
+        c2, d2 = cc + o * u + oc * v - dz, d - o * u + oc * v - dz
     base = [a2, b2, c2, d2]
     if kind == "gable":
-        r0 = 0.5 * (a2 + d2) + hz
-        r1 = 0.5 * (b2 + c2) + hz
+        r0 = 0.5 * (a + d) - o * u + hz
+        r1 = 0.5 * (b + cc) + o * u + hz
         pts = np.stack(base + [r0, r1], axis=1)
         layout = [[0, 1, 5, 4], [2, 3, 4, 5], [1, 2, 5], [3, 0, 4]]
     elif kind == "hip":
-        inset = np.minimum(0.5 * lv2, 0.5 * lu2)[:, None] * u
-        r0 = 0.5 * (a2 + d2) + inset + hz
-        r1 = 0.5 * (b2 + c2) - inset + hz
-        point_ridge = (lu2 - lv2) <= 1e-9 * lu2  # square: the ridge is a point
+        inset = np.minimum(0.5 * lv, 0.5 * lu)[:, None] * u
+        r0 = 0.5 * (a + d) + inset + hz
+        r1 = 0.5 * (b + cc) - inset + hz
+        point_ridge = (lu - lv) <= 1e-9 * lu  # square: the ridge is a point
         r1 = np.where(point_ridge[:, None], r0, r1)
         pts = np.stack(base + [r0, r1], axis=1)
         layout = [[0, 1, 5, 4], [2, 3, 4, 5], [1, 2, 5], [3, 0, 4]]
-    elif kind == "shed":
-        pts = np.stack(base + [a2 + hz, b2 + hz], axis=1)
-        layout = [[4, 5, 2, 3], [0, 1, 5, 4], [3, 0, 4], [1, 2, 5]]
     else:
-        apex = 0.25 * (a2 + b2 + c2 + d2) + hz
-        pts = np.stack(base + [apex], axis=1)
-        layout = [[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]]
+        pts = np.stack(base + [a2 + hz + dz, b2 + hz + dz], axis=1)
+        layout = [[4, 5, 2, 3], [0, 1, 5, 4], [3, 0, 4], [1, 2, 5]]
     if o > 0:
-        # eaves underside: four quads between the wall top (a b c d) and the eaves (a2 b2 c2 d2), facing down
+        # eaves underside between the wall top (a b c d) and the eaves (a2 b2 c2 d2), facing down; on a shed
+        # the sides are not planar quads (the eave drops along them): two triangles each
         k = pts.shape[1]
         pts = np.concatenate([pts, np.stack([a, b, cc, d], axis=1)], axis=1)
-        layout = layout + [[k + 0, k + 1, 1, 0], [k + 1, k + 2, 2, 1], [k + 2, k + 3, 3, 2], [k + 3, k + 0, 0, 3]]
-    return ensure_attrs(_build(pts, layout, pts.shape[1], mesh.attrs["part"][faces], params.symbol))
+        if kind == "shed":
+            layout = layout + [[k + 0, k + 1, 1, 0], [k + 1, k + 2, 2], [k + 1, 2, 1], [k + 2, k + 3, 3, 2],
+                               [k + 3, k + 0, 0], [k + 3, 0, 3]]
+        else:
+            layout = layout + [[k + 0, k + 1, 1, 0], [k + 1, k + 2, 2, 1], [k + 2, k + 3, 3, 2],
+                               [k + 3, k + 0, 0, 3]]
+    return ensure_attrs(_build(pts, layout, pts.shape[1], mesh.attrs["part"][faces], params.symbol,
+                               mesh.attrs["heading"][faces]))
 
 
-def _pyramids(mesh: Mesh, faces: np.ndarray, params) -> Mesh:
-    """Pyramid roofs (cones) on convex top faces of any corner count, apex above the centroid."""
+def _rectangles(c: np.ndarray) -> np.ndarray:
+    """(S,) bool: which quadrilaterals ``c`` (S, 4, 3) are rectangles."""
+    e0 = c[:, 1] - c[:, 0]
+    e1 = c[:, 2] - c[:, 1]
+    l0 = np.linalg.norm(e0, axis=1)
+    l1 = np.linalg.norm(e1, axis=1)
+    ortho = np.abs(np.einsum("ij,ij->i", e0, e1)) <= 1e-6 * l0 * l1
+    return ortho & (np.linalg.norm(c[:, 2] - c[:, 3] - e0, axis=1) <= 1e-6 * l0)
+
+
+def _sheds(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, params) -> Mesh:
+    """Shed roofs: rectangles by ridge and flip (vectorized, :func:`_rect_roofs`) unless an ``edge`` is given, other
+    top faces from their edge ``edge`` (0 by default; :func:`core.grammar.roof_polygons.shed_roof`, a loop over
+    those faces)."""
+    sizes = np.diff(offs)
+    rect = np.zeros(len(faces), bool)
+    quad = np.flatnonzero(sizes == 4)
+    if len(quad) and params.edge < 0:
+        rect[quad] = _rectangles(pts[(offs[quad][:, None] + np.arange(4)[None, :]).reshape(-1)].reshape(-1, 4, 3))
     out = []
-    sizes = mesh.face_sizes()[faces]
-    cent = mesh.centroids()[faces]
-    tan = np.tan(np.radians(params.pitch))
+    if rect.any():
+        r = np.flatnonzero(rect)
+        out.append(_rect_roofs(mesh, faces[r], pts[(offs[r][:, None] + np.arange(4)[None, :]).reshape(-1)]
+                               .reshape(-1, 4, 3), params))
+    part, heading = mesh.attrs["part"][faces], mesh.attrs["heading"][faces]
+    for k in np.flatnonzero(~rect):  # the top faces that are not rectangles (a few lots)
+        c = pts[offs[k]:offs[k + 1]]
+        edge = max(params.edge, 0)
+        if edge >= len(c):
+            raise NodeInputError("edge", params.edge, f"an edge index below {len(c)} (face {int(faces[k])} has "
+                                 f"{len(c)} edges)")
+        try:
+            p, layout = shed_roof(c, edge, params.pitch, params.height, params.overhang)
+        except ValueError as exc:
+            raise NodeInputError("edge", params.edge, f"an edge whose line has the whole top face on its inner "
+                                 f"side (face {int(faces[k])}: {exc})") from None
+        m = face_arrays(p, [len(f) for f in layout], np.concatenate(layout), params.symbol, int(part[k]))
+        m.attrs["heading"][:] = heading[k]
+        out.append(m.weld(1e-9 * max(1.0, float(np.abs(p).max()))))
+    return ensure_attrs(merge(out) if len(out) > 1 else out[0])
+
+
+def _hips(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, params) -> Mesh:
+    """Hip roofs: rectangles vectorized (:func:`_rect_roofs`), other convex top faces by the lower envelope of
+    their edge planes (:func:`core.grammar.roof_polygons.hip_roof_convex`, a loop over those faces)."""
+    sizes = np.diff(offs)
+    quad = np.flatnonzero(sizes == 4)
+    rect = np.zeros(len(faces), bool)
+    if len(quad):
+        c4 = pts[(offs[quad][:, None] + np.arange(4)[None, :]).reshape(-1)].reshape(-1, 4, 3)
+        rect[quad] = _rectangles(c4)
+    out = []
+    if rect.any():
+        r = np.flatnonzero(rect)
+        out.append(_rect_roofs(mesh, faces[r], pts[(offs[r][:, None] + np.arange(4)[None, :]).reshape(-1)]
+                               .reshape(-1, 4, 3), params))
+    part, heading = mesh.attrs["part"][faces], mesh.attrs["heading"][faces]
+    for k in np.flatnonzero(~rect):  # the top faces that are not rectangles (a few lots)
+        c = pts[offs[k]:offs[k + 1]]
+        if concave_polygon(c):
+            try:
+                p, layout = hip_roof_skeleton(c, params.pitch, params.height, params.overhang)
+            except ValueError as exc:
+                raise NodeInputError("input", list(params.input), f"top faces whose straight skeleton resolves "
+                                     f"for a hip roof (face {int(faces[k])}: {exc})") from None
+        else:
+            p, layout = hip_roof_convex(c, params.pitch, params.height, params.overhang)
+        m = face_arrays(p, [len(f) for f in layout], np.concatenate(layout), params.symbol, int(part[k]))
+        m.attrs["heading"][:] = heading[k]
+        out.append(m.weld(1e-9 * max(1.0, float(np.abs(p).max()))))
+    return ensure_attrs(merge(out) if len(out) > 1 else out[0])
+
+
+def _pyramids(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, params) -> Mesh:
+    """Pyramid roofs on convex top faces of any corner count (corners ``pts`` (C, 3), CSR ``offs`` (S + 1,)),
+    apex above the corners' mean (:func:`core.grammar.roof_polygons.pyramid_roofs`)."""
+    out = []
+    sizes = np.diff(offs)
     for n in np.unique(sizes):  # loop over distinct corner counts
         sel = np.flatnonzero(sizes == n)
-        c = _corners(mesh, faces[sel], int(n))
-        ctr = cent[sel]
-        # inradius estimate: smallest distance from the centroid to an edge line
-        e = np.roll(c, -1, axis=1) - c
-        w = ctr[:, None, :] - c
-        cr = np.cross(e, w)
-        dist = np.linalg.norm(cr, axis=2) / np.linalg.norm(e, axis=2)
-        h = np.full(len(sel), params.height) if params.height > 0 else dist.min(axis=1) * tan
-        apex = ctr + h[:, None] * np.array([0.0, 0.0, 1.0])
-        pts = np.concatenate([c, apex[:, None, :]], axis=1)
-        layout = [[i, (i + 1) % int(n), int(n)] for i in range(int(n))]
-        out.append(_build(pts, layout, int(n) + 1, mesh.attrs["part"][faces[sel]], params.symbol))
+        c = pts[(offs[sel][:, None] + np.arange(int(n))[None, :]).reshape(-1)].reshape(len(sel), int(n), 3)
+        p, layout = pyramid_roofs(c, params.pitch, params.height, params.overhang)
+        out.append(_build(p, layout, p.shape[1], mesh.attrs["part"][faces[sel]], params.symbol,
+                          mesh.attrs["heading"][faces[sel]]))
     return ensure_attrs(merge(out) if len(out) > 1 else out[0])
 
 
@@ -291,4 +387,5 @@ def _extrude_collapse(mesh: Mesh, faces: np.ndarray, n: int, normals: np.ndarray
     layout = [[i, (i + 1) % n, n + (i + 1) % n, n + i] for i in range(n)]
     if params.collapse == "none":
         layout.append(list(top))
-    return ensure_attrs(_build(pts, layout, 2 * n, mesh.attrs["part"][faces], params.symbol))
+    return ensure_attrs(_build(pts, layout, 2 * n, mesh.attrs["part"][faces], params.symbol,
+                                   mesh.attrs["heading"][faces]))

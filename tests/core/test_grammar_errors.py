@@ -29,8 +29,9 @@ def problems_of(tmp_path, text):
     ('[[nodes]]\ntype = "sudivide_facade"\n', "nodes[1].type", "'sudivide_facade'"),
     ('[[nodes]]\ntype = "box"\nsize = [0, 1, 1]\n', "nodes[1].size", "[0, 1, 1]"),
     ('[[nodes]]\ntype = "cylinder"\nradius = -1.0\n', "nodes[1].radius", "-1.0"),
-    ('[[nodes]]\ntype = "subdivide_facade"\nsections = [{size = 0, symbol = "a"}]\n', "nodes[1].sections", "'size': 0"),
-    ('[[nodes]]\ntype = "subdivide_facade"\nsections = [{size = "-1r", symbol = "a"}]\n', "nodes[1].sections", "-1r"),
+    ('[[nodes]]\ntype = "subdivide_facade"\nsections = [{size = "~a", symbol = "a"}]\n', "nodes[1].sections", "~a"),
+    ('[[nodes]]\ntype = "subdivide_facade"\nsections = [{repeat = [{repeat = [1]}]}]\n', "nodes[1].sections",
+     "repeat"),
     ('[[nodes]]\ntype = "repeat"\nsize = 0\n', "nodes[1].size", "0"),
     ('[[nodes]]\ntype = "repeat"\nsize = -0.5\n', "nodes[1].size", "-0.5"),
     ('[[nodes]]\ntype = "roof"\nkind = "mansard"\n', "nodes[1].kind", "'mansard'"),
@@ -48,8 +49,6 @@ def test_bad_presets_are_reported_on_loading(tmp_path, text, key, value):
 @pytest.mark.parametrize("text, key, value, expected", [
     ('[[nodes]]\ntype = "subdivide_facade"\ninput = "hose"\n', "nodes[1].input", "'hose'", "a symbol of the model"),
     ('[[nodes]]\ntype = "insert"\ninput = "windw"\n', "nodes[1].input", "'windw'", "known: 'house'"),
-    ('[[nodes]]\ntype = "subdivide_facade"\ninput = "house"\nsections = [3, "1r", 3]\n', "nodes[1].sections",
-     "['3', '1r', '3']", "no room"),
     ('[[nodes]]\ntype = "repeat"\ninput = "house"\nsize = 1e-7\n', "nodes[1].size", "1e-07", "pieces"),
     ('[[nodes]]\ntype = "choose"\ninput = "house"\nsymbols = ["a", "b"]\nweights = [1.0]\n', "nodes[1].weights",
      "[1.0]", "2 weights"),
@@ -61,7 +60,9 @@ def test_bad_presets_are_reported_on_loading(tmp_path, text, key, value):
      "unknown asset"),
     ('[[nodes]]\ntype = "scale"\ninput = "house"\nfactors = [1, 0, 1]\n', "nodes[1].factors", "[1.0, 0.0, 1.0]",
      "non-zero"),
-    ('[[nodes]]\ntype = "cylinder"\n\n[[nodes]]\ntype = "roof"\ninput = "building"\nkind = "hip"\n',
+    ('[[nodes]]\ntype = "extrude"\nfootprint = [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3]\n\n[[nodes]]\ntype = "roof"\n'
+     'input = "building"\nkind = "gable"\n', "nodes[2].input", "['building']", "rectangular top faces for a gable"),
+    ('[[nodes]]\ntype = "cylinder"\n\n[[nodes]]\ntype = "roof"\ninput = "building"\nkind = "gable"\n',
      "nodes[2].input", "['building']", "rectangular"),
     ('[[nodes]]\ntype = "repeat"\ninput = "house"\naxis = "Z"\n', "nodes[1].axis", "'Z'", "space = 'world'"),
 ])

@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 from grammar_util import run, signed_volume
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from core.errors import ProblemList
 from core.grammar.component import orientation_labels
@@ -151,10 +153,35 @@ def test_roofs_close_the_box_with_outward_normals(kind):
 def test_roof_overhang_adds_the_eaves_underside(kind):
     m = run(BOX, {"type": "roof", "input": "house", "kind": kind, "pitch": 45, "overhang": 0.5}).mesh
     assert_outward(m)
-    down = m.subset(m.select("roof") & (m.normals()[:, 2] < -0.99))
-    assert down.areas().sum() == pytest.approx(7 * 5 - 6 * 4)
-    lo, hi = m.bounds()
-    assert lo[:2].tolist() == [-0.5, -0.5] and hi[:2].tolist() == [6.5, 4.5]
+    # the overhang runs in the roof plane: 0.5 cos 45 out, 0.5 sin 45 down (on the shed's high side it rises)
+    oc = 0.5 * np.cos(np.radians(45))
+    lo, hi = m.subset(m.select("roof")).bounds()
+    assert lo[2] == pytest.approx(3 - oc)
+    plain = run(BOX, {"type": "roof", "input": "house", "kind": kind, "pitch": 45}).mesh
+    if kind in ("hip", "pyramid"):  # eaves all round: a sheet in the roof planes, no volume added
+        assert signed_volume(m) == pytest.approx(signed_volume(plain))
+    else:  # the gable ends (shed sides) reach out horizontally: a wedge under the rake
+        assert signed_volume(m) > signed_volume(plain)
+    if kind == "hip":
+        np.testing.assert_allclose([lo[0], lo[1], hi[0], hi[1]], [-oc, -oc, 6 + oc, 4 + oc])
+        assert hi[2] == pytest.approx(5.0)  # the ridge stays at half the width × tan 45 above the wall
+
+
+def test_roof_overhang_in_the_roof_plane_cga_numbers():
+    # a 6 m wide house at 30° with a 0.5 m overhang: the ridge 1.73 m above the 3 m wall top, the eaves at 2.75
+    m = run({"type": "box", "size": [10, 6, 3], "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "gable", "pitch": 30, "overhang": 0.5}).mesh
+    assert_outward(m)
+    lo, hi = m.subset(m.select("roof")).bounds()
+    assert hi[2] - 3 == pytest.approx(3 * np.tan(np.radians(30)))  # 1.732
+    assert lo[2] == pytest.approx(2.75)
+    np.testing.assert_allclose([lo[1], hi[1]], [-0.5 * np.cos(np.radians(30)), 6 + 0.5 * np.cos(np.radians(30))])
+    np.testing.assert_allclose([lo[0], hi[0]], [-0.5, 10.5])  # along the ridge the gable ends reach out 0.5
+    # every roof plane keeps the pitch
+    roof = m.subset(m.select("roof"))
+    up = roof.normals()[:, 2]
+    slopes = np.degrees(np.arccos(up[up > 0.1]))
+    np.testing.assert_allclose(slopes, 30.0, atol=1e-9)
 
 
 def comp_labels(mesh, symbol="roof"):
@@ -242,3 +269,195 @@ def test_roof_on_a_cylinder_is_a_cone_and_gable_needs_rectangles():
     assert_outward(m)
     with pytest.raises(ProblemList, match=r"nodes\[1\].input.*rectangular"):
         run({"type": "cylinder"}, {"type": "roof", "input": "building", "kind": "gable"})
+
+
+COMP_ALL = {"type": "component_split", "input": "house", "top": "t", "bottom": "b", "front": "f", "back": "k",
+            "left": "l", "right": "r"}
+
+
+def test_component_split_labels_in_the_rotated_scope():
+    # a box rotated 50° keeps its labels: front→front, back→back, left→left, right→right (issue 12)
+    plain = run(BOX, COMP_ALL).mesh
+    turned = run(BOX, {"type": "rotate", "input": "house", "angles": [0, 0, 50]}, COMP_ALL).mesh
+    c, s = np.cos(np.radians(50)), np.sin(np.radians(50))
+    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    for name in "tbfklr":
+        want = rot @ plain.normals()[plain.select(name)][0]
+        np.testing.assert_allclose(turned.normals()[turned.select(name)][0], want, atol=1e-12)
+    # the node's own heading turns the frame further
+    again = run(BOX, {"type": "rotate", "input": "house", "angles": [0, 0, 50]}, dict(COMP_ALL, heading=-50)).mesh
+    np.testing.assert_allclose(again.normals()[again.select("f")][0], [-c, -s, 0.0], atol=1e-12)
+
+
+def test_component_split_of_an_extruded_lot_follows_its_first_edge():
+    # a lot whose first edge runs north-east: that edge's wall is the front
+    fp = [0, 0, 4, 4, 1, 7, -3, 3]
+    m = run({"type": "extrude", "footprint": fp, "height": 3, "symbol": "house"}, COMP_ALL).mesh
+    np.testing.assert_allclose(m.normals()[m.select("f")][0], np.array([1, -1, 0]) / np.sqrt(2), atol=1e-12)
+    # the same lot given clockwise from the same corner: its first edge is the west one, whose wall is the front
+    cw = run({"type": "extrude", "footprint": [0, 0, -3, 3, 1, 7, 4, 4], "height": 3, "symbol": "house"},
+             COMP_ALL).mesh
+    np.testing.assert_allclose(cw.normals()[cw.select("f")][0], np.array([-1, -1, 0]) / np.sqrt(2), atol=1e-12)
+
+
+def test_component_split_side_is_all_but_horizontal():
+    # a 30° and a 50° gable: side takes the sloped planes and the gable ends, never the bottom
+    for pitch, top in ((30, 2), (50, 0)):
+        m = run(BOX, {"type": "roof", "input": "house", "kind": "gable", "pitch": pitch},
+                {"type": "component_split", "input": ["house", "roof"], "side": "s", "top": "t"}).mesh
+        assert m.symbol_counts() == {"house": 1, "s": 8 - top, **({"t": top} if top else {})}
+    # a 50° roof plane is not top (CGA: the largest normal component decides)
+    m = run(BOX, {"type": "roof", "input": "house", "kind": "gable", "pitch": 50})
+    assert comp_labels(m.mesh) == {"front": 1, "back": 1, "left": 1, "right": 1}
+
+
+def test_component_split_slope_classes_and_all():
+    m = run(BOX, {"type": "roof", "input": "house", "kind": "gable", "pitch": 30, "overhang": 0.3},
+            {"type": "component_split", "input": "roof", "vertical": "gable", "aslant": "plane", "nutant": "under",
+             "horizontal": "eaves"}).mesh
+    # the eaves' underside runs parallel to the roof planes (the overhang is in the plane): sloped down
+    assert m.symbol_counts() == {"house": 5, "gable": 2, "plane": 2, "under": 4}
+    # 11.25°: a 10° pitch is horizontal, a 12° one aslant
+    for pitch, cls in ((10, "h"), (12, "a")):
+        m = run(BOX, {"type": "roof", "input": "house", "kind": "shed", "pitch": pitch},
+                {"type": "component_split", "input": "roof", "horizontal": "h", "aslant": "a", "all": "rest"}).mesh
+        assert m.symbol_counts()[cls] == 1 and m.symbol_counts()["rest"] == 3
+
+
+def test_component_split_by_index():
+    m = run(BOX, {"type": "component_split", "input": "house", "indexed": ["first", "", "third"], "all": "x"}).mesh
+    assert m.symbol_counts() == {"first": 1, "third": 1, "x": 4}
+
+
+@pytest.mark.parametrize("kind", ["gable", "hip", "shed", "pyramid"])
+def test_roofs_tolerate_a_redundant_collinear_corner(kind):
+    # a 10 × 6 lot with an extra corner halfway along its first side (common in GIS lots)
+    lot = {"type": "extrude", "footprint": [0, 0, 5, 0, 10, 0, 10, 6, 0, 6], "height": 3, "symbol": "house"}
+    rect = {"type": "extrude", "footprint": [0, 0, 10, 0, 10, 6, 0, 6], "height": 3, "symbol": "house"}
+    roof = {"type": "roof", "input": "house", "kind": kind, "pitch": 30, "overhang": 0.4}
+    m, r = run(lot, roof).mesh, run(rect, roof).mesh
+    assert_outward(m)
+    assert signed_volume(m) == pytest.approx(signed_volume(r))
+    assert m.subset(m.select("roof")).areas().sum() == pytest.approx(r.subset(r.select("roof")).areas().sum())
+
+
+@pytest.mark.parametrize("footprint", [
+    [0, 0, 8, 0, 6, 5, 1, 5],  # a trapezoid
+    [0, 0, 6, 1, 7, 5, 2, 6],  # a general convex quadrilateral
+    [3, 0, 6, 2, 5, 5, 1, 5, 0, 2],  # a pentagon
+])
+def test_pyramid_on_any_convex_polygon(footprint):
+    m = run({"type": "extrude", "footprint": footprint, "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "pyramid", "pitch": 35, "overhang": 0.3}).mesh
+    assert_outward(m)
+    roof = m.subset(m.select("roof"))
+    fp = np.array(footprint, float).reshape(-1, 2)
+    apex = roof.points[np.argmax(roof.points[:, 2])]
+    np.testing.assert_allclose(apex[:2], fp.mean(axis=0), atol=1e-9)  # above the corners' mean
+    # the plane over the nearest edge has the pitch; all eaves at one height, below the wall top
+    up = roof.normals()[:, 2]
+    slopes = np.degrees(np.arccos(up[up > 0.2]))
+    assert slopes.max() == pytest.approx(35.0)
+    lo = roof.bounds()[0]
+    assert lo[2] == pytest.approx(3 - 0.3 * np.sin(np.radians(35)))
+
+
+@pytest.mark.parametrize("footprint", [
+    [0, 0, 10, 0, 8, 6, 2, 6],  # a trapezoid
+    [0, 0, 9, 1, 8, 6, 1, 5],  # a general convex quadrilateral
+    [3, 0, 7, 1, 8, 5, 4, 8, 0, 5],  # a pentagon
+])
+@pytest.mark.parametrize("overhang", [0.0, 0.4])
+def test_hip_roof_on_convex_lots(footprint, overhang):
+    m = run({"type": "extrude", "footprint": footprint, "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "hip", "pitch": 30, "overhang": overhang}).mesh
+    assert_outward(m)
+    roof = m.subset(m.select("roof"))
+    up = roof.normals()[:, 2]
+    # every roof plane has the pitch; the eaves lie 'overhang' down the slope
+    np.testing.assert_allclose(np.degrees(np.arccos(up[up > 0])), 30.0, atol=1e-7)
+    assert roof.bounds()[0][2] == pytest.approx(3 - overhang * np.sin(np.radians(30)))
+    # the top is the inscribed circle's centre for a triangle-free skeleton: never above it
+    fp = np.array(footprint, float).reshape(-1, 2)
+    assert roof.bounds()[1][2] <= 3 + np.tan(np.radians(30)) * 0.5 * np.ptp(fp, axis=0).min() + 1e-9
+
+
+def test_hip_roof_on_a_trapezoid_by_height():
+    m = run({"type": "extrude", "footprint": [0, 0, 10, 0, 8, 6, 2, 6], "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "hip", "height": 2.0}).mesh
+    assert_outward(m)
+    assert m.subset(m.select("roof")).bounds()[1][2] == pytest.approx(5.0)
+
+
+@pytest.mark.parametrize("footprint", [
+    [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3],  # L
+    [0, 0, 9, 0, 9, 3, 6, 3, 6, 6, 3, 6, 3, 3, 0, 3],  # T
+    [0, 0, 9, 0, 9, 6, 6, 6, 6, 2, 3, 2, 3, 6, 0, 6],  # U
+])
+@pytest.mark.parametrize("overhang", [0.0, 0.3])
+def test_hip_roof_on_concave_lots_by_the_straight_skeleton(footprint, overhang):
+    m = run({"type": "extrude", "footprint": footprint, "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "hip", "pitch": 30, "overhang": overhang}).mesh
+    assert_outward(m)
+    roof = m.subset(m.select("roof"))
+    up = roof.normals()[:, 2]
+    np.testing.assert_allclose(np.degrees(np.arccos(up[up > 0])), 30.0, atol=1e-7)
+    # the ridge stands half the narrowest arm above the wall top (arms 1 m wide for the L, 3 m for T and U)
+    arm = 1.0 if len(footprint) == 12 else 3.0
+    assert roof.bounds()[1][2] == pytest.approx(3 + 0.5 * arm * np.tan(np.radians(30)))
+    assert len(roof.face_sizes()) >= len(footprint) // 2
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(3, 30), seed=st.integers(0, 100_000))
+def test_hip_roofs_on_random_simple_lots_are_closed_and_keep_the_pitch(n, seed):
+    rng = np.random.default_rng(seed)
+    ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+    gaps = np.diff(np.r_[ang, ang[0] + 2 * np.pi])
+    if gaps.min() < 0.02 or gaps.max() > np.pi * 0.9:
+        return
+    r = rng.uniform(2.0, 8.0, n)
+    fp = np.c_[r * np.cos(ang), r * np.sin(ang)].reshape(-1).tolist()
+    m = run({"type": "extrude", "footprint": fp, "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "hip", "pitch": 35}).mesh
+    assert_outward(m)
+    roof = m.subset(m.select("roof"))
+    up = roof.normals()[:, 2]
+    big = roof.areas() > 1e-6
+    np.testing.assert_allclose(np.degrees(np.arccos(up[big])), 35.0, atol=1e-5)
+
+
+def test_gable_roof_on_a_concave_lot_is_refused_with_the_face():
+    with pytest.raises(ProblemList, match="rectangular top faces for a gable roof"):
+        run({"type": "extrude", "footprint": [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3], "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "gable"})
+
+
+@pytest.mark.parametrize("footprint, edge", [
+    ([0, 0, 10, 0, 8, 6, 2, 6], 0),  # a trapezoid from its long side
+    ([0, 0, 10, 0, 8, 6, 2, 6], 2),  # … from its short side
+    ([0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3], 0),  # an L from its first edge
+    ([0, 0, 10, 0, 10, 6, 0, 6], 1),  # a rectangle from a given edge
+])
+@pytest.mark.parametrize("overhang", [0.0, 0.3])
+def test_shed_roof_from_an_edge_of_any_lot(footprint, edge, overhang):
+    m = run({"type": "extrude", "footprint": footprint, "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "shed", "pitch": 20, "edge": edge, "overhang": overhang}).mesh
+    assert_outward(m)
+    roof = m.subset(m.select("roof"))
+    up = roof.normals()[:, 2]
+    np.testing.assert_allclose(np.degrees(np.arccos(up[up > 0.1])), 20.0, atol=1e-9)
+    # the plane rises away from the chosen edge; the low eave lies 'overhang' down the plane
+    fp = np.array(footprint, float).reshape(-1, 2)
+    e = fp[(edge + 1) % len(fp)] - fp[edge]
+    inward = np.array([-e[1], e[0]]) / np.linalg.norm(e)
+    far = ((fp - fp[edge]) @ inward).max()
+    lo, hi = roof.bounds()
+    assert hi[2] == pytest.approx(3 + (far + (overhang if overhang else 0)) * np.tan(np.radians(20)))
+    assert lo[2] == pytest.approx(3 - overhang * np.sin(np.radians(20)))
+
+
+def test_shed_edge_outside_the_lot_is_refused():
+    with pytest.raises(ProblemList, match="nodes\\[1\\].edge"):
+        run({"type": "extrude", "footprint": [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3], "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "shed", "edge": 2})
