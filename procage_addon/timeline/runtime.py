@@ -278,11 +278,23 @@ def notice(obj) -> str:
 
 
 # ---------------------------------------------------------------------------------------- hide modifier
+HIDE_VERSION = 2
+"""Version of the :data:`HIDE_GROUP` node tree (its ``procage_hide`` property). 1: Delete Geometry of the hidden faces
+with their edges and the points no other face uses; 2: the faces and their edges only, the points stay (a shell's
+points are nearly all used by a shown face, and keeping them leaves the point attributes shared with the building's
+mesh instead of copied: a third of the cost), and nothing at all when no face is left. Groups of either version
+show the same faces; :func:`hide_group` brings an older one up to date."""
+
+
 def hide_group():
     """The Geometry Nodes group that deletes the faces whose :data:`HIDDEN_ATTR` is set (made once; call
-    outside the frame handler)."""
+    outside the frame handler).
+
+    The faces go with the edges only they use (Delete Geometry, "Edges and Faces": no loose edge is left to be drawn
+    as a wire); the points stay, those no shown face uses as loose points, which are neither drawn in Object Mode nor
+    rendered. When every face is hidden (a frame that failed or is being baked) the output is empty."""
     ng = bpy.data.node_groups.get(HIDE_GROUP)
-    if ng is not None and ng.bl_idname == "GeometryNodeTree" and ng.get("procage_hide") == 1:
+    if ng is not None and ng.bl_idname == "GeometryNodeTree" and ng.get("procage_hide") == HIDE_VERSION:
         return ng
     if ng is None or ng.bl_idname != "GeometryNodeTree":
         ng = bpy.data.node_groups.new(HIDE_GROUP, "GeometryNodeTree")
@@ -297,12 +309,26 @@ def hide_group():
     flag.inputs["Name"].default_value = HIDDEN_ATTR
     delete = ng.nodes.new("GeometryNodeDeleteGeometry")
     delete.domain = "FACE"
-    delete.mode = "ALL"
-    gin.location, flag.location, delete.location, gout.location = (-400, 0), (-400, -150), (-150, 0), (100, 0)
+    delete.mode = "EDGE_FACE"
+    size = ng.nodes.new("GeometryNodeAttributeDomainSize")
+    size.component = "MESH"
+    none = ng.nodes.new("FunctionNodeCompare")
+    none.data_type = "INT"
+    none.operation = "EQUAL"
+    none.inputs[3].default_value = 0  # B of the INT comparison
+    switch = ng.nodes.new("GeometryNodeSwitch")
+    switch.input_type = "GEOMETRY"  # True (no face left): its unconnected input, an empty geometry
+    for node, xy in ((gin, (-600, 0)), (flag, (-600, -150)), (delete, (-350, 0)), (size, (-150, -200)),
+                     (none, (50, -200)), (switch, (250, 0)), (gout, (450, 0))):
+        node.location = xy
     ng.links.new(gin.outputs[0], delete.inputs["Geometry"])
     ng.links.new(flag.outputs["Attribute"], delete.inputs["Selection"])
-    ng.links.new(delete.outputs[0], gout.inputs[0])
-    ng["procage_hide"] = 1
+    ng.links.new(delete.outputs[0], size.inputs[0])
+    ng.links.new(size.outputs["Face Count"], none.inputs[2])  # A of the INT comparison
+    ng.links.new(none.outputs[0], switch.inputs["Switch"])
+    ng.links.new(delete.outputs[0], switch.inputs["False"])
+    ng.links.new(switch.outputs[0], gout.inputs[0])
+    ng["procage_hide"] = HIDE_VERSION
     return ng
 
 
@@ -322,12 +348,16 @@ def ensure_hide_modifier(obj) -> None:
     if mod.node_group is not group:
         mod.node_group = group
 
+
 def hide_ready(obj) -> bool:
-    """True when ``obj`` has the :data:`HIDE_MODIFIER` modifier with the hide node group (adds nothing; the
-    frame handler shows the plain aged mesh otherwise)."""
+    """True when ``obj`` has the :data:`HIDE_MODIFIER` modifier with a hide node group of any version (adds nothing;
+    the frame handler shows the plain aged mesh otherwise)."""
     mod = obj.modifiers.get(HIDE_MODIFIER)
     ng = mod.node_group if mod is not None and mod.type == "NODES" else None
-    return ng is not None and ng.bl_idname == "GeometryNodeTree" and ng.get("procage_hide") == 1
+    if ng is None or ng.bl_idname != "GeometryNodeTree":
+        return False
+    version = ng.get("procage_hide")
+    return isinstance(version, int) and 1 <= version <= HIDE_VERSION
 
 
 # ---------------------------------------------------------------------------------------- runs
