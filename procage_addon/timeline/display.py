@@ -23,9 +23,10 @@ def _write_colors(me, values: np.ndarray, hi: float) -> None:
     bridge.write_layer_color(me, values, 0.0, hi)
 
 
-def _write_color_rows(me, rows: np.ndarray) -> None:
-    """Write (P, 4) float32 colours (``bridge.layer_colors`` of a layer) as the display colour attribute."""
-    bridge.write_attribute(me, bridge.COLOR_ATTR, rows, "FLOAT_COLOR", "POINT")
+def _write_color_rows(me, rows: np.ndarray, changed: bool = False) -> None:
+    """Write (P, 4) float32 colours (``bridge.layer_colors`` of a layer) as the display colour attribute (``changed``:
+    only when they differ from the colours written last, bridge.write_changed)."""
+    (bridge.write_changed if changed else bridge.write_attribute)(me, bridge.COLOR_ATTR, rows, "FLOAT_COLOR", "POINT")
     colors = me.color_attributes
     if colors.active_color_name != bridge.COLOR_ATTR:
         colors.active_color_name = bridge.COLOR_ATTR
@@ -78,11 +79,12 @@ def write_grid_state(grid_obj, state, layer: str = "composite", scale: np.ndarra
     returns the (N, 4) float32 colours (the aged mesh shows the same ones). ``memo``: a dict kept with the frame
     (``aged.display_memo``) that keeps the wetness and colours made for it."""
     me = grid_obj.data
-    bridge.write_point_layers(me, {name: state.layer(name) for name in LAYERS})
+    for name in LAYERS:  # a layer the frame left as it was is not written again (bridge.write_changed)
+        bridge.write_changed(me, name, state.layer(name), "FLOAT", "POINT")
     wet, rows = _made(memo, ("grid", layer), lambda: (
         wetness(state.rain, scale), bridge.layer_colors(state.layer(layer), 0.0, _display_max(state, layer))))
-    bridge.write_point_float(me, WETNESS_ATTR, wet)
-    _write_color_rows(me, rows)
+    bridge.write_changed(me, WETNESS_ATTR, wet, "FLOAT", "POINT")
+    _write_color_rows(me, rows, changed=True)
     me.update()
     return rows
 
@@ -152,8 +154,12 @@ it held ``topology`` (the ``orun.aged_topology`` tuple, by identity), so an unch
 
 
 def forget_written(me) -> None:
-    """Forget the face flags written on ``me`` (call after writing any of them outside :func:`write_aged_shell`)."""
-    _WRITTEN.pop(me.as_pointer(), None)
+    """Forget the face flags written on ``me`` (on every mesh when None; call after writing any of them outside
+    :func:`write_aged_shell`)."""
+    if me is None:
+        _WRITTEN.clear()
+    else:
+        _WRITTEN.pop(me.as_pointer(), None)
 
 
 def _written(orun, me) -> dict:
@@ -215,9 +221,28 @@ def _intp(grid_index: np.ndarray) -> np.ndarray:
     return _INTP[1]
 
 
-def _marks(state, idx: np.ndarray) -> dict:
+_CARRIED: dict[int, dict[str, tuple]] = {}
+"""Per building mesh (pointer): ``{name: (grid index, source layer, carried values)}`` of the layers carried last, so
+that a layer the frame left as it was (the marks of a scenario without them, the wetness scale) is not gathered
+again and its write is skipped (bridge.write_changed sees the same array)."""
+
+
+def _take(me, name: str, source: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``source.take(idx)``, the array carried last under ``name`` on ``me`` when ``idx`` is the same index array and
+    ``source`` holds the same bits."""
+    memo = _CARRIED.setdefault(me.as_pointer(), {})
+    last = memo.get(name)
+    if last is not None and last[0] is idx and bridge.same_bits(last[1], source):
+        return last[2]
+    out = source.take(idx)
+    memo[name] = (idx, source, out)
+    return out
+
+
+def _marks(me, state, idx: np.ndarray) -> dict:
     """The weathering marks the shipped material shows (``stain``, ``growth``) at the grid points ``idx``."""
-    return {name: getattr(state, name).take(idx) for name in MARK_LAYERS if getattr(state, name, None) is not None}
+    return {name: _take(me, name, getattr(state, name), idx) for name in MARK_LAYERS
+            if getattr(state, name, None) is not None}
 
 
 def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None,
@@ -232,15 +257,16 @@ def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndar
     def carried():
         idx = _intp(grid_index)
         rain = state.rain.take(idx)
-        wet = wetness(rain, None if scale is None else scale.take(idx))
-        out = {"rain": rain, "composite": state.composite.take(idx), WETNESS_ATTR: wet, **_marks(state, idx)}
+        wet = wetness(rain, None if scale is None else _take(me, "wetness scale", scale, idx))
+        out = {"rain": rain, "composite": state.composite.take(idx), WETNESS_ATTR: wet, **_marks(me, state, idx)}
         rows = gather_rows(colors, idx) if colors is not None and len(colors) == state.n else None
         return out, rows
 
     layers, rows = _made(memo, ("shell", layer, grid_index.shape), carried)
-    bridge.write_point_layers(me, layers)
+    for name, values in layers.items():
+        bridge.write_changed(me, name, values, "FLOAT", "POINT")
     if rows is not None:
-        _write_color_rows(me, rows)
+        _write_color_rows(me, rows, changed=True)
     else:
         _write_colors(me, state.layer(layer)[grid_index], _display_max(state, layer))
     me.update()

@@ -362,9 +362,23 @@ def _failed_frame(run, progress, frame: int) -> int:
 def procage_load_post(*_args):
     """load_post: drop the in-memory runs of the previous file (their objects are gone)."""
     runtime.forget()
+    forget_writes()
     _ERRORS.clear()
     _FAILURES.clear()
     _PENDING.clear()
+
+
+def forget_writes() -> None:
+    """Forget which values the display wrote on every mesh (the layers and face flags it skips while they are the same),
+    so the next frame shown writes them all."""
+    bridge.forget_kept()
+    display.forget_written(None)
+
+
+@persistent
+def procage_undo_post(*_args):
+    """undo_post and redo_post: the meshes may hold other values than the display wrote last: write them all again."""
+    forget_writes()
 
 
 def _on_change(obj, stage) -> None:
@@ -401,7 +415,7 @@ def procage_save_post(*_args):
 
 
 _HANDLERS = (("frame_change_post", procage_frame_change), ("load_post", procage_load_post),
-             ("save_post", procage_save_post))
+             ("save_post", procage_save_post), ("undo_post", procage_undo_post), ("redo_post", procage_undo_post))
 
 
 def _remove(kind: str, name: str) -> None:
