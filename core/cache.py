@@ -11,7 +11,10 @@ Frame file header (little-endian): magic ``PAFRAME\\0``, format version (u32), l
 padding, and a CRC-32 of the first 124 header bytes (u32). The payload is the raw (L, N) float32
 array. The frame's checksum in the manifest is the CRC-32 of the L layer CRCs. The layer CRCs are
 computed on worker threads (zlib releases the GIL) while the file is written or after it is read, so
-writing and reading cost about what ``np.save``/``np.load`` do.
+writing and reading cost about what ``np.save``/``np.load`` do. A layer read with the same bits as in the frame
+read before (its CRC first, then its values) is that frame's array, made read-only: neighbouring frames share the
+layers a frame leaves as they were (support, and every layer no step of the scenario writes), in memory and for
+whoever compares them.
 
 Guarantees:
 
@@ -61,7 +64,7 @@ _PAD = HEADER_SIZE - 4 - _FIELDS.size
 assert _PAD >= 0, "the layer CRCs no longer fit the 128-byte frame header"
 _SUFFIX = ".state"
 _TMP = TMP_SUFFIX
-_THREADED_BYTES = 1 << 20  # layers at least this big get their CRCs on worker threads
+_THREADED_BYTES = 1 << 18  # layers at least this big get their CRCs on worker threads (2.5×10⁵ points: 1 MB)
 _POOL: ThreadPoolExecutor | None = None
 
 
@@ -165,6 +168,7 @@ class FrameCache:
             self._remove_leftovers()  # no other writer is alive: temporary files are a killed writer's
         self._reason: str | None = None
         self._frames: dict[int, int] = {}
+        self._last_read: tuple[list[int], list[np.ndarray]] | None = None  # layer CRCs and arrays of the last read
         self._load_manifest()
 
     # ------------------------------------------------------------------ folder and manifest
@@ -314,11 +318,25 @@ class FrameCache:
         frame = self._check_frame(frame)
         if self.outdated or frame not in self._frames:
             return None
-        arr = self._load(frame)
-        if arr is None:
+        got = self._load(frame)
+        if got is None:
             self._drop([frame])
             return None
-        return State(*(arr[i] for i in range(len(LAYERS))))
+        return State(*self._shared(*got))
+
+    def _shared(self, layers: list[np.ndarray], crcs: list[int]) -> list[np.ndarray]:
+        """``layers`` with each one that has the same bits as the same layer of the frame read last replaced by that
+        frame's array, made read-only (it is shared by two states now: nobody may change it in place)."""
+        last = self._last_read
+        out = list(layers)
+        if last is not None:
+            for i, (crc, prev) in enumerate(zip(*last)):
+                if crc == crcs[i] and prev.shape == out[i].shape and np.array_equal(prev.view(np.uint32),
+                                                                                     out[i].view(np.uint32)):
+                    prev.flags.writeable = False
+                    out[i] = prev
+        self._last_read = (list(crcs), out)
+        return out
 
     def last_good(self, upto: int) -> int | None:
         """The latest frame <= ``upto`` whose file fully verifies (bad ones on the way are dropped)."""
@@ -357,6 +375,7 @@ class FrameCache:
                 except OSError as exc:
                     raise CacheError(f"cannot remove {os.path.join(self.folder, name)}: {exc.strerror}") from None
         self._frames = {}
+        self._last_read = None
         self._reason = None
 
     def reset(self) -> None:
@@ -424,8 +443,8 @@ class FrameCache:
         head += b"\0" * _PAD
         return head + struct.pack("<I", zlib.crc32(head))
 
-    def _load(self, frame: int) -> np.ndarray | None:
-        """(L, N) float32 payload of a frame file that verifies completely, else None."""
+    def _load(self, frame: int) -> tuple[list[np.ndarray], list[int]] | None:
+        """The L (N,) float32 layers of a frame file that verifies completely and their CRCs, else None."""
         path = self.path(frame)
         try:
             with open(path, "rb") as fh:
@@ -437,7 +456,7 @@ class FrameCache:
                         or n != self.n_points or h != self._hash_bytes
                         or frame_checksum(crcs) != self._frames.get(frame)):
                     return None
-                arr = np.empty((len(LAYERS), self.n_points), dtype=np.float32)
+                arr = [np.empty(self.n_points, dtype=np.float32) for _ in LAYERS]
                 pending = []
                 for i in range(len(LAYERS)):  # each layer's CRC runs on a worker while the next is read
                     view = memoryview(arr[i]).cast("B")
@@ -450,7 +469,7 @@ class FrameCache:
             return None
         if _result(pending) != crcs:
             return None
-        return arr
+        return arr, list(crcs)
 
     def _drop(self, frames: list[int]) -> None:
         if not frames:

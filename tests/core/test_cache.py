@@ -282,3 +282,25 @@ def test_read_manifest_returns_the_manifest_or_none(tmp_path, cache):
     assert read_manifest(cache.folder) is None  # not an object
     (tmp_path / "f").write_text("a file")
     assert read_manifest(tmp_path / "f") is None  # a file, not a folder
+
+
+def test_a_layer_read_with_the_bits_of_the_frame_read_before_is_that_frames_array_and_read_only(tmp_path):
+    c = FrameCache(tmp_path / "share", "hash-a", N)
+    a, b = make_state(1), make_state(2)
+    b.support = a.support.copy()
+    b.growth = a.growth.copy()
+    b.stain = a.stain.copy()
+    b.stain[7] = -b.stain[7] if b.stain[7] else np.float32(-0.0)  # other bits at one point
+    c.write(1, a)
+    c.write(2, b)
+    c.write(3, b)
+    s1, s2 = c.read(1), c.read(2)
+    assert s2.support is s1.support and s2.growth is s1.growth and not s2.support.flags.writeable
+    assert s2.stain is not s1.stain and s2.rain is not s1.rain and s2.rain.flags.writeable
+    s3 = c.read(3)
+    assert all(getattr(s3, k) is getattr(s2, k) for k in LAYERS)  # every layer as the frame read before
+    for k in LAYERS:
+        np.testing.assert_array_equal(getattr(s1, k).view(np.uint32), getattr(a, k).view(np.uint32), err_msg=k)
+        np.testing.assert_array_equal(getattr(s2, k).view(np.uint32), getattr(b, k).view(np.uint32), err_msg=k)
+    with pytest.raises(ValueError):
+        s2.support[0] = 1.0  # shared by two states: changing it in place would change both
