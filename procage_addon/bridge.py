@@ -86,40 +86,28 @@ def write_attribute(me: bpy.types.Mesh, name: str, values: np.ndarray, data_type
 _KEPT: dict[int, tuple[int, dict[str, np.ndarray]]] = {}
 """Per mesh (pointer): its ``session_uid`` and the arrays :func:`write_changed` wrote last, by attribute name. Any
 other write of the name through this module, :func:`write_mesh` and :func:`forget_kept` drop them."""
-_SAMPLE = 64  # every 64th value is compared first: a changed layer is told apart without reading all of it
 
 
-def _bits(a: np.ndarray) -> np.ndarray:
-    """``a`` (contiguous) as unsigned integers of its item size: equal bits, not equal values (-0.0 is not 0.0 and a
-    NaN equals itself)."""
-    return a.reshape(-1).view(f"u{a.itemsize}") if a.itemsize in (1, 2, 4, 8) else a.reshape(-1).view(np.uint8)
-
-
-def same_bits(a: np.ndarray, b: np.ndarray) -> bool:
-    """True when contiguous arrays ``a`` and ``b`` hold the same bytes in the same shape and dtype (the same array:
-    without reading it)."""
-    if a is b:
-        return True
-    if a.shape != b.shape or a.dtype != b.dtype:
-        return False
-    x, y = _bits(a), _bits(b)
-    return bool(np.array_equal(x[::_SAMPLE], y[::_SAMPLE])) and bool(np.array_equal(x, y))
+def fixed(a: np.ndarray) -> bool:
+    """True for a read-only array that owns its data: its values cannot change (a layer the frame cache shares between
+    frames, a display array kept as it was made)."""
+    return not a.flags.writeable and a.base is None
 
 
 def write_changed(me: bpy.types.Mesh, name: str, values: np.ndarray, data_type: str, domain: str) -> bool:
-    """:func:`write_attribute` unless the attribute holds these values already: the last values written to it by this
-    function (compared bit for bit; nothing else wrote the name since, through this module) and it still exists.
-    Returns True when written. ``values`` is kept (not copied): do not change it in place afterwards.
+    """:func:`write_attribute` unless the attribute holds these values already: ``values`` is the very array this
+    function wrote to it last and cannot have changed since (:func:`fixed`), nothing else wrote the name since through
+    this module, and the attribute still exists. Returns True when written.
 
-    Saves the copy Blender makes of a layer shared with the evaluated mesh before it is written (~0.3 ms at 2×10⁵
-    points) for the layers a frame leaves as they were (support; runoff, stain, growth in most scenarios)."""
+    No values are compared: the frame cache gives the layers a frame leaves as they were as the same read-only arrays
+    (core.cache), so this costs nothing and saves the copy Blender makes of a layer shared with the evaluated mesh
+    before it is written (~0.3 ms at 2×10⁵ points) for each of them."""
     arr = np.ascontiguousarray(values, dtype=_NP_OF[data_type])
     ptr, uid = me.as_pointer(), me.session_uid
     kept = _KEPT.get(ptr)
     if kept is None or kept[0] != uid:
         kept = _KEPT[ptr] = (uid, {})
-    last = kept[1].get(name)
-    if (last is not None and arr.size == _domain_size(me, domain) * _WIDTH.get(data_type, 1) and same_bits(last, arr)
+    if (kept[1].get(name) is arr and fixed(arr) and arr.size == _domain_size(me, domain) * _WIDTH.get(data_type, 1)
             and me.attributes.find(name) >= 0):
         return False
     kept[1].pop(name, None)

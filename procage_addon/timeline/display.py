@@ -223,18 +223,19 @@ def _intp(grid_index: np.ndarray) -> np.ndarray:
 
 _CARRIED: dict[int, dict[str, tuple]] = {}
 """Per building mesh (pointer): ``{name: (grid index, source layer, carried values)}`` of the layers carried last, so
-that a layer the frame left as it was (the marks of a scenario without them, the wetness scale) is not gathered
-again and its write is skipped (bridge.write_changed sees the same array)."""
+that a layer the frame left as it was (the same read-only array from the frame cache: the marks of a scenario without
+them; the wetness scale) is not gathered again and its write is skipped (bridge.write_changed sees the same array)."""
 
 
 def _take(me, name: str, source: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """``source.take(idx)``, the array carried last under ``name`` on ``me`` when ``idx`` is the same index array and
-    ``source`` holds the same bits."""
+    """``source.take(idx)`` (read-only), the array carried last under ``name`` on ``me`` when ``idx`` and ``source``
+    are the same arrays and ``source`` cannot have changed (bridge.fixed)."""
     memo = _CARRIED.setdefault(me.as_pointer(), {})
     last = memo.get(name)
-    if last is not None and last[0] is idx and bridge.same_bits(last[1], source):
+    if last is not None and last[0] is idx and last[1] is source and bridge.fixed(source):
         return last[2]
     out = source.take(idx)
+    out.flags.writeable = False
     memo[name] = (idx, source, out)
     return out
 

@@ -112,21 +112,25 @@ def test_write_changed_skips_only_what_blender_holds_already(blender):
     bridge._write = lambda m, name, *a: writes.append(name) or real(m, name, *a)
     try:
         a = np.arange(5, dtype=np.float32)
+        a.flags.writeable = False
         assert bridge.write_changed(me, "x", a, "FLOAT", "POINT")
-        assert not bridge.write_changed(me, "x", a.copy(), "FLOAT", "POINT")  # the same values: not written
-        b = a.copy()
-        b[0] = -0.0  # equal to 0.0, but other bits: written
+        assert not bridge.write_changed(me, "x", a, "FLOAT", "POINT")  # the same read-only array: not written
+        assert bridge.write_changed(me, "x", a.copy(), "FLOAT", "POINT")  # equal values, another array: written
+        b = np.arange(5, dtype=np.float32)  # an array that may change in place: always written
         assert bridge.write_changed(me, "x", b, "FLOAT", "POINT")
-        assert np.signbit(bridge.read_point_float(me, "x")[0])
+        b[0] = 7.0
+        assert bridge.write_changed(me, "x", b, "FLOAT", "POINT")
+        assert bridge.read_point_float(me, "x")[0] == 7.0
+        assert bridge.write_changed(me, "x", a, "FLOAT", "POINT")
         bridge.write_attribute(me, "x", a + 1, "FLOAT", "POINT")  # another write of the name
-        assert bridge.write_changed(me, "x", b, "FLOAT", "POINT")
-        np.testing.assert_array_equal(bridge.read_point_float(me, "x"), b)
+        assert bridge.write_changed(me, "x", a, "FLOAT", "POINT")
+        np.testing.assert_array_equal(bridge.read_point_float(me, "x"), a)
         me.attributes.remove(me.attributes["x"])  # gone: written again
-        assert bridge.write_changed(me, "x", b, "FLOAT", "POINT")
+        assert bridge.write_changed(me, "x", a, "FLOAT", "POINT")
         assert bridge.read_point_float(me, "x") is not None
         bridge.forget_kept(me)
-        assert bridge.write_changed(me, "x", b, "FLOAT", "POINT")
-        assert writes == ["x", "x", "x", "x", "x", "x"]
+        assert bridge.write_changed(me, "x", a, "FLOAT", "POINT")
+        assert writes == ["x"] * 9  # every write but the one skipped (write_attribute writes once too)
     finally:
         bridge._write = real
         bpy.data.meshes.remove(me)
@@ -149,7 +153,7 @@ def test_layers_a_frame_leaves_as_they_were_are_not_written_and_blender_holds_a_
     real = bridge._write
     bridge._write = lambda m, attr, *a: writes.append((m.name, attr)) or real(m, attr, *a)
     try:
-        for i, f in enumerate((2, 3, 6, 4, 5, 3)):
+        for i, f in enumerate((2, 3, 4, 5, 2, 3)):
             if i == 3:  # a hand-made value on the grid (as the grid tools write it) before the frame change
                 assert bpy.ops.procage.transfer_support(input="*", layer="support", value=0.75, mode="set") \
                     == {"FINISHED"}
@@ -159,8 +163,8 @@ def test_layers_a_frame_leaves_as_they_were_are_not_written_and_blender_holds_a_
             scene.frame_set(f)
             obj = bpy.data.objects[name]
             grid = runtime.grid_object(obj)
-            if i in (0, 1, 2):
-                assert (grid.data.name, "support") not in writes and (grid.data.name, "stain") not in writes
+            if i in (1, 2):  # read from the cache after a frame read from it: the unchanged layers are shared
+                assert (grid.data.name, "support") not in writes and (grid.data.name, "stain") not in writes, i
                 assert (grid.data.name, "composite") in writes and (obj.data.name, "composite") in writes
                 assert (obj.data.name, "growth") not in writes
             if i in (3, 4):
