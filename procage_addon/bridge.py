@@ -77,6 +77,55 @@ def ensure_attribute(me: bpy.types.Mesh, name: str, data_type: str, domain: str)
 
 def write_attribute(me: bpy.types.Mesh, name: str, values: np.ndarray, data_type: str, domain: str) -> None:
     """Write ``values`` ((N,) or (N, k) for vectors/colours, N = size of the domain) into an attribute."""
+    kept = _KEPT.get(me.as_pointer())
+    if kept is not None:
+        kept[1].pop(name, None)
+    _write(me, name, values, data_type, domain)
+
+
+_KEPT: dict[int, tuple[int, dict[str, np.ndarray]]] = {}
+"""Per mesh (pointer): its ``session_uid`` and the arrays :func:`write_changed` wrote last, by attribute name. Any
+other write of the name through this module, :func:`write_mesh` and :func:`forget_kept` drop them."""
+
+
+def fixed(a: np.ndarray) -> bool:
+    """True for a read-only array that owns its data: its values cannot change (a layer the frame cache shares between
+    frames, a display array kept as it was made)."""
+    return not a.flags.writeable and a.base is None
+
+
+def write_changed(me: bpy.types.Mesh, name: str, values: np.ndarray, data_type: str, domain: str) -> bool:
+    """:func:`write_attribute` unless the attribute holds these values already: ``values`` is the very array this
+    function wrote to it last and cannot have changed since (:func:`fixed`), nothing else wrote the name since through
+    this module, and the attribute still exists. Returns True when written.
+
+    No values are compared: the frame cache gives the layers a frame leaves as they were as the same read-only arrays
+    (core.cache), so this costs nothing and saves the copy Blender makes of a layer shared with the evaluated mesh
+    before it is written (~0.3 ms at 2×10⁵ points) for each of them."""
+    arr = np.ascontiguousarray(values, dtype=_NP_OF[data_type])
+    ptr, uid = me.as_pointer(), me.session_uid
+    kept = _KEPT.get(ptr)
+    if kept is None or kept[0] != uid:
+        kept = _KEPT[ptr] = (uid, {})
+    if (kept[1].get(name) is arr and fixed(arr) and arr.size == _domain_size(me, domain) * _WIDTH.get(data_type, 1)
+            and me.attributes.find(name) >= 0):
+        return False
+    kept[1].pop(name, None)
+    _write(me, name, arr, data_type, domain)
+    kept[1][name] = arr
+    return True
+
+
+def forget_kept(me: bpy.types.Mesh | None = None) -> None:
+    """Forget what :func:`write_changed` wrote on ``me`` (on every mesh when None): after undo, a file load, or writes
+    made around this module."""
+    if me is None:
+        _KEPT.clear()
+    else:
+        _KEPT.pop(me.as_pointer(), None)
+
+
+def _write(me: bpy.types.Mesh, name: str, values: np.ndarray, data_type: str, domain: str) -> None:
     n = _domain_size(me, domain)
     arr = np.ascontiguousarray(values, dtype=_NP_OF[data_type]).reshape(-1)
     width = _WIDTH.get(data_type, 1)
@@ -198,6 +247,7 @@ def write_mesh(me: bpy.types.Mesh, mesh: Mesh) -> None:
         if kind == "INT" and len(v) and (int(v.min()) < _INT32.min or int(v.max()) > _INT32.max):
             raise GeometryError(f"face attribute {k!r} does not fit in 32-bit integers")
 
+    forget_kept(me)
     me.clear_geometry()
     me.vertices.add(mesh.n_points)
     me.loops.add(len(mesh.face_points))
