@@ -18,7 +18,7 @@ All figures are static (they depend on the grid only) and computed once per grid
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -30,15 +30,34 @@ REFERENCE_AREA = REFERENCE_CELL * REFERENCE_CELL
 """Surface (m²) of one point of the reference grid: rates per point are given per this area."""
 
 
-@dataclass(frozen=True)
 class Surface:
-    """Static per-point figures of a grid (module docstring); arrays are (N,)."""
+    """Static per-point figures of a grid (module docstring); arrays are (N,). Each is computed the first time
+    it is asked for (the open edges and the largest faces sort the grid mesh's corners: only the steps that
+    need them pay for them)."""
 
-    area: np.ndarray
-    edge: np.ndarray
-    ground: np.ndarray
-    zmin: float
-    nz: np.ndarray
+    def __init__(self, grid: GridModel) -> None:
+        self._grid = grid
+        self.zmin = float(grid.points[:, 2].min()) if grid.n else 0.0
+
+    @cached_property
+    def area(self) -> np.ndarray:
+        """(N,) float64 surface each point stands for (m²)."""
+        return point_areas(self._grid)
+
+    @cached_property
+    def edge(self) -> np.ndarray:
+        """(N,) bool points on an open edge."""
+        return open_edge_points(self._grid)
+
+    @cached_property
+    def ground(self) -> np.ndarray:
+        """(N,) bool points within the ground band of the lowest point."""
+        return self._grid.points[:, 2] <= self.zmin + ground_band(self._grid)
+
+    @cached_property
+    def nz(self) -> np.ndarray:
+        """(N,) float64 normal z of each point's largest face."""
+        return dominant_nz(self._grid)
 
 
 def point_areas(grid: GridModel) -> np.ndarray:
@@ -75,21 +94,19 @@ def open_edge_points(grid: GridModel) -> np.ndarray:
 
 def dominant_nz(grid: GridModel) -> np.ndarray:
     """(N,) float64 normal z of each point's adjacent face of largest area (the point normal's where no face
-    covers it; ties: the lower face index)."""
+    covers it; ties: the lower face index). Faces are ranked by (area descending, index); each point keeps the
+    best rank among its corners (``np.minimum.at``)."""
     mesh = grid.mesh
     out = grid.normals[:, 2].astype(np.float64)
     if mesh is None or mesh.n_faces == 0:
         return out
-    sizes = mesh.face_sizes()
-    face = owners(sizes)
-    area = mesh.areas()[face]
-    pts = mesh.face_points.astype(np.int64)
-    order = np.lexsort((face, -area, pts))  # by point, then largest area first, then lowest face
-    first = np.ones(len(order), bool)
-    first[1:] = pts[order][1:] != pts[order][:-1]
-    best = order[first]
-    fn = mesh.normals()[:, 2]
-    out[pts[best]] = fn[face[best]]
+    order = np.lexsort((np.arange(mesh.n_faces), -mesh.areas()))  # best face first
+    rank = np.empty(mesh.n_faces, np.int64)
+    rank[order] = np.arange(mesh.n_faces)
+    best = np.full(grid.n, mesh.n_faces, np.int64)
+    np.minimum.at(best, mesh.face_points, np.repeat(rank, mesh.face_sizes()))
+    hit = best < mesh.n_faces
+    out[hit] = mesh.normals()[order[best[hit]], 2]
     return out
 
 
@@ -102,10 +119,7 @@ def surface_of(grid: GridModel) -> Surface:
     """The :class:`Surface` of ``grid`` (computed once, kept on the grid object)."""
     got = grid.__dict__.get("_procage_surface")
     if got is None:
-        zmin = float(grid.points[:, 2].min()) if grid.n else 0.0
-        got = Surface(point_areas(grid), open_edge_points(grid), grid.points[:, 2] <= zmin + ground_band(grid), zmin,
-                      dominant_nz(grid))
-        grid.__dict__["_procage_surface"] = got
+        got = grid.__dict__["_procage_surface"] = Surface(grid)
     return got
 
 

@@ -151,3 +151,23 @@ def test_collapse_does_not_climb_walls_and_the_ground_holds():
     assert pulled[beside].all() and pulled[below].all()  # beside and below it is
     ground = p[:, 1] < -1e-9
     assert not pulled[ground].any()  # the ground next to a destroyed wall foot holds
+
+
+def test_each_points_largest_face_tells_wall_from_roof():
+    """surface.nz: the normal z of each point's largest adjacent face (ties: the lower face), against a loop."""
+    grid = _house(0.25)
+    mesh = grid.mesh
+    areas, normals = mesh.areas(), mesh.normals()
+    best = {}
+    for f in range(mesh.n_faces):
+        for p in mesh.face_points[mesh.face_offsets[f]:mesh.face_offsets[f + 1]]:
+            if p not in best or areas[f] > areas[best[p]]:
+                best[int(p)] = f
+    want = grid.normals[:, 2].astype(np.float64)
+    for p, f in best.items():
+        want[p] = normals[f, 2]
+    np.testing.assert_array_equal(surface_of(grid).nz, want)
+    # where the roof meets a wall the averaged normal is tilted, the largest face is not
+    tilted = (np.abs(grid.normals[:, 2]) > 0.2) & (np.abs(grid.normals[:, 2]) < 0.8)
+    assert tilted.any() and np.isin(np.round(surface_of(grid).nz[tilted], 6),
+                                    np.round(np.unique(normals[:, 2]), 6)).all()
