@@ -224,6 +224,22 @@ def _rect_roofs(mesh: Mesh, faces: np.ndarray, c: np.ndarray, params) -> Mesh:
                                mesh.attrs["heading"][faces]))
 
 
+def _rectangle_roofs(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, params,
+                     allowed: bool = True) -> tuple[np.ndarray, list[Mesh]]:
+    """``(rect (F,) bool, [roof])``: which top faces are rectangles (none unless ``allowed``), and their roofs
+    made at once (:func:`_rect_roofs`; an empty list when there are none)."""
+    rect = np.zeros(len(faces), bool)
+    quad = np.flatnonzero(np.diff(offs) == 4)
+
+    def corners(f: np.ndarray) -> np.ndarray:  # (len(f), 4, 3) corners of four-cornered faces f
+        return pts[(offs[f][:, None] + np.arange(4)[None, :]).reshape(-1)].reshape(-1, 4, 3)
+
+    if len(quad) and allowed:
+        rect[quad] = _rectangles(corners(quad))
+    r = np.flatnonzero(rect)
+    return rect, ([_rect_roofs(mesh, faces[r], corners(r), params)] if len(r) else [])
+
+
 def _rectangles(c: np.ndarray) -> np.ndarray:
     """(S,) bool: which quadrilaterals ``c`` (S, 4, 3) are rectangles."""
     e0 = c[:, 1] - c[:, 0]
@@ -238,16 +254,7 @@ def _sheds(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, par
     """Shed roofs: rectangles by ridge and flip (vectorized, :func:`_rect_roofs`) unless an ``edge`` is given, other
     top faces from their edge ``edge`` (0 by default; :func:`core.grammar.roof_polygons.shed_roof`, a loop over
     those faces)."""
-    sizes = np.diff(offs)
-    rect = np.zeros(len(faces), bool)
-    quad = np.flatnonzero(sizes == 4)
-    if len(quad) and params.edge < 0:
-        rect[quad] = _rectangles(pts[(offs[quad][:, None] + np.arange(4)[None, :]).reshape(-1)].reshape(-1, 4, 3))
-    out = []
-    if rect.any():
-        r = np.flatnonzero(rect)
-        out.append(_rect_roofs(mesh, faces[r], pts[(offs[r][:, None] + np.arange(4)[None, :]).reshape(-1)]
-                               .reshape(-1, 4, 3), params))
+    rect, out = _rectangle_roofs(mesh, faces, pts, offs, params, params.edge < 0)
     part, heading = mesh.attrs["part"][faces], mesh.attrs["heading"][faces]
     for k in np.flatnonzero(~rect):  # the top faces that are not rectangles (a few lots)
         c = pts[offs[k]:offs[k + 1]]
@@ -269,17 +276,7 @@ def _sheds(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, par
 def _hips(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, params) -> Mesh:
     """Hip roofs: rectangles vectorized (:func:`_rect_roofs`), other convex top faces by the lower envelope of
     their edge planes (:func:`core.grammar.roof_polygons.hip_roof_convex`, a loop over those faces)."""
-    sizes = np.diff(offs)
-    quad = np.flatnonzero(sizes == 4)
-    rect = np.zeros(len(faces), bool)
-    if len(quad):
-        c4 = pts[(offs[quad][:, None] + np.arange(4)[None, :]).reshape(-1)].reshape(-1, 4, 3)
-        rect[quad] = _rectangles(c4)
-    out = []
-    if rect.any():
-        r = np.flatnonzero(rect)
-        out.append(_rect_roofs(mesh, faces[r], pts[(offs[r][:, None] + np.arange(4)[None, :]).reshape(-1)]
-                               .reshape(-1, 4, 3), params))
+    rect, out = _rectangle_roofs(mesh, faces, pts, offs, params)
     part, heading = mesh.attrs["part"][faces], mesh.attrs["heading"][faces]
     for k in np.flatnonzero(~rect):  # the top faces that are not rectangles (a few lots)
         c = pts[offs[k]:offs[k + 1]]

@@ -101,12 +101,12 @@ def test_panels_draw_every_part_of_the_stack(m, blender):
     assert ("operator", "procage.node_add") in log and ("operator", "procage.section_edit") in log
     labels = " ".join(x[1] for x in log if x[0] == "label")
     assert "points at 0.1 m" in labels and "MB per cached frame" in labels  # the grid estimate
-    panels = blender.mod("procage_addon.ui.panels")
+    estimate = blender.mod("procage_addon.ui.estimate")
     full = m.models.model_of(obj).mesh  # the facade faces the grid cuts, not the realized inserts
     expect = blender.mod("core.grid").estimate_points(full, 0.1)
     assert f"≈ {expect:,} points at 0.1 m" in labels
     roof_only = blender.mod("core.grid").estimate_points(full.subset(full.select(["roof"])), 0.1)
-    assert panels.grid_estimate(obj, 0.1, ("roof",)) == roof_only < expect
+    assert estimate.grid_estimate(obj, 0.1, ("roof",)) == roof_only < expect
     # a plain mesh offers Make Ageable; nothing at all still draws the Building panel
     bpy.ops.mesh.primitive_cube_add(size=2.0)
     log = _draw_all(m, blender, bpy.context.active_object)
@@ -116,11 +116,11 @@ def test_panels_draw_every_part_of_the_stack(m, blender):
 
 @pytest.mark.parametrize("preset", ["mudbrick_house", "cga_example", "shed_house", "roof_test"])
 def test_grid_estimate_is_within_15_percent_of_the_built_grid(m, blender, preset):
-    panels = blender.mod("procage_addon.ui.panels")
+    estimate = blender.mod("procage_addon.ui.estimate")
     bpy.ops.procage.add_building(preset=preset)
     obj = bpy.context.active_object
-    cell, symbols = panels._grid_settings(obj)
-    est = panels.grid_estimate(obj, cell, symbols)
+    cell, symbols = estimate.grid_settings(obj)
+    est = estimate.grid_estimate(obj, cell, symbols)
     assert bpy.ops.procage.subdivide_grid() == {"FINISHED"}
     built = len(bpy.data.objects[obj.procage.grid].data.vertices)
     assert abs(est - built) <= 0.15 * built, (est, built)
@@ -133,12 +133,12 @@ def test_grid_estimate_of_an_imported_cityjson_building(m, blender):
                         "rotterdam_one.json")
     if not os.path.exists(path):
         pytest.skip("shared CityJSON data not present")
-    panels = blender.mod("procage_addon.ui.panels")
+    estimate = blender.mod("procage_addon.ui.estimate")
     assert bpy.ops.procage.import_cityjson(filepath=os.path.abspath(path)) == {"FINISHED"}
     obj = bpy.context.selected_objects[0]
     bpy.context.view_layer.objects.active = obj
-    cell, symbols = panels._grid_settings(obj)
-    est = panels.grid_estimate(obj, cell, symbols)
+    cell, symbols = estimate.grid_settings(obj)
+    est = estimate.grid_estimate(obj, cell, symbols)
     assert bpy.ops.procage.subdivide_grid() == {"FINISHED"}
     built = len(bpy.data.objects[obj.procage.grid].data.vertices)
     assert abs(est - built) <= 0.15 * built, (est, built)
