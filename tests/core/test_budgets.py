@@ -180,7 +180,9 @@ def test_a_plan_is_checked_once_for_its_nodes(house, monkeypatch):
 def test_simulate_refuses_the_aged_model_before_the_first_frame(tmp_path, capsys):
     src = preset_path("scenarios", "general_degradation")
     scen = tmp_path / "s.toml"
-    text = open(src, encoding="utf-8").read().replace('"../buildings/', f'"{os.path.dirname(src)}/../buildings/')
+    with open(src, encoding="utf-8") as fh:
+        text = fh.read()
+    text = text.replace('"../buildings/', f'"{os.path.dirname(src)}/../buildings/')
     scen.write_text(text.replace("resolution = 0.2", "resolution = 0.00001"))
     assert main(["simulate", str(scen), "--frames", "3", "--aged", str(tmp_path / "a.ply")]) == 2
     out = capsys.readouterr()
