@@ -143,8 +143,13 @@ def close_split(pieces: Mesh, parent: np.ndarray, section: np.ndarray, faces_par
     pieces : (Q faces) the split's pieces; parent (Q,) int64 index of the cut face, section (Q,) int64 its slab;
     faces_part (S,) int64 the part of each cut face; direction (S, 3) float64; offsets (S + 1,) int64 and cuts
     (K,) float64 the absolute cut offsets per face (CSR); lo, hi (S,) float64 the part's scope along the
-    direction. Parts are renumbered from ``first_part`` by (part, slab). Returns a new Mesh.
+    direction. Parts are renumbered from ``first_part`` by (part, slab). Pieces without area (slivers a cut
+    leaves at a corner) are dropped: they would make a closed piece of nothing. Returns a new Mesh.
     """
+    span = float(np.max(hi - lo, initial=1.0))
+    keep = pieces.areas() > 1e-9 * max(span, 1.0) ** 2  # a sliver a nanometre of the span thin
+    if not keep.all():
+        pieces, parent, section = pieces.subset(keep), parent[keep], section[keep]
     key = faces_part[parent] * (int(section.max(initial=0)) + 2) + section
     _, group = np.unique(key, return_inverse=True)
     group = group.reshape(-1).astype(np.int64)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from grammar_util import run
-from hypothesis import given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 
@@ -320,11 +320,13 @@ def test_closed_split_of_a_concave_lot_and_a_world_repeat():
 @settings(max_examples=25, deadline=None)
 @given(n=st.integers(3, 12), seed=st.integers(0, 10_000), cuts=st.lists(st.floats(0.05, 3.0), min_size=1, max_size=4),
        axis=st.sampled_from(["X", "Y", "Z"]))
+@example(n=5, seed=6517, cuts=[1.0], axis="X")  # a wall 7e-12 m wide at the scope's end: no sliver piece
 def test_random_star_lots_split_into_closed_pieces(n, seed, cuts, axis):
     rng = np.random.default_rng(seed)
     ang = np.sort(rng.uniform(0, 2 * np.pi, n))
-    if np.diff(np.r_[ang, ang[0] + 2 * np.pi]).min() < 0.05:
-        return
+    gaps = np.diff(np.r_[ang, ang[0] + 2 * np.pi])
+    # star-shaped about the origin (every gap under a half turn), so the lot is a simple polygon
+    assume(gaps.min() >= 0.05 and gaps.max() < np.pi - 0.05)
     r = rng.uniform(2.0, 6.0, n)
     fp = np.c_[r * np.cos(ang), r * np.sin(ang)].reshape(-1).tolist()
     base = {"type": "extrude", "footprint": fp, "height": 5, "symbol": "b"}
