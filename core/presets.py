@@ -18,7 +18,10 @@ A scenario preset has a ``[scenario]`` table instead; its ``building`` key names
 from __future__ import annotations
 
 import dataclasses
+import json
+import math
 import os
+import re
 import tomllib
 from collections.abc import Mapping
 from typing import Any
@@ -204,3 +207,28 @@ def load_scenario(path: str) -> Pipeline:
         raise ProblemList(problems)
     name = head.get("name", os.path.splitext(os.path.basename(path))[0])
     return Pipeline(tuple(building_nodes + nodes), name, head.get("seed", 0), FrozenDict(head))
+
+
+_BARE = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def toml_value(v: Any) -> str:
+    """``v`` (a table, list, string, number or bool) as TOML inline text (what :func:`read_toml` reads back)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, dict) or hasattr(v, "items"):
+        parts = [f"{k if _BARE.match(str(k)) else json.dumps(str(k))} = {toml_value(x)}" for k, x in v.items()]
+        return "{" + ", ".join(parts) + "}"
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    raise TypeError(f"no TOML form for {v!r}")

@@ -10,38 +10,13 @@ is the core's error naming ``<name>`` and its value.
 from __future__ import annotations
 
 import json
-import math
-import re
 from typing import Any
 
 import bpy
 
+from ...core.presets import toml_value
 from .listeners import changed, suspended
 from .rows import owner_id, resolve_rows
-
-_BARE = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def toml_value(v: Any) -> str:
-    """``v`` (a table, list, string, number or bool) as TOML inline text."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, dict) or hasattr(v, "items"):
-        parts = [f"{k if _BARE.match(str(k)) else json.dumps(str(k))} = {toml_value(x)}" for k, x in v.items()]
-        return "{" + ", ".join(parts) + "}"
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    raise TypeError(f"no TOML form for {v!r}")
 
 
 def row_text(table: Any) -> str:

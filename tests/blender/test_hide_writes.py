@@ -7,25 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.blender.attributes import mesh_attributes
+
 bpy = pytest.importorskip("bpy")
-
-
-def _attributes(me) -> dict:
-    """Every attribute of a Blender mesh but the selection (name → values in Blender's dtype)."""
-    out = {}
-    for attr in me.attributes:
-        if attr.data_type not in ("FLOAT", "INT", "INT8", "BOOLEAN", "FLOAT_VECTOR", "FLOAT_COLOR") \
-                or attr.name.startswith(".select"):
-            continue
-        width = {"FLOAT_VECTOR": 3, "FLOAT_COLOR": 4}.get(attr.data_type, 1)
-        key = {"FLOAT_VECTOR": "vector", "FLOAT_COLOR": "color"}.get(attr.data_type, "value")
-        dtype = {"INT": np.int32, "INT8": np.int8, "BOOLEAN": bool}.get(attr.data_type, np.float32)
-        n = {"POINT": len(me.vertices), "FACE": len(me.polygons), "CORNER": len(me.loops),
-             "EDGE": len(me.edges)}[attr.domain]
-        vals = np.empty(n * width, dtype)
-        attr.data.foreach_get(key, vals)
-        out[attr.name] = vals
-    return out
 
 
 def _evaluated(obj):
@@ -174,7 +158,7 @@ def test_layers_a_frame_leaves_as_they_were_are_not_written_and_blender_holds_a_
             if i == 5:
                 handlers.show_failure(scene, obj, RuntimeError("test"))
                 assert handlers.show_frame(scene, obj, force=True)
-            got = (_attributes(obj.data), _attributes(grid.data))
+            got = (mesh_attributes(obj.data), mesh_attributes(grid.data))
             orun = runtime.peek(name)
             bridge.forget_kept()
             display.forget_written(None)
@@ -182,7 +166,7 @@ def test_layers_a_frame_leaves_as_they_were_are_not_written_and_blender_holds_a_
             orun.aged_cache.clear()
             orun.aged_cache_bytes = 0
             assert handlers.show_frame(scene, obj, force=True)
-            fresh = (_attributes(obj.data), _attributes(grid.data))
+            fresh = (mesh_attributes(obj.data), mesh_attributes(grid.data))
             for g, h in zip(got, fresh):
                 assert sorted(g) == sorted(h), f
                 for k in h:

@@ -5,23 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def _attributes(me) -> dict:
-    """Every attribute of a Blender mesh Blender lets us read (name → values), for exact comparisons."""
-    bridge_types = ("FLOAT", "INT", "INT8", "BOOLEAN", "FLOAT_VECTOR", "FLOAT_COLOR")
-    out = {}
-    for attr in me.attributes:
-        if attr.data_type not in bridge_types or attr.name.startswith(".select"):
-            continue
-        width = {"FLOAT_VECTOR": 3, "FLOAT_COLOR": 4}.get(attr.data_type, 1)
-        key = {"FLOAT_VECTOR": "vector", "FLOAT_COLOR": "color"}.get(attr.data_type, "value")
-        dtype = {"INT": np.int32, "INT8": np.int8, "BOOLEAN": bool}.get(attr.data_type, np.float32)
-        n = {"POINT": len(me.vertices), "FACE": len(me.polygons), "CORNER": len(me.loops),
-             "EDGE": len(me.edges)}[attr.domain]
-        vals = np.empty(n * width, dtype)
-        attr.data.foreach_get(key, vals)
-        out[attr.name] = vals
-    return out
+from tests.blender.attributes import mesh_attributes
 
 
 def test_a_revisit_after_jumps_shows_exactly_what_a_fresh_write_shows(blender, building_with_grid):
@@ -38,7 +22,7 @@ def test_a_revisit_after_jumps_shows_exactly_what_a_fresh_write_shows(blender, b
     seen: dict[int, dict] = {}
     for i, f in enumerate((1, 2, 3, 8, 2, 7, 3, 3, 1, 8, 5, 4, 5)):
         scene.frame_set(f)
-        got = _attributes(obj.data)
+        got = mesh_attributes(obj.data)
         assert runtime.HIDDEN_ATTR in got and "material_index" in got and "position" in got
         # a fresh write of the same frame: nothing remembered, nothing kept, the frame aged again
         orun = runtime.peek(name)
@@ -46,14 +30,14 @@ def test_a_revisit_after_jumps_shows_exactly_what_a_fresh_write_shows(blender, b
         orun.aged_cache.clear()
         orun.aged_cache_bytes = 0
         assert handlers.show_frame(scene, obj, force=True)
-        fresh = _attributes(obj.data)
+        fresh = mesh_attributes(obj.data)
         assert sorted(got) == sorted(fresh), f
         for k in fresh:
             assert np.array_equal(got[k], fresh[k]), f"frame {f}: {k}"
         if i in (3, 6):  # a frame that cannot be shown hides every face: showing the frame again writes them back
             handlers.show_failure(scene, obj, RuntimeError("test"))
             assert handlers.show_frame(scene, obj, force=True)
-            again = _attributes(obj.data)
+            again = mesh_attributes(obj.data)
             for k in fresh:
                 assert np.array_equal(again[k], fresh[k]), f"frame {f} after a failed frame: {k}"
         if f in seen:
@@ -77,7 +61,7 @@ def test_a_revisit_reads_no_cache_file_and_writes_what_the_first_visit_wrote(ble
     for f in (1, 2, 3, 4):
         scene.frame_set(f)
         obj = bpy.data.objects[name]
-        first[f] = (_attributes(obj.data), _attributes(runtime.grid_object(obj).data))
+        first[f] = (mesh_attributes(obj.data), mesh_attributes(runtime.grid_object(obj).data))
     cache = runtime.peek(name).run.cache
     reads = []
     real = cache.read
@@ -86,7 +70,7 @@ def test_a_revisit_reads_no_cache_file_and_writes_what_the_first_visit_wrote(ble
         for f in (2, 4, 1, 3):
             scene.frame_set(f)
             obj = bpy.data.objects[name]
-            again = (_attributes(obj.data), _attributes(runtime.grid_object(obj).data))
+            again = (mesh_attributes(obj.data), mesh_attributes(runtime.grid_object(obj).data))
             for want, got in zip(first[f], again):
                 assert sorted(want) == sorted(got)
                 for k in want:

@@ -1,7 +1,6 @@
 """core.presets: TOML presets → pipelines, every problem at once; random documents never crash the reader."""
 
 import json
-import math
 import os
 
 import pytest
@@ -9,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from core.errors import ProblemList, ProcAgeError
-from core.presets import list_presets, load_building, load_scenario, preset_path, read_toml
+from core.presets import list_presets, load_building, load_scenario, preset_path, read_toml, toml_value
 from core.schema import get_node_type
 
 
@@ -124,27 +123,6 @@ def test_scenario_puts_the_building_first(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------- random documents
-def toml_value(v):
-    """A TOML literal for a Python value (inline tables and arrays only)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=True)
-    if isinstance(v, list):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{json.dumps(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(v)
-
-
 NODE_TYPES = ["box", "cylinder", "extrude", "roof", "roof_extrude", "subdivide_facade", "subdivide_scope", "repeat",
               "choose", "insert", "component_split", "group_normal", "translate", "nonsense"]
 KEYS = ["size", "position", "symbol", "input", "sections", "axis", "kind", "pitch", "height", "count", "symbols",
