@@ -19,10 +19,6 @@ from .. import bridge
 from . import runtime
 
 
-def _write_colors(me, values: np.ndarray, hi: float) -> None:
-    bridge.write_layer_color(me, values, 0.0, hi)
-
-
 def _write_color_rows(me, rows: np.ndarray, changed: bool = False) -> None:
     """Write (P, 4) float32 colours (``bridge.layer_colors`` of a layer) as the display colour attribute (``changed``:
     only when they differ from the colours written last, bridge.write_changed)."""
@@ -73,18 +69,23 @@ def _made(memo: dict | None, key: tuple, make):
 
 
 def write_grid_state(grid_obj, state, layer: str = "composite", scale: np.ndarray | None = None,
-                     memo: dict | None = None) -> np.ndarray:
+                     memo: dict | None = None, colors: bool = True) -> np.ndarray | None:
     """Write the layers of ``state`` ((N,) float32 each), their :data:`WETNESS_ATTR` (with the grid's
     ``scale``, see :func:`wetness`) and the colour of ``layer`` onto the grid object's mesh (N points);
     returns the (N, 4) float32 colours (the aged mesh shows the same ones). ``memo``: a dict kept with the frame
-    (``aged.display_memo``) that keeps the wetness and colours made for it."""
+    (``aged.display_memo``) that keeps the wetness and colours made for it. ``colors`` False: the grid is not
+    drawn (the aged look hides it), so its colours are neither made nor written and None is returned (the frame
+    handler draws the frame again when the grid is shown)."""
     me = grid_obj.data
     for name in LAYERS:  # a layer the frame left as it was is not written again (bridge.write_changed)
         bridge.write_changed(me, name, state.layer(name), "FLOAT", "POINT")
-    wet, rows = _made(memo, ("grid", layer), lambda: (
-        wetness(state.rain, scale), bridge.layer_colors(state.layer(layer), 0.0, _display_max(state, layer))))
+    wet = _made(memo, ("grid wetness",), lambda: wetness(state.rain, scale))
     bridge.write_changed(me, WETNESS_ATTR, wet, "FLOAT", "POINT")
-    _write_color_rows(me, rows, changed=True)
+    rows = None
+    if colors:
+        rows = _made(memo, ("grid", layer), lambda: bridge.layer_colors(state.layer(layer), 0.0,
+                                                                        _display_max(state, layer)))
+        _write_color_rows(me, rows, changed=True)
     me.update()
     return rows
 
@@ -252,24 +253,24 @@ def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndar
     ``scale``) and the display colour of ``layer`` of each point's grid point; ``colors``: the grid's (N, 4)
     colours of ``layer`` when already made (gathered instead of made again); ``memo``: as for
     :func:`write_grid_state` (only with ``colors``)."""
-    if memo is None or colors is None or len(colors) != state.n:
-        memo = None
+    if colors is not None and len(colors) != state.n:
+        colors = memo = None
 
     def carried():
         idx = _intp(grid_index)
         rain = state.rain.take(idx)
         wet = wetness(rain, None if scale is None else _take(me, "wetness scale", scale, idx))
         out = {"rain": rain, "composite": state.composite.take(idx), WETNESS_ATTR: wet, **_marks(me, state, idx)}
-        rows = gather_rows(colors, idx) if colors is not None and len(colors) == state.n else None
+        if colors is not None:  # the grid's colours, gathered
+            rows = gather_rows(colors, idx)
+        else:  # the same colours made from the layer's values at the points (colours are per value)
+            rows = bridge.layer_colors(state.layer(layer).take(idx), 0.0, _display_max(state, layer))
         return out, rows
 
     layers, rows = _made(memo, ("shell", layer, grid_index.shape), carried)
     for name, values in layers.items():
         bridge.write_changed(me, name, values, "FLOAT", "POINT")
-    if rows is not None:
-        _write_color_rows(me, rows, changed=True)
-    else:
-        _write_colors(me, state.layer(layer)[grid_index], _display_max(state, layer))
+    _write_color_rows(me, rows, changed=True)
     me.update()
 
 

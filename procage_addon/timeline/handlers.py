@@ -136,8 +136,15 @@ class _Progress:
             self.wm = None
 
 
+def grid_drawn(grid_obj) -> bool:
+    """Whether the grid object is drawn in the viewport (the layer view): only then are its colours made and
+    written (the aged look hides it; a hidden grid's colours are written when it is shown: it is part of the
+    frame's key)."""
+    return not grid_obj.hide_viewport
+
+
 def _key(frame: int, layer: str, *objs) -> tuple:
-    out: list = [frame, layer]
+    out: list = [frame, layer, grid_drawn(objs[0]) if objs and objs[0] is not None else True]
     for o in objs:
         out += [o.data.as_pointer(), len(o.data.vertices)] if o is not None else [0, 0]
     return tuple(out)
@@ -194,7 +201,8 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False, 
         raise FrameError(frame, exc) from exc
     t2 = time.perf_counter()
     memo = aged.display_memo(shell)
-    colors = display.write_grid_state(grid_obj, state, layer, display.wetness_scale(run.grid), memo)
+    colors = display.write_grid_state(grid_obj, state, layer, display.wetness_scale(run.grid), memo,
+                                      colors=grid_drawn(grid_obj))
     t3 = time.perf_counter()
     if shell is not None:
         display.write_aged_shell(orun, obj, shell, state, layer, colors, memo)

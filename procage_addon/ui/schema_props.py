@@ -372,11 +372,43 @@ def to_table(schema: NodeSchema, props: Any) -> dict[str, Any]:
     return {p.name: PROP_KINDS[p.kind].read(p, props) for p in schema.params}
 
 
+_PARSED: dict = {}
+"""Parameter instances made by :func:`to_params`, by schema and raw table: the frame handler asks for the stack's
+parameters on every frame, and a table parses to the same frozen instance every time."""
+_PARSED_MAX = 512
+
+
+def _hashable(value: Any) -> Any:
+    """A hashable twin of a raw table value (lists and tuples as tuples, dicts as sorted item tuples), tagged by
+    type so that values that compare equal across types (1 and 1.0 and True) stay apart."""
+    if isinstance(value, Mapping):
+        return ("m", tuple(sorted((str(k), _hashable(v)) for k, v in value.items())))
+    if isinstance(value, list | tuple):
+        return ("l", tuple(_hashable(v) for v in value))
+    if isinstance(value, float):  # -0.0 and 0.0 (and every NaN) apart
+        return ("f", repr(value))
+    return (type(value).__name__, value)
+
+
 def to_params(schema: NodeSchema, props: Any, where: str = "", key: str = "") -> Any:
-    """The core parameter instance of ``props``, validated by ``NodeSchema.parse``; raises ProblemList."""
-    params, problems = schema.parse(to_table(schema, props), where or schema.type, key)
+    """The core parameter instance of ``props``, validated by ``NodeSchema.parse``; raises ProblemList (a table
+    that parsed once gives the kept instance: parameter instances are frozen)."""
+    table = to_table(schema, props)
+    try:
+        memo = (schema.type, _hashable(table))
+        hash(memo)
+    except TypeError:
+        memo = None
+    hit = _PARSED.get(memo) if memo is not None else None
+    if hit is not None:
+        return hit
+    params, problems = schema.parse(table, where or schema.type, key)
     if problems:
         raise ProblemList(problems)
+    if memo is not None:
+        if len(_PARSED) >= _PARSED_MAX:
+            _PARSED.clear()
+        _PARSED[memo] = params
     return params
 
 

@@ -160,3 +160,32 @@ def test_preferences_are_used(m, blender, tmp_path, building_with_grid):
         p.kept_frames_mb = prefs.DEFAULT_KEPT_MB
         p.default_cell_size = prefs.DEFAULT_CELL_SIZE
     assert runtime.CACHE_ROOT == "//procage_cache" and aged.AGED_CACHE_BYTES == 512 * 2**20
+
+
+def test_the_layer_view_shows_the_colours_of_the_frame_scrubbed_to_while_the_grid_was_hidden(
+        m, blender, building_with_grid):
+    import numpy as np
+
+    bridge = blender.mod("procage_addon.bridge")
+    obj = building_with_grid(3)
+    grid = bpy.data.objects[obj.procage.grid]
+    scene = bpy.context.scene
+
+    def colors(me):
+        out = np.empty(len(me.vertices) * 4, np.float32)
+        me.attributes[bridge.COLOR_ATTR].data.foreach_get("color", out)
+        return out.reshape(-1, 4)
+
+    def expected(me):
+        return bridge.layer_colors(bridge.read_point_float(me, "composite"))
+
+    scene.frame_set(1)
+    scene.frame_set(3)  # scrubbed with the aged look: the hidden grid's colours are left as they were
+    assert grid.hide_viewport
+    # the building's colour attribute (the solid view's attribute colours) follows the frame all the same
+    np.testing.assert_array_equal(colors(obj.data), expected(obj.data))
+    obj.procage.display_mode = "LAYER"  # the grid is drawn now, in the colours of frame 3
+    np.testing.assert_array_equal(colors(grid.data), expected(grid.data))
+    scene.frame_set(2)
+    np.testing.assert_array_equal(colors(grid.data), expected(grid.data))
+    np.testing.assert_array_equal(colors(obj.data), expected(obj.data))
