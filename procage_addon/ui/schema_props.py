@@ -246,8 +246,7 @@ PROP_KINDS: dict[str, PropKind] = {
                      lambda p, props: _size_value(getattr(props, p.name), getattr(props, f"{p.name}_relative")),
                      _write_size, _draw_size),
     "sections": PropKind(_define_sections,
-                         lambda p, props: [{"size": _size_value(s.value, s.relative), "symbol": s.symbol}
-                                           for s in getattr(props, p.name)],
+                         lambda p, props: sections.rows_table(getattr(props, p.name), _f32, _fmt),
                          _write_sections, sections.draw_sections),
     "table": _JSON,
     "tables": PropKind(_define_tables, _read_tables, _write_tables, tables.draw_tables),
@@ -427,13 +426,18 @@ def from_params(schema: NodeSchema, params: Any, props: Any) -> None:
 
 
 def section_args(sections: list[Any]) -> list[dict[str, Any]]:
-    """Operator keyword value for a ``sections`` parameter from sizes or ``{size, symbol}`` tables, e.g.
+    """Operator keyword value for a ``sections`` parameter from sizes, ``{size, symbol}`` tables and one
+    ``{repeat = [...]}`` group, e.g.
     ``section_args([2, "1r", {"size": 0.8, "symbol": "window"}])`` (scripts must give every field)."""
     out = []
     for s in sections:
+        if isinstance(s, Mapping) and "repeat" in s:  # a repeat group: its rows marked repeat
+            out.extend(dict(row, repeat=True) for row in section_args(list(s["repeat"])))
+            continue
         size, symbol = (s.get("size"), s.get("symbol", "")) if isinstance(s, Mapping) else (s, "")
         z = _as_size(size)
-        out.append({"name": "", "value": z.value, "relative": z.relative, "symbol": symbol})
+        out.append({"name": "", "value": z.value, "relative": z.relative, "fraction": z.fraction, "repeat": False,
+                    "symbol": symbol})
     return out
 
 

@@ -88,6 +88,37 @@ def test_from_params_then_to_params_is_identity(kinds, m):
     assert table["width"] == 0.8 and table["sections"][0]["size"] == "2.0r"
 
 
+def test_fractions_and_the_repeat_group_survive_the_panel_rows(kinds, m):
+    # CGA sizes a preset may hold: the rows show them (' and * toggles) and give the same sections back
+    schema, pg = kinds
+    m.schema_props.fill_defaults(schema, pg)
+    sections = [{"size": 1.0, "symbol": "a"},
+                {"repeat": [{"size": "~1", "symbol": "w"}, {"size": 0.2, "symbol": "p"},
+                            {"size": "'0.1", "symbol": "q"}]},
+                {"size": "'0.25", "symbol": "b"}]
+    params = schema.make(**{**{p.name: getattr(m.schema_props.to_params(schema, pg), p.name) for p in schema.params},
+                            "sections": sections})
+    m.schema_props.from_params(schema, params, pg)
+    rows = [(r.value, r.relative, r.fraction, r.repeat, r.symbol) for r in pg.sections]
+    assert rows == [(1.0, False, False, False, "a"), (1.0, True, False, True, "w"),
+                    (pytest.approx(0.2), False, False, True, "p"), (pytest.approx(0.1), False, True, True, "q"),
+                    (0.25, False, True, False, "b")]
+    assert m.schema_props.to_params(schema, pg) == params
+    # a size is floating or a fraction: setting one clears the other
+    pg.sections[4].relative = True
+    assert (pg.sections[4].relative, pg.sections[4].fraction) == (True, False)
+    pg.sections[4].fraction = True
+    assert (pg.sections[4].relative, pg.sections[4].fraction) == (False, True)
+    # rows marked repeat apart are two groups: refused, naming the parameter
+    pg.sections[2].repeat = False
+    with pytest.raises(m.errors.ProblemList, match="one repeat group per split"):
+        m.schema_props.to_params(schema, pg, "obj", "nodes[0]")
+    # operator arguments take the same group
+    args = m.schema_props.section_args(sections)
+    assert [a["repeat"] for a in args] == [False, True, True, True, False]
+    assert [a["fraction"] for a in args] == [False, False, False, True, True]
+
+
 def test_bad_values_are_the_cores_errors_naming_key_and_value(kinds, m):
     schema, pg = kinds
     m.schema_props.fill_defaults(schema, pg)
@@ -438,8 +469,7 @@ def test_bad_input_cancels_and_keeps_the_mesh(m):
     before = m.bridge.read_mesh(obj.data)
     # a section of size 0 is valid CGA (never generated); more sections than a split takes is the bad value here
     with pytest.raises(RuntimeError, match=r"sections.*1,000 items"):
-        bpy.ops.procage.subdivide_facade(axis="X", sections=[
-            {"name": "", "value": 1.0, "relative": False, "symbol": ""}] * 1001)
+        bpy.ops.procage.subdivide_facade(axis="X", sections=m.schema_props.section_args([1.0] * 1001))
     with pytest.raises(RuntimeError, match="repeat.axis"):
         bpy.ops.procage.repeat(axis="Z", space="facade", size=0.5)
     m.bridge.set_face_selection(obj.data, np.zeros(6, bool))
