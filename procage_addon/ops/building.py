@@ -27,7 +27,7 @@ import bpy
 from ...core.errors import GeometryError, ProblemList, ProcAgeError
 from ...core.grammar.build import GRAMMAR_STAGES
 from ...core.grammar.model import ProceduralModel
-from ...core.presets import list_presets, load_building, preset_path
+from ...core.presets import PRESETS_DIR, list_presets, load_building, preset_path
 from ...core.schema import Node, Pipeline, get_node_type
 from ...core.stacks import AUTO_SCENARIO, NO_SCENARIO, acts_on, default_stack, fit_grid_input, symbol_presets
 from .. import bridge, prefs
@@ -127,11 +127,39 @@ def create_building(context: Any, pipeline: Pipeline, name: str, preset: str = "
 _preset_items: list[tuple[str, str, str]] = []
 
 
+RULES_PREFIX = "rules/"
+"""Identifier prefix of the shipped CGA rule files (``presets/rules/*.cga``) among the Add Building presets."""
+
+
+def rule_files() -> list[str]:
+    """Names (without .cga) of the shipped CGA rule files, sorted."""
+    folder = os.path.join(PRESETS_DIR, "rules")
+    return sorted(f[:-4] for f in os.listdir(folder) if f.endswith(".cga")) if os.path.isdir(folder) else []
+
+
+def building_file(preset: str) -> str:
+    """The file of an Add Building preset identifier: ``presets/buildings/<name>.toml``, or for ``rules/<name>``
+    the rule file ``presets/rules/<name>.cga``."""
+    if preset.startswith(RULES_PREFIX):
+        return os.path.join(PRESETS_DIR, "rules", preset[len(RULES_PREFIX):] + ".cga")
+    return preset_path("buildings", preset)
+
+
+def load_building_file(path: str) -> Pipeline:
+    """The pipeline of a building TOML file, or of a CGA rule file (``.cga``, compiled into the same nodes)."""
+    if path.lower().endswith(".cga"):
+        from ...core.grammar.cga_file import load_rules
+
+        return load_rules(path)
+    return load_building(path)
+
+
 def _presets(self: Any, context: Any) -> list[tuple[str, str, str]]:
     names = list_presets("buildings")
     # Blender keeps only a borrowed reference: the list must outlive the call
-    _preset_items[:] = [(n, n.replace("_", " ").title(), f"presets/buildings/{n}.toml") for n in names] or [
-        ("NONE", "No Presets", "presets/buildings is empty")]
+    _preset_items[:] = [(n, n.replace("_", " ").title(), f"presets/buildings/{n}.toml") for n in names] + [
+        (RULES_PREFIX + n, n.replace("_", " ").title() + " (CGA)", f"CGA rule file presets/rules/{n}.cga, compiled "
+         "into grammar nodes") for n in rule_files()] or [("NONE", "No Presets", "presets/buildings is empty")]
     return _preset_items
 
 
@@ -156,7 +184,8 @@ class PROCAGE_OT_add_building(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     preset: bpy.props.EnumProperty(name="Preset", description="Building preset", items=_presets)
-    filepath: bpy.props.StringProperty(name="File", description="A building TOML file instead of a preset",
+    filepath: bpy.props.StringProperty(name="File", description="A building TOML file or CGA rule file (.cga) "
+                                                                "instead of a preset",
                                        subtype="FILE_PATH", options={"SKIP_SAVE"})
     seed: bpy.props.IntProperty(name="Seed", description="Seed of the stochastic choices (-1: the preset's)",
                                 default=-1, min=-1)
@@ -169,10 +198,10 @@ class PROCAGE_OT_add_building(bpy.types.Operator):
         return context.mode == "OBJECT" or poll.refuse(cls, "Leave Edit Mode first: buildings are added in Object Mode")
 
     def execute(self, context):
-        path = bpy.path.abspath(self.filepath) if self.filepath else preset_path("buildings", self.preset)
+        path = bpy.path.abspath(self.filepath) if self.filepath else building_file(self.preset)
         name = os.path.splitext(os.path.basename(path))[0]
         try:
-            pipeline = load_building(path)
+            pipeline = load_building_file(path)
             create_building(context, pipeline, name, name, None if self.seed < 0 else self.seed,
                             self.scenario, path)
         except ProcAgeError as exc:

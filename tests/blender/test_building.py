@@ -239,6 +239,27 @@ def test_add_building_for_each_preset(m):
         assert obj.procage.last_error == ""
 
 
+def test_add_building_offers_the_shipped_rule_files_and_takes_a_rule_file_path(m, tmp_path):
+    # a CGA rule file is compiled into the same grammar nodes as `python -m core build FILE.cga`
+    rules = m.ops_building.rule_files()
+    assert "street_house" in rules
+    items = [i[0] for i in m.ops_building._presets(None, bpy.context)]
+    assert "rules/street_house" in items and "mudbrick_house" in items
+    path = m.ops_building.building_file("rules/street_house")
+    ref = m.grammar.build(m.ops_building.load_building_file(path), None).realize()
+    assert bpy.ops.procage.add_building(preset="rules/street_house", scenario="none") == {"FINISHED"}
+    got = m.bridge.read_mesh(bpy.context.active_object.data)
+    assert got.n_faces == ref.n_faces and got.n_points == ref.n_points
+    np.testing.assert_allclose(np.sort(got.points, axis=0), np.sort(ref.points, axis=0), atol=1e-5)
+    # a rule file given by path, with an error: the file, line and column are reported, nothing is added
+    bad = tmp_path / "bad.cga"
+    bad.write_text("Lot --> extrude(10) Mass\nMass --> comp(f) { top: Roof | side: }\n", encoding="utf-8")
+    n = len(bpy.data.objects)
+    with pytest.raises(RuntimeError, match=r"bad\.cga"):
+        bpy.ops.procage.add_building(filepath=str(bad), scenario="none")
+    assert len(bpy.data.objects) == n
+
+
 def test_add_building_scenario_option(m):
     path = m.presets.preset_path
     mudbrick = m.presets.load_building(path("buildings", "mudbrick_house"))
