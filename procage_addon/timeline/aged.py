@@ -2,8 +2,9 @@
 
 A frame's aged model is a function of its cached state and the parameters only, so the frames shown last are
 kept in memory (up to :data:`AGED_CACHE_BYTES` per building) for scrubbing back and forth, as shells (see
-``core.aging.shell``) in the types Blender takes them, with the state they were aged from and the arrays the display
-made of it (a revisit writes them again and computes nothing).
+``core.aging.shell``) in the types Blender takes them, with the state they were aged from: a revisit reads and ages
+nothing. The display arrays made of the state (the layers gathered to the shell's points, wetness, colours) are made
+again on a revisit (~2 ms at 2×10⁵ points): kept, they were 6 MB a frame of fresh memory for every first visit.
 """
 
 from __future__ import annotations
@@ -15,10 +16,9 @@ from ...core.state import LAYERS
 from .display import material_index
 
 AGED_CACHE_BYTES = 512 * 2**20
-"""Aged frames kept in memory per building, for scrubbing back and forth, with their states and display arrays: about
-20 MB a frame at 2.2×10⁵ grid points (a real LoD1 building at 0.1 m, 1.6×10⁵ shell points), so some 25 frames."""
-DISPLAY_BYTES = 32
-"""Bytes per grid and per shell point of the display arrays kept with a frame (colour, wetness, rain, composite)."""
+"""Aged frames kept in memory per building, for scrubbing back and forth, with their states: about 8 MB a frame at
+2.2×10⁵ grid points (a real LoD1 building at 0.1 m, 1.6×10⁵ shell points; less where neighbouring frames share
+arrays), so some 60 frames."""
 
 
 def _frame_bytes(shown) -> int:
@@ -26,8 +26,8 @@ def _frame_bytes(shown) -> int:
         extra = getattr(shown, "material_index", None)
         state = getattr(shown, "state", None)
         kept = 0
-        if state is not None:  # the state, and what the display makes of it for the grid and the shell
-            kept = sum(state.layer(k).nbytes for k in LAYERS) + DISPLAY_BYTES * (state.n + len(shown.grid_index))
+        if state is not None:  # the state it was aged from
+            kept = sum(state.layer(k).nbytes for k in LAYERS)
         return int(shown.mesh.points.nbytes + shown.hidden.nbytes + shown.grid_index.nbytes
                    + shown.mesh.attrs["layer"].nbytes + (extra.nbytes if extra is not None else 0) + kept)
     mesh, grid_index = shown
@@ -52,11 +52,6 @@ def kept_state(orun, frame: int):
     """The state of ``frame`` kept with its aged frame (None when it is not kept): a revisit needs no cache read."""
     hit = orun.aged_cache.get(frame)
     return getattr(hit, "state", None)
-
-
-def display_memo(shell) -> dict | None:
-    """The dict a kept frame keeps its display arrays in (display.write_grid_state), None for a frame not kept."""
-    return getattr(shell, "display", None)
 
 
 def aged_frame(orun, state, frame: int):
@@ -85,7 +80,7 @@ def aged_frame(orun, state, frame: int):
     out.mesh.points = np.ascontiguousarray(out.mesh.points, dtype=np.float32)
     out.grid_index = out.grid_index.astype(np.int32)
     _share(out, next(reversed(cache.values()), None), peeling_layers(run.pipeline))
-    out.state, out.display = state, {}  # a revisit reads nothing and makes nothing again
+    out.state = state  # a revisit reads nothing and ages nothing
     size = _frame_bytes(out)
     if size <= AGED_CACHE_BYTES:
         cache[frame] = out
@@ -94,7 +89,7 @@ def aged_frame(orun, state, frame: int):
             _, old = cache.popitem(last=False)
             orun.aged_cache_bytes -= _frame_bytes(old)
     else:
-        out.state = out.display = None
+        out.state = None
     return out
 
 

@@ -58,33 +58,20 @@ def wetness_scale(grid) -> np.ndarray:
     return grid_factor(grid)
 
 
-def _made(memo: dict | None, key: tuple, make):
-    """``make()``, kept in ``memo`` under ``key`` (a frame's display arrays, kept with the frame for revisits)."""
-    if memo is None:
-        return make()
-    got = memo.get(key)
-    if got is None:
-        got = memo[key] = make()
-    return got
-
-
 def write_grid_state(grid_obj, state, layer: str = "composite", scale: np.ndarray | None = None,
-                     memo: dict | None = None, colors: bool = True) -> np.ndarray | None:
+                     colors: bool = True) -> np.ndarray | None:
     """Write the layers of ``state`` ((N,) float32 each), their :data:`WETNESS_ATTR` (with the grid's
     ``scale``, see :func:`wetness`) and the colour of ``layer`` onto the grid object's mesh (N points);
-    returns the (N, 4) float32 colours (the aged mesh shows the same ones). ``memo``: a dict kept with the frame
-    (``aged.display_memo``) that keeps the wetness and colours made for it. ``colors`` False: the grid is not
+    returns the (N, 4) float32 colours (the aged mesh shows the same ones). ``colors`` False: the grid is not
     drawn (the aged look hides it), so its colours are neither made nor written and None is returned (the frame
     handler draws the frame again when the grid is shown)."""
     me = grid_obj.data
     for name in LAYERS:  # a layer the frame left as it was is not written again (bridge.write_changed)
         bridge.write_changed(me, name, state.layer(name), "FLOAT", "POINT")
-    wet = _made(memo, ("grid wetness",), lambda: wetness(state.rain, scale))
-    bridge.write_changed(me, WETNESS_ATTR, wet, "FLOAT", "POINT")
+    bridge.write_changed(me, WETNESS_ATTR, wetness(state.rain, scale), "FLOAT", "POINT")
     rows = None
     if colors:
-        rows = _made(memo, ("grid", layer), lambda: bridge.layer_colors(state.layer(layer), 0.0,
-                                                                        _display_max(state, layer)))
+        rows = bridge.layer_colors(state.layer(layer), 0.0, _display_max(state, layer))
         _write_color_rows(me, rows, changed=True)
     me.update()
     return rows
@@ -248,27 +235,21 @@ def _marks(me, state, idx: np.ndarray) -> dict:
 
 
 def _carry_layers(me, state, grid_index: np.ndarray, layer: str, colors: np.ndarray | None = None,
-                  scale: np.ndarray | None = None, memo: dict | None = None) -> None:
+                  scale: np.ndarray | None = None) -> None:
     """``rain``, ``composite``, the weathering marks (``stain``, ``growth``), the wetness (with the grid's
     ``scale``) and the display colour of ``layer`` of each point's grid point; ``colors``: the grid's (N, 4)
-    colours of ``layer`` when already made (gathered instead of made again); ``memo``: as for
-    :func:`write_grid_state` (only with ``colors``)."""
+    colours of ``layer`` when already made (gathered instead of made again)."""
     if colors is not None and len(colors) != state.n:
-        colors = memo = None
-
-    def carried():
-        idx = _intp(grid_index)
-        rain = state.rain.take(idx)
-        wet = wetness(rain, None if scale is None else _take(me, "wetness scale", scale, idx))
-        out = {"rain": rain, "composite": state.composite.take(idx), WETNESS_ATTR: wet, **_marks(me, state, idx)}
-        if colors is not None:  # the grid's colours, gathered
-            rows = gather_rows(colors, idx)
-        else:  # the same colours made from the layer's values at the points (colours are per value)
-            rows = bridge.layer_colors(state.layer(layer).take(idx), 0.0, _display_max(state, layer))
-        return out, rows
-
-    layers, rows = _made(memo, ("shell", layer, grid_index.shape), carried)
-    for name, values in layers.items():
+        colors = None
+    idx = _intp(grid_index)
+    rain = state.rain.take(idx)
+    wet = wetness(rain, None if scale is None else _take(me, "wetness scale", scale, idx))
+    out = {"rain": rain, "composite": state.composite.take(idx), WETNESS_ATTR: wet, **_marks(me, state, idx)}
+    if colors is not None:  # the grid's colours, gathered
+        rows = gather_rows(colors, idx)
+    else:  # the same colours made from the layer's values at the points (colours are per value)
+        rows = bridge.layer_colors(state.layer(layer).take(idx), 0.0, _display_max(state, layer))
+    for name, values in out.items():
         bridge.write_changed(me, name, values, "FLOAT", "POINT")
     _write_color_rows(me, rows, changed=True)
     me.update()
@@ -299,15 +280,14 @@ def write_aged_mesh(orun, aged_obj, mesh, state, layer: str = "composite", grid_
     _carry_layers(me, state, orun.aged_map, layer, scale=wetness_scale(orun.run.grid))
 
 
-def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", colors: np.ndarray | None = None,
-                     memo: dict | None = None) -> None:
+def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", colors: np.ndarray | None = None
+                     ) -> None:
     """Show an aged frame given as a shell (``AgedModel.shell``): while the building holds the shell's
     topology only the points, the ``hidden`` and ``layer`` face flags and the material slots are written;
     the faces the frame does not show are removed by the :data:`runtime.HIDE_MODIFIER` Geometry Nodes modifier
     (which the building must already have: :func:`runtime.hide_ready`).
     ``rain``, ``composite`` and the display colour are carried over from the grid as for a mesh
-    (``colors``: the grid's colours of ``layer`` when :func:`write_grid_state` just made them; ``memo``: as for
-    :func:`write_grid_state`)."""
+    (``colors``: the grid's colours of ``layer`` when :func:`write_grid_state` just made them)."""
     me = aged_obj.data
     mesh = shell.mesh
     layers = peeling_layers(orun.run.pipeline)
@@ -322,4 +302,4 @@ def write_aged_shell(orun, aged_obj, shell, state, layer: str = "composite", col
         if "layer" in mesh.attrs:
             _write_face_flag(me, written, "layer", mesh.attrs["layer"], "INT")
     orun.aged_map = shell.grid_index
-    _carry_layers(me, state, orun.aged_map, layer, colors, wetness_scale(orun.run.grid), memo)
+    _carry_layers(me, state, orun.aged_map, layer, colors, wetness_scale(orun.run.grid))

@@ -200,12 +200,11 @@ def show_frame(scene, obj, scene_frame: int | None = None, force: bool = False, 
     except Exception as exc:  # noqa: BLE001 - the aging of this frame failed: nothing of it is shown
         raise FrameError(frame, exc) from exc
     t2 = time.perf_counter()
-    memo = aged.display_memo(shell)
-    colors = display.write_grid_state(grid_obj, state, layer, display.wetness_scale(run.grid), memo,
+    colors = display.write_grid_state(grid_obj, state, layer, display.wetness_scale(run.grid),
                                       colors=grid_drawn(grid_obj))
     t3 = time.perf_counter()
     if shell is not None:
-        display.write_aged_shell(orun, obj, shell, state, layer, colors, memo)
+        display.write_aged_shell(orun, obj, shell, state, layer, colors)
     else:  # no hide modifier (removed, or never set up): the plain aged mesh, and nothing is added
         display.write_aged_mesh(orun, obj, mesh, state, layer)
     t4 = time.perf_counter()

@@ -1,5 +1,5 @@
 """Revisits in real Blender: the shell's face flags are written only when they changed, a kept frame keeps its
-state and display arrays, and whatever the order of visits every attribute equals a fresh write."""
+state, and whatever the order of visits every attribute equals a fresh write."""
 
 from __future__ import annotations
 
@@ -49,8 +49,8 @@ def test_a_revisit_after_jumps_shows_exactly_what_a_fresh_write_shows(blender, b
 
 
 def test_a_revisit_reads_no_cache_file_and_writes_what_the_first_visit_wrote(blender, building_with_grid):
-    """A kept aged frame keeps its state and the display arrays made of it: a revisit reads nothing from the cache
-    and computes nothing, and writes exactly what the first visit wrote, on the grid and on the building."""
+    """A kept aged frame keeps its state: a revisit reads nothing from the cache and ages nothing, and writes exactly
+    what the first visit wrote, on the grid and on the building."""
     import bpy
 
     obj = building_with_grid(frames=4)
