@@ -18,8 +18,9 @@ _PIVOT = Param("pivot", "enum", "origin", "Pivot of each part: its scope origin 
                choices=("origin", "center"))
 
 
-def _transform(model, params, matrix: np.ndarray, offset: np.ndarray, pivot: str):
-    """Apply ``p' = pivot + matrix · (p − pivot) + offset`` to every selected part (vectorized)."""
+def _transform(model, params, matrix: np.ndarray, offset: np.ndarray, pivot: str, sizes: np.ndarray | None = None):
+    """Apply ``p' = pivot + matrix · (p − pivot) + offset`` to every selected part (vectorized); with ``sizes``
+    (3,) the matrix is each part's own diagonal scaling to those scope sizes (CGA's absolute s())."""
     mesh = model.mesh
     mask = select(mesh, params.input)
     sub = ensure_attrs(mesh.subset(mask))
@@ -35,7 +36,14 @@ def _transform(model, params, matrix: np.ndarray, offset: np.ndarray, pivot: str
     np.maximum.at(hi, pgroup, sub.points)
     piv = lo if pivot == "origin" else 0.5 * (lo + hi)
     rel = sub.points - piv[pgroup]
-    sub.points = piv[pgroup] + rel @ matrix.T + offset
+    if sizes is not None:
+        extent = hi - lo
+        if (extent < 1e-9).any():
+            raise NodeInputError("factors", [float(v) for v in sizes], "absolute sizes of solids with a 3D scope "
+                                 "(a flat part cannot be scaled to a size)")
+        sub.points = piv[pgroup] + rel * (sizes[None, :] / extent)[pgroup]
+    else:
+        sub.points = piv[pgroup] + rel @ matrix.T + offset
     # the scope frame turns with the solid: its x axis goes where the matrix takes it (seen from above)
     h = np.radians(sub.attrs["heading"])
     x = np.stack([np.cos(h), np.sin(h), np.zeros_like(h)], axis=1) @ matrix.T
@@ -99,7 +107,10 @@ SCALE = NodeSchema(
     "Scale the solids of the input symbols by factors along X, Y, Z about their scope origin or centre "
     "(CGA s() relative to the current size); negative factors mirror.",
     (input_param("building", "solids"),
-     Param("factors", "vec3", (1.0, 1.0, 1.0), "Scale factors along X, Y, Z", min=-1e6, max=1e6),
+     Param("factors", "vec3", (1.0, 1.0, 1.0), "Scale factors along X, Y, Z (with mode 'size': the sizes in "
+           "metres)", min=-1e6, max=1e6),
+     Param("mode", "enum", "factors", "'factors' multiply each part's size; 'size' sets each part's scope to the "
+           "given sizes (CGA's absolute s(x, y, z))", choices=("factors", "size")),
      _PIVOT, _COPY, _SYMBOL),
 )
 
@@ -108,6 +119,7 @@ SCALE = NodeSchema(
 def scale(model, params, ctx):
     """Scale every selected part about its pivot (mirroring keeps normals outward)."""
     f = np.array(params.factors)
-    if (np.abs(f) < 1e-9).any():
-        raise NodeInputError("factors", list(params.factors), "non-zero scale factors (zero flattens the solid)")
-    return _transform(model, params, np.diag(f), np.zeros(3), params.pivot)
+    if (np.abs(f) < 1e-9).any() or (params.mode == "size" and (f < 0).any()):
+        raise NodeInputError("factors", list(params.factors), "non-zero scale factors (zero flattens the solid)"
+                             if params.mode == "factors" else "positive sizes")
+    return _transform(model, params, np.diag(f), np.zeros(3), params.pivot, f if params.mode == "size" else None)

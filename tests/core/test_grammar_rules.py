@@ -1,5 +1,5 @@
 """Textual CGA rule files compiled into the node pipeline: the same model as the TOML twin (rules compiled in
-the order their predecessors are derived), attrs, errors with line and column."""
+file order once their predecessors are made), attrs, errors with line and column."""
 
 import numpy as np
 import pytest
@@ -23,12 +23,12 @@ Win --> i("window")
 TWIN = [
     {"type": "extrude", "footprint": [0, 0, 12, 0, 12, 8, 0, 8], "height": 6, "symbol": "Mass"},
     {"type": "component_split", "input": "Mass", "front": "Front", "side": "Wall", "top": "Top"},
+    {"type": "roof", "input": "Top", "kind": "hip", "pitch": 30, "overhang": 0.4, "symbol": "Roof"},
     {"type": "subdivide_facade", "input": "Front", "axis": "X",
      "sections": [{"size": 1, "symbol": "Wall"},
                   {"repeat": [{"size": "~1", "symbol": "Wall"}, {"size": 1.2, "symbol": "Win"},
                               {"size": "~1", "symbol": "Wall"}]},
                   {"size": 1, "symbol": "Wall"}]},
-    {"type": "roof", "input": "Top", "kind": "hip", "pitch": 30, "overhang": 0.4, "symbol": "Roof"},
     {"type": "insert", "input": "Win", "asset": "window"},
 ]
 
@@ -59,7 +59,7 @@ def test_errors_name_line_and_column_all_at_once():
     with pytest.raises(ProblemList) as exc:
         compile_rules(text2, "bad.cga")
     keys = {(p.key, str(p.value)) for p in exc.value.problems}
-    assert ("3:10", "frnt") in keys and ("4:7", "bogus") in keys
+    assert ("3:20", "frnt") in keys and ("4:7", "bogus") in keys
     assert all(p.where == "bad.cga" for p in exc.value.problems)
 
 
