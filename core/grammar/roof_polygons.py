@@ -282,3 +282,81 @@ def shed_roof(c: np.ndarray, edge: int, pitch_deg: float, height: float, overhan
     k = 2 * n
     under = [[n + i, n + (i + 1) % n, k + (i + 1) % n, k + i] for i in range(n)]  # wall top → eave, facing down
     return np.concatenate([c, top, ring]), walls + under + [list(range(k, k + n))]
+
+
+def _gable_ends(pts: np.ndarray, faces: list, n: int) -> list[tuple[int, int]]:
+    """``[(edge, apex)]``: the edges of a straight-skeleton roof whose face is a triangle ending a ridge — its apex a
+    node of three faces, its two neighbours (the faces of the edges before and after) not triangles; those are the
+    short edges of each wing that get a gable end."""
+    count = np.bincount(np.concatenate([np.asarray(f, np.int64) for f in faces]), minlength=len(pts))
+    out = []
+    for i in range(n):  # the polygon's edges (a few dozen)
+        f, left, right = faces[i], faces[(i - 1) % n], faces[(i + 1) % n]
+        apex = [v for v in f if v not in (i, (i + 1) % n)]
+        if len(f) == 3 and len(apex) == 1 and count[apex[0]] == 3 and len(left) > 3 and len(right) > 3 \
+                and apex[0] in left and apex[0] in right:
+            out.append((i, apex[0]))
+    return out
+
+
+def _plane(p: np.ndarray) -> tuple[np.ndarray, float]:
+    """``(unit normal (3,), offset)`` of the planar polygon ``p`` (k, 3) (Newell's normal)."""
+    q = np.roll(p, -1, axis=0)
+    nrm = np.array([((p[:, i] - q[:, i]) * (p[:, j] + q[:, j])).sum() for i, j in ((1, 2), (2, 0), (0, 1))])
+    nrm /= np.linalg.norm(nrm)
+    return nrm, float(nrm @ p.mean(axis=0))
+
+
+def gable_roof_polygon(c: np.ndarray, pitch_deg: float, height: float, overhang: float) -> tuple[np.ndarray, list]:
+    """A gable roof on any simple counter-clockwise polygon ``c`` (n, 3) (L, T, U, trapezoids …): the hip roof of
+    its straight skeleton (:func:`hip_roof_skeleton`) with a vertical gable on each short edge (see
+    :func:`_gable_ends`): the ridge between the two neighbouring planes runs on to the edge's vertical plane, so
+    every other plane keeps the pitch. An overhang reaches out ``overhang`` horizontally at the gable ends and down
+    the planes elsewhere (as on rectangles). Returns ``(points (k, 3), faces)`` like :func:`hip_roof_skeleton`.
+    Raises ValueError when no edge can take a gable (a triangle, a regular polygon: every face meets at one apex)."""
+    from .skeleton import straight_skeleton
+
+    n = len(c)
+    z0 = float(c[0, 2])
+    nodes0, faces0 = straight_skeleton(c[:, :2])
+    ends = {e for e, _ in _gable_ends(nodes0, faces0, n)}
+    if not ends:
+        raise ValueError("no edge ends a ridge (every plane meets at one apex): a hip or pyramid roof fits it")
+    tan = np.tan(np.radians(pitch_deg))
+    if height > 0 and nodes0[:, 2].max() > 0:
+        tan = height / float(nodes0[:, 2].max())
+    base = c
+    if overhang > 0:
+        theta = np.arctan(tan)
+        dist = np.where(np.isin(np.arange(n), list(ends)), overhang, overhang * np.cos(theta))
+        base = eaves_ring(c[None], dist[None])[0]
+        base[:, 2] = z0 - overhang * np.sin(theta)
+    nodes, faces = straight_skeleton(base[:, :2])
+    faces = [list(f) for f in faces]
+    pts = [np.c_[nodes[:, :2], float(base[0, 2]) + nodes[:, 2] * tan]]
+    k = len(nodes)
+    for e, apex in _gable_ends(nodes, faces, n):
+        if e not in ends:
+            continue
+        a, b = pts[0][e], pts[0][(e + 1) % n]
+        left, right = faces[(e - 1) % n], faces[(e + 1) % n]
+        nl, dl = _plane(np.concatenate(pts)[left])
+        nr, dr = _plane(np.concatenate(pts)[right])
+        out = np.array([b[1] - a[1], a[0] - b[0], 0.0])
+        m = np.stack([nl, nr, out])
+        if abs(np.linalg.det(m)) < 1e-12:
+            continue
+        x = np.linalg.solve(m, [dl, dr, float(out @ a)])
+        t = float((x - a)[:2] @ (b - a)[:2] / ((b - a)[:2] @ (b - a)[:2]))
+        if not 1e-9 < t < 1 - 1e-9:
+            continue  # the ridge would leave the edge: keep the hip there
+        pts.append(x[None])
+        for f in (left, right):
+            f[f.index(apex)] = k
+        faces[e] = [e, (e + 1) % n, k]
+        k += 1
+    pts = np.concatenate(pts)
+    if overhang > 0:
+        pts = np.concatenate([pts, c])
+        faces = faces + [[k + i, k + (i + 1) % n, (i + 1) % n, i] for i in range(n)]
+    return pts, faces

@@ -1,6 +1,7 @@
-"""Roofs (thesis 2.2.2, 5.2.5): gable, hip and shed roofs on rectangular top faces (collinear corners
-dropped), pyramids on any convex top face, overhangs measured in the roof planes (CGA), and the
-thesis' roof made by extruding the top face with an inset and collapsing edges (the "pointy roof").
+"""Roofs (thesis 2.2.2, 5.2.5): gable, hip and shed roofs on any simple top face (rectangles directly, other
+polygons from their straight skeleton; collinear corners dropped), pyramids on any convex top face, overhangs
+measured in the roof planes (CGA), and the thesis' roof made by extruding the top face with
+an inset and collapsing edges (the "pointy roof").
 
 A roof replaces the top face it stands on, so box and roof together stay one closed solid (same
 ``part``); an overhang adds the eaves' underside (facing down) so the surface stays closed.
@@ -26,6 +27,7 @@ from .common import (
 from .roof_polygons import (
     clean_corners,
     concave_polygon,
+    gable_roof_polygon,
     hip_roof_convex,
     hip_roof_skeleton,
     insert_corners,
@@ -73,7 +75,7 @@ def _build(points: np.ndarray, faces_per_roof: list[list[int]], nper: int, parts
 # ---------------------------------------------------------------------------------------------- roof
 ROOF = NodeSchema(
     "roof", "mass", "Roof",
-    "Put a gable, hip, shed or pyramid roof on the rectangular top faces of the input symbols (CGA's Roof "
+    "Put a gable, hip, shed or pyramid roof on the top faces of the input symbols (CGA's Roof "
     "operation). The pitch sets the slope unless a height is given; an overhang widens the eaves.",
     (
         input_param("building", "solids (their top faces)"),
@@ -113,15 +115,12 @@ def roof(model, params, ctx):
     if len(faces) == 0:
         return _noop(model, params)
     pts, offs, (extra_offs, extra) = clean_corners(mesh, faces)
-    sizes = np.diff(offs)
     if params.kind == "hip":
         new = _hips(mesh, faces, pts, offs, params)
     elif params.kind == "shed":
         new = _sheds(mesh, faces, pts, offs, params)
-    elif params.kind != "pyramid":
-        _require_quads(faces, sizes, "input", list(params.input), f"rectangular top faces for a {params.kind} roof "
-                       "(after dropping collinear corners)")
-        new = _rect_roofs(mesh, faces, pts.reshape(-1, 4, 3), params)
+    elif params.kind == "gable":
+        new = _gables(mesh, faces, pts, offs, params)
     else:
         new = _pyramids(mesh, faces, pts, offs, params)
     # the dropped corners go back into the roof edges on the wall tops (no T-junction with the walls)
@@ -291,6 +290,24 @@ def _hips(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, para
         m = face_arrays(p, [len(f) for f in layout], np.concatenate(layout), params.symbol, int(part[k]))
         m.attrs["heading"][:] = heading[k]
         out.append(m.weld(1e-9 * max(1.0, float(np.abs(p).max()))))
+    return ensure_attrs(merge(out) if len(out) > 1 else out[0])
+
+
+def _gables(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, params) -> Mesh:
+    """Gable roofs: rectangles vectorized (:func:`_rect_roofs`), other top faces from their straight skeleton with
+    gable ends on the short edges (:func:`core.grammar.roof_polygons.gable_roof_polygon`, a loop over those faces)."""
+    rect, out = _rectangle_roofs(mesh, faces, pts, offs, params)
+    part, heading = mesh.attrs["part"][faces], mesh.attrs["heading"][faces]
+    for k in np.flatnonzero(~rect):  # the top faces that are not rectangles (a few lots)
+        c = pts[offs[k]:offs[k + 1]]
+        try:
+            p, layout = gable_roof_polygon(c, params.pitch, params.height, params.overhang)
+        except ValueError as exc:
+            raise NodeInputError("input", list(params.input), f"top faces with a ridge for a gable roof (face "
+                                 f"{int(faces[k])}: {exc})") from None
+        m = face_arrays(p, [len(f) for f in layout], np.concatenate(layout), params.symbol, int(part[k]))
+        m.attrs["heading"][:] = heading[k]
+        out.append(m.weld(1e-9 * max(1.0, float(np.abs(p).max()))).compact())
     return ensure_attrs(merge(out) if len(out) > 1 else out[0])
 
 

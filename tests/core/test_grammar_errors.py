@@ -60,10 +60,10 @@ def test_bad_presets_are_reported_on_loading(tmp_path, text, key, value):
      "unknown asset"),
     ('[[nodes]]\ntype = "scale"\ninput = "house"\nfactors = [1, 0, 1]\n', "nodes[1].factors", "[1.0, 0.0, 1.0]",
      "non-zero"),
-    ('[[nodes]]\ntype = "extrude"\nfootprint = [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3]\n\n[[nodes]]\ntype = "roof"\n'
-     'input = "building"\nkind = "gable"\n', "nodes[2].input", "['building']", "rectangular top faces for a gable"),
+    ('[[nodes]]\ntype = "extrude"\nfootprint = [0, 0, 4, 0, 2, 3]\n\n[[nodes]]\ntype = "roof"\n'
+     'input = "building"\nkind = "gable"\n', "nodes[2].input", "['building']", "ridge for a gable roof"),
     ('[[nodes]]\ntype = "cylinder"\n\n[[nodes]]\ntype = "roof"\ninput = "building"\nkind = "gable"\n',
-     "nodes[2].input", "['building']", "rectangular"),
+     "nodes[2].input", "['building']", "ridge"),
     ('[[nodes]]\ntype = "repeat"\ninput = "house"\naxis = "Z"\n', "nodes[1].axis", "'Z'", "space = 'world'"),
 ])
 def test_bad_nodes_are_reported_on_building(tmp_path, text, key, value, expected):

@@ -263,11 +263,11 @@ def test_roof_extrude_on_a_polygon_top():
     assert_outward(m)
 
 
-def test_roof_on_a_cylinder_is_a_cone_and_gable_needs_rectangles():
+def test_roof_on_a_cylinder_is_a_cone_and_gable_needs_a_ridge():
     m = run({"type": "cylinder", "radius": 2, "height": 3, "segments": 12},
             {"type": "roof", "input": "building", "kind": "pyramid", "pitch": 40}).mesh
     assert_outward(m)
-    with pytest.raises(ProblemList, match=r"nodes\[1\].input.*rectangular"):
+    with pytest.raises(ProblemList, match=r"nodes\[1\].input.*ridge for a gable roof"):
         run({"type": "cylinder"}, {"type": "roof", "input": "building", "kind": "gable"})
 
 
@@ -427,10 +427,12 @@ def test_hip_roofs_on_random_simple_lots_are_closed_and_keep_the_pitch(n, seed):
     np.testing.assert_allclose(np.degrees(np.arccos(up[big])), 35.0, atol=1e-5)
 
 
-def test_gable_roof_on_a_concave_lot_is_refused_with_the_face():
-    with pytest.raises(ProblemList, match="rectangular top faces for a gable roof"):
-        run({"type": "extrude", "footprint": [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3], "height": 3, "symbol": "house"},
-            {"type": "roof", "input": "house", "kind": "gable"})
+def test_gable_roof_on_a_concave_lot_has_a_gable_on_each_wing_end():
+    m = run({"type": "extrude", "footprint": [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3], "height": 3, "symbol": "house"},
+            {"type": "roof", "input": "house", "kind": "gable"}).mesh
+    assert_outward(m)
+    nz = m.normals()[m.select("roof")][:, 2]
+    assert int((np.abs(nz) < 1e-9).sum()) == 2 and m.bounds()[1][2] == pytest.approx(3 + 0.5 * np.tan(np.radians(30)))
 
 
 @pytest.mark.parametrize("footprint, edge", [
