@@ -6,6 +6,7 @@ Importing this package registers every grammar node type with :func:`core.schema
 from . import (  # noqa: F401  (node registration)
     choice,
     component,
+    edges,
     extrude_faces,
     facade,
     insert,

@@ -5,6 +5,7 @@ A file holds ``attr`` declarations, the lot (``footprint(x0, y0, x1, y1, …)``,
 of the pipeline (one schema per node stays the single source):
 
 ``extrude(h)``, ``primitiveCube()``, ``primitiveCylinder(n)``, ``s()``, ``t()``, ``r()``, ``comp(f){ front: A | … }``,
+``comp(e){ eave: A | ridge: B | hip: C | valley: D | rake: E }``,
 ``split(x|y|z){ 2: A | ~1: B | '0.5: C | {~1: D}* }`` (a split ending in ``}*`` repeats its whole block),
 ``roofGable|roofHip|roofShed|roofPyramid(angle[, overhang])``, ``roofExtrude(h[, inset])``, ``i("asset")``,
 ``offset(d){ inside: A | border: B }``, ``setback(d){ front: A | remainder: B }``, ``NIL``, branches
@@ -29,6 +30,7 @@ from .cga_parse import Branch, Choice, Op, Parser, Rule, tokens
 
 ROOFS = {"roofGable": "gable", "roofHip": "hip", "roofShed": "shed", "roofPyramid": "pyramid"}
 COMP = ("front", "back", "left", "right", "top", "bottom", "horizontal", "vertical", "aslant", "nutant", "side", "all")
+EDGES = ("eave", "ridge", "hip", "valley", "rake")
 OPERATIONS = ("extrude", "primitiveCube", "primitiveCylinder", "s", "t", "r", "comp", "split", *ROOFS, "roofExtrude",
               "i", "offset", "setback", "taper", "NIL")
 _REPLACING = {"s": "scale", "t": "translate", "r": "rotate"}
@@ -200,10 +202,12 @@ class _Compiler:
             self.made(out, "mass")
             return ([out] if out else cur), "mass", bool(out)
         if name == "comp":
-            table = {"type": "component_split", "input": cur}
+            edges = bool(args) and args[0] == "e"
+            table = {"type": "component_edges" if edges else "component_split", "input": cur}
             for sel, s in op.block[0] if op.block else []:
-                if sel.text not in COMP:
-                    self.problem(sel, sel.text, f"a comp(f) selector: {', '.join(COMP)}")
+                if sel.text not in (EDGES if edges else COMP):
+                    self.problem(sel, sel.text, f"a comp({args[0] if args else 'f'}) selector: "
+                                 f"{', '.join(EDGES if edges else COMP)}")
                     continue
                 table[sel.text] = s
                 self.made(s, "face")

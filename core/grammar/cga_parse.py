@@ -181,9 +181,10 @@ class Parser:
                 return ops, tok.text
             if tok.text == "comp":
                 self.take("(")
-                self.take("f", expected="'f' (components of faces)")
-                self.take(")")
-                args, kwargs = [], {}
+                what = self.take(kind="id", expected="'f' or 'e' (components of faces or edges)")
+                if what.text not in ("f", "e"):
+                    raise ParseError(what, "'f' or 'e' (components of faces or edges)")
+                args, kwargs = self.args(tok, opened=True, first=[what.text])
             elif tok.text == "split":
                 self.take("(")
                 axis = self.take(kind="id", expected="an axis x, y or z").text
