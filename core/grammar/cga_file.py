@@ -16,7 +16,7 @@ chains ``case scope.sx > 4 && split.index == 0: A case …: 50%: B else: C else:
 Rules compile in file order once their predecessors are made (a rule waits for the rule that makes its
 predecessor); a predecessor may have several rules, applied in order, and ``A, B --> …`` applies one rule to
 several predecessors as one node. Every syntax and semantic problem is reported at once with ``file:line:column``
-and what was expected.
+and what was expected (a node parameter's problems, found when the nodes are read, once the rest is right).
 """
 
 from __future__ import annotations
@@ -46,9 +46,11 @@ def compile_rules(text: str, where: str, attrs: dict[str, float] | None = None) 
     p.file()
     if not p.rules and not problems:
         problems.append(Problem(where, "1:1", "", "at least one rule 'Lot --> extrude(h) Mass'"))
-    if problems:
+    if not p.rules:
         raise ProblemList(problems)
-    c = _Compiler(p.footprint, where, problems)
+    # the semantic problems of the rules that parsed come with the syntax problems (a predecessor no rule makes
+    # is then left unsaid: the rule making it may be one that did not parse)
+    c = _Compiler(p.footprint, where, problems, missing=not problems)
     c.run(p.rules)
     if problems:
         raise ProblemList(problems)
@@ -62,8 +64,8 @@ def compile_rules(text: str, where: str, attrs: dict[str, float] | None = None) 
 class _Compiler:
     """Rules to node tables: ``nodes`` (tables as in a preset's [[nodes]]) and ``keys`` (``line:col`` of each)."""
 
-    def __init__(self, footprint, where: str, problems: list[Problem]):
-        self.footprint, self.where, self.problems = footprint, where, problems
+    def __init__(self, footprint, where: str, problems: list[Problem], missing: bool = True):
+        self.footprint, self.where, self.problems, self.missing = footprint, where, problems, missing
         self.nodes: list[dict] = []
         self.keys: list[str] = []
         self.kinds: dict[str, str] = {}  # symbol -> lot, mass or face
@@ -88,7 +90,7 @@ class _Compiler:
         while pending:
             ready = next((r for r in pending if all(s in self.kinds for s in r.preds)), None)
             if ready is None:
-                for r in pending:
+                for r in pending if self.missing else ():
                     missing = [s for s in r.preds if s not in self.kinds]
                     self.problem(r.tok, missing[0], "a predecessor some rule makes (no rule makes "
                                  f"{missing[0]!r})")

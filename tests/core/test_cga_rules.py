@@ -110,7 +110,8 @@ def test_parse_errors_name_line_and_column_all_at_once():
     with pytest.raises(ProblemList) as exc:
         compile_rules(text, "bad.cga")
     got = [(p.key, str(p.value)) for p in exc.value.problems]
-    assert got == [("4:12", "scope.sz"), ("5:7", "60"), ("9:32", "3")]
+    # the syntax problems, then the semantic ones of the rules that parsed (the branch on line 6)
+    assert got == [("4:12", "scope.sz"), ("5:7", "60"), ("9:32", "3"), ("6:7", "[")]
     assert "110 %" in exc.value.problems[1].expected and all(p.where == "bad.cga" for p in exc.value.problems)
     # the semantic problems, all at once: a branch that does not copy, a predecessor no rule makes
     lines = text.splitlines()
