@@ -80,3 +80,25 @@ def test_the_shipped_rule_file_builds(tmp_path):
     out = tmp_path / "m.ply"
     assert main(["build", path, "-o", str(out), "--attr", "height=9"]) == 0 and out.exists()
     assert main(["build", path, "-o", str(out), "--attr", "height"]) == 2
+
+
+def test_the_shipped_corner_building_on_an_l_lot():
+    """presets/rules/street_corner.cga: three storeys on an L-shaped lot, doors on the ground floor, window bays
+    above, a hip roof over both wings at the pitch; the splits and inserts leave the solid's volume as it is."""
+    import numpy as np
+    from grammar_util import signed_volume
+
+    model = build(load_rules(f"{PRESETS_DIR}/rules/street_corner.cga"))
+    assert model.inserts.counts() == {"door": 10, "window": 28}
+    mesh = model.mesh
+    sym = np.array(mesh.symbols)[mesh.symbol]
+    up = mesh.normals()[sym == "Roof"]
+    up = up[up[:, 2] > 0]
+    np.testing.assert_allclose(np.degrees(np.arccos(up[:, 2])), 35.0, atol=1e-9)
+    z = model.inserts.transform[:, 2, 3]
+    names = np.array(model.inserts.names)[model.inserts.asset]
+    assert (z[names == "door"] < 3.6).all() and (z[names == "window"] > 3.6).all()
+    plain = build(compile_rules("footprint(0, 0, 16, 0, 16, 7, 7, 7, 7, 12, 0, 12)\nLot --> extrude(9.6) Mass\n"
+                                "Mass --> comp(f) { top: Top }\nTop --> roofHip(35, 0.5) Roof\n", "plain.cga"))
+    assert abs(signed_volume(mesh) - signed_volume(plain.mesh)) < 1e-9
+    assert signed_volume(mesh) > 147 * 9.6
