@@ -1,5 +1,6 @@
 """``python -m core district CITY.city.json --scenario SCENARIO.toml --frames N --out DIR [--workers K |
---scheduler tcp://HOST:PORT] [--cell-size C] [--seed S] [--radius R] [--only ID,…] [--aged --aged-frames LIST]``.
+--scheduler tcp://HOST:PORT] [--cell-size C] [--seed S] [--radius R] [--only ID,…]
+[--aged [--aged-frames LIST] [--aged-format ply|glb|ply,glb]]``.
 
 Every building of the file aged as its own Dask task (core/district/); Dask is imported only when the
 command runs. Exit code 0 when every building is aged, 2 for a user error or when the buildings that failed
@@ -31,8 +32,11 @@ def add_parser(sub, frame_count) -> None:
                    help=f"neighbours within this many metres block a building's rain (default {DEFAULT_RADIUS:g}; "
                         "inf: all)")
     d.add_argument("--only", default=None, metavar="ID,…", help="age these buildings only (comma-separated ids)")
-    d.add_argument("--aged", action="store_true", help="write the aged buildings of --aged-frames as PLY")
+    d.add_argument("--aged", action="store_true",
+                   help="write the aged buildings of --aged-frames (per building and the district, --aged-format)")
     d.add_argument("--aged-frames", default=None, metavar="LIST", help="frames for --aged, e.g. 10,30 (default: last)")
+    d.add_argument("--aged-format", default="ply", metavar="FORMATS",
+                   help="files of --aged: ply, glb (binary glTF 2.0, a node per building) or ply,glb (default ply)")
     d.add_argument("--dashboard", default=":8787", metavar="ADDRESS",
                    help="the local cluster's dashboard address (default :8787; 'none' for none)")
     d.add_argument("--quiet", action="store_true", help="no progress line")
@@ -51,6 +55,7 @@ def district_main(args) -> int:
         aged = parse_frames(args.aged_frames, args.frames) if args.aged_frames else [args.frames]
     elif args.aged_frames:
         raise ProblemList([Problem("--aged-frames", "", args.aged_frames, "--aged as well")])
+    formats = [f.strip().lower() for f in str(args.aged_format).split(",") if f.strip()]
     only = [s.strip() for s in args.only.split(",") if s.strip()] if args.only else None
     quiet = bool(args.quiet)
 
@@ -63,7 +68,7 @@ def district_main(args) -> int:
 
     doc = run_district(args.city, args.scenario, args.frames, args.out, workers=args.workers,
                        scheduler=args.scheduler, cell_size=args.cell_size, seed=args.seed, radius=args.radius,
-                       only=only, aged_frames=aged,
+                       only=only, aged_frames=aged, aged_formats=formats,
                        dashboard=None if str(args.dashboard).lower() == "none" else args.dashboard,
                        say=None if quiet else say, write=None if quiet else write, tty=stdout_is_tty())
     counts = {}

@@ -10,7 +10,8 @@ written atomically; a dead writer's lock is broken by the next one).
 
 Folder of a building (``DIR/buildings/<folder>/``): ``cache/`` (the frame cache), ``stats.json`` (the
 ``simulate`` stats document plus ``building``, ``key``, ``param_hash`` and ``shift``, written last: its
-presence with the run's key marks the building complete) and ``aged_<frame>.ply`` with ``--aged``.
+presence with the run's key marks the building complete) and ``aged_<frame>.ply`` / ``aged_<frame>.glb`` with
+``--aged`` (:data:`AGED_FORMATS`).
 """
 
 from __future__ import annotations
@@ -31,24 +32,26 @@ from ..importers.cityjson import load_document, read_cityjson
 from ..run import Run, frame_stats
 
 STATS = "stats.json"
+AGED_FORMATS = ("ply", "glb")
+"""The file formats of the aged output: PLY (per-face ``symbol``, core.meshio) and binary glTF (core.glb)."""
 CACHE = "cache"
 _DOCS: dict[tuple, dict] = {}  # this process' parsed city file (one), keyed by path, size and mtime
 
 
 def spec(scenario: str, city: str, building_id: str, neighbours: list[str], frames: int, out: str, key: str,
          seed: int | None = None, cell_size: float | None = None, aged_frames: list[int] | None = None,
-         district_shift=None, weight: float = 1.0) -> dict:
+         district_shift=None, weight: float = 1.0, aged_formats: tuple[str, ...] = ("ply",)) -> dict:
     """The job of one building as a plain dict (paths made absolute: workers may run elsewhere)."""
     return {"scenario": os.path.abspath(scenario), "city": os.path.abspath(city), "id": building_id,
             "neighbours": list(neighbours), "frames": int(frames), "out": os.path.abspath(out), "key": key,
             "seed": seed, "cell_size": cell_size, "aged_frames": list(aged_frames or []),
             "district_shift": [float(v) for v in (district_shift if district_shift is not None else (0, 0, 0))],
-            "weight": float(weight)}
+            "weight": float(weight), "aged_formats": list(aged_formats)}
 
 
-def aged_file(out: str, frame: int) -> str:
-    """Path of a building's aged PLY of ``frame`` inside its folder ``out``."""
-    return os.path.join(out, f"aged_{frame:04d}.ply")
+def aged_file(out: str, frame: int, fmt: str = "ply") -> str:
+    """Path of a building's aged model of ``frame`` inside its folder ``out`` in format ``fmt`` (ply, glb)."""
+    return os.path.join(out, f"aged_{frame:04d}.{fmt}")
 
 
 def _document(path: str) -> dict:
@@ -91,16 +94,25 @@ def peak_rss_bytes() -> int | None:
     return int(peak) * (1 if os.uname().sysname == "Darwin" else 1024)
 
 
-def _write_aged(run: Run, frame: int, path: str, delta: np.ndarray) -> None:
-    """The aged building of ``frame`` (debris included) moved by ``delta`` into the district's coordinates."""
+def _write_aged(run: Run, frame: int, out: str, formats: list[str], name: str, delta: np.ndarray) -> None:
+    """The aged building of ``frame`` (debris included) moved by ``delta`` into the district's coordinates, in
+    each of ``formats`` (the glb's node named ``name``)."""
     from ..aging.apply import age_model
+    from ..glb import write_glb
     from ..mesh import merge
     from ..meshio import write_ply
 
     aged = age_model(run.model, run.grid, run.state(frame), list(run.pipeline.nodes), frame=frame, seed=run.seed)
     mesh = merge([aged.mesh] + ([aged.debris] if aged.debris.n_faces else []))
     mesh.points = mesh.points + delta
-    write_ply(path, mesh)
+    for fmt in formats:
+        path = aged_file(out, frame, fmt)
+        if fmt == "glb":
+            write_glb(path, [(name, mesh)])
+        else:  # written beside, then renamed over: a reader never sees half a file
+            tmp = os.path.join(out, f".{os.path.basename(path)}.{os.getpid()}.tmp")
+            write_ply(tmp, mesh)
+            os.replace(tmp, path)
 
 
 def age_building(job: dict, progress: Callable[[dict], None] | None = None) -> dict:
@@ -136,7 +148,7 @@ def age_building(job: dict, progress: Callable[[dict], None] | None = None) -> d
                 progress({**base, "frame": f, "frames": n, "simulated": simulated[0]})
         delta = np.asarray(shift, np.float64) - np.asarray(job["district_shift"], np.float64)
         for f in job["aged_frames"]:
-            _write_aged(run, f, aged_file(job["out"], f), delta)
+            _write_aged(run, f, job["out"], job.get("aged_formats") or ["ply"], job["id"], delta)
         stats = {"scenario": run.pipeline.name, "seed": run.seed, "cell_size": run.grid.cell_size,
                  "points": run.grid.n, "building": job["id"], "key": job["key"],
                  "param_hash": run.cache.param_hash if run.cache is not None else None,

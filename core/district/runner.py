@@ -12,8 +12,9 @@ output.
 
 ``frames`` of a building is its ``simulate`` stats (design §6); ``totals`` adds every aged building up per
 symbol (points summed, the other figures weighted by points). With ``aged_frames`` each building writes its
-aged model of those frames (``DIR/buildings/<folder>/aged_<frame>.ply``) in the district's coordinates (the
-file's metres minus ``shift`` in ``district.json``), and ``DIR/aged_<frame>.ply`` holds them all.
+aged model of those frames (``DIR/buildings/<folder>/aged_<frame>.ply``, or ``.glb`` with ``aged_formats``) in
+the district's coordinates (the file's metres minus ``shift`` in ``district.json``), and ``DIR/aged_<frame>.ply``
+(``.glb``: one node per building, named by its id) holds them all.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from collections.abc import Callable, Sequence
 
 from ..atomic import write_json_atomic
 from ..errors import Problem, ProblemList
-from .job import age_building, aged_file, spec
+from .job import AGED_FORMATS, age_building, aged_file, spec
 from .plan import DEFAULT_RADIUS, plan_district
 from .summary import complete_stats, job_key, scenario_key, totals
 
@@ -96,21 +97,29 @@ class Progress:
             self.write(self.line() + "\n")
 
 
-def _merge_aged(out: str, folders: list[str], frame: int) -> str:
-    """Write ``DIR/aged_<frame>.ply``: every building's aged PLY of ``frame`` in one mesh."""
+def _merge_aged(out: str, folders: list[str], frame: int, fmt: str = "ply") -> str:
+    """Write ``DIR/aged_<frame>.<fmt>``: every building's aged model of ``frame`` in one file (PLY: one mesh;
+    glb: the buildings' nodes, in the order of ``folders``)."""
+    from ..glb import read_glb, write_glb
     from ..mesh import merge
     from ..meshio import read_ply, write_ply
 
-    meshes = [read_ply(aged_file(f, frame)) for f in folders if os.path.isfile(aged_file(f, frame))]
-    path = os.path.join(out, f"aged_{frame:04d}.ply")
-    write_ply(path, merge(meshes))
+    files = [aged_file(f, frame, fmt) for f in folders if os.path.isfile(aged_file(f, frame, fmt))]
+    path = aged_file(out, frame, fmt)
+    if fmt == "glb":
+        write_glb(path, [node for f in files for node in read_glb(f)])
+    else:
+        tmp = os.path.join(out, f".{os.path.basename(path)}.{os.getpid()}.tmp")
+        write_ply(tmp, merge([read_ply(f) for f in files]))
+        os.replace(tmp, path)
     return path
 
 
 def run_district(city: str, scenario: str, frames: int, out: str, workers: int | None = None,
                  scheduler: str | None = None, cell_size: float | None = None, seed: int | None = None,
                  radius: float = DEFAULT_RADIUS, only: Sequence[str] | None = None,
-                 aged_frames: Sequence[int] | None = None, dashboard: str | None = ":8787",
+                 aged_frames: Sequence[int] | None = None, aged_formats: Sequence[str] = ("ply",),
+                 dashboard: str | None = ":8787",
                  say: Callable[[str], None] | None = None, write: Callable[[str], None] | None = None,
                  tty: bool = False, on_event: Callable[[dict], None] | None = None) -> dict:
     """Age every building of the CityJSON file ``city`` (or the ids ``only``) and return the district report
@@ -118,6 +127,7 @@ def run_district(city: str, scenario: str, frames: int, out: str, workers: int |
 
     ``workers``: the LocalCluster's worker processes (default: the machine's cores; 0 runs the jobs one after
     the other in this process, without Dask); ``scheduler`` an existing Dask scheduler's address instead.
+    ``aged_formats``: the files of each aged frame (:data:`~core.district.job.AGED_FORMATS`, ply and/or glb).
     ``say`` gets notes (the dashboard address), ``write`` the progress line, ``on_event`` each frame's event.
     """
     if frames < 1:
@@ -125,6 +135,9 @@ def run_district(city: str, scenario: str, frames: int, out: str, workers: int |
     aged = sorted(set(int(f) for f in aged_frames or []))
     if any(not 1 <= f <= frames for f in aged):
         raise ProblemList([Problem("--aged-frames", "", aged, f"frames within 1..{frames}")])
+    formats = list(dict.fromkeys(aged_formats or ("ply",)))
+    if not formats or any(f not in AGED_FORMATS for f in formats):
+        raise ProblemList([Problem("--aged-format", "", ",".join(aged_formats), " or ".join(AGED_FORMATS))])
     if workers is not None and workers < 0:
         raise ProblemList([Problem("--workers", "", workers, "a whole number >= 0 (0: no Dask)")])
     plan = plan_district(city, radius, only)
@@ -138,7 +151,7 @@ def run_district(city: str, scenario: str, frames: int, out: str, workers: int |
             report[b.id] = {**entry, "status": "failed", "error": f"{city}: CityObjects.{b.id}: {b.error}"}
             continue
         key = job_key(s_hash, plan.digest, b.id, b.neighbours)
-        got = complete_stats(folder, key, frames, aged)
+        got = complete_stats(folder, key, frames, aged, formats)
         if got is not None:
             report[b.id] = {**entry, "status": "complete", "points": got["points"], "simulated": 0,
                             "cell_size": got["cell_size"],
@@ -146,7 +159,7 @@ def run_district(city: str, scenario: str, frames: int, out: str, workers: int |
             skipped += 1
             continue
         jobs.append(spec(scenario, city, b.id, b.neighbours, frames, folder, key, seed, cell_size, aged,
-                         plan.shift, weight=max(b.area, 1e-6)))
+                         plan.shift, weight=max(b.area, 1e-6), aged_formats=tuple(formats)))
     if say is not None and skipped:
         say(f"{skipped} of {len(plan.buildings)} buildings are complete in {out}: skipped")
     unreadable = sum(1 for e in report.values() if e["status"] == "failed")
@@ -197,7 +210,7 @@ def run_district(city: str, scenario: str, frames: int, out: str, workers: int |
            "failed": {bid: e["error"] for bid, e in report.items() if e["status"] == "failed"}}
     if aged and good:
         folders = [os.path.join(out, e["folder"]) for e in good]
-        doc["aged"] = [os.path.relpath(_merge_aged(out, folders, f), out) for f in aged]
+        doc["aged"] = [os.path.relpath(_merge_aged(out, folders, f, fmt), out) for f in aged for fmt in formats]
     write_json_atomic(os.path.join(out, REPORT), doc)
     return doc
 

@@ -47,7 +47,7 @@ def canonical_hash(doc: dict) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def complete_stats(out: str, key: str, frames: int, aged_frames: list[int]) -> dict | None:
+def complete_stats(out: str, key: str, frames: int, aged_frames: list[int], aged_formats=("ply",)) -> dict | None:
     """The building's stats document (its first ``frames`` frames) when the building in folder ``out`` is
     complete for ``key`` (module docstring), else None."""
     try:
@@ -63,7 +63,7 @@ def complete_stats(out: str, key: str, frames: int, aged_frames: list[int]) -> d
     listed = set((man.get("frames") or {}).keys())
     if any(str(f) not in listed for f in range(1, frames + 1)):
         return None
-    if any(not os.path.isfile(aged_file(out, f)) for f in aged_frames):
+    if any(not os.path.isfile(aged_file(out, f, fmt)) for f in aged_frames for fmt in aged_formats):
         return None
     return {**doc, "frames": doc["frames"][:frames]}
 
