@@ -20,9 +20,14 @@ from ..errors import ProcAgeError
 from .job import age_building
 
 TOPIC = "procage-district"
-WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
+                 "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 """The local cluster's workers do not sample their stacks every 10 ms for the dashboard's profile: that costs a
-job 1.5-2x its time in this process (the sampling thread takes the GIL from numpy's Python glue)."""
+job 1.5-2x its time in this process (the sampling thread takes the GIL from numpy's Python glue). Nor do they
+start with Dask's ``MALLOC_TRIM_THRESHOLD_=65536``: setting any of glibc's malloc thresholds turns off its
+sliding mmap threshold, so every numpy array over 128 KiB is a fresh mmap, page-faulted in and unmapped again
+when freed; a job then spent 1.5x its CPU time, most of it in the kernel (20 delft buildings at 0.2 m, 10 frames:
+4.0 s against 2.6 s). The environment the client was started with still reaches the workers."""
 NEEDS = "the district command needs Dask: pip install 'dask[distributed]' (bokeh too for the dashboard)"
 
 
