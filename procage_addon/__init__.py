@@ -2,8 +2,8 @@
 
 - ``ui/``: ``Object.procage`` and the properties generated from the node schemas, the panel hooks, the Add
   Node menus and the sidebar panels;
-- ``ops/``: the operators (buildings and their stacks, Make Ageable, File › Import › CityJSON, the grammar tools,
-  the grid, simulation and aging tools) and the building model cache;
+- ``ops/``: the operators (buildings and their stacks, Make Ageable, File › Import › CityJSON, Bake District, the
+  grammar tools, the grid, simulation and aging tools) and the building model cache;
 - ``timeline/``: the in-memory runs, the frame handler, what it writes, the aged-frame cache and the bake;
 - ``headless/``: the batch (its script entry is ``batch.py`` here) and the render set-up;
 - ``bridge.py`` (core meshes and layers ↔ Blender meshes) and ``shading.py`` (materials), used by all.
@@ -29,6 +29,7 @@ MODULES = (
     "ops.export",
     "timeline.handlers",
     "ui.panels",
+    "ops.district",
 )
 
 
