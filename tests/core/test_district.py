@@ -227,3 +227,25 @@ def test_an_existing_cluster_by_its_scheduler_address(city, tmp_path):
                            only=["low", "mid"], on_event=seen.append, **KW)
     assert not doc["failed"] and {e["status"] for e in doc["buildings"].values()} == {"aged"}
     assert sorted((e["id"], e["frame"]) for e in seen) == [("low", 1), ("low", 2), ("mid", 1), ("mid", 2)]
+
+
+def _malloc_env() -> tuple:
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_"), os.environ.get("OMP_NUM_THREADS")
+
+
+@needs_dask
+def test_local_workers_keep_glibcs_sliding_mmap_threshold(monkeypatch):
+    """Dask's MALLOC_TRIM_THRESHOLD_ would make every large numpy temporary a fresh mmap (cluster.WORKER_CONFIG);
+    its other settings (one BLAS thread per worker) stay."""
+    import distributed
+
+    from core.district import cluster
+
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    client, local = cluster._client(distributed, 1, None, None)
+    try:
+        got = client.run(_malloc_env)
+    finally:
+        client.close()
+        local.close()
+    assert list(got.values()) == [(None, "1")]
