@@ -9,6 +9,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import time
+import types
 
 import numpy as np
 import pytest
@@ -150,3 +151,17 @@ def test_the_district_glb_imports_with_every_buildings_vertices(m, blender, tmp_
         np.testing.assert_allclose(got.min(axis=0), used.min(axis=0), atol=1e-4)  # Z up again, in place
         np.testing.assert_allclose(got.max(axis=0), used.max(axis=0), atol=1e-4)
         assert {mat.name.split(".")[0] for mat in ob.data.materials} == set(mesh.symbols)
+
+
+@needs_data
+def test_the_district_panel_offers_the_bake_for_an_imported_building(m, blender):
+    district = blender.mod("procage_addon.ops.district")
+    from test_panels import _Layout
+
+    assert bpy.ops.procage.import_cityjson(filepath=_path()) == {"FINISHED"}
+    assert district.PROCAGE_PT_district.poll(bpy.context)
+    log = []
+    district.PROCAGE_PT_district.draw(types.SimpleNamespace(layout=_Layout(log)), bpy.context)
+    assert log == [("operator", "procage.district_bake")]  # the operator exists (checked by _Layout)
+    bpy.ops.mesh.primitive_cube_add()
+    assert not district.PROCAGE_PT_district.poll(bpy.context)
