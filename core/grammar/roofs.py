@@ -319,6 +319,15 @@ def _pyramids(mesh: Mesh, faces: np.ndarray, pts: np.ndarray, offs: np.ndarray, 
     for n in np.unique(sizes):  # loop over distinct corner counts
         sel = np.flatnonzero(sizes == n)
         c = pts[(offs[sel][:, None] + np.arange(int(n))[None, :]).reshape(-1)].reshape(len(sel), int(n), 3)
+        # every plane rises from its edge to the apex: the corners' mean must lie inside, left of every edge
+        e = np.roll(c, -1, axis=1) - c
+        w = c.mean(axis=1)[:, None, :] - c
+        side = e[..., 0] * w[..., 1] - e[..., 1] * w[..., 0]
+        bad = np.flatnonzero((side <= 1e-12 * np.maximum(1.0, (e[..., :2] ** 2).sum(axis=2))).any(axis=1))
+        if len(bad):
+            raise NodeInputError("input", list(params.input), f"top faces that see the corners' mean from every edge "
+                                 f"for a pyramid roof (face {int(faces[sel[bad[0]]])} does not: it is concave; a hip "
+                                 "roof fits any simple polygon)")
         p, layout = pyramid_roofs(c, params.pitch, params.height, params.overhang)
         out.append(_build(p, layout, p.shape[1], mesh.attrs["part"][faces[sel]], params.symbol,
                           mesh.attrs["heading"][faces[sel]]))

@@ -362,6 +362,15 @@ def test_pyramid_on_any_convex_polygon(footprint):
     assert lo[2] == pytest.approx(3 - 0.3 * np.sin(np.radians(35)))
 
 
+def test_a_pyramid_on_a_concave_lot_is_refused_naming_the_face():
+    # an L lot: the corners' mean is outside the inner corner's edges, whose planes would hang upside down
+    from core.errors import ProblemList
+
+    with pytest.raises(ProblemList, match="pyramid roof.*concave; a hip roof fits"):
+        run({"type": "extrude", "footprint": [0, 0, 16, 0, 16, 7, 7, 7, 7, 12, 0, 12], "height": 3, "symbol": "h"},
+            {"type": "roof", "input": "h", "kind": "pyramid", "pitch": 30})
+
+
 @pytest.mark.parametrize("footprint", [
     [0, 0, 10, 0, 8, 6, 2, 6],  # a trapezoid
     [0, 0, 9, 1, 8, 6, 1, 5],  # a general convex quadrilateral
