@@ -322,21 +322,16 @@ class FrameCache:
         if got is None:
             self._drop([frame])
             return None
-        return State(*self._shared(*got))
+        layers, crcs = got
+        self._last_read = (list(crcs), layers)
+        return State(*layers)
 
-    def _shared(self, layers: list[np.ndarray], crcs: list[int]) -> list[np.ndarray]:
-        """``layers`` with each one that has the same bits as the same layer of the frame read last replaced by that
-        frame's array, made read-only (it is shared by two states now: nobody may change it in place)."""
+    def _kept(self, i: int, crc: int) -> np.ndarray | None:
+        """The array of layer ``i`` of the frame read last when it had the CRC ``crc`` (a candidate to share)."""
         last = self._last_read
-        out = list(layers)
-        if last is not None:
-            for i, (crc, prev) in enumerate(zip(*last)):
-                if crc == crcs[i] and prev.shape == out[i].shape and np.array_equal(prev.view(np.uint32),
-                                                                                     out[i].view(np.uint32)):
-                    prev.flags.writeable = False
-                    out[i] = prev
-        self._last_read = (list(crcs), out)
-        return out
+        if last is None or last[0][i] != crc or last[1][i].shape != (self.n_points,):
+            return None
+        return last[1][i]
 
     def last_good(self, upto: int) -> int | None:
         """The latest frame <= ``upto`` whose file fully verifies (bad ones on the way are dropped)."""
@@ -456,12 +451,30 @@ class FrameCache:
                         or n != self.n_points or h != self._hash_bytes
                         or frame_checksum(crcs) != self._frames.get(frame)):
                     return None
-                arr = [np.empty(self.n_points, dtype=np.float32) for _ in LAYERS]
-                pending = []
+                arr: list[np.ndarray] = []
+                pending: list = []
+                scratch = None
                 for i in range(len(LAYERS)):  # each layer's CRC runs on a worker while the next is read
-                    view = memoryview(arr[i]).cast("B")
+                    prev = self._kept(i, crcs[i])
+                    if prev is not None and scratch is None:
+                        scratch = np.empty(self.n_points, dtype=np.float32)
+                    buf = scratch if prev is not None else np.empty(self.n_points, dtype=np.float32)
+                    view = memoryview(buf).cast("B")
                     if (fh.readinto(view) if len(view) else 0) != len(view):
                         return None
+                    if prev is not None and np.array_equal(prev.view(np.uint32), buf.view(np.uint32)):
+                        # the bits of the layer read last, with its CRC: that array is shared by the two states
+                        # (read-only: nobody may change it in place). Its CRC needs no new check once it was
+                        # read-only when read before (it cannot have changed since it was checked)
+                        checked = not prev.flags.writeable and prev.base is None
+                        prev.flags.writeable = False
+                        arr.append(prev)
+                        pending.append(crcs[i] if checked else _layer_crcs([memoryview(prev).cast("B")])[0])
+                        continue
+                    if buf is scratch:
+                        buf = scratch.copy()
+                        view = memoryview(buf).cast("B")
+                    arr.append(buf)
                     pending.extend(_layer_crcs([view]))
                 if fh.read(1):
                     return None

@@ -39,6 +39,9 @@ BAKED = 20  # frames baked before scrubbing
 PASSES = 2
 TARGET_FIRST_FPS = 30.0  # at 2.5e5 grid points
 TARGET_REVISIT_FPS = 60.0
+TARGET_POINTS = 250_000
+TARGET_FILE = "delft_1b"
+"""The file scrubbed again at the cell size that gives it :data:`TARGET_POINTS` grid points (the targets' size)."""
 
 
 def _copy_s(state, repeat: int = 5) -> float:
@@ -93,7 +96,7 @@ def _package():
 
 
 def scrub_figures(pkg: str, path: str, workdir: str, baked: int = BAKED, passes: int = PASSES,
-                  profile: str | None = None) -> dict:
+                  profile: str | None = None, cell: float = CELL) -> dict:
     """Blender figures of ``path``: the building made as ``batch.py --building`` makes it, ``baked`` frames baked,
     then scrubbed back and forth ``passes`` times. ``profile`` (a .prof path): cProfile of the first visits."""
     import bpy
@@ -106,7 +109,7 @@ def scrub_figures(pkg: str, path: str, workdir: str, baked: int = BAKED, passes:
     stem = os.path.splitext(os.path.basename(path))[0].replace(".", "_")
     bpy.ops.wm.save_as_mainfile(filepath=os.path.join(workdir, f"real_{stem}.blend"))
     ctx = bpy.context
-    obj = batch.make_file_building(ctx, path, "general_degradation", cell_size=CELL)
+    obj = batch.make_file_building(ctx, path, "general_degradation", cell_size=cell)
     name = obj.name
     batch.ensure_grid(ctx, obj)
     orun = runtime.get(bpy.data.objects[name])
@@ -205,7 +208,29 @@ def run(only: list[str] | None = None) -> dict:
                       f"{ms.get(kind + '_age_s', 0):.1f} + grid {ms.get(kind + '_grid_write_s', 0):.1f} + aged write "
                       f"{ms.get(kind + '_aged_write_s', 0):.1f} ms (handler {ms.get(kind + '_total_s', 0):.1f})",
                       flush=True)
+        target = next((p for p in paths if os.path.basename(p).startswith(TARGET_FILE)), None)
+        if target is not None:
+            doc.update(_target_figures(pkg, target, work, doc.get(f"{TARGET_FILE}_points")))
     return {"real": doc}
+
+
+def _target_figures(pkg: str, path: str, work: str, points: int | None) -> dict:
+    """The scrub of ``path`` at the cell size that gives it about :data:`TARGET_POINTS` grid points (grid points go
+    as 1 / cell²), against the targets: ``target_*`` figures."""
+    if not points:
+        points = core_figures(path)["points"]
+    cell = round(CELL * (points / TARGET_POINTS) ** 0.5, 4)
+    res = scrub_figures(pkg, path, work, cell=cell)
+    first_cpu, again_cpu = res["first_visit_cpu_median_s"], res["revisit_cpu_median_s"]
+    out = {"target_cell_size": cell, "target_points": res["blender_points"],
+           "target_first_visit_fps": res["first_visit_fps"], "target_revisit_fps": res["revisit_fps"],
+           "target_first_visit_cpu_fps": 1.0 / first_cpu, "target_revisit_cpu_fps": 1.0 / again_cpu,
+           "target_first_visit_met": bool(res["first_visit_fps"] >= TARGET_FIRST_FPS),
+           "target_revisit_met": bool(res["revisit_fps"] >= TARGET_REVISIT_FPS)}
+    print(f"   real targets ({TARGET_FILE} at {cell} m, {res['blender_points']:,} points): first visit "
+          f"{res['first_visit_fps']:.1f} frames/s ({1.0 / first_cpu:.1f} in CPU time; target {TARGET_FIRST_FPS:g}), "
+          f"revisit {res['revisit_fps']:.1f} ({1.0 / again_cpu:.1f}; target {TARGET_REVISIT_FPS:g})", flush=True)
+    return out
 
 
 if __name__ == "__main__":

@@ -304,3 +304,25 @@ def test_a_layer_read_with_the_bits_of_the_frame_read_before_is_that_frames_arra
         np.testing.assert_array_equal(getattr(s2, k).view(np.uint32), getattr(b, k).view(np.uint32), err_msg=k)
     with pytest.raises(ValueError):
         s2.support[0] = 1.0  # shared by two states: changing it in place would change both
+
+
+def test_a_shared_layer_is_still_checked_a_corrupt_one_is_caught_and_an_array_changed_in_place_is_not_trusted(
+        tmp_path):
+    c = FrameCache(tmp_path / "check", "hash-a", N)
+    a = make_state(1)
+    for f in (1, 2, 3):
+        c.write(f, a)
+    s1 = c.read(1)
+    s1.rain[10] += 1.0  # the caller changes a layer it got (writeable) in place
+    s2 = c.read(2)  # rain: not the changed array (other bits); every other layer shared with frame 1
+    assert s2.rain is not s1.rain and s2.shield is s1.shield
+    np.testing.assert_array_equal(s2.rain.view(np.uint32), a.rain.view(np.uint32))
+    # frame 3's support layer corrupted on disk: its header still holds the CRC of frame 2's support layer
+    at = HEADER_SIZE + 4 * N * LAYERS.index("support") + 5
+    path = c.path(3)
+    with open(path, "r+b") as fh:
+        fh.seek(at)
+        byte = fh.read(1)
+        fh.seek(at)
+        fh.write(bytes([byte[0] ^ 0x10]))
+    assert c.read(3) is None and 3 not in c.frames()
