@@ -7,12 +7,17 @@ layers at the grid points those faces cover:
 
 - ``sbox`` (the thesis' under-estimate box): the face's own bounding rectangle, in the face's frame
   (x along the face, y up its slope, n its normal; for an axis-aligned face that is its world bounding
-  box), flat in n — the grid points on the face get the full value;
-- ``box`` (the over-estimate box): the same rectangle grown by one ``cell_size`` on every side and by
-  ``cell_size`` off the plane — the ring of grid points around the face gets ``fraction * value``.
+  box), flat in n;
+- ``box`` (the over-estimate box): the same rectangle grown by one ``cell_size`` (at least
+  :data:`RING_REACH`) on every side and by :data:`RING_REACH` off the plane — the ring around the face.
 
-A point covered by several faces takes its largest weight (1 in some ``sbox``, else ``fraction``), so
-the result does not depend on face order, and ``add`` adds once per point.
+What a face covers is weighed by area (:mod:`.cover`): a point takes the share of its cell (its piece of the
+grid surface) inside the sbox, and ``fraction`` of the share inside the ring only. A point whose cell lies
+inside the faces gets the full value; a strip narrower than a cell (a rafter under 0.2 m cells) gives the
+points it crosses the share of their cells it covers, so what it gives per square metre does not depend on
+where the lattice falls. A point's cell covers only the surface, so a point on the surface's boundary is
+covered whole by the face it lies on. Overlapping faces count once, so the result does not depend on face
+order, and ``add`` adds once per point.
 """
 
 from __future__ import annotations
@@ -24,23 +29,20 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..geom.csr import owners
-from ..geom.spatial import BoxHash, hash_cell
 from ..grid import GridModel
 from ..mesh import Mesh
 from ..node_files import reads_file
 from ..schema import Node, NodeSchema, Param, enabled_nodes, register
 from ..state import State
+from .cover import face_cover
 from .materials import LAYER_NAMES, load_material, material_path
 
 MODES = ("set", "max", "min", "add")
-SBOX_REL = 1e-3
-"""Tolerance of the sbox test, relative to cell_size (grid points lie on their faces up to rounding)."""
 
 RING_REACH = 0.1
-"""Least reach (m) of a face's ring (its box grown around it and off its plane): one cell on grids of 0.1 m
-and coarser, the same 0.1 m on finer grids, so what a face reaches does not depend on the cell size."""
-
-_MAX_PAIRS = 1 << 21  # face × point candidate pairs handled at once
+"""Reach (m) of a face's ring off its plane, and its least reach in the plane: in the plane one cell on grids
+of 0.1 m and coarser, the same 0.1 m on finer grids; off the plane (onto a reveal, the next wall) 0.1 m on any
+grid, measured by the share of each point's cell it takes in."""
 
 
 # ---------------------------------------------------------------------------------------------- weights
@@ -66,44 +68,35 @@ def face_boxes(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     return origin, axes, np.stack([lo, hi], axis=2)
 
 
-def transfer_weights(grid: GridModel, mesh: Mesh, faces: np.ndarray, fraction: float) -> tuple[np.ndarray,
-                                                                                                np.ndarray]:
-    """Grid points covered by the boxes of ``faces`` and their weight.
+def transfer_cover(grid: GridModel, mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the faces cover of each grid point's cell (:func:`core.semantics.cover.face_cover`).
 
-    Returns ``(points (K,) int64 sorted grid point indices, weight (K,) float32)``: 1 for points in some
-    face's sbox, ``fraction`` for points only in boxes. Vectorized over face × point candidate pairs from
-    a hash grid of the points, in chunks of at most about 2 M pairs.
+    Returns ``(points (K,) int64 sorted, share (K,) float64, ring (K,) float64)``: the share of each point's cell
+    inside some face's sbox, and the share inside a box only (the ring, reaching :data:`RING_REACH` or one
+    cell around the faces and off their planes); ``share + ring <= 1``.
     """
     faces = np.asarray(faces, dtype=np.int64)
     faces = faces[mesh.areas()[faces] > 0]
     if len(faces) == 0 or grid.n == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.float32)
-    c = max(float(grid.cell_size), RING_REACH)  # the ring's reach: the same in metres on finer grids
-    tol = SBOX_REL * float(grid.cell_size)
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     origin, axes, bounds = face_boxes(mesh, faces)
-    # world AABB of each grown box: its 8 corners
-    gx = bounds[:, 0] + np.array([-c, c])
-    gy = bounds[:, 1] + np.array([-c, c])
-    sel = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
-    gn = np.array([-c, c])[sel[:, 2]][None, :, None]
-    corners = (origin[:, None, :] + gx[:, sel[:, 0], None] * axes[:, None, 0]
-               + gy[:, sel[:, 1], None] * axes[:, None, 1] + gn * axes[:, None, 2])
-    lo, hi = corners.min(axis=1) - tol, corners.max(axis=1) + tol
-    best = np.full(grid.n, -1.0, dtype=np.float32)
-    ph = BoxHash(grid.points, hash_cell(lo, hi, grid.n, c))
-    for f, p in ph.pairs(lo, hi, _MAX_PAIRS):
-        d = np.einsum("pkj,pj->pk", axes[f], grid.points[p] - origin[f])  # (u, v, w) in the face frame
-        b = bounds[f]
-        in_sbox = ((d[:, 0] >= b[:, 0, 0] - tol) & (d[:, 0] <= b[:, 0, 1] + tol) & (d[:, 1] >= b[:, 1, 0] - tol)
-                   & (d[:, 1] <= b[:, 1, 1] + tol) & (np.abs(d[:, 2]) <= tol))
-        in_box = ((d[:, 0] >= b[:, 0, 0] - c - tol) & (d[:, 0] <= b[:, 0, 1] + c + tol)
-                  & (d[:, 1] >= b[:, 1, 0] - c - tol) & (d[:, 1] <= b[:, 1, 1] + c + tol)
-                  & (np.abs(d[:, 2]) <= c + tol))
-        w = np.where(in_sbox, 1.0, np.where(in_box, fraction, -1.0)).astype(np.float32)
-        hit = w >= 0
-        np.maximum.at(best, p[hit], w[hit])
-    pts = np.flatnonzero(best >= 0)
-    return pts, best[pts]
+    pts, share, reached = face_cover(grid, origin, axes, bounds, max(float(grid.cell_size), RING_REACH),
+                                     RING_REACH)
+    return pts, share, np.maximum(reached - share, 0.0)
+
+
+def transfer_weights(grid: GridModel, mesh: Mesh, faces: np.ndarray, fraction: float) -> tuple[np.ndarray,
+                                                                                                np.ndarray]:
+    """Grid points covered by the boxes of ``faces`` and their weight.
+
+    Returns ``(points (K,) int64 sorted grid point indices, weight (K,) float32)``: ``share + fraction · ring``
+    of :func:`transfer_cover` — 1 for a point whose cell lies inside the faces, the share of its cell they
+    cover (plus ``fraction`` of the share their ring covers) elsewhere — so what the faces give per square
+    metre does not depend on where the lattice falls.
+    """
+    pts, share, ring = transfer_cover(grid, mesh, faces)
+    w = np.minimum(share + float(fraction) * ring, 1.0).astype(np.float32)
+    return pts, w
 
 
 def _apply(layer: np.ndarray, pts: np.ndarray, target: np.ndarray, mode: str, name: str) -> None:
@@ -199,48 +192,66 @@ def _weaker(name: str):
 
 
 def material_cover(grid: GridModel, mesh: Mesh, params) -> tuple | None:
-    """``(sbox points (S,) int64, ring points (R,) int64, fraction, {layer: value})`` of a material node: the
-    points its faces cover fully and the ring around them; None when it covers no point."""
+    """``(points (K,) int64, share (K,) float64, ring (K,) float64, fraction, {layer: value})`` of a material node:
+    the points its faces' boxes reach, the share of each point's cell its faces cover and the share only its
+    ring covers (:func:`transfer_cover`); None when it reaches no point."""
     mat = load_material(params.preset)
     faces = np.flatnonzero(mesh.select(params.input))
-    pts, w = transfer_weights(grid, mesh, faces, mat.fraction)
+    pts, share, ring = transfer_cover(grid, mesh, faces)
     if len(pts) == 0:
         return None
-    full = w >= 1.0
-    return pts[full], pts[~full], float(mat.fraction), dict(mat.layers)
+    return pts, share, ring, float(mat.fraction), dict(mat.layers)
+
+
+FULL = 1.0 - 1e-9
+"""A share at least this large covers the whole cell."""
 
 
 def apply_materials(state: Any, covers: list[tuple]) -> None:
     """Apply material covers (:func:`material_cover`) to ``state`` in place, in an order-free way:
 
-    1. each material's values are set on its own faces' points; a point two materials claim takes the
-       weaker value of each layer (:data:`WEAKER`);
-    2. on a ring point each layer then moves toward the weaker of its value ``v`` (after step 1) and the
-       material's ``m`` by the material's fraction, ``v + fraction · (weaker(v, m) − v)``; where rings
-       overlap the weakest result holds.
+    1. a point whose cell a material covers whole takes its values; a point two materials cover whole takes
+       the weaker value of each layer (:data:`WEAKER`); a point the materials cover in part takes the mean
+       of their values and its own value, weighed by the shares of its cell (``share`` of each material, the
+       rest its own), so a strip narrower than a cell gives its value per square metre at any lattice phase;
+    2. each layer then moves toward the weaker of its value ``v`` (after step 1) and the material's ``m`` by
+       the material's fraction times the share of the cell its ring covers, ``v + fraction · ring ·
+       (weaker(v, m) − v)``; where rings overlap the weakest result holds.
 
     A material's surroundings share its weakness, never a strength they lack: a strong window leaves the
     plaster around it as it is, a soft patch softens the plaster next to it (thesis 5.3.1's ring)."""
     if not covers:
         return
-    names = sorted({name for _, _, _, layers in covers for name in layers})
+    names = sorted({name for *_, layers in covers for name in layers})
     for name in names:
         layer = _layer(state, name)
         weaker = _weaker(name)
         claimed = np.full(len(layer), np.nan, np.float32)
-        for sbox, _, _, layers in covers:
+        part = np.zeros(len(layer))  # the shares of the cells the materials cover in part, and their values
+        mixed = np.zeros(len(layer))
+        for pts, share, _, _, layers in covers:
             if name in layers:
                 v = np.float32(layers[name])
-                cur = claimed[sbox]
-                claimed[sbox] = np.where(np.isnan(cur), v, weaker(cur, v))
+                full = share >= FULL
+                whole = pts[full]
+                cur = claimed[whole]
+                claimed[whole] = np.where(np.isnan(cur), v, weaker(cur, v))
+                part[pts[~full]] += share[~full]
+                mixed[pts[~full]] += share[~full] * float(v)
         hit = ~np.isnan(claimed)
         layer[hit] = claimed[hit]
+        some = ~hit & (part > 0)
+        take = np.minimum(part[some], 1.0)
+        layer[some] = (layer[some] * (1.0 - take) + mixed[some] * take / part[some]).astype(np.float32)
         out = layer.copy()
-        for _, ring, fraction, layers in covers:
+        for pts, _, ring, fraction, layers in covers:
             if name in layers:
-                cur = layer[ring]
-                target = cur + np.float32(fraction) * (weaker(cur, np.float32(layers[name])) - cur)
-                out[ring] = weaker(out[ring], target)
+                r = ring > 0
+                ring_pts = pts[r]
+                cur = layer[ring_pts]
+                step_ = (fraction * ring[r]).astype(np.float32)
+                target = cur + step_ * (weaker(cur, np.float32(layers[name])) - cur)
+                out[ring_pts] = weaker(out[ring_pts], target)
         hi = np.inf if name == "rain" else 1.0
         layer[...] = np.clip(out, 0.0, hi).astype(np.float32)
 

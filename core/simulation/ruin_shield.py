@@ -22,6 +22,7 @@ import numpy as np
 from ..geom.spatial import BoxHash, hash_cell
 from ..grid import GridModel
 from ..schema import NodeSchema, Param
+from ..semantics.cover import disc_share
 from .state import State
 from .step import REFERENCE_CELL, StepContext, bad_param, on_check, on_init, step
 from .surface import REFERENCE_AREA, surface_of
@@ -174,36 +175,45 @@ def near_any(points: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarr
 
 
 def weak_mask(grid: GridModel, params, rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """``(mask (N,) bool, damage (N,) float32)``: the weak points of ``params`` and their initial composite.
+    """``(share (N,) float32, damage (N,) float32)``: the share of each point's cell that is weak, and the
+    point's initial composite (``share`` times the spot's damage).
 
-    Relative spots are placed in the bounding box of the grid points; the random spots of ``weak_density``
-    are drawn by ``rng`` (none without one)."""
+    A spot weakens the share of each point's cell its disc covers (:func:`core.semantics.cover.disc_share`),
+    so a spot of a cell or two weakens its own area at any cell size. Relative spots are placed in the
+    bounding box of the grid points; the random spots of ``weak_density`` are drawn by ``rng`` (none without
+    one); the points of ``weak_symbols`` are weak whole."""
     damage = np.zeros(grid.n, np.float32)
-    mask = np.zeros(grid.n, bool)
+    share = np.zeros(grid.n, np.float32)
     lo, hi = (grid.points.min(axis=0), grid.points.max(axis=0)) if grid.n else (np.zeros(3), np.zeros(3))
+    centres, radii, damages = [], [], []
     if rng is not None:
-        near = near_any(grid.points, grid.points[random_spots(grid, params, rng)], params.weak_radius)
-        mask |= near
-        damage[near] = 1.0
+        spots = grid.points[random_spots(grid, params, rng)]
+        centres.append(spots)
+        radii.append(np.full(len(spots), params.weak_radius))
+        damages.append(np.ones(len(spots)))
     for i, t in enumerate(params.weak_points):  # a handful of user-placed spots
         pos, relative, r, d = _weak_table(i, t)
-        centre = lo + pos * (hi - lo) if relative else pos
-        diff = grid.points - centre
-        near = np.einsum("ij,ij->i", diff, diff) <= r * r
-        mask |= near
-        damage[near] = np.maximum(damage[near], np.float32(d))
+        centres.append((lo + pos * (hi - lo) if relative else pos)[None])
+        radii.append(np.array([r]))
+        damages.append(np.array([d]))
+    if centres and sum(len(c) for c in centres):
+        cs, rs, ds = np.concatenate(centres), np.concatenate(radii), np.concatenate(damages)
+        for d in np.unique(ds):  # spots of one damage together (overlapping discs take the larger share)
+            pts, sh = disc_share(grid, cs[ds == d], rs[ds == d])
+            share[pts] = np.maximum(share[pts], sh.astype(np.float32))
+            damage[pts] = np.maximum(damage[pts], (sh * d).astype(np.float32))
     if params.weak_symbols:
         sel = grid.select(params.weak_symbols)
-        mask |= sel
+        share[sel] = 1.0
         damage[sel] = np.maximum(damage[sel], np.float32(params.weak_damage))
-    return mask, damage
+    return share, damage
 
 
 @on_init(SCHEMA)
 def init_weak_points(ctx: StepContext, grid: GridModel, state: State, params) -> None:
-    """Frame 0: weak points get shield 0 and composite = max(composite, their damage)."""
-    mask, damage = weak_mask(grid, params, ctx.rng)
-    if not mask.any():
+    """Frame 0: weak points lose the weak share of their shield and get composite = max(composite, damage)."""
+    share, damage = weak_mask(grid, params, ctx.rng)
+    if not share.any():
         return
-    state.shield[mask] = 0.0
+    state.shield *= np.float32(1) - share
     np.maximum(state.composite, damage, out=state.composite)

@@ -30,15 +30,10 @@ def _cases():
     for name in SCENARIOS:
         for cell in (0.05, 0.2):
             marks = ()
-            if name == "roof_beams":
-                # the 0.12 m rafters on a lattice of 0.2 m (or 0.05 m) cells: their 0.6 m spacing is a whole
-                # number of cells, so every beam strip catches the same share of a row of points, and the
-                # support they give per metre follows the lattice's phase (see docs/physics.md)
-                marks = (pytest.mark.xfail(strict=True, reason="beam strips narrower than a cell alias"),)
             if name == "weathering_marks" and cell == 0.2:
-                # its roof hole grows from one weak spot of 0.3 m: on 0.2 m cells the points within 0.3 m stand
-                # for more surface than the disc (tile destroyed 0.110 against 0.087; see docs/physics.md)
-                marks = (pytest.mark.xfail(strict=True, reason="a weak spot of 1.5 cells is coarser than its disc"),)
+                # its roof of 0.1 m tile strips has points closer than the cell across the strips: the hole grows
+                # faster on the 0.2 m lattice (tile destroyed 0.104 against 0.086; see docs/physics.md)
+                marks = (pytest.mark.xfail(strict=True, reason="collapse on points finer than the cell"),)
             yield pytest.param(name, cell, marks=marks, id=f"{name}-{cell}")
 
 

@@ -91,12 +91,16 @@ def test_damage_spreads_from_weak_points_to_their_neighbours():
     sim = Simulator(grid, nodes, 4)
     st = sim.initialize(State.initial(grid.n))
     r = np.linalg.norm(grid.points - spot, axis=1)
-    weak = r <= 0.2
+    weak = st.composite >= 1
+    # the spot weakens the share of each cell inside its disc: whole cells are gone, the rim is part weak
+    half = CELL / np.sqrt(2.0)
+    assert np.array_equal(weak, r <= 0.2 - half + 1e-9) and weak.sum() == 5
+    assert (st.composite[r > 0.2 + half] == 0).all() and ((st.composite > 0) & ~weak).sum() >= 8
+    assert abs(float(st.composite.sum()) * CELL ** 2 - np.pi * 0.2 ** 2) < 0.03 * np.pi * 0.2 ** 2
     # beside and below the spot: under gravity a wall's hole grows sideways and down, not up
     ring = (r > 0.25) & (r < 0.6) & (grid.points[:, 2] <= spot[2] + 0.05)
     above = (r > 0.25) & (r < 0.6) & (grid.points[:, 2] > spot[2] + 0.25)
     far = r > 1.5
-    assert (st.composite[weak] == 1).all() and (st.composite[~weak] == 0).all()
     ring_mean, destroyed = [0.0], [int(weak.sum())]
     for f in range(1, 25):  # a wall feels half the pull of a span: its hole opens in about ten frames
         st = sim.step(st, f)

@@ -63,13 +63,24 @@ def test_weak_points_start_damaged(plane):
     s = State.initial(plane.n)
     out = sim.initialize(s)
     p = plane.points
-    a = np.linalg.norm(p - [1.0, 1.0, 0.0], axis=1) <= 0.25
-    b = np.linalg.norm(p - [0.2, 1.8, 0.0], axis=1) <= 0.15
-    assert a.sum() == 21 and b.sum() == 9
+    ra = np.linalg.norm(p - [1.0, 1.0, 0.0], axis=1)
+    rb = np.linalg.norm(p - [0.2, 1.8, 0.0], axis=1)
+    half = CELL / np.sqrt(2.0)  # a cell's reach from its point
+    a, b = ra <= 0.25 - half, rb <= 0.15 - half  # cells inside the discs
+    assert a.sum() == 9 and b.sum() == 1
     np.testing.assert_array_equal(out.composite[a], np.float32(0.7))
     np.testing.assert_array_equal(out.composite[b], 1.0)  # damage defaults to 1
     assert (out.shield[a | b] == 0).all()
-    assert (out.shield[~(a | b)] == 1).all() and (out.composite[~(a | b)] == 0).all()
+    # the rim of a disc is weak by the share of its cell inside: composite damage × share, shield 1 − share
+    rim = ~(a | b) & (out.composite > 0)
+    assert rim.sum() >= 12 and np.all((ra[rim] <= 0.25 + half) | (rb[rim] <= 0.15 + half))
+    share = np.where(ra <= 0.25 + half, out.composite / np.float32(0.7), out.composite)
+    np.testing.assert_allclose(out.shield[rim], 1.0 - share[rim], atol=1e-6)
+    far = (ra > 0.25 + half) & (rb > 0.15 + half)
+    assert (out.shield[far] == 1).all() and (out.composite[far] == 0).all()
+    # the weak surface is the discs' (area per point CELL²)
+    area = share.sum() * CELL ** 2
+    assert abs(area - np.pi * (0.25 ** 2 + 0.15 ** 2)) < 0.03 * np.pi * (0.25 ** 2 + 0.15 ** 2), area
     assert (s.composite == 0).all()  # the input is left alone
 
 

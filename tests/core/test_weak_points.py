@@ -8,6 +8,7 @@ from core.grid import GridModel
 from core.mesh import merge
 from core.simulation import Simulator, State, make_node
 from core.simulation.ruin_shield import near_any
+from core.simulation.surface import point_areas
 from tests.scenes import quad_lattice
 
 CELL = 0.1
@@ -39,34 +40,45 @@ def test_near_any_matches_brute_force():
 def test_relative_spot_lands_in_the_bounding_box(two_planes):
     g = two_planes
     st = _init(g, weak_points=({"relative": [1.0, 0.0, 0.0], "radius": 0.25},))
-    hit = st.composite >= 1
     lo, hi = g.points.min(axis=0), g.points.max(axis=0)
     corner = np.array([hi[0], lo[1], lo[2]])  # x at its largest, y and z at their smallest
     d = np.linalg.norm(g.points - corner, axis=1)
-    np.testing.assert_array_equal(hit, d <= 0.25)
-    assert hit.any() and (st.shield[hit] == 0).all()
+    # a point is weakened by the share of its cell inside the disc: whole cells inside are destroyed, cells
+    # beyond it untouched, and the weakened surface is the disc's (a quarter of it, at the wall's corner)
+    half = CELL / np.sqrt(2.0)
+    assert np.all(st.composite[d <= 0.25 - half] == 1.0) and (d <= 0.25 - half).sum() == 4
+    assert np.all(st.composite[d > 0.25 + half] == 0.0)
+    partial = (st.composite > 0) & (st.composite < 1)
+    assert partial.sum() >= 3 and np.all(np.abs(d[partial] - 0.25) <= half)
+    assert abs((st.composite * point_areas(g)).sum() - np.pi * 0.25 ** 2 / 4) < 0.02 * np.pi * 0.25 ** 2 / 4
+    np.testing.assert_allclose(st.shield, 1.0 - st.composite, atol=1e-7)  # the weak share loses its shield
 
 
 def test_density_is_per_square_metre_of_the_chosen_symbols(two_planes):
     g = two_planes
     st = _init(g, weak_density=2.0, weak_input=("wall",), weak_radius=0.05)  # 8 m² → 16 spots
-    hit = st.composite >= 1
+    hit = st.composite > 0
     assert not hit[g.select(["roof"])].any()
-    assert hit.sum() == 16  # a 0.05 m spot on a 0.1 m lattice holds its centre alone
+    # a 0.05 m spot on a 0.1 m lattice lies in its centre's cell: it weakens π/4 of it
+    assert hit.sum() == 16 and np.all(np.abs(st.composite[hit] - np.pi / 4) < 0.03)
     again = _init(g, weak_density=2.0, weak_input=("wall",), weak_radius=0.05)
-    np.testing.assert_array_equal(hit, again.composite >= 1)  # seeded: the same spots every time
+    np.testing.assert_array_equal(st.composite, again.composite)  # seeded: the same spots every time
     other = _init(g, seed=5, weak_density=2.0, weak_input=("wall",), weak_radius=0.05)
-    assert not np.array_equal(hit, other.composite >= 1)
+    assert not np.array_equal(hit, other.composite > 0)
 
 
 def test_density_does_not_depend_on_the_cell_size():
-    counts = []
+    counts, areas = [], []
     for cell in (0.05, 0.1, 0.2):
         n = int(round(4 / cell))
         g = GridModel.from_mesh(quad_lattice([0, 0, 0], [cell, 0, 0], [0, cell, 0], n, n, "wall"), cell)
         st = _init(g, weak_density=1.5, weak_radius=0.01)
-        counts.append(int((st.composite >= 1).sum()))
-    assert counts == [24, 24, 24]  # 16 m² × 1.5 spots per m²
+        counts.append(int((st.composite > 0).sum()))
+        st = _init(g, weak_density=1.5, weak_radius=0.3)
+        areas.append(float((st.composite * point_areas(g)).sum()))
+    assert counts == [24, 24, 24]  # 16 m² × 1.5 spots per m², each in one point's cell
+    # spots of 0.3 m (1.5 cells of 0.2 m) weaken the same surface on every lattice
+    assert max(areas) - min(areas) < 0.02 * areas[1] and areas[1] > 4.0, areas
 
 
 @pytest.mark.parametrize("table, key", [

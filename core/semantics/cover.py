@@ -1,0 +1,203 @@
+"""What share of each grid point's cell a model face, or a disc, covers.
+
+A grid point stands for a piece of surface: a share of every grid face around it (:mod:`core.simulation.surface`
+splits each face's area evenly among its corners). That piece is made of *quarters*, one per corner of the
+grid mesh: the polygon of the corner, the midpoints of its two edges and the face's centre. Weighing what a
+face covers by the area of the quarters it overlaps, rather than by whether the point itself lies in it,
+makes a strip narrower than a cell count by its width at any phase of the lattice; the quarters only cover
+the surface itself, so a point on the surface's boundary (an eave, a free wall top) is fully covered by the
+face it lies on.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geom.csr import owners
+from ..geom.spatial import BoxHash, hash_cell
+from ..grid import GridModel
+
+_MAX_PAIRS = 1 << 18  # face × quarter candidate pairs handled at once (each holds 4 corners in the face frame)
+SBOX_REL = 1e-3
+"""Tolerance of the sbox test, relative to cell_size (grid points lie on their faces up to rounding)."""
+_CACHE: dict[int, tuple] = {}  # id(grid) -> (weak reference to the grid, its Quarters)
+PARALLEL = 0.7
+"""|cos| between a grid face's normal and a model face's above which the grid face is measured by its area
+projected on the model face (below it, a quarter counts by its centre)."""
+
+
+@dataclass
+class Quarters:
+    """The quarters of a grid mesh (module docstring), one per corner.
+
+    point : (Q,) int64 grid point of each quarter; area : (Q,) float64 its share of the face's area
+    (``face area / corners``); verts : (Q, 4, 3) float64 its corners (point, edge midpoint, face centre,
+    edge midpoint); normal : (Q, 3) float64 its face's unit normal; total : (N,) float64 the quarters' area per
+    point (the point's own area, as :func:`core.simulation.surface.point_areas` has it).
+    """
+
+    point: np.ndarray
+    area: np.ndarray
+    verts: np.ndarray
+    normal: np.ndarray
+    total: np.ndarray
+
+    @property
+    def centre(self) -> np.ndarray:
+        """(Q, 3) float64 centre of each quarter."""
+        return self.verts.mean(axis=1)
+
+
+def quarters(grid: GridModel) -> Quarters:
+    """The :class:`Quarters` of ``grid.mesh`` (computed once per grid: the last few are kept)."""
+    hit = _CACHE.get(id(grid))
+    if hit is not None and hit[0]() is grid:
+        return hit[1]
+    mesh = grid.mesh
+    fp = mesh.face_points.astype(np.int64)
+    sizes = mesh.face_sizes()
+    face = owners(sizes)
+    nxt = mesh.next_corner()
+    prv = np.empty_like(nxt)
+    prv[nxt] = np.arange(len(nxt))
+    pts = mesh.points
+    centre = np.zeros((mesh.n_faces, 3))
+    for k in range(3):
+        centre[:, k] = np.bincount(face, weights=pts[fp, k], minlength=mesh.n_faces)
+    centre /= np.maximum(sizes, 1)[:, None]
+    p = pts[fp]
+    verts = np.stack([p, 0.5 * (p + pts[fp[nxt]]), centre[face], 0.5 * (p + pts[fp[prv]])], axis=1)
+    area = (mesh.areas() / np.maximum(sizes, 1))[face]
+    keep = (fp < grid.n) & (area > 0)
+    total = np.bincount(fp[keep], weights=area[keep], minlength=grid.n)[:grid.n]
+    q = Quarters(fp[keep], area[keep], verts[keep], mesh.normals()[face[keep]], total)
+    if len(_CACHE) >= 4:
+        _CACHE.clear()
+    _CACHE[id(grid)] = (weakref.ref(grid), q)
+    return q
+
+
+def face_cover(grid: GridModel, origin: np.ndarray, axes: np.ndarray, bounds: np.ndarray, reach: float,
+               off_plane: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The share of each grid point's cell that some face's rectangle covers, and that its grown box reaches.
+
+    origin (S, 3), axes (S, 3, 3), bounds (S, 2, 2) float64: the faces' frames and rectangles
+    (:func:`core.semantics.nodes.face_boxes`); ``reach``: metres the box grows around the rectangle in its
+    plane, ``off_plane`` (default ``reach``) off it. A quarter in a face's plane (within ``SBOX_REL ·
+    cell_size``) is covered by the share of its extent in the face frame that overlaps the rectangle. The
+    grown box reaches a parallel quarter within ``off_plane`` of the plane by the same overlap with the grown
+    rectangle, any other quarter (a reveal, the next wall) by the share of its extent inside the box, on each
+    of the three axes. Overlapping faces count once (shares are clipped at 1).
+
+    Returns ``(points (K,) int64 sorted, share (K,) float64, reached (K,) float64)`` for the points some grown
+    box touches, ``0 <= share <= reached <= 1``.
+    """
+    q = quarters(grid)
+    if len(origin) == 0 or len(q.point) == 0:
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
+    c = float(reach)
+    off = float(c if off_plane is None else off_plane)
+    tol = SBOX_REL * float(grid.cell_size)
+    gx = bounds[:, 0] + np.array([-c, c])
+    gy = bounds[:, 1] + np.array([-c, c])
+    sel = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    gn = np.array([-c, c])[sel[:, 2]][None, :, None]
+    corners = (origin[:, None, :] + gx[:, sel[:, 0], None] * axes[:, None, 0]
+               + gy[:, sel[:, 1], None] * axes[:, None, 1] + gn * axes[:, None, 2])
+    extent = np.abs(q.verts - q.centre[:, None, :]).max(axis=(0, 1))  # a quarter's half size, per axis
+    lo, hi = corners.min(axis=1) - extent - tol, corners.max(axis=1) + extent + tol
+    centre = q.centre
+    share = np.zeros(len(q.point))
+    reached = np.zeros(len(q.point))
+    hq = BoxHash(centre, hash_cell(lo, hi, len(centre), max(c, float(grid.cell_size))))
+    for f, k in hq.pairs(lo, hi, _MAX_PAIRS):
+        d = np.einsum("pij,pvj->pvi", axes[f], q.verts[k] - origin[f][:, None, :])  # (P, 4, 3) in the face frame
+        s, g = _pair_cover(d, bounds[f], np.abs(np.einsum("pj,pj->p", q.normal[k], axes[f][:, 2])) > PARALLEL,
+                           c, off, tol)
+        np.add.at(share, k, s)
+        np.maximum.at(reached, k, g)
+    np.minimum(share, 1.0, out=share)
+    np.maximum(reached, share, out=reached)
+    return per_point(grid, q, share, reached)
+
+
+def _span_share(a0: np.ndarray, a1: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float, tol: float
+                ) -> np.ndarray:
+    """(P,) share of each interval ``[a0, a1]`` inside ``[lo, hi]`` (an interval of no length: 1 inside, else 0)."""
+    ext = a1 - a0
+    span = np.minimum(a1, hi + tol) - np.maximum(a0, lo - tol)
+    return np.where(ext > tol, np.clip(span / np.maximum(ext, tol), 0.0, 1.0),
+                    ((a0 >= lo - tol) & (a1 <= hi + tol)).astype(np.float64))
+
+
+def _pair_cover(d: np.ndarray, b: np.ndarray, par: np.ndarray, c: float, off: float, tol: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """``(share, reached)`` (P,) of quarter × face pairs: ``d`` (P, 4, 3) the quarter's corners in the face
+    frame, ``b`` (P, 2, 2) the face rectangle, ``par`` (P,) bool the quarter's face parallel to it."""
+    lo, hi = d.min(axis=1), d.max(axis=1)
+    flat = np.maximum((hi[:, 0] - lo[:, 0]) * (hi[:, 1] - lo[:, 1]), 1e-300)
+
+    def overlap(grow: float) -> np.ndarray:  # area share of the quarter's extent inside the grown rectangle
+        ou = np.minimum(hi[:, 0], b[:, 0, 1] + grow) - np.maximum(lo[:, 0], b[:, 0, 0] - grow)
+        ov = np.minimum(hi[:, 1], b[:, 1, 1] + grow) - np.maximum(lo[:, 1], b[:, 1, 0] - grow)
+        return np.clip(np.maximum(ou, 0.0) * np.maximum(ov, 0.0) / flat, 0.0, 1.0)
+
+    in_plane = par & (np.abs(d[:, :, 2]).max(axis=1) <= tol)
+    share = np.where(in_plane, overlap(0.0), 0.0)
+    near = np.abs(d[:, :, 2].mean(axis=1)) <= off + tol
+    across = (_span_share(lo[:, 0], hi[:, 0], b[:, 0, 0] - c, b[:, 0, 1] + c, tol)
+              * _span_share(lo[:, 1], hi[:, 1], b[:, 1, 0] - c, b[:, 1, 1] + c, tol)
+              * _span_share(lo[:, 2], hi[:, 2], -off, off, tol))
+    return share, np.where(par, np.where(near, overlap(c), 0.0), across)
+
+
+def per_point(grid: GridModel, q: Quarters, *shares: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``(points (K,) int64, share (K,) float64 …)``: quarter shares (Q,) averaged over each point's cell by
+    area, for the points with some share above 0."""
+    total = np.where(q.total > 0, q.total, 1.0)
+    out = [np.bincount(q.point, weights=s * q.area, minlength=grid.n)[:grid.n] / total for s in shares]
+    any_ = np.zeros(grid.n, bool)
+    for o in out:
+        any_ |= o > 1e-12
+    pts = np.flatnonzero(any_)
+    return (pts, *[np.minimum(o[pts], 1.0) for o in out])
+
+
+SAMPLES = 4
+"""Least samples along each side of a quarter when a disc's share of it is measured (more for discs smaller
+than a quarter: at least four samples across the disc's radius)."""
+MAX_SAMPLES = 32
+
+
+def disc_share(grid: GridModel, centres: np.ndarray, radius: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The share of each grid point's cell that lies within ``radius`` of one of ``centres`` (K, 3).
+
+    Each quarter near a centre is sampled on an ``n × n`` bilinear pattern (``n`` from :data:`SAMPLES` up to
+    :data:`MAX_SAMPLES`, so that samples lie at most a quarter of the smallest radius apart); ``radius`` is
+    one float or (K,) floats; overlapping discs give a quarter the larger of their shares. Returns
+    ``(points (M,) int64 sorted, share (M,) float64 in (0, 1])``.
+    """
+    centres = np.asarray(centres, np.float64).reshape(-1, 3)
+    r = np.broadcast_to(np.asarray(radius, np.float64), (len(centres),))
+    q = quarters(grid)
+    if len(centres) == 0 or len(q.point) == 0:
+        return np.zeros(0, np.int64), np.zeros(0)
+    extent = np.abs(q.verts - q.centre[:, None, :]).max(axis=(0, 1))
+    lo, hi = centres - r[:, None] - extent, centres + r[:, None] + extent
+    side = 2.0 * float(extent.max())
+    n = int(np.clip(np.ceil(4.0 * side / max(float(r.min()), 1e-9)), SAMPLES, MAX_SAMPLES))
+    t = (np.arange(n) + 0.5) / n
+    a, b = np.meshgrid(t, t, indexing="ij")
+    a, b = a.ravel(), b.ravel()
+    wts = np.stack([(1 - a) * (1 - b), a * (1 - b), a * b, (1 - a) * b], axis=1)  # (n², 4) bilinear weights
+    inside = np.zeros(len(q.point))
+    hq = BoxHash(q.centre, hash_cell(lo, hi, len(q.point), float(max(r.max(), grid.cell_size))))
+    for s, k in hq.pairs(lo, hi, max(_MAX_PAIRS // (n * n), 64)):
+        pts = np.einsum("mv,pvj->pmj", wts, q.verts[k])  # (P, n², 3) samples of each quarter
+        diff = pts - centres[s][:, None, :]
+        hit = np.einsum("pmj,pmj->pm", diff, diff) <= (r[s] ** 2)[:, None]
+        np.maximum.at(inside, k, hit.mean(axis=1))
+    return per_point(grid, q, inside)
