@@ -21,7 +21,10 @@ fraction per metre of path (the cascade's absorption per metre makes ``1 − φ`
 the porous part of ``1 − c``), so the same weather leaves the same marks at any cell size.
 
 Smooth surfaces (``shed_input``: glass) hold no dirt: what settles on them joins the water, which runs off
-without soaking in and drops it on the first porous rows below — the streaks under the windows. The water of a
+without soaking in and drops it on the first porous rows below. At the glass's bottom row (a sill,
+:mod:`.sill`) ``sill_run`` of the dirt it passes on runs along the sill to its nearer end instead and comes
+down in a streak ``streak_width`` wide inward from each corner (``D`` is carried again with those sources
+and the sill rows passing on ``1 − sill_run``): the streaks under the window corners. The water of a
 roof arrives on the wall top (stains under the roof edge), the flow stops and drops its dirt at the wall feet and
 on the rims above holes, and a strong flow washes its path. Destroyed points and points of other symbols than
 ``input`` keep their value.
@@ -34,6 +37,7 @@ import numpy as np
 from ..grid import GridModel
 from ..schema import NodeSchema, Param
 from .flow import carry, downhill, flux
+from .sill import find_sills, pour, smooth_region
 from .state import State
 from .step import REFERENCE_CELL, StepContext, step
 
@@ -59,6 +63,11 @@ SCHEMA = NodeSchema(
               unit="1/frame"),
         Param("wash_flux", "float", 3.0, "Flux per 0.1 m of width at which washing is half its rate",
               min=1e-9, max=1000.0),
+        Param("sill_run", "float", 0.5, "Share of the dirty water leaving a smooth surface at its bottom (a sill) "
+              "that runs along the sill to its ends and comes down in streaks below its corners", min=0.0,
+              max=1.0),
+        Param("streak_width", "float", 0.2, "Width of the streak below each end of a sill", min=0.01, max=10.0,
+              unit="m"),
     ),
     reads=("runoff", "shield", "composite", "stain"),
     writes=("stain",),
@@ -83,7 +92,15 @@ def dirt_dropped(grid: GridModel, runoff: np.ndarray, shield: np.ndarray, destro
     catch = 1.0 - ((1.0 - phi) * sealed) ** params.filter
     shed = grid.select(params.shed_input) if params.shed_input else np.zeros(grid.n, bool)
     src = params.dirt * (1.0 + params.shed * shed) * (d.dist / REFERENCE_CELL) * wet
-    load = carry(d, src, np.where(destroyed, 0.0, 1.0 - catch))
+    keep = np.where(destroyed, 0.0, 1.0 - catch)
+    load = carry(d, src, keep)
+    if params.sill_run > 0 and shed.any():
+        key = ("sills", float(params.streak_width), tuple(params.shed_input))
+        if cache.get("sills_key") != key:
+            region = smooth_region(grid, params.shed_input)
+            cache["sills"], cache["sills_key"] = find_sills(grid, region, d, params.streak_width), key
+        extra, keep = pour(cache["sills"], load, keep, params.sill_run)
+        load = carry(d, src + extra, keep)
     return load * catch * (REFERENCE_CELL / d.dist), q
 
 

@@ -41,10 +41,10 @@ def wall_state(grid: GridModel) -> State:
     return s
 
 
-def stain_run(cell: float, frames: int = 30, seed: int = 1) -> tuple[GridModel, State]:
+def stain_run(cell: float, frames: int = 30, seed: int = 1, **stain) -> tuple[GridModel, State]:
     grid = GridModel.from_mesh(window_wall(cell), cell)
     nodes = [make_node("rain_cast", direction=(0.0, 0.4, -1.0)), make_node("cascade"),
-             make_node("stain", input=["wall"])]
+             make_node("stain", input=["wall"], **stain)]
     sim = Simulator(grid, nodes, seed)
     return grid, sim.run(sim.initialize(wall_state(grid)), frames)
 
@@ -70,6 +70,54 @@ def test_stain_streaks_below_the_sill_not_beside_it_nor_above():
     far = _region(p, (x0 + 0.01, x1 - 0.01), (0.15, 0.6))
     assert s.stain[near].mean() > s.stain[far].mean()
     assert np.all((s.stain >= 0) & (s.stain <= 1)) and s.stain.dtype == np.float32
+
+
+@pytest.mark.parametrize("cell", [0.05, 0.1])
+def test_stain_streaks_below_the_sill_corners(cell):
+    """The water leaving the glass gathers along the sill and runs off its ends: the wall below a sill's
+    corners is stained more than below its middle, and far more than beside the window."""
+    grid, s = stain_run(cell)
+    p = grid.points
+    (x0, x1), (z0, _) = WINDOW
+    band = (p[:, 2] > z0 - 0.55) & (p[:, 2] < z0 - 0.01)
+    corner = band & (((p[:, 0] > x0 - 0.01) & (p[:, 0] < x0 + 0.11)) | ((p[:, 0] > x1 - 0.11) & (p[:, 0] < x1 + 0.01)))
+    middle = band & (np.abs(p[:, 0] - 0.5 * (x0 + x1)) < 0.06)
+    beside = band & (p[:, 0] > 0.3) & (p[:, 0] < 0.9)
+    assert corner.sum() >= 10 and middle.sum() >= 5 and beside.sum() >= 15
+    sc, sm, sb = s.stain[corner].mean(), s.stain[middle].mean(), s.stain[beside].mean()
+    assert sc > 1.3 * sm and sm > 3.0 * sb, (sc, sm, sb)
+    # without the run along the sill the band under the window is even: the middle as dark as the corners
+    grid, flat = stain_run(cell, sill_run=0.0)
+    assert flat.stain[middle].mean() > flat.stain[corner].mean()
+    # the dirt is moved, not made: the wall holds about as much stain either way
+    assert abs(s.stain.sum() - flat.stain.sum()) < 0.05 * flat.stain.sum()
+
+
+def test_sills_are_the_lowest_rows_of_the_glass_and_pour_all_they_take_onto_their_streaks():
+    from core.simulation.flow import downhill
+    from core.simulation.sill import find_sills, pour, smooth_region
+
+    grid = GridModel.from_mesh(window_wall(0.1), 0.1)
+    d = downhill(grid, {})
+    sills = find_sills(grid, smooth_region(grid, ["window"]), d, 0.2)
+    (x0, x1), (z0, _) = WINDOW
+    p = grid.points
+    np.testing.assert_allclose(p[sills.points, 2], z0)  # the sill: the glass's bottom row, outline included
+    np.testing.assert_allclose(np.sort(p[sills.points, 0]), np.arange(x0, x1 + 1e-9, 0.1))
+    assert sills.ends == 2 and sorted(np.bincount(sills.end).tolist()) == [3, 4]  # each point to the nearer end
+    # each end pours onto the 0.2 m of the row under it inward from the corner: half a cell, a cell, half a cell
+    for e in (0, 1):
+        drop = sills.drop[sills.drop_end == e]
+        np.testing.assert_allclose(p[drop, 2], z0 - 0.1)
+        np.testing.assert_allclose(np.sort(sills.share[sills.drop_end == e]), [0.25, 0.25, 0.5])
+    rng = np.random.default_rng(0)
+    load, keep = rng.uniform(0, 1, grid.n), rng.uniform(0, 1, grid.n)
+    source, kept = pour(sills, load, keep, 0.5)
+    leaving = (load * keep)[sills.points]
+    assert abs(source.sum() - 0.5 * leaving.sum()) < 1e-12
+    np.testing.assert_allclose(kept[sills.points], 0.5 * keep[sills.points])
+    others = np.setdiff1d(np.arange(grid.n), sills.points)
+    assert np.array_equal(kept[others], keep[others]) and np.all(source[np.setdiff1d(others, sills.drop)] == 0)
 
 
 def test_stain_collects_where_the_flow_stops_and_washes_where_it_runs_fast():
