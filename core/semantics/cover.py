@@ -36,7 +36,9 @@ class Quarters:
     point : (Q,) int64 grid point of each quarter; area : (Q,) float64 its share of the face's area
     (``face area / corners``); verts : (Q, 4, 3) float64 its corners (point, edge midpoint, face centre,
     edge midpoint); normal : (Q, 3) float64 its face's unit normal; total : (N,) float64 the quarters' area per
-    point (the point's own area, as :func:`core.simulation.surface.point_areas` has it).
+    point (the point's own area, as :func:`core.simulation.surface.point_areas` has it); centre : (Q, 3) float64
+    the mean of its corners; extent : (3,) float64 the largest distance of a corner from its quarter's centre
+    along each axis.
     """
 
     point: np.ndarray
@@ -44,11 +46,8 @@ class Quarters:
     verts: np.ndarray
     normal: np.ndarray
     total: np.ndarray
-
-    @property
-    def centre(self) -> np.ndarray:
-        """(Q, 3) float64 centre of each quarter."""
-        return self.verts.mean(axis=1)
+    centre: np.ndarray
+    extent: np.ndarray
 
 
 def quarters(grid: GridModel) -> Quarters:
@@ -73,7 +72,10 @@ def quarters(grid: GridModel) -> Quarters:
     area = (mesh.areas() / np.maximum(sizes, 1))[face]
     keep = (fp < grid.n) & (area > 0)
     total = np.bincount(fp[keep], weights=area[keep], minlength=grid.n)[:grid.n]
-    q = Quarters(fp[keep], area[keep], verts[keep], mesh.normals()[face[keep]], total)
+    verts = verts[keep]
+    mid = verts.mean(axis=1)
+    extent = np.abs(verts - mid[:, None, :]).max(axis=(0, 1)) if len(verts) else np.zeros(3)
+    q = Quarters(fp[keep], area[keep], verts, mesh.normals()[face[keep]], total, mid, extent)
     if len(_CACHE) >= 4:
         _CACHE.clear()
     _CACHE[id(grid)] = (weakref.ref(grid), q)
@@ -107,8 +109,7 @@ def face_cover(grid: GridModel, origin: np.ndarray, axes: np.ndarray, bounds: np
     gn = np.array([-c, c])[sel[:, 2]][None, :, None]
     corners = (origin[:, None, :] + gx[:, sel[:, 0], None] * axes[:, None, 0]
                + gy[:, sel[:, 1], None] * axes[:, None, 1] + gn * axes[:, None, 2])
-    extent = np.abs(q.verts - q.centre[:, None, :]).max(axis=(0, 1))  # a quarter's half size, per axis
-    lo, hi = corners.min(axis=1) - extent - tol, corners.max(axis=1) + extent + tol
+    lo, hi = corners.min(axis=1) - q.extent - tol, corners.max(axis=1) + q.extent + tol
     centre = q.centre
     share = np.zeros(len(q.point))
     reached = np.zeros(len(q.point))
@@ -117,11 +118,23 @@ def face_cover(grid: GridModel, origin: np.ndarray, axes: np.ndarray, bounds: np
         d = np.einsum("pij,pvj->pvi", axes[f], q.verts[k] - origin[f][:, None, :])  # (P, 4, 3) in the face frame
         s, g = _pair_cover(d, bounds[f], np.abs(np.einsum("pj,pj->p", q.normal[k], axes[f][:, 2])) > PARALLEL,
                            c, off, tol)
-        np.add.at(share, k, s)
-        np.maximum.at(reached, k, g)
+        share += np.bincount(k, weights=s, minlength=len(share))
+        _max_into(reached, k, g)
     np.minimum(share, 1.0, out=share)
     np.maximum(reached, share, out=reached)
     return per_point(grid, q, share, reached)
+
+
+def _max_into(out: np.ndarray, index: np.ndarray, value: np.ndarray) -> None:
+    """``out[index] = max(out[index], value)`` for repeated ``index`` (K,) int64: one sort and a segment maximum
+    (``np.maximum.at`` is slow on numpy 1.x)."""
+    if len(index) == 0:
+        return
+    order = np.argsort(index, kind="stable")
+    idx = index[order]
+    start = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+    top = np.maximum.reduceat(value[order], start)
+    out[idx[start]] = np.maximum(out[idx[start]], top)
 
 
 def _span_share(a0: np.ndarray, a1: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float, tol: float
@@ -185,9 +198,8 @@ def disc_share(grid: GridModel, centres: np.ndarray, radius: float | np.ndarray)
     q = quarters(grid)
     if len(centres) == 0 or len(q.point) == 0:
         return np.zeros(0, np.int64), np.zeros(0)
-    extent = np.abs(q.verts - q.centre[:, None, :]).max(axis=(0, 1))
-    lo, hi = centres - r[:, None] - extent, centres + r[:, None] + extent
-    side = 2.0 * float(extent.max())
+    lo, hi = centres - r[:, None] - q.extent, centres + r[:, None] + q.extent
+    side = 2.0 * float(q.extent.max())
     n = int(np.clip(np.ceil(4.0 * side / max(float(r.min()), 1e-9)), SAMPLES, MAX_SAMPLES))
     t = (np.arange(n) + 0.5) / n
     a, b = np.meshgrid(t, t, indexing="ij")
@@ -199,5 +211,5 @@ def disc_share(grid: GridModel, centres: np.ndarray, radius: float | np.ndarray)
         pts = np.einsum("mv,pvj->pmj", wts, q.verts[k])  # (P, n², 3) samples of each quarter
         diff = pts - centres[s][:, None, :]
         hit = np.einsum("pmj,pmj->pm", diff, diff) <= (r[s] ** 2)[:, None]
-        np.maximum.at(inside, k, hit.mean(axis=1))
+        _max_into(inside, k, hit.mean(axis=1))
     return per_point(grid, q, inside)
