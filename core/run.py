@@ -83,8 +83,13 @@ class Run:
     # ------------------------------------------------------------------ frames
     def initial(self) -> State:
         """Frame 0: the fresh state with semantics applied and the steps' init hooks (weak points)."""
-        state = initial_state(self.grid, self.model.mesh, self.pipeline.stage("semantics"))
-        return self.simulator.initialize(state)
+        from .semantics.cover import forget
+
+        try:
+            state = initial_state(self.grid, self.model.mesh, self.pipeline.stage("semantics"))
+            return self.simulator.initialize(state)
+        finally:
+            forget(self.grid)  # the grid's quarters (semantics and weak spots) are not needed after frame 0
 
     def _load(self, frame: int) -> State | None:
         if frame in self._memory:

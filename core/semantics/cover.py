@@ -20,10 +20,15 @@ from ..geom.csr import owners
 from ..geom.spatial import BoxHash, hash_cell
 from ..grid import GridModel
 
-_MAX_PAIRS = 1 << 18  # face × quarter candidate pairs handled at once (each holds 4 corners in the face frame)
+_MAX_PAIRS = 1 << 15  # face × quarter candidate pairs handled at once (each holds 4 corners in the face frame): a few
+# MB of temporaries, which the allocator reuses from chunk to chunk (larger chunks were fresh memory each time)
 SBOX_REL = 1e-3
 """Tolerance of the sbox test, relative to cell_size (grid points lie on their faces up to rounding)."""
-_CACHE: dict[int, tuple] = {}  # id(grid) -> (weak reference to the grid, its Quarters)
+_CACHE: dict[int, tuple] = {}  # id(grid) -> (weak reference to the grid, its Quarters): the last grid only
+CELLS_PER_LOOKUP = 16
+"""Quarters per hash cell the face boxes' lookups are sized for: a face box is flat and mostly empty, and a cell
+looked up costs about as much as testing a dozen candidates, so face_cover's hash cells are larger than one per
+quarter."""
 PARALLEL = 0.7
 """|cos| between a grid face's normal and a model face's above which the grid face is measured by its area
 projected on the model face (below it, a quarter counts by its centre)."""
@@ -31,23 +36,46 @@ projected on the model face (below it, a quarter counts by its centre)."""
 
 @dataclass
 class Quarters:
-    """The quarters of a grid mesh (module docstring), one per corner.
+    """The quarters of a grid mesh (module docstring), one per corner, kept as indices (their corners are gathered
+    in chunks, :meth:`verts_of`: a (Q, 4, 3) array of every quarter was ~90 MB of fresh memory at 2×10⁵ points).
 
-    point : (Q,) int64 grid point of each quarter; area : (Q,) float64 its share of the face's area
-    (``face area / corners``); verts : (Q, 4, 3) float64 its corners (point, edge midpoint, face centre,
-    edge midpoint); normal : (Q, 3) float64 its face's unit normal; total : (N,) float64 the quarters' area per
-    point (the point's own area, as :func:`core.simulation.surface.point_areas` has it); centre : (Q, 3) float64
-    the mean of its corners; extent : (3,) float64 the largest distance of a corner from its quarter's centre
-    along each axis.
+    point : (Q,) int64 grid point of each quarter (its corner); area : (Q,) float64 its share of the face's area
+    (``face area / corners``); after, before : (Q,) int64 the grid mesh points of the next and previous corner of
+    its face; face : (Q,) int64 its grid face; points : (P, 3) float64 the grid mesh's points; face_centre,
+    face_normal : (F, 3) float64 per grid face; total : (N,) float64 the quarters' area per point (the point's own
+    area, as :func:`core.simulation.surface.point_areas` has it); centre : (Q, 3) float64 the mean of each
+    quarter's corners; extent : (3,) float64 the largest distance of a corner from its quarter's centre along
+    each axis.
     """
 
     point: np.ndarray
     area: np.ndarray
-    verts: np.ndarray
-    normal: np.ndarray
+    after: np.ndarray
+    before: np.ndarray
+    face: np.ndarray
+    points: np.ndarray
+    face_centre: np.ndarray
+    face_normal: np.ndarray
     total: np.ndarray
     centre: np.ndarray
     extent: np.ndarray
+
+    def verts_of(self, k: np.ndarray) -> np.ndarray:
+        """(K, 4, 3) float64 corners of quarters ``k`` (K,) int: the point, its edge's midpoint towards the next
+        corner, the face's centre, the midpoint towards the previous corner."""
+        p = self.points[self.point[k]]
+        return np.stack([p, 0.5 * (p + self.points[self.after[k]]), self.face_centre[self.face[k]],
+                         0.5 * (p + self.points[self.before[k]])], axis=1)
+
+    @property
+    def verts(self) -> np.ndarray:
+        """(Q, 4, 3) float64 corners of every quarter (:meth:`verts_of`; for small grids and checks)."""
+        return self.verts_of(np.arange(len(self.point)))
+
+    @property
+    def normal(self) -> np.ndarray:
+        """(Q, 3) float64 unit normal of each quarter's face."""
+        return self.face_normal[self.face]
 
 
 def quarters(grid: GridModel) -> Quarters:
@@ -62,24 +90,35 @@ def quarters(grid: GridModel) -> Quarters:
     nxt = mesh.next_corner()
     prv = np.empty_like(nxt)
     prv[nxt] = np.arange(len(nxt))
-    pts = mesh.points
+    pts = np.asarray(mesh.points, np.float64)
     centre = np.zeros((mesh.n_faces, 3))
     for k in range(3):
         centre[:, k] = np.bincount(face, weights=pts[fp, k], minlength=mesh.n_faces)
     centre /= np.maximum(sizes, 1)[:, None]
-    p = pts[fp]
-    verts = np.stack([p, 0.5 * (p + pts[fp[nxt]]), centre[face], 0.5 * (p + pts[fp[prv]])], axis=1)
     area = (mesh.areas() / np.maximum(sizes, 1))[face]
-    keep = (fp < grid.n) & (area > 0)
+    keep = np.flatnonzero((fp < grid.n) & (area > 0))
     total = np.bincount(fp[keep], weights=area[keep], minlength=grid.n)[:grid.n]
-    verts = verts[keep]
-    mid = verts.mean(axis=1)
-    extent = np.abs(verts - mid[:, None, :]).max(axis=(0, 1)) if len(verts) else np.zeros(3)
-    q = Quarters(fp[keep], area[keep], verts, mesh.normals()[face[keep]], total, mid, extent)
-    if len(_CACHE) >= 4:
-        _CACHE.clear()
+    q = Quarters(fp[keep], area[keep], fp[nxt[keep]], fp[prv[keep]], face[keep], pts, centre, mesh.normals(),
+                 total, np.zeros((len(keep), 3)), np.zeros(3))
+    for a in range(0, len(keep), _MAX_PAIRS):  # centres and extent in chunks (no (Q, 4, 3) array)
+        k = np.arange(a, min(a + _MAX_PAIRS, len(keep)))
+        v = q.verts_of(k)
+        mid = v.mean(axis=1)
+        q.centre[k] = mid
+        np.maximum(q.extent, np.abs(v - mid[:, None, :]).max(axis=(0, 1)), out=q.extent)
+    _CACHE.clear()  # one grid's quarters at a time (~65 bytes a quarter, four quarters a grid point)
     _CACHE[id(grid)] = (weakref.ref(grid), q)
     return q
+
+
+def forget(grid: GridModel | None = None) -> None:
+    """Drop the kept quarters of ``grid`` (of any grid when None): they are needed while frame 0 is made."""
+    if grid is None:
+        _CACHE.clear()
+        return
+    hit = _CACHE.get(id(grid))
+    if hit is not None and hit[0]() is grid:
+        del _CACHE[id(grid)]
 
 
 def face_cover(grid: GridModel, origin: np.ndarray, axes: np.ndarray, bounds: np.ndarray, reach: float,
@@ -113,10 +152,20 @@ def face_cover(grid: GridModel, origin: np.ndarray, axes: np.ndarray, bounds: np
     centre = q.centre
     share = np.zeros(len(q.point))
     reached = np.zeros(len(q.point))
-    hq = BoxHash(centre, hash_cell(lo, hi, len(centre), max(c, float(grid.cell_size))))
+    hq = BoxHash(centre, hash_cell(lo, hi, len(centre) // CELLS_PER_LOOKUP, max(c, float(grid.cell_size))))
+    r = float(np.linalg.norm(q.extent)) + 2.0 * tol  # a quarter's corners lie within r of its centre
     for f, k in hq.pairs(lo, hi, _MAX_PAIRS):
-        d = np.einsum("pij,pvj->pvi", axes[f], q.verts[k] - origin[f][:, None, :])  # (P, 4, 3) in the face frame
-        s, g = _pair_cover(d, bounds[f], np.abs(np.einsum("pj,pj->p", q.normal[k], axes[f][:, 2])) > PARALLEL,
+        # the box test above is on world axes (a sloped or turned face's box holds much else): keep the pairs whose
+        # quarter can reach the grown rectangle in the face's own frame (every other pair gives 0 and 0)
+        cl = np.einsum("pij,pj->pi", axes[f], centre[k] - origin[f])
+        b = bounds[f]
+        near = ((cl[:, 0] + r >= b[:, 0, 0] - c) & (cl[:, 0] - r <= b[:, 0, 1] + c)
+                & (cl[:, 1] + r >= b[:, 1, 0] - c) & (cl[:, 1] - r <= b[:, 1, 1] + c)
+                & (np.abs(cl[:, 2]) - r <= max(c, off)))
+        f, k = f[near], k[near]
+        d = np.einsum("pij,pvj->pvi", axes[f], q.verts_of(k) - origin[f][:, None, :])  # (P, 4, 3) in the face frame
+        s, g = _pair_cover(d, bounds[f], np.abs(np.einsum("pj,pj->p", q.face_normal[q.face[k]], axes[f][:, 2]))
+                           > PARALLEL,
                            c, off, tol)
         share += np.bincount(k, weights=s, minlength=len(share))
         _max_into(reached, k, g)
@@ -150,7 +199,8 @@ def _pair_cover(d: np.ndarray, b: np.ndarray, par: np.ndarray, c: float, off: fl
                 ) -> tuple[np.ndarray, np.ndarray]:
     """``(share, reached)`` (P,) of quarter × face pairs: ``d`` (P, 4, 3) the quarter's corners in the face
     frame, ``b`` (P, 2, 2) the face rectangle, ``par`` (P,) bool the quarter's face parallel to it."""
-    lo, hi = d.min(axis=1), d.max(axis=1)
+    lo = np.minimum(np.minimum(d[:, 0], d[:, 1]), np.minimum(d[:, 2], d[:, 3]))  # (P, 3): four corners
+    hi = np.maximum(np.maximum(d[:, 0], d[:, 1]), np.maximum(d[:, 2], d[:, 3]))
     flat = np.maximum((hi[:, 0] - lo[:, 0]) * (hi[:, 1] - lo[:, 1]), 1e-300)
 
     def overlap(grow: float) -> np.ndarray:  # area share of the quarter's extent inside the grown rectangle
@@ -158,7 +208,7 @@ def _pair_cover(d: np.ndarray, b: np.ndarray, par: np.ndarray, c: float, off: fl
         ov = np.minimum(hi[:, 1], b[:, 1, 1] + grow) - np.maximum(lo[:, 1], b[:, 1, 0] - grow)
         return np.clip(np.maximum(ou, 0.0) * np.maximum(ov, 0.0) / flat, 0.0, 1.0)
 
-    in_plane = par & (np.abs(d[:, :, 2]).max(axis=1) <= tol)
+    in_plane = par & (np.maximum(-lo[:, 2], hi[:, 2]) <= tol)  # the largest |distance| off the plane
     share = np.where(in_plane, overlap(0.0), 0.0)
     near = np.abs(d[:, :, 2].mean(axis=1)) <= off + tol
     across = (_span_share(lo[:, 0], hi[:, 0], b[:, 0, 0] - c, b[:, 0, 1] + c, tol)
@@ -208,7 +258,7 @@ def disc_share(grid: GridModel, centres: np.ndarray, radius: float | np.ndarray)
     inside = np.zeros(len(q.point))
     hq = BoxHash(q.centre, hash_cell(lo, hi, len(q.point), float(max(r.max(), grid.cell_size))))
     for s, k in hq.pairs(lo, hi, max(_MAX_PAIRS // (n * n), 64)):
-        pts = np.einsum("mv,pvj->pmj", wts, q.verts[k])  # (P, n², 3) samples of each quarter
+        pts = np.einsum("mv,pvj->pmj", wts, q.verts_of(k))  # (P, n², 3) samples of each quarter
         diff = pts - centres[s][:, None, :]
         hit = np.einsum("pmj,pmj->pm", diff, diff) <= (r[s] ** 2)[:, None]
         _max_into(inside, k, hit.mean(axis=1))
