@@ -152,8 +152,9 @@ def face_cover(grid: GridModel, origin: np.ndarray, axes: np.ndarray, bounds: np
     centre = q.centre
     share = np.zeros(len(q.point))
     reached = np.zeros(len(q.point))
-    hq = BoxHash(centre, hash_cell(lo, hi, len(centre) // CELLS_PER_LOOKUP, max(c, float(grid.cell_size))))
+    hq = _centre_hash(q, hash_cell(lo, hi, len(centre) // CELLS_PER_LOOKUP, max(c, float(grid.cell_size))))
     r = float(np.linalg.norm(q.extent)) + 2.0 * tol  # a quarter's corners lie within r of its centre
+    wholes: list[np.ndarray] = []
     for f, k in hq.pairs(lo, hi, _MAX_PAIRS):
         # the box test above is on world axes (a sloped or turned face's box holds much else): keep the pairs whose
         # quarter can reach the grown rectangle in the face's own frame (every other pair gives 0 and 0)
@@ -162,16 +163,38 @@ def face_cover(grid: GridModel, origin: np.ndarray, axes: np.ndarray, bounds: np
         near = ((cl[:, 0] + r >= b[:, 0, 0] - c) & (cl[:, 0] - r <= b[:, 0, 1] + c)
                 & (cl[:, 1] + r >= b[:, 1, 0] - c) & (cl[:, 1] - r <= b[:, 1, 1] + c)
                 & (np.abs(cl[:, 2]) - r <= max(c, off)))
-        f, k = f[near], k[near]
+        f, k, cl = f[near], k[near], cl[near]
+        cos = np.abs(np.einsum("pj,pj->p", q.face_normal[q.face[k]], axes[f][:, 2]))
+        # a quarter lying in the face's plane well inside its rectangle is covered and reached whole (the measure
+        # below gives exactly 1 and 1 there): most pairs, taken without their corners. Its corners lie within
+        # r of its centre, off the plane by at most r times the sine between the two normals
+        b = bounds[f]
+        whole = ((cos > PARALLEL) & (np.abs(cl[:, 2]) + r * np.sqrt(np.maximum(1.0 - cos * cos, 0.0)) <= 0.5 * tol)
+                 & (cl[:, 0] - r >= b[:, 0, 0]) & (cl[:, 0] + r <= b[:, 0, 1])
+                 & (cl[:, 1] - r >= b[:, 1, 0]) & (cl[:, 1] + r <= b[:, 1, 1]))
+        wholes.append(k[whole])
+        part = ~whole
+        f, k, cos = f[part], k[part], cos[part]
         d = np.einsum("pij,pvj->pvi", axes[f], q.verts_of(k) - origin[f][:, None, :])  # (P, 4, 3) in the face frame
-        s, g = _pair_cover(d, bounds[f], np.abs(np.einsum("pj,pj->p", q.face_normal[q.face[k]], axes[f][:, 2]))
-                           > PARALLEL,
-                           c, off, tol)
+        s, g = _pair_cover(d, bounds[f], cos > PARALLEL, c, off, tol)
         share += np.bincount(k, weights=s, minlength=len(share))
         _max_into(reached, k, g)
+    # shares are not negative: a quarter some face covers whole ends at 1 whatever else is added, in any order
+    whole = np.concatenate(wholes) if wholes else np.zeros(0, np.int64)
+    share[whole] = 1.0
+    reached[whole] = 1.0
     np.minimum(share, 1.0, out=share)
     np.maximum(reached, share, out=reached)
     return per_point(grid, q, share, reached)
+
+
+def _centre_hash(q: Quarters, h: float) -> BoxHash:
+    """The BoxHash of the quarters' centres for cell ``h``, kept with the quarters (materials ask for the same)."""
+    kept = q.__dict__.setdefault("_hashes", {})
+    if h not in kept:
+        kept.clear()
+        kept[h] = BoxHash(q.centre, h)
+    return kept[h]
 
 
 def _max_into(out: np.ndarray, index: np.ndarray, value: np.ndarray) -> None:
