@@ -27,6 +27,7 @@ MODULES = (
     "ops.weak_points",
     "timeline.bake",
     "ops.export",
+    "ops.native_bake",
     "timeline.handlers",
     "ui.panels",
 )

@@ -30,6 +30,9 @@ Through the ``bpy`` module::
   folder) writes the aged mesh of every frame as PLY (``<building>_NNNN.ply``, per-face ``symbol``), for a
   Blender without the USD exporter. A Blender without the exporter a file needs exits 2 saying so
   (``headless/export.py``).
+- ``--bake-native`` bakes the aged frames of the range into Blender's own data (``ops/native_bake.py``: a mesh
+  per frame and a Geometry Nodes object showing the frame's one), so that the file saved with ``--save`` plays
+  back and renders without the extension.
 - ``--save FILE`` saves the .blend afterwards (pipeline, parameters and cache link are kept).
 - ``--demo OUTDIR`` (``make demo``): builds the mudbrick house and renders it, ages it over 60 frames
   with ``general_degradation`` (or ``--scenario``: ``make demo`` also runs ``weathering_marks``), bakes the
@@ -276,6 +279,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--render", metavar="DIR", help="render every frame to DIR/frame_NNNN.png with Cycles")
     ap.add_argument("--overwrite", action="store_true", help="let --render replace frame images already in DIR")
     ap.add_argument("--export", metavar="FILE", help="export the last frame to .glb/.gltf/.usd/.usda/.usdc")
+    ap.add_argument("--bake-native", action="store_true",
+                    help="bake the aged frames into Blender data (the saved file plays back without ProcAge)")
     ap.add_argument("--save", metavar="FILE", help="save the .blend afterwards")
     ap.add_argument("--building", metavar="FILE[#ID]",
                     help="age this building: a TOML preset, a CityJSON (#ID: one of its objects), OBJ or PLY file")
@@ -334,6 +339,12 @@ def main(argv: list[str] | None = None) -> int:
             show(scene, names, last)
             out = export.export_frame(context, objs, args.export)
             print(f"exported frame {last}: {out}", flush=True)
+    if args.bake_native:
+        from ..ops import native_bake
+
+        for n in names:
+            native_bake.bake_native(context, bpy.data.objects[n], max(first, 1), last,
+                                    say=lambda line: print(line, flush=True))
     if args.save:
         bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(args.save))
         print(f"saved {os.path.abspath(args.save)}")

@@ -1,6 +1,7 @@
 """Taking the aging elsewhere: *Apply Aging at Frame* (the building as shown now, a plain editable mesh) and *Export
 Aging Animation* (the baked frame range as USD time samples, or a PLY per frame into a folder: see
-``headless/export.py``). Both are in the Display panel and the Object menu's ProcAge submenu."""
+``headless/export.py``). Both are in the Display panel and the Object menu's ProcAge submenu, with *Bake to Native*
+(``ops/native_bake.py``)."""
 
 from __future__ import annotations
 
@@ -112,6 +113,9 @@ def draw_display(layout, context, obj) -> None:
     col = layout.column(align=True)
     col.operator(PROCAGE_OT_apply_aging.bl_idname, icon="MESH_DATA")
     col.operator(PROCAGE_OT_export_aging.bl_idname, icon="EXPORT")
+    from . import native_bake
+
+    native_bake.draw_native(layout, context, obj)
 
 
 CLASSES = (PROCAGE_OT_apply_aging, PROCAGE_OT_export_aging)

@@ -201,8 +201,9 @@ class PROCAGE_MT_object(bpy.types.Menu):
             layout.operator(idname)
 
 
-OBJECT_MENU_EXTRA = ("procage.weak_point_add", "procage.apply_aging", "procage.export_aging")
-"""Operators of the Object menu drawn when registered (weak points, Apply Aging at Frame, the animated export)."""
+OBJECT_MENU_EXTRA = ("procage.weak_point_add", "procage.apply_aging", "procage.export_aging", "procage.bake_native")
+"""Operators of the Object menu drawn when registered (weak points, Apply Aging at Frame, the animated export, the
+bake to native data)."""
 
 
 def object_menu(self, context):

@@ -4,7 +4,9 @@ writes and the aged-mesh update, at about 10^5 and 10^6 grid points (issue 4: >=
 Frames 1..BAKED are baked, frame 1 is shown (that first frame also builds the aging plan), then the
 timeline is scrubbed back and forth: the first visit of each frame ages it (a freshly baked cache),
 later visits show the frame kept in memory. Measured in the same run, as references: loading one frame
-from the cache alone, and a plain copy of its four layers.
+from the cache alone, and a plain copy of its four layers. Then the baked frames are baked to native data
+(``ops/native_bake.py``) and the same scrub is timed on the native playback with ProcAge's frame handler removed
+(as in a Blender without the extension): ``native_*`` keys, and ``native_ratio_*`` (native / ProcAge).
 
 Runs in this process through the ``bpy`` module with the repository loaded as the package ``procage``
 (as ``procage_addon/batch.py`` does). ``run()`` returns ``{"scrub": {...}}`` for ``out/bench.json``.
@@ -126,7 +128,44 @@ def _one(pkg, target: int, workdir: str) -> dict:
     for kind, tag in (("first", "first_"), ("again", "revisit_")):
         for k, v in parts[kind].items():
             out[tag + k] = statistics.fmean(v)
+    out.update(_native(pkg, name, order))
+    out["native_ratio_first_visit"] = out["native_first_visit_s"] / out["first_visit_s"]
+    out["native_ratio_revisit"] = out["native_revisit_s"] / out["revisit_s"]
     return out
+
+
+def _native(pkg, name: str, order: list[int]) -> dict:
+    """Bake frames 1..BAKED of building ``name`` to native data and time the same scrub ``order`` on the native
+    playback, ProcAge's frame handler removed meanwhile (put back afterwards)."""
+    import bpy
+
+    nb = importlib.import_module(f"{pkg}.procage_addon.ops.native_bake")
+    ctx = bpy.context
+    scene = ctx.scene
+    t0 = time.perf_counter()
+    out = nb.bake_native(ctx, bpy.data.objects[name], 1, BAKED)
+    bake_s = time.perf_counter() - t0
+    post = bpy.app.handlers.frame_change_post
+    ours = [h for h in post if getattr(h, "__name__", "") == "procage_frame_change"]
+    for h in ours:
+        post.remove(h)
+    try:
+        out_name = out.name
+        scene.frame_set(1)
+        seen, cold, again = {1}, [], []
+        for f in order:
+            t = time.perf_counter()
+            scene.frame_set(f)
+            bpy.data.objects[out_name].evaluated_get(ctx.evaluated_depsgraph_get())
+            dt = time.perf_counter() - t
+            (again if f in seen else cold).append(dt)
+            seen.add(f)
+        points = len(bpy.data.objects[out_name].evaluated_get(ctx.evaluated_depsgraph_get()).data.vertices)
+    finally:
+        for h in ours:
+            post.append(h)
+    return {"native_first_visit_s": statistics.fmean(cold), "native_revisit_s": statistics.fmean(again),
+            "native_bake_s_per_frame": bake_s / BAKED, "native_points": points}
 
 
 def run() -> dict:
@@ -154,6 +193,10 @@ def run() -> dict:
                       f"state {ms.get(kind + '_state_s', 0):.1f} + grid {ms.get(kind + '_grid_write_s', 0):.1f} + "
                       f"aging {ms.get(kind + '_age_s', 0):.1f} + aged write {ms.get(kind + '_aged_write_s', 0):.1f} "
                       f"(handler {ms.get(kind + '_total_s', 0):.1f}, rest is Blender's update)", flush=True)
+            print(f"     native : {res['native_points']:,} points, first visit {ms['native_first_visit_s']:.1f} ms "
+                  f"({res['native_ratio_first_visit']:.2f}× ProcAge's), revisit {ms['native_revisit_s']:.1f} ms "
+                  f"({res['native_ratio_revisit']:.2f}×); bake {ms['native_bake_s_per_frame']:.0f} ms a frame",
+                  flush=True)
     doc["target_fps_100k"] = 60.0
     doc["target_fps_1m"] = 10.0
     return {"scrub": doc}
