@@ -10,7 +10,8 @@ Weak points (thesis 6.2) start damaged: at frame 0 the init hook sets shield 0 a
 the given damage on every point within ``radius`` of a ``weak_points`` spot, on every point whose symbol
 is in ``weak_symbols`` (with ``weak_damage``), and around ``weak_density`` random spots per m² of the
 ``weak_input`` surfaces. A spot is an absolute ``position`` or a ``relative`` one (fractions of the grid's
-bounding box, so one scenario fits any building).
+bounding box, so one scenario fits any building), or ``positions``, a list of spots sharing one radius and damage
+(a damage mask painted on the building: the painted grid points, found through a box hash).
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ SCHEMA = NodeSchema(
         Param("damage", "float", 0.2, "Shield lost by a struck point", min=0.0, max=1.0),
         Param("weak_points", "tables", (),
               "Weak spots damaged at frame 0: tables {position = [x, y, z] or relative = [u, v, w] (fractions "
-              "of the bounding box), radius = metres, damage = 0..1}"),
+              "of the bounding box) or positions = [[x, y, z], …] (a painted mask), radius = metres, "
+              "damage = 0..1}"),
         Param("weak_symbols", "strs", (), "Symbols whose points all start damaged (weak points by mask)"),
         Param("weak_damage", "float", 1.0, "Initial composite of the points of weak_symbols", min=0.0, max=1.0),
         Param("weak_density", "float", 0.0, "Random weak spots per square metre of the weak_input surfaces",
@@ -55,19 +57,24 @@ def _finite_vec3(v) -> bool:
 
 
 def _weak_table(i: int, table) -> tuple[np.ndarray, bool, float, float]:
-    """(spot (3,), relative?, radius, damage) of weak point ``i``; raises ParameterError naming the bad key."""
+    """(spot (3,) — or spots (K, 3) for ``positions`` —, relative?, radius, damage) of weak point ``i``; raises
+    ParameterError naming the bad key."""
     where = f"weak_points[{i}]"
-    known = {"position", "relative", "radius", "damage"}
+    known = {"position", "relative", "positions", "radius", "damage"}
     extra = set(table) - known
     if extra:
         raise bad_param("ruin_shield", f"{where}.{sorted(extra)[0]}", table[sorted(extra)[0]],
-                        "only keys position or relative, radius, damage")
-    if ("position" in table) == ("relative" in table):
-        raise bad_param("ruin_shield", where, dict(table), "exactly one of position = [x, y, z] or relative = "
-                        "[u, v, w]")
-    key = "position" if "position" in table else "relative"
+                        "only keys position, relative or positions, radius, damage")
+    if sum(k in table for k in ("position", "relative", "positions")) != 1:
+        raise bad_param("ruin_shield", where, dict(table), "exactly one of position = [x, y, z], relative = "
+                        "[u, v, w] or positions = [[x, y, z], …]")
+    key = next(k for k in ("position", "relative", "positions") if k in table)
     pos = table[key]
-    if not _finite_vec3(pos):
+    if key == "positions":
+        if not isinstance(pos, list | tuple) or not pos or not all(_finite_vec3(v) for v in pos):
+            raise bad_param("ruin_shield", f"{where}.positions", pos if not isinstance(pos, list | tuple) else
+                            f"[{len(pos)} items]", "a non-empty list of [x, y, z] lists of three numbers")
+    elif not _finite_vec3(pos):
         raise bad_param("ruin_shield", f"{where}.{key}", pos, "a list of three numbers " +
                         ("[x, y, z]" if key == "position" else "[u, v, w]"))
     if key == "relative" and not all(0.0 <= v <= 1.0 for v in pos):
@@ -102,7 +109,7 @@ def check(grid: GridModel, params) -> None:
     lo, hi = (grid.points.min(axis=0), grid.points.max(axis=0)) if grid is not None and grid.n else (None, None)
     for i, t in enumerate(params.weak_points):
         pos, relative, r, _ = _weak_table(i, t)
-        if relative or lo is None:
+        if relative or lo is None or pos.ndim > 1:
             continue
         gap = float(np.linalg.norm(np.maximum(0.0, np.maximum(lo - pos, pos - hi))))
         if gap > r:
@@ -187,9 +194,12 @@ def weak_mask(grid: GridModel, params, rng: np.random.Generator | None = None) -
         damage[near] = 1.0
     for i, t in enumerate(params.weak_points):  # a handful of user-placed spots
         pos, relative, r, d = _weak_table(i, t)
-        centre = lo + pos * (hi - lo) if relative else pos
-        diff = grid.points - centre
-        near = np.einsum("ij,ij->i", diff, diff) <= r * r
+        if pos.ndim > 1:  # painted: every point within the radius of one of the spots
+            near = near_any(grid.points, pos, r)
+        else:
+            centre = lo + pos * (hi - lo) if relative else pos
+            diff = grid.points - centre
+            near = np.einsum("ij,ij->i", diff, diff) <= r * r
         mask |= near
         damage[near] = np.maximum(damage[near], np.float32(d))
     if params.weak_symbols:

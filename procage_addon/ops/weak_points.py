@@ -5,15 +5,34 @@ the composite its grid points start with.
 The empties are saved with the file. ``ui.props.pipeline_from_object`` adds them to the building's Ruin Shield node
 as ``weak_points`` tables (``{position, radius, damage}`` in the building's coordinates), exactly as a scenario's
 TOML weak points, so they take part in the cache's parameter hash: moving one marks the cache outdated.
+
+A damage mask is painted on the building's surface — its grid object, whose points are the simulation's — in Weight
+Paint mode: *Paint Damage* enters it on the vertex group :data:`DAMAGE_GROUP` (weight = the composite the point starts
+with). Leaving Weight Paint (the same button, or any mode switch) stores the weights as the grid object's FLOAT point
+attribute :data:`DAMAGE_ATTR`, which is saved with the file and read on every frame change without a loop over
+points (a script may write it directly). :func:`painted_weak_points` turns it into ``weak_points`` tables
+``{positions, radius, damage}`` (the painted points, one table per damage step of :data:`DAMAGE_STEP`), read like
+the others. The mask belongs to the grid it was painted on: a new grid (another cell size) starts without one.
 """
 
 from __future__ import annotations
 
-import bpy
+import zlib
 
+import bpy
+import numpy as np
+
+from .. import bridge
 from ..ui import poll, props
 
 DISPLAY = "SPHERE"
+DAMAGE_GROUP = "procage_damage"
+"""Vertex group of a grid object painted in Weight Paint: the damage its points start with."""
+DAMAGE_ATTR = "procage_damage_mask"
+"""FLOAT point attribute of a grid object: the painted damage the simulation reads (0: none)."""
+DAMAGE_STEP = 0.05
+"""Painted damage is read in steps of this size (a weight under half a step is no damage)."""
+_PAINTED: dict = {}  # (mesh pointer, points, crc of the mask) → the tables made of it (one entry per grid)
 
 
 def _building(context):
@@ -76,6 +95,127 @@ class PROCAGE_OT_weak_point_add(bpy.types.Operator):
         return {"FINISHED"}
 
 
+def _grid(building):
+    name = building.procage.grid if building is not None else ""
+    ob = bpy.data.objects.get(name) if name else None
+    return ob if ob is not None and ob.type == "MESH" else None
+
+
+def painted_weak_points(building) -> list[dict]:
+    """The damage mask painted on ``building``'s grid object (:data:`DAMAGE_ATTR`) as ``ruin_shield`` weak point
+    tables ``{positions: [[x, y, z], …], radius, damage}``: the points whose damage rounds to the same step of
+    :data:`DAMAGE_STEP` share a table; the radius takes in the point itself only (a few float32 steps of its
+    coordinates). Empty without a mask. Cheap on every call: one attribute read, the tables kept per mask."""
+    grid = _grid(building)
+    if grid is None or grid.data.attributes.get(DAMAGE_ATTR) is None:
+        return []
+    me = grid.data
+    mask = bridge.read_point_float(me, DAMAGE_ATTR)
+    if mask is None or not len(mask):
+        return []
+    key = (me.as_pointer(), len(mask), zlib.crc32(np.ascontiguousarray(mask).view(np.uint8)))
+    hit = _PAINTED.get(me.as_pointer())
+    if hit is not None and hit[0] == key:
+        return hit[1]
+    steps = np.rint(np.clip(np.nan_to_num(mask), 0.0, 1.0) / DAMAGE_STEP).astype(np.int64)
+    tables: list[dict] = []
+    if steps.any():
+        pts = bridge.read_points(me).astype(np.float64)
+        radius = float(max(1e-5, 8.0 * np.spacing(np.float32(np.abs(pts).max(initial=1.0)))))
+        for step in np.unique(steps[steps > 0]):
+            chosen = pts[steps == step]
+            tables.append({"positions": chosen.tolist(), "radius": radius,
+                           "damage": round(float(step) * DAMAGE_STEP, 6)})
+    _PAINTED[me.as_pointer()] = (key, tables)
+    return tables
+
+
+def store_painted_damage(grid) -> bool:
+    """Store the weights of ``grid``'s :data:`DAMAGE_GROUP` vertex group (0 where unpainted) as its
+    :data:`DAMAGE_ATTR` attribute; True when the mask changed (the building is then told its simulation did)."""
+    me = grid.data
+    vg = grid.vertex_groups.get(DAMAGE_GROUP)
+    if vg is None:
+        return False
+    weights = np.zeros(len(me.vertices), np.float32)
+    gi = vg.index
+    for v in me.vertices:  # once when painting ends (deform weights have no bulk access)
+        for g in v.groups:
+            if g.group == gi:
+                weights[v.index] = g.weight
+    old = bridge.read_point_float(me, DAMAGE_ATTR)
+    if old is not None and np.array_equal(old, weights):
+        return False
+    bridge.write_point_float(me, DAMAGE_ATTR, weights)
+    building = bpy.data.objects.get(grid.procage.building)
+    if building is not None:
+        props.notify(building, "simulation")
+    return True
+
+
+def _painting(context, building) -> bool:
+    grid = _grid(building)
+    return grid is not None and grid.mode == "WEIGHT_PAINT" and context.mode == "PAINT_WEIGHT"
+
+
+class PROCAGE_OT_paint_damage(bpy.types.Operator):
+    """Paint the damage the building's surface starts with (Weight Paint on its grid object; weight = damage);
+    pressed again, store the painted mask and return to Object Mode"""
+
+    bl_idname = "procage.paint_damage"
+    bl_label = "Paint Damage"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        building = _building(context)
+        if building is None:
+            return poll.refuse(cls, "Select a ProcAge building first")
+        if _grid(building) is None:
+            return poll.refuse(cls, "The building has no grid object yet: Subdivide Grid first")
+        if context.mode not in ("OBJECT", "PAINT_WEIGHT"):
+            return poll.refuse(cls, "Works in Object Mode")
+        return True
+
+    def execute(self, context):
+        building = _building(context)
+        grid = _grid(building)
+        if _painting(context, building):
+            bpy.ops.object.mode_set(mode="OBJECT")
+            store_painted_damage(grid)
+            self.report({"INFO"}, f"{grid.name}: painted damage stored")
+            return {"FINISHED"}
+        grid.hide_set(False)
+        grid.hide_viewport = False
+        if grid.vertex_groups.get(DAMAGE_GROUP) is None:
+            grid.vertex_groups.new(name=DAMAGE_GROUP)
+        grid.vertex_groups.active = grid.vertex_groups[DAMAGE_GROUP]
+        for ob in context.view_layer.objects:
+            ob.select_set(ob == grid)
+        context.view_layer.objects.active = grid
+        bpy.ops.object.mode_set(mode="WEIGHT_PAINT")
+        self.report({"INFO"}, "paint the damage (weight 1: destroyed); Paint Damage again to store it")
+        return {"FINISHED"}
+
+
+def _on_mode_change(*_args) -> None:
+    """A grid object leaving Weight Paint stores its painted damage (whatever way the mode was left)."""
+    for ob in bpy.data.objects:
+        st = getattr(ob, "procage", None)
+        if (st is not None and st.role == "GRID" and ob.mode == "OBJECT" and ob.type == "MESH"
+                and ob.vertex_groups.get(DAMAGE_GROUP) is not None):
+            store_painted_damage(ob)
+
+
+_OWNER = object()
+
+
+@bpy.app.handlers.persistent
+def _subscribe(*_args) -> None:
+    bpy.msgbus.clear_by_owner(_OWNER)
+    bpy.msgbus.subscribe_rna(key=(bpy.types.Object, "mode"), owner=_OWNER, args=(), notify=_on_mode_change)
+
+
 def draw_weak_points(layout, context, obj) -> None:
     """The building's weak points placed in the viewport (radius and damage of each) and the Add button."""
     box = layout.box()
@@ -92,13 +232,32 @@ def draw_weak_points(layout, context, obj) -> None:
         warn.alert = True
         warn.label(text="no enabled Ruin Shield node: they do nothing", icon="ERROR")
     box.operator(PROCAGE_OT_weak_point_add.bl_idname, text="Add at 3D Cursor", icon="ADD")
+    painting = _painting(context, obj)
+    row = box.row(align=True)
+    row.operator(PROCAGE_OT_paint_damage.bl_idname, text="Store Painted Damage" if painting else "Paint Damage",
+                 icon="CHECKMARK" if painting else "BRUSH_DATA", depress=painting)
+    tables = painted_weak_points(obj)
+    if tables:
+        box.label(text=f"Painted damage: {sum(len(t['positions']) for t in tables):,} points", icon="BRUSH_DATA")
+
+
+CLASSES = (PROCAGE_OT_weak_point_add, PROCAGE_OT_paint_damage)
 
 
 def register() -> None:
-    """Register the operator."""
-    bpy.utils.register_class(PROCAGE_OT_weak_point_add)
+    """Register the operators and the mode watch that stores a painted mask."""
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+    _subscribe()
+    if _subscribe not in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.append(_subscribe)
 
 
 def unregister() -> None:
-    """Unregister it."""
-    bpy.utils.unregister_class(PROCAGE_OT_weak_point_add)
+    """Unregister them."""
+    for h in [h for h in bpy.app.handlers.load_post if getattr(h, "__name__", "") == _subscribe.__name__]:
+        bpy.app.handlers.load_post.remove(h)
+    bpy.msgbus.clear_by_owner(_OWNER)
+    _PAINTED.clear()
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)

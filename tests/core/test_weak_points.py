@@ -84,3 +84,23 @@ def test_a_spot_far_outside_the_building_is_an_error(two_planes):
     with pytest.raises(ParameterError, match=r"weak_points\[0\].position.*outside its bounds"):
         _init(two_planes, weak_points=({"position": [1e6, 0, 0], "radius": 0.5},))
     _init(two_planes, weak_points=({"position": [4.3, 0, 0], "radius": 0.5},))  # within its radius: fine
+
+
+def test_painted_positions_damage_exactly_the_points_listed(two_planes):
+    g = two_planes
+    chosen = np.flatnonzero((g.points[:, 0] < 0.55) & (g.points[:, 2] == 0.0) & (g.points[:, 1] < 0.35))
+    table = {"positions": g.points[chosen].tolist(), "radius": 0.4 * CELL, "damage": 0.6}
+    st = _init(g, weak_points=(table,))
+    damaged = np.flatnonzero(st.composite > 0)
+    np.testing.assert_array_equal(damaged, chosen)
+    np.testing.assert_allclose(st.composite[chosen], 0.6)
+    assert (st.shield[chosen] == 0).all() and (np.delete(st.shield, chosen) == 1).all()
+
+
+@pytest.mark.parametrize("bad, key", [([], "positions"), ([[0, 0]], "positions"), ([[0, 0, float("nan")]],
+                                                                                        "positions")])
+def test_bad_painted_positions_are_named(two_planes, bad, key):
+    with pytest.raises((ParameterError, ProblemList), match=key):
+        _init(two_planes, weak_points=({"positions": bad, "radius": 0.1},))
+    with pytest.raises((ParameterError, ProblemList), match="exactly one of"):
+        _init(two_planes, weak_points=({"positions": [[0, 0, 0]], "position": [0, 0, 0], "radius": 0.1},))
