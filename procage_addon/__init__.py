@@ -15,6 +15,7 @@ Each submodule named in ``MODULES`` (dotted, relative to this package) may defin
 import importlib
 
 MODULES = (
+    "translations",
     "prefs",
     "ui.props",
     "ui.pickers",
