@@ -2,6 +2,9 @@
 building's surface places the cursor there) whose display size is the spot's radius and whose ``procage.damage`` is
 the composite its grid points start with.
 
+*Place Weak Points* (a modal tool) puts one where each left click meets the building's surface (the ray
+from the mouse through the view, cast on the building as shown: :func:`surface_hit`); right click or Esc ends it.
+
 The empties are saved with the file. ``ui.props.pipeline_from_object`` adds them to the building's Ruin Shield node
 as ``weak_points`` tables (``{position, radius, damage}`` in the building's coordinates), exactly as a scenario's
 TOML weak points, so they take part in the cache's parameter hash: moving one marks the cache outdated.
@@ -21,6 +24,7 @@ import zlib
 
 import bpy
 import numpy as np
+from mathutils import Vector
 
 from .. import bridge
 from ..ui import poll, props
@@ -63,6 +67,7 @@ def add_weak_point(context, building, location, radius: float, damage: float) ->
     st.building = building.name
     st.damage = damage
     empty.show_name = True
+    context.view_layer.update()  # its world matrix, which the Ruin Shield node reads, is the one set here
     return empty
 
 
@@ -93,6 +98,74 @@ class PROCAGE_OT_weak_point_add(bpy.types.Operator):
             self.report({"INFO"}, f"{empty.name}: radius {self.radius:g} m, damage {self.damage:g}")
         props.notify(building, "simulation")
         return {"FINISHED"}
+
+
+def surface_hit(context, building, origin, direction):
+    """Where the ray from world ``origin`` along world ``direction`` first meets ``building`` as evaluated now (the
+    aged frame shown, its hidden faces gone), as ``(world location, world normal)`` — or None when it misses."""
+    inv = building.matrix_world.inverted_safe()
+    o = inv @ Vector(origin)
+    d = (inv.to_3x3() @ Vector(direction)).normalized()
+    depsgraph = context.evaluated_depsgraph_get()
+    hit, loc, normal, _face = building.evaluated_get(depsgraph).ray_cast(o, d, depsgraph=depsgraph)
+    if not hit:
+        return None
+    mw = building.matrix_world
+    return mw @ loc, (mw.to_3x3().inverted_safe().transposed() @ normal).normalized()
+
+
+def mouse_ray(context, x: int, y: int):
+    """(origin, direction) in world space of the ray through region pixel (``x``, ``y``) of the 3D Viewport."""
+    from bpy_extras import view3d_utils
+
+    region, rv3d = context.region, context.region_data
+    return (view3d_utils.region_2d_to_origin_3d(region, rv3d, (x, y)),
+            view3d_utils.region_2d_to_vector_3d(region, rv3d, (x, y)))
+
+
+class PROCAGE_OT_weak_point_place(bpy.types.Operator):
+    """Click on the building's surface to put a weak point there (each click one); right click or Esc ends"""
+
+    bl_idname = "procage.weak_point_place"
+    bl_label = "Place Weak Points"
+    bl_options = {"REGISTER", "UNDO"}
+
+    radius: bpy.props.FloatProperty(name="Radius", default=0.5, min=0.01, soft_max=10.0, subtype="DISTANCE",
+                                    unit="LENGTH", description="Radius of each damaged spot")
+    damage: bpy.props.FloatProperty(name="Damage", default=0.8, min=0.0, max=1.0,
+                                    description="Composite the spots' grid points start with (1: destroyed)")
+
+    @classmethod
+    def poll(cls, context):
+        if context.mode != "OBJECT":
+            return poll.refuse(cls, "Weak points are placed in Object Mode")
+        if getattr(context, "area", None) is None or context.area.type != "VIEW_3D":
+            return poll.refuse(cls, "Works in the 3D Viewport")
+        return _building(context) is not None or poll.refuse(cls, "Select a ProcAge building first")
+
+    def invoke(self, context, event):
+        self.building = _building(context).name
+        self.placed = 0
+        context.window_manager.modal_handler_add(self)
+        context.workspace.status_text_set("Click on the building: add a weak point · Right click / Esc: done")
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        if event.type in {"RIGHTMOUSE", "ESC"} and event.value == "PRESS":
+            context.workspace.status_text_set(None)
+            self.report({"INFO"}, f"{self.placed} weak point(s) placed")
+            return {"FINISHED"} if self.placed else {"CANCELLED"}
+        if event.type == "LEFTMOUSE" and event.value == "PRESS":
+            building = bpy.data.objects.get(self.building)
+            if building is None:
+                return {"CANCELLED"}
+            hit = surface_hit(context, building, *mouse_ray(context, event.mouse_region_x, event.mouse_region_y))
+            if hit is not None:
+                add_weak_point(context, building, hit[0], self.radius, self.damage)
+                self.placed += 1
+                props.notify(building, "simulation")
+            return {"RUNNING_MODAL"}
+        return {"PASS_THROUGH"}  # navigation keeps working
 
 
 def _grid(building):
@@ -231,7 +304,9 @@ def draw_weak_points(layout, context, obj) -> None:
         warn = box.row()
         warn.alert = True
         warn.label(text="no enabled Ruin Shield node: they do nothing", icon="ERROR")
-    box.operator(PROCAGE_OT_weak_point_add.bl_idname, text="Add at 3D Cursor", icon="ADD")
+    row = box.row(align=True)
+    row.operator(PROCAGE_OT_weak_point_add.bl_idname, text="Add at 3D Cursor", icon="ADD")
+    row.operator(PROCAGE_OT_weak_point_place.bl_idname, text="Click on Surface", icon="RESTRICT_SELECT_OFF")
     painting = _painting(context, obj)
     row = box.row(align=True)
     row.operator(PROCAGE_OT_paint_damage.bl_idname, text="Store Painted Damage" if painting else "Paint Damage",
@@ -241,7 +316,7 @@ def draw_weak_points(layout, context, obj) -> None:
         box.label(text=f"Painted damage: {sum(len(t['positions']) for t in tables):,} points", icon="BRUSH_DATA")
 
 
-CLASSES = (PROCAGE_OT_weak_point_add, PROCAGE_OT_paint_damage)
+CLASSES = (PROCAGE_OT_weak_point_add, PROCAGE_OT_weak_point_place, PROCAGE_OT_paint_damage)
 
 
 def register() -> None:
