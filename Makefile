@@ -11,7 +11,7 @@ BPY_LTS ?= 4.2.23
 STAMP_42 := $(VENV_42)/.procage-deps
 PYTEST_FLAGS ?= -q
 
-.PHONY: test test-core test-blender test-blender-42 test-real demo bench lint venv venv-np2 venv-42 dist clean
+.PHONY: test test-core test-blender test-blender-42 test-real demo assets bench lint venv venv-np2 venv-42 dist clean
 
 venv: $(STAMP)
 $(STAMP):
@@ -59,6 +59,11 @@ demo: venv
 	$(VPY) -m pip install --quiet matplotlib
 	$(VPY) procage_addon/batch.py --demo out
 	$(VPY) procage_addon/batch.py --demo out/weathering_marks --scenario weathering_marks
+
+# The building and scenario presets as a Blender asset library with rendered thumbnails: out/assets/procage_presets.blend
+# (add out/assets in Preferences > File Paths > Asset Libraries).
+assets: venv
+	$(VPY) procage_addon/batch.py --assets out/assets
 
 bench: venv
 	$(VPY) -m pip install --quiet embreex matplotlib

@@ -34,6 +34,8 @@ Through the ``bpy`` module::
   per frame and a Geometry Nodes object showing the frame's one), so that the file saved with ``--save`` plays
   back and renders without the extension.
 - ``--save FILE`` saves the .blend afterwards (pipeline, parameters and cache link are kept).
+- ``--assets OUTDIR`` (``make assets``): the building and scenario presets as an asset library with rendered
+  thumbnails (``headless/assets.py``).
 - ``--demo OUTDIR`` (``make demo``): builds the mudbrick house and renders it, ages it over 60 frames
   with ``general_degradation`` (or ``--scenario``: ``make demo`` also runs ``weathering_marks``), bakes the
   cache, renders frames 0, 30 and 60 and writes ``stats.json`` and the plot ``curves.png`` (when matplotlib
@@ -289,6 +291,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resolution", default="640x480", help="render size WxH")
     ap.add_argument("--samples", type=int, default=32, help="Cycles samples")
     ap.add_argument("--demo", metavar="OUTDIR", help="the README demo: house, aging, renders, stats, plot")
+    ap.add_argument("--assets", metavar="OUTDIR", help="the presets as an asset library with thumbnails (make assets)")
     args = ap.parse_args(argv)
     try:
         width, height = (int(v) for v in args.resolution.lower().split("x"))
@@ -299,6 +302,11 @@ def main(argv: list[str] | None = None) -> int:
         _check_render_folder(ap, args.render, frames, args.overwrite)
     if args.export:
         export.check_target(args.export)  # a format this Blender cannot write is refused before any work
+    if args.assets:
+        from . import assets
+
+        assets.build_library(args.assets, samples=args.samples)
+        return 0
     if args.demo:
         return demo(args.demo, frames[1] if frames else 60, width, height, args.samples, args.scenario)
 
