@@ -20,8 +20,8 @@ _GERMAN_PANELS = {
     "Cache": "Cache", "Aging": "Alterung", "Display": "Anzeige", "ProcAge": "ProcAge", "Add Node": "Knoten hinzufügen",
     "Aged Look": "Gealtertes Aussehen", "Layer View": "Schichtansicht", "Show": "Zeigen",
     "Layer shown as colour:": "Als Farbe gezeigte Schicht:", "On the selected faces:": "Auf den gewählten Flächen:",
-    "Add at 3D Cursor": "Am 3D-Cursor hinzufügen", "Store Painted Damage": "Gemalten Schaden speichern",
-    "Click on Surface": "Auf die Oberfläche klicken", "Cache Root": "Cache-Wurzelordner",
+    "At 3D Cursor": "Am 3D-Cursor", "Store Painted Damage": "Gemalten Schaden speichern",
+    "Click Surface": "Oberfläche klicken", "Show Building": "Gebäude zeigen", "Cache Root": "Cache-Wurzelordner",
     "Memory for Kept Frames": "Speicher für behaltene Frames",
     "Default Cell Size": "Standard-Zellgröße", "Radius": "Radius", "Damage": "Schaden", "Hide Building":
     "Gebäude ausblenden",
@@ -41,8 +41,8 @@ _GERMAN_OPERATORS = {
     "Refresh Symbol Table": "Symboltabelle aktualisieren", "Pick Symbols": "Symbole wählen",
     "Edit Row": "Zeile bearbeiten", "Add Suggested Aging": "Vorgeschlagene Alterung hinzufügen",
     "Transfer Support": "Stütze übertragen", "Add Weak Point": "Schwachstelle hinzufügen",
-    "Place Weak Points": "Schwachstellen setzen", "Click on Surface": "Auf die Oberfläche klicken",
-    "Add at 3D Cursor": "Am 3D-Cursor hinzufügen", "Store Painted Damage": "Gemalten Schaden speichern",
+    "Place Weak Points": "Schwachstellen setzen", "Click Surface": "Oberfläche klicken",
+    "At 3D Cursor": "Am 3D-Cursor", "Store Painted Damage": "Gemalten Schaden speichern",
 }
 
 MESSAGES: dict[str, dict[tuple[str, str], str]] = {

@@ -12,7 +12,9 @@ instance whose index is not ``clamp(floor(scene frame) − first frame, 0, frame
 the range the first frame shows, after it the last.
 
 The output object is not a ProcAge building (its role is NONE): the frame handler leaves it alone. The building and
-its grid are hidden in the viewport and in renders after a bake (their Eye/Camera toggles show them again). A new
+its grid are hidden in the viewport and in renders after a bake (*Show Building* in the Display panel, or the
+Outliner's toggles, show them again); the operator then makes the output object active, and the ProcAge panels show
+its building's stack for it. A new
 bake of the same building replaces the frames of the previous one and keeps its output object.
 """
 
@@ -105,6 +107,13 @@ def playback_group() -> bpy.types.NodeTree:
 def _set_input(mod, name: str, value) -> None:
     ident = mod.node_group.interface.items_tree[name].identifier
     mod[ident] = value
+
+
+def building_of(obj) -> bpy.types.Object | None:
+    """The building ``obj`` stands for (itself, its grid's or its native object's), when it has a grid node."""
+    if obj is not None and obj.get(OWNER_PROP):
+        obj = bpy.data.objects.get(obj[OWNER_PROP])
+    return runtime.source_of(obj) if obj is not None else None
 
 
 def output_of(building) -> bpy.types.Object | None:
@@ -247,12 +256,11 @@ class PROCAGE_OT_bake_native(bpy.types.Operator):
     def poll(cls, context):
         if context.mode != "OBJECT":
             return poll.refuse(cls, "Works in Object Mode")
-        obj = getattr(context, "active_object", None)
-        ok = obj is not None and runtime.source_of(obj) is not None
+        ok = building_of(getattr(context, "active_object", None)) is not None
         return ok or poll.refuse(cls, "Select a ProcAge building with a grid node")
 
     def execute(self, context):
-        building = runtime.source_of(context.active_object)
+        building = building_of(context.active_object)
         first = self.frame_start if self.frame_start >= 0 else None
         last = self.frame_end if self.frame_end >= 0 else None
         try:
@@ -261,6 +269,10 @@ class PROCAGE_OT_bake_native(bpy.types.Operator):
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         lo, hi = out[RANGE_PROP]
+        if self.hide_building:  # a hidden building is no active object in the viewport: its native object is
+            for ob in context.view_layer.objects:
+                ob.select_set(ob == out)
+            context.view_layer.objects.active = out
         self.report({"INFO"}, f"{out.name}: frames {lo}–{hi} baked into the file")
         return {"FINISHED"}
 
@@ -273,6 +285,7 @@ def draw_native(layout, context, obj) -> None:
     if out is not None and RANGE_PROP in out:
         lo, hi = out[RANGE_PROP]
         col.label(text=f"{out.name}: frames {lo}–{hi}", icon="CHECKMARK")
+        col.prop(obj, "hide_viewport", text="Show Building", invert_checkbox=True, toggle=True)
 
 
 def register() -> None:

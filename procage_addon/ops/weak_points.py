@@ -123,6 +123,20 @@ def mouse_ray(context, x: int, y: int):
             view3d_utils.region_2d_to_vector_3d(region, rv3d, (x, y)))
 
 
+_PANEL_REGIONS = {"UI", "TOOLS", "HEADER", "TOOL_HEADER", "ASSET_SHELF", "ASSET_SHELF_HEADER", "NAVIGATION_BAR"}
+
+
+def _over_view(context, event) -> bool:
+    """True when the mouse is over the viewport's main region itself, not over a sidebar, toolbar or header drawn
+    on top of it (clicks there go to their buttons)."""
+    area = context.area
+    if area is None:
+        return False
+    mx, my = event.mouse_x, event.mouse_y
+    inside = [r.type for r in area.regions if r.x <= mx < r.x + r.width and r.y <= my < r.y + r.height]
+    return "WINDOW" in inside and not _PANEL_REGIONS.intersection(inside)
+
+
 class PROCAGE_OT_weak_point_place(bpy.types.Operator):
     """Click on the building's surface to put a weak point there (each click one); right click or Esc ends"""
 
@@ -155,7 +169,7 @@ class PROCAGE_OT_weak_point_place(bpy.types.Operator):
             context.workspace.status_text_set(None)
             self.report({"INFO"}, f"{self.placed} weak point(s) placed")
             return {"FINISHED"} if self.placed else {"CANCELLED"}
-        if event.type == "LEFTMOUSE" and event.value == "PRESS":
+        if event.type == "LEFTMOUSE" and event.value == "PRESS" and _over_view(context, event):
             building = bpy.data.objects.get(self.building)
             if building is None:
                 return {"CANCELLED"}
@@ -305,8 +319,8 @@ def draw_weak_points(layout, context, obj) -> None:
         warn.alert = True
         warn.label(text="no enabled Ruin Shield node: they do nothing", icon="ERROR")
     row = box.row(align=True)
-    row.operator(PROCAGE_OT_weak_point_add.bl_idname, text="Add at 3D Cursor", icon="ADD")
-    row.operator(PROCAGE_OT_weak_point_place.bl_idname, text="Click on Surface", icon="RESTRICT_SELECT_OFF")
+    row.operator(PROCAGE_OT_weak_point_add.bl_idname, text="At 3D Cursor", icon="ADD")
+    row.operator(PROCAGE_OT_weak_point_place.bl_idname, text="Click Surface", icon="RESTRICT_SELECT_OFF")
     painting = _painting(context, obj)
     row = box.row(align=True)
     row.operator(PROCAGE_OT_paint_damage.bl_idname, text="Store Painted Damage" if painting else "Paint Damage",

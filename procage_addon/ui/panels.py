@@ -31,9 +31,12 @@ STAGE_ICON = {"mass": "MESH_CUBE", "component": "SNAP_FACE", "facade": "MOD_TRIA
               "grid": "MESH_GRID", "semantics": "GROUP_VERTEX", "simulation": "PHYSICS", "aging": "MOD_DECIM"}
 
 def building_of(obj: bpy.types.Object | None) -> bpy.types.Object | None:
-    """The building an object stands for: itself, or the building of a grid object or a weak point."""
+    """The building an object stands for: itself, or the building of a grid object, a weak point or the object a
+    Bake to Native made of it (``ops/native_bake.py``)."""
     if obj is None or getattr(obj, "procage", None) is None:
         return None
+    if obj.get("procage_native_of"):
+        return bpy.data.objects.get(obj["procage_native_of"])
     st = obj.procage
     if st.role in ("GRID", "WEAK_POINT"):
         return bpy.data.objects.get(st.building)

@@ -155,3 +155,18 @@ def test_batch_bakes_to_native_and_saves(tmp_path):
     outs = [o for o in bpy.data.objects if o.get("procage_native_frames") is not None]
     assert len(outs) == 1 and tuple(outs[0]["procage_native_frames"]) == (1, 2)
     bpy.ops.wm.read_homefile(use_empty=True)
+
+
+def test_after_the_bake_the_native_object_stands_for_its_building(blender, building_with_grid):
+    nb = blender.mod("procage_addon.ops.native_bake")
+    panels = blender.mod("procage_addon.ui.panels")
+    obj = building_with_grid(2, cell_size=0.3)
+    name = obj.name
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.procage.bake_native(frame_start=1, frame_end=2) == {"FINISHED"}
+    out = bpy.context.view_layer.objects.active
+    assert out is nb.output_of(bpy.data.objects[name]) and out.select_get()
+    assert panels.building_of(out) == bpy.data.objects[name]  # the panels show the building's stack
+    assert bpy.ops.procage.bake_native.poll()  # baked again from the native object
+    assert bpy.ops.procage.bake_native(frame_start=1, frame_end=1) == {"FINISHED"}
+    assert tuple(nb.output_of(bpy.data.objects[name])["procage_native_frames"]) == (1, 1)

@@ -76,5 +76,30 @@ expect_file out/aged.glb
 expect_file out/seq/general_degradation_0060.ply
 expect_file out/city/frame_0060.png
 cp -r out/frames/frame_0001.png out/frames/frame_0060.png "$OUT/" 2>/dev/null
+
+# Bake to Native: the saved file plays back and renders in a Blender without the extension (a fresh profile,
+# factory settings: nothing of ProcAge is loaded), frame 3 differing from frame 1
+check native-bake 0 blender -b --factory-startup -P procage_addon/batch.py -- --frames 1-3 --cell-size 0.3 \
+  --bake-native --save /tmp/native.blend
+check native-playback 0 env BLENDER_USER_RESOURCES=/tmp/procage-no-extension blender -b --factory-startup \
+  /tmp/native.blend --python-exit-code 1 --python-expr "
+import bpy, sys
+assert not [m for m in sys.modules if 'procage' in m], 'ProcAge is loaded'
+scene = bpy.context.scene
+out = next(o for o in bpy.data.objects if o.get('procage_native_frames') is not None)
+seen = []
+for f in (1, 3):
+    scene.frame_set(f)
+    me = out.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    seen.append((len(me.vertices), len(me.polygons), round(sum(v.co.z for v in me.vertices), 3)))
+print('native frames 1 and 3 (points, faces, sum z):', seen)
+assert seen[0][1] > 0 and seen[0] != seen[1], seen
+scene.render.engine = 'CYCLES'
+scene.cycles.samples = 4
+scene.cycles.use_denoising = False
+scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 160, 120, 100
+" -o "$OUT/native_####" -f 3
+grep -h "native frames" "$OUT/native-playback.out" | tee -a "$LOG"
+expect_file "$OUT/native_0003.png"
 say "$( [ $fail = 0 ] && echo 'real tier (headless): all checks passed' || echo 'real tier (headless): FAILED')"
 exit $fail

@@ -6,8 +6,9 @@
 #    outputs checked.
 # 2. The UI (with ../shared/tools/real-blender, or REAL_BLENDER=path): the extension installed in a real Blender
 #    window under a virtual screen, a building with a viewport weak point, its grid and a bake, the ProcAge sidebar
-#    tab open, at frames 1, 30 and 60, the panels and the layer view; each screenshot's log must hold no Python
-#    error. IMAGES=1 copies the screenshots into docs/images/.
+#    tab open, at frames 1, 30 and 60, the panels and the layer view, the native bake (Bake to Native, then the
+#    Display panel and the native object), the panels in German, and weak points placed by clicks on the wall; each
+#    screenshot's log must hold no Python error. IMAGES=1 copies the screenshots into docs/images/.
 #
 # PART=headless or PART=ui runs one half. Without a real Blender it says so and exits 0 (CI runs it only where
 # the root is present).
@@ -32,10 +33,13 @@ fi
 INSTALL='mkdir -p /tmp/dist && blender -b --command extension build --source-dir /project --output-dir /tmp/dist \
   && blender -b --command extension install-file -r user_default -e /tmp/dist/procage-0.1.0.zip'
 TAB="1308 256"        # the sidebar's ProcAge tab (1600x1000 screen)
+TAB_DE="1308 340"     # the same tab with the interface in German (the tabs above it have longer names)
 BUILDING="1083 96"    # the Building panel's header: collapsing it shows the panels below
 GRID="1083 124"       # then the Grid panel's header
 SIMULATION="1083 181" # then, with Grid collapsed, the Simulation panel's header: Aging and Display show
-SHOTS=${SHOTS:-ui_001 ui_030 ui_060 ui_panels ui_layer ui_bake ui_bake_esc}
+SHOTS=${SHOTS:-ui_001 ui_030 ui_060 ui_panels ui_layer ui_bake ui_bake_esc ui_native ui_german ui_place}
+WALL1="640 760"       # two points on the house's front wall (the view of ui_scene.py's frame_view)
+WALL2="560 640"
 shot() {  # shot NAME FRAME EXPANDED MODE MODAL CLICKS... (KEY:name presses a key)
   local name=$1 frame=$2 expanded=$3 mode=$4 modal=$5; shift 5
   case " $SHOTS " in *" $name "*) ;; *) return ;; esac
@@ -71,9 +75,23 @@ if case " $SHOTS " in *" ui_bake_esc "*) true ;; *) false ;; esac; then
     echo "FAIL modal bake: no progress or ESC did not stop it (${ended:-no end in $log})"; fail=1
   fi
 fi
+# Bake to Native from its operator: the Display panel shows it, the viewport the native object
+shot ui_native 30 - AGED+NATIVE 0 "$TAB" "$BUILDING" "$GRID" "$SIMULATION"
+expect_log() {  # expect_log NAME TEXT WHAT
+  case " $SHOTS " in *" $1 "*) ;; *) return ;; esac
+  if grep -q "$2" "$OUT/$1.log"; then echo "ok   $3"; else echo "FAIL $3: no \"$2\" in $OUT/$1.log"; fail=1; fi
+}
+expect_log ui_native "PROCAGE native: .* frames (1, 30)" "native bake of frames 1–30"
+# the interface in German: the panels' labels from procage_addon/translations.py
+shot ui_german 30 - AGED+de_DE 0 "$TAB_DE" "$BUILDING"
+expect_log ui_german "PROCAGE language de_DE: Gebäude" "German labels registered"
+# Place Weak Points: a click on the sidebar's tab goes to the tab, two clicks on the wall add two weak points to the
+# one placed at the cursor; Esc ends the tool
+shot ui_place 30 - AGED+PLACE 0 "$TAB" "$WALL1" "$WALL2" KEY:Escape "$BUILDING"
+expect_log ui_place "PROCAGE weak points: 3" "two weak points placed by clicks on the wall"
 if [ "${IMAGES:-0}" = 1 ] && [ $fail = 0 ]; then
   cp "$OUT"/ui_001.png "$OUT"/ui_030.png "$OUT"/ui_060.png "$OUT"/ui_panels.png "$OUT"/ui_layer.png \
-    "$OUT"/ui_bake.png docs/images/
+    "$OUT"/ui_bake.png "$OUT"/ui_native.png "$OUT"/ui_german.png "$OUT"/ui_place.png docs/images/
   echo "copied the screenshots into docs/images/"
 fi
 [ $fail = 0 ] && echo "test-real: all passed" || echo "test-real: FAILED"

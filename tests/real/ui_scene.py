@@ -5,10 +5,13 @@ Run as ``blender --python tests/real/ui_scene.py -- FRAME [PANELS [MODE [MODAL]]
 ``PROCAGE READY`` (the screenshot can be taken) and, a few seconds later, ``PROCAGE DRAWN`` once the panels have
 been drawn, and every Python error the panels raise goes to the log (the run checks there is none).
 PANELS (optional, comma separated) names the node types left expanded; the others are collapsed so the sidebar
-shows the panels in one screen ("-": none); MODE is the Display panel's AGED (default) or LAYER. A weak point is
-placed on the front wall (an empty at the 3D cursor) before the bake. MODAL (a frame count) replaces the bake by
-the modal bake of frames 1..MODAL on a fine grid, started as the Bake button starts it; its progress and end (ESC
-keeps the frames done) are printed.
+shows the panels in one screen ("-": none); MODE is the Display panel's AGED (default) or LAYER, followed by any of
+``+NATIVE`` (Bake to Native of frames 1..FRAME after the bake: the viewport shows the native object), ``+de_DE`` (the
+interface in German: the ProcAge translations) and ``+PLACE`` (the Place Weak Points tool started as its button
+starts it; the run clicks on the wall, and every weak point count is printed as ``PROCAGE weak points: N``).
+A weak point is placed on the front wall (an empty at the 3D cursor) before the bake. MODAL (a frame count) replaces
+the bake by the modal bake of frames 1..MODAL on a fine grid, started as the Bake button starts it; its progress and
+end (ESC keeps the frames done) are printed.
 """
 
 import sys
@@ -20,7 +23,7 @@ import mathutils
 ARGS = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 FRAME = int(ARGS[0]) if ARGS else 30
 EXPANDED = set(ARGS[1].split(",")) if len(ARGS) > 1 and ARGS[1] != "-" else set()
-MODE = ARGS[2] if len(ARGS) > 2 else "AGED"
+MODE, *EXTRAS = (ARGS[2] if len(ARGS) > 2 else "AGED").split("+")
 MODAL = int(ARGS[3]) if len(ARGS) > 3 else 0  # > 0: no bake in the set-up; the modal bake of 1..MODAL instead
 MODAL_CELL = 0.04  # a fine grid, so the modal bake is still running when the screenshot is taken
 PACKAGE = "bl_ext.user_default.procage"
@@ -55,6 +58,19 @@ def setup():
     for node in obj.procage.nodes:
         node.expanded = node.type in EXPANDED
     scene.frame_set(FRAME)
+    if "NATIVE" in EXTRAS:
+        bpy.context.view_layer.objects.active = obj
+        print("PROCAGE native bake:", bpy.ops.procage.bake_native(frame_start=1, frame_end=FRAME), flush=True)
+        from bl_ext.user_default.procage.procage_addon.ops import native_bake
+
+        out = native_bake.output_of(bpy.data.objects[name])
+        print(f"PROCAGE native: {out.name} frames {tuple(out['procage_native_frames'])}", flush=True)
+        obj = out  # active now, standing for the hidden building in the panels
+    if "de_DE" in EXTRAS:
+        view = bpy.context.preferences.view
+        view.language = "de_DE"
+        view.use_translate_interface = True
+        print(f"PROCAGE language {view.language}: {bpy.app.translations.pgettext_iface('Building')}", flush=True)
     for ob in bpy.context.view_layer.objects:
         ob.select_set(False)  # active but not selected: the panels show it, the viewport draws no outline
     bpy.context.view_layer.objects.active = obj
@@ -87,10 +103,11 @@ def start():
     try:
         obj = setup()
         frame_view(obj)
-        grid = bpy.data.objects[obj.procage.grid]
-        print(f"PROCAGE grid hidden in viewport: {grid.hide_viewport}; frame {bpy.context.scene.frame_current}",
-              flush=True)
+        grid = bpy.data.objects.get(obj.procage.grid)
+        print(f"PROCAGE grid hidden in viewport: {grid is None or grid.hide_viewport}; "
+              f"frame {bpy.context.scene.frame_current}", flush=True)
         print("PROCAGE READY", flush=True)
+        bpy.app.timers.register(drawn, first_interval=8.0)  # counted from the end of the set-up, however long
     except Exception:
         traceback.print_exc()
         print("PROCAGE FAILED", flush=True)
@@ -130,12 +147,41 @@ def watch_bake():
     return None
 
 
+def start_place():
+    """The Place Weak Points tool as its button starts it (INVOKE_DEFAULT, in the viewport's main region)."""
+    for window in bpy.context.window_manager.windows:
+        for area in window.screen.areas:
+            if area.type != "VIEW_3D":
+                continue
+            region = next(r for r in area.regions if r.type == "WINDOW")
+            with bpy.context.temp_override(window=window, area=area, region=region):
+                print("PROCAGE place tool:", bpy.ops.procage.weak_point_place("INVOKE_DEFAULT"), flush=True)
+            bpy.app.timers.register(watch_weak_points, first_interval=0.5)
+            return None
+    print("PROCAGE FAILED: no 3D viewport for the place tool", flush=True)
+    return None
+
+
+_count = {"n": -1}
+
+
+def watch_weak_points():
+    """Print the number of weak point empties whenever it changes."""
+    n = sum(1 for ob in bpy.data.objects
+            if getattr(ob, "procage", None) is not None and ob.procage.role == "WEAK_POINT")
+    if n != _count["n"]:
+        _count["n"] = n
+        print(f"PROCAGE weak points: {n}", flush=True)
+    return 0.5
+
+
 def drawn():
     print("PROCAGE DRAWN", flush=True)
     return None
 
 
 bpy.app.timers.register(start, first_interval=1.0)
-bpy.app.timers.register(drawn, first_interval=12.0)
 if MODAL:
     bpy.app.timers.register(start_modal_bake, first_interval=8.0)
+if "PLACE" in EXTRAS:
+    bpy.app.timers.register(start_place, first_interval=8.0)
