@@ -37,3 +37,19 @@ def test_the_library_holds_the_presets_as_assets_with_thumbnails(blender, tmp_pa
         assert px.reshape(-1, 4)[:, :3].std() > 0.02  # a picture, not a flat colour
     assert not [ob.name for ob in bpy.data.objects if ob.asset_data is None and ob.type == "MESH"]
     assert "roof_beams thumbnail" not in bpy.data.objects
+
+
+def test_an_appended_asset_is_a_building_ready_to_age(blender, tmp_path):
+    assets = blender.mod("procage_addon.headless.assets")
+    path = assets.build_library(str(tmp_path / "lib"), size=16, samples=1, only=("shed_house",), say=lambda s: None)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "scene.blend"))
+    with bpy.data.libraries.load(path, link=False, assets_only=True) as (src, dst):
+        dst.objects = ["shed_house"]
+    obj = dst.objects[0]
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.procage.subdivide_grid() == {"FINISHED"}
+    assert bpy.ops.procage.bake(frame_start=1, frame_end=2) == {"FINISHED"}
+    grid = bpy.data.objects[obj.procage.grid]
+    assert len(grid.data.vertices) > 100

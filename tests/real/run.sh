@@ -7,7 +7,8 @@
 # 2. The UI (with ../shared/tools/real-blender, or REAL_BLENDER=path): the extension installed in a real Blender
 #    window under a virtual screen, a building with a viewport weak point, its grid and a bake, the ProcAge sidebar
 #    tab open, at frames 1, 30 and 60, the panels and the layer view, the native bake (Bake to Native, then the
-#    Display panel and the native object), the panels in German, and weak points placed by clicks on the wall; each
+#    Display panel and the native object), the panels in German, weak points placed by clicks on the wall and a damage
+#    mask painted in Weight Paint; each
 #    screenshot's log must hold no Python error. IMAGES=1 copies the screenshots into docs/images/.
 #
 # PART=headless or PART=ui runs one half. Without a real Blender it says so and exits 0 (CI runs it only where
@@ -37,7 +38,7 @@ TAB_DE="1308 340"     # the same tab with the interface in German (the tabs abov
 BUILDING="1083 96"    # the Building panel's header: collapsing it shows the panels below
 GRID="1083 124"       # then the Grid panel's header
 SIMULATION="1083 181" # then, with Grid collapsed, the Simulation panel's header: Aging and Display show
-SHOTS=${SHOTS:-ui_001 ui_030 ui_060 ui_panels ui_layer ui_bake ui_bake_esc ui_native ui_german ui_place}
+SHOTS=${SHOTS:-ui_001 ui_030 ui_060 ui_panels ui_layer ui_bake ui_bake_esc ui_native ui_german ui_place ui_paint}
 WALL1="640 760"       # two points on the house's front wall (the view of ui_scene.py's frame_view)
 WALL2="560 640"
 shot() {  # shot NAME FRAME EXPANDED MODE MODAL CLICKS... (KEY:name presses a key)
@@ -89,9 +90,12 @@ expect_log ui_german "PROCAGE language de_DE: Gebäude" "German labels registere
 # one placed at the cursor; Esc ends the tool
 shot ui_place 30 - AGED+PLACE 0 "$TAB" "$WALL1" "$WALL2" KEY:Escape "$BUILDING"
 expect_log ui_place "PROCAGE weak points: 3" "two weak points placed by clicks on the wall"
+# Paint Damage: Weight Paint on the grid object, a patch painted, the button now Store Painted Damage
+shot ui_paint 30 - AGED+PAINT 0 "$TAB" "$BUILDING"
+expect_log ui_paint "PROCAGE painted [1-9][0-9]* points; mode PAINT_WEIGHT" "Paint Damage in Weight Paint"
 if [ "${IMAGES:-0}" = 1 ] && [ $fail = 0 ]; then
   cp "$OUT"/ui_001.png "$OUT"/ui_030.png "$OUT"/ui_060.png "$OUT"/ui_panels.png "$OUT"/ui_layer.png \
-    "$OUT"/ui_bake.png "$OUT"/ui_native.png "$OUT"/ui_german.png "$OUT"/ui_place.png docs/images/
+    "$OUT"/ui_bake.png "$OUT"/ui_native.png "$OUT"/ui_german.png "$OUT"/ui_place.png "$OUT"/ui_paint.png docs/images/
   echo "copied the screenshots into docs/images/"
 fi
 [ $fail = 0 ] && echo "test-real: all passed" || echo "test-real: FAILED"

@@ -8,7 +8,8 @@ PANELS (optional, comma separated) names the node types left expanded; the other
 shows the panels in one screen ("-": none); MODE is the Display panel's AGED (default) or LAYER, followed by any of
 ``+NATIVE`` (Bake to Native of frames 1..FRAME after the bake: the viewport shows the native object), ``+de_DE`` (the
 interface in German: the ProcAge translations) and ``+PLACE`` (the Place Weak Points tool started as its button
-starts it; the run clicks on the wall, and every weak point count is printed as ``PROCAGE weak points: N``).
+starts it; the run clicks on the wall, and every weak point count is printed as ``PROCAGE weak points: N``) and
+``+PAINT`` (Paint Damage as its button runs it, a patch of the front painted: Weight Paint on the grid object).
 A weak point is placed on the front wall (an empty at the 3D cursor) before the bake. MODAL (a frame count) replaces
 the bake by the modal bake of frames 1..MODAL on a fine grid, started as the Bake button starts it; its progress and
 end (ESC keeps the frames done) are printed.
@@ -99,9 +100,27 @@ def frame_view(obj):
                         r3d.view_distance *= 1.15
 
 
+def paint(obj):
+    """Paint Damage as its button runs it (in the viewport), then weight 1 on a patch of the front wall."""
+    for window in bpy.context.window_manager.windows:
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D":
+                region = next(r for r in area.regions if r.type == "WINDOW")
+                with bpy.context.temp_override(window=window, area=area, region=region):
+                    print("PROCAGE paint damage:", bpy.ops.procage.paint_damage(), flush=True)
+                break
+    grid = bpy.data.objects[obj.procage.grid]
+    patch = [v.index for v in grid.data.vertices if v.co.y < 0.01 and 2.5 < v.co.x < 4.0 and 0.3 < v.co.z < 2.0]
+    grid.vertex_groups["procage_damage"].add(patch, 1.0, "REPLACE")
+    grid.data.update()
+    print(f"PROCAGE painted {len(patch)} points; mode {bpy.context.mode}", flush=True)
+
+
 def start():
     try:
         obj = setup()
+        if "PAINT" in EXTRAS:
+            paint(obj)
         frame_view(obj)
         grid = bpy.data.objects.get(obj.procage.grid)
         print(f"PROCAGE grid hidden in viewport: {grid is None or grid.hide_viewport}; "
