@@ -180,6 +180,15 @@ def _frame_mesh(context, building, orun, frame: int) -> bpy.types.Mesh:
     return out
 
 
+def _hidden(context, ob) -> bool:
+    return ob.name in context.view_layer.objects and ob.hide_get(view_layer=context.view_layer)
+
+
+def _hide(context, ob, state: bool) -> None:
+    if ob.name in context.view_layer.objects:
+        ob.hide_set(state, view_layer=context.view_layer)
+
+
 def bake_native(context, building, first: int | None = None, last: int | None = None, say=None,
                 hide_building: bool = True) -> bpy.types.Object:
     """Bake simulation frames ``first``..``last`` (default: the building's frame range, from 1) of ``building``
@@ -200,6 +209,9 @@ def bake_native(context, building, first: int | None = None, last: int | None = 
     output = _output_object(context, building, output)
     out_name = output.name
     output.hide_viewport = True  # not evaluated while the frames are taken
+    was_hidden = (building.hide_viewport, _hidden(context, building))
+    building.hide_viewport = False  # a hidden object may not be evaluated: its modifiers would not be applied
+    _hide(context, building, False)
     t0 = time.perf_counter()
     try:
         for f in range(first, last + 1):
@@ -215,6 +227,8 @@ def bake_native(context, building, first: int | None = None, last: int | None = 
             if say is not None:
                 say(f"ProcAge native bake {name}: frame {f}/{last} ({len(me.vertices):,} points)")
     finally:
+        bpy.data.objects[name].hide_viewport = was_hidden[0]
+        _hide(context, bpy.data.objects[name], was_hidden[1])
         scene.frame_set(saved)
     output = bpy.data.objects[out_name]
     building = bpy.data.objects[name]

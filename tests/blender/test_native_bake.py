@@ -125,7 +125,12 @@ def test_a_second_bake_replaces_the_frames(blender, building_with_grid):
     out = nb.bake_native(bpy.context, obj, 1, 3)
     name, out_name = obj.name, out.name
     n_meshes = len(bpy.data.meshes)
-    again = nb.bake_native(bpy.context, bpy.data.objects[name], 2, 3)
+    first = bpy.data.meshes[f"{3:06d} {name}"]
+    before = (len(first.vertices), len(first.polygons), [tuple(v.co) for v in first.vertices[:50]])
+    bpy.data.objects[name].hide_set(True)  # hidden by hand as well (H)
+    again = nb.bake_native(bpy.context, bpy.data.objects[name], 2, 3)  # the building is hidden now
+    second = bpy.data.meshes[f"{3:06d} {name}"]
+    assert (len(second.vertices), len(second.polygons), [tuple(v.co) for v in second.vertices[:50]]) == before
     assert again.name == out_name and len([o for o in bpy.data.objects if o.get(nb.OWNER_PROP) == name]) == 1
     ident = again.modifiers[nb.MODIFIER].node_group.interface.items_tree["Frames"].identifier
     frames = again.modifiers[nb.MODIFIER][ident]
