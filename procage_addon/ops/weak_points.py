@@ -285,13 +285,23 @@ class PROCAGE_OT_paint_damage(bpy.types.Operator):
         return {"FINISHED"}
 
 
+_PAINTING: set[str] = set()  # grid objects seen in Weight Paint at the last mode change
+
+
 def _on_mode_change(*_args) -> None:
-    """A grid object leaving Weight Paint stores its painted damage (whatever way the mode was left)."""
+    """A grid object leaving Weight Paint stores its painted damage (whatever way the mode was left); grid objects
+    that were not painting are left alone (storing reads every point's weights)."""
+    now = set()
     for ob in bpy.data.objects:
         st = getattr(ob, "procage", None)
-        if (st is not None and st.role == "GRID" and ob.mode == "OBJECT" and ob.type == "MESH"
-                and ob.vertex_groups.get(DAMAGE_GROUP) is not None):
+        if st is None or st.role != "GRID" or ob.type != "MESH":
+            continue
+        if ob.mode == "WEIGHT_PAINT":
+            now.add(ob.name)
+        elif ob.name in _PAINTING and ob.vertex_groups.get(DAMAGE_GROUP) is not None:
             store_painted_damage(ob)
+    _PAINTING.clear()
+    _PAINTING.update(now)
 
 
 _OWNER = object()
@@ -348,5 +358,6 @@ def unregister() -> None:
         bpy.app.handlers.load_post.remove(h)
     bpy.msgbus.clear_by_owner(_OWNER)
     _PAINTED.clear()
+    _PAINTING.clear()
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

@@ -93,3 +93,18 @@ def test_paint_damage_enters_weight_paint_and_stores_on_the_way_out(blender, bui
     assert [len(t["positions"]) for t in wp.painted_weak_points(bpy.data.objects[name])] == [5]
     bpy.ops.mesh.primitive_cube_add()
     assert not bpy.ops.procage.paint_damage.poll()
+
+
+def test_leaving_weight_paint_any_way_stores_the_mask(blender, building_with_grid):
+    wp = blender.mod("procage_addon.ops.weak_points")
+    runtime = blender.mod("procage_addon.timeline.runtime")
+    obj = building_with_grid(0, cell_size=0.3)
+    name = obj.name
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.procage.paint_damage() == {"FINISHED"}
+    grid = runtime.grid_object(bpy.data.objects[name])
+    wp._on_mode_change()  # what the mode watch (bpy.msgbus, on Object.mode) calls: the grid is painting
+    _paint(grid, np.arange(7), 0.5)
+    bpy.ops.object.mode_set(mode="OBJECT")  # left by hand, not by the button
+    wp._on_mode_change()
+    assert [(t["damage"], len(t["positions"])) for t in wp.painted_weak_points(bpy.data.objects[name])] == [(0.5, 7)]
