@@ -23,9 +23,11 @@ import numpy as np
 
 from ...core.presets import list_presets, load_building, load_scenario, preset_path
 from ...core.stacks import AUTO_SCENARIO
+from .. import bridge
 from ..ops import building as ops_building
+from ..ops import sim as ops_sim
 from ..timeline import bake, runtime
-from . import batch, render
+from . import render
 
 LIBRARY = "procage_presets.blend"
 CATALOGUE_FILE = "blender_assets.cats.txt"
@@ -83,10 +85,18 @@ def _thumbnail(context, objs, png: str, size: int, samples: int) -> str:
     for ob in scene.objects:
         if ob.type == "MESH" and ob.name != render.GROUND:
             ob.hide_render = ob.name not in shown
-    batch.setup_render(context, objs, size, size, samples)
+    render.configure_cycles(scene, size, size, samples)
+    if scene.world is None or not any(ob.type == "LIGHT" for ob in scene.objects):
+        render.setup_lighting(scene)
     render.add_ground(scene, objs)
     render.frame_camera(scene, objs)
     return render.render_png(scene, png)
+
+
+def _scenario_building(context, name: str, object_name: str):
+    """A building with the whole stack of scenario preset ``name`` (as the batch's default building)."""
+    pipeline = load_scenario(preset_path("scenarios", name))
+    return ops_building.create_building(context, pipeline, object_name, name)
 
 
 def _remove(obj) -> None:
@@ -125,15 +135,15 @@ def build_library(folder: str, size: int = 128, samples: int = 16, only: tuple[s
                 continue
             pipeline = load_scenario(preset_path("scenarios", name))
             last = min(int(pipeline.settings.get("frames", THUMB_FRAMES)), THUMB_FRAMES) if frames is None else frames
-            aged = batch.make_default_building(context, name, name=f"{name} thumbnail")
-            batch.ensure_grid(context, aged)
+            aged = _scenario_building(context, name, f"{name} thumbnail")
+            bridge.write_mesh(ops_sim.ensure_grid_object(context, aged).data, runtime.get(aged).run.grid.mesh)
             bake.bake_frames(aged, 1, last, say=None)
             context.scene.frame_set(last)
             png = _thumbnail(context, [aged], os.path.join(work, f"s_{name}.png"), size, samples)
             runtime.forget(aged.name)
             _remove(aged)
             context.scene.frame_set(1)
-            obj = batch.make_default_building(context, name, name=name)
+            obj = _scenario_building(context, name, name)
             _mark(obj, SCENARIOS, str(pipeline.settings.get("description", name)), ("ProcAge", "scenario"))
             set_preview(obj, png)
             made.append(obj.name)

@@ -14,13 +14,11 @@ Paint mode: *Paint Damage* enters it on the vertex group :data:`DAMAGE_GROUP` (w
 with). Leaving Weight Paint (the same button, or any mode switch) stores the weights as the grid object's FLOAT point
 attribute :data:`DAMAGE_ATTR`, which is saved with the file and read on every frame change without a loop over
 points (a script may write it directly). :func:`painted_weak_points` turns it into ``weak_points`` tables
-``{positions, radius, damage}`` (the painted points, one table per damage step of :data:`DAMAGE_STEP`), read like
+``{positions, radius, damage}`` (``ops/damage_mask.py``: the painted points, one table per damage step), read like
 the others. The mask belongs to the grid it was painted on: a new grid (another cell size) starts without one.
 """
 
 from __future__ import annotations
-
-import zlib
 
 import bpy
 import numpy as np
@@ -28,15 +26,9 @@ from mathutils import Vector
 
 from .. import bridge
 from ..ui import poll, props
+from .damage_mask import DAMAGE_ATTR, DAMAGE_GROUP, forget_painted, grid_of, painted_weak_points
 
 DISPLAY = "SPHERE"
-DAMAGE_GROUP = "procage_damage"
-"""Vertex group of a grid object painted in Weight Paint: the damage its points start with."""
-DAMAGE_ATTR = "procage_damage_mask"
-"""FLOAT point attribute of a grid object: the painted damage the simulation reads (0: none)."""
-DAMAGE_STEP = 0.05
-"""Painted damage is read in steps of this size (a weight under half a step is no damage)."""
-_PAINTED: dict = {}  # (mesh pointer, points, crc of the mask) → the tables made of it (one entry per grid)
 
 
 def _building(context):
@@ -182,41 +174,6 @@ class PROCAGE_OT_weak_point_place(bpy.types.Operator):
         return {"PASS_THROUGH"}  # navigation keeps working
 
 
-def _grid(building):
-    name = building.procage.grid if building is not None else ""
-    ob = bpy.data.objects.get(name) if name else None
-    return ob if ob is not None and ob.type == "MESH" else None
-
-
-def painted_weak_points(building) -> list[dict]:
-    """The damage mask painted on ``building``'s grid object (:data:`DAMAGE_ATTR`) as ``ruin_shield`` weak point
-    tables ``{positions: [[x, y, z], …], radius, damage}``: the points whose damage rounds to the same step of
-    :data:`DAMAGE_STEP` share a table; the radius takes in the point itself only (a few float32 steps of its
-    coordinates). Empty without a mask. Cheap on every call: one attribute read, the tables kept per mask."""
-    grid = _grid(building)
-    if grid is None or grid.data.attributes.get(DAMAGE_ATTR) is None:
-        return []
-    me = grid.data
-    mask = bridge.read_point_float(me, DAMAGE_ATTR)
-    if mask is None or not len(mask):
-        return []
-    key = (me.as_pointer(), len(mask), zlib.crc32(np.ascontiguousarray(mask).view(np.uint8)))
-    hit = _PAINTED.get(me.as_pointer())
-    if hit is not None and hit[0] == key:
-        return hit[1]
-    steps = np.rint(np.clip(np.nan_to_num(mask), 0.0, 1.0) / DAMAGE_STEP).astype(np.int64)
-    tables: list[dict] = []
-    if steps.any():
-        pts = bridge.read_points(me).astype(np.float64)
-        radius = float(max(1e-5, 8.0 * np.spacing(np.float32(np.abs(pts).max(initial=1.0)))))
-        for step in np.unique(steps[steps > 0]):
-            chosen = pts[steps == step]
-            tables.append({"positions": chosen.tolist(), "radius": radius,
-                           "damage": round(float(step) * DAMAGE_STEP, 6)})
-    _PAINTED[me.as_pointer()] = (key, tables)
-    return tables
-
-
 def store_painted_damage(grid) -> bool:
     """Store the weights of ``grid``'s :data:`DAMAGE_GROUP` vertex group (0 where unpainted) as its
     :data:`DAMAGE_ATTR` attribute; True when the mask changed (the building is then told its simulation did)."""
@@ -241,7 +198,7 @@ def store_painted_damage(grid) -> bool:
 
 
 def _painting(context, building) -> bool:
-    grid = _grid(building)
+    grid = grid_of(building)
     return grid is not None and grid.mode == "WEIGHT_PAINT" and context.mode == "PAINT_WEIGHT"
 
 
@@ -258,7 +215,7 @@ class PROCAGE_OT_paint_damage(bpy.types.Operator):
         building = _building(context)
         if building is None:
             return poll.refuse(cls, "Select a ProcAge building first")
-        if _grid(building) is None:
+        if grid_of(building) is None:
             return poll.refuse(cls, "The building has no grid object yet: Subdivide Grid first")
         if context.mode not in ("OBJECT", "PAINT_WEIGHT"):
             return poll.refuse(cls, "Works in Object Mode")
@@ -266,7 +223,7 @@ class PROCAGE_OT_paint_damage(bpy.types.Operator):
 
     def execute(self, context):
         building = _building(context)
-        grid = _grid(building)
+        grid = grid_of(building)
         if _painting(context, building):
             bpy.ops.object.mode_set(mode="OBJECT")
             store_painted_damage(grid)
@@ -357,7 +314,7 @@ def unregister() -> None:
     for h in [h for h in bpy.app.handlers.load_post if getattr(h, "__name__", "") == _subscribe.__name__]:
         bpy.app.handlers.load_post.remove(h)
     bpy.msgbus.clear_by_owner(_OWNER)
-    _PAINTED.clear()
+    forget_painted()
     _PAINTING.clear()
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

@@ -211,7 +211,7 @@ def pipeline_from_object(obj: bpy.types.Object, stages: tuple[str, ...] | None =
             problems.extend(exc.problems)
             continue
         if item.type == WEAK_POINT_NODE and item.enabled:
-            from ..ops.weak_points import painted_weak_points
+            from ..ops.damage_mask import painted_weak_points
 
             placed = viewport_weak_points(obj) + painted_weak_points(obj)
             if placed:  # the weak points placed in the viewport join the node's own, read as a preset's are
