@@ -15,6 +15,7 @@ Each submodule named in ``MODULES`` (dotted, relative to this package) may defin
 import importlib
 
 MODULES = (
+    "translations",
     "prefs",
     "ui.props",
     "ui.pickers",
@@ -27,6 +28,7 @@ MODULES = (
     "ops.weak_points",
     "timeline.bake",
     "ops.export",
+    "ops.native_bake",
     "timeline.handlers",
     "ui.panels",
     "ops.district",

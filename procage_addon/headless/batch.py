@@ -30,7 +30,12 @@ Through the ``bpy`` module::
   folder) writes the aged mesh of every frame as PLY (``<building>_NNNN.ply``, per-face ``symbol``), for a
   Blender without the USD exporter. A Blender without the exporter a file needs exits 2 saying so
   (``headless/export.py``).
+- ``--bake-native`` bakes the aged frames of the range into Blender's own data (``ops/native_bake.py``: a mesh
+  per frame and a Geometry Nodes object showing the frame's one), so that the file saved with ``--save`` plays
+  back and renders without the extension.
 - ``--save FILE`` saves the .blend afterwards (pipeline, parameters and cache link are kept).
+- ``--assets OUTDIR`` (``make assets``): the building and scenario presets as an asset library with rendered
+  thumbnails (``headless/assets.py``).
 - ``--demo OUTDIR`` (``make demo``): builds the mudbrick house and renders it, ages it over 60 frames
   with ``general_degradation`` (or ``--scenario``: ``make demo`` also runs ``weathering_marks``), bakes the
   cache, renders frames 0, 30 and 60 and writes ``stats.json`` and the plot ``curves.png`` (when matplotlib
@@ -276,6 +281,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--render", metavar="DIR", help="render every frame to DIR/frame_NNNN.png with Cycles")
     ap.add_argument("--overwrite", action="store_true", help="let --render replace frame images already in DIR")
     ap.add_argument("--export", metavar="FILE", help="export the last frame to .glb/.gltf/.usd/.usda/.usdc")
+    ap.add_argument("--bake-native", action="store_true",
+                    help="bake the aged frames into Blender data (the saved file plays back without ProcAge)")
     ap.add_argument("--save", metavar="FILE", help="save the .blend afterwards")
     ap.add_argument("--building", metavar="FILE[#ID]",
                     help="age this building: a TOML preset, a CityJSON (#ID: one of its objects), OBJ or PLY file")
@@ -284,6 +291,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resolution", default="640x480", help="render size WxH")
     ap.add_argument("--samples", type=int, default=32, help="Cycles samples")
     ap.add_argument("--demo", metavar="OUTDIR", help="the README demo: house, aging, renders, stats, plot")
+    ap.add_argument("--assets", metavar="OUTDIR", help="the presets as an asset library with thumbnails (make assets)")
     args = ap.parse_args(argv)
     try:
         width, height = (int(v) for v in args.resolution.lower().split("x"))
@@ -294,6 +302,11 @@ def main(argv: list[str] | None = None) -> int:
         _check_render_folder(ap, args.render, frames, args.overwrite)
     if args.export:
         export.check_target(args.export)  # a format this Blender cannot write is refused before any work
+    if args.assets:
+        from . import assets
+
+        assets.build_library(args.assets, samples=args.samples)
+        return 0
     if args.demo:
         return demo(args.demo, frames[1] if frames else 60, width, height, args.samples, args.scenario)
 
@@ -334,6 +347,12 @@ def main(argv: list[str] | None = None) -> int:
             show(scene, names, last)
             out = export.export_frame(context, objs, args.export)
             print(f"exported frame {last}: {out}", flush=True)
+    if args.bake_native:
+        from ..ops import native_bake
+
+        for n in names:
+            native_bake.bake_native(context, bpy.data.objects[n], max(first, 1), last,
+                                    say=lambda line: print(line, flush=True))
     if args.save:
         bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(args.save))
         print(f"saved {os.path.abspath(args.save)}")
