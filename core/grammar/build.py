@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,6 +28,7 @@ class GrammarContext:
     assets : cache name → Mesh of loaded detail models
     solids : the model mesh after the last mass-modeling node (the closed solids occlusion tests
         use); None before any
+    occluders : closed meshes of other buildings (CGA's inter occlusion), in the build's coordinates
     """
 
     seed: int = 0
@@ -34,6 +36,7 @@ class GrammarContext:
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(np.random.SeedSequence([0, 0])))
     assets: dict[str, Mesh] = field(default_factory=dict)
     solids: Mesh | None = None
+    occluders: tuple[Mesh, ...] = ()
 
     def begin(self, index: int) -> None:
         """Prepare for node ``index``: its own seeded generator."""
@@ -59,18 +62,23 @@ def empty_model() -> ProceduralModel:
     return ProceduralModel(ensure_attrs(Mesh.empty()))
 
 
-def build(pipeline: Pipeline, seed: int | None = None) -> ProceduralModel:
+def build(pipeline: Pipeline, seed: int | None = None,
+          occluders: Mesh | Sequence[Mesh] | None = None) -> ProceduralModel:
     """Run the enabled grammar nodes of ``pipeline`` in order and return the procedural model.
 
     Nodes of the other stages (grid, simulation …) are skipped. Deterministic in (pipeline, seed);
-    ``seed`` None uses the pipeline's. A node that cannot run raises ProblemList naming the pipeline,
-    the node (``nodes[i].key``), the value and what was expected.
+    ``seed`` None uses the pipeline's. ``occluders``: a closed mesh or several (other buildings, in the
+    pipeline's coordinates) that insert and choose occlusion tests check besides the building's own parts
+    (their ``inter`` target); the model does not include them. A node that cannot run raises ProblemList
+    naming the pipeline, the node (``nodes[i].key``), the value and what was expected.
     """
     seed = pipeline.seed if seed is None else seed
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ParameterError(f"seed = {seed!r}: expected a whole number >= 0")
     where = pipeline.name
-    ctx = GrammarContext(int(seed))
+    if isinstance(occluders, Mesh):
+        occluders = (occluders,)
+    ctx = GrammarContext(int(seed), occluders=tuple(m for m in occluders or () if m is not None))
     model = empty_model()
     for i, node in enumerate(pipeline.nodes):
         if not node.enabled:

@@ -26,7 +26,7 @@ import math
 from ..errors import Problem, ProblemList
 from ..presets import parse_nodes
 from ..schema import Pipeline
-from .cga_parse import Branch, Choice, Op, Parser, Rule, tokens
+from .cga_parse import OCCLUSION, Branch, Choice, Op, Parser, Rule, tokens
 
 ROOFS = {"roofGable": "gable", "roofHip": "hip", "roofShed": "shed", "roofPyramid": "pyramid"}
 COMP = ("front", "back", "left", "right", "top", "bottom", "horizontal", "vertical", "aslant", "nutant", "side", "all")
@@ -319,7 +319,13 @@ class _Compiler:
         """The ``choose`` bounds of ``conds`` [(name, op, value)]; None when they can never hold."""
         lo: dict[str, float] = {}
         hi: dict[str, float] = {}
+        occ: dict = {}
         for name, op, v in conds:
+            if op == "occ":
+                if occ:
+                    self.problem(tok, name, "one occlusion query per case")
+                occ = {"occlusion": OCCLUSION[name], "occlusion_target": v[0], "occlusion_label": v[1]}
+                continue
             if name == "":
                 if v:  # a constant comparison that is false
                     return None
@@ -337,6 +343,7 @@ class _Compiler:
             if hi_v is not None:
                 hi[keys[1]] = min(hi.get(keys[1], math.inf), hi_v)
         out: dict = {k: max(int(v), 0) if k == "min_floor" else max(v, 0.0) for k, v in lo.items()}
+        out.update(occ)
         for k, v in hi.items():
             if v < 0 or (v == 0 and k != "max_floor"):
                 return None  # sizes are never negative (and a bound of 0 would mean no limit)

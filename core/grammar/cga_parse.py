@@ -18,6 +18,8 @@ OPERATORS = "--> { } ( ) [ ] | : , * ~ ' = + - / % < > <= >= == &&"
 SCOPE_NAMES = ("scope.sx", "scope.sy", "split.index")
 """The shape values a ``case`` condition may compare: the face's width and height in its facade frame and the
 index of the split piece (the face attribute ``floor``)."""
+OCCLUSION = {"inside": "all", "overlaps": "overlaps", "touches": "touches"}
+"""CGA's occlusion queries in a ``case`` condition and the ``occlusion`` mode of ``choose`` they compile to."""
 
 
 @dataclass
@@ -348,8 +350,11 @@ class Parser:
             out.append((rest, ""))  # the rest keeps the predecessor
         return out
 
-    def condition(self) -> tuple[str, str, float]:
-        """``scope.sx >= 4`` (or ``4 <= scope.sx``, or a comparison of attrs and numbers)."""
+    def condition(self) -> tuple[str, str, object]:
+        """``scope.sx >= 4`` (or ``4 <= scope.sx``, or a comparison of attrs and numbers), or an occlusion query
+        ``touches()``, ``inside(inter)``, ``overlaps(intra, "label")`` as ``(query, "occ", (target, label))``."""
+        if self.peek().text in OCCLUSION and self.peek(1).text == "(":
+            return self.occlusion()
         left = self._operand()
         op = self.take(kind="op", expected="a comparison < <= > >= ==")
         if op.text not in ("<", "<=", ">", ">=", "=="):
@@ -365,6 +370,22 @@ class Parser:
         holds = {"<": left < right, "<=": left <= right, ">": left > right, ">=": left >= right,
                  "==": left == right}[op.text]
         return "", "==", 0.0 if holds else 1.0  # constant: always or never true
+
+    def occlusion(self) -> tuple[str, str, tuple[str, str]]:
+        """``touches([intra|inter|all[, "label"]])`` and the like."""
+        name = self.take().text
+        self.take("(")
+        target, label = "all", ""
+        if self.peek().text != ")":
+            tok = self.take(kind="id", expected="an occlusion target: intra, inter or all")
+            if tok.text not in ("intra", "inter", "all"):
+                raise ParseError(tok, "an occlusion target: intra, inter or all")
+            target = tok.text
+            if self.peek().text == ",":
+                self.i += 1
+                label = self.take(kind="str", expected='a label "name" (a symbol of the solids to test)').text[1:-1]
+        self.take(")", expected=f"')' closing {name}(")
+        return name, "occ", (target, label)
 
     def _operand(self):
         tok = self.peek()

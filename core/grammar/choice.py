@@ -2,7 +2,8 @@
 
 ``choose`` renames each selected facade (or face) that meets the condition to one of several symbols,
 drawn with the given weights from the node's seeded generator; later nodes expand each symbol (e.g.
-a facade pattern). Conditions: face width/height (in the facade frame), area, and floor index.
+a facade pattern). Conditions: face width/height (in the facade frame), area, floor index, and an
+occlusion query (CGA's ``case touches(): … else: …``).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import numpy as np
 
 from ..schema import NodeSchema, Param, register
 from .common import NodeInputError, input_param, select, with_mesh
+from .occlusion import LABEL_PARAM, MODES, TARGET_PARAM, occluded
 from .scope import facade_size
 
 CHOOSE = NodeSchema(
@@ -31,12 +33,20 @@ CHOOSE = NodeSchema(
         Param("max_area", "float", 0.0, "Largest face area (0: no limit)", min=0.0, max=1e12, unit="m²"),
         Param("min_floor", "int", -1, "Lowest floor index (-1: no limit)", min=-1, max=100000),
         Param("max_floor", "int", -1, "Highest floor index (-1: no limit)", min=-1, max=100000),
+        Param("occlusion", "enum", "off", "Only faces occluded by another solid: any point in front covered, all "
+              "(CGA inside: in a solid or on its surface), overlapping a solid's interior, touching one (overlap "
+              "or planar contact), or no test", choices=MODES),
+        Param("occlusion_depth", "float", 0.0, "Depth of the tested box in front of the face (0: the face itself)",
+              min=0.0, max=1000.0, unit="m"),
+        TARGET_PARAM,
+        LABEL_PARAM,
     ),
 )
 
 
-def condition_mask(mesh, faces: np.ndarray, params) -> np.ndarray:
-    """(S,) bool: which of the selected faces meet the size, area and floor bounds of ``params``."""
+def condition_mask(mesh, faces: np.ndarray, params, volume=None, occluders=()) -> np.ndarray:
+    """(S,) bool: which of the selected faces meet the size, area and floor bounds and the occlusion query of
+    ``params`` (against the solids ``volume`` Mesh and the other buildings ``occluders``)."""
     w, h = facade_size(mesh, faces)
     area = mesh.areas()[faces]
     floor = mesh.attrs["floor"][faces]
@@ -51,6 +61,10 @@ def condition_mask(mesh, faces: np.ndarray, params) -> np.ndarray:
         ok &= floor >= params.min_floor
     if params.max_floor >= 0:
         ok &= floor <= params.max_floor
+    if params.occlusion != "off" and volume is not None and ok.any():
+        sub = np.flatnonzero(ok)
+        ok[sub] = occluded(volume, mesh, faces[sub], params.occlusion, params.occlusion_depth, occluders,
+                           params.occlusion_target, params.occlusion_label)
     return ok
 
 
@@ -68,7 +82,8 @@ def choose(model, params, ctx):
     mesh = model.mesh.copy()
     ids = np.array([mesh.symbol_id(s) if s else -1 for s in symbols], np.int64)
     faces = np.flatnonzero(select(mesh, params.input))
-    faces = faces[condition_mask(mesh, faces, params)]
+    volume = ctx.volume(model) if params.occlusion != "off" else None
+    faces = faces[condition_mask(mesh, faces, params, volume, ctx.occluders)]
     if len(faces):
         if params.per == "facade":
             fac = mesh.facade[faces]

@@ -19,7 +19,7 @@ from .assets import PROCEDURAL, asset_name, native_size, resolve_path
 from .budget import check_insert
 from .common import NodeInputError, add_inserts, input_param, select
 from .model import Inserts
-from .occlusion import occluded
+from .occlusion import LABEL_PARAM, MODES, TARGET_PARAM, occluded
 from .scope import extent_along, facade_frames, facade_size
 
 INSERT = NodeSchema(
@@ -35,8 +35,11 @@ INSERT = NodeSchema(
         Param("offset", "vec3", (0.0, 0.0, 0.0), "Offset in the slot's frame: along the facade, up it, along "
               "the normal (negative: into the wall)", min=-1000.0, max=1000.0, unit="m"),
         Param("symbol", "str", "", "Symbol of the instance's faces ('' keeps the slot's symbol)"),
-        Param("occlusion", "enum", "any", "Skip slots covered by another solid: when any sample point is covered, "
-              "only when all are, or never check", choices=("any", "all", "off")),
+        Param("occlusion", "enum", "any", "Skip slots occluded by another solid: any sample point in front of the "
+              "slot covered, all covered (inside), the insert's box overlapping a solid's interior, touching one "
+              "(overlap or planar contact on either side), or never check", choices=MODES),
+        TARGET_PARAM,
+        LABEL_PARAM,
         Param("occluded_symbol", "str", "", "Symbol given to skipped slots ('' keeps theirs)"),
         max_memory_param("inserts whose realized model is"),
     ),
@@ -92,7 +95,8 @@ def insert(model, params, ctx):
         scale = 0.5 * (w / max(size[0], 1e-12) + h / max(size[1], 1e-12))
         depth = scale * size[2]
     reach = params.offset[2] + float(np.max(depth, initial=0.0))
-    covered = occluded(ctx.volume(model), mesh, faces, params.occlusion, reach)
+    covered = occluded(ctx.volume(model), mesh, faces, params.occlusion, reach, ctx.occluders,
+                       params.occlusion_target, params.occlusion_label)
     depth = depth[~covered] if np.ndim(depth) else depth
     if covered.any() and params.occluded_symbol:
         mesh.symbol[faces[covered]] = mesh.symbol_id(params.occluded_symbol)

@@ -2,16 +2,21 @@
 
 Every part of the model is a closed surface (a solid, or a box and the roof that replaced its top),
 so the generalized winding number of a point against a part's faces is 1 inside it and 0 outside.
-Sample points of the insert's box (just off the slot up to the insert's depth) inside any other
-part mean the slot is covered. Vectorized over samples × triangles, per part (a handful), in chunks.
+Sample points of the insert's box (just off the slot up to the insert's depth, and just behind the slot
+for planar contact) inside another part or another building's solid (CGA's ``inside``, ``overlaps``,
+``touches``; ``intra``/``inter`` targets and labels) decide. Vectorized over samples × triangles, per part
+(a handful), in chunks.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 
 from ..geom.csr import owners
 from ..mesh import Mesh
+from ..schema import Param
 from .common import corner_offsets
 
 PUSH = 1e-4
@@ -22,6 +27,17 @@ SHRINK = 0.1
 
 CHUNK = 2_000_000
 """Largest samples × triangles block evaluated at once."""
+
+MODES = ("any", "all", "overlaps", "touches", "off")
+"""Occlusion tests of a slot (see :func:`occluded`); CGA's inside is "all"."""
+
+TARGETS = ("all", "intra", "inter")
+"""What a slot is tested against: every solid, the building's own parts, the other buildings."""
+
+TARGET_PARAM = Param("occlusion_target", "enum", "all", "Solids the occlusion test checks: all, the building's own "
+                     "parts (intra) or the other buildings given to the build (inter)", choices=TARGETS)
+LABEL_PARAM = Param("occlusion_label", "str", "", "Test only against solids with a face of this symbol ('' every "
+                    "solid; CGA's labelled query)")
 
 
 def winding_numbers(mesh: Mesh, points: np.ndarray) -> np.ndarray:
@@ -74,23 +90,34 @@ def slot_samples(mesh: Mesh, faces: np.ndarray, reach: np.ndarray | float = 0.0)
 
 
 def occluded(volume: Mesh, mesh: Mesh, faces: np.ndarray, mode: str = "any",
-             reach: np.ndarray | float = 0.0) -> np.ndarray:
-    """(S,) bool: which selected faces of ``mesh`` are covered by another solid of ``volume``.
+             reach: np.ndarray | float = 0.0, occluders: Sequence[Mesh] = (), target: str = "all",
+             label: str = "") -> np.ndarray:
+    """(S,) bool: which selected faces of ``mesh`` are occluded by another solid.
 
-    Each part of ``volume`` is a closed surface, so the winding number is summed part by part, and a
-    part is only evaluated for samples inside its bounding box and not on the part itself (a sample
-    pushed off its own solid is outside it). mode "any": covered when any sample is inside another
-    solid (CGA ``occ != "none"``); "all": only when every sample is (fully occluded); "off": never.
+    The solids are the parts of ``volume`` (``target`` "intra" or "all": the building's own, each a closed
+    surface) and the meshes ``occluders`` (``target`` "inter" or "all": other buildings, each one closed
+    solid or several); ``label`` non-empty keeps only the solids with a face of that symbol (CGA's labelled
+    query). A part is evaluated only for samples inside its bounding box and never against its own faces.
+
+    The query shape is the slot's insert box: the face pushed up to ``reach`` (S,) or scalar along its
+    outward normal. Modes: "any" (the default) — a sample just in front of the face or in the box lies in
+    another solid (a wall against a neighbour or a solid in front within the reach); "all" (CGA ``inside``)
+    — every sample is, the face lying inside another solid or on its surface; "overlaps" — the box or the
+    face itself is partly inside another solid's interior (planar contact alone is not overlap);
+    "touches" — it overlaps or has planar contact on either side of the face; "off": never.
     """
     faces = np.asarray(faces, np.int64)
-    if mode == "off" or len(faces) == 0 or volume.n_faces == 0:
+    if mode not in MODES:
+        raise ValueError(f"occlusion mode {mode!r}: expected one of {', '.join(MODES)}")
+    if target not in TARGETS:
+        raise ValueError(f"occlusion target {target!r}: expected one of {', '.join(TARGETS)}")
+    solids = _solids(volume, occluders, target, label)
+    if mode == "off" or len(faces) == 0 or not solids:
         return np.zeros(len(faces), bool)
-    vpart = volume.attrs["part"] if "part" in volume.attrs else np.zeros(volume.n_faces, np.int64)
-    solids = [(q, volume.subset(vpart == q)) for q in np.unique(vpart)]  # a handful of parts
     own = mesh.attrs["part"][faces] if "part" in mesh.attrs else np.full(len(faces), -2, np.int64)
+    top = np.maximum(np.broadcast_to(np.asarray(reach, np.float64), (len(faces),)), PUSH)
     if mode == "all":
         # a slot is fully covered only if its centre is: the other samples are tested for those alone
-        top = np.maximum(np.broadcast_to(np.asarray(reach, np.float64), (len(faces),)), PUSH)
         centre = mesh.centroids()[faces] + (0.5 * (PUSH + top))[:, None] * mesh.normals()[faces]
         out = _inside(solids, centre, own)
         if out.any():
@@ -100,10 +127,34 @@ def occluded(volume: Mesh, mesh: Mesh, faces: np.ndarray, mode: str = "any",
             out[sub] = np.bincount(owner, weights=inside, minlength=len(sub)) >= np.bincount(owner,
                                                                                            minlength=len(sub))
         return out
-    pts, owner = slot_samples(mesh, faces, reach)
+    pts, owner = slot_samples(mesh, faces, top)
     inside = _inside(solids, pts, own[owner])
-    hits = np.bincount(owner, weights=inside, minlength=len(faces))
+    if mode == "any":
+        return np.bincount(owner, weights=inside, minlength=len(faces)) > 0
+    # samples: three levels of (centroid + corners); the first level is the face's front side
+    n_base = len(pts) // 3
+    front = inside[:n_base]
+    box = inside[n_base:] & (top[owner[n_base:]] > PUSH)
+    behind_pts = pts[:n_base] - 2.0 * PUSH * mesh.normals()[faces][owner[:n_base]]  # just behind the face
+    behind = _inside(solids, behind_pts, own[owner[:n_base]])
+    face_hit = (front & behind) if mode == "overlaps" else (front | behind)
+    hits = np.bincount(owner[:n_base], weights=face_hit, minlength=len(faces))
+    hits += np.bincount(owner[n_base:], weights=box, minlength=len(faces))
     return hits > 0
+
+
+def _solids(volume: Mesh, occluders: Sequence[Mesh], target: str, label: str) -> list[tuple[int, Mesh]]:
+    """The solids a query tests: ``(part id, closed Mesh)``, the building's parts (ids >= 0) and the occluder
+    meshes (id -3 - k, never a slot's own part), those without a face of symbol ``label`` left out."""
+    out: list[tuple[int, Mesh]] = []
+    if target in ("all", "intra") and volume.n_faces:
+        vpart = volume.attrs["part"] if "part" in volume.attrs else np.zeros(volume.n_faces, np.int64)
+        out += [(int(q), volume.subset(vpart == q)) for q in np.unique(vpart)]  # a handful of parts
+    if target in ("all", "inter"):
+        out += [(-3 - k, m) for k, m in enumerate(occluders) if m is not None and m.n_faces]
+    if label:
+        out = [(q, m) for q, m in out if m.select(label).any()]
+    return out
 
 
 def _inside(solids: list[tuple[int, Mesh]], pts: np.ndarray, own: np.ndarray) -> np.ndarray:
