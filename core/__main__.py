@@ -29,6 +29,11 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("-o", "--output", required=True, help="output PLY file (per-face 'symbol')")
     b.add_argument("--json", dest="summary", help="write a summary JSON (faces, symbols, inserts)")
     b.add_argument("--seed", type=int, default=None, help="seed of the stochastic choices (default: preset's)")
+    b.add_argument("--lot", default=None, metavar="FILE[#ID]",
+                   help="the lot: a GeoJSON polygon (#index of a feature) or a CityJSON building's footprint "
+                        "(FILE.json#ID; the file's other buildings occlude), recentred")
+    b.add_argument("--occluders", default=None, metavar="FILE[#ID]",
+                   help="a mesh file (CityJSON, OBJ, PLY) of other buildings the inserts' occlusion tests check")
     s = sub.add_parser("simulate", help="run an aging scenario headless")
     s.add_argument("scenario", help="scenario preset (.toml)")
     s.add_argument("--frames", type=_frame_count, default=None,

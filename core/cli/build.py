@@ -1,4 +1,5 @@
-"""``python -m core build BUILDING.toml|RULES.cga -o model.ply [--json summary.json] [--seed S] [--attr n=v]``."""
+"""``python -m core build BUILDING.toml|RULES.cga -o model.ply [--json summary.json] [--seed S] [--attr n=v]
+[--lot LOT.geojson[#i]|CITY.json#ID] [--occluders FILE[#ID]]``."""
 
 from __future__ import annotations
 
@@ -8,8 +9,10 @@ import time
 
 from ..errors import Problem, ProblemList
 from ..grammar.build import build
+from ..grammar.lots import read_lot
 from ..meshio import write_ply
 from ..presets import load_building
+from ..schema import Node, Pipeline
 
 
 def summary(mesh, inserts) -> dict:
@@ -34,18 +37,50 @@ def _attrs(items: list[str]) -> dict[str, float]:
     return out
 
 
+def with_lot(pipeline: Pipeline, footprint: list[float]) -> Pipeline:
+    """``pipeline`` with the footprint of its ``extrude`` nodes replaced by ``footprint`` (flat x, y list)."""
+    nodes = []
+    for node in pipeline.nodes:
+        if node.type == "extrude":
+            table = {**node.schema.to_table(node.params), "footprint": footprint}
+            table.pop("type")
+            try:
+                node = Node(node.type, node.schema.make(**table), node.enabled)
+            except ProblemList as exc:
+                raise ProblemList([Problem("--lot", p.key, p.value, p.expected) for p in exc.problems]) from None
+        nodes.append(node)
+    if not any(n.type == "extrude" for n in pipeline.nodes):
+        raise ProblemList([Problem("--lot", "nodes", pipeline.name, "a preset with an extrude node (its footprint "
+                                   "is the lot)")])
+    return Pipeline(tuple(nodes), pipeline.name, pipeline.seed, pipeline.settings)
+
+
 def build_main(args) -> int:
     """Build the preset ``args.building``, write the realized model as PLY to ``args.output`` and the
-    summary JSON to ``args.summary`` (when given). Returns 0; user errors raise ProcAgeError (exit 2)."""
+    summary JSON to ``args.summary`` (when given). ``args.lot`` replaces the lot (a rule file's footprint or a
+    preset's extrude footprints; a CityJSON building's neighbours then occlude its inserts), ``args.occluders``
+    adds a mesh file's faces as other buildings (every building of a CityJSON file, or ``FILE#ID`` the one; moved
+    as the lot was). Returns 0; user errors
+    raise ProcAgeError (exit 2)."""
     t0 = time.perf_counter()
+    lot = read_lot(args.lot) if getattr(args, "lot", None) else None
     if args.building.lower().endswith(".cga"):
         from ..grammar.cga_file import load_rules
 
-        pipeline = load_rules(args.building, _attrs(getattr(args, "attr", None) or []))
+        pipeline = load_rules(args.building, _attrs(getattr(args, "attr", None) or []),
+                              lot.flat() if lot is not None else None)
     else:
         pipeline = load_building(args.building)
+        if lot is not None:
+            pipeline = with_lot(pipeline, lot.flat())
+    occluders = [lot.occluders] if lot is not None and lot.occluders is not None else []
+    if getattr(args, "occluders", None):
+        from ..importers.building import load_mesh_building
+
+        got = load_mesh_building(args.occluders, shift=None if lot is None else lot.shift)
+        occluders.append(got.model.mesh)  # FILE: every building of the file, FILE#ID: that one
     try:
-        model = build(pipeline, args.seed)
+        model = build(pipeline, args.seed, occluders)
     except ProblemList as exc:
         # name the file rather than the pipeline
         raise ProblemList([Problem(args.building if p.where == pipeline.name else p.where, p.key, p.value,

@@ -37,8 +37,11 @@ _REPLACING = {"s": "scale", "t": "translate", "r": "rotate"}
 _BOUNDS = {"scope.sx": ("min_width", "max_width"), "scope.sy": ("min_height", "max_height")}
 
 
-def compile_rules(text: str, where: str, attrs: dict[str, float] | None = None) -> Pipeline:
-    """The pipeline of the rule file ``text`` (its name ``where`` in messages); ``attrs`` override declared attrs.
+def compile_rules(text: str, where: str, attrs: dict[str, float] | None = None,
+                  lot: list[float] | None = None) -> Pipeline:
+    """The pipeline of the rule file ``text`` (its name ``where`` in messages); ``attrs`` override declared attrs;
+    ``lot`` (a flat x0, y0, x1, y1, … list, e.g. :meth:`core.grammar.lots.Lot.flat`) replaces the file's
+    ``footprint(…)`` (a file may then leave it out).
 
     Raises ProblemList with every problem (``key`` = ``line:column``)."""
     problems: list[Problem] = []
@@ -50,8 +53,11 @@ def compile_rules(text: str, where: str, attrs: dict[str, float] | None = None) 
         raise ProblemList(problems)
     # the semantic problems of the rules that parsed come with the syntax problems (a predecessor no rule makes
     # is then left unsaid: the rule making it may be one that did not parse)
-    c = _Compiler(p.footprint, where, problems, missing=not problems)
+    c = _Compiler(p.footprint if lot is None else list(lot), where, problems, missing=not problems)
     c.run(p.rules)
+    if lot is not None and not problems and not any(n["type"] == "extrude" for n in c.nodes):
+        problems.append(Problem(where, p.rules[0].tok.at, p.rules[0].preds[0], "a first rule extruding the lot "
+                                "('Lot --> extrude(h) …') for a lot given from outside the file"))
     if problems:
         raise ProblemList(problems)
     parsed, probs = parse_nodes(c.nodes, where)
@@ -359,11 +365,11 @@ def _flat(secs):
         yield from (s["repeat"] if "repeat" in s else (s,))
 
 
-def load_rules(path: str, attrs: dict[str, float] | None = None) -> Pipeline:
+def load_rules(path: str, attrs: dict[str, float] | None = None, lot: list[float] | None = None) -> Pipeline:
     """The pipeline of the rule file at ``path`` (see :func:`compile_rules`)."""
     try:
         with open(path, encoding="utf-8") as fh:
             text = fh.read()
     except OSError as exc:
         raise ProblemList([Problem(path, "", path, f"a readable rule file ({exc.strerror})")]) from None
-    return compile_rules(text, path, attrs)
+    return compile_rules(text, path, attrs, lot)
