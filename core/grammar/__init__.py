@@ -15,6 +15,7 @@ from . import (  # noqa: F401  (node registration)
     roofs,
     setback,
     transform,
+    vertices,
 )
 from .assets import load_asset
 from .build import GrammarContext, build

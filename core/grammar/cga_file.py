@@ -5,7 +5,7 @@ A file holds ``attr`` declarations, the lot (``footprint(x0, y0, x1, y1, …)``,
 of the pipeline (one schema per node stays the single source):
 
 ``extrude(h)``, ``primitiveCube()``, ``primitiveCylinder(n)``, ``s()``, ``t()``, ``r()``, ``comp(f){ front: A | … }``,
-``comp(e){ eave: A | ridge: B | hip: C | valley: D | rake: E }``,
+``comp(e){ eave: A | ridge: B | hip: C | valley: D | rake: E }``, ``comp(v){ eave: A | ridge: B | peak: C | all: D }``,
 ``split(x|y|z){ 2: A | ~1: B | '0.5: C | {~1: D}* }`` (a split ending in ``}*`` repeats its whole block),
 ``roofGable|roofHip|roofShed|roofPyramid(angle[, overhang])``, ``roofExtrude(h[, inset])``, ``i("asset")``,
 ``offset(d){ inside: A | border: B }``, ``setback(d){ front: A | remainder: B }``, ``NIL``, branches
@@ -31,6 +31,7 @@ from .cga_parse import OCCLUSION, Branch, Choice, Op, Parser, Rule, tokens
 ROOFS = {"roofGable": "gable", "roofHip": "hip", "roofShed": "shed", "roofPyramid": "pyramid"}
 COMP = ("front", "back", "left", "right", "top", "bottom", "horizontal", "vertical", "aslant", "nutant", "side", "all")
 EDGES = ("eave", "ridge", "hip", "valley", "rake")
+VERTICES = ("eave", "ridge", "peak", "all")
 OPERATIONS = ("extrude", "primitiveCube", "primitiveCylinder", "s", "t", "r", "comp", "split", *ROOFS, "roofExtrude",
               "i", "offset", "setback", "taper", "NIL")
 _REPLACING = {"s": "scale", "t": "translate", "r": "rotate"}
@@ -210,12 +211,13 @@ class _Compiler:
             self.made(out, "mass")
             return ([out] if out else cur), "mass", bool(out)
         if name == "comp":
-            edges = bool(args) and args[0] == "e"
-            table = {"type": "component_edges" if edges else "component_split", "input": cur}
+            what = args[0] if args and args[0] in ("e", "v") else "f"
+            table = {"type": {"e": "component_edges", "v": "component_vertices"}.get(what, "component_split"),
+                     "input": cur}
+            selectors = {"e": EDGES, "v": VERTICES}.get(what, COMP)
             for sel, s in op.block[0] if op.block else []:
-                if sel.text not in (EDGES if edges else COMP):
-                    self.problem(sel, sel.text, f"a comp({args[0] if args else 'f'}) selector: "
-                                 f"{', '.join(EDGES if edges else COMP)}")
+                if sel.text not in selectors:
+                    self.problem(sel, sel.text, f"a comp({what}) selector: {', '.join(selectors)}")
                     continue
                 table[sel.text] = s
                 self.made(s, "face")

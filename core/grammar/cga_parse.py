@@ -183,9 +183,9 @@ class Parser:
                 return ops, tok.text
             if tok.text == "comp":
                 self.take("(")
-                what = self.take(kind="id", expected="'f' or 'e' (components of faces or edges)")
-                if what.text not in ("f", "e"):
-                    raise ParseError(what, "'f' or 'e' (components of faces or edges)")
+                what = self.take(kind="id", expected="'f', 'e' or 'v' (components of faces, edges or vertices)")
+                if what.text not in ("f", "e", "v"):
+                    raise ParseError(what, "'f', 'e' or 'v' (components of faces, edges or vertices)")
                 args, kwargs = self.args(tok, opened=True, first=[what.text])
             elif tok.text == "split":
                 self.take("(")

@@ -16,12 +16,14 @@ from ..mesh import Mesh, merge
 from ..schema import Param
 from .model import Inserts, ProceduralModel
 
-FACE_ATTRS = {"part": np.int64, "floor": np.int64, "slot": np.int8, "heading": np.float64}
+FACE_ATTRS = {"part": np.int64, "floor": np.int64, "slot": np.int8, "heading": np.float64, "spin": np.float64}
 """Per-face attributes every grammar mesh carries, with their dtypes (-1 = unknown for part/floor). ``heading``
 (degrees) is the turn about Z of the scope frame of the shape a face belongs to (CGA's scope: x along the lot's
-first edge; a rotated solid turns it), which the component split labels in."""
+first edge; a rotated solid turns it), which the component split labels in. ``spin`` (degrees) turns a face's own
+frame about its normal from the facade frame (0: x horizontal along the face; a component split with ``scope =
+"edge"`` sets it so x runs along the face's first edge, CGA's component scope)."""
 
-FILL = {"slot": 0, "heading": 0.0}
+FILL = {"slot": 0, "heading": 0.0, "spin": 0.0}
 """The value a missing attribute starts with (-1 for the others)."""
 
 UP = np.array([0.0, 0.0, 1.0])

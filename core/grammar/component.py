@@ -14,7 +14,9 @@ south (−Y), left = west (−X).
 ``group_normal`` is Houdini's Group node by normal (the thesis' tool): faces whose normal is within
 ``angle`` of ``direction`` get a symbol.
 
-Both give every face they touch that has no facade id yet a unique one.
+Both give every face they touch that has no facade id yet a unique one. ``scope = "edge"`` gives each selected
+face CGA's component frame (x along its first edge, z its normal; the ``spin`` attribute), which later facade
+splits, inserts and size conditions use; the default keeps the facade frame (x horizontal, y up the slope).
 """
 
 from __future__ import annotations
@@ -51,6 +53,15 @@ def slope_classes(normals: np.ndarray) -> np.ndarray:
     return np.select([(ang < t) | (ang > 180 - t), np.abs(ang - 90) <= t, ang < 90], [0, 1, 2], 3).astype(np.int64)
 
 
+def first_edge_spin(mesh: Mesh, faces: np.ndarray) -> np.ndarray:
+    """(S,) float64 degrees that turn each face's facade frame about its normal so that x runs along its first
+    edge (first corner → second; CGA's component scope)."""
+    x, y, _ = mesh.frames()
+    start = mesh.face_offsets[faces]
+    e = mesh.points[mesh.face_points[start + 1]] - mesh.points[mesh.face_points[start]]
+    return np.degrees(np.arctan2(np.einsum("ij,ij->i", e, y[faces]), np.einsum("ij,ij->i", e, x[faces])))
+
+
 def _new_facades(mesh: Mesh, mask: np.ndarray) -> None:
     """Give the faces in ``mask`` without a facade id (−1) unique new ids, in place."""
     need = mask & (mesh.facade < 0)
@@ -65,6 +76,9 @@ COMPONENT_SPLIT = NodeSchema(
     "unique facade id.",
     (
         input_param("building", "solids"),
+        Param("scope", "enum", "facade", "Frame of each component: the facade frame (x horizontal along the face, "
+              "y up its slope, as the facade splits expect) or CGA's (x along the face's first edge)",
+              choices=("facade", "edge")),
         Param("heading", "float", 0.0, "Extra turn of each shape's scope frame about Z (0: the shape's own frame; "
               "in the world frame front faces −Y, right faces +X)", min=-360.0, max=360.0, unit="deg"),
         Param("top", "str", "", "Symbol of top faces (normal mostly up; '' keeps the symbol)"),
@@ -121,6 +135,9 @@ def component_split(model, params, ctx):
         by_index = table[np.minimum(index, len(params.indexed))]
     new = _pick(by_index, by_label, by_slope, side, every)
     mesh.symbol[faces] = np.where(new >= 0, new, mesh.symbol[faces]).astype(np.int32)
+    if params.scope == "edge":  # the components (faces a selector named) get their own frame
+        named = faces[new >= 0]
+        mesh.attrs["spin"][named] = first_edge_spin(mesh, named)
     _new_facades(mesh, mask)
     return with_mesh(model, mesh)
 

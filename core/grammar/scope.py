@@ -12,9 +12,15 @@ WORLD_AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z
 
 
 def facade_frames(mesh: Mesh, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Facade frames ``(x, y, n)`` of the selected faces, each (S, 3) float64 (see :meth:`Mesh.frames`)."""
+    """Frames ``(x, y, n)`` of the selected faces, each (S, 3) float64: the facade frame (see
+    :meth:`Mesh.frames`) turned about ``n`` by the face's ``spin`` attribute (degrees; none when absent)."""
     x, y, n = mesh.frames()
-    return x[faces], y[faces], n[faces]
+    x, y, n = x[faces], y[faces], n[faces]
+    spin = mesh.attrs.get("spin")
+    if spin is not None and np.any(spin[faces]):
+        a = np.radians(spin[faces])[:, None]
+        x, y = np.cos(a) * x + np.sin(a) * y, np.cos(a) * y - np.sin(a) * x
+    return x, y, n
 
 
 def extent_along(mesh: Mesh, faces: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
