@@ -4,9 +4,10 @@ edges, and the rest.
 An edge is labelled like a component (:func:`core.grammar.component.orientation_labels`) by its outward normal in
 the face's plane, in the shape's scope frame: a lot's edges are front, back, left or right, a wall's top, bottom,
 left or right. Each selected edge's line moved inward by the distance cuts the face; the parts outside the moved
-lines are the setback, the part inside all of them the remainder, so both tile the face. Convex faces only (a
-concave lot would need the distance to each edge's segment, not its line). A loop over the selected faces and
-edges: setbacks work on a few lots.
+lines are the setback, the part inside all of them the remainder, so both tile the face (a corner between two
+chosen edges goes to the earlier one). A concave face is set back by the polygon offset of its chosen edges
+(:mod:`core.grammar.setback_offset`: bands between each edge and its moved copy, corners shared along their
+bisectors). A loop over the selected faces and edges: setbacks work on a few lots.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from ..schema import NodeSchema, Param, register
 from .common import NodeInputError, corner_offsets, face_arrays, input_param, replace, select, with_mesh
 from .component import LABELS, orientation_labels
 from .roof_polygons import clip_halfplane
+from .setback_offset import offset_setback
 from .split import convex_pieces
 
 SETBACK = NodeSchema(
@@ -61,12 +63,22 @@ def setback(model, params, ctx):
     label = orientation_labels(out_n, mesh.attrs["heading"][faces][face_of])
     chosen = np.isin(np.array(LABELS)[label], list(params.edges)) | ("all" in params.edges)
     work, origin = convex_pieces(mesh, faces)
-    if work.n_faces != len(faces):
-        f = int(faces[np.flatnonzero(np.bincount(origin, minlength=len(faces)) > 1)[0]])
-        raise NodeInputError("input", list(params.input), f"convex faces for a setback (face {f} is concave; "
-                             "setbacks of concave lots are not supported yet)")
+    bent = np.bincount(origin, minlength=len(faces)) > 1  # concave faces: cut into several convex pieces
     polys, kinds, src = [], [], []
-    for w in range(work.n_faces):  # the convex pieces of the selected faces (a few lots)
+    for k in np.flatnonzero(bent):  # concave faces: the polygon offset of their chosen edges
+        f = int(faces[k])
+        fx, fy = x[f], y[f]
+        ring = pts[offs[k]:offs[k + 1]]
+        try:
+            got, kind = offset_setback(np.c_[ring @ fx, ring @ fy], chosen[offs[k]:offs[k + 1]], params.distance)
+        except ValueError as exc:
+            raise NodeInputError("distance", params.distance, f"a setback the concave face {f} allows ({exc})") \
+                from None
+        depth = float(ring[0] @ nrm[f])
+        polys += [q[:, 0:1] * fx + q[:, 1:2] * fy + depth * nrm[f] for q in got]
+        kinds += kind
+        src += [f] * len(got)
+    for w in np.flatnonzero(~bent[origin]):  # the convex selected faces (a few lots)
         k = int(origin[w])
         f = int(faces[k])
         fx, fy = x[f], y[f]

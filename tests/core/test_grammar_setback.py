@@ -39,8 +39,10 @@ def test_setback_all_edges_and_nil():
     assert m.areas()[m.select("court")].sum() == pytest.approx(8 * 18)
 
 
-def test_setback_of_a_concave_lot_is_refused_with_the_face():
+def test_a_setback_deeper_than_a_concave_lot_allows_is_refused_with_the_face():
     lot = [{"type": "extrude", "footprint": [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3], "height": 3, "symbol": "b"},
            {"type": "group_normal", "input": "b", "direction": [0, 0, 1], "angle": 1, "symbol": "lot"}]
-    with pytest.raises(ProblemList, match="convex faces for a setback"):
-        run(*lot, {"type": "setback", "input": "lot", "distance": 0.2, "edges": ["all"]})
+    # the 1 m wide wings: 0.2 m all round is fine (tests/core/test_cga_setback.py), 0.6 m is not
+    run(*lot, {"type": "setback", "input": "lot", "distance": 0.2, "edges": ["all"]})
+    with pytest.raises(ProblemList, match=r"a setback the concave face \d+ allows"):
+        run(*lot, {"type": "setback", "input": "lot", "distance": 0.6, "edges": ["all"]})

@@ -1,0 +1,93 @@
+"""setback on concave faces: the polygon offset of the chosen edges, bands and remainder tiling the face."""
+
+import numpy as np
+import pytest
+from grammar_util import run
+
+from core.errors import ProblemList
+from core.grammar import build
+from core.grammar.cga_file import compile_rules
+
+L_LOT = [0, 0, 10, 0, 10, 4, 4, 4, 4, 10, 0, 10]  # 64 m², wings 4 m wide
+T_LOT = [0, 0, 12, 0, 12, 3, 8, 3, 8, 9, 4, 9, 4, 3, 0, 3]  # 60 m²
+U_LOT = [0, 0, 9, 0, 9, 8, 6, 8, 6, 3, 3, 3, 3, 8, 0, 8]  # 57 m²
+
+
+def setback(fp, edges, d):
+    lot = [{"type": "extrude", "footprint": fp, "height": 3, "symbol": "b"},
+           {"type": "group_normal", "input": "b", "direction": [0, 0, 1], "angle": 1, "symbol": "lot"}]
+    return run(*lot, {"type": "setback", "input": "lot", "distance": d, "edges": edges, "symbol": "yard",
+                      "remainder": "site"}).mesh
+
+
+def areas(m):
+    a = m.areas()
+    return float(a[m.select("yard")].sum()), float(a[m.select("site")].sum()), m.symbol_counts()
+
+
+def ring(m, name):
+    f = int(np.flatnonzero(m.select(name))[0])
+    return m.points[m.face_points[m.face_offsets[f]:m.face_offsets[f + 1]]]
+
+
+def test_the_back_edges_of_an_l_lot():
+    m = setback(L_LOT, ["back"], 1.0)  # the edges facing +y: the inner one (y = 4) and the top one (y = 10)
+    yard, site, counts = areas(m)
+    assert counts["yard"] == 2 and counts["site"] == 1
+    assert yard == pytest.approx(6.0 + 4.0) and site == pytest.approx(54.0)
+    # the remainder is the L with both edges moved down by 1 m, its corners sliding along the kept edges
+    got = {tuple(np.round(p[:2], 9)) for p in ring(m, "site")}
+    assert got == {(0, 0), (10, 0), (10, 3), (4, 3), (4, 9), (0, 9)}
+    np.testing.assert_allclose(ring(m, "site")[:, 2], 3.0)
+    np.testing.assert_allclose(m.normals()[m.select(["yard", "site"])][:, 2], 1.0)
+
+
+def test_all_edges_give_the_inset_polygon():
+    m = setback(L_LOT, ["all"], 1.0)
+    yard, site, counts = areas(m)
+    assert counts["yard"] == 6 and site == pytest.approx(8 * 2 + 2 * 6) and yard == pytest.approx(64 - 28)
+    got = {tuple(np.round(p[:2], 9)) for p in ring(m, "site")}
+    assert got == {(1, 1), (9, 1), (9, 3), (3, 3), (3, 9), (1, 9)}
+    # a corner between two chosen edges is shared along its bisector: the bands are quadrilaterals, the inner
+    # corner's two bands meeting on the segment from (4, 4) to (3, 3)
+    yards = np.flatnonzero(m.select("yard"))
+    assert (np.diff(m.face_offsets)[yards] == 4).all()
+    quads = [{tuple(np.round(p[:2], 9)) for p in m.points[m.face_points[m.face_offsets[f]:m.face_offsets[f + 1]]]}
+             for f in yards]
+    assert sum({(4, 4), (3, 3)} <= q for q in quads) == 2
+
+
+@pytest.mark.parametrize("fp, area", [(L_LOT, 64.0), (T_LOT, 60.0), (U_LOT, 57.0)])
+@pytest.mark.parametrize("edges", [["all"], ["front"], ["back"], ["left", "right"], ["front", "back"]])
+def test_bands_and_remainder_tile_concave_lots(fp, area, edges):
+    m = setback(fp, edges, 0.5)
+    yard, site, counts = areas(m)
+    assert yard + site == pytest.approx(area, rel=1e-12)
+    assert counts["site"] == 1 and yard > 0
+    pieces = m.select(["yard", "site"])
+    np.testing.assert_allclose(m.normals()[pieces], [[0, 0, 1]] * int(pieces.sum()), atol=1e-12)
+    assert (m.areas()[pieces] > 0).all()
+
+
+def test_the_u_lot_inset_area():
+    # all edges 0.5 m: perimeter 44 m, the inset loses 0.5 × 44 − 0.25 × (6 convex − 2 reflex corners) = 21 m²
+    yard, site, _ = areas(setback(U_LOT, ["all"], 0.5))
+    assert site == pytest.approx(57 - 21, rel=1e-12) and yard == pytest.approx(21.0, rel=1e-12)
+
+
+def test_too_deep_a_setback_is_refused():
+    with pytest.raises(ProblemList, match=r"concave face \d+ allows \(edge 1 shrinks to nothing"):
+        setback(L_LOT, ["all"], 2.5)  # the 4 m wings close at 2 m
+    with pytest.raises(ProblemList, match="leaves the face|shrinks"):
+        setback(U_LOT, ["left"], 4.0)  # the left wing is 3 m wide
+
+
+def test_setback_of_a_concave_lot_in_a_rule_file():
+    text = """footprint(0, 0, 10, 0, 10, 4, 4, 4, 4, 10, 0, 10)
+Lot --> extrude(3) Mass
+Mass --> comp(f) { top: Top }
+Top --> setback(1) { back: Yard | remainder: Site }
+"""
+    m = build(compile_rules(text, "t.cga")).mesh
+    a = m.areas()
+    assert a[m.select("Yard")].sum() == pytest.approx(10.0) and a[m.select("Site")].sum() == pytest.approx(54.0)
