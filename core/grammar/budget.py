@@ -99,12 +99,15 @@ def check_sections(extent: np.ndarray, sections, max_memory: float) -> None:
 
 
 def realized_faces(model: ProceduralModel) -> int:
-    """Faces of ``model.realize()``: the non-slot faces plus every instance's asset faces (counted, not built)."""
+    """Faces of ``model.realize()``: the non-slot faces plus every instance's asset faces (counted, not built; a
+    trimmed instance counts its asset's triangles, the pieces its cuts add along the trim planes left out)."""
     ins = model.inserts
     faces = int((~model.slot_mask()).sum())
     if ins.n:
         per = np.array([model.assets[n].n_faces if n in model.assets else 0 for n in ins.names], np.int64)
-        faces += int(per[ins.asset].sum())
+        tri = np.array([int((model.assets[n].face_sizes() - 2).sum()) if n in model.assets else 0
+                        for n in ins.names], np.int64)
+        faces += int(np.where(ins.trimmed(), tri[ins.asset], per[ins.asset]).sum())
     return faces
 
 

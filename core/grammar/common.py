@@ -158,10 +158,23 @@ def add_inserts(model: ProceduralModel, mesh: Mesh, new: Inserts) -> ProceduralM
             names.append(n)
         remap[i] = names.index(n)
     asset = remap[new.asset] if new.n else np.zeros(0, np.int32)
+    trim = None
+    if old.trim is not None or new.trim is not None:
+        k = max(t.shape[1] for t in (old.trim, new.trim) if t is not None)
+        trim = np.concatenate([_pad_trim(old.trim, old.n, k), _pad_trim(new.trim, new.n, k)])
     ins = Inserts(np.concatenate([old.asset, asset]).astype(np.int32), names,
                   np.concatenate([old.transform, new.transform]), np.concatenate([old.slot, new.slot]),
-                  np.concatenate([old.symbol, new.symbol]).astype(np.int32))
+                  np.concatenate([old.symbol, new.symbol]).astype(np.int32), trim)
     return ProceduralModel(ensure_attrs(mesh), ins, dict(model.assets))
+
+
+def _pad_trim(trim: np.ndarray | None, n: int, k: int) -> np.ndarray:
+    """(n, k, 4) trim planes: ``trim`` (n, j, 4) or None padded with planes keeping everything."""
+    out = np.zeros((n, k, 4))
+    out[:, :, 3] = 1.0
+    if trim is not None:
+        out[:, :trim.shape[1]] = trim
+    return out
 
 
 def part_groups(part: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

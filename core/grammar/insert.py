@@ -21,6 +21,7 @@ from .common import NodeInputError, add_inserts, input_param, select
 from .model import Inserts
 from .occlusion import LABEL_PARAM, MODES, TARGET_PARAM, occluded
 from .scope import extent_along, facade_frames, facade_size
+from .trim import slot_trim_planes
 
 INSERT = NodeSchema(
     "insert", "insert", "Insert",
@@ -41,6 +42,8 @@ INSERT = NodeSchema(
         TARGET_PARAM,
         LABEL_PARAM,
         Param("occluded_symbol", "str", "", "Symbol given to skipped slots ('' keeps theirs)"),
+        Param("trim", "bool", False, "Cut the instances where the slot's roof plane meets a neighbouring plane "
+              "(hips, valleys, ridges: CGA's trim planes), so tiles end there"),
         max_memory_param("inserts whose realized model is"),
     ),
 )
@@ -104,8 +107,9 @@ def insert(model, params, ctx):
     check_insert(model, len(faces), asset, params)
     mesh.attrs["slot"][faces] = 1
     sym = np.full(len(faces), mesh.symbol_id(params.symbol), np.int32) if params.symbol else mesh.symbol[faces]
+    trim = slot_trim_planes(ctx.solids, mesh, faces) if params.trim else None
     new = Inserts(np.zeros(len(faces), np.int32), [name], slot_transforms(mesh, faces, depth, params.offset),
-                  faces.astype(np.int64), sym.astype(np.int32))
+                  faces.astype(np.int64), sym.astype(np.int32), trim)
     out = add_inserts(model, mesh, new)
     out.assets[name] = asset
     return out

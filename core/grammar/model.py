@@ -25,6 +25,8 @@ class Inserts:
         slot, y up the slot, z along the slot's outward normal) to world coordinates
     slot : (I,) int64 index of the slot face in the model mesh
     symbol : (I,) int32 symbol id (in the model mesh's table) the instance's faces get
+    trim : (I, K, 4) float64 trim planes ``(a, h)`` per instance, world geometry with ``a·x <= h`` kept
+        (rows ``(0, 0, 0, 1)`` keep everything), or None: no instance is trimmed
     """
 
     asset: np.ndarray
@@ -32,6 +34,7 @@ class Inserts:
     transform: np.ndarray
     slot: np.ndarray
     symbol: np.ndarray
+    trim: np.ndarray | None = None
 
     @classmethod
     def empty(cls) -> Inserts:
@@ -51,7 +54,14 @@ class Inserts:
     def subset(self, mask: np.ndarray) -> Inserts:
         """The instances where ``mask`` (I,) bool is true."""
         mask = np.asarray(mask, dtype=bool)
-        return Inserts(self.asset[mask], list(self.names), self.transform[mask], self.slot[mask], self.symbol[mask])
+        return Inserts(self.asset[mask], list(self.names), self.transform[mask], self.slot[mask], self.symbol[mask],
+                       None if self.trim is None else self.trim[mask])
+
+    def trimmed(self) -> np.ndarray:
+        """(I,) bool: instances with a trim plane that can cut something."""
+        if self.trim is None or self.trim.shape[1] == 0:
+            return np.zeros(self.n, bool)
+        return (np.abs(self.trim[:, :, :3]) > 0).any(axis=(1, 2))
 
 
 @dataclass
@@ -88,25 +98,47 @@ class ProceduralModel:
         parts = [base]
         ins = self.inserts
         keep = np.ones(ins.n, bool) if keep is None else np.asarray(keep, bool)
+        cut = ins.trimmed()
         for a, name in enumerate(ins.names):
-            idx = np.flatnonzero((ins.asset == a) & keep)
-            if len(idx) == 0 or name not in self.assets:
+            if name not in self.assets:
                 continue
             asset = self.assets[name]
-            k = len(idx)
-            hom = np.c_[asset.points, np.ones(asset.n_points)]  # (p, 4)
-            world = np.einsum("ikl,pl->ipk", ins.transform[idx], hom)[..., :3].reshape(-1, 3)
-            fp = (asset.face_points[None, :] + (np.arange(k) * asset.n_points)[:, None]).reshape(-1)
-            sizes = np.tile(asset.face_sizes(), k)
-            offsets = offsets_of(sizes)
-            nf = asset.n_faces
-            sym = np.repeat(ins.symbol[idx], nf).astype(np.int32)
-            slots = ins.slot[idx]
-            facade = np.repeat(self.mesh.facade[slots], nf)
-            attrs = {k: np.repeat(v[slots], nf) for k, v in self.mesh.attrs.items()}
-            if "slot" in attrs:
-                attrs["slot"][:] = 0
-            attrs["instance"] = np.repeat(idx.astype(np.int64), nf)
-            part = Mesh(world, offsets, fp, sym, list(self.mesh.symbols), facade, attrs)
-            parts.append(part)
+            idx = np.flatnonzero((ins.asset == a) & keep & ~cut)
+            if len(idx):
+                k = len(idx)
+                hom = np.c_[asset.points, np.ones(asset.n_points)]  # (p, 4)
+                world = np.einsum("ikl,pl->ipk", ins.transform[idx], hom)[..., :3].reshape(-1, 3)
+                fp = (asset.face_points[None, :] + (np.arange(k) * asset.n_points)[:, None]).reshape(-1)
+                sizes = np.tile(asset.face_sizes(), k)
+                parts.append(self._instance_faces(world, offsets_of(sizes), fp, np.repeat(idx, asset.n_faces)))
+            idx = np.flatnonzero((ins.asset == a) & keep & cut)
+            if len(idx):
+                parts.append(self._trimmed_faces(asset, idx))
         return merge(parts)
+
+    def _instance_faces(self, world: np.ndarray, offsets: np.ndarray, fp: np.ndarray, inst: np.ndarray) -> Mesh:
+        """The faces (CSR ``offsets``, ``fp`` into ``world`` points) of instances, face f of instance ``inst[f]``,
+        with the instance's symbol and its slot's facade id and attributes."""
+        slots = self.inserts.slot[inst]
+        attrs = {k: v[slots] for k, v in self.mesh.attrs.items()}
+        if "slot" in attrs:
+            attrs["slot"] = np.zeros_like(attrs["slot"])
+        attrs["instance"] = inst.astype(np.int64)
+        return Mesh(world, offsets, fp, self.inserts.symbol[inst].astype(np.int32), list(self.mesh.symbols),
+                    self.mesh.facade[slots], attrs)
+
+    def _trimmed_faces(self, asset: Mesh, idx: np.ndarray) -> Mesh:
+        """The instances ``idx`` of ``asset`` as triangles cut by their trim planes (vectorized over triangles)."""
+        from .trim import clip_triangles
+
+        tris, _ = asset.triangulate()
+        hom = np.c_[asset.points, np.ones(asset.n_points)]
+        world = np.einsum("ikl,pl->ipk", self.inserts.transform[idx], hom)[..., :3]  # (k, p, 3)
+        tri = world[:, tris].reshape(-1, 3, 3)
+        inst = np.repeat(idx, len(tris))
+        for j in range(self.inserts.trim.shape[1]):  # a few planes per instance
+            tri, src = clip_triangles(tri, self.inserts.trim[inst, j])
+            inst = inst[src]
+        n = len(tri)
+        return self._instance_faces(tri.reshape(-1, 3), offsets_of(np.full(n, 3, np.int64)),
+                                    np.arange(3 * n, dtype=np.int64), inst)
