@@ -145,13 +145,19 @@ def occluded(volume: Mesh, mesh: Mesh, faces: np.ndarray, mode: str = "any",
 
 def _solids(volume: Mesh, occluders: Sequence[Mesh], target: str, label: str) -> list[tuple[int, Mesh]]:
     """The solids a query tests: ``(part id, closed Mesh)``, the building's parts (ids >= 0) and the occluder
-    meshes (id -3 - k, never a slot's own part), those without a face of symbol ``label`` left out."""
+    meshes, split by their ``object`` attribute when they have one (a CityJSON file's buildings; ids below -2,
+    never a slot's own part), those without a face of symbol ``label`` left out."""
     out: list[tuple[int, Mesh]] = []
     if target in ("all", "intra") and volume.n_faces:
         vpart = volume.attrs["part"] if "part" in volume.attrs else np.zeros(volume.n_faces, np.int64)
         out += [(int(q), volume.subset(vpart == q)) for q in np.unique(vpart)]  # a handful of parts
     if target in ("all", "inter"):
-        out += [(-3 - k, m) for k, m in enumerate(occluders) if m is not None and m.n_faces]
+        for m in occluders:  # each building of an occluder mesh (attrs["object"]) a solid of its own
+            if m is None or m.n_faces == 0:
+                continue
+            obj = m.attrs.get("object")
+            pieces = [m] if obj is None else [m.subset(obj == o) for o in np.unique(obj)]
+            out += [(-3 - len(out) - j, piece) for j, piece in enumerate(pieces)]
     if label:
         out = [(q, m) for q, m in out if m.select(label).any()]
     return out

@@ -192,3 +192,13 @@ def test_dh_neighbours_keep_their_places():
     np.testing.assert_allclose(pts.min(axis=0), own.mesh.points.min(axis=0) + own.shift - a.shift, atol=1e-9)
     np.testing.assert_allclose(pts.max(axis=0), own.mesh.points.max(axis=0) + own.shift - a.shift, atol=1e-9)
     assert occ.n_faces == 61 and len(b.footprint) == 4
+
+
+@needs_data
+def test_party_walls_of_a_delft_row_house():
+    # a row house of Delft's LoD1 blocks: its neighbours in the file (159 buildings, moved as it was) stand against
+    # three of its eight walls
+    lot = read_lot(os.path.join(DATA, "delft.json") + "#b11267a1d-00ba-11e6-b420-2bdcc4ab5d7f")
+    assert len(lot.footprint) == 8 and len(np.unique(lot.occluders.attrs["object"])) == 159
+    counts = build(compile_rules(PARTY, "t.cga", lot=lot.flat()), occluders=lot.occluders).mesh.symbol_counts()
+    assert counts["Party"] == 3 and counts["Open"] == 5
