@@ -91,3 +91,26 @@ Top --> setback(1) { back: Yard | remainder: Site }
     m = build(compile_rules(text, "t.cga")).mesh
     a = m.areas()
     assert a[m.select("Yard")].sum() == pytest.approx(10.0) and a[m.select("Site")].sum() == pytest.approx(54.0)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_concave_lots_tile_or_are_refused(seed):
+    # star-shaped lots of 5 … 30 corners: a shallow setback of every edge tiles the lot (bands + remainder = its
+    # area, every piece facing up); a deep one is refused naming the face, never a wrong tiling
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 31))
+    ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+    rad = rng.uniform(4.0, 10.0, n)
+    fp = np.c_[rad * np.cos(ang), rad * np.sin(ang)]
+    x, y = fp[:, 0], fp[:, 1]
+    area = 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    for d in (0.02, 0.5, 3.0):
+        try:
+            m = setback(fp.reshape(-1).tolist(), ["all"], d)
+        except ProblemList as exc:
+            assert d > 0.02 and "a setback the concave face" in str(exc)
+            continue
+        yard, site, counts = areas(m)
+        assert yard + site == pytest.approx(area, rel=1e-9)
+        pieces = m.select(["yard", "site"])
+        assert (m.normals()[pieces][:, 2] > 1 - 1e-9).all() and (m.areas()[pieces] > 0).all()
