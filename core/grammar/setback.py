@@ -19,7 +19,7 @@ from ..schema import NodeSchema, Param, register
 from .common import NodeInputError, corner_offsets, face_arrays, input_param, replace, select, with_mesh
 from .component import LABELS, orientation_labels
 from .roof_polygons import clip_halfplane
-from .setback_offset import offset_setback
+from .setback_offset import offset_setback, skeleton_setback
 from .split import convex_pieces
 
 SETBACK = NodeSchema(
@@ -69,11 +69,18 @@ def setback(model, params, ctx):
         f = int(faces[k])
         fx, fy = x[f], y[f]
         ring = pts[offs[k]:offs[k + 1]]
+        flat, pick = np.c_[ring @ fx, ring @ fy], chosen[offs[k]:offs[k + 1]]
         try:
-            got, kind = offset_setback(np.c_[ring @ fx, ring @ fy], chosen[offs[k]:offs[k + 1]], params.distance)
+            got, kind = offset_setback(flat, pick, params.distance)
         except ValueError as exc:
-            raise NodeInputError("distance", params.distance, f"a setback the concave face {f} allows ({exc})") \
-                from None
+            try:  # every edge chosen: past the offset's events, the face's straight skeleton
+                if not pick.all():
+                    raise
+                got, kind = skeleton_setback(flat, params.distance)
+            except ValueError:
+                raise NodeInputError("distance", params.distance, f"a setback the concave face {f} allows ({exc}"
+                                     f"{'' if pick.all() else '; with every edge chosen its straight skeleton would'}"
+                                     ")") from None
         depth = float(ring[0] @ nrm[f])
         polys += [q[:, 0:1] * fx + q[:, 1:2] * fy + depth * nrm[f] for q in got]
         kinds += kind

@@ -4,8 +4,9 @@ Each chosen edge's line moves inward by the distance; every corner moves to wher
 or kept) meet, as the corners of a straight skeleton's wavefront do. The moved corners make the remainder; each
 chosen edge's band is the quadrilateral between the edge and its moved copy, so the bands and the remainder tile
 the face, and two chosen edges meeting at a corner share it along the corner's bisector. A distance past an
-event of the face's straight skeleton (a moved edge shrinking to nothing, two moved edges crossing, or a moved
-edge leaving the face across a narrow part) is refused.
+event of the offset (a moved edge shrinking to nothing, two moved edges crossing, or a moved edge leaving the face
+across a narrow part) is refused; with every edge chosen :func:`skeleton_setback` takes the face's straight
+skeleton instead, at any depth.
 """
 
 from __future__ import annotations
@@ -67,3 +68,88 @@ def offset_setback(ring: np.ndarray, chosen: np.ndarray, distance: float) -> tup
     if min(parts) <= 0 or abs(sum(parts) - total) > 1e-9 * max(1.0, abs(total)):
         raise ValueError("a moved edge leaves the face (the face is narrower than the distance somewhere)")
     return polys + [rest], [0] * len(polys) + [1]
+
+
+def skeleton_setback(ring: np.ndarray, distance: float) -> tuple[list[np.ndarray], list[int]]:
+    """Bands and remainder of the counter-clockwise polygon ``ring`` (n, 2) float64 with every edge set back by
+    ``distance``, at any depth: from its straight skeleton (:func:`core.grammar.skeleton.straight_skeleton`).
+
+    Each edge's band is its skeleton face below the distance (where the face's time, the distance to the edge's
+    line, is at most ``distance``); the remainder is the region above it, bounded by the level line of the
+    distance across the faces — one polygon per piece the lot falls into (none when the distance passes the
+    skeleton's highest node). Returns ``(polygons, kinds)`` like :func:`offset_setback`; ValueError when the
+    skeleton or the level line does not resolve."""
+    from .skeleton import straight_skeleton
+
+    p = np.asarray(ring, np.float64)
+    a, b = np.roll(p, 1, axis=0) - p, np.roll(p, -1, axis=0) - p
+    keep = np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]) > 1e-12 * np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+    p = p[keep]
+    nodes, faces = straight_skeleton(p)
+    xy, t = nodes[:, :2], nodes[:, 2]
+    n = len(p)
+    d = np.roll(p, -1, axis=0) - p
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    bands, segs = [], []
+    for i, face in enumerate(faces):  # one skeleton face per edge (a lot's tens of edges)
+        band = _below(xy[face], t[face], distance)
+        if len(band) >= 3 and _area(band) > 1e-12:
+            bands.append(band)
+        hits = []
+        for u, v in zip(face, face[1:] + face[:1]):
+            if (t[u] < distance) != (t[v] < distance):
+                lo, hi = min(u, v), max(u, v)  # the same point from either face of the skeleton edge
+                x = xy[lo] + (distance - t[lo]) / (t[hi] - t[lo]) * (xy[hi] - xy[lo])
+                hits.append(x)
+        if len(hits) % 2:
+            raise ValueError(f"the level line of the distance does not close on the skeleton face of edge {i % n}")
+        hits.sort(key=lambda x: float(x @ d[i]))
+        segs += [(hits[k], hits[k + 1]) for k in range(0, len(hits), 2)]  # the region above on the left
+    rest = _loops(segs, max(1.0, float(np.abs(p).max())))
+    total = _area(p)
+    got = sum(_area(q) for q in bands) + sum(_area(q) for q in rest)
+    if abs(got - total) > 1e-7 * max(1.0, abs(total)) or any(_area(q) <= 0 for q in rest):
+        raise ValueError("the skeleton's bands and remainder do not tile the face")
+    return bands + rest, [0] * len(bands) + [1] * len(rest)
+
+
+def _below(poly: np.ndarray, val: np.ndarray, level: float) -> np.ndarray:
+    """The part of the polygon ``poly`` (m, 2) where the linear function with corner values ``val`` (m,) is at
+    most ``level`` (Sutherland–Hodgman on the values)."""
+    s = val - level
+    inside = s <= 0
+    if inside.all():
+        return poly
+    nxt, sn = np.roll(poly, -1, axis=0), np.roll(s, -1)
+    cross = (s <= 0) != (sn <= 0)
+    w = np.where(cross, s / np.where(cross, s - sn, 1.0), 0.0)
+    hit = poly + w[:, None] * (nxt - poly)
+    out = np.empty((2 * len(poly), 2))
+    keep = np.zeros(2 * len(poly), bool)
+    out[0::2], keep[0::2] = poly, inside
+    out[1::2], keep[1::2] = hit, cross & (s != 0) & (sn != 0)
+    return out[keep]
+
+
+def _loops(segs: list, scale: float) -> list[np.ndarray]:
+    """Closed loops (m, 2) chained from directed segments [(start (2,), end (2,))] meeting end to start."""
+    def key(x):
+        return tuple(np.round(np.asarray(x) / (1e-9 * scale)).astype(np.int64))
+
+    start = {}
+    for k, (a, _) in enumerate(segs):
+        start[key(a)] = k
+    used = np.zeros(len(segs), bool)
+    out = []
+    for k0 in range(len(segs)):  # the level line's pieces: a few per loop
+        if used[k0]:
+            continue
+        loop, k = [], k0
+        while not used[k]:
+            used[k] = True
+            loop.append(segs[k][0])
+            k = start.get(key(segs[k][1]), -1)
+            if k < 0:
+                raise ValueError("the level line of the distance does not close")
+        out.append(np.array(loop))
+    return out

@@ -75,11 +75,26 @@ def test_the_u_lot_inset_area():
     assert site == pytest.approx(57 - 21, rel=1e-12) and yard == pytest.approx(21.0, rel=1e-12)
 
 
-def test_too_deep_a_setback_is_refused():
-    with pytest.raises(ProblemList, match=r"concave face \d+ allows \(edge 1 shrinks to nothing"):
-        setback(L_LOT, ["all"], 2.5)  # the 4 m wings close at 2 m
-    with pytest.raises(ProblemList, match="leaves the face|shrinks"):
+NARROW_L = [0, 0, 10, 0, 10, 2, 4, 2, 4, 10, 0, 10]  # 52 m²: a 2 m wing along x, a 4 m wing along y
+
+
+def test_every_edge_past_the_offsets_events_by_the_straight_skeleton():
+    # 1.5 m all round closes the 2 m wing (at 1 m): the remainder is the 4 m wing's inset, 1 × 7 m
+    m = setback(NARROW_L, ["all"], 1.5)
+    yard, site, counts = areas(m)
+    assert counts["site"] == 1 and counts["yard"] == 6
+    assert site == pytest.approx(7.0, rel=1e-9) and yard == pytest.approx(45.0, rel=1e-9)
+    assert {tuple(np.round(p[:2], 9)) for p in ring(m, "site")} == {(1.5, 1.5), (2.5, 1.5), (2.5, 8.5), (1.5, 8.5)}
+    np.testing.assert_allclose(m.normals()[m.select(["yard", "site"])][:, 2], 1.0)
+    # past the skeleton's highest node (2 m on the L's 4 m wings) the bands are the whole lot
+    yard, site, counts = areas(setback(L_LOT, ["all"], 2.5))
+    assert yard == pytest.approx(64.0, rel=1e-9) and "site" not in counts and counts["yard"] == 6
+
+
+def test_too_deep_a_setback_of_some_edges_is_refused():
+    with pytest.raises(ProblemList, match="leaves the face|shrinks") as exc:
         setback(U_LOT, ["left"], 4.0)  # the left wing is 3 m wide
+    assert "with every edge chosen its straight skeleton would" in str(exc.value)
 
 
 def test_setback_of_a_concave_lot_in_a_rule_file():
@@ -95,8 +110,8 @@ Top --> setback(1) { back: Yard | remainder: Site }
 
 @pytest.mark.parametrize("seed", range(12))
 def test_random_concave_lots_tile_or_are_refused(seed):
-    # star-shaped lots of 5 … 30 corners: a shallow setback of every edge tiles the lot (bands + remainder = its
-    # area, every piece facing up); a deep one is refused naming the face, never a wrong tiling
+    # star-shaped lots of 5 … 30 corners: a setback of every edge tiles the lot (bands + remainder = its area, every
+    # piece facing up), by the offset or past its events by the straight skeleton
     rng = np.random.default_rng(seed)
     n = int(rng.integers(5, 31))
     ang = np.sort(rng.uniform(0, 2 * np.pi, n))
@@ -105,12 +120,8 @@ def test_random_concave_lots_tile_or_are_refused(seed):
     x, y = fp[:, 0], fp[:, 1]
     area = 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
     for d in (0.02, 0.5, 3.0):
-        try:
-            m = setback(fp.reshape(-1).tolist(), ["all"], d)
-        except ProblemList as exc:
-            assert d > 0.02 and "a setback the concave face" in str(exc)
-            continue
-        yard, site, counts = areas(m)
+        yard, site, counts = areas(setback(fp.reshape(-1).tolist(), ["all"], d))
         assert yard + site == pytest.approx(area, rel=1e-9)
+        m = setback(fp.reshape(-1).tolist(), ["all"], d)
         pieces = m.select(["yard", "site"])
         assert (m.normals()[pieces][:, 2] > 1 - 1e-9).all() and (m.areas()[pieces] > 0).all()

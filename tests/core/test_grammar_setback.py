@@ -42,7 +42,9 @@ def test_setback_all_edges_and_nil():
 def test_a_setback_deeper_than_a_concave_lot_allows_is_refused_with_the_face():
     lot = [{"type": "extrude", "footprint": [0, 0, 4, 0, 4, 1, 1, 1, 1, 3, 0, 3], "height": 3, "symbol": "b"},
            {"type": "group_normal", "input": "b", "direction": [0, 0, 1], "angle": 1, "symbol": "lot"}]
-    # the 1 m wide wings: 0.2 m all round is fine (tests/core/test_cga_setback.py), 0.6 m is not
-    run(*lot, {"type": "setback", "input": "lot", "distance": 0.2, "edges": ["all"]})
+    # the 1 m wide wings: 0.6 m all round takes the whole lot (tests/core/test_cga_setback.py), 0.6 m of two edges
+    # is more than the offset allows
+    m = run(*lot, {"type": "setback", "input": "lot", "distance": 0.6, "edges": ["all"], "remainder": "site"}).mesh
+    assert "site" not in m.symbol_counts() and m.areas()[m.select("setback")].sum() == pytest.approx(6.0)
     with pytest.raises(ProblemList, match=r"a setback the concave face \d+ allows"):
-        run(*lot, {"type": "setback", "input": "lot", "distance": 0.6, "edges": ["all"]})
+        run(*lot, {"type": "setback", "input": "lot", "distance": 0.6, "edges": ["front", "back"]})
