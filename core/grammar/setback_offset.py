@@ -77,8 +77,19 @@ def skeleton_setback(ring: np.ndarray, distance: float) -> tuple[list[np.ndarray
     Each edge's band is its skeleton face below the distance (where the face's time, the distance to the edge's
     line, is at most ``distance``); the remainder is the region above it, bounded by the level line of the
     distance across the faces — one polygon per piece the lot falls into (none when the distance passes the
-    skeleton's highest node). Returns ``(polygons, kinds)`` like :func:`offset_setback`; ValueError when the
-    skeleton or the level line does not resolve."""
+    skeleton's highest node). A distance at an event's time (where the level line runs through the skeleton's
+    nodes) is taken 1e-7 of it nearer or farther. Returns ``(polygons, kinds)`` like :func:`offset_setback`;
+    ValueError when the skeleton or the level line does not resolve."""
+    err = None
+    for nudge in (0.0, -1e-7, 1e-7):
+        try:
+            return _skeleton_setback(ring, distance * (1.0 + nudge))
+        except ValueError as exc:
+            err = exc
+    raise err
+
+
+def _skeleton_setback(ring: np.ndarray, distance: float) -> tuple[list[np.ndarray], list[int]]:
     from .skeleton import straight_skeleton
 
     p = np.asarray(ring, np.float64)

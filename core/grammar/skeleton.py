@@ -72,21 +72,26 @@ def straight_skeleton(poly: np.ndarray) -> tuple[np.ndarray, list[list[int]]]:
         if not loops:
             break
         best = None  # (time, kind, loop, i, j)
+        needle = None  # (distance, loop, i): a needle slides at once to its nearer neighbour, a null front goes
         for li, lp in enumerate(loops):
             k = len(lp)
             for i in range(k):
                 a, b = lp[i], lp[(i + 1) % k]
                 if a.needle or b.needle:
-                    t = now
                     dist = float(np.linalg.norm(a.at(now) - b.at(now)))
-                    cand = (t + dist * 1e-12, 0, li, i, -1)
-                else:
-                    e = a.right
-                    rate = -float(d[e] @ (b.w - a.w))
-                    gap = float(d[e] @ (b.at(now) - a.at(now)))
-                    if rate <= 1e-12:
-                        continue
-                    cand = (now + max(gap, 0.0) / rate, 0, li, i, -1)
+                    if needle is None or dist < needle[0]:
+                        needle = (dist, li, i)
+                    continue
+                e = a.right
+                rate = -float(d[e] @ (b.w - a.w))
+                gap = float(d[e] @ (b.at(now) - a.at(now)))
+                if abs(rate) <= 1e-12 and abs(gap) <= EPS * scale:  # a front of no length that stays so: gone
+                    if needle is None or gap < needle[0]:
+                        needle = (abs(gap), li, i)
+                    continue
+                if rate <= 1e-12:
+                    continue
+                cand = (now + max(gap, 0.0) / rate, 0, li, i, -1)
                 if best is None or cand[0] < best[0] - EPS * scale:
                     best = cand
             for i, v in enumerate(lp):  # split events: reflex corners against the loop's other edges
@@ -108,6 +113,8 @@ def straight_skeleton(poly: np.ndarray) -> tuple[np.ndarray, list[list[int]]]:
                         continue
                     if best is None or t < best[0] - EPS * scale:
                         best = (t, 1, li, i, j)
+        if needle is not None:  # where two antiparallel fronts overlap, the shorter one is gone first
+            best = (now, 0, needle[1], needle[2], -1)
         if best is None:
             raise ValueError("straight skeleton: no event resolves the polygon")
         t, kind, li, i, j = best
