@@ -60,3 +60,36 @@ def test_deep_setbacks_of_the_t_and_the_dumbbell():
     assert sites == [6.0] and bands == pytest.approx(54.0, abs=1e-4)
     # the dumbbell falls into its two squares' 3 × 3 m insets
     assert setback_sites(DUMBBELL, 1.5) == ([9.0, 9.0], pytest.approx(62.0, rel=1e-9))
+
+
+def skyline(rng):
+    """A random skyline lot: bars of whole-metre heights on a 12 m base (many coinciding events)."""
+    k = int(rng.integers(2, 5))
+    xs = [0] + sorted(rng.choice(np.arange(1, 12), size=k, replace=False).tolist()) + [12]
+    hs = rng.integers(1, 8, size=k + 1).tolist()
+    poly = [(0, 0), (12, 0)]
+    for j in range(k, -1, -1):
+        poly += [(xs[j + 1], hs[j]), (xs[j], hs[j])]
+    out = []
+    for i in range(len(poly)):  # without repeated and collinear corners
+        a, b, c = (np.array(poly[(i + s) % len(poly)], float) for s in (-1, 0, 1))
+        if not np.array_equal(a, b) and abs((b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])) > 0:
+            out.append(b)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_skyline_lots(seed):
+    # 15 skylines per seed: before coinciding events were resolved about half of such lots failed or gave
+    # faces of negative area
+    rng = np.random.default_rng(seed)
+    for _ in range(15):
+        p = skyline(rng)
+        nodes, faces = straight_skeleton(p)
+        d = np.roll(p, -1, axis=0) - p
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        m = np.c_[-d[:, 1], d[:, 0]]
+        for i, f in enumerate(faces):
+            np.testing.assert_allclose(nodes[f, :2] @ m[i] - m[i] @ p[i], nodes[f, 2], atol=1e-9)
+            assert area(nodes[f, :2]) > 0
+        assert sum(area(nodes[f, :2]) for f in faces) == pytest.approx(area(p), rel=1e-12)
