@@ -93,3 +93,25 @@ def test_skyline_lots(seed):
             np.testing.assert_allclose(nodes[f, :2] @ m[i] - m[i] @ p[i], nodes[f, 2], atol=1e-9)
             assert area(nodes[f, :2]) > 0
         assert sum(area(nodes[f, :2]) for f in faces) == pytest.approx(area(p), rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_hip_roofs_on_skyline_lots_are_closed_and_volume_exact(seed):
+    from grammar_util import signed_volume
+
+    rng = np.random.default_rng(10 + seed)
+    for _ in range(8):
+        p = skyline(rng)
+        m = run({"type": "extrude", "footprint": p.reshape(-1).tolist(), "height": 3, "symbol": "m"},
+                {"type": "roof", "input": "m", "kind": "hip", "pitch": 45}).mesh
+        w = m.weld(1e-9)
+        edges = set(zip(w.face_points.tolist(), w.face_points[w.next_corner()].tolist()))
+        assert all((b, a) in edges for a, b in edges)  # closed: every edge is met the other way round
+        nodes, faces = straight_skeleton(p)
+        roof = 0.0  # the roof over the eaves at 45°: the integral of the skeleton's time over the lot
+        for f in faces:
+            q = nodes[f]
+            for j in range(1, len(f) - 1):  # signed fan triangles: exact for any simple face
+                tri = q[[0, j, j + 1]]
+                roof += area(tri[:, :2]) * tri[:, 2].mean()
+        assert signed_volume(m) == pytest.approx(3 * area(p) + roof, rel=1e-9)
