@@ -5,7 +5,7 @@ A file holds ``attr`` declarations, the lot (``footprint(x0, y0, x1, y1, …)``,
 of the pipeline (one schema per node stays the single source):
 
 ``extrude(h)``, ``primitiveCube()``, ``primitiveCylinder(n)``, ``s()``, ``t()``, ``r()``, ``comp(f){ front: A | … }``,
-``comp(e){ eave: A | ridge: B | hip: C | valley: D | rake: E }``,
+``comp(e){ eave: A | ridge: B | hip: C | valley: D | rake: E }``, ``comp(v){ eave: A | ridge: B | peak: C | all: D }``,
 ``split(x|y|z){ 2: A | ~1: B | '0.5: C | {~1: D}* }`` (a split ending in ``}*`` repeats its whole block),
 ``roofGable|roofHip|roofShed|roofPyramid(angle[, overhang])``, ``roofExtrude(h[, inset])``, ``i("asset")``,
 ``offset(d){ inside: A | border: B }``, ``setback(d){ front: A | remainder: B }``, ``NIL``, branches
@@ -26,19 +26,23 @@ import math
 from ..errors import Problem, ProblemList
 from ..presets import parse_nodes
 from ..schema import Pipeline
-from .cga_parse import Branch, Choice, Op, Parser, Rule, tokens
+from .cga_parse import OCCLUSION, Branch, Choice, Op, Parser, Rule, tokens
 
 ROOFS = {"roofGable": "gable", "roofHip": "hip", "roofShed": "shed", "roofPyramid": "pyramid"}
 COMP = ("front", "back", "left", "right", "top", "bottom", "horizontal", "vertical", "aslant", "nutant", "side", "all")
 EDGES = ("eave", "ridge", "hip", "valley", "rake")
+VERTICES = ("eave", "ridge", "peak", "all")
 OPERATIONS = ("extrude", "primitiveCube", "primitiveCylinder", "s", "t", "r", "comp", "split", *ROOFS, "roofExtrude",
               "i", "offset", "setback", "taper", "NIL")
 _REPLACING = {"s": "scale", "t": "translate", "r": "rotate"}
 _BOUNDS = {"scope.sx": ("min_width", "max_width"), "scope.sy": ("min_height", "max_height")}
 
 
-def compile_rules(text: str, where: str, attrs: dict[str, float] | None = None) -> Pipeline:
-    """The pipeline of the rule file ``text`` (its name ``where`` in messages); ``attrs`` override declared attrs.
+def compile_rules(text: str, where: str, attrs: dict[str, float] | None = None,
+                  lot: list[float] | None = None) -> Pipeline:
+    """The pipeline of the rule file ``text`` (its name ``where`` in messages); ``attrs`` override declared attrs;
+    ``lot`` (a flat x0, y0, x1, y1, … list, e.g. :meth:`core.grammar.lots.Lot.flat`) replaces the file's
+    ``footprint(…)`` (a file may then leave it out).
 
     Raises ProblemList with every problem (``key`` = ``line:column``)."""
     problems: list[Problem] = []
@@ -50,8 +54,11 @@ def compile_rules(text: str, where: str, attrs: dict[str, float] | None = None) 
         raise ProblemList(problems)
     # the semantic problems of the rules that parsed come with the syntax problems (a predecessor no rule makes
     # is then left unsaid: the rule making it may be one that did not parse)
-    c = _Compiler(p.footprint, where, problems, missing=not problems)
+    c = _Compiler(p.footprint if lot is None else list(lot), where, problems, missing=not problems)
     c.run(p.rules)
+    if lot is not None and not problems and not any(n["type"] == "extrude" for n in c.nodes):
+        problems.append(Problem(where, p.rules[0].tok.at, p.rules[0].preds[0], "a first rule extruding the lot "
+                                "('Lot --> extrude(h) …') for a lot given from outside the file"))
     if problems:
         raise ProblemList(problems)
     parsed, probs = parse_nodes(c.nodes, where)
@@ -204,12 +211,13 @@ class _Compiler:
             self.made(out, "mass")
             return ([out] if out else cur), "mass", bool(out)
         if name == "comp":
-            edges = bool(args) and args[0] == "e"
-            table = {"type": "component_edges" if edges else "component_split", "input": cur}
+            what = args[0] if args and args[0] in ("e", "v") else "f"
+            table = {"type": {"e": "component_edges", "v": "component_vertices"}.get(what, "component_split"),
+                     "input": cur}
+            selectors = {"e": EDGES, "v": VERTICES}.get(what, COMP)
             for sel, s in op.block[0] if op.block else []:
-                if sel.text not in (EDGES if edges else COMP):
-                    self.problem(sel, sel.text, f"a comp({args[0] if args else 'f'}) selector: "
-                                 f"{', '.join(EDGES if edges else COMP)}")
+                if sel.text not in selectors:
+                    self.problem(sel, sel.text, f"a comp({what}) selector: {', '.join(selectors)}")
                     continue
                 table[sel.text] = s
                 self.made(s, "face")
@@ -319,7 +327,13 @@ class _Compiler:
         """The ``choose`` bounds of ``conds`` [(name, op, value)]; None when they can never hold."""
         lo: dict[str, float] = {}
         hi: dict[str, float] = {}
+        occ: dict = {}
         for name, op, v in conds:
+            if op == "occ":
+                if occ:
+                    self.problem(tok, name, "one occlusion query per case")
+                occ = {"occlusion": OCCLUSION[name], "occlusion_target": v[0], "occlusion_label": v[1]}
+                continue
             if name == "":
                 if v:  # a constant comparison that is false
                     return None
@@ -337,6 +351,7 @@ class _Compiler:
             if hi_v is not None:
                 hi[keys[1]] = min(hi.get(keys[1], math.inf), hi_v)
         out: dict = {k: max(int(v), 0) if k == "min_floor" else max(v, 0.0) for k, v in lo.items()}
+        out.update(occ)
         for k, v in hi.items():
             if v < 0 or (v == 0 and k != "max_floor"):
                 return None  # sizes are never negative (and a bound of 0 would mean no limit)
@@ -352,11 +367,11 @@ def _flat(secs):
         yield from (s["repeat"] if "repeat" in s else (s,))
 
 
-def load_rules(path: str, attrs: dict[str, float] | None = None) -> Pipeline:
+def load_rules(path: str, attrs: dict[str, float] | None = None, lot: list[float] | None = None) -> Pipeline:
     """The pipeline of the rule file at ``path`` (see :func:`compile_rules`)."""
     try:
         with open(path, encoding="utf-8") as fh:
             text = fh.read()
     except OSError as exc:
         raise ProblemList([Problem(path, "", path, f"a readable rule file ({exc.strerror})")]) from None
-    return compile_rules(text, path, attrs)
+    return compile_rules(text, path, attrs, lot)

@@ -16,12 +16,14 @@ from ..mesh import Mesh, merge
 from ..schema import Param
 from .model import Inserts, ProceduralModel
 
-FACE_ATTRS = {"part": np.int64, "floor": np.int64, "slot": np.int8, "heading": np.float64}
+FACE_ATTRS = {"part": np.int64, "floor": np.int64, "slot": np.int8, "heading": np.float64, "spin": np.float64}
 """Per-face attributes every grammar mesh carries, with their dtypes (-1 = unknown for part/floor). ``heading``
 (degrees) is the turn about Z of the scope frame of the shape a face belongs to (CGA's scope: x along the lot's
-first edge; a rotated solid turns it), which the component split labels in."""
+first edge; a rotated solid turns it), which the component split labels in. ``spin`` (degrees) turns a face's own
+frame about its normal from the facade frame (0: x horizontal along the face; a component split with ``scope =
+"edge"`` sets it so x runs along the face's first edge, CGA's component scope)."""
 
-FILL = {"slot": 0, "heading": 0.0}
+FILL = {"slot": 0, "heading": 0.0, "spin": 0.0}
 """The value a missing attribute starts with (-1 for the others)."""
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -156,10 +158,23 @@ def add_inserts(model: ProceduralModel, mesh: Mesh, new: Inserts) -> ProceduralM
             names.append(n)
         remap[i] = names.index(n)
     asset = remap[new.asset] if new.n else np.zeros(0, np.int32)
+    trim = None
+    if old.trim is not None or new.trim is not None:
+        k = max(t.shape[1] for t in (old.trim, new.trim) if t is not None)
+        trim = np.concatenate([_pad_trim(old.trim, old.n, k), _pad_trim(new.trim, new.n, k)])
     ins = Inserts(np.concatenate([old.asset, asset]).astype(np.int32), names,
                   np.concatenate([old.transform, new.transform]), np.concatenate([old.slot, new.slot]),
-                  np.concatenate([old.symbol, new.symbol]).astype(np.int32))
+                  np.concatenate([old.symbol, new.symbol]).astype(np.int32), trim)
     return ProceduralModel(ensure_attrs(mesh), ins, dict(model.assets))
+
+
+def _pad_trim(trim: np.ndarray | None, n: int, k: int) -> np.ndarray:
+    """(n, k, 4) trim planes: ``trim`` (n, j, 4) or None padded with planes keeping everything."""
+    out = np.zeros((n, k, 4))
+    out[:, :, 3] = 1.0
+    if trim is not None:
+        out[:, :trim.shape[1]] = trim
+    return out
 
 
 def part_groups(part: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
