@@ -390,10 +390,19 @@ def procage_undo_post(*_args):
 
 def _on_change(obj, stage) -> None:
     """props change hook: a changed building must be rewritten on the next frame change (cheap; no
-    simulation runs inside a property update)."""
+    simulation runs inside a property update); a changed display mode draws the frame again now, from what is
+    cached."""
+    from ..ui import props
+
     orun = runtime.peek(obj.name)
     if orun is not None:
         orun.shown.clear()
+    if stage == props.DISPLAY_STAGE and orun is not None and bpy.context.scene is not None:
+        # the display mode changed: draw the frame again now (a grid shown gets its colours), from what is cached
+        try:
+            show_frame(bpy.context.scene, obj, force=True, simulate=False)
+        except Exception as exc:  # noqa: BLE001 - shown as a failed frame, never raised into the property update
+            show_failure(bpy.context.scene, obj, exc)
 
 
 @persistent

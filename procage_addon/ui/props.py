@@ -110,14 +110,14 @@ def apply_display_modes(*_args: Any) -> None:
             apply_display_mode(obj)
 
 
+DISPLAY_STAGE = "display"
+"""The ``stage`` the change hooks get when only what the viewport shows changed (the display mode)."""
+
+
 def _on_display_mode(self: Any, context: Any) -> None:
     if isinstance(self.id_data, bpy.types.Object):
         apply_display_mode(self.id_data)
-        scene = getattr(context, "scene", None) or bpy.context.scene
-        if scene is not None:  # a grid shown now gets the colours the aged look left out
-            from ..timeline import handlers
-
-            handlers.procage_frame_change(scene, None)
+        notify(self.id_data, DISPLAY_STAGE)  # the timeline draws the frame again: a grid shown needs its colours
 
 
 def _on_weak_point(self: Any, context: Any) -> None:
