@@ -299,14 +299,47 @@ def draw_native(layout, context, obj) -> None:
     if out is not None and RANGE_PROP in out:
         lo, hi = out[RANGE_PROP]
         col.label(text=f"{out.name}: frames {lo}–{hi}", icon="CHECKMARK")
-        col.prop(obj, "hide_viewport", text="Show Building", invert_checkbox=True, toggle=True)
+        shown = not obj.hide_viewport
+        col.operator(PROCAGE_OT_show_building.bl_idname, text="Hide Building" if shown else "Show Building",
+                     icon="HIDE_OFF" if shown else "HIDE_ON", depress=shown)
+
+
+class PROCAGE_OT_show_building(bpy.types.Operator):
+    """Show or hide the building itself beside its native playback object; shown again, it is drawn at the current
+    frame (while hidden in the viewport and in renders the frame handler does not age it)"""
+
+    bl_idname = "procage.show_building"
+    bl_label = "Show Building"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        building = bpy.data.objects.get(obj.get(OWNER_PROP, "")) if obj is not None else None
+        building = building or obj
+        if building is None or getattr(building, "procage", None) is None or building.procage.role != "BUILDING":
+            return poll.refuse(cls, "Select a ProcAge building or its native playback object")
+        return True
+
+    def execute(self, context):
+        obj = context.active_object
+        building = bpy.data.objects.get(obj.get(OWNER_PROP, "")) or obj
+        building.hide_viewport = not building.hide_viewport
+        if not building.hide_viewport:
+            try:
+                handlers.show_frame(context.scene, building, force=True)
+            except Exception as exc:  # noqa: BLE001 - shown as a failed frame
+                handlers.show_failure(context.scene, building, exc)
+        return {"FINISHED"}
 
 
 def register() -> None:
-    """Register the operator."""
+    """Register the operators."""
     bpy.utils.register_class(PROCAGE_OT_bake_native)
+    bpy.utils.register_class(PROCAGE_OT_show_building)
 
 
 def unregister() -> None:
-    """Unregister it."""
+    """Unregister them."""
+    bpy.utils.unregister_class(PROCAGE_OT_show_building)
     bpy.utils.unregister_class(PROCAGE_OT_bake_native)

@@ -228,8 +228,8 @@ def procage_frame_change(scene, depsgraph):
     try:
         for name in runtime.source_names(scene):
             obj = bpy.data.objects.get(name)
-            if obj is None:
-                continue
+            if obj is None or (obj.hide_viewport and obj.hide_render):
+                continue  # drawn nowhere (e.g. after Bake to Native, whose object shows it): nothing to age
             try:
                 show_frame(scene, obj)
                 _ERRORS.pop(name, None)

@@ -22,6 +22,10 @@ OPERATORS = {
     "ops.sim": ["subdivide_grid", "transfer_support", "ruin_shield", "rain_cast", "cascade", "corrode", "collapse",
                 "deepening", "peeling", "no_insert"],
     "timeline.bake": ["bake", "free_cache"],
+    "ops.export": ["export_aging", "apply_aging"],
+    "ops.native_bake": ["bake_native", "show_building"],
+    "ops.district": ["district_bake"],
+    "ops.weak_points": ["weak_point_add", "weak_point_place", "paint_damage"],
 }
 OWN_EXTRA = ["make_ageable", "symbol_map_refresh", "rebuild", "node_add", "node_remove", "node_move",
              "section_edit", "technique_add"]

@@ -175,3 +175,29 @@ def test_after_the_bake_the_native_object_stands_for_its_building(blender, build
     assert bpy.ops.procage.bake_native.poll()  # baked again from the native object
     assert bpy.ops.procage.bake_native(frame_start=1, frame_end=1) == {"FINISHED"}
     assert tuple(nb.output_of(bpy.data.objects[name])["procage_native_frames"]) == (1, 1)
+
+
+def test_a_building_drawn_nowhere_is_not_aged_and_show_building_draws_the_current_frame(blender, building_with_grid):
+    nb = blender.mod("procage_addon.ops.native_bake")
+    handlers = blender.mod("procage_addon.timeline.handlers")
+    aged = blender.mod("procage_addon.timeline.aged")
+    obj = building_with_grid(3, cell_size=0.3)
+    name = obj.name
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.procage.bake_native(frame_start=1, frame_end=3) == {"FINISHED"}
+    calls = []
+    real = aged.aged_frame
+    aged.aged_frame = lambda orun, state, frame: calls.append(frame) or real(orun, state, frame)
+    try:
+        bpy.context.scene.frame_set(2)  # the native object plays it; the hidden building ages nothing
+        bpy.context.scene.frame_set(3)
+        assert calls == [] and bpy.data.objects[name].hide_viewport
+        assert bpy.ops.procage.show_building() == {"FINISHED"}  # from the native object, active after the bake
+        assert not bpy.data.objects[name].hide_viewport
+        assert calls == [3] and handlers.runtime.peek(name).shown["frame"] == 3
+        bpy.context.scene.frame_set(2)
+        assert calls == [3, 2]
+    finally:
+        aged.aged_frame = real
+    assert bpy.ops.procage.show_building() == {"FINISHED"}
+    assert bpy.data.objects[name].hide_viewport and nb.output_of(bpy.data.objects[name]) is not None
