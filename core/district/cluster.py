@@ -40,8 +40,13 @@ def dask_task(job: dict) -> dict:
     except ValueError:  # not in a worker (a synchronous scheduler): no events
         worker = None
 
-    def event(ev: dict) -> None:
-        if worker is not None:
+    every = float(job.get("progress_interval", 0.0))
+    last = [-float("inf")]
+
+    def event(ev: dict) -> None:  # the first and last frame, and the others at most every ``every`` seconds
+        now = time.monotonic()
+        if worker is not None and (now - last[0] >= every or ev.get("frame") == ev.get("frames")):
+            last[0] = now
             worker.log_event(TOPIC, ev)
 
     return age_building(job, event)

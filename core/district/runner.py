@@ -115,20 +115,28 @@ def _merge_aged(out: str, folders: list[str], frame: int, fmt: str = "ply") -> s
     return path
 
 
+PROGRESS_INTERVAL = 0.25
+"""Seconds between the progress events a Dask worker sends for a building (its first and last frame always): one per
+frame was a message through the scheduler per building-frame, ~15 % of a district's wall time at 0.2 m cells."""
+
+
 def run_district(city: str, scenario: str, frames: int, out: str, workers: int | None = None,
                  scheduler: str | None = None, cell_size: float | None = None, seed: int | None = None,
                  radius: float = DEFAULT_RADIUS, only: Sequence[str] | None = None,
                  aged_frames: Sequence[int] | None = None, aged_formats: Sequence[str] = ("ply",),
                  dashboard: str | None = ":8787",
                  say: Callable[[str], None] | None = None, write: Callable[[str], None] | None = None,
-                 tty: bool = False, on_event: Callable[[dict], None] | None = None) -> dict:
+                 tty: bool = False, on_event: Callable[[dict], None] | None = None,
+                 progress_interval: float = PROGRESS_INTERVAL) -> dict:
     """Age every building of the CityJSON file ``city`` (or the ids ``only``) and return the district report
     (module docstring; also written to ``DIR/district.json``).
 
     ``workers``: the LocalCluster's worker processes (default: the machine's cores; 0 runs the jobs one after
     the other in this process, without Dask); ``scheduler`` an existing Dask scheduler's address instead.
     ``aged_formats``: the files of each aged frame (:data:`~core.district.job.AGED_FORMATS`, ply and/or glb).
-    ``say`` gets notes (the dashboard address), ``write`` the progress line, ``on_event`` each frame's event.
+    ``say`` gets notes (the dashboard address), ``write`` the progress line, ``on_event`` each frame's event (on
+    Dask a worker sends a building's first and last frame and the others at most every ``progress_interval``
+    seconds: every event is a message through the scheduler).
     """
     if frames < 1:
         raise ProblemList([Problem("--frames", "", frames, "a whole number >= 1")])
@@ -185,6 +193,8 @@ def run_district(city: str, scenario: str, frames: int, out: str, workers: int |
                 where = info["scheduler"] + (f", dashboard {info['dashboard']}" if info["dashboard"] else "")
                 say(f"Dask: {info['workers']} workers at {where}")
 
+        for job in jobs:
+            job["progress_interval"] = float(progress_interval)
         results = run_jobs(jobs, workers or os.cpu_count() or 1, scheduler, dashboard, started, event, prog.result)
     if write is not None and tty:
         write("\n")

@@ -152,7 +152,8 @@ def test_a_second_run_skips_complete_buildings_and_resumes_an_interrupted_one(ci
 @needs_dask
 def test_a_killed_worker_costs_a_retry_not_a_frame(city, tmp_path):
     frames = 20
-    kw = {**KW, "cell_size": 0.25}  # ~10 ms a frame for "tall": the kill lands while it runs
+    kw = {**KW, "cell_size": 0.25, "progress_interval": 0.0}  # ~10 ms a frame for "tall": the kill lands while it
+    # runs (every frame's event sent)
     killed = []
 
     def kill(ev):
@@ -249,3 +250,15 @@ def test_local_workers_keep_glibcs_sliding_mmap_threshold(monkeypatch):
         client.close()
         local.close()
     assert list(got.values()) == [(None, "1")]
+
+
+@needs_dask
+def test_workers_send_the_first_and_last_frame_and_the_others_at_most_every_interval(city, tmp_path):
+    seen = []
+    doc = run_district(city, SCENARIO, 6, str(tmp_path / "d"), workers=1, only=["low"], on_event=seen.append,
+                       progress_interval=3600.0, **KW)
+    assert not doc["failed"] and [e["frame"] for e in seen] == [1, 6]
+    seen.clear()
+    run_district(city, SCENARIO, 6, str(tmp_path / "e"), workers=1, only=["low"], on_event=seen.append,
+                 progress_interval=0.0, **KW)
+    assert [e["frame"] for e in seen] == [1, 2, 3, 4, 5, 6]
