@@ -20,20 +20,25 @@ from .run import Run, frame_stats
 from .schema import Node, Pipeline
 
 
-def with_cell_size(pipeline: Pipeline, cell_size: float) -> Pipeline:
-    """``pipeline`` with the cell size of its subdivide_grid nodes replaced (checked by the node's schema)."""
+def with_param(pipeline: Pipeline, node_type: str, name: str, value, option: str) -> Pipeline:
+    """``pipeline`` with the parameter ``name`` of its ``node_type`` nodes set to ``value``, checked by the node's
+    schema; a bad value raises ProblemList naming ``option`` (the command-line option that gave it)."""
     nodes = []
     for node in pipeline.nodes:
-        if node.type == "subdivide_grid":
-            table = {**node.schema.to_table(node.params), "cell_size": cell_size}
+        if node.type == node_type:
+            table = {**node.schema.to_table(node.params), name: value}
             table.pop("type")
             try:
                 node = Node(node.type, node.schema.make(**table), node.enabled)
             except ProblemList as exc:
-                raise ProblemList([Problem("--cell-size", p.key, p.value, p.expected) for p in exc.problems]) \
-                    from None
+                raise ProblemList([Problem(option, p.key, p.value, p.expected) for p in exc.problems]) from None
         nodes.append(node)
     return Pipeline(tuple(nodes), pipeline.name, pipeline.seed, pipeline.settings)
+
+
+def with_cell_size(pipeline: Pipeline, cell_size: float) -> Pipeline:
+    """``pipeline`` with the cell size of its subdivide_grid nodes replaced (checked by the node's schema)."""
+    return with_param(pipeline, "subdivide_grid", "cell_size", cell_size, "--cell-size")
 
 
 def scenario_nodes(pipeline: Pipeline) -> tuple[Node, ...]:

@@ -24,7 +24,7 @@ _GERMAN_PANELS = {
     "Click Surface": "Oberfläche klicken", "Show Building": "Gebäude zeigen", "Cache Root": "Cache-Wurzelordner",
     "Memory for Kept Frames": "Speicher für behaltene Frames",
     "Default Cell Size": "Standard-Zellgröße", "Radius": "Radius", "Damage": "Schaden", "Hide Building":
-    "Gebäude ausblenden",
+    "Gebäude ausblenden", "District": "Stadtviertel",
 }
 _GERMAN_OPERATORS = {
     "ProcAge Building": "ProcAge-Gebäude", "Apply Aging at Frame": "Alterung im Frame anwenden", "Bake": "Backen",
@@ -43,6 +43,7 @@ _GERMAN_OPERATORS = {
     "Transfer Support": "Stütze übertragen", "Add Weak Point": "Schwachstelle hinzufügen",
     "Place Weak Points": "Schwachstellen setzen", "Click Surface": "Oberfläche klicken",
     "At 3D Cursor": "Am 3D-Cursor", "Store Painted Damage": "Gemalten Schaden speichern",
+    "Bake District": "Stadtviertel backen", "Show Building": "Gebäude zeigen", "Hide Building": "Gebäude ausblenden",
 }
 
 MESSAGES: dict[str, dict[tuple[str, str], str]] = {

@@ -12,7 +12,8 @@ from ..grammar.build import build
 from ..grammar.lots import read_lot
 from ..meshio import write_ply
 from ..presets import load_building
-from ..schema import Node, Pipeline
+from ..scenario import with_param
+from ..schema import Pipeline
 
 
 def summary(mesh, inserts) -> dict:
@@ -39,20 +40,10 @@ def _attrs(items: list[str]) -> dict[str, float]:
 
 def with_lot(pipeline: Pipeline, footprint: list[float]) -> Pipeline:
     """``pipeline`` with the footprint of its ``extrude`` nodes replaced by ``footprint`` (flat x, y list)."""
-    nodes = []
-    for node in pipeline.nodes:
-        if node.type == "extrude":
-            table = {**node.schema.to_table(node.params), "footprint": footprint}
-            table.pop("type")
-            try:
-                node = Node(node.type, node.schema.make(**table), node.enabled)
-            except ProblemList as exc:
-                raise ProblemList([Problem("--lot", p.key, p.value, p.expected) for p in exc.problems]) from None
-        nodes.append(node)
     if not any(n.type == "extrude" for n in pipeline.nodes):
         raise ProblemList([Problem("--lot", "nodes", pipeline.name, "a preset with an extrude node (its footprint "
                                    "is the lot)")])
-    return Pipeline(tuple(nodes), pipeline.name, pipeline.seed, pipeline.settings)
+    return with_param(pipeline, "extrude", "footprint", footprint, "--lot")
 
 
 def build_main(args) -> int:

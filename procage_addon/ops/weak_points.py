@@ -63,17 +63,22 @@ def add_weak_point(context, building, location, radius: float, damage: float) ->
     return empty
 
 
-class PROCAGE_OT_weak_point_add(bpy.types.Operator):
+class _SpotSettings:
+    """The radius and damage a weak point gets (the operators that add weak points share them)."""
+
+    radius: bpy.props.FloatProperty(name="Radius", default=0.5, min=0.01, soft_max=10.0, subtype="DISTANCE",
+                                    unit="LENGTH", description="Radius of each damaged spot")
+    damage: bpy.props.FloatProperty(name="Damage", default=0.8, min=0.0, max=1.0,
+                                    description="Composite a spot's grid points start with (1: destroyed)")
+
+
+class PROCAGE_OT_weak_point_add(_SpotSettings, bpy.types.Operator):
     """Add a weak point of the building at the 3D cursor: an empty whose size is the radius of the damaged spot"""
 
     bl_idname = "procage.weak_point_add"
     bl_label = "Add Weak Point"
     bl_options = {"REGISTER", "UNDO"}
 
-    radius: bpy.props.FloatProperty(name="Radius", default=0.5, min=0.01, soft_max=10.0, subtype="DISTANCE",
-                                    unit="LENGTH", description="Radius of the damaged spot")
-    damage: bpy.props.FloatProperty(name="Damage", default=0.8, min=0.0, max=1.0,
-                                    description="Composite the spot's grid points start with (1: destroyed)")
 
     @classmethod
     def poll(cls, context):
@@ -129,17 +134,13 @@ def _over_view(context, event) -> bool:
     return "WINDOW" in inside and not _PANEL_REGIONS.intersection(inside)
 
 
-class PROCAGE_OT_weak_point_place(bpy.types.Operator):
+class PROCAGE_OT_weak_point_place(_SpotSettings, bpy.types.Operator):
     """Click on the building's surface to put a weak point there (each click one); right click or Esc ends"""
 
     bl_idname = "procage.weak_point_place"
     bl_label = "Place Weak Points"
     bl_options = {"REGISTER", "UNDO"}
 
-    radius: bpy.props.FloatProperty(name="Radius", default=0.5, min=0.01, soft_max=10.0, subtype="DISTANCE",
-                                    unit="LENGTH", description="Radius of each damaged spot")
-    damage: bpy.props.FloatProperty(name="Damage", default=0.8, min=0.0, max=1.0,
-                                    description="Composite the spots' grid points start with (1: destroyed)")
 
     @classmethod
     def poll(cls, context):

@@ -110,8 +110,12 @@ def test_weak_points_placed_in_the_viewport_start_damaged(m, blender, building_w
     assert bpy.ops.procage.bake(frame_start=1, frame_end=1) == {"FINISHED"}
     bpy.context.scene.frame_set(1)
     comp = m.bridge.read_point_float(grid.data, "composite")
-    near = np.linalg.norm(co - spot, axis=1) <= 0.29
-    assert near.sum() >= 3 and (comp[near] >= 0.7 - 1e-6).all()
+    # a spot weakens the share of each point's cell its disc covers: cells wholly inside it start at the damage
+    cell = runtime.peek(obj.name).run.grid.cell_size
+    dist = np.linalg.norm(co - spot, axis=1)
+    whole, near = dist <= 0.3 - cell, dist <= 0.29
+    assert whole.sum() >= 1 and (comp[whole] >= 0.7 - 1e-6).all()
+    assert near.sum() >= 3 and (comp[near] > 0.0).all()
     empty.location.x += 1.0  # moving it changes the parameters: the cache is outdated
     bpy.context.view_layer.update()
     assert runtime.param_hash(obj) != key
