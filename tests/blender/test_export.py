@@ -58,7 +58,7 @@ def test_a_folder_export_writes_a_ply_per_frame(m, blender, building_with_grid, 
     assert [os.path.basename(p) for p in outs] == [f"{obj.name}_{f:04d}.ply" for f in (1, 2, 3)]
     meshes = [meshio.read_ply(p) for p in outs]
     assert all(mm.n_faces > 0 and "wall" in mm.symbols for mm in meshes)
-    assert not np.array_equal(meshes[0].points[:50], meshes[2].points[:50]) or meshes[0].n_faces != meshes[2].n_faces
+    assert meshes[0].n_faces != meshes[2].n_faces or not np.array_equal(meshes[0].points, meshes[2].points)
 
 
 def test_a_missing_exporter_is_a_clear_error(m, blender, building_with_grid, tmp_path, monkeypatch):

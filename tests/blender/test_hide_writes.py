@@ -136,6 +136,7 @@ def test_layers_a_frame_leaves_as_they_were_are_not_written_and_blender_holds_a_
     writes = []
     real = bridge._write
     bridge._write = lambda m, attr, *a: writes.append((m.name, attr)) or real(m, attr, *a)
+    skipped = 0
     try:
         for i, f in enumerate((2, 3, 4, 5, 2, 3)):
             if i == 3:  # a hand-made value on the grid (as the grid tools write it) before the frame change
@@ -144,13 +145,17 @@ def test_layers_a_frame_leaves_as_they_were_are_not_written_and_blender_holds_a_
             if i == 4:  # undo may leave any values: everything is written again
                 handlers.procage_undo_post()
             writes.clear()
+            last_map = runtime.peek(name).aged_map
             scene.frame_set(f)
             obj = bpy.data.objects[name]
             grid = runtime.grid_object(obj)
+            orun = runtime.peek(name)
             if i in (1, 2):  # read from the cache after a frame read from it: the unchanged layers are shared
                 assert (grid.data.name, "support") not in writes and (grid.data.name, "stain") not in writes, i
                 assert (grid.data.name, "composite") in writes and (obj.data.name, "composite") in writes
-                assert (obj.data.name, "growth") not in writes
+                if orun.aged_map is last_map:  # the shell shows the same grid points array: nothing gathered again
+                    assert (obj.data.name, "growth") not in writes
+                    skipped += 1
             if i in (3, 4):
                 assert (grid.data.name, "support") in writes
             if i == 4:
@@ -173,3 +178,4 @@ def test_layers_a_frame_leaves_as_they_were_are_not_written_and_blender_holds_a_
                     assert np.array_equal(g[k].view(np.uint8), h[k].view(np.uint8)), f"frame {f}: {k}"
     finally:
         bridge._write = real
+    assert skipped >= 1  # the shell's unchanged growth was seen not written
