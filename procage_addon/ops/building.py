@@ -24,7 +24,7 @@ from typing import Any
 
 import bpy
 
-from ...core.errors import GeometryError, ProblemList, ProcAgeError
+from ...core.errors import GeometryError, Problem, ProblemList, ProcAgeError
 from ...core.grammar.build import GRAMMAR_STAGES
 from ...core.grammar.model import ProceduralModel
 from ...core.presets import PRESETS_DIR, list_presets, load_building, preset_path
@@ -32,7 +32,7 @@ from ...core.schema import Node, Pipeline, get_node_type
 from ...core.stacks import AUTO_SCENARIO, NO_SCENARIO, acts_on, default_stack, fit_grid_input, symbol_presets
 from .. import bridge, prefs
 from ..ui import poll, props
-from . import models
+from . import lots, models
 
 SCENARIO_PROP = "procage_scenario"
 """Custom property of a building: the scenario its aging stack came from ("" for none)."""
@@ -145,13 +145,22 @@ def building_file(preset: str) -> str:
     return preset_path("buildings", preset)
 
 
-def load_building_file(path: str) -> Pipeline:
-    """The pipeline of a building TOML file, or of a CGA rule file (``.cga``, compiled into the same nodes)."""
+def load_building_file(path: str, attrs: dict[str, float] | None = None, lot: list[float] | None = None) -> Pipeline:
+    """The pipeline of a building TOML file, or of a CGA rule file (``.cga``, compiled into the same nodes, with
+    ``attrs`` overriding its attrs); ``lot`` (a flat x, y list) replaces its footprint (a TOML preset's
+    ``extrude`` footprint)."""
     if path.lower().endswith(".cga"):
         from ...core.grammar.cga_file import load_rules
 
-        return load_rules(path)
-    return load_building(path)
+        return load_rules(path, attrs, lot)
+    if attrs:
+        raise ProblemList([Problem(path, "attrs", ", ".join(attrs), "attrs for a rule file (.cga) only")])
+    pipeline = load_building(path)
+    if lot is not None:
+        from ...core.cli.build import with_lot
+
+        pipeline = with_lot(pipeline, lot)
+    return pipeline
 
 
 def _presets(self: Any, context: Any) -> list[tuple[str, str, str]]:
@@ -192,6 +201,11 @@ class PROCAGE_OT_add_building(bpy.types.Operator):
     scenario: bpy.props.EnumProperty(name="Aging", items=_scenarios,
                                      description="Aging stack (grid, semantics, simulation and aging nodes) the "
                                                  "building starts with")
+    attrs: bpy.props.StringProperty(name="Attrs", description="A rule file's attrs to override, as name=value "
+                                    "items (e.g. height=9, storey=3.2)", options={"SKIP_SAVE"})
+    lot_from_selection: bpy.props.BoolProperty(
+        name="Lot from Selected Face", default=False, options={"SKIP_SAVE"},
+        description="The face selected on the active mesh is the lot: the building is made on it, where it is")
 
     @classmethod
     def poll(cls, context):
@@ -201,9 +215,14 @@ class PROCAGE_OT_add_building(bpy.types.Operator):
         path = bpy.path.abspath(self.filepath) if self.filepath else building_file(self.preset)
         name = os.path.splitext(os.path.basename(path))[0]
         try:
-            pipeline = load_building_file(path)
-            create_building(context, pipeline, name, name, None if self.seed < 0 else self.seed,
-                            self.scenario, path)
+            lot = centre = None
+            if self.lot_from_selection:
+                lot, centre = lots.selected_lot(context.active_object)
+            pipeline = load_building_file(path, lots.parse_attrs(self.attrs), lot)
+            obj = create_building(context, pipeline, name, name, None if self.seed < 0 else self.seed,
+                                  self.scenario, path)
+            if centre is not None:
+                obj.location = centre
         except ProcAgeError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}

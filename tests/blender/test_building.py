@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy")
+import mathutils  # noqa: E402  (only importable once bpy is)
 
 
 # ---------------------------------------------------------------------------------------- schema → properties
@@ -548,3 +549,38 @@ def test_save_and_reopen_keeps_the_pipeline(m, tmp_path):
     m.models.forget()
     bpy.context.view_layer.objects.active = obj
     assert bpy.ops.procage.rebuild() == {"FINISHED"} and len(obj.data.polygons) == faces
+
+
+def test_a_rule_file_on_the_selected_face_of_a_mesh_with_attrs_from_the_panel(m):
+    # CGA's lot from the scene: a horizontal L-shaped face, moved and turned; attrs as name=value items
+    me = bpy.data.meshes.new("lot")
+    corners = [(0, 0, 0), (16, 0, 0), (16, 7, 0), (7, 7, 0), (7, 12, 0), (0, 12, 0)]
+    me.from_pydata(corners, [], [list(range(6))])
+    lot = bpy.data.objects.new("lot", me)
+    bpy.context.collection.objects.link(lot)
+    lot.location, lot.rotation_euler = (100.0, 50.0, 2.0), (0.0, 0.0, 0.5)
+    bpy.context.view_layer.objects.active = lot
+    bpy.context.view_layer.update()
+    m.bridge.set_face_selection(me, np.ones(1, bool))
+    assert bpy.ops.procage.add_building(preset="rules/street_corner", scenario="none", lot_from_selection=True,
+                                        attrs="storeys=2") == {"FINISHED"}
+    obj = bpy.context.active_object
+    got = m.bridge.read_mesh(obj.data)
+    world = np.asarray(obj.matrix_world)
+    pts = got.points @ world[:3, :3].T + world[:3, 3]
+    ground = pts[np.isclose(pts[:, 2], 2.0)]
+    want = np.array([lot.matrix_world @ mathutils.Vector(c) for c in corners])
+    for c in want:  # every lot corner is a corner of the building's ground
+        assert np.min(np.linalg.norm(ground - c, axis=1)) < 1e-4  # float32 coordinates 100 m out
+    assert pts[:, 2].max() > 2.0 + 3.6 + 3.0 and pts[:, 2].max() < 2.0 + 3.6 + 2 * 3.0  # two storeys, then a roof
+    # errors name what is wrong and add nothing
+    n = len(bpy.data.objects)
+    bpy.context.view_layer.objects.active = lot
+    m.bridge.set_face_selection(me, np.zeros(1, bool))
+    with pytest.raises(RuntimeError, match="one selected face"):
+        bpy.ops.procage.add_building(preset="rules/street_corner", scenario="none", lot_from_selection=True)
+    with pytest.raises(RuntimeError, match="storeys"):
+        bpy.ops.procage.add_building(preset="rules/street_corner", scenario="none", attrs="storeys=two")
+    with pytest.raises(RuntimeError, match="rule file"):
+        bpy.ops.procage.add_building(preset="mudbrick_house", scenario="none", attrs="height=9")
+    assert len(bpy.data.objects) == n
