@@ -163,10 +163,10 @@ def test_list_parameters_are_bounded_with_their_length_in_the_message(node, key,
 
 
 def test_the_core_version_is_part_of_the_cache_key(monkeypatch):
-    import core.cache
+    import core.cache_key
     from core.cache import pipeline_hash
 
     pipe = load_scenario(preset_path("scenarios", "roof_beams"))
     before = pipeline_hash(pipe, 1)
-    monkeypatch.setattr(core.cache, "__version__", "9.9.9")
+    monkeypatch.setattr(core.cache_key, "__version__", "9.9.9")
     assert pipeline_hash(pipe, 1) != before
