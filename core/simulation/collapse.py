@@ -15,9 +15,12 @@ holes and from its top down, and a soaked wall foot does not eat its way up the 
 slope_min_nz``) are pulled from every side, and lower tiles slide when the upper ones go. What rests on the
 ground (points of :mod:`.surface`'s ground band facing up) is held by it and never pulled.
 
-``e_i = max(0, r_i − cell_size / 2)`` is the distance to the hole's edge, which lies half a cell beyond its
-last destroyed point: measured so, a hole's rim moves at ``strength · radius / 2`` metres per frame at any
-cell size (measured from the points, it would move at ``strength · (radius − cell_size) / 2``).
+``e_i = max(0, r_i − h_s)`` is the distance to the hole's edge, which lies half a point spacing beyond its
+last destroyed point ``s`` (the BFS source): ``h_s = min(√a_s, cell_size) / 2`` with ``a_s`` the surface the
+point stands for (:mod:`.surface`). Measured so, a hole's rim moves at ``strength · radius / 2`` metres per frame
+at any cell size (measured from the points, it would move at ``strength · (radius − cell_size) / 2``), also
+where a model's faces are cut finer than the lattice (0.1 m tile strips on 0.2 m cells: there points lie closer
+than the cell, and an edge half a cell out grew the holes a fifth faster).
 ``r_i`` comes from a *circular* BFS over the CSR graph, from all hole borders at once (numpy frontier
 expansion, one pass per hop, at most about ``1.5 · radius / cell_size`` hops): each reached point
 inherits the hole point that reached it and ``r_i`` is the straight distance to that point; points
@@ -150,6 +153,8 @@ def _static(cache: dict, grid: GridModel, params) -> dict:
         up_count = np.bincount(src[up], minlength=grid.n).astype(np.float64)
         st = {"slope": slope, "up_count": up_count, "eps": eps, "steep": nz <= params.slope_min_nz,
               "grounded": surf.ground & (nz > 0.5),
+              # half a point spacing: where a hole's edge lies beyond its last destroyed point
+              "half": 0.5 * np.minimum(np.sqrt(np.maximum(surf.area, 0.0)), grid.cell_size),
               "hops": max(1, math.ceil(1.5 * params.radius / grid.cell_size) + 1) if params.radius > 0 else 0}
         cache["static"] = st
     return st
@@ -187,7 +192,7 @@ def collapse_pull(grid: GridModel, destroyed: np.ndarray, support: np.ndarray, p
         z = grid.points[:, 2]
         climbs = st["steep"][reached] & (z[source[reached]] < z[reached] - 0.5 * grid.cell_size)
         reached = reached[~climbs]
-        edge = np.maximum(dist[reached] - 0.5 * grid.cell_size, 0.0)  # from the hole's edge, half a cell out
+        edge = np.maximum(dist[reached] - st["half"][source[reached]], 0.0)  # from the hole's edge
         pull[reached] = params.strength * (1.0 - edge / params.radius) * (1.0 - rb * held[reached])
         pull[reached[st["steep"][reached]]] *= params.wall_factor
     if params.slope_pull > 0:

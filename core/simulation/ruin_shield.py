@@ -1,10 +1,13 @@
 """Ruin Shield (thesis 4.2 "Stochastic Destruction Seed", 5.3.1): random loss of the protective layer.
 
 Every frame each patch of the surface loses ``damage`` of its shield with probability ``p`` (shield stays in
-[0, 1]). Without it a shielded surface would never change. A patch is a 0.1 m cell of surface whatever
-the grid: on a finer grid the points of one 0.1 m lattice box are struck together, on a coarser one a
-point standing for the surface ``a`` is struck with probability ``1 − (1 − p)^(a / 0.01 m²)`` (any of its
-patches). So strikes per square metre, and the holes they seed, do not depend on the cell size.
+[0, 1]). Without it a shielded surface would never change. A patch is a 0.1 m cell of surface on grids finer
+than that: the points of one 0.1 m lattice box are struck together. On a grid of 0.1 m cells or coarser each
+point is a patch of its own: struck with probability ``p``, it loses ``damage``. So the shield lost per square
+metre does not depend on the cell size, and neither does its spread from point to point, which is what opens
+the holes: a coarse point struck whenever any 0.1 m of its surface is, losing only the struck share, keeps the
+mean loss but narrows the spread, so fewer points corrode through (``general_degradation``'s roof then stood
+longer on 0.2 m cells while its holes, measured half a cell out, grew too fast, and the two errors cancelled).
 
 Weak points (thesis 6.2) start damaged: at frame 0 the init hook sets shield 0 and composite to at least
 the given damage on every point within ``radius`` of a ``weak_points`` spot, on every point whose symbol
@@ -26,7 +29,6 @@ from ..schema import NodeSchema, Param
 from ..semantics.cover import disc_share
 from .state import State
 from .step import REFERENCE_CELL, StepContext, bad_param, on_check, on_init, step
-from .surface import REFERENCE_AREA, surface_of
 
 SCHEMA = NodeSchema(
     "ruin_shield", "simulation", "Ruin Shield",
@@ -134,36 +136,21 @@ def strike_patches(grid: GridModel) -> tuple[np.ndarray, int] | None:
     return patch, int(patch.max()) + 1
 
 
-def strike_probability(grid: GridModel, p: float) -> np.ndarray:
-    """(N,) float64 chance that a point of a grid at least as coarse as a patch is struck in one frame."""
-    return -np.expm1(np.log1p(-min(p, 1.0 - 1e-12)) * surface_of(grid).area / REFERENCE_AREA) if p < 1 else \
-        np.ones(grid.n)
-
-
 @step(SCHEMA)
 def ruin_shield(ctx: StepContext, grid: GridModel, state: State, params) -> None:
     """Strike each selected patch with probability ``p``: shield (N,) float32 -= damage, clipped at 0."""
     if "patches" not in ctx.cache:
         ctx.cache["patches"] = strike_patches(grid)
-        ctx.cache["chance"] = None if ctx.cache["patches"] is not None else \
-            strike_probability(grid, params.p).astype(np.float32)
-        if ctx.cache["chance"] is not None:  # a struck coarse point loses the share of its surface struck
-            q = ctx.cache["chance"].astype(np.float64)
-            ctx.cache["loss"] = (params.damage * np.divide(params.p, q, out=np.ones_like(q), where=q > 0)
-                                 ).astype(np.float32)
     patches = ctx.cache["patches"]
-    if patches is None:
-        hit = ctx.rng.random(grid.n, dtype=np.float32) < ctx.cache["chance"]
+    if patches is None:  # each point a patch of its own
+        hit = ctx.rng.random(grid.n, dtype=np.float32) < np.float32(params.p)
     else:
         patch, count = patches
         hit = (ctx.rng.random(count, dtype=np.float32) < np.float32(params.p))[patch]
     if tuple(params.input) != ("*",):
         hit &= grid.select(params.input)
     shield = state.shield
-    if patches is None:
-        shield[hit] -= ctx.cache["loss"][hit]
-    else:
-        shield[hit] -= np.float32(params.damage)
+    shield[hit] -= np.float32(params.damage)
     np.maximum(shield, 0.0, out=shield)
 
 

@@ -26,18 +26,7 @@ def _last(name: str, cell: float) -> dict:
     return _CACHE[key]
 
 
-def _cases():
-    for name in SCENARIOS:
-        for cell in (0.05, 0.2):
-            marks = ()
-            if name == "weathering_marks" and cell == 0.2:
-                # its roof of 0.1 m tile strips has points closer than the cell across the strips: the hole grows
-                # faster on the 0.2 m lattice (tile destroyed 0.104 against 0.086; see docs/physics.md)
-                marks = (pytest.mark.xfail(strict=True, reason="collapse on points finer than the cell"),)
-            yield pytest.param(name, cell, marks=marks, id=f"{name}-{cell}")
-
-
-@pytest.mark.parametrize("name, cell", list(_cases()))
+@pytest.mark.parametrize("name, cell", [pytest.param(n, c, id=f"{n}-{c}") for n in SCENARIOS for c in (0.05, 0.2)])
 def test_last_frame_figures_agree_across_cell_sizes(name, cell):
     ref, got = _last(name, 0.1), _last(name, cell)
     bad = []

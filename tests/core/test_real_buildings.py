@@ -17,7 +17,7 @@ from core.scenario import open_scenario
 
 DATA = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "data", "cityjson")
 CELL = 0.2  # the benchmark ages them at 0.1 m; the checks do not depend on the cell size
-FRAMES = 60
+FRAMES = 90  # late enough for every shared building to have faces fallen (debris)
 SHELL_PER_POINT = 8
 SHELL_POINTS_PER_CORNER = 0.4  # 0.32-0.34 on the shared buildings (1 when every face had points of its own)
 TOL = 1e-6
