@@ -22,8 +22,9 @@ def summary(mesh, inserts) -> dict:
     return {"faces": int(mesh.n_faces), "symbols": mesh.symbol_counts(), "inserts": inserts.counts()}
 
 
-def _attrs(items: list[str]) -> dict[str, float]:
-    """``--attr name=value`` options as ``{name: value}``; a malformed one is a ProblemList naming it."""
+def attr_items(items: list[str], where: str = "--attr") -> dict[str, float]:
+    """``name=value`` items (``--attr`` options, or Add Building's attrs) as ``{name: value}``; every malformed
+    item is a Problem of ``where`` naming it (one ProblemList for all)."""
     out, problems = {}, []
     for item in items:
         name, sep, value = item.partition("=")
@@ -32,7 +33,7 @@ def _attrs(items: list[str]) -> dict[str, float]:
                 raise ValueError
             out[name.strip()] = float(value)
         except ValueError:
-            problems.append(Problem("--attr", name.strip() or item, item, "name=number"))
+            problems.append(Problem(where, name.strip() or item, item, "name=number items, e.g. height=9"))
     if problems:
         raise ProblemList(problems)
     return out
@@ -58,7 +59,7 @@ def build_main(args) -> int:
     if args.building.lower().endswith(".cga"):
         from ..grammar.cga_file import load_rules
 
-        pipeline = load_rules(args.building, _attrs(getattr(args, "attr", None) or []),
+        pipeline = load_rules(args.building, attr_items(getattr(args, "attr", None) or []),
                               lot.flat() if lot is not None else None)
     else:
         pipeline = load_building(args.building)

@@ -20,20 +20,11 @@ FLAT_DEGREES = 10.0
 
 
 def parse_attrs(text: str) -> dict[str, float]:
-    """``"height=9, storey=3.2"`` as ``{name: value}`` (items separated by commas or spaces); every malformed item
-    is a Problem naming it (``attrs``)."""
-    out, problems = {}, []
-    for item in text.replace(",", " ").split():
-        name, sep, value = item.partition("=")
-        try:
-            if not sep or not name.strip():
-                raise ValueError
-            out[name.strip()] = float(value)
-        except ValueError:
-            problems.append(Problem("attrs", name.strip() or item, item, "name=number items, e.g. height=9"))
-    if problems:
-        raise ProblemList(problems)
-    return out
+    """``"height=9, storey=3.2"`` as ``{name: value}`` (items separated by commas or spaces), read as
+    ``python -m core build --attr`` reads them; every malformed item is a Problem naming it (``attrs``)."""
+    from ...core.cli.build import attr_items
+
+    return attr_items(text.replace(",", " ").split(), "attrs")
 
 
 def selected_lot(obj) -> tuple[list[float], tuple[float, float, float]]:
