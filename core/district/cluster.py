@@ -12,6 +12,7 @@ the scenario, the city file and the output folder at the same paths.
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import time
 from collections.abc import Callable
@@ -28,6 +29,17 @@ start with Dask's ``MALLOC_TRIM_THRESHOLD_=65536``: setting any of glibc's mallo
 sliding mmap threshold, so every numpy array over 128 KiB is a fresh mmap, page-faulted in and unmapped again
 when freed; a job then spent 1.5x its CPU time, most of it in the kernel (20 delft buildings at 0.2 m, 10 frames:
 4.0 s against 2.6 s). The environment the client was started with still reaches the workers."""
+BLAS_THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+"""The variables that set a worker's BLAS threads (Dask's nanny sets them to 1)."""
+
+
+def blas_threads(workers: int) -> int:
+    """BLAS threads of each of ``workers`` local workers: the machine's cores shared out (at least 1). With one
+    BLAS thread, one worker on two cores ran the jobs 13 % slower than the plain loop, whose matrix products
+    (point transforms) used both cores."""
+    return max(1, (os.cpu_count() or 1) // max(int(workers), 1))
+
+
 NEEDS = "the district command needs Dask: pip install 'dask[distributed]' (bokeh too for the dashboard)"
 
 
@@ -69,9 +81,21 @@ def _client(distributed, workers: int, scheduler: str | None, dashboard: str | N
             raise ProcAgeError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({exc})") from None
     import dask
 
-    with dask.config.set(WORKER_CONFIG):  # the nannies hand this configuration to their workers
-        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                           dashboard_address=dashboard, silence_logs=logging.CRITICAL)
+    # the nannies take these variables from this process's environment before their configuration, and a cluster
+    # started before in this process leaves them at 1 there: they are set for the start and put back after
+    threads = str(blas_threads(workers))
+    saved = {k: os.environ.get(k) for k in BLAS_THREAD_VARS}
+    os.environ.update({k: threads for k in BLAS_THREAD_VARS})
+    try:
+        with dask.config.set(WORKER_CONFIG):  # the nannies hand this configuration to their workers
+            cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                               dashboard_address=dashboard, silence_logs=logging.CRITICAL)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     return distributed.Client(cluster), cluster
 
 

@@ -237,7 +237,7 @@ def _malloc_env() -> tuple:
 @needs_dask
 def test_local_workers_keep_glibcs_sliding_mmap_threshold(monkeypatch):
     """Dask's MALLOC_TRIM_THRESHOLD_ would make every large numpy temporary a fresh mmap (cluster.WORKER_CONFIG);
-    its other settings (one BLAS thread per worker) stay."""
+    a worker's BLAS threads are the machine's cores shared out among the workers."""
     import distributed
 
     from core.district import cluster
@@ -249,7 +249,8 @@ def test_local_workers_keep_glibcs_sliding_mmap_threshold(monkeypatch):
     finally:
         client.close()
         local.close()
-    assert list(got.values()) == [(None, "1")]
+    assert list(got.values()) == [(None, str(cluster.blas_threads(1)))]
+    assert cluster.blas_threads(1) == max(1, os.cpu_count() or 1) and cluster.blas_threads(10 ** 6) == 1
 
 
 @needs_dask
