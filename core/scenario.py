@@ -41,6 +41,14 @@ def with_cell_size(pipeline: Pipeline, cell_size: float) -> Pipeline:
     return with_param(pipeline, "subdivide_grid", "cell_size", cell_size, "--cell-size")
 
 
+def with_lot(pipeline: Pipeline, footprint: list[float]) -> Pipeline:
+    """``pipeline`` with the footprint of its ``extrude`` nodes replaced by ``footprint`` (flat x, y list)."""
+    if not any(n.type == "extrude" for n in pipeline.nodes):
+        raise ProblemList([Problem("--lot", "nodes", pipeline.name, "a preset with an extrude node (its footprint "
+                                   "is the lot)")])
+    return with_param(pipeline, "extrude", "footprint", footprint, "--lot")
+
+
 def scenario_nodes(pipeline: Pipeline) -> tuple[Node, ...]:
     """The scenario's own nodes: every node after the building's grammar nodes."""
     grammar = {id(n) for n in pipeline.stage("mass", "component", "facade", "insert")}

@@ -9,42 +9,17 @@ import time
 
 from ..errors import Problem, ProblemList
 from ..grammar.build import build
+from ..grammar.cga_file import attr_items
 from ..grammar.lots import read_lot
 from ..meshio import write_ply
 from ..presets import load_building
-from ..scenario import with_param
-from ..schema import Pipeline
+from ..scenario import with_lot
 
 
 def summary(mesh, inserts) -> dict:
     """The build summary: ``{"faces": n, "symbols": {name: faces}, "inserts": {asset: count}}`` of a
     realized mesh and the model's inserts."""
     return {"faces": int(mesh.n_faces), "symbols": mesh.symbol_counts(), "inserts": inserts.counts()}
-
-
-def attr_items(items: list[str], where: str = "--attr") -> dict[str, float]:
-    """``name=value`` items (``--attr`` options, or Add Building's attrs) as ``{name: value}``; every malformed
-    item is a Problem of ``where`` naming it (one ProblemList for all)."""
-    out, problems = {}, []
-    for item in items:
-        name, sep, value = item.partition("=")
-        try:
-            if not sep or not name.strip():
-                raise ValueError
-            out[name.strip()] = float(value)
-        except ValueError:
-            problems.append(Problem(where, name.strip() or item, item, "name=number items, e.g. height=9"))
-    if problems:
-        raise ProblemList(problems)
-    return out
-
-
-def with_lot(pipeline: Pipeline, footprint: list[float]) -> Pipeline:
-    """``pipeline`` with the footprint of its ``extrude`` nodes replaced by ``footprint`` (flat x, y list)."""
-    if not any(n.type == "extrude" for n in pipeline.nodes):
-        raise ProblemList([Problem("--lot", "nodes", pipeline.name, "a preset with an extrude node (its footprint "
-                                   "is the lot)")])
-    return with_param(pipeline, "extrude", "footprint", footprint, "--lot")
 
 
 def build_main(args) -> int:

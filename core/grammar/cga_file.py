@@ -367,6 +367,23 @@ def _flat(secs):
         yield from (s["repeat"] if "repeat" in s else (s,))
 
 
+def attr_items(items: list[str], where: str = "--attr") -> dict[str, float]:
+    """``name=value`` items (``--attr`` options, or Add Building's attrs) as ``{name: value}``; every malformed
+    item is a Problem of ``where`` naming it (one ProblemList for all)."""
+    out, problems = {}, []
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name.strip():
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            problems.append(Problem(where, name.strip() or item, item, "name=number items, e.g. height=9"))
+    if problems:
+        raise ProblemList(problems)
+    return out
+
+
 def load_rules(path: str, attrs: dict[str, float] | None = None, lot: list[float] | None = None) -> Pipeline:
     """The pipeline of the rule file at ``path`` (see :func:`compile_rules`)."""
     try:

@@ -157,7 +157,7 @@ def load_building_file(path: str, attrs: dict[str, float] | None = None, lot: li
         raise ProblemList([Problem(path, "attrs", ", ".join(attrs), "attrs for a rule file (.cga) only")])
     pipeline = load_building(path)
     if lot is not None:
-        from ...core.cli.build import with_lot
+        from ...core.scenario import with_lot
 
         pipeline = with_lot(pipeline, lot)
     return pipeline

@@ -22,7 +22,7 @@ FLAT_DEGREES = 10.0
 def parse_attrs(text: str) -> dict[str, float]:
     """``"height=9, storey=3.2"`` as ``{name: value}`` (items separated by commas or spaces), read as
     ``python -m core build --attr`` reads them; every malformed item is a Problem naming it (``attrs``)."""
-    from ...core.cli.build import attr_items
+    from ...core.grammar.cga_file import attr_items
 
     return attr_items(text.replace(",", " ").split(), "attrs")
 

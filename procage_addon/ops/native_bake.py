@@ -48,13 +48,9 @@ def playback_group() -> bpy.types.NodeTree:
 
     Inputs: ``Frames`` (a collection whose children are the frames, in name order), ``First Frame`` (the scene frame
     of its first child) and ``Count`` (the number of children)."""
-    ng = bpy.data.node_groups.get(GROUP)
-    if ng is not None and ng.bl_idname == "GeometryNodeTree" and ng.get("procage_native") == GROUP_VERSION:
+    ng, current = runtime.versioned_node_group(GROUP, "procage_native", GROUP_VERSION)
+    if current:
         return ng
-    if ng is None or ng.bl_idname != "GeometryNodeTree":
-        ng = bpy.data.node_groups.new(GROUP, "GeometryNodeTree")
-    ng.nodes.clear()
-    ng.interface.clear()
     face = ng.interface
     face.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
     face.new_socket("Frames", in_out="INPUT", socket_type="NodeSocketCollection")

@@ -79,7 +79,6 @@ class PROCAGE_OT_weak_point_add(_SpotSettings, bpy.types.Operator):
     bl_label = "Add Weak Point"
     bl_options = {"REGISTER", "UNDO"}
 
-
     @classmethod
     def poll(cls, context):
         if context.mode != "OBJECT":
@@ -140,7 +139,6 @@ class PROCAGE_OT_weak_point_place(_SpotSettings, bpy.types.Operator):
     bl_idname = "procage.weak_point_place"
     bl_label = "Place Weak Points"
     bl_options = {"REGISTER", "UNDO"}
-
 
     @classmethod
     def poll(cls, context):

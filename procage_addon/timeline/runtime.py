@@ -286,6 +286,20 @@ mesh instead of copied: a third of the cost), and nothing at all when no face is
 show the same faces; :func:`hide_group` brings an older one up to date."""
 
 
+def versioned_node_group(name: str, tag: str, version: int):
+    """``(group, current)``: the Geometry Nodes group ``name`` and whether its custom property ``tag`` says it is
+    of ``version`` already; when not, the group (made if missing) comes back emptied, nodes and interface, for
+    the caller to build and tag."""
+    ng = bpy.data.node_groups.get(name)
+    if ng is not None and ng.bl_idname == "GeometryNodeTree" and ng.get(tag) == version:
+        return ng, True
+    if ng is None or ng.bl_idname != "GeometryNodeTree":
+        ng = bpy.data.node_groups.new(name, "GeometryNodeTree")
+    ng.nodes.clear()
+    ng.interface.clear()
+    return ng, False
+
+
 def hide_group():
     """The Geometry Nodes group that deletes the faces whose :data:`HIDDEN_ATTR` is set (made once; call
     outside the frame handler).
@@ -293,13 +307,9 @@ def hide_group():
     The faces go with the edges only they use (Delete Geometry, "Edges and Faces": no loose edge is left to be drawn
     as a wire); the points stay, those no shown face uses as loose points, which are neither drawn in Object Mode nor
     rendered. When every face is hidden (a frame that failed or is being baked) the output is empty."""
-    ng = bpy.data.node_groups.get(HIDE_GROUP)
-    if ng is not None and ng.bl_idname == "GeometryNodeTree" and ng.get("procage_hide") == HIDE_VERSION:
+    ng, current = versioned_node_group(HIDE_GROUP, "procage_hide", HIDE_VERSION)
+    if current:
         return ng
-    if ng is None or ng.bl_idname != "GeometryNodeTree":
-        ng = bpy.data.node_groups.new(HIDE_GROUP, "GeometryNodeTree")
-    ng.nodes.clear()
-    ng.interface.clear()
     ng.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
     ng.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
     gin = ng.nodes.new("NodeGroupInput")
